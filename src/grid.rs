@@ -1,0 +1,442 @@
+//! Field geometry and the one place where index conventions live.
+//!
+//! Conventions (used by every other module and by the published messages):
+//! - the field R is the rectangle `[origin_x, origin_x + length] x [origin_y, origin_y + width]`
+//!   in the map frame; `origin` is its lower-left corner;
+//! - cell `(ix, iy)` covers `[origin_x + ix*res, origin_x + (ix+1)*res)` and likewise in y, so
+//!   its centre is `origin + (i + 0.5) * res`;
+//! - heading bin `k` is centred on `k * d_theta` and covers `[(k - 0.5) d_theta, (k + 0.5) d_theta)`,
+//!   so the headings 0, pi/2, pi, 3pi/2 are bin centres whenever `heading_bins` is a multiple of 4;
+//! - a belief over the whole field is stored as `[k][iy][ix]`, x fastest (the OccupancyGrid order
+//!   within one heading layer).
+
+use std::f64::consts::{PI, TAU};
+
+use crate::error::ConfigError;
+
+/// The discretised state space X = R x Theta.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    /// x of the field's lower-left corner (m).
+    pub origin_x: f64,
+    /// y of the field's lower-left corner (m).
+    pub origin_y: f64,
+    /// Side of a square cell (m).
+    pub resolution: f64,
+    /// Cells along x (the field's length).
+    pub nx: usize,
+    /// Cells along y (the field's width).
+    pub ny: usize,
+    /// Heading bins over [0, 2*pi).
+    pub heading_bins: usize,
+}
+
+impl Grid {
+    /// Builds the grid of a field `length` (x) by `width` (y) metres whose lower-left corner is
+    /// `(origin_x, origin_y)`. The length and width must be whole multiples of `resolution`
+    /// (to 1e-6 of a cell), so that the cells tile R exactly and |R| is the cells' total area.
+    pub fn new(
+        length: f64,
+        width: f64,
+        origin_x: f64,
+        origin_y: f64,
+        resolution: f64,
+        heading_bins: usize,
+    ) -> Result<Self, ConfigError> {
+        for (name, v) in [
+            ("field.length", length),
+            ("field.width", width),
+            ("field.origin_x", origin_x),
+            ("field.origin_y", origin_y),
+            ("resolution", resolution),
+        ] {
+            if !v.is_finite() {
+                return Err(ConfigError::NotFinite { name, value: v });
+            }
+        }
+        for (name, v) in [
+            ("field.length", length),
+            ("field.width", width),
+            ("resolution", resolution),
+        ] {
+            if v <= 0.0 {
+                return Err(ConfigError::NotPositive { name, value: v });
+            }
+        }
+        if heading_bins < 4 {
+            return Err(ConfigError::OutOfRange {
+                name: "heading_bins",
+                value: heading_bins as f64,
+                min: 4.0,
+                max: f64::INFINITY,
+            });
+        }
+        let cells = |name: &'static str, extent: f64| -> Result<usize, ConfigError> {
+            let n = (extent / resolution).round();
+            if n < 1.0 || ((n * resolution - extent) / resolution).abs() > 1e-6 {
+                return Err(ConfigError::NotMultipleOfResolution {
+                    name,
+                    extent,
+                    resolution,
+                });
+            }
+            Ok(n as usize)
+        };
+        Ok(Self {
+            origin_x,
+            origin_y,
+            resolution,
+            nx: cells("field.length", length)?,
+            ny: cells("field.width", width)?,
+            heading_bins,
+        })
+    }
+
+    /// The paper's field: 60 x 40 m centred on the origin, 1 m cells, 36 heading bins.
+    pub fn paper() -> Self {
+        Self::new(60.0, 40.0, -30.0, -20.0, 1.0, 36).expect("the paper's field is valid")
+    }
+
+    /// Field extent along x (m).
+    pub fn length(&self) -> f64 {
+        self.nx as f64 * self.resolution
+    }
+
+    /// Field extent along y (m).
+    pub fn width(&self) -> f64 {
+        self.ny as f64 * self.resolution
+    }
+
+    /// |R|, the field's area (m^2).
+    pub fn area(&self) -> f64 {
+        self.length() * self.width()
+    }
+
+    /// Area of one cell (m^2).
+    pub fn cell_area(&self) -> f64 {
+        self.resolution * self.resolution
+    }
+
+    /// Width of one heading bin (rad).
+    pub fn d_theta(&self) -> f64 {
+        TAU / self.heading_bins as f64
+    }
+
+    /// Volume of one state cell, cell_area * d_theta (m^2 rad): density = mass / cell_volume.
+    pub fn cell_volume(&self) -> f64 {
+        self.cell_area() * self.d_theta()
+    }
+
+    /// Number of (x, y) cells.
+    pub fn cells_xy(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// Number of (x, y, theta) cells.
+    pub fn cells(&self) -> usize {
+        self.cells_xy() * self.heading_bins
+    }
+
+    /// The uniform density 1/(2*pi*|R|) of an undetected obstacle, the paper's threshold.
+    pub fn uniform_density(&self) -> f64 {
+        1.0 / (TAU * self.area())
+    }
+
+    /// Whether (x, y) lies in the closed field rectangle.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        let (u, v) = (x - self.origin_x, y - self.origin_y);
+        (0.0..=self.length()).contains(&u) && (0.0..=self.width()).contains(&v)
+    }
+
+    /// The cell holding (x, y); points on the far edges belong to the last cell.
+    pub fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        if !self.contains(x, y) {
+            return None;
+        }
+        let ix = (((x - self.origin_x) / self.resolution) as usize).min(self.nx - 1);
+        let iy = (((y - self.origin_y) / self.resolution) as usize).min(self.ny - 1);
+        Some((ix, iy))
+    }
+
+    /// Centre of cell (ix, iy) in the map frame.
+    pub fn cell_centre(&self, ix: usize, iy: usize) -> (f64, f64) {
+        (
+            self.origin_x + (ix as f64 + 0.5) * self.resolution,
+            self.origin_y + (iy as f64 + 0.5) * self.resolution,
+        )
+    }
+
+    /// Heading of bin k's centre (rad, in [0, 2*pi)).
+    pub fn bin_heading(&self, k: usize) -> f64 {
+        k as f64 * self.d_theta()
+    }
+
+    /// The heading bin holding angle `theta` (any real angle).
+    pub fn bin_of(&self, theta: f64) -> usize {
+        let k = (wrap_angle(theta) / self.d_theta()).round() as usize;
+        k % self.heading_bins
+    }
+
+    /// Flat index of state cell (k, iy, ix) in a full-field belief.
+    pub fn index(&self, k: usize, iy: usize, ix: usize) -> usize {
+        debug_assert!(k < self.heading_bins && iy < self.ny && ix < self.nx);
+        (k * self.ny + iy) * self.nx + ix
+    }
+
+    /// The whole field as a window.
+    pub fn full_window(&self) -> Window {
+        Window {
+            x0: 0,
+            y0: 0,
+            nx: self.nx,
+            ny: self.ny,
+        }
+    }
+}
+
+/// A rectangle of (x, y) cells: `[x0, x0 + nx) x [y0, y0 + ny)` in grid indices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Window {
+    /// First column.
+    pub x0: usize,
+    /// First row.
+    pub y0: usize,
+    /// Columns.
+    pub nx: usize,
+    /// Rows.
+    pub ny: usize,
+}
+
+impl Window {
+    /// Number of (x, y) cells in the window.
+    pub fn cells(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// One past the last column.
+    pub fn x1(&self) -> usize {
+        self.x0 + self.nx
+    }
+
+    /// One past the last row.
+    pub fn y1(&self) -> usize {
+        self.y0 + self.ny
+    }
+
+    /// Whether grid cell (ix, iy) lies in the window.
+    pub fn contains(&self, ix: usize, iy: usize) -> bool {
+        (self.x0..self.x1()).contains(&ix) && (self.y0..self.y1()).contains(&iy)
+    }
+
+    /// The window grown by `margin` cells on every side, clipped to `grid`.
+    pub fn grown(&self, margin: usize, grid: &Grid) -> Window {
+        let x0 = self.x0.saturating_sub(margin);
+        let y0 = self.y0.saturating_sub(margin);
+        let x1 = (self.x1() + margin).min(grid.nx);
+        let y1 = (self.y1() + margin).min(grid.ny);
+        Window {
+            x0,
+            y0,
+            nx: x1 - x0,
+            ny: y1 - y0,
+        }
+    }
+
+    /// The smallest window holding both.
+    pub fn union(&self, other: &Window) -> Window {
+        let x0 = self.x0.min(other.x0);
+        let y0 = self.y0.min(other.y0);
+        let x1 = self.x1().max(other.x1());
+        let y1 = self.y1().max(other.y1());
+        Window {
+            x0,
+            y0,
+            nx: x1 - x0,
+            ny: y1 - y0,
+        }
+    }
+
+    /// The overlap of both, or `None` when they are disjoint.
+    pub fn intersection(&self, other: &Window) -> Option<Window> {
+        let x0 = self.x0.max(other.x0);
+        let y0 = self.y0.max(other.y0);
+        let x1 = self.x1().min(other.x1());
+        let y1 = self.y1().min(other.y1());
+        (x0 < x1 && y0 < y1).then(|| Window {
+            x0,
+            y0,
+            nx: x1 - x0,
+            ny: y1 - y0,
+        })
+    }
+
+    /// Offset of grid cell (ix, iy) within one heading layer of the window.
+    pub fn offset(&self, ix: usize, iy: usize) -> usize {
+        debug_assert!(self.contains(ix, iy));
+        (iy - self.y0) * self.nx + (ix - self.x0)
+    }
+}
+
+/// A planar pose in the map frame: position (m) and yaw (rad, counter-clockwise from +x).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pose2 {
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+    /// Yaw (rad).
+    pub yaw: f64,
+}
+
+impl Pose2 {
+    /// A pose from its parts.
+    pub fn new(x: f64, y: f64, yaw: f64) -> Self {
+        Self { x, y, yaw }
+    }
+
+    /// Whether every number is finite.
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.yaw.is_finite()
+    }
+
+    /// A point given in this pose's frame, expressed in the parent frame.
+    pub fn transform(&self, local: Pose2) -> Pose2 {
+        let (s, c) = self.yaw.sin_cos();
+        Pose2 {
+            x: self.x + c * local.x - s * local.y,
+            y: self.y + s * local.x + c * local.y,
+            yaw: wrap_angle(self.yaw + local.yaw),
+        }
+    }
+}
+
+/// The same angle in [0, 2*pi).
+pub fn wrap_angle(theta: f64) -> f64 {
+    let t = theta.rem_euclid(TAU);
+    // rem_euclid can return TAU itself for tiny negative inputs.
+    if t >= TAU {
+        0.0
+    } else {
+        t
+    }
+}
+
+/// The signed difference a - b in (-pi, pi].
+pub fn angle_diff(a: f64, b: f64) -> f64 {
+    let d = wrap_angle(a - b);
+    if d > PI {
+        d - TAU
+    } else {
+        d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_grid_has_2400_cells_and_the_papers_threshold() {
+        let g = Grid::paper();
+        assert_eq!((g.nx, g.ny, g.cells_xy()), (60, 40, 2400));
+        assert_eq!(g.area(), 2400.0);
+        assert!((g.uniform_density() - 1.0 / (4800.0 * PI)).abs() < 1e-18);
+    }
+
+    #[test]
+    fn cells_and_bins_follow_the_stated_conventions() {
+        let g = Grid::paper();
+        assert_eq!(g.cell_of(-30.0, -20.0), Some((0, 0)));
+        assert_eq!(g.cell_of(30.0, 20.0), Some((59, 39)));
+        assert_eq!(g.cell_of(-29.5, -19.01), Some((0, 0)));
+        assert_eq!(g.cell_of(30.01, 0.0), None);
+        assert_eq!(g.cell_centre(0, 0), (-29.5, -19.5));
+        assert_eq!(g.bin_of(0.0), 0);
+        assert_eq!(g.bin_of(-0.01), 0);
+        assert_eq!(g.bin_of(PI), 18);
+        assert_eq!(g.bin_of(-PI), 18);
+        assert_eq!(g.bin_of(TAU - 0.01), 0);
+        assert_eq!(g.index(1, 0, 0), 2400);
+    }
+
+    #[test]
+    fn bad_fields_are_refused_with_the_parameter_named() {
+        assert!(matches!(
+            Grid::new(0.0, 40.0, 0.0, 0.0, 1.0, 36),
+            Err(ConfigError::NotPositive {
+                name: "field.length",
+                ..
+            })
+        ));
+        assert!(matches!(
+            Grid::new(60.0, 40.0, 0.0, 0.0, f64::NAN, 36),
+            Err(ConfigError::NotFinite {
+                name: "resolution",
+                ..
+            })
+        ));
+        assert!(matches!(
+            Grid::new(60.5, 40.0, 0.0, 0.0, 1.0, 36),
+            Err(ConfigError::NotMultipleOfResolution {
+                name: "field.length",
+                ..
+            })
+        ));
+        assert!(Grid::new(40.0, 40.0, 0.0, 0.0, 0.1, 72).is_ok());
+    }
+
+    #[test]
+    fn angles_wrap_at_plus_minus_pi() {
+        assert_eq!(wrap_angle(-1e-300), 0.0);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-15);
+        assert!((angle_diff(0.1, TAU - 0.1) - 0.2).abs() < 1e-12);
+        assert!((angle_diff(PI, -PI)).abs() < 1e-12);
+        assert!((angle_diff(-PI / 2.0, PI / 2.0) - PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn windows_grow_clip_and_intersect() {
+        let g = Grid::paper();
+        let w = Window {
+            x0: 2,
+            y0: 3,
+            nx: 4,
+            ny: 5,
+        };
+        assert_eq!(
+            w.grown(3, &g),
+            Window {
+                x0: 0,
+                y0: 0,
+                nx: 9,
+                ny: 11
+            }
+        );
+        assert_eq!(g.full_window().grown(5, &g), g.full_window());
+        let v = Window {
+            x0: 5,
+            y0: 0,
+            nx: 10,
+            ny: 4,
+        };
+        assert_eq!(
+            w.intersection(&v),
+            Some(Window {
+                x0: 5,
+                y0: 3,
+                nx: 1,
+                ny: 1
+            })
+        );
+        assert_eq!(
+            w.union(&v),
+            Window {
+                x0: 2,
+                y0: 0,
+                nx: 13,
+                ny: 8
+            }
+        );
+        assert_eq!(w.offset(3, 4), 4 + 1);
+    }
+}

@@ -1,0 +1,1 @@
+//! The ROS 2 node: the only code that touches `ros2_client` and `tokio`.
