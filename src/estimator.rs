@@ -230,8 +230,12 @@ pub struct Decision {
     /// Eq. 10 takes the p of the obstacle the detection was applied to, which is p_best except
     /// when the joint assignment gave the best obstacle to another detection of the scan.
     pub p_error: f64,
-    /// Eq. 9's bounds, for matched and forced (for forced, p_k <= threshold, so eq. 9's premise
-    /// fails and P(error) may exceed the lower bound's reading).
+    /// Eq. 9's bounds (l-1)/(a p + l - 1) and (l-1)/l, for matched and forced, with the p of
+    /// eq. 10. They are the paper's formulas, published as such; they bound eq. 10 only under
+    /// premises the paper leaves implicit. The lower bound needs a * (sum_p - p) >= m - 1, e.g.
+    /// every other obstacle of D scoring at least the threshold (the paper's proof takes m = 1
+    /// as the minimum): an obstacle of D far from the detection (p_i ~ 0) puts eq. 10 below it.
+    /// The upper bound needs p to be the largest score and above the threshold (or m = l).
     pub p_error_bounds: Option<(f64, f64)>,
     /// Why a detection was rejected, or what was unusual about an applied one (a forced match
     /// whose belief had to be reinitialised).
