@@ -155,11 +155,11 @@ fn figure_3a_a_far_detection_is_a_new_obstacle() {
 
 /// Figure 3 (b): two obstacles tracked; a detection elsewhere is new, with p_1 < p_2 < threshold.
 /// Positions: obstacle 1 is seen at (-20, 10) and obstacle 2 at (4, -10), both heading +x, at
-/// t = 0; the detection comes at t = 1 s at (12, -10) heading +x. Obstacle 1 is 34 m away,
-/// beyond its 5 m reach: p_1 ~ 0. Obstacle 2 could just get there: its unswitched mass
-/// (e^(-1.6) = 20 %) sits 5 m down its heading at (9, -10), 3 m short of the detection, six
-/// sigma of the two 0.5 m noises combined: so p_2 is positive but only the tails of the two
-/// overlap and it stays below the threshold.
+/// t = 0; the detection comes at t = 1 s at (13, -10) heading +x. Obstacle 1 is 36 m away,
+/// beyond its 5 m reach (+ noise): p_1 = 0. Obstacle 2's farthest mass, the 20 % (e^(-1.6)) that
+/// kept its heading, is 5 m down the road at (9, -10), 4 m short of the detection: only the
+/// tails overlap (the two sightings' 0.5 m noise, 0.7 m combined, and the spread the grid's
+/// prediction adds), so p_2 is positive but far below the threshold (measured: 3 % of it).
 #[test]
 fn figure_3b_a_detection_between_two_tracks_is_new_with_ordered_scores() {
     let mut est = estimator();
@@ -167,14 +167,14 @@ fn figure_3b_a_detection_between_two_tracks_is_new_with_ordered_scores() {
     let o2 = detection(4.0, -10.0, 0.0);
     apply(&mut est, &scan(0.0, behind(&o1), &[o1]));
     apply(&mut est, &scan(0.0, behind(&o2), &[o2]));
-    let new = detection(12.0, -10.0, 0.0);
-    let d = apply(&mut est, &scan(1.0, (12.0, -2.0, 1.5 * PI), &[new]));
+    let new = detection(13.0, -10.0, 0.0);
+    let d = apply(&mut est, &scan(1.0, (13.0, -2.0, 1.5 * PI), &[new]));
     let d = &d[0];
     let (p1, p2) = (p_of(d, 1), p_of(d, 2));
     println!("p_1 = {p1:e}, p_2 = {p2:e}, threshold = {:e}", d.threshold);
     assert!(p1 < p2, "p_1 = {p1:e}, p_2 = {p2:e}");
-    assert!(p2 < d.threshold, "p_2 = {p2:e}");
-    assert!(p2 > 0.0);
+    assert!(p2 < 0.5 * d.threshold, "p_2 = {p2:e}");
+    assert_eq!(p1, 0.0);
     assert_eq!(
         (d.kind, d.obstacle, d.best),
         (DecisionKind::New, Some(3), Some(2))
@@ -483,7 +483,7 @@ fn every_p_error_is_eq_10_or_11_of_its_own_scores() {
             match d.kind {
                 DecisionKind::Matched | DecisionKind::Forced => {
                     let p = p_of(&d, d.obstacle.unwrap());
-                    let expected = 1.0 - a * p / (a * sum + l - m);
+                    let expected = 1.0 - a * p / (a * sum + (l - m));
                     assert!((d.p_error - expected).abs() < 1e-12, "{d:?}");
                     let (lo, hi) = d.p_error_bounds.unwrap();
                     assert!((lo - (l - 1.0) / (a * p + l - 1.0)).abs() < 1e-12);
@@ -506,7 +506,7 @@ fn every_p_error_is_eq_10_or_11_of_its_own_scores() {
                     }
                 }
                 DecisionKind::New | DecisionKind::Tentative => {
-                    let expected = a * sum / (a * sum + l - m);
+                    let expected = a * sum / (a * sum + (l - m));
                     assert!((d.p_error - expected).abs() < 1e-12, "{d:?}");
                     assert!(d.p_error_bounds.is_none());
                     checked[2] += 1;

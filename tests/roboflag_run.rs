@@ -15,10 +15,13 @@
 //!    track becomes the one this detection was assigned to, right or wrong, so one mistake
 //!    costs one disagreement, not every later detection.
 //!
-//! Measured on this code (share of agreeing detections, 120 s, 240 scans), per seed:
-//! see `AGREEMENT_FLOOR` below for the figures and the margin.
+//! Measured on this code (share of agreeing detections, 120 s, 240 scans), per seed: see
+//! `MEASURED` below for the figures and `MARGIN` for what the test allows.
 
 use probmap::association::{algorithm1, associate, Choice};
+use std::f64::consts::FRAC_PI_2;
+
+use probmap::sensor::SensorParams;
 use probmap::sim::{Sim, SimConfig};
 use probmap::{DecisionKind, Estimator, EstimatorConfig, Scan};
 
@@ -28,20 +31,44 @@ fn estimator() -> Estimator {
 
 #[test]
 fn with_one_detection_per_scan_the_joint_assignment_is_algorithm_1() {
-    // Each scan of the sim with detections is fed with one of them only (the detections are
-    // shuffled, so the first is any of them); scans without detections are fed empty.
-    let mut sim = Sim::new(SimConfig::paper(500));
-    let mut est = estimator();
+    // A wider sensor than the paper's (20 m, 90 deg) sees about three obstacles a scan; each
+    // detection of a sim scan is fed as a scan of its own at the scan's stamp (the paper's
+    // Algorithm 1 takes detections one at a time too), until 500 such scans have been decided.
+    // Negative information is off: a sub-scan must not count as "not seen" an obstacle that a
+    // sibling sub-scan of the same instant did see.
+    let sensor = SensorParams {
+        range: 20.0,
+        angle: FRAC_PI_2,
+        ..SensorParams::default()
+    };
+    let mut sim = Sim::new(SimConfig {
+        sensor: sensor.clone(),
+        ..SimConfig::paper(500)
+    });
+    let config = EstimatorConfig {
+        sensor,
+        negative_information: false,
+        ..EstimatorConfig::paper()
+    };
+    let mut est = Estimator::new(config, 0.0).expect("a valid config");
     let l = est.config().obstacle_count;
     let (mut single, mut kinds) = (0, [0usize; 3]);
-    while single < 500 {
+    'run: loop {
         let s = sim.step();
-        let scan = Scan {
-            detections: s.scan.detections.into_iter().take(1).collect(),
-            ..s.scan
-        };
-        let before = est.tracks().len();
-        for d in est.apply_scan(&scan).expect("sim scans are valid") {
+        for &detection in &s.scan.detections {
+            if single == 500 {
+                break 'run;
+            }
+            let scan = Scan {
+                stamp: s.scan.stamp,
+                vehicle: s.scan.vehicle,
+                detections: vec![detection],
+            };
+            let before = est.tracks().len();
+            let d = est
+                .apply_scan(&scan)
+                .expect("sim scans are valid")
+                .remove(0);
             if d.kind == DecisionKind::Rejected {
                 continue;
             }
@@ -82,18 +109,26 @@ fn with_one_detection_per_scan_the_joint_assignment_is_algorithm_1() {
     assert!(kinds[0] > 100 && kinds[2] > 0 && kinds[1] > 0, "{kinds:?}");
 }
 
-/// Agreement counts of one run.
+/// Agreement counts of one run, split by how long the obstacle had gone unseen.
 #[derive(Debug, Default)]
 struct Agreement {
-    agree: usize,
-    decided: usize,
-    first_sightings: usize,
+    /// (agreeing, all) first sightings.
+    first: (usize, usize),
+    /// (agreeing, all) detections of an obstacle last detected at most 1 s (two scans) before.
+    soon: (usize, usize),
+    /// (agreeing, all) detections of an obstacle unseen for longer.
+    later: (usize, usize),
+    /// Detections of true obstacles the estimator rejected (noise put them outside the field).
     rejected: usize,
 }
 
 impl Agreement {
+    fn decided(&self) -> usize {
+        self.first.1 + self.soon.1 + self.later.1
+    }
+
     fn share(&self) -> f64 {
-        self.agree as f64 / self.decided as f64
+        (self.first.0 + self.soon.0 + self.later.0) as f64 / self.decided() as f64
     }
 }
 
@@ -102,8 +137,8 @@ fn roboflag_run(seed: u64) -> Agreement {
     let mut sim = Sim::new(SimConfig::paper(seed));
     let mut est = estimator();
     let l = est.config().obstacle_count;
-    // The track each true obstacle's last applied detection went to (index = true id).
-    let mut last_track: Vec<Option<usize>> = vec![None; l + 1];
+    // The track each true obstacle's last applied detection went to, and when (index = true id).
+    let mut last: Vec<Option<(usize, f64)>> = vec![None; l + 1];
     let mut score = Agreement::default();
     while sim.time() < 120.0 - 1e-9 {
         let s = sim.step();
@@ -114,47 +149,83 @@ fn roboflag_run(seed: u64) -> Agreement {
                 score.rejected += 1;
                 continue;
             }
-            score.decided += 1;
-            let agrees = match last_track[id] {
-                None => {
-                    score.first_sightings += 1;
-                    matches!(d.kind, DecisionKind::New | DecisionKind::Tentative)
-                }
-                Some(track) => {
+            let (class, agrees) = match last[id] {
+                None => (
+                    &mut score.first,
+                    matches!(d.kind, DecisionKind::New | DecisionKind::Tentative),
+                ),
+                Some((track, when)) => (
+                    if s.scan.stamp - when <= 1.0 + 1e-9 {
+                        &mut score.soon
+                    } else {
+                        &mut score.later
+                    },
                     matches!(d.kind, DecisionKind::Matched | DecisionKind::Forced)
-                        && d.obstacle == Some(track)
-                }
+                        && d.obstacle == Some(track),
+                ),
             };
-            score.agree += usize::from(agrees);
-            last_track[id] = d.obstacle;
+            class.0 += usize::from(agrees);
+            class.1 += 1;
+            last[id] = d.obstacle.map(|track| (track, s.scan.stamp));
         }
     }
     score
 }
 
-/// Measured figures and the floor asserted; see `seeded_120_s_roboflag_run_agrees_with_the_truth`.
-const AGREEMENT_FLOOR: f64 = 0.0;
+/// The seeds run, and the agreement measured on each when the test was written (overall share,
+/// and the share of re-detections within 1 s). Measured over seeds 1-6: overall 0.556, 0.532,
+/// 0.562, 0.560, 0.517, 0.546; within 1 s 55/55, 37/41, 49/53, 51/57, 41/44, 42/45 (0.90-1.00).
+/// An obstacle re-seen within a scan or two is kept almost always; one unseen for longer than
+/// a few seconds has spread over much of the field (lambda = 1.6 /s retargets it every 0.6 s),
+/// several lost obstacles then score above the threshold near the vehicle's path, and
+/// indistinguishable obstacles are told apart at little better than chance (measured ~27 %):
+/// the paper's algorithm, not a defect of the code.
+const MEASURED: [(u64, f64, f64); 3] = [(1, 0.556, 1.0), (2, 0.532, 0.902), (3, 0.562, 0.925)];
+
+/// How far below the measured figure a share may fall: 0.05 overall (about 6 of 120 decisions;
+/// a changed decision shifts later ones too, and the grid models may still be tuned), 0.08 for
+/// re-detections within 1 s (about 4 of 50).
+const MARGIN: (f64, f64) = (0.05, 0.08);
 
 #[test]
 fn seeded_120_s_roboflag_run_agrees_with_the_truth() {
-    let mut shares = Vec::new();
-    for seed in [1, 2, 3] {
-        let a = roboflag_run(seed);
+    // The seeds are independent runs: one thread each.
+    let runs: Vec<Agreement> = std::thread::scope(|scope| {
+        let handles: Vec<_> = MEASURED
+            .iter()
+            .map(|&(seed, _, _)| scope.spawn(move || roboflag_run(seed)))
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for ((seed, overall, soon), a) in MEASURED.into_iter().zip(runs) {
+        let soon_share = a.soon.0 as f64 / a.soon.1 as f64;
         println!(
-            "seed {seed}: {}/{} detections agree ({:.3}); {} first sightings, {} rejected",
-            a.agree,
-            a.decided,
+            "seed {seed}: {:.3} of {} detections agree (measured {overall:.3}); first sightings \
+             {}/{}, re-seen within 1 s {}/{} ({soon_share:.3}), later {}/{}; {} rejected",
             a.share(),
-            a.first_sightings,
+            a.decided(),
+            a.first.0,
+            a.first.1,
+            a.soon.0,
+            a.soon.1,
+            a.later.0,
+            a.later.1,
             a.rejected
         );
-        assert!(a.decided > 50, "too few detections to judge: {a:?}");
-        shares.push(a.share());
-    }
-    for (seed, share) in [1, 2, 3].iter().zip(&shares) {
         assert!(
-            *share >= AGREEMENT_FLOOR,
-            "seed {seed}: agreement {share:.3} fell below {AGREEMENT_FLOOR}"
+            a.decided() > 50 && a.soon.1 > 20,
+            "too few detections to judge: {a:?}"
+        );
+        assert!(
+            a.share() >= overall - MARGIN.0,
+            "seed {seed}: agreement {:.3} fell below {overall} - {}",
+            a.share(),
+            MARGIN.0
+        );
+        assert!(
+            soon_share >= soon - MARGIN.1,
+            "seed {seed}: re-detections within 1 s agree {soon_share:.3}, below {soon} - {}",
+            MARGIN.1
         );
     }
 }
