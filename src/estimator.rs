@@ -544,7 +544,7 @@ impl Estimator {
                         DecisionKind::Matched
                     } else {
                         decision.reason.get_or_insert_with(|| {
-                            "No undetected obstacle left: taken by the best score".to_string()
+                            "Forced: no score beat the threshold and no undetected obstacle was left".to_string()
                         });
                         DecisionKind::Forced
                     };
