@@ -22,14 +22,16 @@ pub struct Belief {
 impl Belief {
     /// The uniform belief of an undetected obstacle over the whole field.
     pub fn uniform(grid: &Grid, time: f64) -> Self {
+        // Filled, not normalised: a sum of many equal terms is off by ~1e-11, and the uniform
+        // prior must score the threshold exactly.
         let n = grid.cells();
-        Self::from_mass(
-            grid.full_window(),
-            grid.heading_bins,
-            vec![1.0 / n as f64; n],
+        Self {
+            window: grid.full_window(),
+            heading_bins: grid.heading_bins,
+            mass: vec![1.0 / n as f64; n],
+            scratch: Vec::new(),
             time,
-        )
-        .expect("uniform mass is valid")
+        }
     }
 
     /// A belief from mass laid out `[k][iy - y0][ix - x0]` over `window`, normalised here.
@@ -101,7 +103,7 @@ impl Belief {
 
     /// Total mass (1 after every operation of the estimator, up to rounding).
     pub fn total(&self) -> f64 {
-        self.mass.iter().sum()
+        compensated_sum(&self.mass)
     }
 
     /// Scales the mass to sum to 1. Refuses (state untouched) when the mass is zero or not finite.
@@ -223,6 +225,21 @@ impl Belief {
         }
         (crate::grid::wrap_angle(s.atan2(c)), c.hypot(s))
     }
+}
+
+/// Neumaier's compensated sum: normalisation to 1 must hold to rounding over millions of cells.
+pub fn compensated_sum(values: &[f64]) -> f64 {
+    let (mut sum, mut compensation) = (0.0f64, 0.0f64);
+    for &v in values {
+        let t = sum + v;
+        compensation += if sum.abs() >= v.abs() {
+            (sum - t) + v
+        } else {
+            (v - t) + sum
+        };
+        sum = t;
+    }
+    sum + compensation
 }
 
 #[cfg(test)]
