@@ -1,9 +1,18 @@
 //! The probability map Map_T (eq. 3) and obstacle footprints.
 //!
-//! STUB: the API is fixed; the bodies are being written.
+//! P_i(c) is the probability that obstacle i occupies cell c: the mass of its belief in c summed
+//! over heading (eq. 3's inner integral), or, with a footprint of radius r, the probability that
+//! its disc covers c, i.e. the mass of the cells whose centres lie within r of c's centre. The
+//! obstacles are independent given the data, so the map is
+//!
+//! ```text
+//! Map_T(c) = 1 - prod_{i=1..l} (1 - P_i(c))                                      (eq. 3)
+//! ```
+//!
+//! with P_i(c) = cell_area/|R| (or its footprint's share) for each of the undetected obstacles.
 
 use crate::belief::Belief;
-use crate::grid::Grid;
+use crate::grid::{Grid, Window};
 
 /// Cells covered by a disc of radius `obstacle_radius` around a cell, as (dx, dy) offsets.
 #[derive(Debug, Clone, PartialEq)]
@@ -13,28 +22,128 @@ pub struct Footprint {
 }
 
 impl Footprint {
-    /// The disc footprint, or `None` for radius 0 (centres only, the paper's map).
+    /// The disc footprint, or `None` for radius 0 (centres only, the paper's map). A radius
+    /// below one cell gives the centre cell alone. Non-positive or non-finite radii give `None`
+    /// (the parameter is validated where it is read).
     pub fn disc(grid: &Grid, radius: f64) -> Option<Self> {
-        let _ = (grid, radius);
-        todo!("Footprint::disc")
+        if !(radius.is_finite() && radius > 0.0) {
+            return None;
+        }
+        let res = grid.resolution;
+        // A centre exactly on the circle counts as inside; the slack absorbs the rounding of
+        // radius / resolution.
+        let reach = (radius / res * (1.0 + 1e-12)).floor() as isize;
+        let limit = (radius / res).powi(2) * (1.0 + 1e-12);
+        let offsets = (-reach..=reach)
+            .flat_map(|dy| (-reach..=reach).map(move |dx| (dx, dy)))
+            .filter(|&(dx, dy)| ((dx * dx + dy * dy) as f64) <= limit)
+            .collect();
+        Some(Self { offsets })
     }
+
+    /// The largest |dx| or |dy| of the offsets: how far the footprint reaches, in cells.
+    pub fn reach(&self) -> usize {
+        self.offsets
+            .iter()
+            .map(|&(dx, dy)| dx.unsigned_abs().max(dy.unsigned_abs()))
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// P_i(c) of `belief` over the cells its footprint can reach, into `out`; returns that window.
+/// `marginal` is scratch. Values are clamped to 1 (a disc's sum can exceed it only by rounding).
+fn local_occupancy(
+    grid: &Grid,
+    belief: &Belief,
+    footprint: Option<&Footprint>,
+    marginal: &mut Vec<f64>,
+    out: &mut Vec<f64>,
+) -> Window {
+    let w = belief.window();
+    // The (x, y) marginal, layer by layer (contiguous reads).
+    let target = if footprint.is_some() {
+        &mut *marginal
+    } else {
+        &mut *out
+    };
+    target.clear();
+    target.resize(w.cells(), 0.0);
+    for layer in belief.mass().chunks_exact(w.cells()) {
+        target.iter_mut().zip(layer).for_each(|(o, m)| *o += m);
+    }
+    let Some(fp) = footprint else {
+        out.iter_mut().for_each(|p| *p = p.clamp(0.0, 1.0));
+        return w;
+    };
+    // Scatter each cell's mass onto the cells its disc covers: P(c) = sum over c' with
+    // |c' - c| <= r of the marginal at c' (the disc is symmetric).
+    let grown = w.grown(fp.reach(), grid);
+    out.clear();
+    out.resize(grown.cells(), 0.0);
+    for iy in w.y0..w.y1() {
+        for ix in w.x0..w.x1() {
+            let p = marginal[w.offset(ix, iy)];
+            if p == 0.0 {
+                continue;
+            }
+            for &(dx, dy) in &fp.offsets {
+                let (tx, ty) = (ix as isize + dx, iy as isize + dy);
+                if tx >= 0 && ty >= 0 && (tx as usize) < grid.nx && (ty as usize) < grid.ny {
+                    out[grown.offset(tx as usize, ty as usize)] += p;
+                }
+            }
+        }
+    }
+    out.iter_mut().for_each(|p| *p = p.clamp(0.0, 1.0));
+    grown
 }
 
 /// P_i(c) over the whole field `[iy][ix]`: the belief's (x, y) marginal, or with a footprint the
 /// probability that the obstacle's disc covers c.
 pub fn occupancy(grid: &Grid, belief: &Belief, footprint: Option<&Footprint>) -> Vec<f64> {
-    let _ = (grid, belief, footprint);
-    todo!("map::occupancy")
+    let (mut marginal, mut local) = (Vec::new(), Vec::new());
+    let w = local_occupancy(grid, belief, footprint, &mut marginal, &mut local);
+    let mut field = vec![0.0; grid.cells_xy()];
+    for iy in w.y0..w.y1() {
+        let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
+        field[iy * grid.nx + w.x0..iy * grid.nx + w.x1()].copy_from_slice(row);
+    }
+    field
 }
 
 /// P_i(c) of an undetected obstacle (uniform over R): cell_area/|R|, or its footprint's share.
+///
+/// With a footprint the share is cell_area/|R| times the number of footprint cells inside the
+/// field, so it is smaller along the walls, where part of the disc around c lies outside R.
 pub fn undetected_occupancy(grid: &Grid, footprint: Option<&Footprint>) -> Vec<f64> {
-    let _ = (grid, footprint);
-    todo!("map::undetected_occupancy")
+    let per_cell = grid.cell_area() / grid.area();
+    let Some(fp) = footprint else {
+        return vec![per_cell; grid.cells_xy()];
+    };
+    let inside = |i: usize, d: isize, n: usize| {
+        let t = i as isize + d;
+        t >= 0 && (t as usize) < n
+    };
+    let mut out = Vec::with_capacity(grid.cells_xy());
+    for iy in 0..grid.ny {
+        for ix in 0..grid.nx {
+            let count = fp
+                .offsets
+                .iter()
+                .filter(|&&(dx, dy)| inside(ix, dx, grid.nx) && inside(iy, dy, grid.ny))
+                .count();
+            out.push((count as f64 * per_cell).min(1.0));
+        }
+    }
+    out
 }
 
 /// Eq. 3 into `out` (resized to the field): Map_T(c) = 1 - prod_i (1 - P_i(c)) over the detected
 /// `beliefs` and `undetected` uniform obstacles.
+///
+/// Each belief touches only the cells of its window (grown by the footprint's reach); the field
+/// is passed over once for the undetected obstacles and once at the end. Values lie in [0, 1].
 pub fn fused_map<'a>(
     grid: &Grid,
     beliefs: impl IntoIterator<Item = &'a Belief>,
@@ -42,7 +151,29 @@ pub fn fused_map<'a>(
     footprint: Option<&Footprint>,
     out: &mut Vec<f64>,
 ) {
-    let _ = (grid, undetected, footprint, out);
-    let _ = beliefs.into_iter();
-    todo!("map::fused_map")
+    let n = grid.cells_xy();
+    out.clear();
+    // `out` holds the product of (1 - P_i) until the last line.
+    match (undetected, footprint) {
+        (0, _) => out.resize(n, 1.0),
+        (u, None) => {
+            let q = (1.0 - grid.cell_area() / grid.area()).powf(u as f64);
+            out.resize(n, q);
+        }
+        (u, Some(_)) => out.extend(
+            undetected_occupancy(grid, footprint)
+                .into_iter()
+                .map(|p| (1.0 - p).powf(u as f64)),
+        ),
+    }
+    let (mut marginal, mut local) = (Vec::new(), Vec::new());
+    for belief in beliefs {
+        let w = local_occupancy(grid, belief, footprint, &mut marginal, &mut local);
+        for iy in w.y0..w.y1() {
+            let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
+            let q = &mut out[iy * grid.nx + w.x0..iy * grid.nx + w.x1()];
+            q.iter_mut().zip(row).for_each(|(q, p)| *q *= 1.0 - p);
+        }
+    }
+    out.iter_mut().for_each(|q| *q = (1.0 - *q).clamp(0.0, 1.0));
 }
