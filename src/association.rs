@@ -309,8 +309,8 @@ fn hungarian(rows: usize, cols: usize, cost: impl Fn(usize, usize) -> Cost) -> V
 /// detections that score it best (if it held another, one of those C would be free and could
 /// take its place at a gain), and the new slots go to the lowest-index detections no obstacle
 /// holds, all among the first C; so keeping the union of the per-obstacle top C and the first C
-/// loses nothing. That is O(n m) to select and O(C^2 K) for the assignment of the K <= (m + 1) C kept
-/// detections, with the slots as rows; a scan of 10^5 detections with l = 32 costs milliseconds.
+/// loses nothing. That is O(n m log C) to select and O(C^2 K) for the assignment of the
+/// K <= (m + 1) C kept detections, with the slots as rows.
 /// All rows of `scores` must have the same length m.
 pub fn associate(scores: &[Vec<f64>], threshold: f64, undetected: usize) -> Vec<Choice> {
     let n = scores.len();
@@ -347,14 +347,25 @@ pub fn associate(scores: &[Vec<f64>], threshold: f64, undetected: usize) -> Vec<
         return out;
     }
     if n <= slots {
-        for (d, s) in hungarian(n, slots, cost).into_iter().enumerate() {
+        // The costs once (a logarithm each), not at every visit of the solver.
+        let table: Vec<Cost> = (0..n)
+            .flat_map(|d| (0..slots).map(move |s| (d, s)))
+            .map(|(d, s)| cost(d, s))
+            .collect();
+        let solved = hungarian(n, slots, |d, s| table[d * slots + s]);
+        for (d, s) in solved.into_iter().enumerate() {
             out[d] = choice(d, s);
         }
         return out;
     }
     // A flood: keep the detections that can appear in an optimal assignment (see above).
     let kept = flood_candidates(scores, slots, m);
-    let slot_of = hungarian(slots, kept.len(), |s, c| cost(kept[c], s));
+    let k = kept.len();
+    let table: Vec<Cost> = (0..slots)
+        .flat_map(|s| kept.iter().map(move |&d| (d, s)))
+        .map(|(d, s)| cost(d, s))
+        .collect();
+    let slot_of = hungarian(slots, k, |s, c| table[s * k + c]);
     for (s, c) in slot_of.into_iter().enumerate() {
         let d = kept[c];
         out[d] = choice(d, s);
@@ -363,22 +374,65 @@ pub fn associate(scores: &[Vec<f64>], threshold: f64, undetected: usize) -> Vec<
 }
 
 /// The detections worth keeping when there are more than `slots` of them: for each of the `m`
-/// obstacles the `slots` best by the pairing order, and the first `slots` by index (the new slots
-/// go to the lowest-index detections no obstacle holds, which lie among them); sorted by index.
+/// obstacles the `slots` best by the pairing order (larger score, then lower index), and the
+/// first `slots` by index (the new slots go to the lowest-index detections no obstacle holds,
+/// which lie among them); sorted by index.
+///
+/// One pass over the rows with a bounded min-heap per obstacle: O(n m log C), reading the score
+/// matrix in its own order.
 fn flood_candidates(scores: &[Vec<f64>], slots: usize, m: usize) -> Vec<usize> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+
+    /// A detection ranked within one obstacle's column; the smallest is the worst kept.
+    #[derive(PartialEq)]
+    struct Ranked {
+        score: f64,
+        detection: usize,
+    }
+    impl Eq for Ranked {}
+    impl PartialOrd for Ranked {
+        fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+            Some(self.cmp(other))
+        }
+    }
+    impl Ord for Ranked {
+        fn cmp(&self, other: &Self) -> Ordering {
+            // Worse = smaller score, then larger index.
+            self.score
+                .total_cmp(&other.score)
+                .then(other.detection.cmp(&self.detection))
+        }
+    }
+
     let n = scores.len();
+    let mut best: Vec<BinaryHeap<Reverse<Ranked>>> = (0..m)
+        .map(|_| BinaryHeap::with_capacity(slots + 1))
+        .collect();
+    for (d, row) in scores.iter().enumerate() {
+        for (heap, &s) in best.iter_mut().zip(row) {
+            let score = sanitize(s);
+            // Rows come in index order, so a later row displaces a kept one only by scoring
+            // strictly more.
+            if heap.len() < slots {
+                heap.push(Reverse(Ranked {
+                    score,
+                    detection: d,
+                }));
+            } else if heap.peek().is_some_and(|worst| score > worst.0.score) {
+                heap.pop();
+                heap.push(Reverse(Ranked {
+                    score,
+                    detection: d,
+                }));
+            }
+        }
+    }
     let mut keep = vec![false; n];
     keep[..slots].iter_mut().for_each(|k| *k = true);
-    let mut order: Vec<usize> = (0..n).collect();
-    (0..m).for_each(|j| {
-        // The pairing order within one column: larger score first (zero last), then index.
-        let by_pairing = |a: &usize, b: &usize| {
-            let (sa, sb) = (sanitize(scores[*a][j]), sanitize(scores[*b][j]));
-            sb.total_cmp(&sa).then(a.cmp(b))
-        };
-        order.select_nth_unstable_by(slots - 1, by_pairing);
-        order[..slots].iter().for_each(|&d| keep[d] = true);
-    });
+    for heap in &best {
+        heap.iter().for_each(|r| keep[r.0.detection] = true);
+    }
     (0..n).filter(|&d| keep[d]).collect()
 }
 

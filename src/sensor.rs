@@ -597,22 +597,58 @@ pub fn negative_update(
     };
     let bins = belief.heading_bins();
     let cells = bw.cells();
-    // The product goes into the scratch buffer, so that a refusal leaves the mass as it was.
-    let (mass, scratch) = belief.mass_and_scratch();
-    scratch.copy_from_slice(mass);
-    for k in 0..bins {
-        let layer = &mut scratch[k * cells..(k + 1) * cells];
-        for iy in overlap.y0..overlap.y1() {
-            for ix in overlap.x0..overlap.x1() {
-                layer[bw.offset(ix, iy)] *= 1.0 - detection_probability * coverage.get(ix, iy);
-            }
+    // (1 - P_d * coverage) over the overlap's cells, one layer.
+    let factor: Vec<f64> = (overlap.y0..overlap.y1())
+        .flat_map(|iy| (overlap.x0..overlap.x1()).map(move |ix| (ix, iy)))
+        .map(|(ix, iy)| 1.0 - detection_probability * coverage.get(ix, iy))
+        .collect();
+    // Each layer's rows of the overlap, as (start in the mass, start in `factor`).
+    let rows = move |k: usize| {
+        (0..overlap.ny).map(move |r| {
+            (
+                k * cells + bw.offset(overlap.x0, overlap.y0 + r),
+                r * overlap.nx,
+            )
+        })
+    };
+    // Decide before touching anything whether mass is left: what the overlap keeps (a sum of
+    // non-negative terms, no cancellation), and only if that is nothing, whether any mass lies
+    // outside the overlap (a pass over the window, in that rare case alone).
+    let mass = belief.mass();
+    let kept_overlap: f64 = (0..bins)
+        .flat_map(rows)
+        .map(|(at, f)| {
+            mass[at..at + overlap.nx]
+                .iter()
+                .zip(&factor[f..f + overlap.nx])
+                .map(|(m, q)| m * q)
+                .sum::<f64>()
+        })
+        .sum();
+    if kept_overlap.is_nan() {
+        return Err(EstimateError::NoMass {
+            total: kept_overlap,
+        });
+    }
+    if kept_overlap <= 0.0 {
+        let outside = (0..bins).any(|k| {
+            (bw.y0..bw.y1()).any(|iy| {
+                (bw.x0..bw.x1()).any(|ix| {
+                    !overlap.contains(ix, iy) && mass[k * cells + bw.offset(ix, iy)] > 0.0
+                })
+            })
+        });
+        if !outside {
+            return Err(EstimateError::NoMass { total: 0.0 });
         }
     }
-    let kept: f64 = scratch.iter().sum();
-    if !(kept.is_finite() && kept > 0.0) {
-        return Err(EstimateError::NoMass { total: kept });
+    let mass = belief.mass_mut();
+    for (at, f) in (0..bins).flat_map(rows) {
+        mass[at..at + overlap.nx]
+            .iter_mut()
+            .zip(&factor[f..f + overlap.nx])
+            .for_each(|(m, q)| *m *= q);
     }
-    belief.swap_scratch();
     belief.normalize()
 }
 
@@ -1194,5 +1230,18 @@ mod tests {
             Err(EstimateError::NoMass { .. })
         ));
         assert_eq!(b.mass(), inside.mass());
+        // P_d = 1 with some mass outside the cone: the inside is emptied, the outside keeps all.
+        let w = Window {
+            x0: 25,
+            y0: 19,
+            nx: 1,
+            ny: 15,
+        };
+        let mut b = Belief::from_mass(w, 36, vec![1.0; w.cells() * 36], 0.0).unwrap();
+        negative_update(&mut b, &cov, 1.0).unwrap();
+        let inside: f64 = (0..36).map(|k| b.get(k, 19, 25) + b.get(k, 20, 25)).sum();
+        assert_eq!(inside, 0.0);
+        assert_eq!(cov.get(25, 33), 0.0);
+        assert!((b.total() - 1.0).abs() < 1e-12);
     }
 }
