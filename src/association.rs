@@ -456,8 +456,13 @@ pub struct ErrorProbability {
 /// (l - 1) / (a p_k + l - 1) <= P(error) <= (l - 1) / l                           (eq. 9)
 /// ```
 ///
-/// The bounds hold when k is the argmax and a p_k > 1 (a match); for a forced decision they are
-/// reported as computed and need not hold. When every p is 0 and D^c is empty eq. 10 is 0/0:
+/// The upper bound holds when k is the argmax and a p_k > 1 (a match). The lower bound needs
+/// more: the paper's proof ("the minimum occurs when m = 1") trades the other obstacles of D for
+/// undetected ones scoring 1/a, which lowers the denominator only if each of them scored at
+/// least 1/a. When another tracked obstacle scores below the threshold (the usual case: it is
+/// elsewhere), eq. 10 can fall below the printed lower bound; `tests/association_math.rs` works
+/// such a case by hand. The bounds are reported as printed; for a forced decision neither needs
+/// to hold. When every p is 0 and D^c is empty eq. 10 is 0/0:
 /// nothing tells the l obstacles apart, and P(error) is taken as (l - 1)/l, the upper bound.
 pub fn p_error_matched(a: f64, p_k: f64, sum_p: f64, l: usize, m: usize) -> ErrorProbability {
     debug_assert!(l >= 1 && m <= l, "p_error_matched: l = {l}, m = {m}");
