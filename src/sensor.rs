@@ -329,7 +329,7 @@ fn cells_meeting(lo: f64, hi: f64, origin: f64, resolution: f64, n: usize) -> (u
 
 /// The cone's coverage of every cell it touches. The window is the tightest rectangle of cells
 /// with a positive fraction; cells the cone's boundary does not cut are exactly 0 or 1, cut cells
-/// are measured adaptively (halved [`COVERAGE_DEPTH`] times along the boundary).
+/// are measured adaptively (halved five times along the boundary, to 1/32 of a cell).
 pub fn coverage(grid: &Grid, cone: &Cone) -> Coverage {
     let none = Coverage {
         window: None,
