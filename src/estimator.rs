@@ -37,8 +37,7 @@ use crate::grid::{Grid, Pose2};
 use crate::map::{self, Footprint};
 use crate::motion::{self, MotionModel, MotionParams};
 use crate::sensor::{
-    coverage, measurement_update, negative_update, posterior_from_uniform, Detection, Likelihood,
-    SensorParams,
+    coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
 };
 
 /// Prediction steps shorter than this (s) only advance the clock: they would move no mass.
@@ -442,9 +441,13 @@ impl Estimator {
         let m = self.tracks.len();
         let coverage = coverage(grid, &sensor.cone(scan.vehicle));
 
-        // Check each detection on its own; keep the likelihoods of the usable ones.
+        // Check each detection on its own and score the usable ones with eq. 7 against the
+        // predicted beliefs, all before any update of this scan. The likelihoods are not kept:
+        // a flood of detections would hold one each, while at most l of them are applied, and
+        // those are computed again below (the same numbers, deterministically).
         let mut decisions: Vec<Decision> = Vec::with_capacity(scan.detections.len());
-        let mut usable: Vec<(usize, Likelihood)> = Vec::new();
+        let mut usable: Vec<usize> = Vec::new();
+        let mut scores: Vec<Vec<f64>> = Vec::new();
         for (index, d) in scan.detections.iter().enumerate() {
             let refusal = if !(d.x.is_finite() && d.y.is_finite() && d.yaw.is_finite()) {
                 Some("Detection has a non-finite number".to_string())
@@ -456,7 +459,13 @@ impl Estimator {
             } else {
                 match sensor.likelihood(grid, &coverage, d) {
                     Some(likelihood) => {
-                        usable.push((index, likelihood));
+                        usable.push(index);
+                        scores.push(
+                            self.tracks
+                                .iter()
+                                .map(|t| score(grid, space, &likelihood, &t.belief))
+                                .collect(),
+                        );
                         None
                     }
                     None => Some(format!(
@@ -481,16 +490,6 @@ impl Estimator {
             });
         }
 
-        // Eq. 7 against the predicted beliefs, all before any update of this scan.
-        let scores: Vec<Vec<f64>> = usable
-            .iter()
-            .map(|(_, likelihood)| {
-                self.tracks
-                    .iter()
-                    .map(|t| score(grid, space, likelihood, &t.belief))
-                    .collect()
-            })
-            .collect();
         let choices = associate(&scores, threshold, l - m);
         debug_assert_eq!(choices.len(), usable.len());
 
@@ -498,10 +497,13 @@ impl Estimator {
         let confirm_after = self.config.confirm_new_after;
         let mut detected = vec![false; m];
         let mut new_tracks: Vec<Track> = Vec::new();
-        for ((index, likelihood), (row, choice)) in
-            usable.iter().zip(scores.iter().zip(choices.iter()))
-        {
-            let decision = &mut decisions[*index];
+        for (&index, (row, choice)) in usable.iter().zip(scores.iter().zip(choices.iter())) {
+            let likelihood = || {
+                sensor
+                    .likelihood(grid, &coverage, &scan.detections[index])
+                    .expect("the likelihood existed when the detection was scored")
+            };
+            let decision = &mut decisions[index];
             decision.scores = self
                 .tracks
                 .iter()
@@ -513,7 +515,7 @@ impl Estimator {
                 .iter()
                 .enumerate()
                 .fold(None, |best: Option<(usize, f64)>, (j, &p)| match best {
-                    Some((_, q)) if q >= p => best,
+                    Some((_, q)) if p.partial_cmp(&q) != Some(std::cmp::Ordering::Greater) => best,
                     _ => Some((j, p)),
                 });
             decision.best = best.map(|(j, _)| self.tracks[j].id);
@@ -523,11 +525,12 @@ impl Estimator {
             let (kind, obstacle, error) = match *choice {
                 Choice::Matched(j) | Choice::Forced(j) => {
                     let track = &mut self.tracks[j];
-                    if measurement_update(&mut track.belief, likelihood).is_err() {
+                    let likelihood = likelihood();
+                    if measurement_update(&mut track.belief, &likelihood).is_err() {
                         // Disjoint belief and likelihood: only a forced match can get here
                         // (a match has p_j > threshold > 0). The detection is the best we
                         // know of the obstacle now, so start it afresh from eq. 4.
-                        track.belief = posterior_from_uniform(grid, likelihood, self.time);
+                        track.belief = posterior_from_uniform(grid, &likelihood, self.time);
                         self.stats.reinitialised += 1;
                         decision.reason = Some(format!(
                             "Obstacle {}'s belief did not overlap the detection; reinitialised \
@@ -560,7 +563,7 @@ impl Estimator {
                     let confirmed = confirm_after <= 1;
                     new_tracks.push(Track {
                         id,
-                        belief: posterior_from_uniform(grid, likelihood, self.time),
+                        belief: posterior_from_uniform(grid, &likelihood(), self.time),
                         confirmed,
                         detections: 1,
                         missed: 0,

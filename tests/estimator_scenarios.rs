@@ -518,3 +518,55 @@ fn every_p_error_is_eq_10_or_11_of_its_own_scores() {
     println!("checked matched/forced/new: {checked:?}; below eq. 9's lower bound: {below_lower}");
     assert!(checked[0] > 10 && checked[2] > 0, "{checked:?}");
 }
+
+/// A flood: 3000 detections in one scan. Each obstacle takes at most one detection, so at most
+/// l = 8 are applied (2 matched or forced to the tracked obstacles, 6 new); the rest are
+/// rejected as having no obstacle left, and every belief still sums to 1.
+#[test]
+fn a_flood_of_detections_applies_at_most_l_of_them() {
+    let mut est = estimator();
+    let (a, b) = (detection(3.0, -1.0, 0.0), detection(3.0, 1.0, 0.0));
+    apply(&mut est, &scan(0.0, (0.0, 0.0, 0.0), &[a, b]));
+    // A 60 x 50 lattice, 0.1 m apart, 2-8 m ahead of the vehicle: the points off the cone lie
+    // within the likelihood's reach of it, so none is rejected as outside it.
+    let flood: Vec<Detection> = (0..3000)
+        .map(|i| {
+            detection(
+                2.0 + 0.1 * (i % 60) as f64,
+                -2.5 + 0.1 * (i / 60) as f64,
+                0.0,
+            )
+        })
+        .collect();
+    let d = apply(&mut est, &scan(0.5, (0.0, 0.0, 0.0), &flood));
+    assert_eq!(d.len(), 3000);
+    let applied: Vec<&Decision> = d
+        .iter()
+        .filter(|d| d.kind != DecisionKind::Rejected)
+        .collect();
+    assert_eq!(applied.len(), 8);
+    let mut ids: Vec<usize> = applied.iter().map(|d| d.obstacle.unwrap()).collect();
+    ids.sort();
+    assert_eq!(ids, (1..=8).collect::<Vec<_>>());
+    assert_eq!(
+        applied
+            .iter()
+            .filter(|d| d.kind == DecisionKind::New)
+            .count(),
+        6
+    );
+    let no_obstacle = d
+        .iter()
+        .filter(|d| {
+            d.kind == DecisionKind::Rejected
+                && d.reason
+                    .as_deref()
+                    .is_some_and(|r| r.contains("No obstacle left"))
+        })
+        .count();
+    assert_eq!(no_obstacle, 2992);
+    assert_eq!(est.tracks().len(), 8);
+    for t in est.tracks() {
+        assert!((t.belief.total() - 1.0).abs() < 1e-12);
+    }
+}
