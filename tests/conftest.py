@@ -7,6 +7,7 @@ that no test traffic can leave the machine.
 
 import os
 import signal
+import socket
 import subprocess
 import threading
 import time
@@ -18,8 +19,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _only_loopback() -> bool:
-    links = Path("/sys/class/net")
-    return sorted(p.name for p in links.iterdir()) == ["lo"]
+    # Asks this process's network namespace (/sys/class/net would show the host's links).
+    return sorted(name for _, name in socket.if_nameindex()) == ["lo"]
 
 
 @pytest.fixture(scope="session", autouse=True)
