@@ -1,1 +1,3 @@
 //! The ROS 2 node: the only code that touches `ros2_client` and `tokio`.
+
+pub mod msg;
