@@ -1,0 +1,402 @@
+//! Test idea: the wire structs of `probmap::ros::msg` are only right if another, independent
+//! CDR implementation reads what they write and writes what they read. rosbags (Python) is that
+//! implementation: its type store is generated from the ROS 2 Kilted message definitions.
+//!
+//! Both sides build the same populated samples from literal values, each in its own code (here
+//! and in `tests/test_cdr_rosbags.py`), with awkward values on purpose: empty strings and
+//! sequences, odd lengths that force alignment padding before the next 4- or 8-byte field, NaN,
+//! infinities, -0.0, subnormals, extreme integers and non-ASCII text.
+//!
+//! - `samples_round_trip` (always): every sample survives our own encode/decode bit for bit.
+//! - `write_samples_for_rosbags` (ignored; run by the pytest with `PROBMAP_CDR_OUT=<dir>`):
+//!   writes `<dir>/<sample>.cdr` as DDS sends it, plus `type_hashes.txt`; the pytest decodes each
+//!   with rosbags and checks every field against its own copy of the sample.
+//! - `read_rosbags_samples` (ignored; run by the pytest with `PROBMAP_CDR_IN=<dir>`): decodes
+//!   the files rosbags' `serialize_cdr` wrote and checks them against the samples here.
+#![cfg(feature = "node")]
+
+use std::path::PathBuf;
+
+use probmap::ros::msg::*;
+use serde::{de::DeserializeOwned, Serialize};
+
+fn header(sec: i32, nanosec: u32, frame: &str) -> Header {
+    Header {
+        stamp: Time { sec, nanosec },
+        frame_id: frame.into(),
+    }
+}
+
+fn pose(x: f64, y: f64, z: f64, q: [f64; 4]) -> Pose {
+    Pose {
+        position: Point { x, y, z },
+        orientation: Quaternion {
+            x: q[0],
+            y: q[1],
+            z: q[2],
+            w: q[3],
+        },
+    }
+}
+
+fn pose_stamped() -> PoseStamped {
+    PoseStamped {
+        header: header(1_700_000_000, 999_999_999, "map"),
+        pose: pose(
+            1.5,
+            -2.25,
+            1e-300,
+            [0.0, 0.0, 0.479425538604203, 0.8775825618903728],
+        ),
+    }
+}
+
+fn pose_array() -> PoseArray {
+    PoseArray {
+        // A 9-byte frame (10 with NUL) leaves the sequence length unaligned: padding follows.
+        header: header(-5, 1, "base_link"),
+        poses: vec![
+            pose(f64::NAN, f64::INFINITY, -0.0, [0.0, 0.0, 0.0, 1.0]),
+            pose(
+                f64::MAX,
+                f64::MIN_POSITIVE,
+                -f64::INFINITY,
+                [0.5, -0.5, 0.5, -0.5],
+            ),
+            pose(29.5, 19.5, 0.0, [0.0, 0.0, 1.0, 0.0]),
+        ],
+    }
+}
+
+fn pose_array_empty() -> PoseArray {
+    PoseArray {
+        header: header(0, 0, ""),
+        poses: vec![],
+    }
+}
+
+fn occupancy_grid() -> OccupancyGrid {
+    OccupancyGrid {
+        header: header(42, 500_000_000, "карта"),
+        info: MapMetaData {
+            map_load_time: Time {
+                sec: i32::MAX,
+                nanosec: 0,
+            },
+            resolution: 0.1,
+            width: 5,
+            height: 3,
+            origin: pose(-30.0, -20.0, 0.0, [0.0, 0.0, 0.0, 1.0]),
+        },
+        // 15 cells: an odd length.
+        data: vec![-1, 0, 1, 50, 99, 100, 127, -128, 0, 0, 3, 4, 5, 6, 7],
+    }
+}
+
+fn float32_multi_array() -> Float32MultiArray {
+    Float32MultiArray {
+        layout: MultiArrayLayout {
+            dim: vec![
+                MultiArrayDimension {
+                    label: "obstacle".into(),
+                    size: 2,
+                    stride: 6,
+                },
+                MultiArrayDimension {
+                    label: "row".into(),
+                    size: 1,
+                    stride: 3,
+                },
+                MultiArrayDimension {
+                    label: "".into(),
+                    size: 3,
+                    stride: 1,
+                },
+            ],
+            data_offset: 0,
+        },
+        data: vec![
+            0.0,
+            -0.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::from_bits(1), // the smallest subnormal
+            f32::MAX,
+        ],
+    }
+}
+
+fn diagnostic_array() -> DiagnosticArray {
+    DiagnosticArray {
+        header: header(3, 7, "map"),
+        status: vec![
+            DiagnosticStatus {
+                level: DiagnosticStatus::WARN,
+                name: "probmap/association".into(),
+                message: "forced onto obstacle 3".into(),
+                hardware_id: "".into(),
+                values: vec![
+                    KeyValue {
+                        key: "p_error".into(),
+                        value: "1.234567890e-01".into(),
+                    },
+                    KeyValue {
+                        key: "σ_xy".into(),
+                        value: "0.5 m ± 0.1 — ok".into(),
+                    },
+                    KeyValue {
+                        key: "".into(),
+                        value: "".into(),
+                    },
+                ],
+            },
+            DiagnosticStatus {
+                level: DiagnosticStatus::STALE,
+                name: "x".into(),
+                message: "".into(),
+                hardware_id: "hw".into(),
+                values: vec![],
+            },
+        ],
+    }
+}
+
+fn marker_array() -> MarkerArray {
+    let deleteall = Marker {
+        header: header(1, 0, "map"),
+        action: Marker::DELETEALL,
+        ..Marker::default()
+    };
+    let color = |r, g, b, a| ColorRGBA { r, g, b, a };
+    let strip = Marker {
+        header: header(1, 2, "map"),
+        ns: "ellipse".into(),
+        id: -7,
+        type_: Marker::LINE_STRIP,
+        action: Marker::ADD,
+        pose: pose(0.0, 0.0, 0.0, [0.0, 0.0, 0.0, 1.0]),
+        scale: Vector3 {
+            x: 0.05,
+            y: 0.0,
+            z: 0.0,
+        },
+        color: color(1.0, 0.5, 0.25, 0.75),
+        lifetime: Duration {
+            sec: 1,
+            nanosec: 500,
+        },
+        frame_locked: true,
+        points: vec![
+            Point {
+                x: 1.0,
+                y: 2.0,
+                z: 3.0,
+            },
+            Point {
+                x: -1.0,
+                y: f64::NAN,
+                z: 0.0,
+            },
+            Point {
+                x: 0.0,
+                y: 0.0,
+                z: 1e9,
+            },
+        ],
+        colors: vec![
+            color(0.0, 0.0, 0.0, 1.0),
+            color(f32::NAN, 0.1, 0.2, 0.3),
+            color(1.0, 1.0, 1.0, 0.0),
+        ],
+        texture_resource: "package://probmap/t.png".into(),
+        texture: CompressedImage {
+            header: header(9, 9, "cam"),
+            format: "png".into(),
+            data: vec![0x89, b'P', b'N'], // 3 bytes: the next string length needs padding
+        },
+        uv_coordinates: vec![UVCoordinate { u: 0.5, v: -0.25 }],
+        text: "id 5 — ид".into(),
+        mesh_resource: "".into(),
+        mesh_file: MeshFile {
+            filename: "a.stl".into(),
+            data: vec![1, 2, 3, 4, 5],
+        },
+        mesh_use_embedded_materials: true,
+    };
+    let label = Marker {
+        header: header(1, 2, "map"),
+        ns: "label".into(),
+        id: i32::MAX,
+        type_: Marker::TEXT_VIEW_FACING,
+        scale: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: 1.0,
+        },
+        text: "1".into(),
+        ..Marker::default()
+    };
+    MarkerArray {
+        markers: vec![deleteall, strip, label],
+    }
+}
+
+fn marker_array_empty() -> MarkerArray {
+    MarkerArray { markers: vec![] }
+}
+
+fn clock() -> Clock {
+    Clock {
+        clock: Time {
+            sec: 12,
+            nanosec: 345_678_901,
+        },
+    }
+}
+
+/// One sample: its file stem, ROS type, its bytes, and a decoder that re-encodes what it read.
+struct Sample {
+    stem: &'static str,
+    ros_type: String,
+    bytes: Vec<u8>,
+    /// Decodes bytes as this sample's type and encodes the result again.
+    reencode: fn(&[u8]) -> Vec<u8>,
+}
+
+fn reencode<M: Serialize + DeserializeOwned>(bytes: &[u8]) -> Vec<u8> {
+    let msg: M = from_cdr(bytes).expect("decodes");
+    to_cdr(&msg).expect("encodes")
+}
+
+fn sample<M: RosMessage + Serialize + DeserializeOwned>(stem: &'static str, msg: M) -> Sample {
+    Sample {
+        stem,
+        ros_type: M::full_name(),
+        bytes: to_cdr(&msg).expect("encodes"),
+        reencode: reencode::<M>,
+    }
+}
+
+fn samples() -> Vec<Sample> {
+    vec![
+        sample("pose_stamped", pose_stamped()),
+        sample("pose_array", pose_array()),
+        sample("pose_array_empty", pose_array_empty()),
+        sample("occupancy_grid", occupancy_grid()),
+        sample("float32_multi_array", float32_multi_array()),
+        sample("diagnostic_array", diagnostic_array()),
+        sample("marker_array", marker_array()),
+        sample("marker_array_empty", marker_array_empty()),
+        sample("clock", clock()),
+    ]
+}
+
+/// Equality field for field, NaN included: CDR encoding is injective for these types (no
+/// unions, no optional fields), so two messages are equal bit for bit in every field exactly
+/// when their encodings are; `from_cdr` then `to_cdr` re-creates them from the decoded fields.
+#[test]
+fn samples_round_trip() {
+    for s in samples() {
+        assert_eq!(
+            s.bytes[..4],
+            [0, 1, 0, 0],
+            "{}: CDR little-endian header",
+            s.stem
+        );
+        assert_eq!(
+            (s.reencode)(&s.bytes),
+            s.bytes,
+            "{} changed on a round trip",
+            s.stem
+        );
+    }
+    // A few fields checked by value too, so that the round trip is not its own truth.
+    let grid: OccupancyGrid = from_cdr(&to_cdr(&occupancy_grid()).unwrap()).unwrap();
+    assert_eq!(grid, occupancy_grid());
+    let arr: Float32MultiArray = from_cdr(&to_cdr(&float32_multi_array()).unwrap()).unwrap();
+    assert!(arr.data[2].is_nan() && arr.data[1].is_sign_negative());
+    assert_eq!(arr.layout, float32_multi_array().layout);
+    let diag: DiagnosticArray = from_cdr(&to_cdr(&diagnostic_array()).unwrap()).unwrap();
+    assert_eq!(diag, diagnostic_array());
+}
+
+fn env_dir(var: &str) -> PathBuf {
+    PathBuf::from(std::env::var_os(var).unwrap_or_else(|| {
+        panic!("{var} is not set: this test is run by tests/test_cdr_rosbags.py")
+    }))
+}
+
+#[test]
+#[ignore = "run by tests/test_cdr_rosbags.py with PROBMAP_CDR_OUT"]
+fn write_samples_for_rosbags() {
+    let dir = env_dir("PROBMAP_CDR_OUT");
+    std::fs::create_dir_all(&dir).unwrap();
+    for s in samples() {
+        std::fs::write(dir.join(format!("{}.cdr", s.stem)), &s.bytes).unwrap();
+    }
+    let hashes: Vec<String> = [
+        hash_line::<Time>(),
+        hash_line::<Duration>(),
+        hash_line::<Header>(),
+        hash_line::<ColorRGBA>(),
+        hash_line::<MultiArrayDimension>(),
+        hash_line::<MultiArrayLayout>(),
+        hash_line::<Float32MultiArray>(),
+        hash_line::<Point>(),
+        hash_line::<Quaternion>(),
+        hash_line::<Pose>(),
+        hash_line::<PoseStamped>(),
+        hash_line::<PoseArray>(),
+        hash_line::<Vector3>(),
+        hash_line::<MapMetaData>(),
+        hash_line::<OccupancyGrid>(),
+        hash_line::<KeyValue>(),
+        hash_line::<DiagnosticStatus>(),
+        hash_line::<DiagnosticArray>(),
+        hash_line::<CompressedImage>(),
+        hash_line::<UVCoordinate>(),
+        hash_line::<MeshFile>(),
+        hash_line::<Marker>(),
+        hash_line::<MarkerArray>(),
+        hash_line::<Clock>(),
+    ]
+    .into();
+    std::fs::write(dir.join("type_hashes.txt"), hashes.join("\n") + "\n").unwrap();
+}
+
+fn hash_line<M: RosMessage>() -> String {
+    format!("{} {}", M::full_name(), M::TYPE_HASH)
+}
+
+#[test]
+#[ignore = "run by tests/test_cdr_rosbags.py with PROBMAP_CDR_IN"]
+fn read_rosbags_samples() {
+    let dir = env_dir("PROBMAP_CDR_IN");
+    for s in samples() {
+        let path = dir.join(format!("{}.cdr", s.stem));
+        let theirs = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        // Decoded fields, re-encoded, equal our sample's encoding: every field matches.
+        assert_eq!(
+            (s.reencode)(&theirs),
+            s.bytes,
+            "{} ({}) written by rosbags decodes to other values",
+            s.stem,
+            s.ros_type
+        );
+    }
+    // And by value where no NaN stands in the way of `==`.
+    let read = |stem: &str| std::fs::read(dir.join(format!("{stem}.cdr"))).unwrap();
+    assert_eq!(
+        from_cdr::<PoseStamped>(&read("pose_stamped")).unwrap(),
+        pose_stamped()
+    );
+    assert_eq!(
+        from_cdr::<OccupancyGrid>(&read("occupancy_grid")).unwrap(),
+        occupancy_grid()
+    );
+    assert_eq!(
+        from_cdr::<DiagnosticArray>(&read("diagnostic_array")).unwrap(),
+        diagnostic_array()
+    );
+    assert_eq!(from_cdr::<Clock>(&read("clock")).unwrap(), clock());
+}
