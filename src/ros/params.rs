@@ -2011,4 +2011,62 @@ mod tests {
             matches!(angle.range, NumericRange::FloatingPointRange { to_value, .. } if to_value == TAU)
         );
     }
+
+    fn config_file(name: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("config")
+            .join(name)
+    }
+
+    #[test]
+    fn roboflag_config_lists_every_parameter_at_its_default() {
+        let path = config_file("roboflag.yaml");
+        let entries = read_params_file(&path).unwrap();
+        let mut names: Vec<&str> = entries[0].params.iter().map(|(n, _)| n.as_str()).collect();
+        names.sort();
+        let mut declared: Vec<&str> = PARAMETERS.iter().map(|d| d.name).collect();
+        declared.sort();
+        assert_eq!(names, declared);
+        let p = run(&["--ros-args", "--params-file", path.to_str().unwrap()]).unwrap();
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        assert_eq!(p, NodeParams::defaults());
+    }
+
+    #[test]
+    fn indoor_config_is_a_400_by_400_hall() {
+        let path = config_file("indoor.yaml");
+        let p = run(&["--ros-args", "--params-file", path.to_str().unwrap()]).unwrap();
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        let grid = &p.estimator.grid;
+        assert_eq!((grid.nx, grid.ny, grid.resolution), (400, 400, 0.1));
+        assert_eq!(p.estimator.motion.speed, 1.0);
+        assert_eq!(p.estimator.confirm_new_after, 2);
+        assert!(p.estimator.sensor.range < NodeParams::defaults().estimator.sensor.range);
+    }
+
+    /// Writes what our parser reads from each file of config/ (name, type, value per line) to
+    /// `$PROBMAP_PARAMS_OUT/<file>.params`, for tests/test_config_files.py to hold against
+    /// rclpy's own loader.
+    #[test]
+    #[ignore = "run by tests/test_config_files.py with PROBMAP_PARAMS_OUT"]
+    fn dump_config_files() {
+        let out =
+            PathBuf::from(std::env::var_os("PROBMAP_PARAMS_OUT").expect("PROBMAP_PARAMS_OUT"));
+        for file in ["roboflag.yaml", "indoor.yaml"] {
+            let mut text = String::new();
+            for entry in read_params_file(&config_file(file)).unwrap() {
+                for (name, value) in entry.params {
+                    let (kind, shown) = match value {
+                        ParameterValue::Boolean(b) => ("bool", b.to_string()),
+                        ParameterValue::Integer(i) => ("integer", i.to_string()),
+                        ParameterValue::Double(d) => ("double", format!("{d:?}")),
+                        ParameterValue::String(s) => ("string", s),
+                        other => panic!("{name}: unexpected {other:?} in a config file"),
+                    };
+                    text.push_str(&format!("{name}\t{kind}\t{shown}\n"));
+                }
+            }
+            std::fs::write(out.join(format!("{file}.params")), text).unwrap();
+        }
+    }
 }
