@@ -21,7 +21,7 @@ use crate::sensor::Detection;
 
 /// How far the norm of an orientation quaternion may be from 1 and still be used (after
 /// normalising it). Hand-written or float32-rounded unit quaternions are within 1e-6 of norm 1;
-/// 1e-2 also accepts a few digits typed by hand (`z: 0.7071, w: 0.7071`). Anything further off
+/// 1e-2 also accepts a few digits typed by hand (`z: 0.707, w: 0.707`). Anything further off
 /// (or zero, or not finite) is not a rotation the sender meant, and is refused.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-2;
 
@@ -498,8 +498,8 @@ mod tests {
     fn yaw_is_read_from_unit_and_nearly_unit_quaternions() {
         let q = Quaternion::from_yaw(FRAC_PI_2);
         assert!((yaw_of(&q).unwrap() - FRAC_PI_2).abs() < 1e-12);
-        // Four digits typed by hand: norm 0.99985, accepted and normalised.
-        let hand = quaternion(0.0, 0.0, 0.7071, 0.7071);
+        // Three digits typed by hand: norm 0.99985, accepted and normalised.
+        let hand = quaternion(0.0, 0.0, 0.707, 0.707);
         assert!((yaw_of(&hand).unwrap() - FRAC_PI_2).abs() < 1e-12);
         // -pi/2 comes back in [0, 2*pi).
         let q = Quaternion::from_yaw(-FRAC_PI_2);

@@ -5,3 +5,5 @@ pub mod params;
 pub mod clock;
 pub mod convert;
 pub mod pose_history;
+pub mod node;
+pub mod param_services;

@@ -1,0 +1,1127 @@
+//! The node: its DDS participant, topics and QoS (INTERFACE.md), and the one loop that owns the
+//! estimator.
+//!
+//! One task on a current-thread tokio runtime selects over the signals, `/clock`, the pose and
+//! detection subscriptions, the prediction timer and the diagnostics timer, and hands each event
+//! to [`Probmap`], which owns the estimator and every output buffer: no locks around the math,
+//! no copies of the state. The parameter services ([`ParameterServices`]) run beside it as a
+//! second task on the same thread; they only read the parameters the node started with.
+//!
+//! Input handling, as documented in INTERFACE.md and counted in `/diagnostics`:
+//! - a pose with a non-finite position, a bad quaternion ([`convert::yaw_of`]), a frame other
+//!   than `frame_id`, or a stamp older than the newest pose is refused;
+//! - a scan is refused whole (every detection gets a `rejected` status) when ROS time has not
+//!   started (no `/clock` yet), when its frame is neither `frame_id` nor `base_frame`, when it is
+//!   stamped more than [`FUTURE_TOLERANCE`] ahead of ROS time, when there is no vehicle pose at its
+//!   stamp ([`PoseHistory`]), or when the estimator refuses it (`ScanError`); a stale scan
+//!   (older than the pose history, or `ScanError::TooOld`) is counted as dropped, not rejected;
+//! - a scan of more than [`MAX_DETECTIONS_PER_SCAN`] detections is refused whole without
+//!   statuses (a broken sensor; one status per detection would be a flood of its own);
+//! - within an accepted scan, a detection with a non-finite position, a bad quaternion, or a
+//!   position outside the field is rejected alone; the others are applied, and the scan's
+//!   negative information with them. An empty scan is negative information only.
+
+use std::net::Ipv4Addr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::log::LogLevel;
+use ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
+use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
+use ros2_client::{Context, Name, Node, NodeName, NodeOptions, Publisher, Subscription};
+use serde::{Serialize, Serializer};
+use thiserror::Error;
+use tokio::signal::unix::{signal, SignalKind};
+
+use crate::error::{ConfigError, ScanError};
+use crate::estimator::{Decision, DecisionKind, Estimator, Scan};
+use crate::ros::clock::{
+    secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase, NANOS_PER_SEC,
+};
+use crate::ros::convert::{self, InputError};
+use crate::ros::msg::{
+    Clock, DiagnosticArray, DiagnosticStatus, Float32MultiArray, KeyValue, MarkerArray,
+    OccupancyGrid, PoseArray, PoseStamped, RosMessage, Time,
+};
+use crate::ros::param_services::{ParameterServices, ParameterTable};
+use crate::ros::params::{InputQos, LogLevel as ParamsLogLevel, LogSettings, NodeParams};
+use crate::ros::pose_history::{PoseHistory, PoseLookupError};
+use crate::sensor::Detection;
+
+/// Most detections one scan may hold. More than l detections happen (false alarms), hundreds
+/// mean a broken sensor; the joint association's cost grows with the cube of the count.
+pub const MAX_DETECTIONS_PER_SCAN: usize = 256;
+
+/// How far ahead of ROS time a scan may be stamped (clock skew between machines); further ahead
+/// would predict the beliefs into the future.
+pub const FUTURE_TOLERANCE: Nanos = NANOS_PER_SEC;
+
+/// How long after the newest pose a scan may be stamped and still use it (zero-order hold).
+pub const POSE_HOLD: Nanos = NANOS_PER_SEC / 2;
+
+/// How much pose history is kept beyond `max_scan_age` (s): scans that old are still applied,
+/// and need the pose at their stamp.
+const POSE_HISTORY_MARGIN: Nanos = NANOS_PER_SEC;
+
+/// Most poses kept (bounds the memory of a fast pose publisher).
+const POSE_HISTORY_CAPACITY: usize = 4096;
+
+/// A refusal makes `/diagnostics` WARN for this long (wall time).
+pub const REFUSAL_WARN_WINDOW: Duration = Duration::from_secs(5);
+
+/// The same kind of refusal is logged to rosout at most this often (the counters count all).
+const LOG_THROTTLE: Duration = Duration::from_secs(1);
+
+/// Time given to DDS to announce the node's departure before the participant is dropped.
+const SHUTDOWN_GRACE: Duration = Duration::from_millis(250);
+
+/// Period of `/diagnostics` (wall time).
+const DIAGNOSTICS_PERIOD: Duration = Duration::from_secs(1);
+
+/// What stops the node from starting or running.
+#[derive(Debug, Error)]
+pub enum NodeError {
+    /// The estimator refused its configuration.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// `ROS_DOMAIN_ID` is not a domain RustDDS can use.
+    #[error("ROS_DOMAIN_ID {0:?} is not an integer in 0..=232")]
+    DomainId(String),
+    /// A node or topic name that ROS does not accept.
+    #[error("Invalid ROS name {name:?}: {reason}")]
+    Name {
+        /// The name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// DDS entities could not be created.
+    #[error("DDS: {0}")]
+    Dds(String),
+    /// The runtime or a signal handler could not be set up.
+    #[error("Runtime: {0}")]
+    Runtime(#[from] std::io::Error),
+}
+
+fn dds<E: std::fmt::Display>(e: E) -> NodeError {
+    NodeError::Dds(e.to_string())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Environment: domain and discovery range
+
+/// The DDS domain from `ROS_DOMAIN_ID` (unset or empty: 0). RustDDS maps domains to UDP ports
+/// 7400 + 250 * domain + ..., which fit in 16 bits up to domain 232.
+pub fn domain_id(value: Option<&str>) -> Result<u16, NodeError> {
+    match value.map(str::trim) {
+        None | Some("") => Ok(0),
+        Some(v) => v
+            .parse::<u16>()
+            .ok()
+            .filter(|&d| d <= 232)
+            .ok_or_else(|| NodeError::DomainId(v.to_string())),
+    }
+}
+
+/// Whether discovery and traffic must stay on the loopback interface:
+/// `ROS_AUTOMATIC_DISCOVERY_RANGE` `LOCALHOST` (or `OFF`, which we cannot do more strictly), or,
+/// when that variable is unset, the older `ROS_LOCALHOST_ONLY=1` (as rmw does since Jazzy).
+pub fn localhost_only(discovery_range: Option<&str>, localhost_only: Option<&str>) -> bool {
+    match discovery_range.map(str::trim).filter(|v| !v.is_empty()) {
+        Some(range) => matches!(range.to_ascii_uppercase().as_str(), "LOCALHOST" | "OFF"),
+        None => localhost_only.map(str::trim) == Some("1"),
+    }
+}
+
+/// The ros2-client context on a RustDDS participant in `ROS_DOMAIN_ID`, restricted to the
+/// loopback interface when the environment asks for it.
+///
+/// ros2-client's `ContextOptions` knows only the domain id, so the participant is built with
+/// RustDDS's `DomainParticipantBuilder::with_only_networks([127.0.0.1])`: multicast joins and
+/// sends, and the unicast locators advertised in discovery, use loopback only (RustDDS still
+/// binds its unicast sockets to the wildcard address, so it does not refuse datagrams that reach
+/// another interface; nothing tells a peer to send them there).
+pub fn context_from_env() -> Result<Context, NodeError> {
+    let var = |name: &str| std::env::var(name).ok();
+    let domain = domain_id(var("ROS_DOMAIN_ID").as_deref())?;
+    let mut builder = DomainParticipantBuilder::new(domain);
+    if localhost_only(
+        var("ROS_AUTOMATIC_DISCOVERY_RANGE").as_deref(),
+        var("ROS_LOCALHOST_ONLY").as_deref(),
+    ) {
+        builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
+    }
+    let participant = builder.build().map_err(dds)?;
+    Context::from_domain_participant(participant).map_err(dds)
+}
+
+// ---------------------------------------------------------------------------------------------
+// QoS (INTERFACE.md)
+
+/// Inputs: best-effort (matching reliable and sensor-data publishers alike, as Nav2 does) or,
+/// with `input_qos: reliable`, reliable; volatile, keep-last 10.
+pub fn input_qos(reliable: bool) -> QosProfile {
+    let q = QosProfile::subscription_default().history(History::KeepLast { depth: 10 });
+    if reliable {
+        q.reliability_reliable(WhenFull::DEFAULT)
+    } else {
+        q.reliability_best_effort()
+    }
+}
+
+/// Reliable, volatile, keep-last `depth`. A full send window (8192 samples unacknowledged: a
+/// reader that stopped) fails the write at once instead of stalling the loop.
+pub fn reliable_qos(depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Fail)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
+}
+
+/// The maps: reliable, transient local, depth 1, so a late subscriber gets the latest map.
+pub fn latched_qos() -> QosProfile {
+    reliable_qos(1).durability(Durability::TransientLocal)
+}
+
+/// `/clock`: best-effort keep-last 10 matches both rclcpp's clock QoS (best-effort) and
+/// reliable publishers.
+pub fn clock_qos() -> QosProfile {
+    QosProfile::subscription_default()
+        .history(History::KeepLast { depth: 10 })
+        .reliability(Reliability::BestEffort)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Publishing from kept buffers
+
+/// A message published from a buffer the node keeps: serialising reads it in place, and the
+/// writer drops its handle once the bytes are made, so the next fill reuses the buffer.
+struct Shared<T>(Arc<T>);
+
+impl<T: Serialize> Serialize for Shared<T> {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize(serializer)
+    }
+}
+
+/// A publisher with its message buffer.
+struct Output<T: Serialize> {
+    publisher: Publisher<Shared<T>>,
+    msg: Arc<T>,
+}
+
+impl<T: RosMessage + Clone + Default> Output<T> {
+    fn new(node: &mut Node, topic: &Name, qos: &QosProfile) -> Result<Self, NodeError> {
+        let topic = node.create_topic(topic, T::type_name(), qos).map_err(dds)?;
+        let publisher = node
+            .create_publisher(&topic, Some(qos.clone()))
+            .map_err(dds)?;
+        Ok(Output {
+            publisher,
+            msg: Arc::new(T::default()),
+        })
+    }
+
+    /// The buffer to fill (cloned only if a write still held it, which RustDDS does not do).
+    fn msg_mut(&mut self) -> &mut T {
+        Arc::make_mut(&mut self.msg)
+    }
+
+    fn publish(&self) -> Result<(), String> {
+        self.publisher
+            .publish(Shared(Arc::clone(&self.msg)))
+            .map_err(|e| e.to_string())
+    }
+}
+
+/// Every output topic.
+struct Outputs {
+    map: Output<OccupancyGrid>,
+    map_raw: Option<Output<Float32MultiArray>>,
+    beliefs: Vec<Output<OccupancyGrid>>,
+    beliefs_raw: Option<Output<Float32MultiArray>>,
+    association: Output<DiagnosticArray>,
+    markers: Output<MarkerArray>,
+    diagnostics: Output<DiagnosticArray>,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Logging
+
+/// rosout logging stamped with ROS time, echoed on stderr in rclcpp's console format;
+/// `--log-level`, `--disable-rosout-logs` and `--disable-stdout-logs` apply.
+struct Logger {
+    handle: NodeLoggingHandle,
+    name: String,
+    settings: LogSettings,
+    last: Vec<(&'static str, Instant)>,
+}
+
+impl Logger {
+    fn log(&self, level: LogLevel, stamp: Time, msg: &str) {
+        let min = match self.settings.level {
+            ParamsLogLevel::Debug => LogLevel::Debug,
+            ParamsLogLevel::Info => LogLevel::Info,
+            ParamsLogLevel::Warn => LogLevel::Warn,
+            ParamsLogLevel::Error => LogLevel::Error,
+            ParamsLogLevel::Fatal => LogLevel::Fatal,
+        };
+        // LogLevel's discriminants are the rcl severities (10 debug .. 50 fatal).
+        if (level as u8) < (min as u8) {
+            return;
+        }
+        let tag = match level {
+            LogLevel::Debug => "DEBUG",
+            LogLevel::Info => "INFO",
+            LogLevel::Warn => "WARN",
+            LogLevel::Error => "ERROR",
+            LogLevel::Fatal => "FATAL",
+        };
+        if self.settings.stdout {
+            eprintln!(
+                "[{tag}] [{}.{:09}] [{}]: {msg}",
+                stamp.sec, stamp.nanosec, self.name
+            );
+        }
+        if self.settings.rosout {
+            self.handle
+                .rosout_raw(stamp.into(), level, &self.name, msg, file!(), "", line!());
+        }
+    }
+
+    /// Logs unless the same `kind` was logged within [`LOG_THROTTLE`].
+    fn log_throttled(&mut self, kind: &'static str, level: LogLevel, stamp: Time, msg: &str) {
+        let now = Instant::now();
+        match self.last.iter_mut().find(|(k, _)| *k == kind) {
+            Some((_, at)) if now.duration_since(*at) < LOG_THROTTLE => return,
+            Some((_, at)) => *at = now,
+            None => self.last.push((kind, now)),
+        }
+        self.log(level, stamp, msg);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Health
+
+/// Counts of everything the node received, applied and refused, for `/diagnostics`.
+#[derive(Debug, Default, Clone)]
+pub struct Counters {
+    /// Pose messages received.
+    pub poses_received: u64,
+    /// Poses refused (bad numbers, wrong frame, out of order).
+    pub poses_rejected: u64,
+    /// Scans received.
+    pub scans_received: u64,
+    /// Scans applied to the estimator.
+    pub scans_applied: u64,
+    /// Scans dropped as stale (older than the pose history or than `max_scan_age`).
+    pub scans_dropped_stale: u64,
+    /// Scans refused whole for any other reason.
+    pub scans_rejected: u64,
+    /// Detections applied (matched, new, forced or tentative).
+    pub detections_applied: u64,
+    /// Detections rejected (alone or with their scan).
+    pub detections_rejected: u64,
+    /// `/clock` messages received.
+    pub clock_messages: u64,
+    /// Times ROS time jumped back and the node started over.
+    pub clock_jumps_back: u64,
+    /// Messages that could not be read (bad CDR).
+    pub malformed_messages: u64,
+    /// Writes that failed (send window full).
+    pub publish_failures: u64,
+}
+
+#[derive(Debug, Default)]
+struct Health {
+    step_last: f64,
+    step_max: f64,
+    step_sum: f64,
+    steps: u64,
+    scan_update_last: f64,
+    last_pose_stamp: Option<Nanos>,
+    last_scan_stamp: Option<Nanos>,
+    last_refusal: Option<(Instant, String)>,
+}
+
+/// How a scan was refused.
+enum Refusal {
+    /// Counted as rejected.
+    Rejected(&'static str, String),
+    /// Counted as dropped stale.
+    Stale(&'static str, String),
+}
+
+// ---------------------------------------------------------------------------------------------
+// The owner of the estimator
+
+/// The estimator and everything around it that the loop feeds: one owner, no locks.
+struct Probmap {
+    settings: NodeParams,
+    estimator: Estimator,
+    timebase: TimeBase,
+    clock: RosClock,
+    ticker: Option<Ticker>,
+    poses: PoseHistory,
+    outputs: Outputs,
+    log: Logger,
+    counters: Counters,
+    health: Health,
+    map_buf: Vec<f64>,
+    threshold: f64,
+}
+
+impl Probmap {
+    /// ROS time now as a stamp (zero before the first `/clock`).
+    fn now_stamp(&self) -> Time {
+        Time::from_nanos(self.clock.now().unwrap_or(0))
+    }
+
+    /// (Re)starts the estimator at ROS time `t`: everything undetected, the timer due at once.
+    fn start_at(&mut self, t: Nanos) -> Result<(), ConfigError> {
+        self.estimator = Estimator::new(self.settings.estimator.clone(), 0.0)?;
+        self.timebase = TimeBase { epoch: t };
+        self.ticker = Some(Ticker::new(t, convert_dt(self.settings.estimator.dt)));
+        self.poses.clear();
+        Ok(())
+    }
+
+    fn note_refusal(&mut self, kind: &'static str, reason: &str) {
+        self.health.last_refusal = Some((Instant::now(), reason.to_string()));
+        let stamp = self.now_stamp();
+        self.log.log_throttled(kind, LogLevel::Warn, stamp, reason);
+    }
+
+    // --- inputs ---
+
+    fn on_clock(&mut self, msg: Clock) {
+        self.counters.clock_messages += 1;
+        let t = msg.clock.to_nanos();
+        match self.clock.on_clock(t) {
+            None => {}
+            Some(ClockUpdate::Started) => {
+                self.restart(t, "ROS time started from /clock");
+            }
+            Some(ClockUpdate::JumpedBack { from }) => {
+                self.counters.clock_jumps_back += 1;
+                let why = format!(
+                    "ROS time jumped back {:.3} s: beliefs and pose history reset",
+                    secs_from_nanos(from - t)
+                );
+                self.restart(t, &why);
+            }
+            Some(ClockUpdate::Advanced) => {}
+        }
+        self.maybe_tick();
+    }
+
+    fn restart(&mut self, t: Nanos, why: &str) {
+        if let Err(e) = self.start_at(t) {
+            // The configuration was accepted at start; it cannot fail now.
+            unreachable!("estimator refused a configuration it accepted at start: {e}");
+        }
+        self.log.log(LogLevel::Info, Time::from_nanos(t), why);
+    }
+
+    fn on_pose(&mut self, msg: PoseStamped) {
+        self.counters.poses_received += 1;
+        let result = if msg.header.frame_id != self.settings.frame_id {
+            Err(format!(
+                "Pose in frame {:?}, not the map frame {:?}",
+                msg.header.frame_id, self.settings.frame_id
+            ))
+        } else {
+            convert::pose2_of(&msg.pose)
+                .map_err(|e| format!("Pose refused: {e}"))
+                .and_then(|pose| {
+                    let stamp = msg.header.stamp.to_nanos();
+                    self.poses
+                        .push(stamp, pose)
+                        .map(|()| stamp)
+                        .map_err(|e| format!("Pose refused: {e}"))
+                })
+        };
+        match result {
+            Ok(stamp) => self.health.last_pose_stamp = Some(stamp),
+            Err(reason) => {
+                self.counters.poses_rejected += 1;
+                self.note_refusal("pose", &reason);
+            }
+        }
+    }
+
+    fn on_scan(&mut self, msg: PoseArray) {
+        self.counters.scans_received += 1;
+        let started = Instant::now();
+        if msg.poses.len() > MAX_DETECTIONS_PER_SCAN {
+            self.counters.scans_rejected += 1;
+            self.counters.detections_rejected += msg.poses.len() as u64;
+            let reason = format!(
+                "Scan refused: {} detections, more than the {MAX_DETECTIONS_PER_SCAN} a scan may hold",
+                msg.poses.len()
+            );
+            self.note_refusal("scan_flood", &reason);
+            return;
+        }
+        match self.prepare_scan(&msg) {
+            Err(refusal) => self.refuse_scan(&msg, refusal),
+            Ok((scan, index, mut rejected)) => match self.estimator.apply_scan(&scan) {
+                Ok(mut decisions) => {
+                    for d in &mut decisions {
+                        d.detection_index = index[d.detection_index];
+                    }
+                    let refused_alone = rejected.len();
+                    decisions.append(&mut rejected);
+                    decisions.sort_by_key(|d| d.detection_index);
+                    self.counters.scans_applied += 1;
+                    let rejected_total = decisions
+                        .iter()
+                        .filter(|d| d.kind == DecisionKind::Rejected)
+                        .count();
+                    self.counters.detections_rejected += rejected_total as u64;
+                    self.counters.detections_applied += (decisions.len() - rejected_total) as u64;
+                    self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
+                    self.health.scan_update_last = started.elapsed().as_secs_f64();
+                    if refused_alone > 0 {
+                        let first = decisions
+                            .iter()
+                            .find_map(|d| d.reason.clone())
+                            .unwrap_or_default();
+                        self.note_refusal(
+                            "detection",
+                            &format!("{refused_alone} detection(s) rejected: {first}"),
+                        );
+                    }
+                    self.publish_association(msg.header.stamp, &decisions);
+                    self.publish_maps();
+                }
+                Err(e @ ScanError::TooOld { .. }) => self.refuse_scan(
+                    &msg,
+                    Refusal::Stale("scan_stale", format!("Scan dropped: {e}")),
+                ),
+                Err(e) => self.refuse_scan(
+                    &msg,
+                    Refusal::Rejected("scan", format!("Scan refused: {e}")),
+                ),
+            },
+        }
+    }
+
+    /// The scan in the map frame, the message index of each of its detections, and the
+    /// detections rejected alone; or why the whole scan is refused.
+    #[allow(clippy::type_complexity)]
+    fn prepare_scan(&self, msg: &PoseArray) -> Result<(Scan, Vec<usize>, Vec<Decision>), Refusal> {
+        let Some(now) = self.clock.now().filter(|_| self.ticker.is_some()) else {
+            return Err(Refusal::Rejected(
+                "scan",
+                "Scan refused: ROS time has not started (no /clock yet)".into(),
+            ));
+        };
+        let frame = &msg.header.frame_id;
+        let in_vehicle_frame = if *frame == self.settings.frame_id {
+            false
+        } else if *frame == self.settings.base_frame {
+            true
+        } else {
+            return Err(Refusal::Rejected(
+                "scan_frame",
+                format!(
+                    "Scan refused: frame {frame:?} is neither the map frame {:?} nor the vehicle frame {:?}",
+                    self.settings.frame_id, self.settings.base_frame
+                ),
+            ));
+        };
+        let stamp = msg.header.stamp.to_nanos();
+        if stamp - now > FUTURE_TOLERANCE {
+            return Err(Refusal::Rejected(
+                "scan_future",
+                format!(
+                    "Scan refused: stamped {:.3} s ahead of ROS time",
+                    secs_from_nanos(stamp - now)
+                ),
+            ));
+        }
+        let vehicle = self.poses.at(stamp).map_err(|e| match e {
+            PoseLookupError::OlderThanHistory { .. } => {
+                Refusal::Stale("scan_stale", format!("Scan dropped: {e}"))
+            }
+            _ => Refusal::Rejected("scan_pose", format!("Scan refused: {e}")),
+        })?;
+
+        let grid = &self.settings.estimator.grid;
+        let mut detections = Vec::with_capacity(msg.poses.len());
+        let mut index = Vec::with_capacity(msg.poses.len());
+        let mut rejected = Vec::new();
+        for (i, p) in msg.poses.iter().enumerate() {
+            let in_map = convert::pose2_of(p).and_then(|local| {
+                let pose = if in_vehicle_frame {
+                    vehicle.transform(local)
+                } else {
+                    local
+                };
+                convert::detection_in_field(grid, pose)
+            });
+            match in_map {
+                Ok(d) => {
+                    detections.push(d);
+                    index.push(i);
+                }
+                Err(e) => rejected.push(self.rejected(i, raw_detection(p), reason_of(&e))),
+            }
+        }
+        let scan = Scan {
+            stamp: self.timebase.to_secs(stamp),
+            vehicle,
+            detections,
+        };
+        Ok((scan, index, rejected))
+    }
+
+    fn refuse_scan(&mut self, msg: &PoseArray, refusal: Refusal) {
+        let (kind, reason) = match refusal {
+            Refusal::Rejected(kind, reason) => {
+                self.counters.scans_rejected += 1;
+                (kind, reason)
+            }
+            Refusal::Stale(kind, reason) => {
+                self.counters.scans_dropped_stale += 1;
+                (kind, reason)
+            }
+        };
+        self.counters.detections_rejected += msg.poses.len() as u64;
+        let decisions: Vec<Decision> = msg
+            .poses
+            .iter()
+            .enumerate()
+            .map(|(i, p)| self.rejected(i, raw_detection(p), reason.clone()))
+            .collect();
+        self.note_refusal(kind, &reason);
+        self.publish_association(msg.header.stamp, &decisions);
+    }
+
+    /// A detection the node rejected before the estimator saw it.
+    fn rejected(&self, index: usize, detection: Detection, reason: String) -> Decision {
+        Decision {
+            detection_index: index,
+            detection,
+            kind: DecisionKind::Rejected,
+            obstacle: None,
+            threshold: self.threshold,
+            best: None,
+            p_best: 0.0,
+            scores: Vec::new(),
+            detected_before: self.estimator.tracks().len(),
+            p_error: f64::NAN,
+            p_error_bounds: None,
+            reason: Some(reason),
+        }
+    }
+
+    // --- the timer ---
+
+    fn maybe_tick(&mut self) {
+        let Some(now) = self.clock.now() else { return };
+        if self.ticker.as_mut().is_some_and(|t| t.fire(now)) {
+            self.tick(now);
+        }
+    }
+
+    /// Predicts to `now` and publishes the maps.
+    fn tick(&mut self, now: Nanos) {
+        let started = Instant::now();
+        self.estimator.predict_to(self.timebase.to_secs(now));
+        let step = started.elapsed().as_secs_f64();
+        let h = &mut self.health;
+        h.step_last = step;
+        h.step_max = h.step_max.max(step);
+        h.step_sum += step;
+        h.steps += 1;
+        self.publish_maps();
+    }
+
+    /// When the system-clock timer is due, as a tokio instant.
+    fn next_tick_instant(&self) -> Option<tokio::time::Instant> {
+        if self.clock.is_sim() {
+            return None;
+        }
+        let next = self.ticker.as_ref()?.next();
+        let wait = (next - crate::ros::clock::system_now()).max(0) as u64;
+        Some(tokio::time::Instant::now() + Duration::from_nanos(wait))
+    }
+
+    // --- outputs ---
+
+    fn publish<T: RosMessage + Clone + Default>(
+        counters: &mut Counters,
+        out: &Output<T>,
+    ) -> Result<(), String> {
+        out.publish()
+            .inspect_err(|_| counters.publish_failures += 1)
+    }
+
+    fn publish_association(&mut self, stamp: Time, decisions: &[Decision]) {
+        if decisions.is_empty() {
+            return;
+        }
+        let frame = self.settings.frame_id.clone();
+        let msg = self.outputs.association.msg_mut();
+        convert::set_header(&mut msg.header, stamp, &frame);
+        msg.status.clear();
+        msg.status.extend(
+            decisions
+                .iter()
+                .map(|d| convert::association_status(d, stamp)),
+        );
+        if let Err(e) = Self::publish(&mut self.counters, &self.outputs.association) {
+            self.note_refusal("publish", &format!("Publishing association failed: {e}"));
+        }
+    }
+
+    /// Map_T, the per-obstacle beliefs and the markers, stamped with the beliefs' time.
+    fn publish_maps(&mut self) {
+        let s = &self.settings;
+        let grid = &s.estimator.grid;
+        let stamp = self.timebase.to_stamp(self.estimator.time());
+        self.estimator.fused_map(&mut self.map_buf);
+        convert::fill_occupancy_grid(
+            grid,
+            &self.map_buf,
+            stamp,
+            &s.frame_id,
+            self.outputs.map.msg_mut(),
+        );
+        let mut failed = Self::publish(&mut self.counters, &self.outputs.map).err();
+        if let Some(raw) = &mut self.outputs.map_raw {
+            convert::fill_map_raw(grid, &self.map_buf, raw.msg_mut());
+            failed = failed.or(Self::publish(&mut self.counters, raw).err());
+        }
+        if !self.outputs.beliefs.is_empty() || self.outputs.beliefs_raw.is_some() {
+            let l = s.estimator.obstacle_count;
+            if let Some(raw) = &mut self.outputs.beliefs_raw {
+                convert::set_layout(raw.msg_mut(), &convert::beliefs_layout_dims(grid, l));
+            }
+            for id in 1..=l {
+                let p = self.estimator.occupancy(id);
+                if let Some(out) = self.outputs.beliefs.get_mut(id - 1) {
+                    convert::fill_occupancy_grid(grid, &p, stamp, &s.frame_id, out.msg_mut());
+                    failed = failed.or(Self::publish(&mut self.counters, out).err());
+                }
+                if let Some(raw) = &mut self.outputs.beliefs_raw {
+                    convert::push_belief_raw(grid, &p, raw.msg_mut());
+                }
+            }
+            if let Some(raw) = &self.outputs.beliefs_raw {
+                failed = failed.or(Self::publish(&mut self.counters, raw).err());
+            }
+        }
+        convert::fill_obstacle_markers(
+            grid,
+            self.estimator.tracks(),
+            stamp,
+            &s.frame_id,
+            self.outputs.markers.msg_mut(),
+        );
+        failed = failed.or(Self::publish(&mut self.counters, &self.outputs.markers).err());
+        if let Some(e) = failed {
+            self.note_refusal("publish", &format!("Publishing maps failed: {e}"));
+        }
+    }
+
+    /// Node health on `/diagnostics`: WARN while waiting for `/clock` or when input was refused
+    /// within [`REFUSAL_WARN_WINDOW`].
+    fn publish_diagnostics(&mut self) {
+        let now = self.clock.now();
+        let stamp = self.now_stamp();
+        let c = self.counters.clone();
+        let h = &mut self.health;
+        let age = |t: Option<Nanos>| match (t, now) {
+            (Some(t), Some(now)) => convert::fmt_e9(secs_from_nanos(now - t)),
+            _ => "never".to_string(),
+        };
+        let recent_refusal = h
+            .last_refusal
+            .as_ref()
+            .filter(|(at, _)| at.elapsed() < REFUSAL_WARN_WINDOW);
+        let started = self.ticker.is_some();
+        let (level, message) = if !started {
+            (
+                DiagnosticStatus::WARN,
+                "waiting for /clock (use_sim_time is true)".to_string(),
+            )
+        } else if let Some((_, reason)) = recent_refusal {
+            (
+                DiagnosticStatus::WARN,
+                format!("input refused recently: {reason}"),
+            )
+        } else {
+            (DiagnosticStatus::OK, "running".to_string())
+        };
+        let mean_step = if h.steps > 0 {
+            h.step_sum / h.steps as f64
+        } else {
+            0.0
+        };
+        let mut values: Vec<(&str, String)> = vec![
+            ("belief_time", {
+                let mut s = String::new();
+                convert::write_stamp(&mut s, self.timebase.to_stamp(self.estimator.time()));
+                s
+            }),
+            (
+                "obstacles_detected",
+                self.estimator.tracks().len().to_string(),
+            ),
+            (
+                "obstacle_count",
+                self.settings.estimator.obstacle_count.to_string(),
+            ),
+            ("step_time_last_s", convert::fmt_e9(h.step_last)),
+            ("step_time_mean_s", convert::fmt_e9(mean_step)),
+            ("step_time_max_s", convert::fmt_e9(h.step_max)),
+            (
+                "scan_update_time_last_s",
+                convert::fmt_e9(h.scan_update_last),
+            ),
+            ("scans_received", c.scans_received.to_string()),
+            ("scans_applied", c.scans_applied.to_string()),
+            ("scans_dropped_stale", c.scans_dropped_stale.to_string()),
+            ("scans_rejected", c.scans_rejected.to_string()),
+            ("detections_applied", c.detections_applied.to_string()),
+            ("detections_rejected", c.detections_rejected.to_string()),
+            ("poses_received", c.poses_received.to_string()),
+            ("poses_rejected", c.poses_rejected.to_string()),
+            ("last_pose_age_s", age(h.last_pose_stamp)),
+            ("last_scan_age_s", age(h.last_scan_stamp)),
+            ("clock_messages", c.clock_messages.to_string()),
+            ("clock_jumps_back", c.clock_jumps_back.to_string()),
+            ("malformed_messages", c.malformed_messages.to_string()),
+            ("publish_failures", c.publish_failures.to_string()),
+        ];
+        values.push((
+            "last_refusal",
+            h.last_refusal
+                .as_ref()
+                .map_or_else(String::new, |(_, r)| r.clone()),
+        ));
+        values.push((
+            "last_refusal_age_wall_s",
+            h.last_refusal.as_ref().map_or_else(
+                || "never".to_string(),
+                |(at, _)| convert::fmt_e9(at.elapsed().as_secs_f64()),
+            ),
+        ));
+        // Step times are per report.
+        h.step_max = 0.0;
+        h.step_sum = 0.0;
+        h.steps = 0;
+
+        let name = format!("{}: health", self.log.name);
+        let frame = self.settings.frame_id.clone();
+        let msg = self.outputs.diagnostics.msg_mut();
+        convert::set_header(&mut msg.header, stamp, &frame);
+        msg.status.clear();
+        msg.status.push(DiagnosticStatus {
+            level,
+            name,
+            message,
+            hardware_id: String::new(),
+            values: values
+                .into_iter()
+                .map(|(key, value)| KeyValue {
+                    key: key.to_string(),
+                    value,
+                })
+                .collect(),
+        });
+        let _ = Self::publish(&mut self.counters, &self.outputs.diagnostics);
+    }
+
+    fn on_malformed(&mut self, topic: &'static str, e: impl std::fmt::Display) {
+        self.counters.malformed_messages += 1;
+        self.note_refusal("malformed", &format!("Unreadable message on {topic}: {e}"));
+    }
+}
+
+/// dt (s) as the timer period (ns), at least 1 ns.
+fn convert_dt(dt: f64) -> Nanos {
+    crate::ros::clock::nanos_from_secs(dt).max(1)
+}
+
+/// A detection as received (for the status of a rejected one): position and yaw as given,
+/// NaN where they cannot be read.
+fn raw_detection(p: &crate::ros::msg::Pose) -> Detection {
+    Detection {
+        x: p.position.x,
+        y: p.position.y,
+        yaw: p.orientation.yaw(),
+    }
+}
+
+fn reason_of(e: &InputError) -> String {
+    e.to_string()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Running
+
+/// Runs the node until SIGINT or SIGTERM; then drops the DDS participant (peers see it leave)
+/// and returns.
+pub fn run(settings: NodeParams) -> Result<(), NodeError> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(run_node(settings))
+}
+
+fn topic_name(settings: &NodeParams, name: &str) -> Result<Name, NodeError> {
+    let resolved = settings.resolve_name(name);
+    Name::parse(&resolved).map_err(|e| NodeError::Name {
+        name: resolved.clone(),
+        reason: e.to_string(),
+    })
+}
+
+async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
+    // Refuse a bad configuration before touching the network.
+    let estimator = Estimator::new(settings.estimator.clone(), 0.0)?;
+    let mut sigint = signal(SignalKind::interrupt())?;
+    let mut sigterm = signal(SignalKind::terminate())?;
+
+    let context = context_from_env()?;
+    let node_name =
+        NodeName::new(&settings.namespace, &settings.node_name).map_err(|e| NodeError::Name {
+            name: format!("{}/{}", settings.namespace, settings.node_name),
+            reason: e.to_string(),
+        })?;
+    // ros2-client's own parameter services are replaced by ours (see param_services), and its
+    // Spinner is not run: it would also subscribe `/clock` as builtin_interfaces/Time, which
+    // puts a second, wrong type on `/clock` in the ROS graph.
+    let options = NodeOptions::new()
+        .enable_rosout(settings.log.rosout)
+        .start_parameter_services(false);
+    let mut node = context.new_node(node_name, options).map_err(dds)?;
+    let fqn = node.fully_qualified_name();
+
+    let s = &settings;
+    let l = s.estimator.obstacle_count;
+    let outputs = Outputs {
+        map: Output::new(
+            &mut node,
+            &topic_name(s, "probability_map")?,
+            &latched_qos(),
+        )?,
+        map_raw: if s.publish_raw {
+            Some(Output::new(
+                &mut node,
+                &topic_name(s, "probability_map_raw")?,
+                &latched_qos(),
+            )?)
+        } else {
+            None
+        },
+        beliefs: if s.publish_belief_grids {
+            (1..=l)
+                .map(|i| {
+                    Output::new(
+                        &mut node,
+                        &topic_name(s, &format!("beliefs/obstacle_{i}"))?,
+                        &latched_qos(),
+                    )
+                })
+                .collect::<Result<_, _>>()?
+        } else {
+            Vec::new()
+        },
+        beliefs_raw: if s.publish_raw {
+            Some(Output::new(
+                &mut node,
+                &topic_name(s, "beliefs_raw")?,
+                &latched_qos(),
+            )?)
+        } else {
+            None
+        },
+        association: Output::new(&mut node, &topic_name(s, "association")?, &reliable_qos(50))?,
+        markers: Output::new(&mut node, &topic_name(s, "obstacles")?, &reliable_qos(10))?,
+        diagnostics: Output::new(
+            &mut node,
+            &topic_name(s, "/diagnostics")?,
+            &reliable_qos(10),
+        )?,
+    };
+
+    let in_qos = input_qos(s.input_qos == InputQos::Reliable);
+    let pose_topic = node
+        .create_topic(&topic_name(s, "pose")?, PoseStamped::type_name(), &in_qos)
+        .map_err(dds)?;
+    let pose_sub: Subscription<PoseStamped> = node
+        .create_subscription(&pose_topic, Some(in_qos.clone()))
+        .map_err(dds)?;
+    let scan_topic = node
+        .create_topic(
+            &topic_name(s, "detections")?,
+            PoseArray::type_name(),
+            &in_qos,
+        )
+        .map_err(dds)?;
+    let scan_sub: Subscription<PoseArray> = node
+        .create_subscription(&scan_topic, Some(in_qos.clone()))
+        .map_err(dds)?;
+    let clock_sub: Option<Subscription<Clock>> = if s.use_sim_time {
+        let topic = node
+            .create_topic(&topic_name(s, "/clock")?, Clock::type_name(), &clock_qos())
+            .map_err(dds)?;
+        Some(
+            node.create_subscription(&topic, Some(clock_qos()))
+                .map_err(dds)?,
+        )
+    } else {
+        None
+    };
+
+    let log = Logger {
+        handle: node.logging_handle(),
+        name: fqn.trim_start_matches('/').replace('/', "."),
+        settings: settings.log.clone(),
+        last: Vec::new(),
+    };
+    let services = ParameterServices::new(&mut node).map_err(dds)?;
+    let service_task = tokio::task::spawn(services.serve(Arc::new(ParameterTable::new(&settings))));
+
+    let grid = &settings.estimator.grid;
+    let threshold = settings.estimator.association_space.threshold(grid);
+    let history_span = crate::ros::clock::nanos_from_secs(settings.estimator.max_scan_age.max(0.0))
+        + POSE_HISTORY_MARGIN;
+    let clock = RosClock::new(settings.use_sim_time);
+    let mut probmap = Probmap {
+        map_buf: Vec::with_capacity(grid.cells_xy()),
+        estimator,
+        timebase: TimeBase { epoch: 0 },
+        clock,
+        ticker: None,
+        poses: PoseHistory::new(history_span, POSE_HOLD, POSE_HISTORY_CAPACITY),
+        outputs,
+        log,
+        counters: Counters::default(),
+        health: Health::default(),
+        threshold,
+        settings,
+    };
+    let startup = format!(
+        "{fqn} started: {} x {} cells of {} m, {} heading bins, {} obstacles, dt {} s, {} time",
+        probmap.settings.estimator.grid.nx,
+        probmap.settings.estimator.grid.ny,
+        probmap.settings.estimator.grid.resolution,
+        probmap.settings.estimator.grid.heading_bins,
+        probmap.settings.estimator.obstacle_count,
+        probmap.settings.estimator.dt,
+        if probmap.clock.is_sim() {
+            "simulated (/clock)"
+        } else {
+            "system"
+        },
+    );
+    if let Some(now) = probmap.clock.now() {
+        probmap.start_at(now)?;
+    }
+    probmap
+        .log
+        .log(LogLevel::Info, probmap.now_stamp(), &startup);
+    for warning in probmap.settings.warnings.clone() {
+        probmap
+            .log
+            .log(LogLevel::Warn, probmap.now_stamp(), &warning);
+    }
+    probmap.maybe_tick();
+
+    let mut diagnostics = tokio::time::interval(DIAGNOSTICS_PERIOD);
+    diagnostics.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let stop = loop {
+        let next_tick = probmap.next_tick_instant();
+        tokio::select! {
+            biased;
+            _ = sigint.recv() => break "SIGINT",
+            _ = sigterm.recv() => break "SIGTERM",
+            r = async { clock_sub.as_ref().expect("guarded").async_take().await },
+                if clock_sub.is_some() => match r {
+                Ok((msg, _)) => probmap.on_clock(msg),
+                Err(e) => probmap.on_malformed("/clock", e),
+            },
+            r = pose_sub.async_take() => match r {
+                Ok((msg, _)) => probmap.on_pose(msg),
+                Err(e) => probmap.on_malformed("pose", e),
+            },
+            r = scan_sub.async_take() => match r {
+                Ok((msg, _)) => probmap.on_scan(msg),
+                Err(e) => probmap.on_malformed("detections", e),
+            },
+            _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
+                if next_tick.is_some() => probmap.maybe_tick(),
+            _ = diagnostics.tick() => probmap.publish_diagnostics(),
+        }
+    };
+    probmap.log.log(
+        LogLevel::Info,
+        probmap.now_stamp(),
+        &format!("{stop}: shutting down"),
+    );
+
+    // Drop every DDS entity, then the node, then the context: the participant's drop tells the
+    // peers it left.
+    service_task.abort();
+    let _ = service_task.await;
+    drop(probmap);
+    drop((pose_sub, scan_sub, clock_sub));
+    drop(node);
+    // Dropping the node writes "no nodes here" on ros_discovery_info; give the DDS event loop a
+    // moment to send it (and the endpoint disposals) before the participant stops.
+    tokio::time::sleep(SHUTDOWN_GRACE).await;
+    drop(context);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn domain_id_defaults_to_zero_and_refuses_garbage() {
+        assert_eq!(domain_id(None).unwrap(), 0);
+        assert_eq!(domain_id(Some("")).unwrap(), 0);
+        assert_eq!(domain_id(Some(" 42 ")).unwrap(), 42);
+        assert_eq!(domain_id(Some("232")).unwrap(), 232);
+        assert!(domain_id(Some("233")).is_err());
+        assert!(domain_id(Some("-1")).is_err());
+        assert!(domain_id(Some("seven")).is_err());
+    }
+
+    #[test]
+    fn discovery_range_wins_over_localhost_only() {
+        assert!(localhost_only(Some("LOCALHOST"), None));
+        assert!(localhost_only(Some("localhost"), Some("0")));
+        assert!(localhost_only(Some("OFF"), None));
+        assert!(!localhost_only(Some("SUBNET"), Some("1")));
+        assert!(localhost_only(None, Some("1")));
+        assert!(localhost_only(Some(""), Some("1")));
+        assert!(!localhost_only(None, Some("0")));
+        assert!(!localhost_only(None, None));
+    }
+
+    #[test]
+    fn qos_profiles_follow_the_interface() {
+        assert_eq!(input_qos(false).reliability, Reliability::BestEffort);
+        assert_eq!(input_qos(false).history, History::KeepLast { depth: 10 });
+        assert!(matches!(
+            input_qos(true).reliability,
+            Reliability::Reliable { .. }
+        ));
+        let latched = latched_qos();
+        assert!(matches!(latched.reliability, Reliability::Reliable { .. }));
+        assert_eq!(latched.durability, Durability::TransientLocal);
+        assert_eq!(latched.history, History::KeepLast { depth: 1 });
+        assert_eq!(reliable_qos(50).durability, Durability::Volatile);
+        assert_eq!(reliable_qos(50).history, History::KeepLast { depth: 50 });
+    }
+}
