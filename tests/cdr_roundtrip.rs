@@ -400,3 +400,100 @@ fn read_rosbags_samples() {
     );
     assert_eq!(from_cdr::<Clock>(&read("clock")).unwrap(), clock());
 }
+
+/// The `header`, `pose` and `poses` of a msg_examples file, checked against a decoded message.
+mod examples {
+    use super::*;
+    use yaml_rust2::{Yaml, YamlLoader};
+
+    pub fn load(stem: &str) -> Yaml {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("msg_examples")
+            .join(format!("{stem}.yaml"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        YamlLoader::load_from_str(&text).unwrap().remove(0)
+    }
+
+    fn f64_of(y: &Yaml, what: &str) -> f64 {
+        y.as_f64()
+            .or_else(|| y.as_i64().map(|i| i as f64))
+            .unwrap_or_else(|| panic!("{what} is not a number: {y:?}"))
+    }
+
+    pub fn check_header(yaml: &Yaml, got: &Header, now: Time, stem: &str) {
+        let h = &yaml["header"];
+        assert_eq!(
+            got.frame_id,
+            h["frame_id"].as_str().unwrap(),
+            "{stem}: frame_id"
+        );
+        let want = match h["stamp"].as_str() {
+            Some("now") => now,
+            _ => Time {
+                sec: h["stamp"]["sec"].as_i64().unwrap() as i32,
+                nanosec: h["stamp"]["nanosec"].as_i64().unwrap() as u32,
+            },
+        };
+        assert_eq!(got.stamp, want, "{stem}: stamp");
+    }
+
+    pub fn check_pose(yaml: &Yaml, got: &Pose, what: &str) {
+        let p = &yaml["position"];
+        let q = &yaml["orientation"];
+        let want = [
+            f64_of(&p["x"], what),
+            f64_of(&p["y"], what),
+            f64_of(&p["z"], what),
+            f64_of(&q["x"], what),
+            f64_of(&q["y"], what),
+            f64_of(&q["z"], what),
+            f64_of(&q["w"], what),
+        ];
+        let o = got.orientation;
+        let have = [
+            got.position.x,
+            got.position.y,
+            got.position.z,
+            o.x,
+            o.y,
+            o.z,
+            o.w,
+        ];
+        assert_eq!(have, want, "{what}");
+    }
+}
+
+/// Decodes the bytes rclpy's `serialize_message` made of each msg_examples file
+/// (`$PROBMAP_MSG_DIR/<stem>.cdr`, with `<stem>.stamp` = "sec nanosec" standing for `now`) and
+/// checks every field against the YAML file itself.
+#[test]
+#[ignore = "run by tests/test_msg_examples.py with PROBMAP_MSG_DIR"]
+fn decode_rclpy_msg_examples() {
+    let dir = env_dir("PROBMAP_MSG_DIR");
+    let read = |stem: &str| {
+        let bytes = std::fs::read(dir.join(format!("{stem}.cdr"))).unwrap();
+        let stamp = std::fs::read_to_string(dir.join(format!("{stem}.stamp"))).unwrap();
+        let mut parts = stamp.split_whitespace().map(|s| s.parse::<i64>().unwrap());
+        let now = Time {
+            sec: parts.next().unwrap() as i32,
+            nanosec: parts.next().unwrap() as u32,
+        };
+        (bytes, now, examples::load(stem))
+    };
+
+    let (bytes, now, yaml) = read("pose");
+    let msg: PoseStamped = from_cdr(&bytes).unwrap();
+    examples::check_header(&yaml, &msg.header, now, "pose");
+    examples::check_pose(&yaml["pose"], &msg.pose, "pose.pose");
+
+    for stem in ["scan_one", "scan_empty", "scan_vehicle_frame"] {
+        let (bytes, now, yaml) = read(stem);
+        let msg: PoseArray = from_cdr(&bytes).unwrap();
+        examples::check_header(&yaml, &msg.header, now, stem);
+        let poses = yaml["poses"].as_vec().unwrap();
+        assert_eq!(msg.poses.len(), poses.len(), "{stem}: number of poses");
+        for (i, (got, want)) in msg.poses.iter().zip(poses).enumerate() {
+            examples::check_pose(want, got, &format!("{stem}.poses[{i}]"));
+        }
+    }
+}
