@@ -118,6 +118,9 @@ impl Range {
 
 impl fmt::Display for Range {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.min == f64::NEG_INFINITY && self.max == f64::INFINITY {
+            return f.write_str("the finite numbers");
+        }
         let lo = if self.min_inclusive && self.min.is_finite() {
             '['
         } else {
@@ -139,7 +142,8 @@ fn num(v: f64) -> String {
     } else if v == f64::NEG_INFINITY {
         "-inf".into()
     } else {
-        format!("{v}")
+        // Debug keeps the decimal point (60.0), so a double reads as one.
+        format!("{v:?}")
     }
 }
 
@@ -636,11 +640,7 @@ pub fn check_value(name: &str, value: &ParameterValue) -> Result<ParameterValue,
                 Err(ParamError::OutOfRange {
                     name,
                     value: num(v),
-                    allowed: if v.is_finite() {
-                        range.to_string()
-                    } else {
-                        format!("{range} (finite numbers only)")
-                    },
+                    allowed: range.to_string(),
                 })
             }
         }
@@ -1061,7 +1061,7 @@ pub fn help_text() -> String {
             format!(" {}", d.unit)
         };
         s.push_str(&format!(
-            "  {:width$}  {} = {default}{unit}, allowed {}\n  {:width$}  {}\n",
+            "  {:width$}  {} = {default}{unit}; allowed: {}\n  {:width$}  {}\n",
             d.name,
             d.spec.type_name(),
             d.spec.allowed(),
@@ -1730,7 +1730,7 @@ mod tests {
         let e = err(&["--ros-args", "-p", "heading_bins:=36.0"]);
         assert_eq!(
             e,
-            "Parameter heading_bins must be an integer, got double 36"
+            "Parameter heading_bins must be an integer, got double 36.0"
         );
         let e = err(&["--ros-args", "-p", "publish.raw:=1"]);
         assert!(e.starts_with("Parameter publish.raw must be a bool"), "{e}");
@@ -1746,11 +1746,11 @@ mod tests {
     fn out_of_range_names_the_parameter_and_the_range() {
         assert_eq!(
             err(&["--ros-args", "-p", "dt:=0"]),
-            "Parameter dt = 0 is outside (0, inf)"
+            "Parameter dt = 0.0 is outside (0.0, inf)"
         );
         assert_eq!(
             err(&["--ros-args", "-p", "sensor.detection_probability:=1.5"]),
-            "Parameter sensor.detection_probability = 1.5 is outside (0, 1]"
+            "Parameter sensor.detection_probability = 1.5 is outside (0.0, 1.0]"
         );
         assert_eq!(
             err(&["--ros-args", "-p", "obstacle_count:=0"]),
@@ -1987,7 +1987,7 @@ mod tests {
             assert!(line.contains(d.spec.type_name()), "{line}");
             assert!(help.contains(d.description));
         }
-        assert!(help.contains("dt") && help.contains("double = 0.5 s, allowed (0, inf)"));
+        assert!(help.contains("dt") && help.contains("double = 0.5 s; allowed: (0.0, inf)"));
         assert!(help.contains("--params-file"));
     }
 
