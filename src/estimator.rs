@@ -250,22 +250,15 @@ pub struct Track {
     pub belief: Belief,
     /// False while a new obstacle awaits `confirm_new_after` detections.
     pub confirmed: bool,
-    /// How many scans have detected it.
-    detections: usize,
-    /// Applied scans in a row that did not detect it.
-    missed: usize,
 }
 
-impl Track {
-    /// How many scans have detected it since it entered D.
-    pub fn detections(&self) -> usize {
-        self.detections
-    }
-
+/// How often an obstacle of D has been seen, for deferred confirmation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Sightings {
+    /// Scans that detected it since it entered D.
+    pub detections: usize,
     /// Applied scans in a row, up to now, that did not detect it.
-    pub fn missed_scans(&self) -> usize {
-        self.missed
-    }
+    pub missed: usize,
 }
 
 /// What the estimator has done with the scans it applied (refused scans are the caller's to
@@ -297,6 +290,8 @@ pub struct Estimator {
     time: f64,
     /// D, sorted by id.
     tracks: Vec<Track>,
+    /// Sightings of obstacle id at index id - 1 (meaningful while id is in D).
+    sightings: Vec<Sightings>,
     stats: ScanStats,
 }
 
@@ -328,6 +323,7 @@ impl Estimator {
         let motion = motion::build(&config.grid, &config.motion, config.dt)?;
         let footprint = Footprint::disc(&config.grid, config.obstacle_radius);
         Ok(Self {
+            sightings: vec![Sightings::default(); config.obstacle_count],
             config,
             motion,
             footprint,
@@ -360,6 +356,11 @@ impl Estimator {
     /// The detected obstacle `id`, if it is in D.
     pub fn track(&self, id: usize) -> Option<&Track> {
         self.tracks.iter().find(|t| t.id == id)
+    }
+
+    /// How often obstacle `id` has been seen, while it is in D.
+    pub fn sightings(&self, id: usize) -> Option<Sightings> {
+        self.track(id).map(|t| self.sightings[t.id - 1])
     }
 
     /// |D^c|, the obstacles never detected (or dropped back): l - |D|.
@@ -538,8 +539,9 @@ impl Estimator {
                             track.id
                         ));
                     }
-                    track.detections += 1;
-                    if track.detections >= confirm_after {
+                    let seen = &mut self.sightings[track.id - 1];
+                    seen.detections += 1;
+                    if seen.detections >= confirm_after {
                         track.confirmed = true;
                     }
                     detected[j] = true;
@@ -565,9 +567,11 @@ impl Estimator {
                         id,
                         belief: posterior_from_uniform(grid, &likelihood(), self.time),
                         confirmed,
+                    });
+                    self.sightings[id - 1] = Sightings {
                         detections: 1,
                         missed: 0,
-                    });
+                    };
                     let kind = if confirmed {
                         DecisionKind::New
                     } else {
@@ -605,12 +609,14 @@ impl Estimator {
         }
 
         // Tentative obstacles missed N scans in a row go back to D^c.
-        for (track, &seen) in self.tracks.iter_mut().zip(&detected) {
-            track.missed = if seen { 0 } else { track.missed + 1 };
+        for (track, &seen) in self.tracks.iter().zip(&detected) {
+            let missed = &mut self.sightings[track.id - 1].missed;
+            *missed = if seen { 0 } else { *missed + 1 };
         }
         let before = self.tracks.len();
+        let sightings = &self.sightings;
         self.tracks
-            .retain(|t| t.confirmed || t.missed < confirm_after);
+            .retain(|t| t.confirmed || sightings[t.id - 1].missed < confirm_after);
         self.stats.tentative_dropped += (before - self.tracks.len()) as u64;
 
         self.tracks.append(&mut new_tracks);
@@ -730,8 +736,6 @@ mod tests {
             id,
             belief: Belief::uniform(&g, 0.0),
             confirmed: true,
-            detections: 1,
-            missed: 0,
         };
         assert_eq!(lowest_free_id(3, &[], &[]), Some(1));
         assert_eq!(lowest_free_id(3, &[track(1), track(3)], &[]), Some(2));

@@ -416,7 +416,9 @@ fn tentative_obstacles_are_confirmed_or_dropped() {
     let d = apply(&mut est, &scan(0.5, (-3.0, 0.0, 0.0), &[again]));
     assert_eq!((d[0].kind, d[0].obstacle), (DecisionKind::Matched, Some(1)));
     assert!(est.track(1).unwrap().confirmed);
-    assert_eq!(est.track(2).map(|t| t.missed_scans()), Some(1));
+    let ghost_seen = est.sightings(2).expect("the ghost is still in D");
+    assert_eq!((ghost_seen.detections, ghost_seen.missed), (1, 1));
+    assert_eq!(est.sightings(1).map(|s| s.detections), Some(2));
     // A second scan without the ghost drops it.
     apply(&mut est, &scan(1.0, (-3.0, 0.0, 0.0), &[]));
     assert_eq!(est.tracks().iter().map(|t| t.id).collect::<Vec<_>>(), [1]);
