@@ -18,7 +18,7 @@
 //! works on the window only, double-buffered, allocating nothing once the window stops growing.
 
 use std::cell::RefCell;
-use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use std::f64::consts::{PI, TAU};
 
 use crate::belief::Belief;
 use crate::error::ConfigError;
@@ -114,7 +114,9 @@ pub fn build(
 /// A shift by n + c cells (0 <= c < 1) sends the left part (length 1 - c) of every cell to the
 /// cell n further on and its right part (length c) to the one after. The schemes differ in how
 /// the mass is assumed to lie inside a cell; each clips the right part's mass to [0, m] so no
-/// piece is negative, and each cell gives away exactly its mass.
+/// piece is negative, each cell gives away exactly its mass, and each line's pieces are fixed up
+/// to sum to c times its mass, so that the first moment moves by exactly the shift (the mean of
+/// a constant-velocity belief moves speed*tau, however sharp the belief).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ShiftScheme {
     /// Mass uniform inside each cell: the pieces are (1 - c) m and c m. Per axis this is the
@@ -122,7 +124,7 @@ pub enum ShiftScheme {
     /// shift, which at the paper's 2.5 cells a step doubles a fresh detection's variance.
     Bilinear,
     /// Piecewise-linear mass with the monotonised-central limiter (van Leer): sharp on slopes,
-    /// flat at a peak, never a new extremum.
+    /// flat at a peak.
     LinearLimited,
     /// Piecewise-parabolic mass (PPM, Colella and Woodward 1984) with fourth-order edge values
     /// and no monotonicity limiter, only the [0, m] clip: the sharpest of the three on smooth
@@ -130,15 +132,40 @@ pub enum ShiftScheme {
     Parabolic,
 }
 
+/// How the switch times inside a step are modelled (the grid does not carry them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SwitchTiming {
+    /// MODEL.md's rule: all switching mass, p_s = 1 - exp(-lambda*tau), switches once, at
+    /// s = E[s | s < tau] ([`mean_switch_time`]).
+    Mean,
+    /// Closer to the Poisson process: the mass that jumps exactly once,
+    /// lambda*tau*exp(-lambda*tau), switches at `nodes` equally spaced times (given one jump, its
+    /// time is uniform over the step); the mass that jumps twice or more switches twice, at the
+    /// mean first and last jump times given two or more ([`mean_first_of_several`]), with a
+    /// leg on a heading from h between them.
+    Refined {
+        /// Switch times for the once-switching mass (at least 1).
+        nodes: usize,
+    },
+}
+
+/// One way through a step for part of the mass: move `legs[0]` seconds on the old heading, then
+/// for each further leg take a new heading from h(theta | x, y) where it is and move that long.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SwitchPath {
+    weight: f64,
+    legs: [f64; 3],
+    count: usize,
+}
+
 /// The RoboFlag obstacle (paper section 5.1) without its target, as MODEL.md reads it.
 ///
 /// One step of tau seconds (eq. 2): with p_s = 1 - exp(-lambda*tau),
 /// - mass 1 - p_s keeps its heading theta and moves speed*tau along it;
-/// - mass p_s switches at a time s inside the step: it moves speed*s on its old heading, takes a
-///   new heading from h(theta | x, y) of the cell it has reached, and moves speed*(tau - s) on
-///   that. MODEL.md's rule puts all of it at s = E[s | s < tau] ([`mean_switch_time`]); with
-///   `switch_nodes` J > 1 the switch time is split into J intervals of equal probability, each
-///   moved at its own conditional mean (J = 1 is MODEL.md's rule exactly).
+/// - mass p_s switches inside the step: it moves speed*s on its old heading, takes a new heading
+///   from h(theta | x, y) of the cell it has reached, and moves speed*(tau - s) on that, with
+///   s = E[s | s < tau] ([`SwitchTiming::Mean`], the default; see [`SwitchTiming::Refined`] for
+///   the alternative).
 ///
 /// h(theta | x, y) is the distribution of the direction from (x, y) to a point uniform over R:
 /// the area of R inside each heading bin's wedge, over |R|, averaged over the cell
@@ -147,7 +174,7 @@ pub enum ShiftScheme {
 pub struct RoboFlagModel {
     kin: Kinematics,
     switch_rate: f64,
-    switch_nodes: usize,
+    timing: SwitchTiming,
     /// h(k | cell) over the whole field, `[k][iy][ix]`.
     heading_table: Vec<f64>,
 }
@@ -160,7 +187,7 @@ impl RoboFlagModel {
         Ok(Self {
             kin,
             switch_rate: params.switch_rate,
-            switch_nodes: 1,
+            timing: SwitchTiming::Mean,
             heading_table: heading_table(grid),
         })
     }
@@ -171,10 +198,14 @@ impl RoboFlagModel {
         self
     }
 
-    /// The same model with the switch time split into `nodes` intervals of equal probability
-    /// (at least 1; default 1, MODEL.md's E[s | s < tau]).
-    pub fn with_switch_nodes(mut self, nodes: usize) -> Self {
-        self.switch_nodes = nodes.max(1);
+    /// The same model with another switch timing (default [`SwitchTiming::Mean`]).
+    pub fn with_timing(mut self, timing: SwitchTiming) -> Self {
+        self.timing = match timing {
+            SwitchTiming::Refined { nodes } => SwitchTiming::Refined {
+                nodes: nodes.max(1),
+            },
+            t => t,
+        };
         self
     }
 
@@ -184,62 +215,114 @@ impl RoboFlagModel {
         self.heading_table[(k * self.kin.ny + iy) * self.kin.nx + ix]
     }
 
+    /// The switching mass's paths through a step of `tau`, into `paths`; their weights sum to
+    /// p_s.
+    fn switch_paths(&self, tau: f64, paths: &mut Vec<SwitchPath>) {
+        paths.clear();
+        let x = self.switch_rate * tau;
+        if x <= 0.0 {
+            return;
+        }
+        match self.timing {
+            SwitchTiming::Mean => {
+                let s = mean_switch_time(self.switch_rate, tau);
+                paths.push(SwitchPath {
+                    weight: switch_probability(self.switch_rate, tau),
+                    legs: [s, tau - s, 0.0],
+                    count: 2,
+                });
+            }
+            SwitchTiming::Refined { nodes } => {
+                // P(N = 1) = x e^-x; P(N >= 2) = 1 - e^-x (1 + x), the latter from the series
+                // x^2/2 - x^3/3 + x^4/8 - x^5/30 when x is small (the closed form cancels).
+                let once = x * (-x).exp();
+                let more = if x < 1e-3 {
+                    x * x * (0.5 - x / 3.0 + x * x / 8.0)
+                } else {
+                    -(-x).exp_m1() - once
+                };
+                for j in 0..nodes {
+                    let s = tau * (j as f64 + 0.5) / nodes as f64;
+                    paths.push(SwitchPath {
+                        weight: once / nodes as f64,
+                        legs: [s, tau - s, 0.0],
+                        count: 2,
+                    });
+                }
+                // By time reversal the last jump is as far from the end as the first from
+                // the start.
+                let first = mean_first_of_several(self.switch_rate, tau);
+                paths.push(SwitchPath {
+                    weight: more,
+                    legs: [first, tau - 2.0 * first, first],
+                    count: 3,
+                });
+            }
+        }
+    }
+
     fn step(&self, grid: &Grid, belief: &mut Belief, tau: f64) {
         let kin = &self.kin;
-        let window = kin.grow_window(grid, belief, tau);
-        let n = window.cells();
-        let bins = kin.bins;
-        let p_keep = (-self.switch_rate * tau).exp();
-        let p_switch = -(-self.switch_rate * tau).exp_m1();
-        let nodes = self.switch_nodes;
         WORK.with(|work| {
             let work = &mut *work.borrow_mut();
+            let mut paths = std::mem::take(&mut work.paths);
+            self.switch_paths(tau, &mut paths);
+            let legs = paths.iter().map(|p| p.count).max().unwrap_or(1);
+            let window = kin.grow_window(grid, belief, tau, legs);
             work.fit(window);
+            let n = window.cells();
+            let bins = kin.bins;
+            let Work {
+                layer,
+                switched,
+                spare,
+                redrawn,
+                zeros,
+                line,
+                ..
+            } = work;
             let (mut cur, mut next) = belief.mass_and_scratch();
             next.fill(0.0);
+            let p_keep = (-self.switch_rate * tau).exp();
             for k in 0..bins {
                 let d = kin.displacement(k, kin.speed * tau);
-                let src = &cur[k * n..(k + 1) * n];
-                let dst = &mut next[k * n..(k + 1) * n];
-                kin.shift_add(src, p_keep, d, dst, window, work);
+                let (src, dst) = (&cur[k * n..(k + 1) * n], &mut next[k * n..(k + 1) * n]);
+                kin.shift_add(src, p_keep, d, dst, window, layer, zeros, line);
             }
-            if p_switch > 0.0 {
-                for j in 0..nodes {
-                    let s = switch_node(self.switch_rate, tau, nodes, j);
-                    let weight = p_switch / nodes as f64;
-                    // First leg: the switching mass moves s on its old heading...
-                    let mut switched = std::mem::take(&mut work.switched);
-                    switched.fill(0.0);
-                    for k in 0..bins {
-                        let d = kin.displacement(k, kin.speed * s);
-                        let src = &cur[k * n..(k + 1) * n];
-                        kin.shift_add(src, weight, d, &mut switched, window, work);
+            for path in &paths {
+                // First leg: the path's share of every heading moves on that heading; where it
+                // arrives, the headings are pooled (the switch forgets the old one).
+                switched.fill(0.0);
+                for k in 0..bins {
+                    let d = kin.displacement(k, kin.speed * path.legs[0]);
+                    let src = &cur[k * n..(k + 1) * n];
+                    kin.shift_add(src, path.weight, d, switched, window, layer, zeros, line);
+                }
+                for (i, &leg) in path.legs[..path.count].iter().enumerate().skip(1) {
+                    let last = i + 1 == path.count;
+                    if !last {
+                        spare.fill(0.0);
                     }
-                    // ...takes a new heading from h(theta | x, y) where it is, and moves the
-                    // rest of the step on that.
-                    let mut redrawn = std::mem::take(&mut work.redrawn);
+                    // Every later leg: a new heading from h(theta | x, y) of the cell reached,
+                    // and that leg's move along it.
                     for k in 0..bins {
-                        let h = &self.heading_table[k * kin.nx * kin.ny..];
-                        for iy in 0..window.ny {
-                            let row = (window.y0 + iy) * kin.nx + window.x0;
-                            let h_row = &h[row..row + window.nx];
-                            let out = &mut redrawn[iy * window.nx..(iy + 1) * window.nx];
-                            let sw = &switched[iy * window.nx..(iy + 1) * window.nx];
-                            for ((o, m), p) in out.iter_mut().zip(sw).zip(h_row) {
-                                *o = m * p;
-                            }
-                        }
-                        let d = kin.displacement(k, kin.speed * (tau - s));
-                        let dst = &mut next[k * n..(k + 1) * n];
-                        kin.shift_add(&redrawn, 1.0, d, dst, window, work);
+                        self.times_heading_probability(switched, k, window, redrawn);
+                        let d = kin.displacement(k, kin.speed * leg);
+                        let dst = if last {
+                            &mut next[k * n..(k + 1) * n]
+                        } else {
+                            &mut spare[..]
+                        };
+                        kin.shift_add(redrawn, 1.0, d, dst, window, layer, zeros, line);
                     }
-                    work.switched = switched;
-                    work.redrawn = redrawn;
+                    if !last {
+                        std::mem::swap(switched, spare);
+                    }
                 }
             }
             std::mem::swap(&mut cur, &mut next);
             let mut in_scratch = true;
-            if kin.heading_blur(tau, work) {
+            if kin.heading_kernel(tau, &mut work.heading_kernel) {
                 heading_blur(cur, next, bins, &work.heading_kernel);
                 in_scratch = !in_scratch;
                 std::mem::swap(&mut cur, &mut next);
@@ -248,13 +331,29 @@ impl RoboFlagModel {
             if in_scratch {
                 belief.swap_scratch();
             }
+            work.paths = paths;
         });
+    }
+
+    /// out = mass * h(k | cell) over `window`.
+    fn times_heading_probability(&self, mass: &[f64], k: usize, window: Window, out: &mut [f64]) {
+        let (nx, ny) = (self.kin.nx, self.kin.ny);
+        let h = &self.heading_table[k * nx * ny..(k + 1) * nx * ny];
+        for iy in 0..window.ny {
+            let row = (window.y0 + iy) * nx + window.x0;
+            let local = iy * window.nx..(iy + 1) * window.nx;
+            let h_row = &h[row..row + window.nx];
+            for ((o, m), p) in out[local.clone()].iter_mut().zip(&mass[local]).zip(h_row) {
+                *o = m * p;
+            }
+        }
     }
 }
 
 impl MotionModel for RoboFlagModel {
     fn predict(&self, grid: &Grid, belief: &mut Belief, tau: f64) {
-        self.kin.in_steps(grid, belief, tau, |b, t| self.step(grid, b, t));
+        self.kin
+            .in_steps(grid, belief, tau, |b, t| self.step(grid, b, t));
     }
 
     fn reach(&self, tau: f64) -> f64 {
@@ -288,7 +387,7 @@ impl ConstantVelocityModel {
 
     fn step(&self, grid: &Grid, belief: &mut Belief, tau: f64) {
         let kin = &self.kin;
-        let window = kin.grow_window(grid, belief, tau);
+        let window = kin.grow_window(grid, belief, tau, 1);
         let n = window.cells();
         let bins = kin.bins;
         WORK.with(|work| {
@@ -296,7 +395,7 @@ impl ConstantVelocityModel {
             work.fit(window);
             let (mut cur, mut next) = belief.mass_and_scratch();
             let mut in_scratch = false;
-            let blur = kin.heading_blur(0.5 * tau, work);
+            let blur = kin.heading_kernel(0.5 * tau, &mut work.heading_kernel);
             if blur {
                 heading_blur(cur, next, bins, &work.heading_kernel);
                 in_scratch = !in_scratch;
@@ -305,9 +404,17 @@ impl ConstantVelocityModel {
             next.fill(0.0);
             for k in 0..bins {
                 let d = kin.displacement(k, kin.speed * tau);
-                let src = &cur[k * n..(k + 1) * n];
-                let dst = &mut next[k * n..(k + 1) * n];
-                kin.shift_add(src, 1.0, d, dst, window, work);
+                let (src, dst) = (&cur[k * n..(k + 1) * n], &mut next[k * n..(k + 1) * n]);
+                kin.shift_add(
+                    src,
+                    1.0,
+                    d,
+                    dst,
+                    window,
+                    &mut work.layer,
+                    &work.zeros,
+                    &mut work.line,
+                );
             }
             in_scratch = !in_scratch;
             std::mem::swap(&mut cur, &mut next);
@@ -326,7 +433,8 @@ impl ConstantVelocityModel {
 
 impl MotionModel for ConstantVelocityModel {
     fn predict(&self, grid: &Grid, belief: &mut Belief, tau: f64) {
-        self.kin.in_steps(grid, belief, tau, |b, t| self.step(grid, b, t));
+        self.kin
+            .in_steps(grid, belief, tau, |b, t| self.step(grid, b, t));
     }
 
     fn reach(&self, tau: f64) -> f64 {
@@ -357,58 +465,90 @@ pub fn mean_switch_time(rate: f64, tau: f64) -> f64 {
     }
 }
 
-/// The switch time of node `j` of `nodes`: [0, tau) is cut into `nodes` intervals that each hold
-/// 1/nodes of the truncated exponential, and the node is its interval's conditional mean (by
-/// memorylessness, a + E[s | s < b - a] on [a, b)). One node is E[s | s < tau].
-fn switch_node(rate: f64, tau: f64, nodes: usize, j: usize) -> f64 {
-    if nodes == 1 || rate * tau < 1e-12 {
-        return if nodes == 1 {
-            mean_switch_time(rate, tau)
-        } else {
-            tau * (j as f64 + 0.5) / nodes as f64
-        };
+/// E[s_1 | N >= 2] (s): the mean first jump time of a Poisson process of `rate` (1/s) inside a
+/// step of `tau` seconds, given at least two jumps in it.
+///
+/// Given N = n jumps they are n uniform points, so E[s_1 | N = n] = tau / (n + 1). With
+/// x = rate*tau and P(N = n) = e^-x x^n / n!, sum_n P(n) / (n + 1) = (1 - e^-x) / x, hence
+/// E[s_1 | N >= 2] = tau ((1 - e^-x)/x - e^-x (1 + x/2)) / (1 - e^-x (1 + x)),
+/// which tends to tau/3 (the smaller of two uniform points) as x -> 0; below x = 1e-3 the
+/// series tau (1/3 - x/36) replaces the cancelling closed form.
+pub fn mean_first_of_several(rate: f64, tau: f64) -> f64 {
+    let x = rate * tau;
+    if x < 1e-3 {
+        return tau * (1.0 / 3.0 - x / 36.0);
     }
-    let p = switch_probability(rate, tau);
-    // Quantile of the exponential truncated to [0, tau): F^-1(u) = -ln(1 - u p) / rate.
-    let quantile = |u: f64| -(-u * p).ln_1p() / rate;
-    let a = quantile(j as f64 / nodes as f64);
-    let b = if j + 1 == nodes {
-        tau
-    } else {
-        quantile((j + 1) as f64 / nodes as f64)
-    };
-    a + mean_switch_time(rate, b - a)
+    let e = (-x).exp();
+    let num = -(-x).exp_m1() / x - e * (1.0 + 0.5 * x);
+    let den = -(-x).exp_m1() - x * e;
+    tau * num / den
 }
 
 /// h(theta | x, y) of [`RoboFlagModel`] for cell (ix, iy): entry k is the probability that the
 /// direction from a point of the cell to a point uniform over R falls in heading bin k, averaged
-/// over the cell. Computed exactly per point (the area of R inside the bin's wedge, over |R|)
-/// and averaged over a g x g midpoint grid of the cell (g = 8 within three cells of a wall,
-/// where h changes fastest, else 3).
+/// over the cell. Exact per point (the area of R inside the bin's wedge, over |R|), averaged
+/// over a g x g midpoint grid of the cell ([`subdivisions`]).
 pub fn heading_distribution(grid: &Grid, ix: usize, iy: usize) -> Vec<f64> {
+    let edges = BinEdges::new(grid);
     let mut out = vec![0.0; grid.heading_bins];
-    let from_wall = ix.min(iy).min(grid.nx - 1 - ix).min(grid.ny - 1 - iy);
-    let g = if from_wall < 3 { 8 } else { 3 };
-    cell_heading_distribution(grid, ix, iy, g, &mut out);
+    let g = subdivisions(grid, ix, iy);
+    cell_heading_distribution(grid, &edges, ix, iy, g, &mut out);
     out
 }
 
-/// The g x g midpoint average over cell (ix, iy) of the exact per-point wedge probabilities.
-fn cell_heading_distribution(grid: &Grid, ix: usize, iy: usize, g: usize, out: &mut [f64]) {
+/// Points per side averaged over in cell (ix, iy): 8 within three cells of a wall, where h
+/// changes fastest, else 2 (the unit tests bound the error of either against 32).
+fn subdivisions(grid: &Grid, ix: usize, iy: usize) -> usize {
+    let from_wall = ix.min(iy).min(grid.nx - 1 - ix).min(grid.ny - 1 - iy);
+    if from_wall < 3 {
+        8
+    } else {
+        2
+    }
+}
+
+/// The upper edge of every heading bin, (k + 1/2) d_theta, with its tangent and cotangent.
+#[derive(Debug, Clone)]
+struct BinEdges {
+    angle: Vec<f64>,
+    tan: Vec<f64>,
+    cot: Vec<f64>,
+}
+
+impl BinEdges {
+    fn new(grid: &Grid) -> Self {
+        let angle: Vec<f64> = (0..grid.heading_bins)
+            .map(|k| (k as f64 + 0.5) * grid.d_theta())
+            .collect();
+        let tan = angle.iter().map(|a| a.tan()).collect();
+        let cot = angle.iter().map(|a| 1.0 / a.tan()).collect();
+        Self { angle, tan, cot }
+    }
+}
+
+/// The g x g midpoint average over cell (ix, iy) of the exact per-point bin probabilities.
+fn cell_heading_distribution(
+    grid: &Grid,
+    edges: &BinEdges,
+    ix: usize,
+    iy: usize,
+    g: usize,
+    out: &mut [f64],
+) {
     let (length, width) = (grid.length(), grid.width());
     let res = grid.resolution;
-    let d_theta = grid.d_theta();
+    let bins = grid.heading_bins;
+    let mut swept = vec![0.0; bins];
     out.iter_mut().for_each(|o| *o = 0.0);
     for sy in 0..g {
         for sx in 0..g {
             let px = (ix as f64 + (sx as f64 + 0.5) / g as f64) * res;
             let py = (iy as f64 + (sy as f64 + 0.5) / g as f64) * res;
-            let sweep = Sweep::new(px, py, length, width);
-            // Bin k covers [(k - 0.5) d_theta, (k + 0.5) d_theta): bin 0 wraps through angle
-            // 0, so its lower edge's cumulative area is taken one turn back.
-            let mut lower = sweep.area_to(TAU - 0.5 * d_theta) - sweep.total;
-            for (k, o) in out.iter_mut().enumerate() {
-                let upper = sweep.area_to((k as f64 + 0.5) * d_theta);
+            swept_areas(px, py, length, width, edges, &mut swept);
+            // Bin k covers [(k - 1/2) d_theta, (k + 1/2) d_theta): bin 0 wraps through angle
+            // 0, so its lower edge is the last upper edge one turn back.
+            let mut lower = swept[bins - 1] - length * width;
+            for (o, &upper) in out.iter_mut().zip(&swept) {
                 *o += upper - lower;
                 lower = upper;
             }
@@ -418,90 +558,79 @@ fn cell_heading_distribution(grid: &Grid, ix: usize, iy: usize, g: usize, out: &
     out.iter_mut().for_each(|o| *o /= total);
 }
 
-/// h(k | cell) for every cell, `[k][iy][ix]` over the whole field.
+/// The area of the field [0, length] x [0, width] swept by a ray from the inside point
+/// (px, py) turning counter-clockwise from angle 0 to each bin edge, into `out`.
+///
+/// With r, t, l, b the distances to the right, top, left and bottom walls, the ray meets the
+/// right wall up to the corner angle a1 = atan2(t, r), the top one up to a2 = pi - atan2(t, l),
+/// the left one up to a3 = pi + atan2(b, l), the bottom one up to a4 = 2 pi - atan2(b, r), and
+/// the right one again. Between angles a and phi in front of a wall at distance d with normal
+/// angle n it sweeps the triangle int_a^phi d^2 / (2 cos^2(u - n)) du
+/// = d^2/2 (tan(phi - n) - tan(a - n)); the corner angles' tangents are ratios of the
+/// distances, so only the edges' own tan and cot are needed:
+///   [0, a1):  r^2/2 tan(phi)                      (r t / 2 at a1)
+///   [a1, a2): r t/2 + t (r - t cot(phi)) / 2      (+ t (r + l) / 2 at a2)
+///   [a2, a3): ... + l (l tan(phi) + t) / 2        (+ l (t + b) / 2 at a3)
+///   [a3, a4): ... + b (l - b cot(phi)) / 2        (+ b (l + r) / 2 at a4)
+///   [a4, 2pi): ... + r (r tan(phi) + b) / 2       (+ r b / 2: (r + l)(t + b) in all).
+fn swept_areas(px: f64, py: f64, length: f64, width: f64, edges: &BinEdges, out: &mut [f64]) {
+    let (r, t, l, b) = (length - px, width - py, px, py);
+    let corner = [
+        t.atan2(r),
+        PI - t.atan2(l),
+        PI + b.atan2(l),
+        TAU - b.atan2(r),
+    ];
+    let c1 = 0.5 * r * t;
+    let c2 = c1 + 0.5 * t * (r + l);
+    let c3 = c2 + 0.5 * l * (t + b);
+    let c4 = c3 + 0.5 * b * (l + r);
+    let mut piece = 0;
+    for (j, o) in out.iter_mut().enumerate() {
+        let phi = edges.angle[j];
+        while piece < 4 && phi >= corner[piece] {
+            piece += 1;
+        }
+        let (tan, cot) = (edges.tan[j], edges.cot[j]);
+        *o = match piece {
+            0 => 0.5 * r * r * tan,
+            1 => c1 + 0.5 * t * (r - t * cot),
+            2 => c2 + 0.5 * l * (l * tan + t),
+            3 => c3 + 0.5 * b * (l - b * cot),
+            _ => c4 + 0.5 * r * (r * tan + b),
+        };
+    }
+}
+
+/// h(k | cell) for every cell, `[k][iy][ix]` over the whole field. The field is symmetric
+/// about its two midlines: mirroring y maps bin k to bin -k, mirroring x (with an even bin count,
+/// so that pi is a bin centre) maps it to bin K/2 - k; only one quarter is computed.
 fn heading_table(grid: &Grid) -> Vec<f64> {
-    let (nx, ny) = (grid.nx, grid.ny);
+    let (nx, ny, bins) = (grid.nx, grid.ny, grid.heading_bins);
+    let edges = BinEdges::new(grid);
     let mut table = vec![0.0; grid.cells()];
-    for iy in 0..ny {
-        for ix in 0..nx {
-            let h = heading_distribution(grid, ix, iy);
-            for (k, p) in h.into_iter().enumerate() {
-                table[(k * ny + iy) * nx + ix] = p;
+    let mut h = vec![0.0; bins];
+    let mirror_x = bins % 2 == 0;
+    let x_end = if mirror_x { nx.div_ceil(2) } else { nx };
+    for iy in 0..ny.div_ceil(2) {
+        for ix in 0..x_end {
+            let g = subdivisions(grid, ix, iy);
+            cell_heading_distribution(grid, &edges, ix, iy, g, &mut h);
+            let mut put = |jx: usize, jy: usize, map: &dyn Fn(usize) -> usize| {
+                for (k, p) in h.iter().enumerate() {
+                    table[(map(k) * ny + jy) * nx + jx] = *p;
+                }
+            };
+            let (mx, my) = (nx - 1 - ix, ny - 1 - iy);
+            put(ix, iy, &|k| k);
+            put(ix, my, &|k| (bins - k) % bins);
+            if mirror_x {
+                put(mx, iy, &|k| (bins / 2 + bins - k) % bins);
+                put(mx, my, &|k| (bins / 2 + k) % bins);
             }
         }
     }
     table
-}
-
-/// The area of the rectangle [0, length] x [0, width] swept by a ray from an inside point
-/// (px, py) turning counter-clockwise from angle 0.
-///
-/// The ray at angle phi meets one wall; the part of R between angles a and b that lies in front
-/// of a wall at perpendicular distance d, normal angle n, is the triangle area
-/// int_a^b d^2 / (2 cos^2(phi - n)) dphi = d^2/2 (tan(b - n) - tan(a - n)).
-/// The walls take turns at the corner angles, so the swept area is a sum of such terms.
-#[derive(Debug, Clone, Copy)]
-struct Sweep {
-    /// Angles where the ray starts to meet each wall: right, top, left, bottom, right again.
-    start: [f64; 5],
-    /// Area swept up to each start angle.
-    cum: [f64; 5],
-    /// Perpendicular distance and normal angle of the wall met after each start.
-    dist: [f64; 5],
-    normal: [f64; 5],
-    /// length * width.
-    total: f64,
-}
-
-impl Sweep {
-    fn new(px: f64, py: f64, length: f64, width: f64) -> Self {
-        let (right, top, left, bottom) = (length - px, width - py, px, py);
-        let start = [
-            0.0,
-            top.atan2(right),
-            PI - top.atan2(left),
-            PI + bottom.atan2(left),
-            TAU - bottom.atan2(right),
-        ];
-        let dist = [right, top, left, bottom, right];
-        let normal = [0.0, FRAC_PI_2, PI, 1.5 * PI, TAU];
-        let mut sweep = Self {
-            start,
-            cum: [0.0; 5],
-            dist,
-            normal,
-            total: length * width,
-        };
-        for i in 0..4 {
-            sweep.cum[i + 1] = sweep.cum[i] + sweep.piece(i, start[i + 1]);
-        }
-        sweep
-    }
-
-    /// Area swept inside piece i from its start to angle phi.
-    fn piece(&self, i: usize, phi: f64) -> f64 {
-        let d = self.dist[i];
-        if d == 0.0 {
-            return 0.0;
-        }
-        0.5 * d * d * ((phi - self.normal[i]).tan() - (self.start[i] - self.normal[i]).tan())
-    }
-
-    /// Area swept from angle 0 to `phi` in [0, 2*pi].
-    fn area_to(&self, phi: f64) -> f64 {
-        let i = (1..5).rev().find(|&i| phi >= self.start[i]).unwrap_or(0);
-        self.cum[i] + self.piece(i, phi)
-    }
-
-    /// Area inside the wedge of angles [lo, hi] (lo <= hi <= lo + 2*pi, any real angles).
-    #[cfg(test)]
-    fn wedge(&self, lo: f64, hi: f64) -> f64 {
-        let unwrapped = |phi: f64| {
-            let turns = (phi / TAU).floor();
-            self.area_to(phi - turns * TAU) + turns * self.total
-        };
-        unwrapped(hi) - unwrapped(lo)
-    }
 }
 
 /// What both models share: the grid's shape, the speed, the shift scheme and the noise.
@@ -572,16 +701,17 @@ impl Kinematics {
             "motion model built for another grid"
         );
         assert_eq!(belief.heading_bins(), self.bins, "belief of another grid");
-        if !(tau > 0.0) || !tau.is_finite() {
+        if tau.is_nan() || tau <= 0.0 || tau.is_infinite() {
             debug_assert!(tau == 0.0, "predict by tau = {tau}");
             return;
         }
         let steps = (tau / self.dt * (1.0 - 1e-12)).ceil().max(1.0) as usize;
         let sub = tau / steps as f64;
+        let start = belief.time;
         for _ in 0..steps {
             step(belief, sub);
-            belief.time += sub;
         }
+        belief.time = start + tau;
     }
 
     /// Kernel radius (cells) of the position blur for a step of `tau`, 0 without one.
@@ -594,20 +724,20 @@ impl Kinematics {
         }
     }
 
-    /// Grows the belief's window by the step's reach, one cell for the fractional split and the
-    /// blur radius, clipped to the field; returns it.
-    fn grow_window(&self, grid: &Grid, belief: &mut Belief, tau: f64) -> Window {
-        let margin = self.margin(tau);
-        let window = belief.window().grown(margin, grid);
+    /// Grows the belief's window by the step's margin ([`Kinematics::margin`]), clipped to the
+    /// field; returns it.
+    fn grow_window(&self, grid: &Grid, belief: &mut Belief, tau: f64, legs: usize) -> Window {
+        let window = belief.window().grown(self.margin(tau, legs), grid);
         belief.grow_to(window);
         window
     }
 
-    /// Cells a window grows by per step of `tau`: the reach speed*tau rounded up (one cell
-    /// covers the fractional split of a leg; two legs add at most one more), plus the blur.
-    fn margin(&self, tau: f64) -> usize {
+    /// Cells a window grows by per step of `tau` whose paths have at most `legs` legs: the
+    /// reach speed*tau rounded up, plus one cell for the fractional split (each leg after the
+    /// first can overshoot its share of the reach by up to one more), plus the blur radius.
+    fn margin(&self, tau: f64, legs: usize) -> usize {
         (self.speed * tau / self.resolution - 1e-9).ceil().max(0.0) as usize
-            + 1
+            + legs.saturating_sub(1).max(1)
             + self.blur_radius(tau)
     }
 
@@ -618,7 +748,9 @@ impl Kinematics {
         (c * scale, s * scale)
     }
 
-    /// dst += shift(scale * src) by `d` cells over `window`, x then y.
+    /// dst += shift(scale * src) by `d` cells over `window`, x then y; `layer` is a work layer,
+    /// `zeros` a row of zeros at least as long as the window is wide.
+    #[allow(clippy::too_many_arguments)]
     fn shift_add(
         &self,
         src: &[f64],
@@ -626,35 +758,29 @@ impl Kinematics {
         d: (f64, f64),
         dst: &mut [f64],
         window: Window,
-        work: &mut Work,
+        layer: &mut [f64],
+        zeros: &[f64],
+        line: &mut LineWork,
     ) {
         let (nx, ny) = (window.nx, window.ny);
-        let layer = &mut work.layer;
         layer.fill(0.0);
         let walls_x = (window.x0 == 0, window.x1() == self.nx);
         for iy in 0..ny {
             let row = iy * nx..(iy + 1) * nx;
-            remap_row(
-                &src[row.clone()],
-                scale,
-                d.0,
-                self.scheme,
-                &mut layer[row],
-                walls_x,
-            );
+            let (src, out) = (&src[row.clone()], &mut layer[row]);
+            remap_row(src, scale, d.0, self.scheme, out, walls_x, line);
         }
         let walls_y = (window.y0 == 0, window.y1() == self.ny);
-        remap_columns(layer, nx, ny, d.1, self.scheme, dst, &work.zeros, walls_y);
+        remap_columns(layer, nx, ny, d.1, self.scheme, dst, zeros, walls_y, line);
     }
 
-    /// Builds the heading blur's kernel for `tau` seconds into `work`; false if there is none.
-    fn heading_blur(&self, tau: f64, work: &mut Work) -> bool {
+    /// Builds the heading blur's kernel for `tau` seconds; false if there is none.
+    fn heading_kernel(&self, tau: f64, kernel: &mut Vec<f64>) -> bool {
         let sigma = self.heading_noise * tau.sqrt() / self.d_theta;
         if sigma < 1e-6 {
             return false;
         }
         // Wrapped normal: each offset's bin-integrated weight folded modulo the bin count.
-        let kernel = &mut work.heading_kernel;
         kernel.clear();
         kernel.resize(self.bins, 0.0);
         let r = (6.0 * sigma).ceil() as isize;
@@ -684,30 +810,21 @@ impl Kinematics {
         let total: f64 = kernel.iter().sum();
         kernel.iter_mut().for_each(|w| *w /= total);
         let (nx, ny) = (window.nx, window.ny);
-        let n = window.cells();
         let layer = &mut work.layer;
-        for m in mass.chunks_exact_mut(n) {
+        for m in mass.chunks_exact_mut(window.cells()) {
             layer.fill(0.0);
-            for iy in 0..ny {
-                for ix in 0..nx {
-                    let v = m[iy * nx + ix];
-                    if v == 0.0 {
-                        continue;
-                    }
-                    for (j, w) in kernel.iter().enumerate() {
-                        let t = (ix as isize + j as isize - r as isize).clamp(0, nx as isize - 1);
-                        layer[iy * nx + t as usize] += v * w;
-                    }
+            for (src, dst) in m.chunks_exact(nx).zip(layer.chunks_exact_mut(nx)) {
+                for (j, &w) in kernel.iter().enumerate() {
+                    add_shifted(dst, src, j as isize - r as isize, w);
                 }
             }
             m.fill(0.0);
             for iy in 0..ny {
-                for (j, w) in kernel.iter().enumerate() {
+                let src = &layer[iy * nx..(iy + 1) * nx];
+                for (j, &w) in kernel.iter().enumerate() {
                     let t = (iy as isize + j as isize - r as isize).clamp(0, ny as isize - 1);
-                    let t = t as usize;
-                    for ix in 0..nx {
-                        m[t * nx + ix] += layer[iy * nx + ix] * w;
-                    }
+                    let dst = &mut m[t as usize * nx..(t as usize + 1) * nx];
+                    dst.iter_mut().zip(src).for_each(|(d, s)| *d += w * s);
                 }
             }
         }
@@ -747,73 +864,181 @@ fn split_shift(d: f64) -> (isize, f64) {
     }
 }
 
-/// Mass of the right part, of length c, of a cell of mass m0 whose neighbours hold
-/// m_{-2}, m_{-1}, m_{+1}, m_{+2}, under `scheme`'s reconstruction; clipped to [0, m0].
-#[inline]
-fn right_piece(scheme: ShiftScheme, s: [f64; 5], c: f64) -> f64 {
-    let m = s[2];
-    if m <= 0.0 {
-        return 0.0;
-    }
-    let f = match scheme {
-        ShiftScheme::Bilinear => c * m,
+/// The right part's mass, for a fractional shift c, of every cell of one line (a row, or a
+/// row of a column pass), under `scheme`; clipped to [0, m] so no piece is negative.
+///
+/// `at(j)` is the line's cell j for j in -2..len+2 (zero beyond the window and the walls);
+/// cells are given as whole slices (`minus2, minus1, mid, plus1, plus2`, each `len` long, the
+/// line shifted by -2..=2) so the loops vectorise for rows and columns alike.
+#[allow(clippy::too_many_arguments)]
+fn right_pieces(
+    scheme: ShiftScheme,
+    c: f64,
+    minus2: &[f64],
+    minus1: &[f64],
+    mid: &[f64],
+    plus1: &[f64],
+    plus2: &[f64],
+    out: &mut [f64],
+) {
+    match scheme {
+        ShiftScheme::Bilinear => {
+            for (o, m) in out.iter_mut().zip(mid) {
+                *o = c * m;
+            }
+        }
         ShiftScheme::LinearLimited => {
             // Profile m + sigma (xi - 1/2) on xi in [0, 1]: its integral over [1 - c, 1] is
-            // c m + c (1 - c) sigma / 2.
-            let (a, b) = (m - s[1], s[3] - m);
-            let slope = if a * b <= 0.0 {
-                0.0
-            } else {
-                let mag = (2.0 * a.abs()).min(2.0 * b.abs()).min(0.5 * (a + b).abs());
-                mag.copysign(a)
-            };
-            c * m + 0.5 * c * (1.0 - c) * slope
+            // c m + c (1 - c) sigma / 2, sigma the monotonised-central slope.
+            let k = 0.5 * c * (1.0 - c);
+            for (((o, &m), &a), &b) in out.iter_mut().zip(mid).zip(minus1).zip(plus1) {
+                let (dl, dr) = (m - a, b - m);
+                let slope = if dl * dr <= 0.0 {
+                    0.0
+                } else {
+                    (2.0 * dl.abs())
+                        .min(2.0 * dr.abs())
+                        .min(0.5 * (dl + dr).abs())
+                        .copysign(dl)
+                };
+                *o = (c * m + k * slope).clamp(0.0, m);
+            }
         }
         ShiftScheme::Parabolic => {
-            // Edge values from the cumulative mass interpolated by a cubic through four
-            // neighbours: a_{i+1/2} = 7/12 (m_i + m_{i+1}) - 1/12 (m_{i-1} + m_{i+2}).
-            let left = (7.0 * (s[1] + s[2]) - (s[0] + s[3])) / 12.0;
-            let right = (7.0 * (s[2] + s[3]) - (s[1] + s[4])) / 12.0;
-            // Parabola p(xi) = aL + xi (da + a6 (1 - xi)) with mean m (PPM); its integral over
-            // [1 - c, 1] is c (aR - c/2 (da - (1 - 2c/3) a6)).
-            let da = right - left;
-            let a6 = 6.0 * (m - 0.5 * (left + right));
-            c * (right - 0.5 * c * (da - (1.0 - 2.0 * c / 3.0) * a6))
+            // Edge values from the cumulative mass interpolated by a cubic through the four
+            // nearest cell edges: a_{i+1/2} = 7/12 (m_i + m_{i+1}) - 1/12 (m_{i-1} + m_{i+2}).
+            // The parabola p(xi) = aL + xi (da + a6 (1 - xi)) with mean m (PPM) has over
+            // [1 - c, 1] the integral c (aR - c/2 (da - (1 - 2c/3) a6)).
+            let (k1, k2) = (0.5 * c, 1.0 - 2.0 * c / 3.0);
+            for i in 0..out.len() {
+                let m = mid[i];
+                let left = (7.0 * (minus1[i] + m) - (minus2[i] + plus1[i])) / 12.0;
+                let right = (7.0 * (m + plus1[i]) - (minus1[i] + plus2[i])) / 12.0;
+                let da = right - left;
+                let a6 = 6.0 * m - 3.0 * (left + right);
+                out[i] = (c * (right - k1 * (da - k2 * a6))).clamp(0.0, m.max(0.0));
+            }
         }
-    };
-    f.clamp(0.0, m)
+    }
+}
+
+/// Restores a line's first moment: makes the right pieces sum to c times the line's mass, as
+/// they do before the [0, m] clip (the PPM corrections telescope), keeping every piece in
+/// [0, m]. A deficit is added in proportion to each cell's headroom m - F, an excess taken back
+/// in proportion to F; both have room (headroom (1 - c) * mass + deficit, pieces c * mass +
+/// excess). Without it a sharp belief's mean drifts: a one-cell belief moved diagonally ran
+/// 0.18 m ahead in six steps.
+fn restore_first_moment(c: f64, mass: f64, pieces: f64) -> (f64, f64) {
+    let deficit = c * mass - pieces;
+    if deficit > 0.0 {
+        let headroom = mass - pieces;
+        (deficit / headroom, 0.0)
+    } else if deficit < 0.0 {
+        (0.0, deficit / pieces)
+    } else {
+        (0.0, 0.0)
+    }
+}
+
+/// dst[clamp(i + offset)] += scale * src[i] for every i: the pieces that would land beyond an
+/// end of `dst` stay in its end cell.
+fn add_shifted(dst: &mut [f64], src: &[f64], offset: isize, scale: f64) {
+    let len = dst.len() as isize;
+    let lo = (-offset).clamp(0, len) as usize;
+    let hi = (len - offset).clamp(0, len) as usize;
+    if lo < hi {
+        let to = &mut dst[(lo as isize + offset) as usize..(hi as isize + offset) as usize];
+        for (d, s) in to.iter_mut().zip(&src[lo..hi]) {
+            *d += scale * s;
+        }
+    }
+    // Without overlap lo == hi (0 or len): everything is below or above.
+    let below: f64 = src[..lo].iter().sum();
+    if below != 0.0 {
+        dst[0] += scale * below;
+    }
+    let above: f64 = src[hi..].iter().sum();
+    if above != 0.0 {
+        dst[len as usize - 1] += scale * above;
+    }
+}
+
+/// Row buffers for one line remap.
+#[derive(Debug, Default)]
+struct LineWork {
+    /// The row with two zeros each side.
+    padded: Vec<f64>,
+    right: Vec<f64>,
+    left: Vec<f64>,
+    /// Right pieces of a whole layer (column pass).
+    pieces: Vec<f64>,
+    column_mass: Vec<f64>,
+    column_pieces: Vec<f64>,
 }
 
 /// dst += scale * row shifted by `d` cells. A piece that would land beyond the row's end stays
 /// in the end cell; `walls` says which ends are field walls (elsewhere the window's margin
 /// keeps every piece inside).
-fn remap_row(row: &[f64], scale: f64, d: f64, scheme: ShiftScheme, dst: &mut [f64], walls: (bool, bool)) {
-    let len = row.len() as isize;
+fn remap_row(
+    row: &[f64],
+    scale: f64,
+    d: f64,
+    scheme: ShiftScheme,
+    dst: &mut [f64],
+    walls: (bool, bool),
+    work: &mut LineWork,
+) {
+    let len = row.len();
     let (n, c) = split_shift(d);
-    let at = |i: isize| if (0..len).contains(&i) { row[i as usize] } else { 0.0 };
-    for i in 0..len {
-        let m = row[i as usize];
-        if m == 0.0 {
-            continue;
-        }
-        let right = if c > 0.0 {
-            right_piece(scheme, [at(i - 2), at(i - 1), m, at(i + 1), at(i + 2)], c)
-        } else {
-            0.0
-        };
-        let t = i + n;
-        debug_assert!(
-            (t >= 0 || walls.0) && ((t + (c > 0.0) as isize) < len || walls.1),
-            "shift leaves the window"
-        );
-        dst[t.clamp(0, len - 1) as usize] += scale * (m - right);
-        if right > 0.0 {
-            dst[(t + 1).clamp(0, len - 1) as usize] += scale * right;
-        }
+    debug_assert!(
+        walls.0
+            || row
+                .iter()
+                .position(|&m| m != 0.0)
+                .is_none_or(|i| i as isize + n >= 0),
+        "shift leaves the window"
+    );
+    debug_assert!(
+        walls.1
+            || row
+                .iter()
+                .rposition(|&m| m != 0.0)
+                .is_none_or(|i| i as isize + n + ((c > 0.0) as isize) < len as isize),
+        "shift leaves the window"
+    );
+    if c == 0.0 {
+        add_shifted(dst, row, n, scale);
+        return;
     }
+    let p = &mut work.padded;
+    p.clear();
+    p.extend_from_slice(&[0.0, 0.0]);
+    p.extend_from_slice(row);
+    p.extend_from_slice(&[0.0, 0.0]);
+    work.right.resize(len, 0.0);
+    work.left.resize(len, 0.0);
+    right_pieces(
+        scheme,
+        c,
+        &p[0..len],
+        &p[1..len + 1],
+        &p[2..len + 2],
+        &p[3..len + 3],
+        &p[4..len + 4],
+        &mut work.right,
+    );
+    let mass: f64 = row.iter().sum();
+    let pieces: f64 = work.right.iter().sum();
+    let (up, down) = restore_first_moment(c, mass, pieces);
+    for ((l, &m), r) in work.left.iter_mut().zip(row).zip(work.right.iter_mut()) {
+        *r += up * (m - *r) + down * *r;
+        *l = m - *r;
+    }
+    add_shifted(dst, &work.left, n, scale);
+    add_shifted(dst, &work.right, n + 1, scale);
 }
 
-/// dst += layer (nx by ny, rows of nx) shifted by `d` cells along y; pieces beyond the first or
+/// dst += layer (`ny` rows of `nx`) shifted by `d` cells along y; pieces beyond the first or
 /// last row stay there.
 #[allow(clippy::too_many_arguments)]
 fn remap_columns(
@@ -825,6 +1050,7 @@ fn remap_columns(
     dst: &mut [f64],
     zeros: &[f64],
     walls: (bool, bool),
+    work: &mut LineWork,
 ) {
     let len = ny as isize;
     let (n, c) = split_shift(d);
@@ -835,32 +1061,77 @@ fn remap_columns(
             &zeros[..nx]
         }
     };
-    for iy in 0..len {
-        let t = iy + n;
-        let src = row(iy);
-        if src.iter().all(|&m| m == 0.0) {
-            continue;
+    if c == 0.0 {
+        for iy in 0..len {
+            let t0 = (iy + n).clamp(0, len - 1) as usize;
+            let out = &mut dst[t0 * nx..(t0 + 1) * nx];
+            out.iter_mut().zip(row(iy)).for_each(|(o, m)| *o += m);
         }
+        return;
+    }
+    // Right pieces of every row, and per column the mass and the pieces' sum.
+    work.pieces.resize(nx * ny, 0.0);
+    work.column_mass.clear();
+    work.column_mass.resize(nx, 0.0);
+    work.column_pieces.clear();
+    work.column_pieces.resize(nx, 0.0);
+    for iy in 0..len {
+        let i = iy as usize;
+        let out = &mut work.pieces[i * nx..(i + 1) * nx];
+        let src = row(iy);
+        right_pieces(
+            scheme,
+            c,
+            row(iy - 2),
+            row(iy - 1),
+            src,
+            row(iy + 1),
+            row(iy + 2),
+            out,
+        );
+        work.column_mass
+            .iter_mut()
+            .zip(src)
+            .for_each(|(a, m)| *a += m);
+        work.column_pieces
+            .iter_mut()
+            .zip(out.iter())
+            .for_each(|(a, f)| *a += f);
+    }
+    // Per column, the first-moment fix-up factors, kept in the two sum buffers.
+    for (m, f) in work
+        .column_mass
+        .iter_mut()
+        .zip(work.column_pieces.iter_mut())
+    {
+        (*m, *f) = restore_first_moment(c, *m, *f);
+    }
+    for iy in 0..len {
+        let src = row(iy);
+        let t = iy + n;
         debug_assert!(
-            (t >= 0 || walls.0) && ((t + (c > 0.0) as isize) < len || walls.1),
+            src.iter().all(|&m| m == 0.0) || ((t >= 0 || walls.0) && ((t + 1) < len || walls.1)),
             "shift leaves the window"
         );
         let t0 = t.clamp(0, len - 1) as usize;
         let t1 = (t + 1).clamp(0, len - 1) as usize;
-        if c == 0.0 {
-            let out = &mut dst[t0 * nx..(t0 + 1) * nx];
-            out.iter_mut().zip(src).for_each(|(o, m)| *o += m);
-            continue;
+        let i = iy as usize;
+        let pieces = &mut work.pieces[i * nx..(i + 1) * nx];
+        for (((f, &m), up), down) in pieces
+            .iter_mut()
+            .zip(src)
+            .zip(&work.column_mass)
+            .zip(&work.column_pieces)
+        {
+            *f += up * (m - *f) + down * *f;
         }
-        let (m2, m1, p1, p2) = (row(iy - 2), row(iy - 1), row(iy + 1), row(iy + 2));
-        for ix in 0..nx {
-            let m = src[ix];
-            if m == 0.0 {
-                continue;
-            }
-            let right = right_piece(scheme, [m2[ix], m1[ix], m, p1[ix], p2[ix]], c);
-            dst[t0 * nx + ix] += m - right;
-            dst[t1 * nx + ix] += right;
+        let out = &mut dst[t0 * nx..(t0 + 1) * nx];
+        for ((o, m), f) in out.iter_mut().zip(src).zip(pieces.iter()) {
+            *o += m - f;
+        }
+        let out = &mut dst[t1 * nx..(t1 + 1) * nx];
+        for (o, f) in out.iter_mut().zip(pieces.iter()) {
+            *o += f;
         }
     }
 }
@@ -871,21 +1142,30 @@ fn remap_columns(
 struct Work {
     /// One layer: the x-pass's output, the blur's intermediate.
     layer: Vec<f64>,
-    /// The switching mass after its first leg, summed over headings.
+    /// The switching mass of one path after a leg, pooled over headings.
     switched: Vec<f64>,
-    /// That mass times h(k | cell).
+    /// The same after the next leg (three-leg paths).
+    spare: Vec<f64>,
+    /// The pooled mass times h(k | cell).
     redrawn: Vec<f64>,
     /// A row of zeros (the mass beyond the window).
     zeros: Vec<f64>,
     position_kernel: Vec<f64>,
     heading_kernel: Vec<f64>,
+    paths: Vec<SwitchPath>,
+    line: LineWork,
 }
 
 impl Work {
-    /// Sizes the buffers for `window` (grows only).
+    /// Sizes the buffers for `window`.
     fn fit(&mut self, window: Window) {
         let n = window.cells();
-        for buffer in [&mut self.layer, &mut self.switched, &mut self.redrawn] {
+        for buffer in [
+            &mut self.layer,
+            &mut self.switched,
+            &mut self.spare,
+            &mut self.redrawn,
+        ] {
             if buffer.len() != n {
                 buffer.resize(n, 0.0);
             }
@@ -925,4 +1205,495 @@ fn erf(x: f64) -> f64 {
         sum += term;
     }
     (2.0 / PI.sqrt() * (-x2).exp() * sum).copysign(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+    use std::f64::consts::FRAC_PI_2;
+
+    fn paper_model() -> RoboFlagModel {
+        RoboFlagModel::new(&Grid::paper(), &MotionParams::default(), 0.5).unwrap()
+    }
+
+    #[test]
+    fn mean_switch_time_matches_the_closed_form_worked_by_hand() {
+        // lambda = 1.6/s, tau = 0.5 s: e^-0.8 = 0.449329, 1 - e^-0.8 = 0.550671,
+        // 1/1.6 - 0.5 * 0.449329 / 0.550671 = 0.625 - 0.407983 = 0.217017 s.
+        assert!((mean_switch_time(1.6, 0.5) - 0.217017).abs() < 1e-6);
+        // lambda = 1, tau = 1: 1 - 0.367879 / 0.632121 = 0.418023 s.
+        assert!((mean_switch_time(1.0, 1.0) - 0.418023).abs() < 1e-6);
+        // Rare switching: uniform inside the step; the series and the closed form agree at
+        // the branch point.
+        assert!((mean_switch_time(1e-9, 0.5) - 0.25).abs() < 1e-9);
+        let (below, above) = (
+            mean_switch_time(0.999_999e-4, 1.0),
+            mean_switch_time(1.000_001e-4, 1.0),
+        );
+        assert!((below - above).abs() < 1e-10);
+        // Against a numerical integral (Simpson, 2000 intervals) of s rate e^(-rate s).
+        for (rate, tau) in [(0.3, 0.5), (1.6, 0.2), (5.0, 1.0)] {
+            let n = 2000;
+            let h = tau / n as f64;
+            let f = |s: f64| s * rate * (-rate * s).exp();
+            let integral: f64 = (0..=n)
+                .map(|i| {
+                    let w = if i == 0 || i == n {
+                        1.0
+                    } else if i % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
+                    w * f(i as f64 * h)
+                })
+                .sum::<f64>()
+                * h
+                / 3.0;
+            let expected = integral / switch_probability(rate, tau);
+            assert!((mean_switch_time(rate, tau) - expected).abs() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn mean_first_of_several_matches_the_poisson_series() {
+        // x = 0.8, tau = 0.5: ((0.688339 - 0.629061) / 0.191208) * 0.5 = 0.155010 s.
+        assert!((mean_first_of_several(1.6, 0.5) - 0.155010).abs() < 1e-6);
+        // Two uniform points in the limit: the smaller is tau/3 on average.
+        assert!((mean_first_of_several(1e-9, 0.6) - 0.2).abs() < 1e-9);
+        for (rate, tau) in [(0.02, 0.5), (1.6, 0.5), (6.0, 0.5)] {
+            let x: f64 = rate * tau;
+            let (mut p, mut num, mut den) = ((-x).exp() * x, 0.0, 0.0);
+            for n in 2..80 {
+                p *= x / n as f64;
+                num += p * tau / (n as f64 + 1.0);
+                den += p;
+            }
+            assert!((mean_first_of_several(rate, tau) - num / den).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn refined_paths_weigh_the_poisson_counts() {
+        let model = paper_model().with_timing(SwitchTiming::Refined { nodes: 2 });
+        let mut paths = Vec::new();
+        model.switch_paths(0.5, &mut paths);
+        let weights: Vec<f64> = paths.iter().map(|p| p.weight).collect();
+        // P(N = 1) = 0.8 e^-0.8 = 0.359463, split over two nodes; P(N >= 2) = 0.191208.
+        assert!((weights[0] - 0.179732).abs() < 1e-6 && (weights[1] - weights[0]).abs() < 1e-15);
+        assert!((weights[2] - 0.191208).abs() < 1e-6);
+        assert!((weights.iter().sum::<f64>() - switch_probability(1.6, 0.5)).abs() < 1e-15);
+        assert_eq!(paths[0].legs[..2], [0.125, 0.375]);
+        assert_eq!(paths[1].legs[..2], [0.375, 0.125]);
+        let legs: f64 = paths[2].legs.iter().sum();
+        assert!((legs - 0.5).abs() < 1e-15 && paths[2].count == 3);
+        model
+            .with_timing(SwitchTiming::Mean)
+            .switch_paths(0.5, &mut paths);
+        assert_eq!(paths.len(), 1);
+        assert!((paths[0].legs[0] - mean_switch_time(1.6, 0.5)).abs() < 1e-15);
+    }
+
+    fn edges(angles: &[f64]) -> BinEdges {
+        BinEdges {
+            angle: angles.to_vec(),
+            tan: angles.iter().map(|a| a.tan()).collect(),
+            cot: angles.iter().map(|a| 1.0 / a.tan()).collect(),
+        }
+    }
+
+    #[test]
+    fn swept_areas_are_worked_by_hand() {
+        // From the centre of the 60 x 40 field the wedge [-5, 5] degrees ends on the right
+        // wall, 30 m away: two triangles of 30^2/2 tan(5 deg), 900 tan(5 deg) = 78.7398 m^2.
+        let d = 5f64.to_radians();
+        let e = edges(&[d, TAU - d]);
+        let mut out = [0.0; 2];
+        swept_areas(30.0, 20.0, 60.0, 40.0, &e, &mut out);
+        assert!((out[0] + 2400.0 - out[1] - 78.7398).abs() < 1e-4);
+        // From any point: up to pi/2 the swept part is the rectangle up and right of it, r t;
+        // between pi/2 and 3 pi/2 the half-plane left of it, px * width; all of it at 2 pi.
+        for (px, py) in [(7.3, 31.1), (0.01, 0.02), (59.5, 20.0), (30.0, 39.99)] {
+            let e = edges(&[0.5 * PI, 1.5 * PI, TAU]);
+            let mut out = [0.0; 3];
+            swept_areas(px, py, 60.0, 40.0, &e, &mut out);
+            assert!(
+                (out[0] - (60.0 - px) * (40.0 - py)).abs() < 1e-9,
+                "{px} {py}"
+            );
+            assert!((out[1] - out[0] - px * 40.0).abs() < 1e-9, "{px} {py}");
+            assert!((out[2] - 2400.0).abs() < 1e-9, "{px} {py}");
+        }
+    }
+
+    #[test]
+    fn h_sums_to_one_in_every_cell() {
+        let grid = Grid::paper();
+        let model = paper_model();
+        for iy in 0..grid.ny {
+            for ix in 0..grid.nx {
+                let total: f64 = (0..36).map(|k| model.heading_probability(k, ix, iy)).sum();
+                assert!((total - 1.0).abs() < 1e-12, "cell ({ix}, {iy}): {total}");
+                assert!((0..36).all(|k| model.heading_probability(k, ix, iy) >= 0.0));
+            }
+        }
+    }
+
+    #[test]
+    fn mirrored_table_entries_equal_direct_computation() {
+        // Odd sizes and an odd bin count (no x mirror), and the paper's even ones.
+        for grid in [
+            Grid::new(7.0, 5.0, 0.0, 0.0, 1.0, 9).unwrap(),
+            Grid::new(8.0, 6.0, -4.0, -3.0, 1.0, 12).unwrap(),
+            Grid::paper(),
+        ] {
+            let model = RoboFlagModel::new(&grid, &MotionParams::default(), 0.5).unwrap();
+            for (ix, iy) in [
+                (0, 0),
+                (grid.nx - 1, 0),
+                (0, grid.ny - 1),
+                (grid.nx - 1, grid.ny - 1),
+                (grid.nx / 2, 1),
+                (1, grid.ny / 2 + 1),
+            ] {
+                let direct = heading_distribution(&grid, ix, iy);
+                for (k, p) in direct.iter().enumerate() {
+                    let q = model.heading_probability(k, ix, iy);
+                    assert!(
+                        (p - q).abs() < 1e-12,
+                        "{:?} cell ({ix}, {iy}) bin {k}: {p} vs {q}",
+                        (grid.nx, grid.ny)
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cell_average_is_accurate_against_a_fine_one() {
+        let grid = Grid::paper();
+        let e = BinEdges::new(&grid);
+        let mut fine = vec![0.0; 36];
+        let mut worst: f64 = 0.0;
+        for (ix, iy) in [
+            (0, 0),
+            (0, 20),
+            (1, 1),
+            (2, 30),
+            (3, 3),
+            (4, 17),
+            (29, 19),
+            (45, 35),
+        ] {
+            cell_heading_distribution(&grid, &e, ix, iy, 32, &mut fine);
+            let h = heading_distribution(&grid, ix, iy);
+            for (p, q) in h.iter().zip(&fine) {
+                worst = worst.max((p - q).abs());
+            }
+        }
+        // Measured 4.9e-5: far below any bin's probability (1/36 on average).
+        assert!(worst < 2e-4, "worst bin error {worst}");
+    }
+
+    #[test]
+    fn headings_into_a_wall_are_improbable_and_h_points_away_from_it() {
+        let grid = Grid::paper();
+        let model = paper_model();
+        let d = grid.d_theta();
+        // Left wall, mid-height: the direction points left (cos < 0) only for targets left of
+        // the point, area px * width, so with px uniform over the cell P(cos < 0) = 0.5 / 60.
+        // The bins wholly inside the left half-plane hold less than that.
+        let into_wall: f64 = (0..36)
+            .filter(|&k| (k as f64 - 0.5) * d > 0.5 * PI && (k as f64 + 0.5) * d < 1.5 * PI)
+            .map(|k| model.heading_probability(k, 0, 20))
+            .sum();
+        assert!(into_wall > 0.0 && into_wall < 0.5 / 60.0, "{into_wall}");
+        // Its mean direction is +x, away from the wall, and far from uniform.
+        let (c, s) = (0..36).fold((0.0, 0.0), |(c, s), k| {
+            let p = model.heading_probability(k, 0, 20);
+            (c + p * (k as f64 * d).cos(), s + p * (k as f64 * d).sin())
+        });
+        assert!(
+            s.atan2(c).abs() < 0.02 && c.hypot(s) > 0.5,
+            "{} {}",
+            s.atan2(c),
+            c.hypot(s)
+        );
+        // The corner cell (0, 0) looks into the field: mean direction inside the first
+        // quadrant, toward the field's far corner and centre.
+        let (c, s) = (0..36).fold((0.0, 0.0), |(c, s), k| {
+            let p = model.heading_probability(k, 0, 0);
+            (c + p * (k as f64 * d).cos(), s + p * (k as f64 * d).sin())
+        });
+        let mean = s.atan2(c);
+        assert!(mean > 0.2 && mean < 0.7 * FRAC_PI_2, "{mean}");
+        // At the centre the four corners balance: no preferred direction.
+        let (c, s) = (0..36).fold((0.0, 0.0), |(c, s), k| {
+            let p: f64 = [(29, 19), (30, 19), (29, 20), (30, 20)]
+                .iter()
+                .map(|&(ix, iy)| model.heading_probability(k, ix, iy))
+                .sum();
+            (c + p * (k as f64 * d).cos(), s + p * (k as f64 * d).sin())
+        });
+        assert!(c.hypot(s) < 1e-12);
+    }
+
+    #[test]
+    fn h_agrees_with_sampled_targets() {
+        // Independent truth: points uniform over the cell, targets uniform over R, binned.
+        let grid = Grid::paper();
+        let model = paper_model();
+        let mut rng = StdRng::seed_from_u64(7);
+        let n = 200_000;
+        for (ix, iy) in [(0, 0), (0, 20), (17, 9)] {
+            let mut counts = [0usize; 36];
+            for _ in 0..n {
+                let x = grid.origin_x + ix as f64 + rng.gen::<f64>();
+                let y = grid.origin_y + iy as f64 + rng.gen::<f64>();
+                let tx = rng.gen_range(-30.0..30.0);
+                let ty = rng.gen_range(-20.0..20.0);
+                counts[grid.bin_of((ty - y).atan2(tx - x))] += 1;
+            }
+            for (k, &c) in counts.iter().enumerate() {
+                let p = model.heading_probability(k, ix, iy);
+                let sigma = (p * (1.0 - p) / n as f64).sqrt().max(1e-6);
+                let seen = c as f64 / n as f64;
+                assert!(
+                    (seen - p).abs() < 5.0 * sigma,
+                    "cell ({ix}, {iy}) bin {k}: {seen} vs {p}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn erf_matches_reference_values() {
+        for (x, v) in [
+            (0.0, 0.0),
+            (0.1, 0.1124629160182849),
+            (0.5, 0.5204998778130465),
+            (1.0, 0.8427007929497149),
+            (2.0, 0.9953222650189527),
+            (3.5, 0.9999992569016276),
+            (-1.0, -0.8427007929497149),
+            (7.0, 1.0),
+        ] {
+            assert!((erf(x) - v).abs() < 1e-14, "erf({x}) = {}", erf(x));
+        }
+    }
+
+    #[test]
+    fn shifts_split_into_whole_and_fraction() {
+        assert_eq!(split_shift(2.5), (2, 0.5));
+        assert_eq!(split_shift(-2.5), (-3, 0.5));
+        assert_eq!(split_shift(3.0), (3, 0.0));
+        // cos(pi/2) * 2.5 cells is 1.5e-16, not 0: snapped to no shift at all.
+        assert_eq!(split_shift((0.5 * PI).cos() * 2.5), (0, 0.0));
+        assert_eq!(split_shift(-1e-16), (0, 0.0));
+        assert_eq!(split_shift(1.0 - 1e-12), (1, 0.0));
+    }
+
+    #[test]
+    fn shifted_pieces_beyond_the_ends_stay_in_the_end_cells() {
+        let src = [1.0, 2.0, 3.0, 4.0];
+        let mut dst = [0.0; 4];
+        add_shifted(&mut dst, &src, 2, 0.5);
+        assert_eq!(dst, [0.0, 0.0, 0.5, 4.5]);
+        let mut dst = [0.0; 4];
+        add_shifted(&mut dst, &src, -3, 1.0);
+        assert_eq!(dst, [10.0, 0.0, 0.0, 0.0]);
+        let mut dst = [0.0; 4];
+        add_shifted(&mut dst, &src, 9, 1.0);
+        assert_eq!(dst, [0.0, 0.0, 0.0, 10.0]);
+    }
+
+    /// A smooth bump of unit mass on a row of 40 cells, centred at `centre` (cells).
+    fn bump(centre: f64, width: f64) -> Vec<f64> {
+        let row: Vec<f64> = (0..40)
+            .map(|i| (-0.5 * ((i as f64 + 0.5 - centre) / width).powi(2)).exp())
+            .collect();
+        let total: f64 = row.iter().sum();
+        row.into_iter().map(|m| m / total).collect()
+    }
+
+    fn centroid(row: &[f64]) -> f64 {
+        row.iter()
+            .enumerate()
+            .map(|(i, m)| (i as f64 + 0.5) * m)
+            .sum::<f64>()
+            / row.iter().sum::<f64>()
+    }
+
+    #[test]
+    fn remaps_conserve_mass_and_move_the_centroid_by_the_shift() {
+        let mut work = LineWork::default();
+        for scheme in [
+            ShiftScheme::Bilinear,
+            ShiftScheme::LinearLimited,
+            ShiftScheme::Parabolic,
+        ] {
+            for d in [2.5, -1.3, 0.7, 4.0, -0.25] {
+                let row = bump(17.3, 1.5);
+                let mut out = vec![0.0; 40];
+                remap_row(&row, 1.0, d, scheme, &mut out, (true, true), &mut work);
+                assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+                assert!(out.iter().all(|&m| m >= 0.0));
+                // The first moment moves by exactly the shift: bilinear by construction, the
+                // others by the fix-up after the clip.
+                let tol = 1e-12;
+                let moved = centroid(&out) - centroid(&row);
+                assert!((moved - d).abs() < tol, "{scheme:?} by {d}: moved {moved}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_fix_up_keeps_a_spike_centred_where_the_clip_alone_would_not() {
+        // A one-cell spike shifted by 0.77: PPM's parabola peaks mid-cell, so its right 0.77
+        // holds 0.81 of the mass; the fix-up returns the excess, leaving c m = 0.77.
+        let (m, c) = (1.0, 0.77);
+        let mut right = [0.0];
+        right_pieces(
+            ShiftScheme::Parabolic,
+            c,
+            &[0.0],
+            &[0.0],
+            &[m],
+            &[0.0],
+            &[0.0],
+            &mut right,
+        );
+        assert!((right[0] - 0.8098).abs() < 1e-4, "{}", right[0]);
+        let (up, down) = restore_first_moment(c, m, right[0]);
+        assert_eq!(up, 0.0);
+        assert!((right[0] + down * right[0] - c * m).abs() < 1e-15);
+        // A deficit is filled from the headroom, never past the cell's mass.
+        let (up, down) = restore_first_moment(0.5, 2.0, 0.6);
+        assert!((up - 0.4 / 1.4).abs() < 1e-15 && down == 0.0);
+    }
+
+    #[test]
+    fn a_wall_keeps_all_mass_and_a_whole_shift_is_exact() {
+        let mut work = LineWork::default();
+        let row = bump(36.0, 1.0);
+        let mut out = vec![0.0; 40];
+        remap_row(
+            &row,
+            1.0,
+            7.5,
+            ShiftScheme::Parabolic,
+            &mut out,
+            (true, true),
+            &mut work,
+        );
+        assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+        assert!(out[39] > 0.9);
+        let row = bump(10.0, 0.7);
+        let mut out = vec![0.0; 40];
+        remap_row(
+            &row,
+            1.0,
+            3.0,
+            ShiftScheme::Parabolic,
+            &mut out,
+            (true, true),
+            &mut work,
+        );
+        assert_eq!(out[3..], row[..37]);
+    }
+
+    #[test]
+    fn column_remap_equals_row_remap_transposed() {
+        let mut work = LineWork::default();
+        let row = bump(17.3, 1.2);
+        let zeros = vec![0.0; 3];
+        // A 3-wide layer whose columns all carry the bump.
+        let layer: Vec<f64> = row.iter().flat_map(|&m| [m, m, m]).collect();
+        let mut by_columns = vec![0.0; 120];
+        remap_columns(
+            &layer,
+            3,
+            40,
+            -2.3,
+            ShiftScheme::Parabolic,
+            &mut by_columns,
+            &zeros,
+            (true, true),
+            &mut work,
+        );
+        let mut by_row = vec![0.0; 40];
+        remap_row(
+            &row,
+            1.0,
+            -2.3,
+            ShiftScheme::Parabolic,
+            &mut by_row,
+            (true, true),
+            &mut work,
+        );
+        for (i, m) in by_row.iter().enumerate() {
+            assert!(
+                (by_columns[3 * i] - m).abs() < 1e-16 && (by_columns[3 * i + 2] - m).abs() < 1e-16
+            );
+        }
+    }
+
+    #[test]
+    fn blur_kernels_sum_to_one() {
+        let grid = Grid::paper();
+        let params = MotionParams {
+            heading_noise: 0.7,
+            position_noise: 0.4,
+            ..MotionParams::default()
+        };
+        let kin = Kinematics::new(&grid, &params, 0.5).unwrap();
+        let mut kernel = Vec::new();
+        assert!(kin.heading_kernel(0.5, &mut kernel));
+        assert_eq!(kernel.len(), 36);
+        assert!((kernel.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+        // sigma 0.7 sqrt(0.5) = 0.495 rad = 2.84 bins: the centre bin holds
+        // P(|Z| < 0.5/2.84) = 0.140.
+        assert!((kernel[0] - 0.1397).abs() < 1e-3, "{}", kernel[0]);
+        assert_eq!(
+            kin.blur_radius(0.5),
+            (4.0f64 * 0.4 * 0.5f64.sqrt()).ceil() as usize
+        );
+        let quiet = Kinematics::new(&grid, &MotionParams::default(), 0.5).unwrap();
+        assert!(!quiet.heading_kernel(0.5, &mut kernel));
+        assert_eq!(quiet.blur_radius(0.5), 0);
+    }
+
+    #[test]
+    fn bad_parameters_are_refused_with_their_name() {
+        let grid = Grid::paper();
+        let bad = MotionParams {
+            speed: -1.0,
+            ..MotionParams::default()
+        };
+        assert!(matches!(
+            build(&grid, &bad, 0.5),
+            Err(ConfigError::OutOfRange {
+                name: "motion.speed",
+                ..
+            })
+        ));
+        let bad = MotionParams {
+            heading_noise: f64::NAN,
+            ..MotionParams::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(ConfigError::NotFinite {
+                name: "motion.heading_noise",
+                ..
+            })
+        ));
+        assert!(matches!(
+            build(&grid, &MotionParams::default(), 0.0),
+            Err(ConfigError::NotPositive { name: "dt", .. })
+        ));
+        assert!(build(&grid, &MotionParams::default(), 0.5).is_ok());
+    }
 }

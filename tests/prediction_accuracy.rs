@@ -33,11 +33,8 @@
 
 use std::f64::consts::{PI, TAU};
 
-use probmap::motion::{MotionModel, MotionParams, RoboFlagModel, ShiftScheme};
+use probmap::motion::{self, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming};
 use probmap::{Belief, Grid, Window};
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
-use rand_distr::{Distribution, Exp, Normal};
 
 const SPEED: f64 = 5.0;
 const RATE: f64 = 1.6;
@@ -55,6 +52,39 @@ const HORIZONS: [(usize, f64); 6] = [
     (10, 0.07),
     (20, 0.07),
 ];
+
+/// SplitMix64 (Steele, Lea and Flood 2014): a small seeded generator, fast in debug builds too.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform on [0, 1).
+    fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+
+    /// Standard normal (Box-Muller; the second draw is dropped).
+    fn normal(&mut self) -> f64 {
+        let u = 1.0 - self.uniform();
+        (-2.0 * u.ln()).sqrt() * (TAU * self.uniform()).cos()
+    }
+
+    /// Exponential of `rate`.
+    fn exponential(&mut self, rate: f64) -> f64 {
+        -(1.0 - self.uniform()).ln() / rate
+    }
+}
 
 /// Wrapped-normal density (unnormalised) of the heading error `d`.
 fn wrapped_normal(d: f64, sigma: f64) -> f64 {
@@ -79,32 +109,30 @@ fn angle_diff(a: f64, b: f64) -> f64 {
 /// Histograms (fraction of particles per cell, `[iy][ix]`) of the true dynamics at each of
 /// `times` (ascending, s).
 fn simulate_truth(grid: &Grid, particles: usize, seed: u64, times: &[f64]) -> Vec<Vec<f64>> {
-    let mut rng = StdRng::seed_from_u64(seed);
+    let mut rng = SplitMix(seed);
     let (x0, y0) = (grid.origin_x, grid.origin_y);
     let (x1, y1) = (x0 + grid.length(), y0 + grid.width());
-    let normal = Normal::new(0.0, SIGMA_XY).unwrap();
-    let wait = Exp::new(RATE).unwrap();
     let peak = wrapped_normal(0.0, SIGMA_THETA);
     let mut hist = vec![vec![0.0; grid.cells_xy()]; times.len()];
     let weight = 1.0 / particles as f64;
     for _ in 0..particles {
         // Rejection draw from p(x, T | m), see the opening comment.
         let (mut x, mut y, mut tx, mut ty) = loop {
-            let x = DETECTION.0 + normal.sample(&mut rng);
-            let y = DETECTION.1 + normal.sample(&mut rng);
+            let x = DETECTION.0 + SIGMA_XY * rng.normal();
+            let y = DETECTION.1 + SIGMA_XY * rng.normal();
             if !(x0..=x1).contains(&x) || !(y0..=y1).contains(&y) {
                 continue;
             }
-            let tx = rng.gen_range(x0..x1);
-            let ty = rng.gen_range(y0..y1);
+            let tx = rng.range(x0, x1);
+            let ty = rng.range(y0, y1);
             let heading = (ty - y).atan2(tx - x);
             let accept = wrapped_normal(angle_diff(DETECTION.2, heading), SIGMA_THETA) / peak;
-            if rng.gen::<f64>() < accept {
+            if rng.uniform() < accept {
                 break (x, y, tx, ty);
             }
         };
         let mut t = 0.0;
-        let mut next_switch = wait.sample(&mut rng);
+        let mut next_switch = rng.exponential(RATE);
         for (h, &until) in hist.iter_mut().zip(times) {
             loop {
                 let stop = next_switch.min(until);
@@ -122,9 +150,9 @@ fn simulate_truth(grid: &Grid, particles: usize, seed: u64, times: &[f64]) -> Ve
                 if next_switch > until {
                     break;
                 }
-                tx = rng.gen_range(x0..x1);
-                ty = rng.gen_range(y0..y1);
-                next_switch += wait.sample(&mut rng);
+                tx = rng.range(x0, x1);
+                ty = rng.range(y0, y1);
+                next_switch += rng.exponential(RATE);
             }
             let (ix, iy) = grid.cell_of(x, y).expect("particles stay in R");
             h[iy * grid.nx + ix] += weight;
@@ -138,7 +166,8 @@ fn simulate_truth(grid: &Grid, particles: usize, seed: u64, times: &[f64]) -> Ve
 fn erf(x: f64) -> f64 {
     let t = 1.0 / (1.0 + 0.3275911 * x.abs());
     let poly = t
-        * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
+        * (0.254829592
+            + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
     (1.0 - poly * (-x * x).exp()).copysign(x)
 }
 
@@ -202,6 +231,11 @@ fn measure(grid: &Grid, model: &dyn MotionModel, truth: &[Vec<f64>]) -> Vec<f64>
     out
 }
 
+fn row(label: &str, values: &[f64]) -> String {
+    let cells: String = values.iter().map(|v| format!("{v:>7.3}")).collect();
+    format!("{label:<34}{cells}")
+}
+
 #[test]
 fn roboflag_prediction_is_close_to_the_true_dynamics() {
     let grid = Grid::paper();
@@ -216,40 +250,54 @@ fn roboflag_prediction_is_close_to_the_true_dynamics() {
         })
         .collect();
     let params = MotionParams::default();
-    let variants: Vec<(String, RoboFlagModel)> = [
-        (ShiftScheme::Bilinear, 1),
-        (ShiftScheme::LinearLimited, 1),
-        (ShiftScheme::Parabolic, 1),
-        (ShiftScheme::Bilinear, 3),
-        (ShiftScheme::LinearLimited, 3),
-        (ShiftScheme::Parabolic, 2),
-        (ShiftScheme::Parabolic, 3),
-        (ShiftScheme::Parabolic, 4),
-    ]
-    .into_iter()
-    .map(|(scheme, nodes)| {
-        (
-            format!("{scheme:?} J={nodes}"),
-            RoboFlagModel::new(&grid, &params, DT)
-                .unwrap()
-                .with_shift(scheme)
-                .with_switch_nodes(nodes),
-        )
-    })
-    .collect();
-    println!(
-        "horizon (s):        {}",
-        times.iter().map(|t| format!("{t:>6.1}")).collect::<String>()
-    );
-    println!(
-        "sampling floor:     {}",
-        floor.iter().map(|t| format!("{t:>6.3}")).collect::<String>()
-    );
-    for (name, model) in &variants {
-        let tv = measure(&grid, model, &truth);
-        println!(
-            "{name:<20}{}",
-            tv.iter().map(|t| format!("{t:>6.3}")).collect::<String>()
+    let default = motion::build(&grid, &params, DT).unwrap();
+    let roboflag = RoboFlagModel::new(&grid, &params, DT).unwrap();
+    let bilinear = roboflag.clone().with_shift(ShiftScheme::Bilinear);
+    let refined = roboflag.with_timing(SwitchTiming::Refined { nodes: 2 });
+    let tv_default = measure(&grid, default.as_ref(), &truth);
+    let tv_bilinear = measure(&grid, &bilinear, &truth);
+    let tv_refined = measure(&grid, &refined, &truth);
+    println!("{}", row("horizon (s)", &times));
+    println!("{}", row("target (MODEL.md)", &HORIZONS.map(|(_, t)| t)));
+    println!("{}", row("particle sampling floor", &floor));
+    println!("{}", row("default (PPM shift, E[s|s<tau])", &tv_default));
+    println!("{}", row("bilinear shift, E[s|s<tau]", &tv_bilinear));
+    println!("{}", row("PPM shift, refined timing", &tv_refined));
+    for (i, (&(steps, target), t)) in HORIZONS.iter().zip(&times).enumerate() {
+        assert!(
+            tv_default[i] <= target,
+            "TV {:.3} at {t} s ({steps} steps) above the target {target}",
+            tv_default[i]
+        );
+        assert!(
+            tv_refined[i] <= target,
+            "refined: TV {:.3} at {t} s",
+            tv_refined[i]
+        );
+    }
+    // What ShiftScheme's and SwitchTiming's docs claim: the PPM shift is sharper than the
+    // bilinear one where the belief is still sharp (measured: 0.05 or more lower up to 1.5 s),
+    // and the refined timing is closer at every horizon, most at 3 s and beyond (measured:
+    // about half the default's TV there).
+    for i in 0..3 {
+        assert!(
+            tv_default[i] < tv_bilinear[i] - 0.03,
+            "PPM not sharper at {} s",
+            times[i]
+        );
+    }
+    for i in 0..6 {
+        assert!(
+            tv_refined[i] < tv_default[i],
+            "refined not closer at {} s",
+            times[i]
+        );
+    }
+    for i in 3..6 {
+        assert!(
+            tv_refined[i] < 0.75 * tv_default[i],
+            "refined not closer at {} s",
+            times[i]
         );
     }
 }
