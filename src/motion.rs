@@ -11,7 +11,23 @@
 //! mass to the two cells its shifted image overlaps, split by integrating a sub-cell
 //! reconstruction of the mass over each overlap. Every cell gives away exactly its own mass, so
 //! the remap conserves mass to rounding; a piece that would leave the field is kept in the wall
-//! cell it would cross, so no mass is lost at walls or corners.
+//! cell it would cross, so no mass is lost at walls or corners. Moves are never cut into
+//! sub-steps: every remap adds some numerical diffusion, so each leg is one remap.
+//!
+//! How close the result is to the true RoboFlag dynamics (10^6 particles with targets, total
+//! variation of the (x, y) marginal after the detection of MODEL.md, `tests/prediction_accuracy.rs`):
+//!
+//! | horizon (s)                               | 0.5  | 1.0  | 1.5  | 3    | 5    | 10   |
+//! |-------------------------------------------|------|------|------|------|------|------|
+//! | MODEL.md's target                         | 0.17 | 0.15 | 0.13 | 0.07 | 0.07 | 0.07 |
+//! | bilinear shift, E[s \| s < tau] (MODEL.md) | 0.17 | 0.14 | 0.12 | 0.06 | 0.05 | 0.05 |
+//! | PPM shift, E[s \| s < tau] (default)       | 0.12 | 0.08 | 0.07 | 0.04 | 0.04 | 0.04 |
+//! | PPM shift, [`SwitchTiming::Refined`]      | 0.10 | 0.07 | 0.06 | 0.02 | 0.02 | 0.02 |
+//!
+//! The particles' own sampling noise is 0.002 to 0.012 on that scale; the exact target-free
+//! Markov process (headings from h at Poisson times, no stopping) is 0.004 to 0.028 from them,
+//! so what remains at short horizons is the grid (1 m cells for a 0.5 m detection), and at
+//! long ones the single switch per step of [`SwitchTiming::Mean`].
 //!
 //! The belief is windowed (see [`crate::belief`]): a step first grows the window by the step's
 //! reach, one cell for the fractional split, and the blur radius, clipped to the field; then it
@@ -30,7 +46,8 @@ pub trait MotionModel: Send + Sync {
     /// as the mass spreads and sets `belief.time += tau`.
     fn predict(&self, grid: &Grid, belief: &mut Belief, tau: f64);
 
-    /// The farthest (m) any mass can travel in `tau` seconds (for support windows and tests).
+    /// The farthest (m) any mass can travel in `tau` seconds (for support windows and tests),
+    /// not counting the Gaussian tails of an optional position blur.
     fn reach(&self, tau: f64) -> f64;
 }
 
@@ -487,7 +504,8 @@ pub fn mean_first_of_several(rate: f64, tau: f64) -> f64 {
 /// h(theta | x, y) of [`RoboFlagModel`] for cell (ix, iy): entry k is the probability that the
 /// direction from a point of the cell to a point uniform over R falls in heading bin k, averaged
 /// over the cell. Exact per point (the area of R inside the bin's wedge, over |R|), averaged
-/// over a g x g midpoint grid of the cell ([`subdivisions`]).
+/// over a g x g midpoint grid of the cell (g = 8 within three cells of a wall, where h changes
+/// fastest, else 2).
 pub fn heading_distribution(grid: &Grid, ix: usize, iy: usize) -> Vec<f64> {
     let edges = BinEdges::new(grid);
     let mut out = vec![0.0; grid.heading_bins];
@@ -762,6 +780,10 @@ impl Kinematics {
         zeros: &[f64],
         line: &mut LineWork,
     ) {
+        // A fresh detection fills few heading layers; an empty one moves nothing.
+        if src.iter().all(|&m| m == 0.0) {
+            return;
+        }
         let (nx, ny) = (window.nx, window.ny);
         layer.fill(0.0);
         let walls_x = (window.x0 == 0, window.x1() == self.nx);

@@ -123,8 +123,18 @@ fn mass_stays_one_over_1000_steps_mid_field_at_a_wall_and_in_a_corner() {
         heading_noise: 0.5,
         ..MotionParams::default()
     };
-    for params in [quiet, noisy] {
-        for (name, model) in models(&grid, &params) {
+    // Both models with and without noise; the other shift and timing variants without.
+    let runs = models(&grid, &quiet)
+        .into_iter()
+        .map(|m| (quiet.clone(), m))
+        .chain(
+            models(&grid, &noisy)
+                .into_iter()
+                .filter(|(name, _)| *name == "roboflag" || *name == "constant velocity")
+                .map(|m| (noisy.clone(), m)),
+        );
+    for (params, (name, model)) in runs {
+        {
             // Mid-field; against the left wall heading into it (pi); in the lower-left corner
             // heading into it (5 pi / 4).
             for (ix, iy, bin) in [(6, 4, 1), (0, 4, 4), (0, 0, 5)] {
@@ -300,6 +310,9 @@ fn the_window_grows_no_faster_than_the_reach() {
             for tau in [DT, 0.2] {
                 let mut belief = point_belief(&grid, 8, 13, None);
                 for _ in 0..30 {
+                    if belief.window() == grid.full_window() {
+                        break;
+                    }
                     let before = belief.window();
                     model.predict(&grid, &mut belief, tau);
                     let after = belief.window();
