@@ -1204,29 +1204,7 @@ thread_local! {
 
 /// P(a < Z < b) for Z ~ N(0, sigma^2).
 fn normal_interval(a: f64, b: f64, sigma: f64) -> f64 {
-    let s = sigma * std::f64::consts::SQRT_2;
-    0.5 * (erf(b / s) - erf(a / s))
-}
-
-/// The error function to about 1e-15, from the series
-/// erf(x) = 2/sqrt(pi) e^(-x^2) sum_n 2^n x^(2n+1) / (1 * 3 * ... * (2n+1)),
-/// whose terms are all positive (no cancellation); |erf(x)| rounds to 1 beyond |x| = 6
-/// (1 - erf(6) = 2e-17).
-fn erf(x: f64) -> f64 {
-    let a = x.abs();
-    if a >= 6.0 {
-        return 1.0f64.copysign(x);
-    }
-    let x2 = a * a;
-    let mut term = a;
-    let mut sum = a;
-    let mut n = 0.0;
-    while term > sum * 1e-17 {
-        n += 1.0;
-        term *= 2.0 * x2 / (2.0 * n + 1.0);
-        sum += term;
-    }
-    (2.0 / PI.sqrt() * (-x2).exp() * sum).copysign(x)
+    crate::sensor::normal_mass(a / sigma, b / sigma)
 }
 
 #[cfg(test)]
@@ -1487,22 +1465,6 @@ mod tests {
                     "cell ({ix}, {iy}) bin {k}: {seen} vs {p}"
                 );
             }
-        }
-    }
-
-    #[test]
-    fn erf_matches_reference_values() {
-        for (x, v) in [
-            (0.0, 0.0),
-            (0.1, 0.1124629160182849),
-            (0.5, 0.5204998778130465),
-            (1.0, 0.8427007929497149),
-            (2.0, 0.9953222650189527),
-            (3.5, 0.9999992569016276),
-            (-1.0, -0.8427007929497149),
-            (7.0, 1.0),
-        ] {
-            assert!((erf(x) - v).abs() < 1e-14, "erf({x}) = {}", erf(x));
         }
     }
 

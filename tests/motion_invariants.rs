@@ -361,8 +361,7 @@ fn a_step_allocates_nothing_once_the_window_stops_growing() {
             allocations, 0,
             "{name}: {allocations} allocations in four steps"
         );
-        // 86400 cells of 1/86400 do not sum to 1 exactly in f64 to begin with.
-        assert!((belief.total() - 1.0).abs() < 1e-10);
+        assert!((belief.total() - 1.0).abs() < 1e-12);
     }
 }
 
