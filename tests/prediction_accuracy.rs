@@ -25,7 +25,8 @@
 //! gives the same particles up to that 4% tilt.
 //!
 //! The grid belief starts as the cell-integrated eq. 4 posterior, built here from Gaussians
-//! integrated over each cell and heading bin. Both are propagated to 0.5, 1, 1.5, 3, 5 and 10 s,
+//! integrated over each cell and heading bin (and checked equal to the estimator's own,
+//! `sensor::posterior_from_uniform`, seen by a cone that covers it whole). Both are propagated to 0.5, 1, 1.5, 3, 5 and 10 s,
 //! and the (x, y) marginal of the belief is compared with the particle histogram on the same
 //! cells by total variation, 0.5 * sum |p - q|. With N particles the histogram alone is off by
 //! about sum_c sqrt(p_c / (2 pi N)) in TV (printed as the sampling floor): 10^6 particles keep
@@ -34,7 +35,8 @@
 use std::f64::consts::{PI, TAU};
 
 use probmap::motion::{self, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming};
-use probmap::{Belief, Grid, Window};
+use probmap::sensor::{self, SensorParams};
+use probmap::{Belief, Detection, Grid, Pose2, Window};
 
 const SPEED: f64 = 5.0;
 const RATE: f64 = 1.6;
@@ -300,4 +302,37 @@ fn roboflag_prediction_is_close_to_the_true_dynamics() {
             times[i]
         );
     }
+}
+
+#[test]
+fn the_initial_belief_is_the_estimators_eq4_posterior() {
+    let grid = Grid::paper();
+    let params = SensorParams {
+        range: 30.0,
+        angle: std::f64::consts::FRAC_PI_2,
+        sigma_xy: SIGMA_XY,
+        sigma_theta: SIGMA_THETA,
+        ..SensorParams::default()
+    };
+    let coverage = sensor::coverage(&grid, &params.cone(Pose2::new(-28.0, 0.0, 0.0)));
+    let detection = Detection {
+        x: DETECTION.0,
+        y: DETECTION.1,
+        yaw: DETECTION.2,
+    };
+    let likelihood = params.likelihood(&grid, &coverage, &detection).unwrap();
+    let estimator = sensor::posterior_from_uniform(&grid, &likelihood, 0.0);
+    let ours = detection_posterior(&grid);
+    let mut worst: f64 = 0.0;
+    for k in 0..grid.heading_bins {
+        for iy in 0..grid.ny {
+            for ix in 0..grid.nx {
+                worst = worst.max((estimator.get(k, iy, ix) - ours.get(k, iy, ix)).abs());
+            }
+        }
+    }
+    // Our window is 8 sigma wide (tails beyond hold 1e-15), our erf good to 1e-7: measured
+    // 3e-8 at most.
+    println!("largest difference {worst:e}");
+    assert!(worst < 1e-6, "largest difference {worst:e}");
 }
