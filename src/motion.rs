@@ -17,12 +17,13 @@
 //! How close the result is to the true RoboFlag dynamics (10^6 particles with targets, total
 //! variation of the (x, y) marginal after the detection of MODEL.md, `tests/prediction_accuracy.rs`):
 //!
-//! | horizon (s)                               | 0.5  | 1.0  | 1.5  | 3    | 5    | 10   |
-//! |-------------------------------------------|------|------|------|------|------|------|
-//! | MODEL.md's target                         | 0.17 | 0.15 | 0.13 | 0.07 | 0.07 | 0.07 |
-//! | bilinear shift, E[s \| s < tau] (MODEL.md) | 0.17 | 0.14 | 0.12 | 0.06 | 0.05 | 0.05 |
-//! | PPM shift, E[s \| s < tau] (default)       | 0.12 | 0.08 | 0.07 | 0.04 | 0.04 | 0.04 |
-//! | PPM shift, [`SwitchTiming::Refined`]      | 0.10 | 0.07 | 0.06 | 0.02 | 0.02 | 0.02 |
+//! | horizon (s)                                | 0.5   | 1.0   | 1.5   | 3     | 5     | 10    |
+//! |--------------------------------------------|-------|-------|-------|-------|-------|-------|
+//! | MODEL.md's target                          | 0.17  | 0.15  | 0.13  | 0.07  | 0.07  | 0.07  |
+//! | bilinear shift, E[s \| s < tau] (MODEL.md)  | 0.167 | 0.142 | 0.118 | 0.063 | 0.052 | 0.050 |
+//! | limited linear shift, E[s \| s < tau]       | 0.166 | 0.114 | 0.087 | 0.046 | 0.040 | 0.039 |
+//! | PPM shift, E[s \| s < tau] (default)        | 0.116 | 0.082 | 0.068 | 0.042 | 0.040 | 0.038 |
+//! | PPM shift, [`SwitchTiming::Refined`] (2)   | 0.105 | 0.072 | 0.059 | 0.021 | 0.017 | 0.019 |
 //!
 //! The particles' own sampling noise is 0.002 to 0.012 on that scale; the exact target-free
 //! Markov process (headings from h at Poisson times, no stopping) is 0.004 to 0.028 from them,
