@@ -173,14 +173,17 @@ fn roboflag_run(seed: u64) -> Agreement {
 }
 
 /// The seeds run, and the agreement measured on each when the test was written (overall share,
-/// and the share of re-detections within 1 s). Measured over seeds 1-6: overall 0.556, 0.532,
-/// 0.562, 0.560, 0.517, 0.546; within 1 s 55/55, 37/41, 49/53, 51/57, 41/44, 42/45 (0.90-1.00).
+/// and the share of re-detections within 1 s), with motion, sensor and association as merged on
+/// main. Measured over seeds 1-8, overall: 0.563, 0.532, 0.562, 0.560, 0.525, 0.546, 0.479,
+/// 0.508 (mean 0.534); re-detections within 1 s: 55/55, 37/41, 49/53, 51/57, 42/44, 42/45,
+/// 26/28, 47/50 (0.90-1.00); first sightings `new`: 3, 4, 4, 4, 5, 4, 5, 5 of 8; detections
+/// after a longer gap: 11/66 to 20/69 (17-29 %).
 /// An obstacle re-seen within a scan or two is kept almost always; one unseen for longer than
 /// a few seconds has spread over much of the field (lambda = 1.6 /s retargets it every 0.6 s),
-/// several lost obstacles then score above the threshold near the vehicle's path, and
-/// indistinguishable obstacles are told apart at little better than chance (measured ~27 %):
-/// the paper's algorithm, not a defect of the code.
-const MEASURED: [(u64, f64, f64); 3] = [(1, 0.556, 1.0), (2, 0.532, 0.902), (3, 0.562, 0.925)];
+/// several lost obstacles then score above the threshold near the vehicle's path (so a first
+/// sighting there is often matched to one of them), and indistinguishable obstacles are told
+/// apart at little better than chance: the paper's algorithm, not a defect of the code.
+const MEASURED: [(u64, f64, f64); 3] = [(1, 0.563, 1.0), (2, 0.532, 0.902), (3, 0.562, 0.925)];
 
 /// How far below the measured figure a share may fall: 0.05 overall (about 6 of 120 decisions;
 /// a changed decision shifts later ones too, and the grid models may still be tuned), 0.08 for
