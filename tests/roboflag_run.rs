@@ -6,7 +6,9 @@
 //! 1. One detection per scan: the joint assignment `associate` must decide exactly as the paper's
 //!    Algorithm 1 (`algorithm1`) on the same scores, on every scan of a 500-scan run, and the
 //!    estimator's decision must be that choice.
-//! 2. The association agrees with the truth on a 120 s run. "Agrees", precisely: over the
+//! 2. The association agrees with the truth on a 120 s run, in two senses. The matched/new
+//!    decision agrees when a first sighting is `new` (or `tentative`) and a detection of an
+//!    obstacle seen before is `matched` or `forced`, to any track. The identity agrees, precisely: over the
 //!    detections of true obstacles that the estimator applied (rejected detections, i.e. noisy
 //!    positions outside the field, are not decisions and are left out; the paper's run has no
 //!    false alarms), a detection of a true obstacle seen before agrees when it is `matched` or
@@ -120,11 +122,18 @@ struct Agreement {
     later: (usize, usize),
     /// Detections of true obstacles the estimator rejected (noise put them outside the field).
     rejected: usize,
+    /// Detections whose matched-or-new decision alone agrees with the truth: `new`/`tentative`
+    /// for a first sighting, `matched`/`forced` (to any track) for an obstacle seen before.
+    matched_or_new: usize,
 }
 
 impl Agreement {
     fn decided(&self) -> usize {
         self.first.1 + self.soon.1 + self.later.1
+    }
+
+    fn matched_or_new_share(&self) -> f64 {
+        self.matched_or_new as f64 / self.decided() as f64
     }
 
     fn share(&self) -> f64 {
@@ -166,6 +175,9 @@ fn roboflag_run(seed: u64) -> Agreement {
             };
             class.0 += usize::from(agrees);
             class.1 += 1;
+            let seen_before = last[id].is_some();
+            let decided_matched = matches!(d.kind, DecisionKind::Matched | DecisionKind::Forced);
+            score.matched_or_new += usize::from(seen_before == decided_matched);
             last[id] = d.obstacle.map(|track| (track, s.scan.stamp));
         }
     }
@@ -183,12 +195,19 @@ fn roboflag_run(seed: u64) -> Agreement {
 /// several lost obstacles then score above the threshold near the vehicle's path (so a first
 /// sighting there is often matched to one of them), and indistinguishable obstacles are told
 /// apart at little better than chance: the paper's algorithm, not a defect of the code.
-const MEASURED: [(u64, f64, f64); 3] = [(1, 0.563, 1.0), (2, 0.532, 0.902), (3, 0.562, 0.925)];
+/// The matched-or-new decision alone (the paper's question: "is it a new one or a previously
+/// detected one?") agrees with the truth far more often: 0.926, 0.928, 0.954 on seeds 1-3.
+const MEASURED: [(u64, f64, f64, f64); 3] = [
+    (1, 0.926, 0.563, 1.0),
+    (2, 0.928, 0.532, 0.902),
+    (3, 0.954, 0.562, 0.925),
+];
 
-/// How far below the measured figure a share may fall: 0.05 overall (about 6 of 120 decisions;
+/// How far below the measured figure a share may fall: 0.04 for the matched-or-new decision
+/// (about 5 of 120 decisions), 0.05 for the identity (about 6 of 120 decisions;
 /// a changed decision shifts later ones too, and the grid models may still be tuned), 0.08 for
 /// re-detections within 1 s (about 4 of 50).
-const MARGIN: (f64, f64) = (0.05, 0.08);
+const MARGIN: (f64, f64, f64) = (0.04, 0.05, 0.08);
 
 #[test]
 fn seeded_120_s_roboflag_run_agrees_with_the_truth() {
@@ -196,15 +215,17 @@ fn seeded_120_s_roboflag_run_agrees_with_the_truth() {
     let runs: Vec<Agreement> = std::thread::scope(|scope| {
         let handles: Vec<_> = MEASURED
             .iter()
-            .map(|&(seed, _, _)| scope.spawn(move || roboflag_run(seed)))
+            .map(|&(seed, _, _, _)| scope.spawn(move || roboflag_run(seed)))
             .collect();
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    for ((seed, overall, soon), a) in MEASURED.into_iter().zip(runs) {
+    for ((seed, matched_or_new, overall, soon), a) in MEASURED.into_iter().zip(runs) {
         let soon_share = a.soon.0 as f64 / a.soon.1 as f64;
         println!(
-            "seed {seed}: {:.3} of {} detections agree (measured {overall:.3}); first sightings \
-             {}/{}, re-seen within 1 s {}/{} ({soon_share:.3}), later {}/{}; {} rejected",
+            "seed {seed}: matched/new decision agrees for {:.3}; the identity too for {:.3} of {} \
+             detections (measured {overall:.3}); first sightings {}/{}, re-seen within 1 s {}/{} \
+             ({soon_share:.3}), later {}/{}; {} rejected",
+            a.matched_or_new_share(),
             a.share(),
             a.decided(),
             a.first.0,
@@ -220,15 +241,21 @@ fn seeded_120_s_roboflag_run_agrees_with_the_truth() {
             "too few detections to judge: {a:?}"
         );
         assert!(
-            a.share() >= overall - MARGIN.0,
-            "seed {seed}: agreement {:.3} fell below {overall} - {}",
-            a.share(),
+            a.matched_or_new_share() >= matched_or_new - MARGIN.0,
+            "seed {seed}: matched/new agreement {:.3} fell below {matched_or_new} - {}",
+            a.matched_or_new_share(),
             MARGIN.0
         );
         assert!(
-            soon_share >= soon - MARGIN.1,
-            "seed {seed}: re-detections within 1 s agree {soon_share:.3}, below {soon} - {}",
+            a.share() >= overall - MARGIN.1,
+            "seed {seed}: agreement {:.3} fell below {overall} - {}",
+            a.share(),
             MARGIN.1
+        );
+        assert!(
+            soon_share >= soon - MARGIN.2,
+            "seed {seed}: re-detections within 1 s agree {soon_share:.3}, below {soon} - {}",
+            MARGIN.2
         );
     }
 }
