@@ -371,6 +371,7 @@ struct Probmap {
     health: Health,
     map_buf: Vec<f64>,
     threshold: f64,
+    health_name: String,
 }
 
 impl Probmap {
@@ -817,7 +818,7 @@ impl Probmap {
         h.step_sum = 0.0;
         h.steps = 0;
 
-        let name = format!("{}: health", self.log.name);
+        let name = self.health_name.clone();
         let frame = self.settings.frame_id.clone();
         let msg = self.outputs.diagnostics.msg_mut();
         convert::set_header(&mut msg.header, stamp, &frame);
@@ -1007,6 +1008,7 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
         counters: Counters::default(),
         health: Health::default(),
         threshold,
+        health_name: format!("{}: health", fqn.trim_start_matches('/')),
         settings,
     };
     let startup = format!(
