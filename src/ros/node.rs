@@ -611,7 +611,7 @@ impl Probmap {
             obstacle: None,
             threshold: self.threshold,
             best: None,
-            p_best: 0.0,
+            p_best: f64::NAN,
             scores: Vec::new(),
             detected_before: self.estimator.tracks().len(),
             p_error: f64::NAN,
