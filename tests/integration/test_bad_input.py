@@ -13,7 +13,9 @@ still applied, and the number of detected obstacles moves only with accepted det
 
 import math
 
-from integration.probe import MESSAGE_TIMEOUT, make_pose
+from rcl_interfaces.msg import Log
+
+from integration.probe import MESSAGE_TIMEOUT, Collector, make_pose, reliable_qos
 
 WARN = 1
 
@@ -34,8 +36,9 @@ def health_after(node, key, value):
     return node.wait_health(lambda h: int(h["values"][key]) >= value, MESSAGE_TIMEOUT, f"{key} = {value}")
 
 
-def test_bad_poses_are_refused_and_counted(probmap):
+def test_bad_poses_are_refused_and_counted(probmap, ros_node):
     node = probmap(sim=True)
+    rosout = Collector(ros_node, Log, "/rosout", reliable_qos(100))
     t = 100.0
     node.set_clock(t)
     node.wait_health(lambda h: h["message"] == "running", what="the node to start on /clock")
@@ -55,6 +58,14 @@ def test_bad_poses_are_refused_and_counted(probmap):
         h = health_after(node, "poses_rejected", i + 1)
         assert h["level"] == WARN and "Pose refused" in h["message"], h["message"]
         assert node.alive()
+
+    # Each kind of refusal is logged on /rosout too (WARN, stamped with ROS time).
+    logger = node.fqn.lstrip("/").replace("/", ".")
+    log = rosout.wait(
+        lambda m: m.name == logger and m.level == Log.WARN and "Pose refused" in m.msg,
+        what="a WARN about the refused pose on /rosout",
+    )
+    assert log.stamp.sec == 100
 
     # A quaternion 0.5% off unit norm is normalised and used.
     received = int(h["values"]["poses_received"])
