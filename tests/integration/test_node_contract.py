@@ -217,7 +217,8 @@ def test_the_map_follows_the_detections_after_each_scan(probmap):
     node.send_pose(t0, 0.0, 0.0, 0.0)
     node.wait_counter("poses_received", 1)
     raw_sub = node.latched(Float32MultiArray, "probability_map_raw")
-    node.send_scan(t0, [(5.0, 0.0, 0.0)])
+    # At the centre of cell (35, 20), so that eq. 1 peaks in that one cell.
+    node.send_scan(t0, [(5.5, 0.5, 0.0)])
     node.wait_association(t0)
     # Eq. 1 with sigma_xy 0.5 m puts about half the mass in the detection's cell.
     raw = raw_sub.wait(lambda m: max(m.data) > 0.1, what="a map with the detected obstacle")
