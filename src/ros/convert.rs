@@ -11,6 +11,7 @@ use std::fmt::Write as _;
 
 use thiserror::Error;
 
+use crate::belief::Belief;
 use crate::estimator::{Decision, DecisionKind, Track};
 use crate::grid::{wrap_angle, Grid, Pose2};
 use crate::ros::msg::{
@@ -381,6 +382,27 @@ pub fn two_sigma_ellipse(cov: [[f64; 2]; 2]) -> (f64, f64, f64) {
     (2.0 * major, 2.0 * minor, 0.5 * (2.0 * b).atan2(a - c))
 }
 
+/// What the markers show of one detected obstacle.
+#[derive(Debug, Clone, Copy)]
+pub struct ObstacleView<'a> {
+    /// Obstacle id, 1..=l.
+    pub id: usize,
+    /// Its belief.
+    pub belief: &'a Belief,
+    /// False while tentative.
+    pub confirmed: bool,
+}
+
+impl<'a> From<&'a Track> for ObstacleView<'a> {
+    fn from(t: &'a Track) -> Self {
+        ObstacleView {
+            id: t.id,
+            belief: &t.belief,
+            confirmed: t.confirmed,
+        }
+    }
+}
+
 /// Marker namespaces, one per kind of shape; the marker id is the obstacle id in each.
 pub const MARKER_NAMESPACES: [&str; 4] = [
     "probmap/mean",
@@ -400,14 +422,14 @@ pub const MARKER_NAMESPACES: [&str; 4] = [
 /// - a text label `obstacle <id>` (`(tentative)` until confirmed) above the mean.
 ///
 /// All in the map frame `frame_id`, stamped `stamp` (the beliefs' time), living forever.
-pub fn fill_obstacle_markers(
+pub fn fill_obstacle_markers<'a>(
     grid: &Grid,
-    tracks: &[Track],
+    obstacles: impl ExactSizeIterator<Item = ObstacleView<'a>>,
     stamp: Time,
     frame_id: &str,
     out: &mut MarkerArray,
 ) {
-    let n = 1 + MARKER_NAMESPACES.len() * tracks.len();
+    let n = 1 + MARKER_NAMESPACES.len() * obstacles.len();
     out.markers.resize_with(n, Marker::default);
     out.markers.truncate(n);
     let cell = grid.resolution;
@@ -418,7 +440,7 @@ pub fn fill_obstacle_markers(
     clear.ns.clear();
     clear.id = 0;
 
-    for (track, group) in tracks.iter().zip(shapes.chunks_exact_mut(4)) {
+    for (track, group) in obstacles.zip(shapes.chunks_exact_mut(4)) {
         let ((mx, my), cov) = track.belief.position_moments(grid);
         let (heading, resultant) = track.belief.mean_heading(grid);
         let (major, minor, angle) = two_sigma_ellipse(cov);
@@ -487,7 +509,6 @@ mod tests {
     use std::f64::consts::{FRAC_PI_2, PI};
 
     use super::*;
-    use crate::belief::Belief;
     use crate::grid::Window;
 
     fn quaternion(x: f64, y: f64, z: f64, w: f64) -> Quaternion {
@@ -781,13 +802,13 @@ mod tests {
         mass[0] = 0.5;
         mass[2] = 0.5;
         let belief = Belief::from_mass(window, g.heading_bins, mass, 0.0).unwrap();
-        let tracks = [Track {
+        let obstacle = ObstacleView {
             id: 4,
-            belief,
+            belief: &belief,
             confirmed: true,
-        }];
+        };
         let mut out = MarkerArray::default();
-        fill_obstacle_markers(&g, &tracks, Time::ZERO, "map", &mut out);
+        fill_obstacle_markers(&g, [obstacle].into_iter(), Time::ZERO, "map", &mut out);
         assert_eq!(out.markers.len(), 5);
         assert_eq!(out.markers[0].action, Marker::DELETEALL);
         let (mean, ellipse, arrow, label) = (
@@ -810,7 +831,7 @@ mod tests {
         assert!((arrow.scale.x - 3.0).abs() < 1e-12);
         assert_eq!(label.text, "obstacle 4");
         // Refilling with no tracks leaves only the DELETEALL.
-        fill_obstacle_markers(&g, &[], Time::ZERO, "map", &mut out);
+        fill_obstacle_markers(&g, std::iter::empty(), Time::ZERO, "map", &mut out);
         assert_eq!(out.markers.len(), 1);
     }
 }

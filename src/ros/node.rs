@@ -39,7 +39,7 @@ use crate::estimator::{Decision, DecisionKind, Estimator, Scan};
 use crate::ros::clock::{
     secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase, NANOS_PER_SEC,
 };
-use crate::ros::convert::{self, InputError};
+use crate::ros::convert::{self, InputError, ObstacleView};
 use crate::ros::msg::{
     Clock, DiagnosticArray, DiagnosticStatus, Float32MultiArray, KeyValue, MarkerArray,
     OccupancyGrid, PoseArray, PoseStamped, RosMessage, Time,
@@ -719,7 +719,7 @@ impl Probmap {
         }
         convert::fill_obstacle_markers(
             grid,
-            self.estimator.tracks(),
+            self.estimator.tracks().iter().map(ObstacleView::from),
             stamp,
             &s.frame_id,
             self.outputs.markers.msg_mut(),
