@@ -222,6 +222,8 @@ pub fn write_e9(out: &mut String, x: f64) {
         out.push_str(if x > 0.0 { "inf" } else { "-inf" });
         return;
     }
+    // -0 (e.g. eq. 11 with nothing detected) is written as 0: the value is zero either way.
+    let x = if x == 0.0 { 0.0 } else { x };
     let start = out.len();
     // Rust's `{:e}` rounds exactly like glibc (correctly rounded decimal) but writes the
     // exponent bare (`e3`, `e-5`); C writes a sign and at least two digits.
@@ -585,6 +587,7 @@ mod tests {
     fn e9_matches_c_printf() {
         // Values worked by hand against `printf '%.9e'`.
         assert_eq!(fmt_e9(0.0), "0.000000000e+00");
+        assert_eq!(fmt_e9(-0.0), "0.000000000e+00");
         assert_eq!(fmt_e9(1234.5), "1.234500000e+03");
         assert_eq!(fmt_e9(-6.63145596216231e-5), "-6.631455962e-05");
         assert_eq!(fmt_e9(1.0 / (4800.0 * PI)), "6.631455962e-05");

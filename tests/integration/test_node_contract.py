@@ -148,10 +148,13 @@ def check_status(s, index):
         assert float(v["p_best"]) == p[k] == max(p.values())
         want = eq_10(list(p.values()), p[k], OBSTACLES, m)
         assert float(v["p_error"]) == pytest.approx(want, rel=1e-6, abs=1e-12)
+        # Eq. 9's bounds as printed. The upper one holds for any match (a * p_k > 1 and p_k the
+        # largest p_i); the lower one only while the other p_i are not far below threshold.
         lower, upper = float(v["p_error_lower"]), float(v["p_error_upper"])
         assert lower == pytest.approx((OBSTACLES - 1) / (p[k] / THRESHOLD + OBSTACLES - 1), rel=1e-6)
         assert upper == pytest.approx((OBSTACLES - 1) / OBSTACLES, rel=1e-6)
-        assert lower <= float(v["p_error"]) <= upper + 1e-9
+        if decision == "matched":
+            assert float(v["p_error"]) <= upper + 1e-9
     elif decision in ("new", "tentative"):
         want = eq_11(list(p.values()), OBSTACLES, m)
         assert float(v["p_error"]) == pytest.approx(want, rel=1e-6, abs=1e-12)
