@@ -346,6 +346,16 @@ struct Health {
     last_refusal: Option<(Instant, String)>,
 }
 
+/// A scan ready for the estimator.
+struct PreparedScan {
+    /// The valid detections, in the map frame, with the vehicle pose at the stamp.
+    scan: Scan,
+    /// The message index of each detection of `scan`.
+    index: Vec<usize>,
+    /// Decisions for the detections the node rejected alone (message indices).
+    rejected: Vec<Decision>,
+}
+
 /// How a scan was refused.
 enum Refusal {
     /// Counted as rejected.
@@ -430,7 +440,7 @@ impl Probmap {
         self.counters.poses_received += 1;
         let result = if msg.header.frame_id != self.settings.frame_id {
             Err(format!(
-                "Pose in frame {:?}, not the map frame {:?}",
+                "Pose refused: frame {:?} is not the map frame {:?}",
                 msg.header.frame_id, self.settings.frame_id
             ))
         } else {
@@ -466,54 +476,52 @@ impl Probmap {
             self.note_refusal("scan_flood", &reason);
             return;
         }
-        match self.prepare_scan(&msg) {
-            Err(refusal) => self.refuse_scan(&msg, refusal),
-            Ok((scan, index, mut rejected)) => match self.estimator.apply_scan(&scan) {
-                Ok(mut decisions) => {
-                    for d in &mut decisions {
-                        d.detection_index = index[d.detection_index];
-                    }
-                    let refused_alone = rejected.len();
-                    decisions.append(&mut rejected);
-                    decisions.sort_by_key(|d| d.detection_index);
-                    self.counters.scans_applied += 1;
-                    let rejected_total = decisions
-                        .iter()
-                        .filter(|d| d.kind == DecisionKind::Rejected)
-                        .count();
-                    self.counters.detections_rejected += rejected_total as u64;
-                    self.counters.detections_applied += (decisions.len() - rejected_total) as u64;
-                    self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
-                    self.health.scan_update_last = started.elapsed().as_secs_f64();
-                    if refused_alone > 0 {
-                        let first = decisions
-                            .iter()
-                            .find_map(|d| d.reason.clone())
-                            .unwrap_or_default();
-                        self.note_refusal(
-                            "detection",
-                            &format!("{refused_alone} detection(s) rejected: {first}"),
-                        );
-                    }
-                    self.publish_association(msg.header.stamp, &decisions);
-                    self.publish_maps();
-                }
-                Err(e @ ScanError::TooOld { .. }) => self.refuse_scan(
-                    &msg,
-                    Refusal::Stale("scan_stale", format!("Scan dropped: {e}")),
-                ),
-                Err(e) => self.refuse_scan(
-                    &msg,
-                    Refusal::Rejected("scan", format!("Scan refused: {e}")),
-                ),
-            },
+        let prepared = match self.prepare_scan(&msg) {
+            Ok(prepared) => prepared,
+            Err(refusal) => return self.refuse_scan(&msg, refusal),
+        };
+        let mut decisions = match self.estimator.apply_scan(&prepared.scan) {
+            Ok(decisions) => decisions,
+            Err(e @ ScanError::TooOld { .. }) => {
+                let reason = format!("Scan dropped: {e}");
+                return self.refuse_scan(&msg, Refusal::Stale("scan_stale", reason));
+            }
+            Err(e) => {
+                let reason = format!("Scan refused: {e}");
+                return self.refuse_scan(&msg, Refusal::Rejected("scan", reason));
+            }
+        };
+        // Back to the message's indices, with the detections the node rejected alone.
+        for d in &mut decisions {
+            d.detection_index = prepared.index[d.detection_index];
         }
+        decisions.extend(prepared.rejected);
+        decisions.sort_by_key(|d| d.detection_index);
+
+        self.counters.scans_applied += 1;
+        let rejected: Vec<&Decision> = decisions
+            .iter()
+            .filter(|d| d.kind == DecisionKind::Rejected)
+            .collect();
+        self.counters.detections_rejected += rejected.len() as u64;
+        self.counters.detections_applied += (decisions.len() - rejected.len()) as u64;
+        if let Some(first) = rejected.first() {
+            let reason = format!(
+                "{} detection(s) of a scan rejected: {}",
+                rejected.len(),
+                first.reason.as_deref().unwrap_or("no reason given")
+            );
+            self.note_refusal("detection", &reason);
+        }
+        self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
+        self.health.scan_update_last = started.elapsed().as_secs_f64();
+        self.publish_association(msg.header.stamp, &decisions);
+        self.publish_maps();
     }
 
-    /// The scan in the map frame, the message index of each of its detections, and the
-    /// detections rejected alone; or why the whole scan is refused.
-    #[allow(clippy::type_complexity)]
-    fn prepare_scan(&self, msg: &PoseArray) -> Result<(Scan, Vec<usize>, Vec<Decision>), Refusal> {
+    /// The scan in the map frame with the detections the node rejected alone, or why the whole
+    /// scan is refused.
+    fn prepare_scan(&self, msg: &PoseArray) -> Result<PreparedScan, Refusal> {
         let Some(now) = self.clock.now().filter(|_| self.ticker.is_some()) else {
             return Err(Refusal::Rejected(
                 "scan",
@@ -577,7 +585,11 @@ impl Probmap {
             vehicle,
             detections,
         };
-        Ok((scan, index, rejected))
+        Ok(PreparedScan {
+            scan,
+            index,
+            rejected,
+        })
     }
 
     fn refuse_scan(&mut self, msg: &PoseArray, refusal: Refusal) {
