@@ -1,9 +1,9 @@
 //! The ROS 2 node: the only code that touches `ros2_client` and `tokio`.
 
-pub mod msg;
-pub mod params;
 pub mod clock;
 pub mod convert;
-pub mod pose_history;
+pub mod msg;
 pub mod node;
 pub mod param_services;
+pub mod params;
+pub mod pose_history;
