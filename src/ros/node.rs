@@ -3,7 +3,7 @@
 //!
 //! One task on a current-thread tokio runtime selects over the signals, `/clock`, the pose and
 //! detection subscriptions, the prediction timer and the diagnostics timer, and hands each event
-//! to [`Probmap`], which owns the estimator and every output buffer: no locks around the math,
+//! to `Probmap`, which owns the estimator and every output buffer: no locks around the math,
 //! no copies of the state. The parameter services ([`ParameterServices`]) run beside it as a
 //! second task on the same thread; they only read the parameters the node started with.
 //!
@@ -20,6 +20,15 @@
 //! - within an accepted scan, a detection with a non-finite position, a bad quaternion, or a
 //!   position outside the field is rejected alone; the others are applied, and the scan's
 //!   negative information with them. An empty scan is negative information only.
+//!
+//! Every scan needs the vehicle pose at its stamp, a map-frame one too (the sensor cone);
+//! the pose is interpolated in the history, or the newest one held for [`POSE_HOLD`]. The status
+//! of a detection rejected before the transform carries x, y, yaw as received (in its frame).
+//!
+//! Time: ROS time is the system clock, or with `use_sim_time` the latest `/clock` (the first
+//! one starts the estimator and the timer; a jump back restarts both and clears the pose
+//! history). The timer predicts to "now" every dt of ROS time and publishes the maps, stamped
+//! with the beliefs' time; so does every applied scan.
 
 use std::net::Ipv4Addr;
 use std::sync::Arc;
@@ -39,7 +48,7 @@ use crate::estimator::{Decision, DecisionKind, Estimator, Scan};
 use crate::ros::clock::{
     secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase, NANOS_PER_SEC,
 };
-use crate::ros::convert::{self, InputError, ObstacleView};
+use crate::ros::convert::{self, ObstacleView};
 use crate::ros::msg::{
     Clock, DiagnosticArray, DiagnosticStatus, Float32MultiArray, KeyValue, MarkerArray,
     OccupancyGrid, PoseArray, PoseStamped, RosMessage, Time,
@@ -394,7 +403,7 @@ impl Probmap {
     fn start_at(&mut self, t: Nanos) -> Result<(), ConfigError> {
         self.estimator = Estimator::new(self.settings.estimator.clone(), 0.0)?;
         self.timebase = TimeBase { epoch: t };
-        self.ticker = Some(Ticker::new(t, convert_dt(self.settings.estimator.dt)));
+        self.ticker = Some(Ticker::new(t, period_of_dt(self.settings.estimator.dt)));
         self.poses.clear();
         Ok(())
     }
@@ -577,7 +586,7 @@ impl Probmap {
                     detections.push(d);
                     index.push(i);
                 }
-                Err(e) => rejected.push(self.rejected(i, raw_detection(p), reason_of(&e))),
+                Err(e) => rejected.push(self.rejected(i, raw_detection(p), e.to_string())),
             }
         }
         let scan = Scan {
@@ -858,7 +867,7 @@ impl Probmap {
 }
 
 /// dt (s) as the timer period (ns), at least 1 ns.
-fn convert_dt(dt: f64) -> Nanos {
+fn period_of_dt(dt: f64) -> Nanos {
     crate::ros::clock::nanos_from_secs(dt).max(1)
 }
 
@@ -870,10 +879,6 @@ fn raw_detection(p: &crate::ros::msg::Pose) -> Detection {
         y: p.position.y,
         yaw: p.orientation.yaw(),
     }
-}
-
-fn reason_of(e: &InputError) -> String {
-    e.to_string()
 }
 
 // ---------------------------------------------------------------------------------------------
