@@ -99,6 +99,16 @@ pub fn detection_in_field(grid: &Grid, p: Pose2) -> Result<Detection, InputError
     })
 }
 
+/// A detection exactly as a message gives it (its own frame, NaN where unreadable), for the
+/// association status of a detection rejected before it could be used.
+pub fn detection_as_received(p: &Pose) -> Detection {
+    Detection {
+        x: p.position.x,
+        y: p.position.y,
+        yaw: p.orientation.yaw(),
+    }
+}
+
 /// The published occupancy of a probability `p` in [0, 1]: `round(100 * p)`, clamped to
 /// [0, 100]; a NaN (which the estimator never produces) becomes -1, "unknown".
 pub fn occupancy_value(p: f64) -> i8 {

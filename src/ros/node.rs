@@ -586,7 +586,7 @@ impl Probmap {
                     detections.push(d);
                     index.push(i);
                 }
-                Err(e) => rejected.push(self.rejected(i, raw_detection(p), e.to_string())),
+                Err(e) => rejected.push(self.rejected(i, convert::detection_as_received(p), e.to_string())),
             }
         }
         let scan = Scan {
@@ -617,7 +617,7 @@ impl Probmap {
             .poses
             .iter()
             .enumerate()
-            .map(|(i, p)| self.rejected(i, raw_detection(p), reason.clone()))
+            .map(|(i, p)| self.rejected(i, convert::detection_as_received(p), reason.clone()))
             .collect();
         self.note_refusal(kind, &reason);
         self.publish_association(msg.header.stamp, &decisions);
@@ -871,14 +871,6 @@ fn period_of_dt(dt: f64) -> Nanos {
     crate::ros::clock::nanos_from_secs(dt).max(1)
 }
 
-/// A detection as received (for the status of a rejected one): position and yaw as given,
-/// NaN where they cannot be read.
-fn raw_detection(p: &crate::ros::msg::Pose) -> Detection {
-    Detection {
-        x: p.position.x,
-        y: p.position.y,
-        yaw: p.orientation.yaw(),
-    }
 }
 
 // ---------------------------------------------------------------------------------------------
