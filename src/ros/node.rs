@@ -586,7 +586,11 @@ impl Probmap {
                     detections.push(d);
                     index.push(i);
                 }
-                Err(e) => rejected.push(self.rejected(i, convert::detection_as_received(p), e.to_string())),
+                Err(e) => rejected.push(self.rejected(
+                    i,
+                    convert::detection_as_received(p),
+                    e.to_string(),
+                )),
             }
         }
         let scan = Scan {
@@ -869,8 +873,6 @@ impl Probmap {
 /// dt (s) as the timer period (ns), at least 1 ns.
 fn period_of_dt(dt: f64) -> Nanos {
     crate::ros::clock::nanos_from_secs(dt).max(1)
-}
-
 }
 
 // ---------------------------------------------------------------------------------------------
