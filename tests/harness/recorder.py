@@ -1,0 +1,227 @@
+"""Records the simulator's and the probmap node's topics into a rosbag2 bag with `rosbags`.
+
+Subscriptions are rclpy's, with `raw=True`: each callback gets the message's serialised CDR
+bytes exactly as they came over the wire, and those bytes go into the bag unchanged (what
+`ros2 bag record` does). Why not rosbags' serialiser: re-encoding would record our reading of
+the message, not the node's; with the wire bytes, reading the bag back with rosbags' own
+deserialiser (`harness.bag`) independently checks the node's (ros2-client's) encoding.
+Message definitions and RIHS01 type hashes come from rosbags' ROS 2 Kilted typestore (they equal
+the hashes of the Kilted packages rclpy uses), so the bag is self-describing: any rosbag2 tool
+reads it without our message packages.
+
+Storage: MCAP (default) or sqlite3, rosbag2 format version 9. Log time is the recorder node's
+clock (sim time when `use_sim_time`), made strictly increasing so receive order survives.
+
+QoS per topic (subscriber side, matching INTERFACE.md's publishers): maps and beliefs reliable +
+transient local (so the latched last map is recorded too); `association`, `obstacles`,
+`/diagnostics` and the harness's topics reliable + volatile; `pose` and `detections` reliable
+(they come from the harness's reliable publishers). The offered QoS written into the bag is the
+publisher's, so `ros2 bag play` re-offers transient local on the maps.
+
+Run `python -m harness.recorder --help` for the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from .rosutil import EVENTS_QOS, INPUT_QOS, MAP_QOS_PUB, MAP_QOS_SUB
+
+TYPESTORE = get_typestore(Stores.ROS2_KILTED)
+"""rosbags' typestore for ROS 2 Kilted (the distribution of the rclpy wheels we use)."""
+
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+"""Storage plugins by their rosbag2 names."""
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One recorded topic: name (relative ones follow the recorder's namespace), type, QoS."""
+
+    name: str
+    msgtype: str
+    """Type in rosbags' form, e.g. `nav_msgs/msg/OccupancyGrid`."""
+    latched: bool = False
+    """Transient local (the maps and beliefs)."""
+    inputs: bool = False
+    """One of the harness's own publishers (rclpy default profile)."""
+
+
+def default_topics(obstacle_count: int = 8) -> list[TopicSpec]:
+    """Inputs, truth and every node output of INTERFACE.md for `obstacle_count` obstacles."""
+    grid, floats = "nav_msgs/msg/OccupancyGrid", "std_msgs/msg/Float32MultiArray"
+    diag = "diagnostic_msgs/msg/DiagnosticArray"
+    topics = [
+        TopicSpec("pose", "geometry_msgs/msg/PoseStamped", inputs=True),
+        TopicSpec("detections", "geometry_msgs/msg/PoseArray", inputs=True),
+        TopicSpec("ground_truth", "geometry_msgs/msg/PoseArray", inputs=True),
+        TopicSpec("detections_truth", diag, inputs=True),
+        TopicSpec("probability_map", grid, latched=True),
+        TopicSpec("probability_map_raw", floats, latched=True),
+        TopicSpec("beliefs_raw", floats, latched=True),
+        TopicSpec("association", diag),
+        TopicSpec("obstacles", "visualization_msgs/msg/MarkerArray"),
+        TopicSpec("/diagnostics", diag),
+    ]
+    topics += [
+        TopicSpec(f"beliefs/obstacle_{i}", grid, latched=True) for i in range(1, obstacle_count + 1)
+    ]
+    return topics
+
+
+def _rclpy_type(msgtype: str):
+    pkg, _, name = msgtype.split("/")
+    module = __import__(f"{pkg}.msg", fromlist=[name])
+    return getattr(module, name)
+
+
+def _bag_qos(profile: QoSProfile) -> Qos:
+    zero = QosTime(sec=0, nsec=0)
+    return Qos(
+        history=QosHistory.KEEP_LAST,
+        depth=profile.depth,
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=zero,
+        lifespan=zero,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=zero,
+        avoid_ros_namespace_conventions=False,
+    )
+
+
+class Recorder:
+    """Raw rclpy subscriptions on `node` written into a new bag at `path`.
+
+    Use as a context manager (or `open()` / `close()`); the bag is valid only after `close()`.
+    `counts[topic]` is the number of messages written per (resolved) topic name.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        path: Path | str,
+        topics: list[TopicSpec] | None = None,
+        storage: str = "mcap",
+        custom_data: dict[str, object] | None = None,
+    ):
+        if storage not in STORAGES:
+            raise ValueError(f"Unknown storage {storage!r} (mcap or sqlite3)")
+        self.node = node
+        self.path = Path(path)
+        self.topics = topics if topics is not None else default_topics()
+        self.storage = storage
+        self.custom_data = custom_data or {}
+        self.counts: dict[str, int] = {}
+        self._writer: Writer | None = None
+        self._subs = []
+        self._lock = threading.Lock()
+        self._last_ns = 0
+
+    def open(self) -> Recorder:
+        """Creates the bag and starts the subscriptions."""
+        self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=STORAGES[self.storage])
+        for key, value in self.custom_data.items():
+            self._writer.set_custom_data(key, value if isinstance(value, str) else json.dumps(value))
+        self._writer.open()
+        for spec in self.topics:
+            name = self.node.resolve_topic_name(spec.name)
+            offered = MAP_QOS_PUB if spec.latched else (INPUT_QOS if spec.inputs else EVENTS_QOS)
+            conn = self._writer.add_connection(
+                name, spec.msgtype, typestore=TYPESTORE, offered_qos_profiles=[_bag_qos(offered)]
+            )
+            self.counts[name] = 0
+            qos = MAP_QOS_SUB if spec.latched else EVENTS_QOS
+            self._subs.append(
+                self.node.create_subscription(
+                    _rclpy_type(spec.msgtype), name, self._callback(name, conn), qos, raw=True
+                )
+            )
+        return self
+
+    def _callback(self, name, conn):
+        def write(data: bytes) -> None:
+            with self._lock:
+                if self._writer is None:
+                    return
+                now = self.node.get_clock().now().nanoseconds
+                self._last_ns = max(now, self._last_ns + 1)
+                self._writer.write(conn, self._last_ns, data)
+                self.counts[name] += 1
+
+        return write
+
+    def publisher_counts(self) -> dict[str, int]:
+        """Matched publishers per recorded topic."""
+        return {s.topic_name: s.get_publisher_count() for s in self._subs}
+
+    def close(self) -> None:
+        """Stops recording and finishes the bag (metadata.yaml written)."""
+        for sub in self._subs:
+            self.node.destroy_subscription(sub)
+        self._subs.clear()
+        with self._lock:
+            writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.close()
+
+    def __enter__(self) -> Recorder:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def main(argv=None) -> int:
+    """`python -m harness.recorder OUT`: record until Ctrl-C (ROS arguments after --ros-args)."""
+    import rclpy
+
+    from .rosutil import spinning
+
+    argv = sys.argv[1:] if argv is None else argv
+    ros_args = []
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i:]
+    parser = argparse.ArgumentParser(
+        prog="python -m harness.recorder",
+        description="Record the RoboFlag inputs, truth and every probmap output into a rosbag2 bag.",
+    )
+    parser.add_argument("out", type=Path, help="bag directory to create (must not exist)")
+    parser.add_argument("--storage", choices=sorted(STORAGES), default="mcap")
+    parser.add_argument("--obstacles", type=int, default=8, help="l, for beliefs/obstacle_<i> (%(default)s)")
+    parser.add_argument("--use-sim-time", action="store_true", help="log time from /clock")
+    args = parser.parse_args(argv)
+    rclpy.init(args=["recorder", *ros_args])
+    from rclpy.parameter import Parameter
+
+    node = rclpy.create_node(
+        "probmap_recorder",
+        parameter_overrides=[Parameter("use_sim_time", value=args.use_sim_time)],
+    )
+    recorder = Recorder(node, args.out, default_topics(args.obstacles), storage=args.storage)
+    try:
+        with recorder, spinning(node):
+            threading.Event().wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(json.dumps(recorder.counts, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,266 @@
+"""Helpers for the harness's pytest files: synthetic bags written straight with rosbags.
+
+`BagBuilder` writes the same topics, types and encodings as the probmap node and the simulator
+(INTERFACE.md), serialised by rosbags' own CDR serialiser, without DDS. Two runs are built
+with it:
+- `write_hand_bag`: three scans, two static obstacles, point-mass beliefs: every scorecard
+  number can be worked by hand (the test file does);
+- `write_toy_run`: the RoboFlag world of `harness.roboflag` observed by a toy estimator (an
+  isotropic Gaussian per track that widens at the obstacle speed, the paper's association rule
+  in its (x, y) form), standing in for the node so that pictures and scorecard run on realistic
+  data without it. It is not the paper's filter and proves nothing about the node.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Writer
+
+from .bag import GridInfo, fused_map
+from .recorder import STORAGES, TYPESTORE
+from .roboflag import World, WorldConfig
+
+T = TYPESTORE.types
+
+
+def _time(seconds: float):
+    ns = int(round(seconds * 1e9))
+    return T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+def _header(stamp: float, frame: str = "map"):
+    return T["std_msgs/msg/Header"](stamp=_time(stamp), frame_id=frame)
+
+
+def _pose(x: float, y: float, yaw: float = 0.0):
+    return T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+        orientation=T["geometry_msgs/msg/Quaternion"](
+            x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0)
+        ),
+    )
+
+
+def _status(name: str, message: str, values: dict, level: int = 0):
+    kv = T["diagnostic_msgs/msg/KeyValue"]
+    return T["diagnostic_msgs/msg/DiagnosticStatus"](
+        level=level,
+        name=name,
+        message=message,
+        hardware_id="",
+        values=[kv(key=k, value=str(v)) for k, v in values.items()],
+    )
+
+
+def _multiarray(a: np.ndarray, labels: list[str]):
+    dim = T["std_msgs/msg/MultiArrayDimension"]
+    strides = [int(np.prod(a.shape[i:])) for i in range(a.ndim)]
+    layout = T["std_msgs/msg/MultiArrayLayout"](
+        dim=[dim(label=lab, size=int(n), stride=s) for lab, n, s in zip(labels, a.shape, strides)],
+        data_offset=0,
+    )
+    return T["std_msgs/msg/Float32MultiArray"](layout=layout, data=a.astype(np.float32).ravel())
+
+
+class BagBuilder:
+    """A bag of the harness's topics written directly; log time = stamp (+1 ns per message)."""
+
+    def __init__(self, path: Path, grid: GridInfo, storage: str = "mcap", custom: dict | None = None):
+        self.grid = grid
+        self.writer = Writer(Path(path), version=Writer.VERSION_LATEST, storage_plugin=STORAGES[storage])
+        for k, v in (custom or {}).items():
+            self.writer.set_custom_data(k, v if isinstance(v, str) else json.dumps(v))
+        self.writer.open()
+        self._conns: dict[str, object] = {}
+        self._last = 0
+
+    def write(self, topic: str, msg, stamp: float) -> None:
+        """Serialises `msg` with rosbags and writes it on `topic`."""
+        msgtype = msg.__msgtype__
+        if topic not in self._conns:
+            self._conns[topic] = self.writer.add_connection(topic, msgtype, typestore=TYPESTORE)
+        self._last = max(int(round(stamp * 1e9)), self._last + 1)
+        self.writer.write(self._conns[topic], self._last, TYPESTORE.serialize_cdr(msg, msgtype))
+
+    def truth(self, stamp: float, truth: np.ndarray) -> None:
+        """`ground_truth`: rows (x, y, yaw) of obstacles 1..l."""
+        msg = T["geometry_msgs/msg/PoseArray"](
+            header=_header(stamp), poses=[_pose(*row) for row in np.asarray(truth).reshape(-1, 3)]
+        )
+        self.write("/ground_truth", msg, stamp)
+
+    def pose(self, stamp: float, vehicle) -> None:
+        """`pose` of the vehicle (x, y, yaw)."""
+        msg = T["geometry_msgs/msg/PoseStamped"](header=_header(stamp), pose=_pose(*vehicle))
+        self.write("/pose", msg, stamp)
+
+    def detections(self, stamp: float, dets: np.ndarray, truth) -> None:
+        """`detections` (map frame) and `detections_truth` (ids, 0 = false alarm)."""
+        dets = np.asarray(dets, dtype=float).reshape(-1, 3)
+        msg = T["geometry_msgs/msg/PoseArray"](header=_header(stamp), poses=[_pose(*d) for d in dets])
+        self.write("/detections", msg, stamp)
+        statuses = [
+            _status(
+                "harness/detection_truth",
+                f"obstacle {oid}",
+                {"scan_stamp": f"{stamp:.9e}", "detection_index": i, "obstacle": int(oid)},
+            )
+            for i, oid in enumerate(truth)
+        ]
+        self.write("/detections_truth", T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp), status=statuses), stamp)
+
+    def association(self, stamp: float, decisions: list[dict]) -> None:
+        """`association`: one status per decision dict (INTERFACE.md keys; floats as %.9e)."""
+        statuses = []
+        for d in decisions:
+            values = {k: (f"{v:.9e}" if isinstance(v, float) else v) for k, v in d.items()}
+            statuses.append(
+                _status("probmap/association", f"{d['decision']} obstacle {d['obstacle']}", values)
+            )
+        self.write("/association", T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp), status=statuses), stamp)
+
+    def maps(self, stamp: float, beliefs: np.ndarray) -> None:
+        """Map_T, its raw form, the raw beliefs and one grid per obstacle, as the node does."""
+        g = self.grid
+        info = T["nav_msgs/msg/MapMetaData"](
+            map_load_time=_time(stamp),
+            resolution=float(g.resolution),
+            width=g.nx,
+            height=g.ny,
+            origin=_pose(g.origin_x, g.origin_y),
+        )
+
+        def grid(a):
+            data = np.rint(100.0 * a).astype(np.int8).ravel()
+            return T["nav_msgs/msg/OccupancyGrid"](header=_header(stamp), info=info, data=data)
+
+        fused = fused_map(beliefs)
+        self.write("/probability_map", grid(fused), stamp)
+        self.write("/probability_map_raw", _multiarray(fused, ["row", "col"]), stamp)
+        for i, b in enumerate(beliefs, start=1):
+            self.write(f"/beliefs/obstacle_{i}", grid(b), stamp)
+        self.write("/beliefs_raw", _multiarray(np.asarray(beliefs), ["obstacle", "row", "col"]), stamp)
+
+    def close(self) -> None:
+        """Finishes the bag."""
+        self.writer.close()
+
+
+def hand_grid() -> GridInfo:
+    """10 x 10 cells of 1 m, lower-left corner at the origin."""
+    return GridInfo(origin_x=0.0, origin_y=0.0, resolution=1.0, nx=10, ny=10)
+
+
+def write_hand_bag(path: Path, storage: str = "mcap") -> None:
+    """The hand-checkable run (see test_harness_scorecard.py for the numbers).
+
+    Field 10 x 10 m, l = 2, obstacle 1 at (2.5, 2.5) and obstacle 2 at (7.5, 7.5), still.
+    Scans at 1.0, 1.5, 2.0 s, one detection each, exactly on the truth:
+    1.0: obstacle 1 seen, declared `new` -> track 1 (right);
+    1.5: obstacle 2 seen, `matched` to track 1 (wrong: it was new), track 1 jumps to (7.5, 7.5);
+    2.0: obstacle 1 seen, declared `new` -> track 2 (wrong: it is track 1's first obstacle).
+    Beliefs after each scan are point masses on the tracks' cells, uniform for the undetected.
+    """
+    grid = hand_grid()
+    b = BagBuilder(path, grid, storage, custom={"harness.start_time": "1.0"})
+    truth = np.array([[2.5, 2.5, 0.0], [7.5, 7.5, 0.0]])
+    uniform = np.full((10, 10), 0.01)
+
+    def point(x, y):
+        a = np.zeros((10, 10))
+        a[int(y), int(x)] = 1.0
+        return a
+
+    steps = [
+        (1.0, 1, "new", 1, 0, 0.1, [point(2.5, 2.5), uniform]),
+        (1.5, 2, "matched", 1, 1, 0.3, [point(7.5, 7.5), uniform]),
+        (2.0, 1, "new", 2, 1, 0.2, [point(7.5, 7.5), point(2.5, 2.5)]),
+    ]
+    for stamp, true_id, decision, obstacle, before, p_error, beliefs in steps:
+        x, y = truth[true_id - 1, :2]
+        b.truth(stamp, truth)
+        b.pose(stamp, (x - 3.0, y, 0.0))
+        b.detections(stamp, [[x, y, 0.0]], [true_id])
+        d = {
+            "scan_stamp": stamp, "detection_index": 0, "x": float(x), "y": float(y), "yaw": 0.0,
+            "decision": decision, "obstacle": obstacle, "threshold": 0.01, "p_error": p_error,
+            "detected_before": before,
+        }
+        b.association(stamp, [d])
+        b.maps(stamp, np.array(beliefs))
+    b.close()
+
+
+def _gaussian_mass(grid: GridInfo, mean, sigma: float) -> np.ndarray:
+    """Mass per cell of an isotropic Gaussian integrated over each cell (erf), renormalised."""
+    from math import erf, sqrt
+
+    edges_x = grid.origin_x + np.arange(grid.nx + 1) * grid.resolution
+    edges_y = grid.origin_y + np.arange(grid.ny + 1) * grid.resolution
+    cdf = np.vectorize(lambda z: 0.5 * (1.0 + erf(z / sqrt(2.0))))
+    px = np.diff(cdf((edges_x - mean[0]) / sigma))
+    py = np.diff(cdf((edges_y - mean[1]) / sigma))
+    m = np.outer(py, px)
+    s = m.sum()
+    return m / s if s > 0 else np.full_like(m, 1.0 / m.size)
+
+
+def write_toy_run(path: Path, config: WorldConfig | None = None, duration: float = 30.0, storage: str = "mcap") -> None:
+    """The RoboFlag world observed by the toy estimator (module doc), written as a bag."""
+    config = config or WorldConfig()
+    grid = GridInfo(config.origin_x, config.origin_y, 1.0, int(config.length), int(config.width))
+    start = 1.0
+    b = BagBuilder(path, grid, storage, custom={"harness.world": config.as_dict(), "harness.start_time": str(start)})
+    world = World(config)
+    l, area, cell = config.obstacle_count, grid.area, grid.resolution**2
+    tracks: dict[int, tuple[np.ndarray, float]] = {}
+
+    def beliefs(t):
+        out = np.full((l, grid.ny, grid.nx), cell / area)
+        for i, (mean, t_last) in tracks.items():
+            sigma = math.hypot(config.sigma_xy, 0.6 * config.speed * (t - t_last))
+            out[i - 1] = _gaussian_mass(grid, mean, sigma)
+        return out
+
+    for _ in range(int(duration / config.dt) + 1):
+        stamp = start + world.time
+        scan = world.scan()
+        b.truth(stamp, world.truth())
+        b.pose(stamp, scan.vehicle)
+        b.detections(stamp, scan.detections, scan.truth)
+        prior = beliefs(stamp)
+        b.maps(stamp, prior)
+        decisions, used = [], set()
+        detected = sorted(tracks)
+        for idx, det in enumerate(scan.detections):
+            g = _gaussian_mass(grid, det[:2], config.sigma_xy)
+            m = len(tracks)
+            p = {i: float((g * prior[i - 1]).sum() / cell) for i in detected}
+            free = {i: v for i, v in p.items() if i not in used}
+            threshold = 1.0 / area
+            k = max(free, key=free.get) if free else None
+            s = area * sum(p.values())
+            d = {"scan_stamp": stamp, "detection_index": idx, "x": float(det[0]), "y": float(det[1]),
+                 "yaw": float(det[2]), "threshold": threshold, "detected_before": m}
+            if k is not None and (free[k] > threshold or m == l):
+                d.update(decision="matched" if free[k] > threshold else "forced", obstacle=k, best=k,
+                         p_best=free[k], p_error=1.0 - area * free[k] / (s + (l - m)),
+                         p_error_lower=(l - 1) / (area * free[k] + l - 1), p_error_upper=(l - 1) / l)
+            else:
+                k_new = m + 1
+                d.update(decision="new", obstacle=k_new, p_error=s / (s + (l - m)))
+                if k is not None:
+                    d.update(best=k, p_best=free[k])
+                k = k_new
+            d.update({f"p_{i}": v for i, v in p.items()})
+            decisions.append(d)
+            used.add(k)
+            tracks[k] = (det[:2].copy(), stamp)
+        b.association(stamp, decisions)
+        b.maps(stamp, beliefs(stamp))
+        world.advance()
+    b.close()
