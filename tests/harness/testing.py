@@ -23,6 +23,7 @@ from rosbags.rosbag2 import Writer
 from .bag import GridInfo, fused_map
 from .recorder import STORAGES, TYPESTORE
 from .roboflag import World, WorldConfig
+from .standin_node import ToyEstimator
 
 T = TYPESTORE.types
 
@@ -195,20 +196,6 @@ def write_hand_bag(path: Path, storage: str = "mcap") -> None:
     b.close()
 
 
-def _gaussian_mass(grid: GridInfo, mean, sigma: float) -> np.ndarray:
-    """Mass per cell of an isotropic Gaussian integrated over each cell (erf), renormalised."""
-    from math import erf, sqrt
-
-    edges_x = grid.origin_x + np.arange(grid.nx + 1) * grid.resolution
-    edges_y = grid.origin_y + np.arange(grid.ny + 1) * grid.resolution
-    cdf = np.vectorize(lambda z: 0.5 * (1.0 + erf(z / sqrt(2.0))))
-    px = np.diff(cdf((edges_x - mean[0]) / sigma))
-    py = np.diff(cdf((edges_y - mean[1]) / sigma))
-    m = np.outer(py, px)
-    s = m.sum()
-    return m / s if s > 0 else np.full_like(m, 1.0 / m.size)
-
-
 def write_toy_run(path: Path, config: WorldConfig | None = None, duration: float = 30.0, storage: str = "mcap") -> None:
     """The RoboFlag world observed by the toy estimator (module doc), written as a bag."""
     config = config or WorldConfig()
@@ -216,51 +203,15 @@ def write_toy_run(path: Path, config: WorldConfig | None = None, duration: float
     start = 1.0
     b = BagBuilder(path, grid, storage, custom={"harness.world": config.as_dict(), "harness.start_time": str(start)})
     world = World(config)
-    l, area, cell = config.obstacle_count, grid.area, grid.resolution**2
-    tracks: dict[int, tuple[np.ndarray, float]] = {}
-
-    def beliefs(t):
-        out = np.full((l, grid.ny, grid.nx), cell / area)
-        for i, (mean, t_last) in tracks.items():
-            sigma = math.hypot(config.sigma_xy, 0.6 * config.speed * (t - t_last))
-            out[i - 1] = _gaussian_mass(grid, mean, sigma)
-        return out
-
-    for _ in range(int(duration / config.dt) + 1):
+    est = ToyEstimator(grid, config.obstacle_count, config.speed, config.sigma_xy)
+    for _ in range(int(round(duration / config.dt)) + 1):
         stamp = start + world.time
         scan = world.scan()
         b.truth(stamp, world.truth())
         b.pose(stamp, scan.vehicle)
         b.detections(stamp, scan.detections, scan.truth)
-        prior = beliefs(stamp)
-        b.maps(stamp, prior)
-        decisions, used = [], set()
-        detected = sorted(tracks)
-        for idx, det in enumerate(scan.detections):
-            g = _gaussian_mass(grid, det[:2], config.sigma_xy)
-            m = len(tracks)
-            p = {i: float((g * prior[i - 1]).sum() / cell) for i in detected}
-            free = {i: v for i, v in p.items() if i not in used}
-            threshold = 1.0 / area
-            k = max(free, key=free.get) if free else None
-            s = area * sum(p.values())
-            d = {"scan_stamp": stamp, "detection_index": idx, "x": float(det[0]), "y": float(det[1]),
-                 "yaw": float(det[2]), "threshold": threshold, "detected_before": m}
-            if k is not None and (free[k] > threshold or m == l):
-                d.update(decision="matched" if free[k] > threshold else "forced", obstacle=k, best=k,
-                         p_best=free[k], p_error=1.0 - area * free[k] / (s + (l - m)),
-                         p_error_lower=(l - 1) / (area * free[k] + l - 1), p_error_upper=(l - 1) / l)
-            else:
-                k_new = m + 1
-                d.update(decision="new", obstacle=k_new, p_error=s / (s + (l - m)))
-                if k is not None:
-                    d.update(best=k, p_best=free[k])
-                k = k_new
-            d.update({f"p_{i}": v for i, v in p.items()})
-            decisions.append(d)
-            used.add(k)
-            tracks[k] = (det[:2].copy(), stamp)
-        b.association(stamp, decisions)
-        b.maps(stamp, beliefs(stamp))
+        b.maps(stamp, est.beliefs(stamp))
+        b.association(stamp, est.apply(stamp, scan.detections))
+        b.maps(stamp, est.beliefs(stamp))
         world.advance()
     b.close()

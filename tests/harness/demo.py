@@ -1,0 +1,270 @@
+"""`./run.sh demo`: probmap_node on the paper's RoboFlag scenario, recorded, pictured and scored.
+
+Starts the node binary ($PROBMAP_NODE) with config/roboflag.yaml (if present) plus `-p` values
+that make it agree with the simulator, on sim time; the simulator and the recorder run in this
+process. The mission (default 120 s of sim time) runs faster than real time on /clock, each scan
+waiting for the node's answer, with one line of progress. Then it writes
+
+    OUT/bag/               the rosbag2 bag (MCAP; --storage sqlite3 for the other)
+    OUT/*.png              Figure 1, the Figure 3 situations, the Map_T strip (harness.pictures)
+    OUT/scorecard.json     the scorecard (harness.scorecard), also printed
+    OUT/probmap_node.log   the node's output
+
+Ctrl-C or an error stops the simulator, finishes the bag and stops the node (SIGINT, then SIGKILL
+after 5 s). Run `python -m harness.demo --help` for the options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from .roboflag import WorldConfig
+from .sim_node import SimOptions, add_world_arguments, options_from_arguments
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def node_parameters(world: WorldConfig, use_sim_time: bool = True) -> dict[str, object]:
+    """The node's parameters (INTERFACE.md names) that must agree with the simulator's world."""
+    return {
+        "use_sim_time": use_sim_time,
+        "dt": world.dt,
+        "field.length": world.length,
+        "field.width": world.width,
+        "field.origin_x": world.origin_x,
+        "field.origin_y": world.origin_y,
+        "obstacle_count": world.obstacle_count,
+        "motion.speed": world.speed,
+        "motion.switch_rate": world.switch_rate,
+        "sensor.range": world.sensor_range,
+        "sensor.angle": world.sensor_angle,
+        "sensor.sigma_xy": world.sigma_xy,
+        "sensor.sigma_theta": world.sigma_theta,
+        "sensor.detection_probability": world.detection_probability,
+    }
+
+
+def ros_arguments(params: dict[str, object], params_file: Path | None = None) -> list[str]:
+    """`--params-file FILE -p name:=value ...` (the -p values override the file's)."""
+    args: list[str] = []
+    if params_file is not None:
+        args += ["--params-file", str(params_file)]
+    for name, value in params.items():
+        text = ("true" if value else "false") if isinstance(value, bool) else repr(value) if isinstance(value, float) else str(value)
+        args += ["-p", f"{name}:={text}"]
+    return args
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the demo dies, even by SIGKILL (Linux prctl)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+class NodeProcess:
+    """The node binary (or any command) as a child, its output in a log file."""
+
+    def __init__(self, command: list[str], log_path: Path):
+        self.command = command
+        self.log_path = log_path
+        self._log = open(log_path, "w")
+        self.proc = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout: float = 5.0) -> int | None:
+        """SIGINT, then SIGKILL after `timeout` s; returns the exit code."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=timeout)
+        self._log.close()
+        return self.proc.returncode
+
+    def tail(self, lines: int = 15) -> str:
+        self._log.flush()
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+
+
+def node_command(node: str | None) -> list[str]:
+    """The command that runs the node: `standin` for harness.standin_node, else a binary path."""
+    if node == "standin":
+        return [sys.executable, "-m", "harness.standin_node"]
+    path = Path(node or os.environ.get("PROBMAP_NODE") or ROOT / "target/release/probmap_node")
+    if not path.exists():
+        raise SystemExit(f"The node binary {path} is not there: build it (cargo build --release) or set PROBMAP_NODE")
+    return [str(path)]
+
+
+class Progress:
+    """One line of progress, rewritten in place on a terminal, a line every 10 sim s otherwise."""
+
+    def __init__(self, duration: float, stream=sys.stderr):
+        self.duration, self.stream = duration, stream
+        self.tty = stream.isatty()
+        self._last_line = -math.inf
+        self.wall0 = time.monotonic()
+
+    def __call__(self, sim) -> None:
+        t = sim.sim_time - sim.options.start_time
+        dec = sim.decisions
+        kinds = " ".join(f"{k} {dec[k]}" for k in ("new", "matched", "forced", "tentative", "rejected") if dec[k])
+        line = (
+            f"sim t {t:6.1f}/{self.duration:.0f} s | scans {sim.scans:4d} | detections {sim.detections:4d} | "
+            f"decisions {sum(dec.values()):4d} ({kinds or '-'}) | {time.monotonic() - self.wall0:5.1f} s wall"
+        )
+        if self.tty:
+            self.stream.write("\r" + line + "\033[K")
+            self.stream.flush()
+        elif t - self._last_line >= 10.0 or t >= self.duration:
+            self.stream.write(line + "\n")
+            self._last_line = t
+
+    def done(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """The whole demo (module doc)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from .pictures import render_all
+    from .recorder import Recorder, default_topics
+    from .rosutil import spinning
+    from .scorecard import format_scorecard, write_scorecard
+    from .sim_node import SimNode
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    bag_path = out / "bag"
+    if bag_path.exists():
+        shutil.rmtree(bag_path)
+    options: SimOptions = options_from_arguments(args)
+    params_file = args.params_file or (ROOT / "config/roboflag.yaml")
+    params_file = params_file if params_file.exists() else None
+    world = options.world
+    command = node_command(args.node) + ["--ros-args", *ros_arguments(node_parameters(world), params_file)]
+    print(f"[demo] node: {' '.join(command)}", file=sys.stderr)
+    print(
+        f"[demo] world: seed {world.seed}, {world.obstacle_count} obstacles, {options.duration:.0f} s, "
+        f"rate x{options.rate:g}, detections in '{options.frame}', false alarms {world.false_alarm_rate:g}/scan",
+        file=sys.stderr,
+    )
+
+    stop = threading.Event()
+    node = NodeProcess(command, out / "probmap_node.log")
+    rclpy.init(args=["demo"])
+    sim = SimNode(options)
+    rec_node = rclpy.create_node("probmap_recorder", parameter_overrides=[Parameter("use_sim_time", value=True)])
+    custom = {
+        "harness.world": world.as_dict(),
+        "harness.start_time": str(options.start_time),
+        "harness.duration": str(options.duration),
+        "harness.node_command": json.dumps(command),
+    }
+    recorder = Recorder(rec_node, bag_path, default_topics(world.obstacle_count), storage=args.storage, custom_data=custom)
+    progress = Progress(options.duration)
+    interrupted = False
+
+    def on_progress(s):
+        progress(s)
+        if not node.alive():
+            raise RuntimeError(f"probmap_node exited with code {node.proc.returncode}:\n{node.tail()}")
+
+    try:
+        with spinning(sim, rec_node):
+            recorder.open()
+            if not sim.wait_for_subscribers(args.wait, ("detections", "pose", "/clock")):
+                if not node.alive():
+                    raise RuntimeError(f"probmap_node exited with code {node.proc.returncode}:\n{node.tail()}")
+                raise RuntimeError(f"probmap_node did not subscribe to detections, pose and /clock within {args.wait} s")
+            deadline = time.monotonic() + args.wait
+            while recorder.publisher_counts().get("/association", 0) == 0 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            sim.run(stop, on_progress)
+            progress.done()
+            # The node's answer to the last scan and the timer step after it.
+            deadline = time.monotonic() + 2.0
+            while not sim.answered(sim.sim_time, 0) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(0.3)
+    except KeyboardInterrupt:
+        interrupted = True
+        progress.done()
+        print("[demo] interrupted: finishing the bag and stopping the node", file=sys.stderr)
+    finally:
+        stop.set()
+        recorder.close()
+        code = node.stop()
+        sim.destroy_node()
+        rec_node.destroy_node()
+        rclpy.try_shutdown()
+    if interrupted:
+        print(f"[demo] partial bag: {bag_path}", file=sys.stderr)
+        return 130
+    if sim.sync_timeouts:
+        print(f"[demo] warning: the node did not answer {sim.sync_timeouts} scans within {options.sync_timeout} s", file=sys.stderr)
+    print(f"[demo] node stopped (exit code {code}); recorded {sum(recorder.counts.values())} messages", file=sys.stderr)
+
+    pictures = render_all(bag_path, out)
+    card = write_scorecard(bag_path, out / "scorecard.json")
+    print(format_scorecard(card))
+    print("\nwritten:")
+    print(f"  {'bag':<16s} {bag_path} ({args.storage})")
+    for name, path in pictures.items():
+        print(f"  {name:<16s} {path}")
+    print(f"  {'scorecard':<16s} {out / 'scorecard.json'}")
+    print(f"  {'node log':<16s} {out / 'probmap_node.log'}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """`python -m harness.demo --out OUT [options]`."""
+    parser = argparse.ArgumentParser(
+        prog="python -m harness.demo",
+        description="probmap_node + RoboFlag simulator + rosbags recorder; writes the bag, the "
+        "pictures and the scorecard to OUT.",
+    )
+    parser.add_argument("--out", type=Path, default=Path("out"), help="output directory (%(default)s)")
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (%(default)s)")
+    parser.add_argument("--node", help="node binary (default $PROBMAP_NODE), or 'standin' for the harness's Python stand-in")
+    parser.add_argument("--params-file", type=Path, help="node params file (default config/roboflag.yaml if present)")
+    parser.add_argument("--wait", type=float, default=30.0, help="wall s to wait for the node to come up (%(default)s)")
+    add_world_arguments(parser)
+    parser.set_defaults(rate=20.0, sync=True)
+    parser.add_argument("--no-sync", dest="sync", action="store_false", help="don't wait for the node's answers")
+    args = parser.parse_args(argv)
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    try:
+        return run_demo(args)
+    except RuntimeError as err:
+        print(f"[demo] error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
