@@ -339,6 +339,7 @@ def load_run(path: Path | str) -> Run:
             ).reshape(-1, 3)
             raw_scans.append((stamp_seconds(msg.header.stamp), msg.header.frame_id, dets))
         elif name == "detections_truth":
+            labels.setdefault(int(round(stamp_seconds(msg.header.stamp) * 1000)), {})
             for status in msg.status:
                 v = status_values(status)
                 key = int(round(float(v["scan_stamp"]) * 1000))
