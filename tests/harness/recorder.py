@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import queue
 import sys
 import threading
 from dataclasses import dataclass
@@ -124,23 +125,30 @@ class Recorder:
         self.storage = storage
         self.custom_data = custom_data or {}
         self.counts: dict[str, int] = {}
-        self._writer: Writer | None = None
+        self._conns = []
         self._subs = []
         self._lock = threading.Lock()
+        self._queue: queue.Queue = queue.Queue()
+        self._thread: threading.Thread | None = None
+        self._closed = False
         self._last_ns = 0
+        self.error: BaseException | None = None
+        """What stopped the writer thread, if anything did."""
 
     def open(self) -> Recorder:
-        """Creates the bag and starts the subscriptions."""
-        self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=STORAGES[self.storage])
-        for key, value in self.custom_data.items():
-            self._writer.set_custom_data(key, value if isinstance(value, str) else json.dumps(value))
-        self._writer.open()
-        for spec in self.topics:
-            name = self.node.resolve_topic_name(spec.name)
-            offered = MAP_QOS_PUB if spec.latched else (INPUT_QOS if spec.inputs else EVENTS_QOS)
-            conn = self._writer.add_connection(
-                name, spec.msgtype, typestore=TYPESTORE, offered_qos_profiles=[_bag_qos(offered)]
-            )
+        """Creates the bag and starts the subscriptions.
+
+        One thread owns the rosbags Writer (sqlite3 objects must stay in the thread that made
+        them); callbacks only queue the bytes, so a slow disk never stalls the executor."""
+        ready = threading.Event()
+        failure: list[BaseException] = []
+        self._thread = threading.Thread(target=self._write_loop, args=(ready, failure), name="recorder", daemon=True)
+        self._thread.start()
+        ready.wait()
+        if failure:
+            raise failure[0]
+        for spec, conn in zip(self.topics, self._conns):
+            name = conn.topic
             self.counts[name] = 0
             qos = MAP_QOS_SUB if spec.latched else EVENTS_QOS
             self._subs.append(
@@ -150,14 +158,47 @@ class Recorder:
             )
         return self
 
+    def _write_loop(self, ready: threading.Event, failure: list) -> None:
+        try:
+            writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=STORAGES[self.storage])
+            for key, value in self.custom_data.items():
+                writer.set_custom_data(key, value if isinstance(value, str) else json.dumps(value))
+            writer.open()
+            for spec in self.topics:
+                offered = MAP_QOS_PUB if spec.latched else (INPUT_QOS if spec.inputs else EVENTS_QOS)
+                self._conns.append(
+                    writer.add_connection(
+                        self.node.resolve_topic_name(spec.name),
+                        spec.msgtype,
+                        typestore=TYPESTORE,
+                        offered_qos_profiles=[_bag_qos(offered)],
+                    )
+                )
+        except BaseException as err:  # handed to open()
+            failure.append(err)
+            ready.set()
+            return
+        ready.set()
+        try:
+            while True:
+                item = self._queue.get()
+                if item is None:
+                    break
+                writer.write(*item)
+        except BaseException as err:  # handed to close()
+            self.error = err
+            writer.abort()
+            return
+        writer.close()
+
     def _callback(self, name, conn):
         def write(data: bytes) -> None:
             with self._lock:
-                if self._writer is None:
+                if self._closed:
                     return
                 now = self.node.get_clock().now().nanoseconds
                 self._last_ns = max(now, self._last_ns + 1)
-                self._writer.write(conn, self._last_ns, data)
+                self._queue.put((conn, self._last_ns, data))
                 self.counts[name] += 1
 
         return write
@@ -172,9 +213,14 @@ class Recorder:
             self.node.destroy_subscription(sub)
         self._subs.clear()
         with self._lock:
-            writer, self._writer = self._writer, None
-        if writer is not None:
-            writer.close()
+            if self._closed:
+                return
+            self._closed = True
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+        if self.error is not None:
+            raise RuntimeError(f"Writing the bag {self.path} failed") from self.error
 
     def __enter__(self) -> Recorder:
         return self.open()
