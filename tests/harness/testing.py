@@ -239,3 +239,44 @@ def write_toy_run(path: Path, config: WorldConfig | None = None, duration: float
         b.maps(stamp, est.beliefs(stamp))
         world.advance()
     b.close()
+
+
+def record_mission(bag: Path, options, storage: str = "mcap", on_scan=None, wait: float = 20.0):
+    """Runs the simulator (`SimOptions`) and a recorder in this process against a node already
+    started, and returns the SimNode (its counters) once the bag is closed. rclpy must be
+    initialised. `on_scan(sim)` is called after every scan (to kill a node, say)."""
+    import threading
+    import time
+
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from .recorder import Recorder, default_topics
+    from .rosutil import spinning
+    from .sim_node import SimNode
+
+    sim = SimNode(options, name=f"sim_{time.monotonic_ns() % 10**9}")
+    rec_node = rclpy.create_node(
+        f"rec_{time.monotonic_ns() % 10**9}", parameter_overrides=[Parameter("use_sim_time", value=True)]
+    )
+    custom = {"harness.world": options.world.as_dict(), "harness.start_time": str(options.start_time)}
+    try:
+        with Recorder(rec_node, bag, default_topics(options.world.obstacle_count), storage, custom) as rec, spinning(sim, rec_node):
+            deadline = time.monotonic() + wait
+            while not (
+                sim.wait_for_subscribers(0.1, ("detections", "pose", "/clock"))
+                and rec.publisher_counts().get("/association", 0) > 0
+                and rec.publisher_counts().get("/probability_map", 0) > 0
+            ):
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"The node did not come up within {wait} s")
+            sim.run(threading.Event(), on_scan)
+            deadline = time.monotonic() + 5.0
+            while not sim.answered(sim.sim_time, 0) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(0.3)
+    finally:
+        sim.destroy_node()
+        rec_node.destroy_node()
+    sim.recorded = dict(rec.counts)
+    return sim
