@@ -280,3 +280,99 @@ def record_mission(bag: Path, options, storage: str = "mcap", on_scan=None, wait
         rec_node.destroy_node()
     sim.recorded = dict(rec.counts)
     return sim
+
+
+class ScriptedScans:
+    """Exact scans sent to the node from an rclpy node spun elsewhere (the `ros_node` fixture):
+    /clock, `pose` and `detections` in, `association` and the maps out."""
+
+    def __init__(self, node):
+        import threading
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseArray, PoseStamped
+        from nav_msgs.msg import OccupancyGrid
+        from rosgraph_msgs.msg import Clock
+
+        from .rosutil import EVENTS_QOS, INPUT_QOS, MAP_QOS_SUB
+
+        self.node = node
+        self._lock = threading.Lock()
+        self.decisions = []
+        self.map_stamps: list[float] = []
+        self.clock_pub = node.create_publisher(Clock, "/clock", INPUT_QOS)
+        self.pose_pub = node.create_publisher(PoseStamped, "pose", INPUT_QOS)
+        self.det_pub = node.create_publisher(PoseArray, "detections", INPUT_QOS)
+        self.assoc_sub = node.create_subscription(DiagnosticArray, "association", self._on_assoc, EVENTS_QOS)
+        self.map_sub = node.create_subscription(OccupancyGrid, "probability_map", self._on_map, MAP_QOS_SUB)
+
+    def _on_assoc(self, msg) -> None:
+        from .bag import Decision
+
+        with self._lock:
+            self.decisions += [Decision.parse(s, 0) for s in msg.status]
+
+    def _on_map(self, msg) -> None:
+        from .rosutil import stamp_seconds
+
+        with self._lock:
+            self.map_stamps.append(stamp_seconds(msg.header.stamp))
+
+    def wait_ready(self, timeout: float = 20.0) -> None:
+        """Until the node subscribes to our inputs and publishes `association` to us."""
+        import time
+
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if (self.det_pub.get_subscription_count() and self.pose_pub.get_subscription_count()
+                    and self.clock_pub.get_subscription_count() and self.assoc_sub.get_publisher_count()):
+                time.sleep(0.5)  # discovery completes on the node's side too
+                return
+            time.sleep(0.05)
+        raise TimeoutError(f"The node did not match the scripted topics within {timeout} s")
+
+    def clock(self, t: float) -> None:
+        """Publishes /clock = t (s)."""
+        from rosgraph_msgs.msg import Clock
+
+        from .rosutil import time_msg
+
+        self.clock_pub.publish(Clock(clock=time_msg(t)))
+
+    def idle(self, t0: float, t1: float, step: float = 0.1, pause: float = 0.005) -> None:
+        """Lets sim time run from t0 to t1 with no scan (the node predicts on its timer)."""
+        import time
+
+        n = int(round((t1 - t0) / step))
+        for k in range(n + 1):
+            self.clock(t0 + k * step)
+            time.sleep(pause)
+
+    def scan(self, t: float, vehicle, detections, timeout: float = 15.0):
+        """One scan at sim time t: /clock, `pose` (x, y, yaw) then `detections` [(x, y, yaw)]
+        in the map frame; returns the node's decisions on it, by detection index."""
+        import time
+
+        from geometry_msgs.msg import PoseArray, PoseStamped
+
+        from .rosutil import time_msg
+        from .sim_node import _pose
+
+        self.clock(t)
+        pose = PoseStamped()
+        pose.header.stamp, pose.header.frame_id = time_msg(t), "map"
+        pose.pose = _pose(*vehicle)
+        self.pose_pub.publish(pose)
+        msg = PoseArray()
+        msg.header.stamp, msg.header.frame_id = time_msg(t), "map"
+        msg.poses = [_pose(*d) for d in detections]
+        self.det_pub.publish(msg)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                got = [d for d in self.decisions if abs(d.stamp - t) < 1e-6]
+                mapped = any(abs(s - t) < 1e-6 for s in self.map_stamps)
+            if len(got) >= len(detections) and mapped:
+                return sorted(got, key=lambda d: d.index)
+            time.sleep(0.01)
+        raise TimeoutError(f"No answer from the node to the scan at {t} s within {timeout} s (got {len(got)})")
