@@ -146,6 +146,7 @@ class Progress:
 def run_demo(args: argparse.Namespace) -> int:
     """The whole demo (module doc)."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
     from rclpy.parameter import Parameter
 
     from .pictures import render_all
@@ -173,7 +174,7 @@ def run_demo(args: argparse.Namespace) -> int:
 
     stop = threading.Event()
     node = NodeProcess(command, out / "probmap_node.log")
-    rclpy.init(args=["demo"])
+    rclpy.init(args=["demo"], signal_handler_options=SignalHandlerOptions.NO)
     sim = SimNode(options)
     rec_node = rclpy.create_node("probmap_recorder", parameter_overrides=[Parameter("use_sim_time", value=True)])
     custom = {
@@ -189,18 +190,16 @@ def run_demo(args: argparse.Namespace) -> int:
     def on_progress(s):
         progress(s)
         if not node.alive():
+            time.sleep(0.5)  # a Ctrl-C that stopped the node too arrives here as KeyboardInterrupt
             raise RuntimeError(f"probmap_node exited with code {node.proc.returncode}:\n{node.tail()}")
 
     try:
         with spinning(sim, rec_node):
             recorder.open()
-            if not sim.wait_for_subscribers(args.wait, ("detections", "pose", "/clock")):
+            if not sim.handshake(args.wait):
                 if not node.alive():
                     raise RuntimeError(f"probmap_node exited with code {node.proc.returncode}:\n{node.tail()}")
-                raise RuntimeError(f"probmap_node did not subscribe to detections, pose and /clock within {args.wait} s")
-            deadline = time.monotonic() + args.wait
-            while recorder.publisher_counts().get("/association", 0) == 0 and time.monotonic() < deadline:
-                time.sleep(0.05)
+                raise RuntimeError(f"probmap_node did not answer on its topics within {args.wait} s:\n{node.tail()}")
             sim.run(stop, on_progress)
             progress.done()
             # The node's answer to the last scan and the timer step after it.
@@ -259,6 +258,8 @@ def main(argv=None) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, on_term)
+    # Ctrl-C is KeyboardInterrupt even when started with SIGINT ignored (a background job).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return run_demo(args)
     except RuntimeError as err:

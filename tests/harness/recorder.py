@@ -232,6 +232,7 @@ class Recorder:
 def main(argv=None) -> int:
     """`python -m harness.recorder OUT`: record until Ctrl-C (ROS arguments after --ros-args)."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
     from .rosutil import spinning
 
@@ -249,7 +250,7 @@ def main(argv=None) -> int:
     parser.add_argument("--obstacles", type=int, default=8, help="l, for beliefs/obstacle_<i> (%(default)s)")
     parser.add_argument("--use-sim-time", action="store_true", help="log time from /clock")
     args = parser.parse_args(argv)
-    rclpy.init(args=["recorder", *ros_args])
+    rclpy.init(args=["recorder", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     from rclpy.parameter import Parameter
 
     node = rclpy.create_node(

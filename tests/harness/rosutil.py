@@ -77,7 +77,7 @@ def status_values(status) -> dict[str, str]:
 @contextmanager
 def spinning(*nodes):
     """Spins `nodes` in a background thread for the length of the block."""
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     executor = SingleThreadedExecutor()
     for node in nodes:
@@ -86,7 +86,10 @@ def spinning(*nodes):
 
     def spin():
         while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except ExternalShutdownException:  # rclpy shut down under us (a signal): stop quietly
+                return
 
     thread = threading.Thread(target=spin, name="harness-spin", daemon=True)
     thread.start()

@@ -31,7 +31,6 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-from builtin_interfaces.msg import Time as TimeMsg  # noqa: F401  (type of every stamp)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
@@ -99,7 +98,7 @@ class SimNode(Node):
         self.detections = 0
         self.sim_time = self.options.start_time
         self.sync_timeouts = 0
-        self.create_subscription(DiagnosticArray, "association", self._on_association, EVENTS_QOS)
+        self.assoc_sub = self.create_subscription(DiagnosticArray, "association", self._on_association, EVENTS_QOS)
         self.create_subscription(OccupancyGrid, "probability_map", self._on_map, MAP_QOS_SUB)
 
     # --- answers from the node ---------------------------------------------------------------
@@ -184,6 +183,30 @@ class SimNode(Node):
             if all(pubs[t].get_subscription_count() > 0 for t in topics):
                 return True
             time.sleep(0.05)
+        return False
+
+    def handshake(self, timeout: float) -> bool:
+        """Waits (wall s) until the node is wired both ways before the first scan: it subscribes
+        to `detections`, `pose` and /clock, publishes `association` to us, and (with /clock)
+        answers sim time running up to `start_time` with a map. Without this the first scans
+        can reach a best-effort subscriber that has not matched yet."""
+        deadline = time.monotonic() + timeout
+        topics = ("detections", "pose", "/clock") if self.options.clock else ("detections", "pose")
+        while not (self.wait_for_subscribers(0.05, topics) and self.assoc_sub.get_publisher_count() > 0):
+            if time.monotonic() > deadline:
+                return False
+        if not self.options.clock:
+            return True
+        step = self.options.clock_step
+        t = step
+        while time.monotonic() < deadline:
+            with self._lock:
+                if self._last_map_stamp > 0.0:
+                    return True
+            if t < self.options.start_time - step / 2:
+                self.publish_clock(t)
+                t += step
+            time.sleep(0.02)
         return False
 
     def run(self, stop: threading.Event | None = None, progress=None) -> None:
@@ -294,6 +317,7 @@ def options_from_arguments(args: argparse.Namespace) -> SimOptions:
 def main(argv=None) -> int:
     """`python -m harness.sim_node`: run the simulator alone (ROS arguments after --ros-args)."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
     from .rosutil import spinning
 
@@ -309,7 +333,7 @@ def main(argv=None) -> int:
     )
     add_world_arguments(parser)
     args = parser.parse_args(argv)
-    rclpy.init(args=["sim", *ros_args])
+    rclpy.init(args=["sim", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = SimNode(options_from_arguments(args))
     try:
         with spinning(node):

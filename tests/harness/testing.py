@@ -262,14 +262,13 @@ def record_mission(bag: Path, options, storage: str = "mcap", on_scan=None, wait
     custom = {"harness.world": options.world.as_dict(), "harness.start_time": str(options.start_time)}
     try:
         with Recorder(rec_node, bag, default_topics(options.world.obstacle_count), storage, custom) as rec, spinning(sim, rec_node):
+            if not sim.handshake(wait):
+                raise TimeoutError(f"The node did not answer on its topics within {wait} s")
             deadline = time.monotonic() + wait
-            while not (
-                sim.wait_for_subscribers(0.1, ("detections", "pose", "/clock"))
-                and rec.publisher_counts().get("/association", 0) > 0
-                and rec.publisher_counts().get("/probability_map", 0) > 0
-            ):
+            while rec.publisher_counts().get("/probability_map", 0) == 0:
                 if time.monotonic() > deadline:
-                    raise TimeoutError(f"The node did not come up within {wait} s")
+                    raise TimeoutError("The recorder did not match the node's map publisher")
+                time.sleep(0.05)
             sim.run(threading.Event(), on_scan)
             deadline = time.monotonic() + 5.0
             while not sim.answered(sim.sim_time, 0) and time.monotonic() < deadline:
