@@ -190,8 +190,8 @@ def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
     bx.set_ylabel("p_i")
     bounds = ""
     if d.p_error_lower is not None and d.p_error_upper is not None:
-        bounds = f" in [{d.p_error_lower:.3g}, {d.p_error_upper:.3g}]"
-    bx.set_title(f"p_i vs threshold; P(error) = {d.p_error:.3g}{bounds}", fontsize=10)
+        bounds = f"\neq. 9 bounds [{d.p_error_lower:.3g}, {d.p_error_upper:.3g}]"
+    bx.set_title(f"p_i of the tracked obstacles vs the threshold\nP(error) = {d.p_error:.3g} (eq. {10 if d.decision != 'new' else 11}){bounds}", fontsize=9)
     bx.legend(fontsize=8)
     titles = {"new_1": "new obstacle, one tracked", "new_2": "new obstacle, two tracked", "matched": "matched"}
     fig.suptitle(f"Figure 3 situation: {titles.get(name, name)}")
