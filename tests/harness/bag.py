@@ -357,7 +357,7 @@ def load_run(path: Path | str) -> Run:
         elif name == "beliefs_raw":
             run.beliefs.append(Frame(float("nan"), log_ns, _array(msg)))
     run.truth_t = np.asarray(truth_t, dtype=float)
-    run.truth = np.asarray(truth, dtype=float).reshape(len(truth_t), -1, 3)
+    run.truth = np.asarray(truth, dtype=float).reshape(len(truth_t), -1, 3) if truth else np.zeros((0, 0, 3))
     run.pose_t = np.asarray(pose_t, dtype=float)
     run.poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     for stamp, frame, dets in raw_scans:

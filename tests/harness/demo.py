@@ -174,6 +174,7 @@ def run_demo(args: argparse.Namespace) -> int:
 
     stop = threading.Event()
     node = NodeProcess(command, out / "probmap_node.log")
+    print(f"[demo] node pid {node.proc.pid}, log {out / 'probmap_node.log'}", file=sys.stderr)
     rclpy.init(args=["demo"], signal_handler_options=SignalHandlerOptions.NO)
     sim = SimNode(options)
     rec_node = rclpy.create_node("probmap_recorder", parameter_overrides=[Parameter("use_sim_time", value=True)])

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import queue
+import signal
 import sys
 import threading
 from dataclasses import dataclass
@@ -250,6 +251,10 @@ def main(argv=None) -> int:
     parser.add_argument("--obstacles", type=int, default=8, help="l, for beliefs/obstacle_<i> (%(default)s)")
     parser.add_argument("--use-sim-time", action="store_true", help="log time from /clock")
     args = parser.parse_args(argv)
+    # Ctrl-C and SIGTERM end the run cleanly (KeyboardInterrupt), even when started with SIGINT
+    # ignored, as background jobs of a script are.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     rclpy.init(args=["recorder", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     from rclpy.parameter import Parameter
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 import threading
 import time
@@ -332,11 +333,21 @@ def main(argv=None) -> int:
         "ground_truth, detections_truth and /clock.",
     )
     add_world_arguments(parser)
+    parser.add_argument(
+        "--wait", type=float, default=10.0,
+        help="wall s to wait for a subscriber to detections before starting, 0 = don't (%(default)s)",
+    )
     args = parser.parse_args(argv)
+    # Ctrl-C and SIGTERM end the run cleanly (KeyboardInterrupt), even when started with SIGINT
+    # ignored, as background jobs of a script are.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     rclpy.init(args=["sim", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = SimNode(options_from_arguments(args))
     try:
         with spinning(node):
+            if args.wait > 0 and not node.wait_for_subscribers(args.wait, ("detections",)):
+                print(f"no subscriber to detections after {args.wait} s: starting anyway", file=sys.stderr)
             node.run()
     except KeyboardInterrupt:
         pass

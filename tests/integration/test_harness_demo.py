@@ -1,0 +1,65 @@
+"""The demo's own mechanics, with the harness's Python stand-in as the node.
+
+Test idea: what `./run.sh demo` promises does not depend on the estimator: it writes the bag,
+the pictures and the scorecard to OUT, shows progress, and on Ctrl-C finishes a readable bag and
+leaves no child behind. The stand-in node (harness.standin_node) answers on INTERFACE.md's
+topics, so all of it runs here over real DDS, in seconds; test_harness_node.py runs the demo
+with the real binary.
+"""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+from harness.testing import isolated_network  # noqa: F401
+
+
+def _demo(out, *extra):
+    return subprocess.Popen(
+        [sys.executable, "-m", "harness.demo", "--out", str(out), "--node", "standin", *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+
+
+def test_demo_with_the_standin_writes_everything(tmp_path):
+    proc = _demo(tmp_path / "out", "--duration", "10", "--storage", "sqlite3")
+    stdout, stderr = proc.communicate(timeout=180)
+    assert proc.returncode == 0, stdout + stderr
+    out = tmp_path / "out"
+    card = json.loads((out / "scorecard.json").read_text())
+    assert card["counts"]["scans"] == 21
+    assert "storage_identifier: sqlite3" in (out / "bag" / "metadata.yaml").read_text()
+    assert {p.name for p in out.glob("*.png")} >= {"figure1.png", "map_strip.png"}
+    assert re.search(r"sim t +10\.0/10 s \| scans +21", stderr), stderr
+    for name in ("scorecard.json", "map_strip.png", "bag"):
+        assert str(out / name) in stdout, f"where {name} is, is printed"
+
+
+def test_ctrl_c_finishes_the_bag_and_stops_the_node(tmp_path):
+    out = tmp_path / "out"
+    proc = _demo(out, "--duration", "600", "--rate", "2")
+    deadline = time.monotonic() + 60
+    pid = None
+    stderr = ""
+    while time.monotonic() < deadline and proc.poll() is None:
+        line = proc.stderr.readline()
+        stderr += line
+        if m := re.search(r"node pid (\d+)", line):
+            pid = int(m.group(1))
+        if "scans" in line and pid:
+            break
+    assert pid and proc.poll() is None, stderr
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    stdout, rest = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr + rest
+    assert "interrupted" in rest
+    assert (out / "bag" / "metadata.yaml").exists(), "the bag was finished"
+    from harness.bag import load_run
+
+    assert len(load_run(out / "bag").scans) > 0
+    assert not os.path.exists(f"/proc/{pid}"), "the node was stopped and reaped"
