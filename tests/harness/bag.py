@@ -180,7 +180,9 @@ class Decision:
             p_error=f("p_error"),
             p_error_lower=f("p_error_lower", None),
             p_error_upper=f("p_error_upper", None),
-            level=int.from_bytes(status.level, "little") if isinstance(status.level, bytes) else int(status.level),
+            level=int.from_bytes(status.level, "little")
+            if isinstance(status.level, bytes)
+            else int(status.level),
             message=status.message,
             log_ns=log_ns,
         )
@@ -277,7 +279,7 @@ def _grid_info(msg) -> GridInfo:
 def _array(msg) -> np.ndarray:
     """A MultiArray's data shaped by its layout's dims (row-major, data_offset honoured)."""
     dims = [int(d.size) for d in msg.layout.dim]
-    data = np.asarray(msg.data, dtype=np.float64)[int(msg.layout.data_offset):]
+    data = np.asarray(msg.data, dtype=np.float64)[int(msg.layout.data_offset) :]
     if dims and int(np.prod(dims)) == data.size:
         return data.reshape(dims)
     return data
@@ -318,7 +320,11 @@ def load_run(path: Path | str) -> Run:
     """Reads the whole bag at `path` (module doc for how raw arrays get their stamps)."""
     path = Path(path)
     custom = custom_data(path)
-    config = WorldConfig.from_dict(json.loads(custom["harness.world"])) if "harness.world" in custom else WorldConfig()
+    config = (
+        WorldConfig.from_dict(json.loads(custom["harness.world"]))
+        if "harness.world" in custom
+        else WorldConfig()
+    )
     start_time = float(custom.get("harness.start_time", "1.0"))
     run = Run(path=path, config=config, start_time=start_time, custom=custom)
     truth_t, truth, pose_t, poses = [], [], [], []

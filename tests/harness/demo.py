@@ -60,7 +60,13 @@ def ros_arguments(params: dict[str, object], params_file: Path | None = None) ->
     if params_file is not None:
         args += ["--params-file", str(params_file)]
     for name, value in params.items():
-        text = ("true" if value else "false") if isinstance(value, bool) else repr(value) if isinstance(value, float) else str(value)
+        text = (
+            ("true" if value else "false")
+            if isinstance(value, bool)
+            else repr(value)
+            if isinstance(value, float)
+            else str(value)
+        )
         args += ["-p", f"{name}:={text}"]
     return args
 
@@ -82,7 +88,9 @@ class NodeProcess:
         self.command = command
         self.log_path = log_path
         self._log = open(log_path, "w")
-        self.proc = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
+        self.proc = subprocess.Popen(
+            command, stdout=self._log, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent
+        )
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -110,7 +118,9 @@ def node_command(node: str | None) -> list[str]:
         return [sys.executable, "-m", "harness.standin_node"]
     path = Path(node or os.environ.get("PROBMAP_NODE") or ROOT / "target/release/probmap_node")
     if not path.exists():
-        raise SystemExit(f"The node binary {path} is not there: build it (cargo build --release) or set PROBMAP_NODE")
+        raise SystemExit(
+            f"The node binary {path} is not there: build it (cargo build --release) or set PROBMAP_NODE"
+        )
     return [str(path)]
 
 
@@ -126,7 +136,9 @@ class Progress:
     def __call__(self, sim) -> None:
         t = sim.sim_time - sim.options.start_time
         dec = sim.decisions
-        kinds = " ".join(f"{k} {dec[k]}" for k in ("new", "matched", "forced", "tentative", "rejected") if dec[k])
+        kinds = " ".join(
+            f"{k} {dec[k]}" for k in ("new", "matched", "forced", "tentative", "rejected") if dec[k]
+        )
         line = (
             f"sim t {t:6.1f}/{self.duration:.0f} s | scans {sim.scans:4d} | detections {sim.detections:4d} | "
             f"decisions {sum(dec.values()):4d} ({kinds or '-'}) | {time.monotonic() - self.wall0:5.1f} s wall"
@@ -146,8 +158,8 @@ class Progress:
 def run_demo(args: argparse.Namespace) -> int:
     """The whole demo (module doc)."""
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from .pictures import render_all
     from .recorder import Recorder, default_topics
@@ -168,7 +180,8 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"[demo] node: {' '.join(command)}", file=sys.stderr)
     print(
         f"[demo] world: seed {world.seed}, {world.obstacle_count} obstacles, {options.duration:.0f} s, "
-        f"rate x{options.rate:g}, detections in '{options.frame}', false alarms {world.false_alarm_rate:g}/scan",
+        f"rate x{options.rate:g}, detections in '{options.frame}', "
+        f"false alarms {world.false_alarm_rate:g}/scan",
         file=sys.stderr,
     )
 
@@ -177,14 +190,18 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"[demo] node pid {node.proc.pid}, log {out / 'probmap_node.log'}", file=sys.stderr)
     rclpy.init(args=["demo"], signal_handler_options=SignalHandlerOptions.NO)
     sim = SimNode(options)
-    rec_node = rclpy.create_node("probmap_recorder", parameter_overrides=[Parameter("use_sim_time", value=True)])
+    rec_node = rclpy.create_node(
+        "probmap_recorder", parameter_overrides=[Parameter("use_sim_time", value=True)]
+    )
     custom = {
         "harness.world": world.as_dict(),
         "harness.start_time": str(options.start_time),
         "harness.duration": str(options.duration),
         "harness.node_command": json.dumps(command),
     }
-    recorder = Recorder(rec_node, bag_path, default_topics(world.obstacle_count), storage=args.storage, custom_data=custom)
+    recorder = Recorder(
+        rec_node, bag_path, default_topics(world.obstacle_count), storage=args.storage, custom_data=custom
+    )
     progress = Progress(options.duration)
     interrupted = False
 
@@ -199,8 +216,12 @@ def run_demo(args: argparse.Namespace) -> int:
             recorder.open()
             if not sim.handshake(args.wait):
                 if not node.alive():
-                    raise RuntimeError(f"probmap_node exited with code {node.proc.returncode}:\n{node.tail()}")
-                raise RuntimeError(f"probmap_node did not answer on its topics within {args.wait} s:\n{node.tail()}")
+                    raise RuntimeError(
+                        f"probmap_node exited with code {node.proc.returncode}:\n{node.tail()}"
+                    )
+                raise RuntimeError(
+                    f"probmap_node did not answer on its topics within {args.wait} s:\n{node.tail()}"
+                )
             sim.run(stop, on_progress)
             progress.done()
             # The node's answer to the last scan and the timer step after it.
@@ -223,8 +244,15 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"[demo] partial bag: {bag_path}", file=sys.stderr)
         return 130
     if sim.sync_timeouts:
-        print(f"[demo] warning: the node did not answer {sim.sync_timeouts} scans within {options.sync_timeout} s", file=sys.stderr)
-    print(f"[demo] node stopped (exit code {code}); recorded {sum(recorder.counts.values())} messages", file=sys.stderr)
+        print(
+            f"[demo] warning: the node did not answer {sim.sync_timeouts} scans "
+            f"within {options.sync_timeout} s",
+            file=sys.stderr,
+        )
+    print(
+        f"[demo] node stopped (exit code {code}); recorded {sum(recorder.counts.values())} messages",
+        file=sys.stderr,
+    )
 
     pictures = render_all(bag_path, out)
     card = write_scorecard(bag_path, out / "scorecard.json")
@@ -246,13 +274,23 @@ def main(argv=None) -> int:
         "pictures and the scorecard to OUT.",
     )
     parser.add_argument("--out", type=Path, default=Path("out"), help="output directory (%(default)s)")
-    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (%(default)s)")
-    parser.add_argument("--node", help="node binary (default $PROBMAP_NODE), or 'standin' for the harness's Python stand-in")
-    parser.add_argument("--params-file", type=Path, help="node params file (default config/roboflag.yaml if present)")
-    parser.add_argument("--wait", type=float, default=30.0, help="wall s to wait for the node to come up (%(default)s)")
+    parser.add_argument(
+        "--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (%(default)s)"
+    )
+    parser.add_argument(
+        "--node", help="node binary (default $PROBMAP_NODE), or 'standin' for the harness's Python stand-in"
+    )
+    parser.add_argument(
+        "--params-file", type=Path, help="node params file (default config/roboflag.yaml if present)"
+    )
+    parser.add_argument(
+        "--wait", type=float, default=30.0, help="wall s to wait for the node to come up (%(default)s)"
+    )
     add_world_arguments(parser)
     parser.set_defaults(rate=20.0, sync=True)
-    parser.add_argument("--no-sync", dest="sync", action="store_false", help="don't wait for the node's answers")
+    parser.add_argument(
+        "--no-sync", dest="sync", action="store_false", help="don't wait for the node's answers"
+    )
     args = parser.parse_args(argv)
 
     def on_term(signum, frame):

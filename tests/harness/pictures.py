@@ -47,11 +47,28 @@ def _draw_vehicle(ax, run: Run, stamp: float, cone: bool = True) -> None:
     if cone:
         half = math.degrees(c.sensor_angle / 2.0)
         ax.add_patch(
-            Wedge((x, y), c.sensor_range, math.degrees(yaw) - half, math.degrees(yaw) + half,
-                  fill=False, edgecolor="white", linewidth=1.0, linestyle="--", alpha=0.9)
+            Wedge(
+                (x, y),
+                c.sensor_range,
+                math.degrees(yaw) - half,
+                math.degrees(yaw) + half,
+                fill=False,
+                edgecolor="white",
+                linewidth=1.0,
+                linestyle="--",
+                alpha=0.9,
+            )
         )
-    ax.plot([x], [y], marker=(3, 0, math.degrees(yaw) - 90), markersize=10, color="orange",
-            markeredgecolor="black", linestyle="none", label="vehicle")
+    ax.plot(
+        [x],
+        [y],
+        marker=(3, 0, math.degrees(yaw) - 90),
+        markersize=10,
+        color="orange",
+        markeredgecolor="black",
+        linestyle="none",
+        label="vehicle",
+    )
 
 
 def _draw_truth(ax, run: Run, stamp: float, ids=None, **kw) -> None:
@@ -59,8 +76,15 @@ def _draw_truth(ax, run: Run, stamp: float, ids=None, **kw) -> None:
     if truth is None:
         return
     rows = range(len(truth)) if ids is None else [i - 1 for i in ids if 0 < i <= len(truth)]
-    style = dict(marker="o", markersize=7, markerfacecolor="none", markeredgecolor="red",
-                 markeredgewidth=1.4, linestyle="none", label="true obstacle")
+    style = dict(
+        marker="o",
+        markersize=7,
+        markerfacecolor="none",
+        markeredgecolor="red",
+        markeredgewidth=1.4,
+        linestyle="none",
+        label="true obstacle",
+    )
     style.update(kw)
     ax.plot([truth[k, 0] for k in rows], [truth[k, 1] for k in rows], **style)
 
@@ -96,17 +120,28 @@ def _axes(ax, run: Run, title: str, window=None) -> None:
 
 
 def _image(ax, run: Run, values: np.ndarray, norm=None, vmin=None, vmax=None):
-    return ax.imshow(values, origin="lower", extent=run.grid.extent, cmap=CMAP, norm=norm,
-                     vmin=None if norm else vmin, vmax=None if norm else vmax, interpolation="nearest")
+    return ax.imshow(
+        values,
+        origin="lower",
+        extent=run.grid.extent,
+        cmap=CMAP,
+        norm=norm,
+        vmin=None if norm else vmin,
+        vmax=None if norm else vmax,
+        interpolation="nearest",
+    )
 
 
 # --- Figure 1 --------------------------------------------------------------------------------
+
 
 def _figure1_choice(run: Run) -> tuple[Decision, list] | None:
     dt = run.config.dt
     decided = [d for d in run.decisions if d.decision in ("new", "matched", "forced")]
     for d in sorted(decided, key=lambda d: d.stamp):
-        later = [e for e in decided if e.obstacle == d.obstacle and d.stamp < e.stamp <= d.stamp + 3 * dt + 1e-6]
+        later = [
+            e for e in decided if e.obstacle == d.obstacle and d.stamp < e.stamp <= d.stamp + 3 * dt + 1e-6
+        ]
         if later:
             continue
         frames = [run.beliefs_after(d.stamp + k * dt) for k in range(4)]
@@ -129,8 +164,16 @@ def figure1(run: Run, out: Path) -> Path | None:
         values = frame.value[i - 1]
         im = _image(ax, run, values, vmin=0.0, vmax=max(float(values.max()), 1e-12))
         fig.colorbar(im, ax=ax, shrink=0.8, label=f"P_{i}(c)")
-        ax.plot([d.x], [d.y], marker="x", color="white", markersize=9, markeredgewidth=2,
-                linestyle="none", label="detection")
+        ax.plot(
+            [d.x],
+            [d.y],
+            marker="x",
+            color="white",
+            markersize=9,
+            markeredgewidth=2,
+            linestyle="none",
+            label="detection",
+        )
         _draw_truth(ax, run, frame.stamp, ids=[d.truth] if d.truth else None)
         _draw_vehicle(ax, run, frame.stamp)
         _axes(ax, run, f"{label}, t = {_mission_time(run, frame.stamp):.1f} s", window)
@@ -144,6 +187,7 @@ def figure1(run: Run, out: Path) -> Path | None:
 
 # --- Figure 3 --------------------------------------------------------------------------------
 
+
 def figure3_cases(run: Run) -> dict[str, Decision]:
     """The decisions shown: a `new` one with 1 and with 2 obstacles tracked, a `matched` one."""
     cases: dict[str, Decision] = {}
@@ -156,7 +200,10 @@ def figure3_cases(run: Run) -> dict[str, Decision]:
             cases.setdefault("new_2", d)
         elif d.decision == "matched" and d.p:
             # The clearest match: the highest score against the threshold.
-            if "matched" not in cases or d.p_best / d.threshold > cases["matched"].p_best / cases["matched"].threshold:
+            if (
+                "matched" not in cases
+                or d.p_best / d.threshold > cases["matched"].p_best / cases["matched"].threshold
+            ):
                 cases["matched"] = d
     return cases
 
@@ -164,19 +211,34 @@ def figure3_cases(run: Run) -> dict[str, Decision]:
 def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
     """One Figure 3 situation: the prior Map_T with the detection, and p_i vs the threshold."""
     prior = run.map_before(d.stamp)
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [2.2, 1]},
-                                 constrained_layout=True)
+    fig, (ax, bx) = plt.subplots(
+        1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [2.2, 1]}, constrained_layout=True
+    )
     values = prior.value
     im = _image(ax, run, values, norm=_map_norm(run, [values]))
     fig.colorbar(im, ax=ax, shrink=0.85, label="Map_T(c) (prior of the scan)")
-    ax.annotate("", xy=(d.x, d.y), xytext=(d.x + 5.0, d.y + 5.0),
-                arrowprops=dict(arrowstyle="->", color="white", linewidth=2))
-    ax.plot([d.x], [d.y], marker="x", color="white", markersize=9, markeredgewidth=2, linestyle="none",
-            label="detection")
+    ax.annotate(
+        "",
+        xy=(d.x, d.y),
+        xytext=(d.x + 5.0, d.y + 5.0),
+        arrowprops=dict(arrowstyle="->", color="white", linewidth=2),
+    )
+    ax.plot(
+        [d.x],
+        [d.y],
+        marker="x",
+        color="white",
+        markersize=9,
+        markeredgewidth=2,
+        linestyle="none",
+        label="detection",
+    )
     _draw_vehicle(ax, run, d.stamp)
     _draw_truth(ax, run, d.stamp)
     ax.legend(loc="lower left", fontsize=7, framealpha=0.7)
-    _axes(ax, run, f"t = {_mission_time(run, d.stamp):.1f} s: detection -> {d.decision} obstacle {d.obstacle}")
+    _axes(
+        ax, run, f"t = {_mission_time(run, d.stamp):.1f} s: detection -> {d.decision} obstacle {d.obstacle}"
+    )
 
     ids = sorted(d.p)
     scores = [max(d.p[i], 1e-300) for i in ids]
@@ -191,9 +253,17 @@ def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
     bounds = ""
     if d.p_error_lower is not None and d.p_error_upper is not None:
         bounds = f"\neq. 9 bounds [{d.p_error_lower:.3g}, {d.p_error_upper:.3g}]"
-    bx.set_title(f"p_i of the tracked obstacles vs the threshold\nP(error) = {d.p_error:.3g} (eq. {10 if d.decision != 'new' else 11}){bounds}", fontsize=9)
+    bx.set_title(
+        "p_i of the tracked obstacles vs the threshold\n"
+        f"P(error) = {d.p_error:.3g} (eq. {10 if d.decision != 'new' else 11}){bounds}",
+        fontsize=9,
+    )
     bx.legend(fontsize=8)
-    titles = {"new_1": "new obstacle, one tracked", "new_2": "new obstacle, two tracked", "matched": "matched"}
+    titles = {
+        "new_1": "new obstacle, one tracked",
+        "new_2": "new obstacle, two tracked",
+        "matched": "matched",
+    }
     fig.suptitle(f"Figure 3 situation: {titles.get(name, name)}")
     path = out / f"figure3_{name}.png"
     fig.savefig(path, dpi=DPI)
@@ -202,6 +272,7 @@ def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
 
 
 # --- Map_T strip -----------------------------------------------------------------------------
+
 
 def map_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
     """Map_T after scans at `panels` evenly spaced mission times."""
@@ -213,8 +284,10 @@ def map_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
     norm = _map_norm(run, [m.value for m in maps])
     cols = min(3, len(picks))
     rows = math.ceil(len(picks) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.9 * rows), squeeze=False, constrained_layout=True)
-    for ax in axes.ravel()[len(picks):]:
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(5.2 * cols, 3.9 * rows), squeeze=False, constrained_layout=True
+    )
+    for ax in axes.ravel()[len(picks) :]:
         ax.set_visible(False)
     scans = {round(s.stamp, 3): s for s in run.scans}
     im = None
@@ -224,8 +297,16 @@ def map_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
         _draw_truth(ax, run, t)
         s = scans.get(round(t, 3))
         if s is not None and len(s.detections):
-            ax.plot(s.detections[:, 0], s.detections[:, 1], marker="x", color="white", markersize=7,
-                    markeredgewidth=1.8, linestyle="none", label="detection")
+            ax.plot(
+                s.detections[:, 0],
+                s.detections[:, 1],
+                marker="x",
+                color="white",
+                markersize=7,
+                markeredgewidth=1.8,
+                linestyle="none",
+                label="detection",
+            )
         _axes(ax, run, f"t = {_mission_time(run, t):.1f} s")
     axes[0, 0].legend(loc="lower left", fontsize=7, framealpha=0.7)
     fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8, label="Map_T(c)")

@@ -76,9 +76,7 @@ def default_topics(obstacle_count: int = 8) -> list[TopicSpec]:
         TopicSpec("obstacles", "visualization_msgs/msg/MarkerArray"),
         TopicSpec("/diagnostics", diag),
     ]
-    topics += [
-        TopicSpec(f"beliefs/obstacle_{i}", grid, latched=True) for i in range(1, obstacle_count + 1)
-    ]
+    topics += [TopicSpec(f"beliefs/obstacle_{i}", grid, latched=True) for i in range(1, obstacle_count + 1)]
     return topics
 
 
@@ -143,7 +141,9 @@ class Recorder:
         them); callbacks only queue the bytes, so a slow disk never stalls the executor."""
         ready = threading.Event()
         failure: list[BaseException] = []
-        self._thread = threading.Thread(target=self._write_loop, args=(ready, failure), name="recorder", daemon=True)
+        self._thread = threading.Thread(
+            target=self._write_loop, args=(ready, failure), name="recorder", daemon=True
+        )
         self._thread.start()
         ready.wait()
         if failure:

@@ -113,7 +113,12 @@ def gospa(truth: np.ndarray, est: np.ndarray, p: int = GOSPA_P, c: float = GOSPA
                 assigned += 1
     missed = c**p / 2.0 * (n - assigned)
     false = c**p / 2.0 * (m - assigned)
-    return {"gospa": (loc + missed + false) ** (1.0 / p), "localisation": loc, "missed": missed, "false": false}
+    return {
+        "gospa": (loc + missed + false) ** (1.0 / p),
+        "localisation": loc,
+        "missed": missed,
+        "false": false,
+    }
 
 
 class ClearMot:
@@ -150,7 +155,9 @@ class ClearMot:
 
     def result(self) -> dict:
         """The counts, MOTA and MOTP."""
-        mota = 1.0 - (self.misses + self.false_positives + self.switches) / self.truths if self.truths else None
+        mota = (
+            1.0 - (self.misses + self.false_positives + self.switches) / self.truths if self.truths else None
+        )
         return {
             "truths": self.truths,
             "matches": self.matches,
@@ -163,7 +170,9 @@ class ClearMot:
 
 
 def _kind(decision: str) -> str:
-    return {"matched": "matched", "forced": "matched", "new": "new", "tentative": "new"}.get(decision, decision)
+    return {"matched": "matched", "forced": "matched", "new": "new", "tentative": "new"}.get(
+        decision, decision
+    )
 
 
 def score(run: Run) -> dict:
@@ -254,7 +263,13 @@ def score(run: Run) -> dict:
         if beliefs is None:
             continue
         frames += 1
-        tracked = sorted({d.obstacle for d in decisions if d.stamp <= s.stamp + 1e-6 and _kind(d.decision) in ("new", "matched") and d.obstacle > 0})
+        tracked = sorted(
+            {
+                d.obstacle
+                for d in decisions
+                if d.stamp <= s.stamp + 1e-6 and _kind(d.decision) in ("new", "matched") and d.obstacle > 0
+            }
+        )
         xs, ys = grid.centres()
         est = {}
         for i in tracked:
@@ -262,10 +277,14 @@ def score(run: Run) -> dict:
                 b = beliefs.value[i - 1]
                 total = b.sum()
                 if total > 0:
-                    est[i] = np.array([(b.sum(axis=0) * xs).sum() / total, (b.sum(axis=1) * ys).sum() / total])
+                    est[i] = np.array(
+                        [(b.sum(axis=0) * xs).sum() / total, (b.sum(axis=1) * ys).sum() / total]
+                    )
         true_by_id = {k + 1: truth[k, :2] for k in range(len(truth))}
         mot_all.frame(true_by_id, est)
-        mot_seen.frame({k: v for k, v in true_by_id.items() if first_seen.get(k, math.inf) <= s.stamp + 1e-6}, est)
+        mot_seen.frame(
+            {k: v for k, v in true_by_id.items() if first_seen.get(k, math.inf) <= s.stamp + 1e-6}, est
+        )
         gos.append(gospa(truth[:, :2], np.array(list(est.values()))))
     out["frames"] = frames
     out["clear_mot"] = {"gate_m": GATE_M, "all": mot_all.result(), "seen": mot_seen.result()}
@@ -275,7 +294,10 @@ def score(run: Run) -> dict:
         "alpha": GOSPA_ALPHA,
         "frames": len(gos),
         "mean": float(np.mean([g["gospa"] for g in gos])) if gos else None,
-        **{k: float(np.mean([g[k] for g in gos])) if gos else None for k in ("localisation", "missed", "false")},
+        **{
+            k: float(np.mean([g[k] for g in gos])) if gos else None
+            for k in ("localisation", "missed", "false")
+        },
     }
     out["brier"] = {
         "frames": frames_b,
@@ -306,7 +328,8 @@ def format_scorecard(card: dict) -> str:
         f"  association vs truth: agreement {_fmt(a['agreement'])} over {a['labelled']} labelled "
         f"(truly new -> {a['confusion']['new']}, truly seen before -> {a['confusion']['matched']})",
         f"  association error: empirical {_fmt(pe['all']['empirical_error_rate'])} "
-        f"({pe['all']['errors']}/{pe['all']['decisions']}) vs mean published P(error) {_fmt(pe['all']['mean_p_error'])}; "
+        f"({pe['all']['errors']}/{pe['all']['decisions']}) "
+        f"vs mean published P(error) {_fmt(pe['all']['mean_p_error'])}; "
         f"matched {_fmt(pe['matched']['empirical_error_rate'])} vs {_fmt(pe['matched']['mean_p_error'])}, "
         f"new {_fmt(pe['new']['empirical_error_rate'])} vs {_fmt(pe['new']['mean_p_error'])}",
         f"  CLEAR-MOT (gate {card['clear_mot']['gate_m']} m, {card['frames']} frames): "
@@ -314,7 +337,8 @@ def format_scorecard(card: dict) -> str:
         f"idsw {ma['identity_switches']} of {ma['truths']}), MOTP {_fmt(ma['motp_m'])} m; "
         f"seen-so-far MOTA {_fmt(ms['mota'])} (idsw {ms['identity_switches']})",
         f"  GOSPA (p {g['p']}, c {g['c_m']} m, alpha {g['alpha']}): mean {_fmt(g['mean'])} m "
-        f"(parts^p: localisation {_fmt(g['localisation'])}, missed {_fmt(g['missed'])}, false {_fmt(g['false'])})",
+        f"(parts^p: localisation {_fmt(g['localisation'])}, missed {_fmt(g['missed'])}, "
+        f"false {_fmt(g['false'])})",
         f"  Brier of Map_T {_fmt(b['map'])} vs uniform prior {_fmt(b['uniform_prior'])} "
         f"(skill {_fmt(b['skill'])}, {b['frames']} maps)",
     ]

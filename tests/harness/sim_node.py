@@ -2,13 +2,17 @@
 
 Published (names relative, so they follow namespace and remaps):
 
-| topic | type | content |
-|---|---|---|
-| `/clock` | rosgraph_msgs/Clock | sim time (with `--clock`, the default), every `clock_step` s |
-| `pose` | geometry_msgs/PoseStamped | vehicle pose at each scan, frame `map` |
-| `detections` | geometry_msgs/PoseArray | one scan every dt: position + yaw of each detection; frame `map`, or `base_link` (the vehicle frame) with `--frame base_link`; empty = looked, saw nothing |
-| `ground_truth` | geometry_msgs/PoseArray | the true obstacles at the scan's stamp, frame `map`: `poses[i-1]` is obstacle i (ids 1..l, fixed for the run), position (x, y, 0) and yaw as a z-rotation |
-| `detections_truth` | diagnostic_msgs/DiagnosticArray | one status per detection of a scan, same stamp and order as `detections`: `name` harness/detection_truth, values `scan_stamp` (%.9e s), `detection_index`, `obstacle` (true id 1..l, 0 = false alarm) |
+- `/clock` (rosgraph_msgs/Clock): sim time, every `clock_step` s (unless `--no-clock`);
+- `pose` (geometry_msgs/PoseStamped): the vehicle pose at each scan, frame `map`;
+- `detections` (geometry_msgs/PoseArray): one scan every dt, position + yaw of each detection;
+  frame `map`, or `base_link` (the vehicle frame) with `--frame base_link`; empty = looked,
+  saw nothing;
+- `ground_truth` (geometry_msgs/PoseArray): the true obstacles at the scan's stamp, frame
+  `map`; `poses[i-1]` is obstacle i (ids 1..l, fixed for the run), position (x, y, 0) and the
+  heading as a rotation about z;
+- `detections_truth` (diagnostic_msgs/DiagnosticArray): one status per detection of the scan,
+  same stamp and order as `detections`; `name` harness/detection_truth, values `scan_stamp`
+  (%.9e s), `detection_index`, `obstacle` (true id 1..l, 0 = a false alarm).
 
 Every message of a scan carries the scan's sim-time stamp: `start_time + n * dt` (the clock
 starts at `start_time`, 1 s by default, because ROS reads time 0 as "no clock yet").
@@ -99,7 +103,9 @@ class SimNode(Node):
         self.detections = 0
         self.sim_time = self.options.start_time
         self.sync_timeouts = 0
-        self.assoc_sub = self.create_subscription(DiagnosticArray, "association", self._on_association, EVENTS_QOS)
+        self.assoc_sub = self.create_subscription(
+            DiagnosticArray, "association", self._on_association, EVENTS_QOS
+        )
         self.create_subscription(OccupancyGrid, "probability_map", self._on_map, MAP_QOS_SUB)
 
     # --- answers from the node ---------------------------------------------------------------
@@ -121,10 +127,7 @@ class SimNode(Node):
     def answered(self, stamp: float, detections: int) -> bool:
         """Whether the node has answered the scan at `stamp` with `detections` detections."""
         with self._lock:
-            return (
-                self._answered[stamp_key(stamp)] >= detections
-                and self._last_map_stamp >= stamp - 1e-6
-            )
+            return self._answered[stamp_key(stamp)] >= detections and self._last_map_stamp >= stamp - 1e-6
 
     # --- publishing ------------------------------------------------------------------------
 
@@ -279,17 +282,23 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
         "--detection-probability", type=float, default=w.detection_probability, help="P_d (%(default)s)"
     )
     g.add_argument(
-        "--false-alarms", type=float, default=w.false_alarm_rate,
+        "--false-alarms",
+        type=float,
+        default=w.false_alarm_rate,
         help="expected false alarms per scan, uniform in the cone (%(default)s)",
     )
     g.add_argument("--frame", choices=("map", "base_link"), default=d.frame, help="frame of detections")
     p = parser.add_argument_group("time")
     p.add_argument(
-        "--rate", type=float, default=d.rate,
+        "--rate",
+        type=float,
+        default=d.rate,
         help="sim seconds per wall second, 0 = as fast as possible (%(default)s)",
     )
     p.add_argument("--no-clock", action="store_true", help="don't publish /clock")
-    p.add_argument("--clock-step", type=float, default=d.clock_step, help="sim s between /clock (%(default)s)")
+    p.add_argument(
+        "--clock-step", type=float, default=d.clock_step, help="sim s between /clock (%(default)s)"
+    )
     p.add_argument("--sync", action="store_true", help="wait for the node's answer to each scan")
     p.add_argument("--sync-timeout", type=float, default=d.sync_timeout, help="wall s (%(default)s)")
 
@@ -334,7 +343,9 @@ def main(argv=None) -> int:
     )
     add_world_arguments(parser)
     parser.add_argument(
-        "--wait", type=float, default=10.0,
+        "--wait",
+        type=float,
+        default=10.0,
         help="wall s to wait for a subscriber to detections before starting, 0 = don't (%(default)s)",
     )
     args = parser.parse_args(argv)

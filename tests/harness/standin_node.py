@@ -69,12 +69,25 @@ class ToyEstimator:
             threshold = 1.0 / area
             k = max(free, key=free.get) if free else None
             s = area * sum(p.values())
-            d = {"scan_stamp": stamp, "detection_index": idx, "x": float(det[0]), "y": float(det[1]),
-                 "yaw": float(det[2]), "threshold": threshold, "detected_before": m}
+            d = {
+                "scan_stamp": stamp,
+                "detection_index": idx,
+                "x": float(det[0]),
+                "y": float(det[1]),
+                "yaw": float(det[2]),
+                "threshold": threshold,
+                "detected_before": m,
+            }
             if k is not None and (free[k] > threshold or m == l):
-                d.update(decision="matched" if free[k] > threshold else "forced", obstacle=k, best=k,
-                         p_best=free[k], p_error=1.0 - area * free[k] / (s + (l - m)),
-                         p_error_lower=(l - 1) / (area * free[k] + l - 1), p_error_upper=(l - 1) / l)
+                d.update(
+                    decision="matched" if free[k] > threshold else "forced",
+                    obstacle=k,
+                    best=k,
+                    p_best=free[k],
+                    p_error=1.0 - area * free[k] / (s + (l - m)),
+                    p_error_lower=(l - 1) / (area * free[k] + l - 1),
+                    p_error_upper=(l - 1) / l,
+                )
             else:
                 d.update(decision="new", obstacle=m + 1, p_error=s / (s + (l - m)))
                 if k is not None:
@@ -123,7 +136,9 @@ def main(argv=None) -> int:
     pub_map = node.create_publisher(OccupancyGrid, "probability_map", MAP_QOS_PUB)
     pub_raw = node.create_publisher(Float32MultiArray, "probability_map_raw", MAP_QOS_PUB)
     pub_braw = node.create_publisher(Float32MultiArray, "beliefs_raw", MAP_QOS_PUB)
-    pub_b = [node.create_publisher(OccupancyGrid, f"beliefs/obstacle_{i}", MAP_QOS_PUB) for i in range(1, l + 1)]
+    pub_b = [
+        node.create_publisher(OccupancyGrid, f"beliefs/obstacle_{i}", MAP_QOS_PUB) for i in range(1, l + 1)
+    ]
     pub_assoc = node.create_publisher(DiagnosticArray, "association", EVENTS_QOS)
     poses: dict[int, tuple[float, float, float]] = {}
 
@@ -140,7 +155,9 @@ def main(argv=None) -> int:
     def multi(a, labels):
         msg = Float32MultiArray()
         stride = [int(np.prod(a.shape[i:])) for i in range(a.ndim)]
-        msg.layout.dim = [MultiArrayDimension(label=s, size=int(n), stride=st) for s, n, st in zip(labels, a.shape, stride)]
+        msg.layout.dim = [
+            MultiArrayDimension(label=s, size=int(n), stride=st) for s, n, st in zip(labels, a.shape, stride)
+        ]
         msg.data = a.astype(np.float32).ravel().tolist()
         return msg
 
@@ -155,11 +172,17 @@ def main(argv=None) -> int:
 
     def on_pose(msg: PoseStamped):
         t = stamp_seconds(msg.header.stamp)
-        poses[int(round(t * 1000))] = (msg.pose.position.x, msg.pose.position.y, quaternion_yaw(msg.pose.orientation))
+        poses[int(round(t * 1000))] = (
+            msg.pose.position.x,
+            msg.pose.position.y,
+            quaternion_yaw(msg.pose.orientation),
+        )
 
     def on_detections(msg: PoseArray):
         stamp = stamp_seconds(msg.header.stamp)
-        dets = np.array([(p.position.x, p.position.y, quaternion_yaw(p.orientation)) for p in msg.poses]).reshape(-1, 3)
+        dets = np.array(
+            [(p.position.x, p.position.y, quaternion_yaw(p.orientation)) for p in msg.poses]
+        ).reshape(-1, 3)
         if msg.header.frame_id == "base_link":
             pose = poses.get(int(round(stamp * 1000)))
             if pose is None:
@@ -168,15 +191,24 @@ def main(argv=None) -> int:
         out = DiagnosticArray()
         out.header.stamp = time_msg(stamp)
         for d in est.apply(stamp, dets):
-            values = [KeyValue(key=k, value=(f"{v:.9e}" if isinstance(v, float) else str(v))) for k, v in d.items()]
-            out.status.append(DiagnosticStatus(level=DiagnosticStatus.OK, name="probmap/association",
-                                               message=f"{d['decision']} obstacle {d['obstacle']}", values=values))
+            values = [
+                KeyValue(key=k, value=(f"{v:.9e}" if isinstance(v, float) else str(v))) for k, v in d.items()
+            ]
+            out.status.append(
+                DiagnosticStatus(
+                    level=DiagnosticStatus.OK,
+                    name="probmap/association",
+                    message=f"{d['decision']} obstacle {d['obstacle']}",
+                    values=values,
+                )
+            )
         pub_assoc.publish(out)
         publish_maps(stamp)
 
     best_effort = rclpy.qos.qos_profile_sensor_data
     node.create_subscription(PoseStamped, "pose", on_pose, best_effort)
     node.create_subscription(PoseArray, "detections", on_detections, best_effort)
+
     def tick():
         now = node.get_clock().now().nanoseconds * 1e-9
         if now > 0:

@@ -136,7 +136,11 @@ class BagBuilder:
             )
             for i, oid in enumerate(truth)
         ]
-        self.write("/detections_truth", T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp), status=statuses), stamp)
+        self.write(
+            "/detections_truth",
+            T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp), status=statuses),
+            stamp,
+        )
 
     def association(self, stamp: float, decisions: list[dict]) -> None:
         """`association`: one status per decision dict (INTERFACE.md keys; floats as %.9e)."""
@@ -146,7 +150,11 @@ class BagBuilder:
             statuses.append(
                 _status("probmap/association", f"{d['decision']} obstacle {d['obstacle']}", values)
             )
-        self.write("/association", T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp), status=statuses), stamp)
+        self.write(
+            "/association",
+            T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp), status=statuses),
+            stamp,
+        )
 
     def maps(self, stamp: float, beliefs: np.ndarray) -> None:
         """Map_T, its raw form, the raw beliefs and one grid per obstacle, as the node does."""
@@ -211,8 +219,15 @@ def write_hand_bag(path: Path, storage: str = "mcap") -> None:
         b.pose(stamp, (x - 3.0, y, 0.0))
         b.detections(stamp, [[x, y, 0.0]], [true_id])
         d = {
-            "scan_stamp": stamp, "detection_index": 0, "x": float(x), "y": float(y), "yaw": 0.0,
-            "decision": decision, "obstacle": obstacle, "threshold": 0.01, "p_error": p_error,
+            "scan_stamp": stamp,
+            "detection_index": 0,
+            "x": float(x),
+            "y": float(y),
+            "yaw": 0.0,
+            "decision": decision,
+            "obstacle": obstacle,
+            "threshold": 0.01,
+            "p_error": p_error,
             "detected_before": before,
         }
         b.association(stamp, [d])
@@ -220,12 +235,16 @@ def write_hand_bag(path: Path, storage: str = "mcap") -> None:
     b.close()
 
 
-def write_toy_run(path: Path, config: WorldConfig | None = None, duration: float = 30.0, storage: str = "mcap") -> None:
+def write_toy_run(
+    path: Path, config: WorldConfig | None = None, duration: float = 30.0, storage: str = "mcap"
+) -> None:
     """The RoboFlag world observed by the toy estimator (module doc), written as a bag."""
     config = config or WorldConfig()
     grid = GridInfo(config.origin_x, config.origin_y, 1.0, int(config.length), int(config.width))
     start = 1.0
-    b = BagBuilder(path, grid, storage, custom={"harness.world": config.as_dict(), "harness.start_time": str(start)})
+    b = BagBuilder(
+        path, grid, storage, custom={"harness.world": config.as_dict(), "harness.start_time": str(start)}
+    )
     world = World(config)
     est = ToyEstimator(grid, config.obstacle_count, config.speed, config.sigma_xy)
     for _ in range(int(round(duration / config.dt)) + 1):
@@ -261,7 +280,10 @@ def record_mission(bag: Path, options, storage: str = "mcap", on_scan=None, wait
     )
     custom = {"harness.world": options.world.as_dict(), "harness.start_time": str(options.start_time)}
     try:
-        with Recorder(rec_node, bag, default_topics(options.world.obstacle_count), storage, custom) as rec, spinning(sim, rec_node):
+        with (
+            Recorder(rec_node, bag, default_topics(options.world.obstacle_count), storage, custom) as rec,
+            spinning(sim, rec_node),
+        ):
             if not sim.handshake(wait):
                 raise TimeoutError(f"The node did not answer on its topics within {wait} s")
             deadline = time.monotonic() + wait
@@ -323,8 +345,12 @@ class ScriptedScans:
 
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if (self.det_pub.get_subscription_count() and self.pose_pub.get_subscription_count()
-                    and self.clock_pub.get_subscription_count() and self.assoc_sub.get_publisher_count()):
+            if (
+                self.det_pub.get_subscription_count()
+                and self.pose_pub.get_subscription_count()
+                and self.clock_pub.get_subscription_count()
+                and self.assoc_sub.get_publisher_count()
+            ):
                 time.sleep(0.5)  # discovery completes on the node's side too
                 return
             time.sleep(0.05)
@@ -374,4 +400,6 @@ class ScriptedScans:
             if len(got) >= len(detections) and mapped:
                 return sorted(got, key=lambda d: d.index)
             time.sleep(0.01)
-        raise TimeoutError(f"No answer from the node to the scan at {t} s within {timeout} s (got {len(got)})")
+        raise TimeoutError(
+            f"No answer from the node to the scan at {t} s within {timeout} s (got {len(got)})"
+        )

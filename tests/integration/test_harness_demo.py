@@ -21,7 +21,9 @@ from harness.testing import isolated_network  # noqa: F401
 def _demo(out, *extra):
     return subprocess.Popen(
         [sys.executable, "-m", "harness.demo", "--out", str(out), "--node", "standin", *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
 
 

@@ -57,7 +57,10 @@ def test_demo_writes_bag_pictures_and_scorecard(node_binary, tmp_path):
     out = tmp_path / "out"
     done = subprocess.run(
         [sys.executable, "-m", "harness.demo", "--out", str(out), "--duration", "25", "--seed", "1"],
-        capture_output=True, text=True, timeout=240, env={**os.environ, "PROBMAP_NODE": str(node_binary)},
+        capture_output=True,
+        text=True,
+        timeout=240,
+        env={**os.environ, "PROBMAP_NODE": str(node_binary)},
     )
     assert done.returncode == 0, done.stdout + done.stderr
     assert "scorecard of" in done.stdout and "written:" in done.stdout
@@ -67,16 +70,27 @@ def test_demo_writes_bag_pictures_and_scorecard(node_binary, tmp_path):
     assert list(out.glob("figure3_*.png")), "at least one Figure 3 situation"
     card = json.loads((out / "scorecard.json").read_text())
     assert card["counts"]["scans"] == 51
-    assert sum(card["counts"]["decisions"].values()) == card["counts"]["detections"] > 0, "a status per detection"
+    assert sum(card["counts"]["decisions"].values()) == card["counts"]["detections"] > 0, (
+        "a status per detection"
+    )
     assert 0.0 <= card["brier"]["map"] < card["brier"]["uniform_prior"] * 2
 
     from harness.bag import load_run
 
     run = load_run(out / "bag")
-    for topic in ("/probability_map", "/probability_map_raw", "/beliefs_raw", "/association", "/obstacles",
-                  "/diagnostics", *(f"/beliefs/obstacle_{i}" for i in range(1, 9))):
+    for topic in (
+        "/probability_map",
+        "/probability_map_raw",
+        "/beliefs_raw",
+        "/association",
+        "/obstacles",
+        "/diagnostics",
+        *(f"/beliefs/obstacle_{i}" for i in range(1, 9)),
+    ):
         assert run.counts.get(topic, 0) > 0, topic
-    assert all(m.paired and m.mismatch == 0.0 for m in run.maps), "raw map == OccupancyGrid / 100 in every cell"
+    assert all(m.paired and m.mismatch == 0.0 for m in run.maps), (
+        "raw map == OccupancyGrid / 100 in every cell"
+    )
     assert all(b.paired and b.mismatch == 0.0 for b in run.beliefs), "Map_T of the raw beliefs == the map"
     for m in run.maps:
         assert m.value.shape == (40, 60) and np.all((m.value >= 0) & (m.value <= 1))
@@ -89,8 +103,20 @@ def test_demo_writes_bag_pictures_and_scorecard(node_binary, tmp_path):
     from harness.bag import messages
     from harness.rosutil import status_values
 
-    keys = {"scan_stamp", "detection_index", "x", "y", "yaw", "decision", "obstacle", "threshold",
-            "best", "p_best", "detected_before", "p_error"}
+    keys = {
+        "scan_stamp",
+        "detection_index",
+        "x",
+        "y",
+        "yaw",
+        "decision",
+        "obstacle",
+        "threshold",
+        "best",
+        "p_best",
+        "detected_before",
+        "p_error",
+    }
     for _, _, msg in messages(out / "bag", ["/association"]):
         for status in msg.status:
             v = status_values(status)
@@ -124,7 +150,9 @@ def test_figure3_right_two_tracked_detection_elsewhere_is_new_with_p1_below_p2(s
     p1, p2 = d.p[a.obstacle], d.p[b.obstacle]
     assert p1 < p2 < d.threshold, (p1, p2, d.threshold)
     a_r = 2 * math.pi * PAPER.area
-    assert d.p_error == pytest.approx(a_r * (p1 + p2) / (a_r * (p1 + p2) + PAPER.obstacle_count - 2), rel=1e-6, abs=1e-12)
+    assert d.p_error == pytest.approx(
+        a_r * (p1 + p2) / (a_r * (p1 + p2) + PAPER.obstacle_count - 2), rel=1e-6, abs=1e-12
+    )
 
 
 def test_detection_on_a_tracked_obstacle_is_matched_with_p_error_in_eq9_bounds(scripted):
@@ -181,7 +209,9 @@ def test_node_killed_and_restarted_mid_run(start_probmap, rclpy_context, tmp_pat
     assert nodes[1].alive(), nodes[1].output()
     assert sim.scans == 41, "the simulator carried on"
     run = load_run(tmp_path / "bag")
-    after = sorted((d for d in run.decisions if d.stamp > events["restarted"]), key=lambda d: (d.stamp, d.index))
+    after = sorted(
+        (d for d in run.decisions if d.stamp > events["restarted"]), key=lambda d: (d.stamp, d.index)
+    )
     assert after, "the restarted node answered"
     assert after[0].decision == "new" and after[0].detected_before == 0, "the new node starts from nothing"
     assert any(g.stamp > events["restarted"] for g in run.grids), "maps of the restarted node recorded"
@@ -199,13 +229,25 @@ def test_large_grid_reaches_rclpy_intact(ros_node, start_probmap):
     profile = os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")
     assert profile and Path(profile).exists(), "the Fast DDS large-message profile (set by ./run.sh netns)"
     l, res = 2, 0.1
-    node = start_probmap(*ros_arguments({
-        "field.length": 40.0, "field.width": 40.0, "field.origin_x": -20.0, "field.origin_y": -20.0,
-        "resolution": res, "obstacle_count": l, "heading_bins": 8,
-    }))
+    node = start_probmap(
+        *ros_arguments(
+            {
+                "field.length": 40.0,
+                "field.width": 40.0,
+                "field.origin_x": -20.0,
+                "field.origin_y": -20.0,
+                "resolution": res,
+                "obstacle_count": l,
+                "heading_bins": 8,
+            }
+        )
+    )
     got = {}
-    for topic, kind in (("probability_map", OccupancyGrid), ("probability_map_raw", Float32MultiArray),
-                        ("beliefs_raw", Float32MultiArray)):
+    for topic, kind in (
+        ("probability_map", OccupancyGrid),
+        ("probability_map_raw", Float32MultiArray),
+        ("beliefs_raw", Float32MultiArray),
+    ):
         ros_node.create_subscription(kind, topic, lambda m, t=topic: got.setdefault(t, m), MAP_QOS_SUB)
     wait_for(lambda: len(got) == 3 or not node.alive(), 90, "the three map topics of a 400 x 400 grid")
     assert node.alive(), node.output()

@@ -24,8 +24,10 @@ def standin_bag(tmp_path_factory, rclpy_context):
 
     out = tmp_path_factory.mktemp("standin")
     options = SimOptions(duration=DURATION, rate=0.0, sync=True, sync_timeout=5.0)
-    node = NodeProcess(node_command("standin") + ["--ros-args", *ros_arguments(node_parameters(options.world))],
-                       out / "standin.log")
+    node = NodeProcess(
+        node_command("standin") + ["--ros-args", *ros_arguments(node_parameters(options.world))],
+        out / "standin.log",
+    )
     try:
         sim = record_mission(out / "bag", options)
     finally:
@@ -73,7 +75,11 @@ def test_pictures_cli_on_a_sqlite3_bag(tmp_path):
     from harness.testing import write_toy_run
 
     write_toy_run(tmp_path / "bag", WorldConfig(seed=4), 10.0, storage="sqlite3")
-    done = subprocess.run([sys.executable, "-m", "harness.pictures", str(tmp_path / "bag"), str(tmp_path / "png")],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "harness.pictures", str(tmp_path / "bag"), str(tmp_path / "png")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "png" / "map_strip.png").stat().st_size > 10_000

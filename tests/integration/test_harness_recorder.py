@@ -46,7 +46,10 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
     grid.info.origin.position.x, grid.info.origin.position.y = -0.75, -0.5
     grid.data = [-1, 0, 5, 50, 100, 7]
     raw_map = Float32MultiArray()
-    raw_map.layout.dim = [MultiArrayDimension(label="row", size=2, stride=6), MultiArrayDimension(label="col", size=3, stride=3)]
+    raw_map.layout.dim = [
+        MultiArrayDimension(label="row", size=2, stride=6),
+        MultiArrayDimension(label="col", size=3, stride=3),
+    ]
     raw_map.data = [0.0, 1e-6, 0.25, 0.5, 1.0, 0.125]
     raw_beliefs = Float32MultiArray()
     raw_beliefs.layout.dim = [
@@ -58,19 +61,33 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
     assoc = DiagnosticArray()
     assoc.header.stamp = time_msg(12.25)
     assoc.status = [
-        DiagnosticStatus(level=DiagnosticStatus.WARN, name="probmap/association", message="forced obstacle 2",
-                         values=[KeyValue(key="decision", value="forced"), KeyValue(key="p_2", value="1.250000000e-04")])
+        DiagnosticStatus(
+            level=DiagnosticStatus.WARN,
+            name="probmap/association",
+            message="forced obstacle 2",
+            values=[KeyValue(key="decision", value="forced"), KeyValue(key="p_2", value="1.250000000e-04")],
+        )
     ]
     markers = MarkerArray()
     marker = Marker(ns="obstacles", id=3, type=Marker.SPHERE, action=Marker.ADD)
     marker.pose.position.x, marker.scale.x, marker.color.a, marker.text = 4.5, 0.7, 0.9, "3"
     markers.markers = [marker]
     health = DiagnosticArray()
-    health.status = [DiagnosticStatus(level=DiagnosticStatus.OK, name="probmap", message="ok",
-                                      values=[KeyValue(key="scans_applied", value="17")])]
+    health.status = [
+        DiagnosticStatus(
+            level=DiagnosticStatus.OK,
+            name="probmap",
+            message="ok",
+            values=[KeyValue(key="scans_applied", value="17")],
+        )
+    ]
     pose = PoseStamped()
     pose.header.stamp, pose.header.frame_id = time_msg(12.0), "map"
-    pose.pose.position.x, pose.pose.orientation.z, pose.pose.orientation.w = -25.0, math.sin(0.5), math.cos(0.5)
+    pose.pose.position.x, pose.pose.orientation.z, pose.pose.orientation.w = (
+        -25.0,
+        math.sin(0.5),
+        math.cos(0.5),
+    )
     dets = PoseArray()
     dets.header.stamp, dets.header.frame_id = time_msg(12.0), "base_link"
     dets.poses = [Pose(), Pose()]
@@ -81,7 +98,9 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
     truth.poses[0].position.y = 7.0
     labels = DiagnosticArray()
     labels.header.stamp = time_msg(12.0)
-    labels.status = [DiagnosticStatus(name="harness/detection_truth", values=[KeyValue(key="obstacle", value="2")])]
+    labels.status = [
+        DiagnosticStatus(name="harness/detection_truth", values=[KeyValue(key="obstacle", value="2")])
+    ]
 
     sent = {
         "/probability_map": (OccupancyGrid, grid, MAP_QOS_PUB),
@@ -101,7 +120,11 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
     rec_node = rclpy.create_node(f"rec_test_{storage}")
     bag = tmp_path / "bag"
     with Recorder(rec_node, bag, default_topics(l), storage=storage) as rec, spinning(rec_node):
-        wait_for(lambda: all(n > 0 for n in rec.publisher_counts().values()), 10, "the recorder to match every publisher")
+        wait_for(
+            lambda: all(n > 0 for n in rec.publisher_counts().values()),
+            10,
+            "the recorder to match every publisher",
+        )
         assert set(rec.counts) == set(sent)
         for topic, (_, msg, _) in sent.items():
             publishers[topic].publish(msg)
@@ -123,14 +146,22 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
     assert [d.label for d in b.layout.dim] == ["obstacle", "row", "col"]
     assert np.array_equal(b.data, np.arange(12, dtype=np.float32) / 16)
     a = got["/association"].status[0]
-    assert (a.level, a.name, a.message) == (DiagnosticStatus.WARN[0], "probmap/association", "forced obstacle 2")
+    assert (a.level, a.name, a.message) == (
+        DiagnosticStatus.WARN[0],
+        "probmap/association",
+        "forced obstacle 2",
+    )
     assert [(kv.key, kv.value) for kv in a.values] == [("decision", "forced"), ("p_2", "1.250000000e-04")]
     m = got["/obstacles"].markers[0]
     assert (m.ns, m.id, m.type, m.pose.position.x, m.text) == ("obstacles", 3, Marker.SPHERE, 4.5, "3")
     assert m.scale.x == pytest.approx(0.7) and m.color.a == pytest.approx(0.9)
     assert got["/diagnostics"].status[0].values[0].value == "17"
     p = got["/pose"]
-    assert (p.pose.position.x, p.pose.orientation.z, p.pose.orientation.w) == (-25.0, math.sin(0.5), math.cos(0.5))
+    assert (p.pose.position.x, p.pose.orientation.z, p.pose.orientation.w) == (
+        -25.0,
+        math.sin(0.5),
+        math.cos(0.5),
+    )
     d = got["/detections"]
     assert d.header.frame_id == "base_link" and len(d.poses) == 2
     assert (d.poses[1].position.x, d.poses[1].position.y, d.poses[0].orientation.w) == (3.5, -1.25, 1.0)
@@ -145,7 +176,13 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
         for conn in reader.connections:
             assert conn.digest == _kilted_hash(conn.msgtype), conn.topic
             durability = conn.ext.offered_qos_profiles[0].durability
-            latched = conn.topic in ("/probability_map", "/probability_map_raw", "/beliefs_raw") or conn.topic.startswith("/beliefs/")
-            assert durability == (QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE), conn.topic
+            latched = conn.topic in (
+                "/probability_map",
+                "/probability_map_raw",
+                "/beliefs_raw",
+            ) or conn.topic.startswith("/beliefs/")
+            assert durability == (QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE), (
+                conn.topic
+            )
     meta = (bag / "metadata.yaml").read_text()
     assert f"storage_identifier: {storage}" in meta

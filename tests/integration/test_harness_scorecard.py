@@ -25,8 +25,8 @@ import math
 import numpy as np
 import pytest
 
-from harness.scorecard import assign, gospa, score, write_scorecard
 from harness.bag import load_run
+from harness.scorecard import assign, gospa, score, write_scorecard
 from harness.testing import isolated_network, write_hand_bag  # noqa: F401
 
 
@@ -46,7 +46,11 @@ def test_hand_checked_scorecard(tmp_path, storage):
     mot = card["clear_mot"]
     assert mot["gate_m"] == 3.0
     assert {k: mot["all"][k] for k in ("truths", "misses", "false_positives", "identity_switches")} == {
-        "truths": 6, "misses": 2, "false_positives": 0, "identity_switches": 1}
+        "truths": 6,
+        "misses": 2,
+        "false_positives": 0,
+        "identity_switches": 1,
+    }
     assert mot["all"]["mota"] == pytest.approx(0.5) and mot["all"]["motp_m"] == pytest.approx(0.0)
     assert mot["seen"]["truths"] == 5 and mot["seen"]["mota"] == pytest.approx(0.6)
     assert card["gospa"]["mean"] == pytest.approx(2 * math.sqrt(12.5) / 3)

@@ -39,7 +39,7 @@ def long_run():
     for _ in range(int(SECONDS / world.config.dt)):
         before = world.positions.copy(), world.targets.copy(), world.headings.copy(), len(world.switch_log)
         world.advance()
-        steps.append((before, world.positions.copy(), world.switch_log[before[3]:]))
+        steps.append((before, world.positions.copy(), world.switch_log[before[3] :]))
     return world, steps
 
 
@@ -125,7 +125,9 @@ def test_the_sensor_sees_only_its_cone_with_p_d_and_the_stated_noise():
             errors.append(det[:2] - truth[oid - 1, :2])
             headings.append(wrap_pi(det[2] - truth[oid - 1, 2]))
         if (~real).any():
-            assert world.in_cone(scan.detections[~real, :2], scan.vehicle).all(), "false alarms lie in the cone"
+            assert world.in_cone(scan.detections[~real, :2], scan.vehicle).all(), (
+                "false alarms lie in the cone"
+            )
         world.advance()
     errors, headings = np.array(errors), np.array(headings)
     n = len(errors)
@@ -177,12 +179,17 @@ def test_sim_node_publishes_what_the_seeded_world_says(ros_node, tmp_path):
     from harness.sim_node import SimNode, SimOptions
 
     clocks = []
-    ros_node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec + m.clock.nanosec * 1e-9), 100)
+    ros_node.create_subscription(
+        Clock, "/clock", lambda m: clocks.append(m.clock.sec + m.clock.nanosec * 1e-9), 100
+    )
     world = WorldConfig(seed=7, false_alarm_rate=0.3)
     options = SimOptions(world=world, duration=10.0, rate=20.0, frame="base_link")
     sim = SimNode(options)
     rec_node = rclpy.create_node("rec_sim_test", parameter_overrides=[Parameter("use_sim_time", value=True)])
-    with Recorder(rec_node, tmp_path / "bag", default_topics(world.obstacle_count)) as rec, spinning(sim, rec_node):
+    with (
+        Recorder(rec_node, tmp_path / "bag", default_topics(world.obstacle_count)) as rec,
+        spinning(sim, rec_node),
+    ):
         wait_for(lambda: rec.publisher_counts()["/detections"] > 0, 10, "the recorder to match the simulator")
         wait_for(lambda: sim.clock_pub.get_subscription_count() > 0, 10, "the /clock subscriber")
         sim.run(threading.Event())
