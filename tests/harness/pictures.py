@@ -158,12 +158,14 @@ def figure1(run: Run, out: Path) -> Path | None:
     d, frames = choice
     i = d.obstacle
     window = _clamp_window(run, d.x, d.y, 12.0, 9.0)
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.2), constrained_layout=True)
+    # Fixed margins: matplotlib's constrained layout costs seconds per figure here.
+    fig, axes = plt.subplots(1, 4, figsize=(17, 3.9))
+    fig.subplots_adjust(left=0.04, right=0.95, bottom=0.13, top=0.86, wspace=0.5)
     labels = ["(a) measurement update", "(b) +0.5 s", "(c) +1.0 s", "(d) +1.5 s"]
     for ax, frame, label in zip(axes, frames, labels):
         values = frame.value[i - 1]
         im = _image(ax, run, values, vmin=0.0, vmax=max(float(values.max()), 1e-12))
-        fig.colorbar(im, ax=ax, shrink=0.8, label=f"P_{i}(c)")
+        fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03, label=f"P_{i}(c)")
         ax.plot(
             [d.x],
             [d.y],
@@ -212,8 +214,9 @@ def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
     """One Figure 3 situation: the prior Map_T with the detection, and p_i vs the threshold."""
     prior = run.map_before(d.stamp)
     fig, (ax, bx) = plt.subplots(
-        1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [2.2, 1]}, constrained_layout=True
+        1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [2.2, 1]}
     )
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.11, top=0.82, wspace=0.25)
     values = prior.value
     im = _image(ax, run, values, norm=_map_norm(run, [values]))
     fig.colorbar(im, ax=ax, shrink=0.85, label="Map_T(c) (prior of the scan)")
@@ -285,8 +288,9 @@ def map_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
     cols = min(3, len(picks))
     rows = math.ceil(len(picks) / cols)
     fig, axes = plt.subplots(
-        rows, cols, figsize=(5.2 * cols, 3.9 * rows), squeeze=False, constrained_layout=True
+        rows, cols, figsize=(5.2 * cols, 3.9 * rows), squeeze=False
     )
+    fig.subplots_adjust(left=0.05, right=0.90, bottom=0.08, top=0.90, wspace=0.25, hspace=0.35)
     for ax in axes.ravel()[len(picks) :]:
         ax.set_visible(False)
     scans = {round(s.stamp, 3): s for s in run.scans}
@@ -309,7 +313,7 @@ def map_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
             )
         _axes(ax, run, f"t = {_mission_time(run, t):.1f} s")
     axes[0, 0].legend(loc="lower left", fontsize=7, framealpha=0.7)
-    fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8, label="Map_T(c)")
+    fig.colorbar(im, cax=fig.add_axes((0.925, 0.15, 0.015, 0.7)), label="Map_T(c)")
     fig.suptitle("Map_T over the mission (vehicle, sensor cone, true obstacles as red circles)")
     path = out / "map_strip.png"
     fig.savefig(path, dpi=DPI)
