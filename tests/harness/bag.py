@@ -236,12 +236,18 @@ class Run:
         return [m for m in self.maps if abs(m.stamp - stamp) <= tol]
 
     def map_before(self, stamp: float, tol: float = 1e-3) -> Frame | None:
-        """The prior map of the scan at `stamp`: the one received just before the first map
-        after that scan's update, i.e. the first of two maps stamped `stamp` (timer step, then
-        scan) or else the last map stamped before `stamp`."""
+        """The prior map of the scan at `stamp`, the one its decisions were taken on: the last
+        map stamped `stamp` that differs from the map after the scan (the timer step's
+        prediction to `stamp`, whichever order the node published them in), else the last map
+        stamped before `stamp` (then the prior is shown as it was one step earlier)."""
         same = self.maps_at(stamp, tol)
-        if len(same) >= 2:
-            return same[0]
+        if same:
+            post = same[-1].value
+            predicted = [
+                m for m in same[:-1] if m.value.shape != post.shape or np.abs(m.value - post).max() > 1e-7
+            ]
+            if predicted:
+                return predicted[-1]
         earlier = [m for m in self.maps if m.stamp < stamp - tol]
         return earlier[-1] if earlier else None
 

@@ -213,13 +213,16 @@ def figure3_cases(run: Run) -> dict[str, Decision]:
 def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
     """One Figure 3 situation: the prior Map_T with the detection, and p_i vs the threshold."""
     prior = run.map_before(d.stamp)
-    fig, (ax, bx) = plt.subplots(
-        1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [2.2, 1]}
-    )
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [2.2, 1]})
     fig.subplots_adjust(left=0.06, right=0.98, bottom=0.11, top=0.82, wspace=0.25)
     values = prior.value
     im = _image(ax, run, values, norm=_map_norm(run, [values]))
-    fig.colorbar(im, ax=ax, shrink=0.85, label="Map_T(c) (prior of the scan)")
+    when = (
+        "prior of the scan"
+        if abs(prior.stamp - d.stamp) < 1e-3
+        else f"at t = {_mission_time(run, prior.stamp):.1f} s"
+    )
+    fig.colorbar(im, ax=ax, shrink=0.85, label=f"Map_T(c) ({when})")
     ax.annotate(
         "",
         xy=(d.x, d.y),
@@ -287,9 +290,7 @@ def map_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
     norm = _map_norm(run, [m.value for m in maps])
     cols = min(3, len(picks))
     rows = math.ceil(len(picks) / cols)
-    fig, axes = plt.subplots(
-        rows, cols, figsize=(5.2 * cols, 3.9 * rows), squeeze=False
-    )
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.9 * rows), squeeze=False)
     fig.subplots_adjust(left=0.05, right=0.90, bottom=0.08, top=0.90, wspace=0.25, hspace=0.35)
     for ax in axes.ravel()[len(picks) :]:
         ax.set_visible(False)
