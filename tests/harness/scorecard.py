@@ -200,7 +200,8 @@ def score(run: Run) -> dict:
             fa[d.decision] += 1
         else:
             confusion["matched" if d.truth in seen else "new"][kind] += 1
-            seen.add(d.truth)
+            if kind in ("new", "matched"):  # a rejected detection did not reach the estimator
+                seen.add(d.truth)
         if kind == "matched":
             outcomes.append(("matched", owners.get(d.obstacle) != d.truth, d.p_error))
         elif kind == "new":

@@ -3,7 +3,8 @@
 Published (names relative, so they follow namespace and remaps):
 
 - `/clock` (rosgraph_msgs/Clock): sim time, every `clock_step` s (unless `--no-clock`);
-- `pose` (geometry_msgs/PoseStamped): the vehicle pose at each scan, frame `map`;
+- `pose` (geometry_msgs/PoseStamped): the vehicle pose at each scan and at each /clock step
+  between scans (odometry), frame `map`;
 - `detections` (geometry_msgs/PoseArray): one scan every dt, position + yaw of each detection;
   frame `map`, or `base_link` (the vehicle frame) with `--frame base_link`; empty = looked,
   saw nothing;
@@ -135,6 +136,13 @@ class SimNode(Node):
         """Publishes /clock at `seconds` (sim time)."""
         self.clock_pub.publish(Clock(clock=time_msg(seconds)))
 
+    def publish_pose(self, stamp: float, vehicle) -> None:
+        """Publishes `pose` (x, y, yaw) stamped `stamp`."""
+        pose = PoseStamped()
+        pose.header.stamp, pose.header.frame_id = time_msg(stamp), "map"
+        pose.pose = _pose(*vehicle)
+        self.pose_pub.publish(pose)
+
     def publish_scan(self, stamp: float, scan: Scan, truth) -> None:
         """Publishes truth, pose, detections and their truth for one scan stamped `stamp`."""
         t = time_msg(stamp)
@@ -143,11 +151,9 @@ class SimNode(Node):
         gt.poses = [_pose(x, y, th) for x, y, th in truth]
         self.truth_pub.publish(gt)
 
-        vx, vy, yaw = scan.vehicle
-        pose = PoseStamped()
-        pose.header.stamp, pose.header.frame_id = t, "map"
-        pose.pose = _pose(vx, vy, yaw)
-        self.pose_pub.publish(pose)
+        self.publish_pose(stamp, scan.vehicle)
+        # The node needs the pose of the scan's stamp: give it a head start on another writer.
+        time.sleep(0.002)
 
         dets = scan.detections
         frame = self.options.frame
@@ -254,7 +260,11 @@ class SimNode(Node):
             for k in range(1, substeps):
                 pace(self.world.time + k * dt / substeps)
                 if o.clock:
+                    # Odometry between scans, at the clock's rate.
                     self.publish_clock(stamp + k * dt / substeps)
+                    self.publish_pose(
+                        stamp + k * dt / substeps, self.world.vehicle(self.world.time + k * dt / substeps)
+                    )
             pace(self.world.time + dt)
             self.world.advance(dt)
         if o.clock:

@@ -388,6 +388,7 @@ class ScriptedScans:
         pose.header.stamp, pose.header.frame_id = time_msg(t), "map"
         pose.pose = _pose(*vehicle)
         self.pose_pub.publish(pose)
+        time.sleep(0.002)  # the pose first: the node needs the pose of the scan's stamp
         msg = PoseArray()
         msg.header.stamp, msg.header.frame_id = time_msg(t), "map"
         msg.poses = [_pose(*d) for d in detections]

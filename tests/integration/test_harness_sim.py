@@ -209,11 +209,13 @@ def test_sim_node_publishes_what_the_seeded_world_says(ros_node, tmp_path):
         truth = replay.truth()
         assert run.truth[n][:, :2] == pytest.approx(truth[:, :2], abs=1e-9)
         assert wrap_pi(run.truth[n][:, 2] - truth[:, 2]) == pytest.approx(np.zeros(len(truth)), abs=1e-9)
-        assert run.poses[n][:2] == pytest.approx(expected.vehicle[:2], abs=1e-9)
-        assert wrap_pi(run.poses[n][2] - expected.vehicle[2]) == pytest.approx(0.0, abs=1e-9)
+        pose = run.pose_at(stamp)
+        assert pose[:2] == pytest.approx(expected.vehicle[:2], abs=1e-9)
+        assert wrap_pi(pose[2] - expected.vehicle[2]) == pytest.approx(0.0, abs=1e-9)
         # Back in the map frame through the recorded pose (bag.py does it as the node does).
         assert scan.detections[:, :2] == pytest.approx(expected.detections[:, :2], abs=1e-9)
         assert list(scan.truth) == list(expected.truth)
         replay.advance()
+    assert len(run.pose_t) == 20 * 10 + 1, "a pose at every /clock step (0.05 s) of the mission"
     assert clocks and np.all(np.diff(clocks) > 0), "/clock only moves forward"
     assert min(clocks) == pytest.approx(1.0) and max(clocks) >= 11.0
