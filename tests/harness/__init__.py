@@ -3,11 +3,22 @@ pictures, a scorecard and the demo behind `./run.sh demo`.
 
 Modules:
 - `roboflag`: the world (obstacles, vehicle mission, cone sensor) in numpy, no ROS;
-- `sim_node`: that world on ROS topics, with /clock and sim time faster than real time;
+- `sim_node`: that world on ROS topics (`pose`, `detections`, `ground_truth`,
+  `detections_truth`, `/clock`), sim time faster than real time;
 - `recorder`: raw rclpy subscriptions written into a rosbag2 bag (MCAP or sqlite3) by rosbags;
 - `bag`: a recorded bag read back with rosbags' AnyReader into numpy arrays (`load_run`);
 - `pictures`: the paper's Figure 1 and Figure 3 situations and a Map_T strip, as PNG;
-- `scorecard`: association, CLEAR-MOT, GOSPA, P(error) calibration and Brier scores;
+- `scorecard`: association vs truth, CLEAR-MOT, GOSPA, P(error) calibration, Brier scores;
 - `demo`: node + simulator + recorder on the RoboFlag mission, writing out/;
-- `testing`: fixtures and helpers for the pytest files (synthetic bags, process handling).
+- `standin_node`: a toy Python node on the same topics, to test the harness without the binary;
+- `rosutil`: QoS profiles, stamps, a background executor;
+- `testing`: helpers for the pytest files (synthetic bags, scripted scans, recorded missions).
+
+Each command has --help; run them inside `./run.sh netns` (loopback-only, PYTHONPATH=tests):
+
+    python -m harness.demo --out out/ [--duration 120] [--seed 0] [--false-alarms 0.2]
+    python -m harness.sim_node --duration 60 --rate 10 [--frame base_link]
+    python -m harness.recorder BAG_DIR [--storage sqlite3] [--use-sim-time]
+    python -m harness.pictures BAG_DIR OUT_DIR
+    python -m harness.scorecard BAG_DIR [--json FILE]
 """
