@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import bisect
 import json
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -159,10 +160,14 @@ class Decision:
         v = status_values(status)
 
         def f(key, default=float("nan")):
-            return float(v[key]) if key in v and v[key] != "" else default
+            try:
+                return float(v[key])
+            except (KeyError, ValueError):  # absent, or "none" where INTERFACE.md has no value
+                return default
 
         def i(key, default=None):
-            return int(float(v[key])) if key in v and v[key] != "" else default
+            value = f(key)
+            return default if math.isnan(value) else int(value)
 
         return cls(
             stamp=f("scan_stamp"),
@@ -297,24 +302,31 @@ def _pair(raws: list[Frame], grids: list[Frame], to_map) -> None:
         for r in raws:
             r.paired = False
         return
+
+    def bad(r_pct, g) -> float:
+        if g.value.shape != r_pct.shape:
+            return 1.0
+        return float(np.mean(np.abs(r_pct - np.rint(100.0 * g.value)) > 1.0))
+
+    pcts = [np.rint(100.0 * to_map(r.value)) for r in raws]
+    # The node publishes each raw array right after its grid: when every grid arrived, the k-th
+    # raw array belongs to the k-th grid. Checked by value, else searched for.
+    if len(raws) == len(grids) and all(bad(p, g) == 0.0 for p, g in zip(pcts, grids)):
+        for r, g in zip(raws, grids):
+            r.stamp, r.mismatch = g.stamp, 0.0
+        return
     logs = [g.log_ns for g in grids]
     window = int(PAIR_WINDOW_S * 1e9)
-    for r in raws:
+    scale = len(grids) / max(len(raws), 1)
+    for k, (r, pct) in enumerate(zip(raws, pcts)):
         lo = bisect.bisect_left(logs, r.log_ns - window)
         hi = bisect.bisect_right(logs, r.log_ns + window)
-        pct = np.rint(100.0 * to_map(r.value))
-        best = None
-        for g in grids[lo:hi]:
-            if g.value.shape != pct.shape:
-                continue
-            bad = float(np.mean(np.abs(pct - np.rint(100.0 * g.value)) > 1.0))
-            key = (bad, abs(g.log_ns - r.log_ns))
-            if best is None or key < best[0]:
-                best = (key, g)
-        if best is None:
+        # Fewest disagreeing cells, then nearest in publishing order.
+        best = min(((bad(pct, grids[j]), abs(j - k * scale), j) for j in range(lo, hi)), default=None)
+        if best is None or best[0] == 1.0:
             r.paired, r.stamp = False, r.log_ns * 1e-9
         else:
-            r.stamp, r.mismatch = best[1].stamp, best[0][0]
+            r.stamp, r.mismatch = grids[best[2]].stamp, best[0]
 
 
 def fused_map(beliefs: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.patches import Wedge  # noqa: E402
 
 from .bag import Decision, Run, load_run  # noqa: E402
+from .roboflag import in_cone  # noqa: E402
 
 CMAP = "viridis"
 DPI = 110
@@ -135,9 +136,20 @@ def _image(ax, run: Run, values: np.ndarray, norm=None, vmin=None, vmax=None):
 # --- Figure 1 --------------------------------------------------------------------------------
 
 
+def _out_of_view(run: Run, obstacle: int, stamp: float) -> bool:
+    """Whether true obstacle `obstacle` is outside the sensor cone at `stamp` (False if unknown)."""
+    truth, pose, c = run.truth_at(stamp), run.pose_at(stamp), run.config
+    if truth is None or pose is None or obstacle > len(truth):
+        return False
+    return not in_cone(truth[obstacle - 1, :2], pose, c.sensor_range, c.sensor_angle)[0]
+
+
 def _figure1_choice(run: Run) -> tuple[Decision, list] | None:
+    """A detection of an obstacle followed by 1.5 s without one, preferably (when the truth is
+    recorded) with the obstacle out of the cone all that time: the paper's "loses tracking"."""
     dt = run.config.dt
     decided = [d for d in run.decisions if d.decision in ("new", "matched", "forced")]
+    fallback = None
     for d in sorted(decided, key=lambda d: d.stamp):
         later = [
             e for e in decided if e.obstacle == d.obstacle and d.stamp < e.stamp <= d.stamp + 3 * dt + 1e-6
@@ -145,9 +157,13 @@ def _figure1_choice(run: Run) -> tuple[Decision, list] | None:
         if later:
             continue
         frames = [run.beliefs_after(d.stamp + k * dt) for k in range(4)]
-        if all(f is not None and f.value.shape[0] >= d.obstacle for f in frames):
+        if not all(f is not None and f.value.shape[0] >= d.obstacle for f in frames):
+            continue
+        lost = bool(d.truth) and all(_out_of_view(run, d.truth, f.stamp) for f in frames[1:])
+        if lost:
             return d, frames
-    return None
+        fallback = fallback or (d, frames)
+    return fallback
 
 
 def figure1(run: Run, out: Path) -> Path | None:
@@ -247,13 +263,24 @@ def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
     )
 
     ids = sorted(d.p)
-    scores = [max(d.p[i], 1e-300) for i in ids]
+    # Log scale from 1e-6 of the threshold: p_i far below it (often exactly 0: out of reach)
+    # sit on the floor, labelled with their value.
+    floor = d.threshold * 1e-6
+    scores = [d.p[i] for i in ids]
     colours = ["tab:green" if (d.decision == "matched" and i == d.obstacle) else "tab:blue" for i in ids]
-    bx.bar([str(i) for i in ids], scores, color=colours)
+    bars = bx.bar([str(i) for i in ids], [max(v, floor) for v in scores], color=colours)
+    for bar, v in zip(bars, scores):
+        bx.annotate(
+            "0" if v == 0 else f"{v:.2g}",
+            (bar.get_x() + bar.get_width() / 2, max(v, floor)),
+            xytext=(0, 3),
+            textcoords="offset points",
+            ha="center",
+            fontsize=8,
+        )
     bx.axhline(d.threshold, color="red", linestyle="--", label=f"threshold {d.threshold:.3g}")
     bx.set_yscale("log")
-    floor = min(min(scores), d.threshold) / 1e3
-    bx.set_ylim(max(floor, 1e-30), max(max(scores), d.threshold) * 30)
+    bx.set_ylim(floor, max(max(scores), d.threshold) * 30)
     bx.set_xlabel("tracked obstacle i")
     bx.set_ylabel("p_i")
     bounds = ""

@@ -214,11 +214,7 @@ class World:
     def in_cone(self, points: np.ndarray, vehicle=None) -> np.ndarray:
         """Boolean mask of the (n, 2) points inside the sensor cone of `vehicle` (default now)."""
         c = self.config
-        vx, vy, yaw = self.vehicle() if vehicle is None else vehicle
-        rel = np.asarray(points, dtype=float).reshape(-1, 2) - (vx, vy)
-        r = np.hypot(rel[:, 0], rel[:, 1])
-        bearing = wrap_pi(np.arctan2(rel[:, 1], rel[:, 0]) - yaw)
-        return (r <= c.sensor_range) & (np.abs(bearing) <= c.sensor_angle / 2.0)
+        return in_cone(points, self.vehicle() if vehicle is None else vehicle, c.sensor_range, c.sensor_angle)
 
     def scan(self) -> Scan:
         """Takes one scan now: noisy detections of the obstacles in the cone, plus false alarms."""
@@ -243,6 +239,16 @@ class World:
         truth_a = np.concatenate(truth).astype(int)
         order = rng.permutation(truth_a.size)
         return Scan(self.time, vehicle, dets_a[order], truth_a[order], inside + 1)
+
+
+def in_cone(points: np.ndarray, vehicle, sensor_range: float, sensor_angle: float) -> np.ndarray:
+    """Boolean mask of the (n, 2) points inside the cone of radius `sensor_range` (m) and full
+    aperture `sensor_angle` (rad) at `vehicle` (x, y, yaw)."""
+    vx, vy, yaw = vehicle
+    rel = np.asarray(points, dtype=float).reshape(-1, 2) - (vx, vy)
+    r = np.hypot(rel[:, 0], rel[:, 1])
+    bearing = wrap_pi(np.arctan2(rel[:, 1], rel[:, 0]) - yaw)
+    return (r <= sensor_range) & (np.abs(bearing) <= sensor_angle / 2.0)
 
 
 def to_vehicle_frame(detections: np.ndarray, vehicle) -> np.ndarray:

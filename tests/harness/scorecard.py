@@ -12,9 +12,10 @@ What is scored:
   after that. `matched`/`forced` count as matched, `new`/`tentative` as new. False alarms are
   tallied apart.
 - `p_error`: the empirical association error against the mean published P(error) (eq. 10, 11).
-  A track is owned by the true obstacle of the detection that created it (0 = a false alarm). A
-  `matched`/`forced` decision is wrong when the track's owner is not the detection's obstacle; a
-  `new` one is wrong when the detection's obstacle already owns a track (it was seen before).
+  A track stands for the true obstacle of its last detection (0 = a false alarm): that is what
+  its belief describes when the next decision is taken, and what eq. 10 and 11 speak of. A
+  `matched`/`forced` decision is wrong when the track's last detection was of another obstacle;
+  a `new` one is wrong when the detection's obstacle is what some track stands for.
 - `clear_mot`: CLEAR-MOT (Bernardin & Stiefelhagen 2008) on the estimates vs the true
   positions, gating distance `GATE_M` (3 m, a bit more than one step of an obstacle, 2.5 m):
   matches of the previous frame are kept while within the gate, the rest are assigned optimally
@@ -188,7 +189,7 @@ def score(run: Run) -> dict:
 
     # Association against the truth's category, and the owners of tracks.
     seen: set[int] = set()
-    owners: dict[int, int] = {}
+    last: dict[int, int] = {}  # track -> true obstacle of its last detection (0 = false alarm)
     confusion = {"new": Counter(), "matched": Counter()}
     fa = Counter()
     outcomes = []  # (kind, wrong, p_error)
@@ -203,11 +204,12 @@ def score(run: Run) -> dict:
             if kind in ("new", "matched"):  # a rejected detection did not reach the estimator
                 seen.add(d.truth)
         if kind == "matched":
-            outcomes.append(("matched", owners.get(d.obstacle) != d.truth, d.p_error))
+            outcomes.append(("matched", last.get(d.obstacle) != d.truth, d.p_error))
+            last[d.obstacle] = d.truth
         elif kind == "new":
-            wrong = d.truth != 0 and d.truth in owners.values()
+            wrong = d.truth != 0 and d.truth in last.values()
             outcomes.append(("new", wrong, d.p_error))
-            owners.setdefault(d.obstacle, d.truth)
+            last[d.obstacle] = d.truth
     labelled = sum(sum(c.values()) for c in confusion.values())
     agree = confusion["new"]["new"] + confusion["matched"]["matched"]
     out["association"] = {

@@ -207,15 +207,15 @@ class SimNode(Node):
                 return False
         if not self.options.clock:
             return True
-        step = self.options.clock_step
-        t = step
+        # Sim time starts one step before the first scan and waits there for the node's first
+        # map: the node's timer then ticks in phase with the scans (at start_time + n dt), so
+        # its beliefs are predicted in whole steps of dt, not a few ms and the rest.
+        t0 = max(self.options.start_time - self.options.world.dt, self.options.clock_step)
         while time.monotonic() < deadline:
             with self._lock:
                 if self._last_map_stamp > 0.0:
                     return True
-            if t < self.options.start_time - step / 2:
-                self.publish_clock(t)
-                t += step
+            self.publish_clock(t0)
             time.sleep(0.02)
         return False
 

@@ -195,7 +195,8 @@ def write_hand_bag(path: Path, storage: str = "mcap") -> None:
     Scans at 1.0, 1.5, 2.0 s, one detection each, exactly on the truth:
     1.0: obstacle 1 seen, declared `new` -> track 1 (right);
     1.5: obstacle 2 seen, `matched` to track 1 (wrong: it was new), track 1 jumps to (7.5, 7.5);
-    2.0: obstacle 1 seen, declared `new` -> track 2 (wrong: it is track 1's first obstacle).
+    2.0: obstacle 1 seen, declared `new` -> track 2 (right for the P(error) count: no track
+    stands for obstacle 1 any more; wrong for the truth's category: it was seen before).
     Beliefs after each scan are point masses on the tracks' cells, uniform for the undetected.
     """
     grid = hand_grid()

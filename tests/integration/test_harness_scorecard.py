@@ -4,9 +4,10 @@ Test idea: `harness.testing.write_hand_bag` holds three scans of two still obsta
 point-mass beliefs and three decisions, one right and two wrong (see its docstring). Worked by
 hand, with l = 2, 10 x 10 cells of 1 m:
 - association: truly new, new, seen before; decided new, matched, new: agreement 1/3;
-- P(error): the errors are decision 2 (matched to track 1, owned by obstacle
-  1, but it saw obstacle 2) and decision 3 (new, but obstacle 1 owns track 1): 2/3 against the
-  published mean (0.1 + 0.3 + 0.2) / 3 = 0.2;
+- P(error): a track stands for the obstacle of its last detection. Decision 2 is wrong (track
+  1 stood for obstacle 1, it saw obstacle 2); decision 3 is right (no track stands for obstacle
+  1 any more: track 1 now follows obstacle 2). 1/3 against the published mean
+  (0.1 + 0.3 + 0.2) / 3 = 0.2;
 - CLEAR-MOT (gate 3 m): frame 1 matches 1 of 2 (a miss); frame 2 the estimate sits on obstacle
   2 (obstacle 1 missed, no switch: obstacle 2's first match); frame 3 obstacle 1 is matched to
   track 2 after track 1: a switch. MOTA = 1 - (2 + 0 + 1) / 6 = 0.5; counting only obstacles
@@ -40,9 +41,9 @@ def test_hand_checked_scorecard(tmp_path, storage):
     assert a["labelled"] == 3 and a["agreement"] == pytest.approx(1 / 3)
     assert a["confusion"] == {"new": {"new": 1, "matched": 1}, "matched": {"new": 1}}
     pe = card["p_error"]
-    assert pe["all"]["errors"] == 2 and pe["all"]["empirical_error_rate"] == pytest.approx(2 / 3)
+    assert pe["all"]["errors"] == 1 and pe["all"]["empirical_error_rate"] == pytest.approx(1 / 3)
     assert pe["all"]["mean_p_error"] == pytest.approx(0.2)
-    assert pe["matched"]["empirical_error_rate"] == 1.0 and pe["new"]["empirical_error_rate"] == 0.5
+    assert pe["matched"]["empirical_error_rate"] == 1.0 and pe["new"]["empirical_error_rate"] == 0.0
     mot = card["clear_mot"]
     assert mot["gate_m"] == 3.0
     assert {k: mot["all"][k] for k in ("truths", "misses", "false_positives", "identity_switches")} == {
