@@ -7,7 +7,7 @@
   situations, each the map Map_T just before the scan (the prior the decision was taken on) with
   the detection pointed at, and the scores p_i of the tracked obstacles against the threshold
   (log scale): a `new` decision with one and with two obstacles tracked, and a `matched` one.
-- `map_strip.png`: Map_T after the scans at evenly spaced times of the mission, with the vehicle,
+- `mission_strip.png`: Map_T after the scans at evenly spaced times of the mission, with the vehicle,
   its sensor cone, the detections and the true obstacles.
 
 Run `python -m harness.pictures BAG OUT_DIR`.
@@ -307,7 +307,7 @@ def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
 # --- Map_T strip -----------------------------------------------------------------------------
 
 
-def map_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
+def mission_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
     """Map_T after scans at `panels` evenly spaced mission times."""
     stamps = [s.stamp for s in run.scans if run.map_after(s.stamp) is not None]
     if not stamps:
@@ -343,7 +343,7 @@ def map_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
     axes[0, 0].legend(loc="lower left", fontsize=7, framealpha=0.7)
     fig.colorbar(im, cax=fig.add_axes((0.925, 0.15, 0.015, 0.7)), label="Map_T(c)")
     fig.suptitle("Map_T over the mission (vehicle, sensor cone, true obstacles as red circles)")
-    path = out / "map_strip.png"
+    path = out / "mission_strip.png"
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
@@ -361,8 +361,8 @@ def render_all(run: Run | Path | str, out: Path | str) -> dict[str, Path]:
         made["figure1"] = p
     for name, d in figure3_cases(run).items():
         made[f"figure3_{name}"] = figure3(run, d, name, out)
-    if (p := map_strip(run, out)) is not None:
-        made["map_strip"] = p
+    if (p := mission_strip(run, out)) is not None:
+        made["mission_strip"] = p
     return made
 
 

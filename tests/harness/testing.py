@@ -18,7 +18,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pytest
 from rosbags.rosbag2 import Writer
 
 from .bag import GridInfo, fused_map
@@ -27,29 +26,6 @@ from .roboflag import World, WorldConfig
 from .standin_node import ToyEstimator
 
 T = TYPESTORE.types
-
-
-def only_loopback() -> bool:
-    """Whether this process's network namespace holds the loopback interface only.
-
-    Reads /proc/self/net/dev, which follows the calling process's namespace. (/sys/class/net,
-    which tests/conftest.py reads, shows the namespace sysfs was mounted in: after
-    `unshare --net` without a remount that is still the host's, so that check always fails.)
-    """
-    lines = Path("/proc/self/net/dev").read_text().splitlines()[2:]
-    return sorted(line.split(":", 1)[0].strip() for line in lines) == ["lo"]
-
-
-@pytest.fixture(scope="session", autouse=True)
-def isolated_network():
-    """Overrides tests/conftest.py's check of the same name with `only_loopback` (import it into
-    a test module to use it): DDS tests run only in a loopback-only namespace."""
-    import os
-
-    if not only_loopback():
-        pytest.exit("DDS tests must run in a loopback-only network namespace: use ./run.sh test", 2)
-    assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-    assert os.environ.get("ROS_DOMAIN_ID")
 
 
 def _time(seconds: float):

@@ -15,8 +15,6 @@ import subprocess
 import sys
 import time
 
-from harness.testing import isolated_network  # noqa: F401
-
 
 def _demo(out, *extra):
     return subprocess.Popen(
@@ -35,9 +33,9 @@ def test_demo_with_the_standin_writes_everything(tmp_path):
     card = json.loads((out / "scorecard.json").read_text())
     assert card["counts"]["scans"] == 21
     assert "storage_identifier: sqlite3" in (out / "bag" / "metadata.yaml").read_text()
-    assert {p.name for p in out.glob("*.png")} >= {"figure1.png", "map_strip.png"}
+    assert {p.name for p in out.glob("*.png")} >= {"figure1.png", "mission_strip.png"}
     assert re.search(r"sim t +10\.0/10 s \| scans +21", stderr), stderr
-    for name in ("scorecard.json", "map_strip.png", "bag"):
+    for name in ("scorecard.json", "mission_strip.png", "bag"):
         assert str(out / name) in stdout, f"where {name} is, is printed"
 
 

@@ -26,7 +26,6 @@ import pytest
 
 from harness.demo import node_parameters, ros_arguments
 from harness.roboflag import WorldConfig
-from harness.testing import isolated_network  # noqa: F401
 
 PAPER = WorldConfig()
 THRESHOLD = 1.0 / (2 * math.pi * PAPER.area)
@@ -65,7 +64,13 @@ def test_demo_writes_bag_pictures_and_scorecard(node_binary, tmp_path):
     assert done.returncode == 0, done.stdout + done.stderr
     assert "scorecard of" in done.stdout and "written:" in done.stdout
     assert "sim t" in done.stderr, "progress is shown"
-    for name in ("figure1.png", "map_strip.png", "scorecard.json", "probmap_node.log", "bag/metadata.yaml"):
+    for name in (
+        "figure1.png",
+        "mission_strip.png",
+        "scorecard.json",
+        "probmap_node.log",
+        "bag/metadata.yaml",
+    ):
         assert (out / name).exists(), name
     assert list(out.glob("figure3_*.png")), "at least one Figure 3 situation"
     card = json.loads((out / "scorecard.json").read_text())

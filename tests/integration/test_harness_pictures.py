@@ -11,7 +11,6 @@ recorded bag: real PNGs of the expected size, showing the situations asked for.
 import matplotlib.image
 import pytest
 
-from harness.testing import isolated_network  # noqa: F401
 
 DURATION = 30.0
 
@@ -56,7 +55,7 @@ def test_pictures_render_from_the_recorded_bag(standin_bag, tmp_path):
 
     run = load_run(standin_bag)
     made = render_all(run, tmp_path)
-    assert set(made) == {"figure1", "figure3_new_1", "figure3_new_2", "figure3_matched", "map_strip"}
+    assert set(made) == {"figure1", "figure3_new_1", "figure3_new_2", "figure3_matched", "mission_strip"}
     for name, path in made.items():
         image = matplotlib.image.imread(path)
         assert image.shape[0] > 300 and image.shape[1] > 800, name
@@ -82,4 +81,4 @@ def test_pictures_cli_on_a_sqlite3_bag(tmp_path):
         timeout=120,
     )
     assert done.returncode == 0, done.stderr
-    assert (tmp_path / "png" / "map_strip.png").stat().st_size > 10_000
+    assert (tmp_path / "png" / "mission_strip.png").stat().st_size > 10_000

@@ -13,8 +13,6 @@ import math
 import numpy as np
 import pytest
 
-from harness.testing import isolated_network  # noqa: F401  (the namespace check, see testing.py)
-
 
 def _kilted_hash(msgtype: str) -> str:
     """The RIHS01 hash the installed Kilted package declares (its share/PKG/msg/NAME.json)."""

@@ -28,7 +28,7 @@ import pytest
 
 from harness.bag import load_run
 from harness.scorecard import assign, gospa, score, write_scorecard
-from harness.testing import isolated_network, write_hand_bag  # noqa: F401
+from harness.testing import write_hand_bag
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])

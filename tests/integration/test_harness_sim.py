@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from harness.roboflag import World, WorldConfig, to_map_frame, to_vehicle_frame, wrap_pi
-from harness.testing import isolated_network  # noqa: F401  (the namespace check, see testing.py)
 
 SECONDS = 500.0
 
