@@ -11,7 +11,6 @@ recorded bag: real PNGs of the expected size, showing the situations asked for.
 import matplotlib.image
 import pytest
 
-
 DURATION = 30.0
 
 
