@@ -276,7 +276,7 @@ def figure3(run: Run, d: Decision, name: str, out: Path) -> Path:
             xytext=(0, 3),
             textcoords="offset points",
             ha="center",
-            fontsize=8,
+            fontsize=8 if len(ids) <= 5 else 6.5,
         )
     bx.axhline(d.threshold, color="red", linestyle="--", label=f"threshold {d.threshold:.3g}")
     bx.set_yscale("log")
