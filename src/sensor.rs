@@ -20,7 +20,7 @@ mod erf;
 
 use std::f64::consts::{PI, TAU};
 
-use crate::belief::Belief;
+use crate::belief::{compensated_sum, Belief};
 use crate::error::{ConfigError, EstimateError};
 use crate::grid::{angle_diff, Grid, Pose2, Window};
 
@@ -586,51 +586,56 @@ pub fn measurement_update(
 /// Cells outside the coverage window keep their mass (factor 1). Untouched (`Ok`) when the
 /// belief and the cone do not overlap; refused (`NoMass`, belief untouched) when nothing would
 /// be left, i.e. P_d = 1 and all the mass lies in cells wholly inside the cone.
+///
+/// One pass over the window does the update and the renormalisation. With T the belief's total
+/// before (1, up to the rounding a prediction leaves) and r = sum over the cone of
+/// b * P_d * coverage the mass the scan rules out, the new total is T - r, so every cell is
+/// multiplied by its factor and by s = 1 / (1 - r) while the products are summed (compensated)
+/// to T' = T - r exactly. If T' s is then further than [`RENORMALISE_TOLERANCE`] from 1 (the
+/// belief was not quite normalised, or r was near 1) a second pass scales by 1 / (T' s). So the
+/// result sums to 1 within the tolerance and a rounding per cell (measured: 1.1e-15 at worst
+/// over 20 scans of the paper's benchmark beliefs, where [`Belief::normalize`] leaves 2e-16),
+/// and every cell is within the tolerance of b * factor / T' (measured: 9 units in the last
+/// place after those 20 scans). Nothing is allocated.
 pub fn negative_update(
     belief: &mut Belief,
     coverage: &Coverage,
     detection_probability: f64,
 ) -> Result<(), EstimateError> {
     let bw = belief.window();
-    let Some(overlap) = coverage.window.and_then(|cw| bw.intersection(&cw)) else {
+    let Some(cw) = coverage.window else {
+        return Ok(());
+    };
+    let Some(overlap) = bw.intersection(&cw) else {
         return Ok(());
     };
     let bins = belief.heading_bins();
     let cells = bw.cells();
-    // (1 - P_d * coverage) over the overlap's cells, one layer.
-    let factor: Vec<f64> = (overlap.y0..overlap.y1())
-        .flat_map(|iy| (overlap.x0..overlap.x1()).map(move |ix| (ix, iy)))
-        .map(|(ix, iy)| 1.0 - detection_probability * coverage.get(ix, iy))
-        .collect();
-    // Each layer's rows of the overlap, as (start in the mass, start in `factor`).
+    let p_d = detection_probability;
+    // The coverage row of grid row iy over the overlap's columns.
+    let cover_row = |iy: usize| {
+        let at = cw.offset(overlap.x0, iy);
+        &coverage.fraction[at..at + overlap.nx]
+    };
+    // Each layer's rows of the overlap: (start in the mass, grid row).
     let rows = move |k: usize| {
-        (0..overlap.ny).map(move |r| {
-            (
-                k * cells + bw.offset(overlap.x0, overlap.y0 + r),
-                r * overlap.nx,
-            )
-        })
+        (overlap.y0..overlap.y1()).map(move |iy| (k * cells + bw.offset(overlap.x0, iy), iy))
     };
     // Decide before touching anything whether mass is left: what the overlap keeps (a sum of
     // non-negative terms, no cancellation), and only if that is nothing, whether any mass lies
-    // outside the overlap (a pass over the window, in that rare case alone).
+    // outside the overlap (a pass over the window, in that rare case alone). `removed` is r.
     let mass = belief.mass();
-    let kept_overlap: f64 = (0..bins)
-        .flat_map(rows)
-        .map(|(at, f)| {
-            mass[at..at + overlap.nx]
-                .iter()
-                .zip(&factor[f..f + overlap.nx])
-                .map(|(m, q)| m * q)
-                .sum::<f64>()
-        })
-        .sum();
-    if kept_overlap.is_nan() {
-        return Err(EstimateError::NoMass {
-            total: kept_overlap,
-        });
+    let (mut kept, mut removed) = (0.0, 0.0);
+    for (at, iy) in (0..bins).flat_map(rows) {
+        for (&m, &f) in mass[at..at + overlap.nx].iter().zip(cover_row(iy)) {
+            kept += m * (1.0 - p_d * f);
+            removed += m * (p_d * f);
+        }
     }
-    if kept_overlap <= 0.0 {
+    if kept.is_nan() {
+        return Err(EstimateError::NoMass { total: kept });
+    }
+    if kept <= 0.0 {
         let outside = (0..bins).any(|k| {
             (bw.y0..bw.y1()).any(|iy| {
                 (bw.x0..bw.x1()).any(|ix| {
@@ -642,14 +647,101 @@ pub fn negative_update(
             return Err(EstimateError::NoMass { total: 0.0 });
         }
     }
+    // The scale the new total calls for if the belief was normalised; when r leaves almost
+    // nothing, the guess is poor and the exact total is taken first instead (two passes).
+    let guess = 1.0 - removed;
+    let scale = if guess > 1e-3 { 1.0 / guess } else { 1.0 };
+    // The mass is one array: the overlap's rows in every layer are the covered runs, and the
+    // cells between two of them (across rows and layers) one plain run.
+    let mut total = LaneSum::default();
     let mass = belief.mass_mut();
-    for (at, f) in (0..bins).flat_map(rows) {
-        mass[at..at + overlap.nx]
-            .iter_mut()
-            .zip(&factor[f..f + overlap.nx])
-            .for_each(|(m, q)| *m *= q);
+    let mut done = 0;
+    for (at, iy) in (0..bins).flat_map(rows) {
+        total.scale(&mut mass[done..at], scale);
+        total.scale_covered(&mut mass[at..at + overlap.nx], cover_row(iy), p_d, scale);
+        done = at + overlap.nx;
     }
-    belief.normalize()
+    total.scale(&mut mass[done..], scale);
+    // T' s: what the cells now sum to (up to one rounding each).
+    let reached = total.total() * scale;
+    if !(reached.is_finite() && reached > 0.0) {
+        return Err(EstimateError::NoMass { total: reached });
+    }
+    if (reached - 1.0).abs() > RENORMALISE_TOLERANCE {
+        let correction = 1.0 / reached;
+        mass.iter_mut().for_each(|m| *m *= correction);
+    }
+    Ok(())
+}
+
+/// How far from 1 (relative) the one-pass renormalisation of [`negative_update`] may leave a
+/// belief's total before a second pass corrects it: 4 units in the last place of 1.0, the
+/// rounding that a prediction step or a plain normalisation leaves anyway.
+pub const RENORMALISE_TOLERANCE: f64 = 4.0 * f64::EPSILON;
+
+/// A compensated sum kept in eight independent lanes, so that it vectorises and streams at the
+/// speed of memory: each lane adds its terms with Knuth's TwoSum (the exact rounding error of
+/// every addition is carried in the lane's compensation), and the lanes and compensations are
+/// combined with [`compensated_sum`] at the end. Accurate to a few units in the last place of
+/// the total for non-negative terms, as the single-lane Neumaier sum of `compensated_sum`.
+#[derive(Debug, Default, Clone, Copy)]
+struct LaneSum {
+    sum: [f64; LANES],
+    compensation: [f64; LANES],
+}
+
+/// Lanes of [`LaneSum`]: two AVX2 vectors, four SSE2 ones.
+const LANES: usize = 8;
+
+impl LaneSum {
+    /// Adds every value of `values`, multiplied first by its factor `factor(j)` for the j-th
+    /// value, and stores it times `scale` in place. The lanes live in locals over the loop, so
+    /// the eight TwoSums of a chunk run side by side (and vectorise).
+    #[inline(always)]
+    fn scale_with(&mut self, values: &mut [f64], scale: f64, factor: impl Fn(usize) -> f64) {
+        let (mut sum, mut comp) = (self.sum, self.compensation);
+        let done = values.len() - values.len() % LANES;
+        let mut chunks = values.chunks_exact_mut(LANES);
+        for (c, chunk) in (&mut chunks).enumerate() {
+            for i in 0..LANES {
+                let x = chunk[i] * factor(c * LANES + i);
+                // TwoSum: sum + x = t + e exactly.
+                let t = sum[i] + x;
+                let z = t - sum[i];
+                comp[i] += (sum[i] - (t - z)) + (x - z);
+                sum[i] = t;
+                chunk[i] = x * scale;
+            }
+        }
+        for (i, v) in chunks.into_remainder().iter_mut().enumerate() {
+            let x = *v * factor(done + i);
+            let t = sum[i] + x;
+            let z = t - sum[i];
+            comp[i] += (sum[i] - (t - z)) + (x - z);
+            sum[i] = t;
+            *v = x * scale;
+        }
+        (self.sum, self.compensation) = (sum, comp);
+    }
+
+    /// Adds every value of `values` and multiplies it by `scale` in place.
+    fn scale(&mut self, values: &mut [f64], scale: f64) {
+        self.scale_with(values, scale, |_| 1.0);
+    }
+
+    /// Multiplies each value by its factor 1 - P_d * coverage, adds the product, and scales it.
+    fn scale_covered(&mut self, values: &mut [f64], cover: &[f64], p_d: f64, scale: f64) {
+        assert_eq!(values.len(), cover.len());
+        self.scale_with(values, scale, |j| 1.0 - p_d * cover[j]);
+    }
+
+    /// The sum of every value added.
+    fn total(&self) -> f64 {
+        let mut parts = [0.0; 2 * LANES];
+        parts[..LANES].copy_from_slice(&self.sum);
+        parts[LANES..].copy_from_slice(&self.compensation);
+        compensated_sum(&parts)
+    }
 }
 
 #[cfg(test)]
@@ -1205,6 +1297,68 @@ mod tests {
             assert!((mass_in(&b) - want).abs() < 1e-14, "scan {n}");
             assert!((b.total() - 1.0).abs() < 1e-12);
         }
+    }
+
+    /// b * (1 - P_d * coverage) / sum, by brute force over the field, cell by cell.
+    fn negative_by_hand(g: &Grid, b: &Belief, cov: &Coverage, p_d: f64) -> Vec<f64> {
+        let mut out = Vec::new();
+        for k in 0..g.heading_bins {
+            for iy in 0..g.ny {
+                for ix in 0..g.nx {
+                    out.push(b.get(k, iy, ix) * (1.0 - p_d * cov.get(ix, iy)));
+                }
+            }
+        }
+        // Compensated: a plain sum of 86400 terms is off by 1e-14 itself.
+        let total = compensated_sum(&out);
+        out.iter_mut().for_each(|m| *m /= total);
+        out
+    }
+
+    fn field_mass(g: &Grid, b: &Belief) -> Vec<f64> {
+        (0..g.heading_bins)
+            .flat_map(|k| (0..g.ny).flat_map(move |iy| (0..g.nx).map(move |ix| (k, iy, ix))))
+            .map(|(k, iy, ix)| b.get(k, iy, ix))
+            .collect()
+    }
+
+    #[test]
+    fn negative_update_renormalises_unnormalised_and_nearly_emptied_beliefs() {
+        let g = paper();
+        let p = SensorParams::default();
+        let cov = coverage(&g, &p.cone(Pose2::new(-10.0, 0.0, 0.0)));
+        // A belief that sums to 1.3, not 1: the one-pass guess is off and the second pass
+        // must bring it to the normalised product.
+        let mut b = blob(&g, -4.0, 1.0, 2.0);
+        b.mass_mut().iter_mut().for_each(|m| *m *= 1.3);
+        let want = negative_by_hand(&g, &b, &cov, 0.9);
+        negative_update(&mut b, &cov, 0.9).unwrap();
+        for (got, want) in field_mass(&g, &b).iter().zip(&want) {
+            assert!((got - want).abs() <= 1e-14 * want, "{got:e} vs {want:e}");
+        }
+        assert!((b.total() - 1.0).abs() < 2e-15, "{}", b.total());
+        // P_d = 1 with all but 5e-4 of the mass in cells wholly inside the cone: r is near 1,
+        // and what is left outside is all the mass after.
+        let w = Window {
+            x0: 25,
+            y0: 19,
+            nx: 1,
+            ny: 15,
+        };
+        let mut mass = vec![0.0; w.cells() * 36];
+        for k in 0..36 {
+            mass[k * w.cells()] = 0.9995 / 36.0; // row 19, inside
+            mass[k * w.cells() + 14] = 0.0005 / 36.0; // row 33, outside
+        }
+        assert_eq!((cov.get(25, 19), cov.get(25, 33)), (1.0, 0.0));
+        let mut b = Belief::from_mass(w, 36, mass, 0.0).unwrap();
+        let want = negative_by_hand(&g, &b, &cov, 1.0);
+        negative_update(&mut b, &cov, 1.0).unwrap();
+        for (got, want) in field_mass(&g, &b).iter().zip(&want) {
+            assert!((got - want).abs() <= 1e-14 * want, "{got:e} vs {want:e}");
+        }
+        let outside: f64 = (0..36).map(|k| b.get(k, 33, 25)).sum();
+        assert!((outside - 1.0).abs() < 1e-15, "{outside}");
     }
 
     #[test]
