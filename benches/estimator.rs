@@ -27,6 +27,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, SamplingMode};
+use probmap::map::MapScratch;
 use probmap::Belief;
 use scene::{Scale, Scene};
 
@@ -124,20 +125,20 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
         });
     }
 
-    let mut map = Vec::new();
+    let (mut map, mut scratch) = (Vec::new(), MapScratch::new());
     group.bench_function("fuse", |b| {
         timed(
             b,
             &id("fuse"),
             || (),
-            |_| scene.fuse(&scene.beliefs, &mut map),
+            |_| scene.fuse(&scene.beliefs, &mut scratch, &mut map),
         )
     });
 
     group.bench_function("tick", |b| {
         timed(b, &id("tick"), fresh_all, |s| {
             scene.predict_all(s);
-            scene.fuse(s, &mut map);
+            scene.fuse(s, &mut scratch, &mut map);
         })
     });
     group.finish();

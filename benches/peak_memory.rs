@@ -14,6 +14,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::process::Command;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use probmap::map::MapScratch;
 use scene::{Scale, Scene};
 
 /// The system allocator, counting allocations and bytes asked for.
@@ -85,7 +86,7 @@ fn measure(scale: Scale) {
     // The scene's own beliefs tick: no second copy.
     let mut beliefs = std::mem::take(&mut scene.beliefs);
     let detections = scene.scan(10);
-    let mut map = Vec::new();
+    let (mut map, mut scratch) = (Vec::new(), MapScratch::new());
     let mut last = (0, 0);
     let mut phases = Vec::new();
     for tick in 0..3 {
@@ -94,7 +95,7 @@ fn measure(scale: Scale) {
         let predict = allocations_since(&mut last);
         scene.scan_update(&mut beliefs, &detections);
         let scan = allocations_since(&mut last);
-        scene.fuse(&beliefs, &mut map);
+        scene.fuse(&beliefs, &mut scratch, &mut map);
         let fuse = allocations_since(&mut last);
         if tick == 2 {
             phases = vec![("predict", predict), ("scan_10", scan), ("fuse", fuse)];

@@ -51,8 +51,29 @@ impl Footprint {
     }
 }
 
+/// Adds the heading layers of `mass` (laid out `[k][cell]`, `cells` per layer) into
+/// `target[cell]`, layer after layer: each cell's sum is taken in layer order, as a loop over
+/// whole layers takes it, so the result is the same to the bit. The window is walked in blocks
+/// of cells that stay in the first-level cache while every layer is added to them, instead of
+/// streaming the whole target (up to a megabyte at 0.25 m cells) once per layer.
+fn add_layers(target: &mut [f64], mass: &[f64], cells: usize) {
+    const BLOCK: usize = 512;
+    debug_assert_eq!(target.len(), cells);
+    for start in (0..cells).step_by(BLOCK) {
+        let end = (start + BLOCK).min(cells);
+        let block = &mut target[start..end];
+        for layer in mass.chunks_exact(cells) {
+            block
+                .iter_mut()
+                .zip(&layer[start..end])
+                .for_each(|(o, m)| *o += m);
+        }
+    }
+}
+
 /// P_i(c) of `belief` over the cells its footprint can reach, into `out`; returns that window.
-/// `marginal` is scratch. Values are clamped to 1 (a disc's sum can exceed it only by rounding).
+/// `marginal` is scratch. Values are not yet clamped to [0, 1] (a disc's sum can exceed 1 only
+/// by rounding); the callers clamp as they read.
 fn local_occupancy(
     grid: &Grid,
     belief: &Belief,
@@ -61,7 +82,7 @@ fn local_occupancy(
     out: &mut Vec<f64>,
 ) -> Window {
     let w = belief.window();
-    // The (x, y) marginal, layer by layer (contiguous reads).
+    // The (x, y) marginal.
     let target = if footprint.is_some() {
         &mut *marginal
     } else {
@@ -69,11 +90,8 @@ fn local_occupancy(
     };
     target.clear();
     target.resize(w.cells(), 0.0);
-    for layer in belief.mass().chunks_exact(w.cells()) {
-        target.iter_mut().zip(layer).for_each(|(o, m)| *o += m);
-    }
+    add_layers(target, belief.mass(), w.cells());
     let Some(fp) = footprint else {
-        out.iter_mut().for_each(|p| *p = p.clamp(0.0, 1.0));
         return w;
     };
     // Scatter each cell's mass onto the cells its disc covers: P(c) = sum over c' with
@@ -95,7 +113,6 @@ fn local_occupancy(
             }
         }
     }
-    out.iter_mut().for_each(|p| *p = p.clamp(0.0, 1.0));
     grown
 }
 
@@ -107,7 +124,10 @@ pub fn occupancy(grid: &Grid, belief: &Belief, footprint: Option<&Footprint>) ->
     let mut field = vec![0.0; grid.cells_xy()];
     for iy in w.y0..w.y1() {
         let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
-        field[iy * grid.nx + w.x0..iy * grid.nx + w.x1()].copy_from_slice(row);
+        let to = &mut field[iy * grid.nx + w.x0..iy * grid.nx + w.x1()];
+        to.iter_mut()
+            .zip(row)
+            .for_each(|(f, p)| *f = p.clamp(0.0, 1.0));
     }
     field
 }
@@ -139,16 +159,50 @@ pub fn undetected_occupancy(grid: &Grid, footprint: Option<&Footprint>) -> Vec<f
     out
 }
 
+/// Reusable buffers for [`fused_map_with`], so that fusing the map every tick allocates nothing
+/// once they have grown to the largest window (and, with a footprint, caches the undetected
+/// obstacles' share, which depends only on the grid, the footprint and their number).
+#[derive(Debug, Clone, Default)]
+pub struct MapScratch {
+    marginal: Vec<f64>,
+    local: Vec<f64>,
+    /// (grid, footprint, undetected count) and prod over them of (1 - P_u(c)), per cell.
+    undetected: Option<(Grid, Footprint, usize, Vec<f64>)>,
+}
+
+impl MapScratch {
+    /// Empty buffers; they grow on first use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
 /// Eq. 3 into `out` (resized to the field): Map_T(c) = 1 - prod_i (1 - P_i(c)) over the detected
 /// `beliefs` and `undetected` uniform obstacles.
 ///
 /// Each belief touches only the cells of its window (grown by the footprint's reach); the field
 /// is passed over once for the undetected obstacles and once at the end. Values lie in [0, 1].
+/// Allocates its scratch on every call; [`fused_map_with`] takes it from the caller.
 pub fn fused_map<'a>(
     grid: &Grid,
     beliefs: impl IntoIterator<Item = &'a Belief>,
     undetected: usize,
     footprint: Option<&Footprint>,
+    out: &mut Vec<f64>,
+) {
+    let mut scratch = MapScratch::new();
+    fused_map_with(grid, beliefs, undetected, footprint, &mut scratch, out);
+}
+
+/// [`fused_map`] with caller-owned buffers: the same values to the bit, and no allocation once
+/// `scratch` and `out` have grown (the first call with a footprint also fills the undetected
+/// obstacles' cache, again whenever the grid, the footprint or the undetected count changes).
+pub fn fused_map_with<'a>(
+    grid: &Grid,
+    beliefs: impl IntoIterator<Item = &'a Belief>,
+    undetected: usize,
+    footprint: Option<&Footprint>,
+    scratch: &mut MapScratch,
     out: &mut Vec<f64>,
 ) {
     let n = grid.cells_xy();
@@ -160,20 +214,91 @@ pub fn fused_map<'a>(
             let q = (1.0 - grid.cell_area() / grid.area()).powf(u as f64);
             out.resize(n, q);
         }
-        (u, Some(_)) => out.extend(
-            undetected_occupancy(grid, footprint)
-                .into_iter()
-                .map(|p| (1.0 - p).powf(u as f64)),
-        ),
+        (u, Some(fp)) => {
+            let fresh = !matches!(&scratch.undetected,
+                Some((g, f, count, _)) if g == grid && f == fp && *count == u);
+            if fresh {
+                let q = undetected_occupancy(grid, footprint)
+                    .into_iter()
+                    .map(|p| (1.0 - p).powf(u as f64))
+                    .collect();
+                scratch.undetected = Some((grid.clone(), fp.clone(), u, q));
+            }
+            let (_, _, _, q) = scratch.undetected.as_ref().expect("filled above");
+            out.extend_from_slice(q);
+        }
     }
-    let (mut marginal, mut local) = (Vec::new(), Vec::new());
+    let MapScratch {
+        marginal, local, ..
+    } = scratch;
     for belief in beliefs {
-        let w = local_occupancy(grid, belief, footprint, &mut marginal, &mut local);
+        let w = local_occupancy(grid, belief, footprint, marginal, local);
         for iy in w.y0..w.y1() {
             let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
             let q = &mut out[iy * grid.nx + w.x0..iy * grid.nx + w.x1()];
-            q.iter_mut().zip(row).for_each(|(q, p)| *q *= 1.0 - p);
+            q.iter_mut()
+                .zip(row)
+                .for_each(|(q, p)| *q *= 1.0 - p.clamp(0.0, 1.0));
         }
     }
     out.iter_mut().for_each(|q| *q = (1.0 - *q).clamp(0.0, 1.0));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Pose2;
+    use crate::sensor::{coverage, posterior_from_uniform, Detection, SensorParams};
+
+    fn blob(grid: &Grid, x: f64, y: f64, sigma_xy: f64) -> Belief {
+        let p = SensorParams {
+            sigma_xy,
+            range: 1e3,
+            angle: std::f64::consts::TAU,
+            ..SensorParams::default()
+        };
+        let cov = coverage(grid, &p.cone(Pose2::default()));
+        let m = Detection { x, y, yaw: 0.7 };
+        posterior_from_uniform(grid, &p.likelihood(grid, &cov, &m).unwrap(), 0.0)
+    }
+
+    #[test]
+    fn a_reused_scratch_gives_the_fresh_map_to_the_bit() {
+        let grid = Grid::paper();
+        // Windows of different sizes, so the buffers grow and shrink between beliefs; a wide
+        // one (more than a block of cells) and one against a corner.
+        let a = [blob(&grid, 0.0, 0.0, 0.5), blob(&grid, 3.0, -2.0, 6.0)];
+        let b = [blob(&grid, 29.9, 19.9, 1.0)];
+        let disc = Footprint::disc(&grid, 1.5);
+        let small = Footprint::disc(&grid, 0.9);
+        let mut scratch = MapScratch::new();
+        let (mut reused, mut fresh) = (Vec::new(), Vec::new());
+        for (beliefs, undetected, footprint) in [
+            (&a[..], 6, None),
+            (&a[..], 6, disc.as_ref()),
+            (&b[..], 7, disc.as_ref()),
+            (&b[..], 5, disc.as_ref()),
+            (&a[..], 6, small.as_ref()),
+            (&b[..], 0, None),
+        ] {
+            fused_map_with(
+                &grid,
+                beliefs,
+                undetected,
+                footprint,
+                &mut scratch,
+                &mut reused,
+            );
+            fused_map(&grid, beliefs, undetected, footprint, &mut fresh);
+            assert_eq!(reused.len(), grid.cells_xy());
+            assert!(
+                reused
+                    .iter()
+                    .zip(&fresh)
+                    .all(|(r, f)| r.to_bits() == f.to_bits()),
+                "{undetected} undetected, footprint {:?}",
+                footprint.map(|f| f.offsets.len())
+            );
+        }
+    }
 }

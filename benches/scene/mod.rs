@@ -20,7 +20,7 @@ use std::f64::consts::TAU;
 use probmap::association::{associate, score, AssociationSpace, Choice};
 use probmap::belief::Belief;
 use probmap::grid::{Grid, Pose2};
-use probmap::map::{fused_map, Footprint};
+use probmap::map::{fused_map_with, Footprint, MapScratch};
 use probmap::motion::{self, MotionModel, MotionParams};
 use probmap::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -282,13 +282,14 @@ impl Scene {
         detected.iter().filter(|&&d| d).count()
     }
 
-    /// Map_T (eq. 3) of `beliefs` into `out` (D^c empty).
-    pub fn fuse(&self, beliefs: &[Belief], out: &mut Vec<f64>) {
-        fused_map(
+    /// Map_T (eq. 3) of `beliefs` into `out` (D^c empty), with the caller's buffers.
+    pub fn fuse(&self, beliefs: &[Belief], scratch: &mut MapScratch, out: &mut Vec<f64>) {
+        fused_map_with(
             &self.grid,
             beliefs,
             self.obstacle_count - beliefs.len(),
             self.footprint.as_ref(),
+            scratch,
             out,
         );
     }
