@@ -9,8 +9,15 @@
 //! - `memcpy_one` / `memcpy_all`: the floor, each belief's mass copied once into a buffer of its
 //!   size (the bytes a prediction step must at least read and write);
 //! - `scan_1` / `scan_10`: one scan update with association, 1 and 10 detections in the cone;
-//! - `fuse`: Map_T (eq. 3) over the field;
-//! - `tick`: predict all + fuse (the published messages' encoding is not in the crate yet).
+//! - `fuse`: Map_T (eq. 3) over the field; `occupancy_all`: every obstacle's P_i(c) over the
+//!   field, one after the other; `fuse_and_occupancy`: both in one pass over the beliefs;
+//! - `encode_map`: `probability_map` (OccupancyGrid) and `probability_map_raw`
+//!   (Float32MultiArray) filled by `probmap::ros::convert` and encoded to CDR bytes;
+//! - `encode_beliefs`: each obstacle's P_i(c), `beliefs/obstacle_<i>` and `beliefs_raw`, which
+//!   the node also publishes after every step with its default parameters;
+//! - `tick` / `tick_2threads`: predict all (on this thread / on two) + fuse + encode_map.
+//!
+//! The encoding benchmarks need the `node` feature (on by default).
 //!
 //! Every mutating benchmark starts each iteration from a fresh copy of the scene's beliefs,
 //! made outside the timed region, so each measures one step from the same state. After the
@@ -135,10 +142,63 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
         )
     });
 
+    let mut occupancy = Vec::new();
+    group.bench_function("occupancy_all", |b| {
+        timed(
+            b,
+            &id("occupancy_all"),
+            || (),
+            |_| scene.occupancy_all(&scene.beliefs, &mut scratch, &mut occupancy),
+        )
+    });
+    group.bench_function("fuse_and_occupancy", |b| {
+        timed(
+            b,
+            &id("fuse_and_occupancy"),
+            || (),
+            |_| scene.fuse_and_occupancy(&scene.beliefs, &mut scratch, &mut map, &mut occupancy),
+        )
+    });
+    drop(occupancy);
+
+    #[cfg(feature = "node")]
+    let mut msgs = scene::Messages::default();
+    #[cfg(feature = "node")]
+    {
+        scene.fuse(&scene.beliefs, &mut scratch, &mut map);
+        let fused = map.clone();
+        group.bench_function("encode_map", |b| {
+            timed(
+                b,
+                &id("encode_map"),
+                || (),
+                |_| scene.encode_map(&fused, &mut msgs),
+            )
+        });
+        group.bench_function("encode_beliefs", |b| {
+            timed(
+                b,
+                &id("encode_beliefs"),
+                || (),
+                |_| scene.encode_beliefs(&scene.beliefs, &mut scratch, &mut msgs),
+            )
+        });
+    }
+
     group.bench_function("tick", |b| {
         timed(b, &id("tick"), fresh_all, |s| {
             scene.predict_all(s);
             scene.fuse(s, &mut scratch, &mut map);
+            #[cfg(feature = "node")]
+            scene.encode_map(&map, &mut msgs);
+        })
+    });
+    group.bench_function("tick_2threads", |b| {
+        timed(b, &id("tick_2threads"), fresh_all, |s| {
+            scene.predict_all_threads(s, 2);
+            scene.fuse(s, &mut scratch, &mut map);
+            #[cfg(feature = "node")]
+            scene.encode_map(&map, &mut msgs);
         })
     });
     group.finish();

@@ -51,26 +51,6 @@ impl Footprint {
     }
 }
 
-/// Adds the heading layers of `mass` (laid out `[k][cell]`, `cells` per layer) into
-/// `target[cell]`, layer after layer: each cell's sum is taken in layer order, as a loop over
-/// whole layers takes it, so the result is the same to the bit. The window is walked in blocks
-/// of cells that stay in the first-level cache while every layer is added to them, instead of
-/// streaming the whole target (up to a megabyte at 0.25 m cells) once per layer.
-fn add_layers(target: &mut [f64], mass: &[f64], cells: usize) {
-    const BLOCK: usize = 512;
-    debug_assert_eq!(target.len(), cells);
-    for start in (0..cells).step_by(BLOCK) {
-        let end = (start + BLOCK).min(cells);
-        let block = &mut target[start..end];
-        for layer in mass.chunks_exact(cells) {
-            block
-                .iter_mut()
-                .zip(&layer[start..end])
-                .for_each(|(o, m)| *o += m);
-        }
-    }
-}
-
 /// P_i(c) of `belief` over the cells its footprint can reach, into `out`; returns that window.
 /// `marginal` is scratch. Values are not yet clamped to [0, 1] (a disc's sum can exceed 1 only
 /// by rounding); the callers clamp as they read.
@@ -82,7 +62,7 @@ fn local_occupancy(
     out: &mut Vec<f64>,
 ) -> Window {
     let w = belief.window();
-    // The (x, y) marginal.
+    // The (x, y) marginal, layer by layer (contiguous reads).
     let target = if footprint.is_some() {
         &mut *marginal
     } else {
@@ -90,7 +70,9 @@ fn local_occupancy(
     };
     target.clear();
     target.resize(w.cells(), 0.0);
-    add_layers(target, belief.mass(), w.cells());
+    for layer in belief.mass().chunks_exact(w.cells()) {
+        target.iter_mut().zip(layer).for_each(|(o, m)| *o += m);
+    }
     let Some(fp) = footprint else {
         return w;
     };
@@ -117,11 +99,34 @@ fn local_occupancy(
 }
 
 /// P_i(c) over the whole field `[iy][ix]`: the belief's (x, y) marginal, or with a footprint the
-/// probability that the obstacle's disc covers c.
+/// probability that the obstacle's disc covers c. Allocates; [`occupancy_with`] does not.
 pub fn occupancy(grid: &Grid, belief: &Belief, footprint: Option<&Footprint>) -> Vec<f64> {
-    let (mut marginal, mut local) = (Vec::new(), Vec::new());
-    let w = local_occupancy(grid, belief, footprint, &mut marginal, &mut local);
-    let mut field = vec![0.0; grid.cells_xy()];
+    let mut field = Vec::new();
+    occupancy_with(grid, belief, footprint, &mut MapScratch::new(), &mut field);
+    field
+}
+
+/// [`occupancy`] into `out` (resized to the field), with caller-owned buffers: the same values,
+/// and no allocation once `scratch` and `out` have grown.
+pub fn occupancy_with(
+    grid: &Grid,
+    belief: &Belief,
+    footprint: Option<&Footprint>,
+    scratch: &mut MapScratch,
+    out: &mut Vec<f64>,
+) {
+    let MapScratch {
+        marginal, local, ..
+    } = scratch;
+    let w = local_occupancy(grid, belief, footprint, marginal, local);
+    place_in_field(grid, w, local, out);
+}
+
+/// The local occupancy `local` over window `w`, clamped to [0, 1], laid over the whole field in
+/// `field` (resized; zero outside the window).
+fn place_in_field(grid: &Grid, w: Window, local: &[f64], field: &mut Vec<f64>) {
+    field.clear();
+    field.resize(grid.cells_xy(), 0.0);
     for iy in w.y0..w.y1() {
         let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
         let to = &mut field[iy * grid.nx + w.x0..iy * grid.nx + w.x1()];
@@ -129,7 +134,6 @@ pub fn occupancy(grid: &Grid, belief: &Belief, footprint: Option<&Footprint>) ->
             .zip(row)
             .for_each(|(f, p)| *f = p.clamp(0.0, 1.0));
     }
-    field
 }
 
 /// P_i(c) of an undetected obstacle (uniform over R): cell_area/|R|, or its footprint's share.
@@ -159,9 +163,10 @@ pub fn undetected_occupancy(grid: &Grid, footprint: Option<&Footprint>) -> Vec<f
     out
 }
 
-/// Reusable buffers for [`fused_map_with`], so that fusing the map every tick allocates nothing
-/// once they have grown to the largest window (and, with a footprint, caches the undetected
-/// obstacles' share, which depends only on the grid, the footprint and their number).
+/// Reusable buffers for [`fused_map_with`], [`fused_map_and_occupancy`] and [`occupancy_with`],
+/// so that the map of every tick allocates nothing once they have grown to the largest window
+/// (with a footprint they also cache the undetected obstacles' share, which depends only on the
+/// grid, the footprint and their number).
 #[derive(Debug, Clone, Default)]
 pub struct MapScratch {
     marginal: Vec<f64>,
@@ -205,6 +210,60 @@ pub fn fused_map_with<'a>(
     scratch: &mut MapScratch,
     out: &mut Vec<f64>,
 ) {
+    fuse(
+        grid,
+        beliefs,
+        undetected,
+        footprint,
+        scratch,
+        out,
+        |_, _, _| {},
+    );
+}
+
+/// [`fused_map_with`] and, in the same pass over the beliefs' mass, each belief's P_i(c) over
+/// the field into `occupancy[i]` (resized to one field per belief; the values of
+/// [`occupancy_with`] to the bit). A node that publishes Map_T and every obstacle's occupancy
+/// reads each belief once instead of twice.
+pub fn fused_map_and_occupancy<'a>(
+    grid: &Grid,
+    beliefs: impl IntoIterator<Item = &'a Belief>,
+    undetected: usize,
+    footprint: Option<&Footprint>,
+    scratch: &mut MapScratch,
+    out: &mut Vec<f64>,
+    occupancy: &mut Vec<Vec<f64>>,
+) {
+    let mut count = 0;
+    fuse(
+        grid,
+        beliefs,
+        undetected,
+        footprint,
+        scratch,
+        out,
+        |i, w, local| {
+            if occupancy.len() <= i {
+                occupancy.push(Vec::new());
+            }
+            place_in_field(grid, w, local, &mut occupancy[i]);
+            count = i + 1;
+        },
+    );
+    occupancy.truncate(count);
+}
+
+/// Eq. 3 into `out`, handing each belief's local occupancy (index, window, unclamped values) to
+/// `each` as it is folded in.
+fn fuse<'a>(
+    grid: &Grid,
+    beliefs: impl IntoIterator<Item = &'a Belief>,
+    undetected: usize,
+    footprint: Option<&Footprint>,
+    scratch: &mut MapScratch,
+    out: &mut Vec<f64>,
+    mut each: impl FnMut(usize, Window, &[f64]),
+) {
     let n = grid.cells_xy();
     out.clear();
     // `out` holds the product of (1 - P_i) until the last line.
@@ -231,8 +290,9 @@ pub fn fused_map_with<'a>(
     let MapScratch {
         marginal, local, ..
     } = scratch;
-    for belief in beliefs {
+    for (i, belief) in beliefs.into_iter().enumerate() {
         let w = local_occupancy(grid, belief, footprint, marginal, local);
+        each(i, w, local);
         for iy in w.y0..w.y1() {
             let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
             let q = &mut out[iy * grid.nx + w.x0..iy * grid.nx + w.x1()];

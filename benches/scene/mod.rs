@@ -20,7 +20,9 @@ use std::f64::consts::TAU;
 use probmap::association::{associate, score, AssociationSpace, Choice};
 use probmap::belief::Belief;
 use probmap::grid::{Grid, Pose2};
-use probmap::map::{fused_map_with, Footprint, MapScratch};
+use probmap::map::{
+    fused_map_and_occupancy, fused_map_with, occupancy_with, Footprint, MapScratch,
+};
 use probmap::motion::{self, MotionModel, MotionParams};
 use probmap::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -294,6 +296,39 @@ impl Scene {
         );
     }
 
+    /// Each belief's P_i(c) over the field into `occupancy[i]`, one belief after the other (as
+    /// the node asks the estimator for them after fusing the map).
+    pub fn occupancy_all(
+        &self,
+        beliefs: &[Belief],
+        scratch: &mut MapScratch,
+        occupancy: &mut Vec<Vec<f64>>,
+    ) {
+        occupancy.resize_with(beliefs.len(), Vec::new);
+        for (b, out) in beliefs.iter().zip(occupancy) {
+            occupancy_with(&self.grid, b, self.footprint.as_ref(), scratch, out);
+        }
+    }
+
+    /// Map_T and every P_i(c) in one pass over the beliefs ([`fused_map_and_occupancy`]).
+    pub fn fuse_and_occupancy(
+        &self,
+        beliefs: &[Belief],
+        scratch: &mut MapScratch,
+        out: &mut Vec<f64>,
+        occupancy: &mut Vec<Vec<f64>>,
+    ) {
+        fused_map_and_occupancy(
+            &self.grid,
+            beliefs,
+            self.obstacle_count - beliefs.len(),
+            self.footprint.as_ref(),
+            scratch,
+            out,
+            occupancy,
+        );
+    }
+
     /// One line describing the state, for the benchmark log.
     pub fn describe(&self) -> String {
         let windows: Vec<usize> = self.beliefs.iter().map(|b| b.window().cells()).collect();
@@ -318,6 +353,63 @@ impl Scene {
             self.grid.cells_xy(),
             self.mass_bytes() as f64 / 1e6
         )
+    }
+}
+
+/// The messages the node publishes after a step, kept between ticks as the node keeps them.
+#[cfg(feature = "node")]
+#[derive(Default)]
+pub struct Messages {
+    map: probmap::ros::msg::OccupancyGrid,
+    map_raw: probmap::ros::msg::Float32MultiArray,
+    beliefs: Vec<probmap::ros::msg::OccupancyGrid>,
+    beliefs_raw: probmap::ros::msg::Float32MultiArray,
+    occupancy: Vec<f64>,
+}
+
+#[cfg(feature = "node")]
+impl Scene {
+    /// `probability_map` and `probability_map_raw` of `map` (Map_T) filled as the node fills
+    /// them (`probmap::ros::convert`) and encoded to CDR bytes; returns the bytes' length.
+    pub fn encode_map(&self, map: &[f64], msgs: &mut Messages) -> usize {
+        use probmap::ros::{convert, msg};
+        let stamp = msg::Time::default();
+        convert::fill_occupancy_grid(&self.grid, map, stamp, "map", &mut msgs.map);
+        convert::fill_map_raw(&self.grid, map, &mut msgs.map_raw);
+        let grid = msg::to_cdr(&msgs.map).expect("an OccupancyGrid encodes");
+        let raw = msg::to_cdr(&msgs.map_raw).expect("a Float32MultiArray encodes");
+        grid.len() + raw.len()
+    }
+
+    /// `beliefs/obstacle_<i>` and `beliefs_raw`: each obstacle's P_i(c) over the field
+    /// ([`occupancy_with`]), filled and encoded as the node does with its default parameters;
+    /// returns the bytes' length.
+    pub fn encode_beliefs(
+        &self,
+        beliefs: &[Belief],
+        scratch: &mut MapScratch,
+        msgs: &mut Messages,
+    ) -> usize {
+        use probmap::ros::{convert, msg};
+        let stamp = msg::Time::default();
+        let l = self.obstacle_count;
+        msgs.beliefs.resize_with(l, Default::default);
+        convert::set_layout(
+            &mut msgs.beliefs_raw,
+            &convert::beliefs_layout_dims(&self.grid, l),
+        );
+        let mut bytes = 0;
+        for (b, out) in beliefs.iter().zip(&mut msgs.beliefs) {
+            let fp = self.footprint.as_ref();
+            occupancy_with(&self.grid, b, fp, scratch, &mut msgs.occupancy);
+            convert::fill_occupancy_grid(&self.grid, &msgs.occupancy, stamp, "map", out);
+            convert::push_belief_raw(&self.grid, &msgs.occupancy, &mut msgs.beliefs_raw);
+            bytes += msg::to_cdr(out).expect("an OccupancyGrid encodes").len();
+        }
+        bytes
+            + msg::to_cdr(&msgs.beliefs_raw)
+                .expect("a Float32MultiArray encodes")
+                .len()
     }
 }
 
