@@ -287,35 +287,48 @@ impl RoboFlagModel {
             self.switch_paths(tau, &mut paths);
             let legs = paths.iter().map(|p| p.count).max().unwrap_or(1);
             let window = kin.grow_window(grid, belief, tau, legs);
-            work.fit(window);
+            work.fit(window, 1 + paths.len(), paths.len());
             let n = window.cells();
             let bins = kin.bins;
+            let walls = kin.walls(window);
             let Work {
-                layer,
+                moved,
+                extents,
+                moves,
                 switched,
                 spare,
-                redrawn,
-                zeros,
-                line,
+                remap,
                 ..
             } = work;
             let (mut cur, mut next) = belief.mass_and_scratch();
-            next.fill(0.0);
             let p_keep = (-self.switch_rate * tau).exp();
+            let switched = &mut switched[..paths.len()];
+            switched.iter_mut().for_each(|s| s.fill(0.0));
             for k in 0..bins {
-                let d = kin.displacement(k, kin.speed * tau);
-                let (src, dst) = (&cur[k * n..(k + 1) * n], &mut next[k * n..(k + 1) * n]);
-                kin.shift_add(src, p_keep, d, dst, window, layer, zeros, line);
-            }
-            for path in &paths {
-                // First leg: the path's share of every heading moves on that heading; where it
-                // arrives, the headings are pooled (the switch forgets the old one).
-                switched.fill(0.0);
-                for k in 0..bins {
-                    let d = kin.displacement(k, kin.speed * path.legs[0]);
-                    let src = &cur[k * n..(k + 1) * n];
-                    kin.shift_add(src, path.weight, d, switched, window, layer, zeros, line);
+                // One x pass over the layer serves every move that starts from it: the share
+                // 1 - p_s that keeps heading k moves speed*tau along it; each path's share moves
+                // its first leg along it, and where it arrives the headings are pooled (the
+                // switch forgets the old one).
+                moves.clear();
+                moves.push(Move::new(kin.displacement(k, kin.speed * tau), p_keep));
+                moves.extend(paths.iter().map(|path| {
+                    Move::new(kin.displacement(k, kin.speed * path.legs[0]), path.weight)
+                }));
+                let src = &cur[k * n..(k + 1) * n];
+                remap.rows(
+                    kin.scheme, src, None, window, walls.0, moves, moved, extents,
+                );
+                let dst = &mut next[k * n..(k + 1) * n];
+                dst.fill(0.0);
+                remap.columns(
+                    kin.scheme, &moved[0], window, extents[0], moves[0].y, dst, walls.1,
+                );
+                for (j, pooled) in switched.iter_mut().enumerate() {
+                    let (moved, extent, y) = (&moved[1 + j], extents[1 + j], moves[1 + j].y);
+                    remap.columns(kin.scheme, moved, window, extent, y, pooled, walls.1);
                 }
+            }
+            for (path, pooled) in paths.iter().zip(switched.iter_mut()) {
                 for (i, &leg) in path.legs[..path.count].iter().enumerate().skip(1) {
                     let last = i + 1 == path.count;
                     if !last {
@@ -324,17 +337,24 @@ impl RoboFlagModel {
                     // Every later leg: a new heading from h(theta | x, y) of the cell reached,
                     // and that leg's move along it.
                     for k in 0..bins {
-                        self.times_heading_probability(switched, k, window, redrawn);
-                        let d = kin.displacement(k, kin.speed * leg);
+                        let mv = Move::new(kin.displacement(k, kin.speed * leg), 1.0);
+                        let h = self.heading_layer(k);
+                        let weights = Some((h, kin.nx));
+                        let one = std::slice::from_ref(&mv);
+                        remap.rows(
+                            kin.scheme, pooled, weights, window, walls.0, one, moved, extents,
+                        );
                         let dst = if last {
                             &mut next[k * n..(k + 1) * n]
                         } else {
                             &mut spare[..]
                         };
-                        kin.shift_add(redrawn, 1.0, d, dst, window, layer, zeros, line);
+                        remap.columns(
+                            kin.scheme, &moved[0], window, extents[0], mv.y, dst, walls.1,
+                        );
                     }
                     if !last {
-                        std::mem::swap(switched, spare);
+                        std::mem::swap(pooled, spare);
                     }
                 }
             }
@@ -353,18 +373,10 @@ impl RoboFlagModel {
         });
     }
 
-    /// out = mass * h(k | cell) over `window`.
-    fn times_heading_probability(&self, mass: &[f64], k: usize, window: Window, out: &mut [f64]) {
-        let (nx, ny) = (self.kin.nx, self.kin.ny);
-        let h = &self.heading_table[k * nx * ny..(k + 1) * nx * ny];
-        for iy in 0..window.ny {
-            let row = (window.y0 + iy) * nx + window.x0;
-            let local = iy * window.nx..(iy + 1) * window.nx;
-            let h_row = &h[row..row + window.nx];
-            for ((o, m), p) in out[local.clone()].iter_mut().zip(&mass[local]).zip(h_row) {
-                *o = m * p;
-            }
-        }
+    /// h(k | cell) over the whole field, `[iy][ix]`.
+    fn heading_layer(&self, k: usize) -> &[f64] {
+        let cells = self.kin.nx * self.kin.ny;
+        &self.heading_table[k * cells..(k + 1) * cells]
     }
 }
 
@@ -408,9 +420,10 @@ impl ConstantVelocityModel {
         let window = kin.grow_window(grid, belief, tau, 1);
         let n = window.cells();
         let bins = kin.bins;
+        let walls = kin.walls(window);
         WORK.with(|work| {
             let work = &mut *work.borrow_mut();
-            work.fit(window);
+            work.fit(window, 1, 0);
             let (mut cur, mut next) = belief.mass_and_scratch();
             let mut in_scratch = false;
             let blur = kin.heading_kernel(0.5 * tau, &mut work.heading_kernel);
@@ -420,18 +433,20 @@ impl ConstantVelocityModel {
                 std::mem::swap(&mut cur, &mut next);
             }
             next.fill(0.0);
+            let Work {
+                moved,
+                extents,
+                remap,
+                ..
+            } = work;
             for k in 0..bins {
-                let d = kin.displacement(k, kin.speed * tau);
-                let (src, dst) = (&cur[k * n..(k + 1) * n], &mut next[k * n..(k + 1) * n]);
-                kin.shift_add(
-                    src,
-                    1.0,
-                    d,
-                    dst,
-                    window,
-                    &mut work.layer,
-                    &work.zeros,
-                    &mut work.line,
+                let mv = Move::new(kin.displacement(k, kin.speed * tau), 1.0);
+                let src = &cur[k * n..(k + 1) * n];
+                let one = std::slice::from_ref(&mv);
+                remap.rows(kin.scheme, src, None, window, walls.0, one, moved, extents);
+                let dst = &mut next[k * n..(k + 1) * n];
+                remap.columns(
+                    kin.scheme, &moved[0], window, extents[0], mv.y, dst, walls.1,
                 );
             }
             in_scratch = !in_scratch;
@@ -767,34 +782,13 @@ impl Kinematics {
         (c * scale, s * scale)
     }
 
-    /// dst += shift(scale * src) by `d` cells over `window`, x then y; `layer` is a work layer,
-    /// `zeros` a row of zeros at least as long as the window is wide.
-    #[allow(clippy::too_many_arguments)]
-    fn shift_add(
-        &self,
-        src: &[f64],
-        scale: f64,
-        d: (f64, f64),
-        dst: &mut [f64],
-        window: Window,
-        layer: &mut [f64],
-        zeros: &[f64],
-        line: &mut LineWork,
-    ) {
-        // A fresh detection fills few heading layers; an empty one moves nothing.
-        if src.iter().all(|&m| m == 0.0) {
-            return;
-        }
-        let (nx, ny) = (window.nx, window.ny);
-        layer.fill(0.0);
-        let walls_x = (window.x0 == 0, window.x1() == self.nx);
-        for iy in 0..ny {
-            let row = iy * nx..(iy + 1) * nx;
-            let (src, out) = (&src[row.clone()], &mut layer[row]);
-            remap_row(src, scale, d.0, self.scheme, out, walls_x, line);
-        }
-        let walls_y = (window.y0 == 0, window.y1() == self.ny);
-        remap_columns(layer, nx, ny, d.1, self.scheme, dst, zeros, walls_y, line);
+    /// Which ends of the window's rows (x) and columns (y) are field walls; elsewhere the
+    /// window's margin keeps every piece inside.
+    fn walls(&self, window: Window) -> ((bool, bool), (bool, bool)) {
+        (
+            (window.x0 == 0, window.x1() == self.nx),
+            (window.y0 == 0, window.y1() == self.ny),
+        )
     }
 
     /// Builds the heading blur's kernel for `tau` seconds; false if there is none.
@@ -887,30 +881,43 @@ fn split_shift(d: f64) -> (isize, f64) {
     }
 }
 
-/// The right part's mass, for a fractional shift c, of every cell of one line (a row, or a
-/// row of a column pass), under `scheme`; clipped to [0, m] so no piece is negative.
-///
-/// `at(j)` is the line's cell j for j in -2..len+2 (zero beyond the window and the walls);
-/// cells are given as whole slices (`minus2, minus1, mid, plus1, plus2`, each `len` long, the
-/// line shifted by -2..=2) so the loops vectorise for rows and columns alike.
-#[allow(clippy::too_many_arguments)]
-fn right_pieces(
-    scheme: ShiftScheme,
-    c: f64,
-    minus2: &[f64],
-    minus1: &[f64],
-    mid: &[f64],
-    plus1: &[f64],
-    plus2: &[f64],
-    out: &mut [f64],
-) {
-    match scheme {
-        ShiftScheme::Bilinear => {
+/// What a line's right pieces are computed from: the cells on either side (limited linear) or
+/// the edge values (parabolic), as whole slices aligned with the line's cells, so the loops
+/// vectorise for rows and columns alike.
+#[derive(Clone, Copy)]
+enum Stencil<'a> {
+    /// No neighbours needed.
+    Bilinear,
+    /// Cells i - 1 and i + 1.
+    Limited { minus1: &'a [f64], plus1: &'a [f64] },
+    /// Edge values a_{i-1/2} and a_{i+1/2} ([`edge_values`]).
+    Parabolic { left: &'a [f64], right: &'a [f64] },
+}
+
+/// PPM's edge values a_{i-1/2} from the cumulative mass interpolated by a cubic through the
+/// four nearest cell edges: a_{i-1/2} = 7/12 (m_{i-1} + m_i) - 1/12 (m_{i-2} + m_{i+1}), with
+/// the four cells given as aligned slices.
+fn edge_values(minus2: &[f64], minus1: &[f64], mid: &[f64], plus1: &[f64], out: &mut [f64]) {
+    let len = out.len();
+    let (minus2, minus1, mid, plus1) = (&minus2[..len], &minus1[..len], &mid[..len], &plus1[..len]);
+    for i in 0..len {
+        out[i] = (7.0 * (minus1[i] + mid[i]) - (minus2[i] + plus1[i])) / 12.0;
+    }
+}
+
+/// The right part's mass, for a fractional shift c, of every cell `mid` of one line (a row, or
+/// a row of a column pass), under the stencil's scheme; clipped to [0, m] so no piece is
+/// negative.
+fn right_pieces(c: f64, stencil: Stencil, mid: &[f64], out: &mut [f64]) {
+    let len = out.len();
+    let mid = &mid[..len];
+    match stencil {
+        Stencil::Bilinear => {
             for (o, m) in out.iter_mut().zip(mid) {
                 *o = c * m;
             }
         }
-        ShiftScheme::LinearLimited => {
+        Stencil::Limited { minus1, plus1 } => {
             // Profile m + sigma (xi - 1/2) on xi in [0, 1]: its integral over [1 - c, 1] is
             // c m + c (1 - c) sigma / 2, sigma the monotonised-central slope.
             let k = 0.5 * c * (1.0 - c);
@@ -927,24 +934,24 @@ fn right_pieces(
                 *o = (c * m + k * slope).clamp(0.0, m);
             }
         }
-        ShiftScheme::Parabolic => {
-            // Edge values from the cumulative mass interpolated by a cubic through the four
-            // nearest cell edges: a_{i+1/2} = 7/12 (m_i + m_{i+1}) - 1/12 (m_{i-1} + m_{i+2}).
+        Stencil::Parabolic { left, right } => {
             // The parabola p(xi) = aL + xi (da + a6 (1 - xi)) with mean m (PPM) has over
             // [1 - c, 1] the integral c (aR - c/2 (da - (1 - 2c/3) a6)).
             let (k1, k2) = (0.5 * c, 1.0 - 2.0 * c / 3.0);
-            for i in 0..out.len() {
-                let m = mid[i];
-                let left = (7.0 * (minus1[i] + m) - (minus2[i] + plus1[i])) / 12.0;
-                let right = (7.0 * (m + plus1[i]) - (minus1[i] + plus2[i])) / 12.0;
+            let (left, right) = (&left[..len], &right[..len]);
+            for i in 0..len {
+                let (m, left, right) = (mid[i], left[i], right[i]);
                 let da = right - left;
                 let a6 = 6.0 * m - 3.0 * (left + right);
-                out[i] = (c * (right - k1 * (da - k2 * a6))).clamp(0.0, m.max(0.0));
+                let piece = c * (right - k1 * (da - k2 * a6));
+                // clamp(0, max(m, 0)) written as selects, which vectorise.
+                let top = if m > 0.0 { m } else { 0.0 };
+                let piece = if piece < 0.0 { 0.0 } else { piece };
+                out[i] = if piece > top { top } else { piece };
             }
         }
     }
 }
-
 /// Restores a line's first moment: makes the right pieces sum to c times the line's mass, as
 /// they do before the [0, m] clip (the PPM corrections telescope), keeping every piece in
 /// [0, m]. A deficit is added in proportion to each cell's headroom m - F, an excess taken back
@@ -966,16 +973,16 @@ fn restore_first_moment(c: f64, mass: f64, pieces: f64) -> (f64, f64) {
 /// dst[clamp(i + offset)] += scale * src[i] for every i: the pieces that would land beyond an
 /// end of `dst` stay in its end cell.
 fn add_shifted(dst: &mut [f64], src: &[f64], offset: isize, scale: f64) {
-    let len = dst.len() as isize;
-    let lo = (-offset).clamp(0, len) as usize;
-    let hi = (len - offset).clamp(0, len) as usize;
+    let (len, src_len) = (dst.len() as isize, src.len() as isize);
+    let lo = (-offset).clamp(0, src_len) as usize;
+    let hi = (len - offset).clamp(0, src_len) as usize;
     if lo < hi {
         let to = &mut dst[(lo as isize + offset) as usize..(hi as isize + offset) as usize];
         for (d, s) in to.iter_mut().zip(&src[lo..hi]) {
             *d += scale * s;
         }
     }
-    // Without overlap lo == hi (0 or len): everything is below or above.
+    // Without overlap lo == hi (0 or src_len): everything is below or above.
     let below: f64 = src[..lo].iter().sum();
     if below != 0.0 {
         dst[0] += scale * below;
@@ -986,175 +993,331 @@ fn add_shifted(dst: &mut [f64], src: &[f64], offset: isize, scale: f64) {
     }
 }
 
-/// Row buffers for one line remap.
+/// A move of a layer by a displacement: per axis whole cells and a fraction ([`split_shift`]),
+/// and the factor its mass is scaled by.
+#[derive(Debug, Clone, Copy)]
+struct Move {
+    x: (isize, f64),
+    y: (isize, f64),
+    scale: f64,
+}
+
+impl Move {
+    /// The move by `d` cells (x, y), scaling mass by `scale`.
+    fn new(d: (f64, f64), scale: f64) -> Self {
+        Self {
+            x: split_shift(d.0),
+            y: split_shift(d.1),
+            scale,
+        }
+    }
+}
+
+/// The cells of a layer (window-local, rows y0..y1 and columns x0..x1) outside which it is
+/// exactly zero; empty when y0 >= y1.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Extent {
+    x0: usize,
+    x1: usize,
+    y0: usize,
+    y1: usize,
+}
+
+impl Extent {
+    const EMPTY: Extent = Extent {
+        x0: usize::MAX,
+        x1: 0,
+        y0: usize::MAX,
+        y1: 0,
+    };
+
+    fn is_empty(&self) -> bool {
+        self.y0 >= self.y1 || self.x0 >= self.x1
+    }
+
+    /// Adds columns x0..x1 of row iy.
+    fn include(&mut self, iy: usize, x0: usize, x1: usize) {
+        self.y0 = self.y0.min(iy);
+        self.y1 = self.y1.max(iy + 1);
+        self.x0 = self.x0.min(x0);
+        self.x1 = self.x1.max(x1);
+    }
+}
+
+/// Line buffers of the remaps: the conservative shift of a layer by a [`Move`], x pass then
+/// y pass, over the cells that hold mass only (a zero cell gives away nothing).
 #[derive(Debug, Default)]
-struct LineWork {
-    /// The row with two zeros each side.
+struct Remap {
+    /// A row with two zeros each side.
     padded: Vec<f64>,
+    /// Edge values of a row's cells (parabolic).
+    edges: Vec<f64>,
     right: Vec<f64>,
     left: Vec<f64>,
-    /// Right pieces of a whole layer (column pass).
+    /// Right pieces of a layer (y pass), rows of the extent's width.
     pieces: Vec<f64>,
     column_mass: Vec<f64>,
     column_pieces: Vec<f64>,
+    /// Edge values below and above the row of the y pass (parabolic).
+    edges_below: Vec<f64>,
+    edges_above: Vec<f64>,
+    /// A row of zeros (the mass beyond the extent).
+    zeros: Vec<f64>,
 }
 
-/// dst += scale * row shifted by `d` cells. A piece that would land beyond the row's end stays
-/// in the end cell; `walls` says which ends are field walls (elsewhere the window's margin
-/// keeps every piece inside).
-fn remap_row(
-    row: &[f64],
-    scale: f64,
-    d: f64,
-    scheme: ShiftScheme,
-    dst: &mut [f64],
-    walls: (bool, bool),
-    work: &mut LineWork,
-) {
-    let len = row.len();
-    let (n, c) = split_shift(d);
-    debug_assert!(
-        walls.0
-            || row
-                .iter()
-                .position(|&m| m != 0.0)
-                .is_none_or(|i| i as isize + n >= 0),
-        "shift leaves the window"
-    );
-    debug_assert!(
-        walls.1
-            || row
-                .iter()
-                .rposition(|&m| m != 0.0)
-                .is_none_or(|i| i as isize + n + ((c > 0.0) as isize) < len as isize),
-        "shift leaves the window"
-    );
-    if c == 0.0 {
-        add_shifted(dst, row, n, scale);
-        return;
+impl Remap {
+    /// Sizes the row buffers for rows of `nx` cells.
+    fn fit(&mut self, nx: usize) {
+        for buffer in [
+            &mut self.edges,
+            &mut self.right,
+            &mut self.left,
+            &mut self.column_mass,
+            &mut self.column_pieces,
+            &mut self.edges_below,
+            &mut self.edges_above,
+            &mut self.zeros,
+        ] {
+            if buffer.len() < nx + 1 {
+                buffer.resize(nx + 1, 0.0);
+            }
+        }
+        // The two cells beyond either end of a row are zero, whatever row came before.
+        self.padded.resize(nx + 4, 0.0);
+        self.padded[..2].fill(0.0);
+        self.padded[nx + 2..].fill(0.0);
     }
-    let p = &mut work.padded;
-    p.clear();
-    p.extend_from_slice(&[0.0, 0.0]);
-    p.extend_from_slice(row);
-    p.extend_from_slice(&[0.0, 0.0]);
-    work.right.resize(len, 0.0);
-    work.left.resize(len, 0.0);
-    right_pieces(
-        scheme,
-        c,
-        &p[0..len],
-        &p[1..len + 1],
-        &p[2..len + 2],
-        &p[3..len + 3],
-        &p[4..len + 4],
-        &mut work.right,
-    );
-    let mass: f64 = row.iter().sum();
-    let pieces: f64 = work.right.iter().sum();
-    let (up, down) = restore_first_moment(c, mass, pieces);
-    for ((l, &m), r) in work.left.iter_mut().zip(row).zip(work.right.iter_mut()) {
-        *r += up * (m - *r) + down * *r;
-        *l = m - *r;
-    }
-    add_shifted(dst, &work.left, n, scale);
-    add_shifted(dst, &work.right, n + 1, scale);
-}
 
-/// dst += layer (`ny` rows of `nx`) shifted by `d` cells along y; pieces beyond the first or
-/// last row stay there.
-#[allow(clippy::too_many_arguments)]
-fn remap_columns(
-    layer: &[f64],
-    nx: usize,
-    ny: usize,
-    d: f64,
-    scheme: ShiftScheme,
-    dst: &mut [f64],
-    zeros: &[f64],
-    walls: (bool, bool),
-    work: &mut LineWork,
-) {
-    let len = ny as isize;
-    let (n, c) = split_shift(d);
-    let row = |i: isize| -> &[f64] {
-        if (0..len).contains(&i) {
-            &layer[i as usize * nx..(i as usize + 1) * nx]
-        } else {
-            &zeros[..nx]
+    /// The x pass of every move at once: `outs[j]` = moves[j].scale * (src, times `weights`
+    /// cell by cell when given, shifted along x by moves[j].x), row by row over `window`; a piece
+    /// that would land beyond a row's end stays in the end cell (`walls` says which ends are
+    /// field walls; elsewhere the window's margin keeps every piece inside). `extents[j]` is
+    /// set to where `outs[j]` may be non-zero. `weights` is a whole-field layer (rows of
+    /// `.1` cells), read over the window.
+    #[allow(clippy::too_many_arguments)]
+    fn rows(
+        &mut self,
+        scheme: ShiftScheme,
+        src: &[f64],
+        weights: Option<(&[f64], usize)>,
+        window: Window,
+        walls: (bool, bool),
+        moves: &[Move],
+        outs: &mut [Vec<f64>],
+        extents: &mut [Extent],
+    ) {
+        let nx = window.nx;
+        self.fit(nx);
+        let extents = &mut extents[..moves.len()];
+        extents.iter_mut().for_each(|e| *e = Extent::EMPTY);
+        let parabolic = scheme == ShiftScheme::Parabolic && moves.iter().any(|m| m.x.1 > 0.0);
+        let Remap {
+            padded,
+            edges,
+            right,
+            left,
+            ..
+        } = self;
+        for iy in 0..window.ny {
+            let row = &src[iy * nx..(iy + 1) * nx];
+            let inner = &mut padded[2..nx + 2];
+            match weights {
+                None => inner.copy_from_slice(row),
+                Some((h, stride)) => {
+                    let start = (window.y0 + iy) * stride + window.x0;
+                    let h = &h[start..start + nx];
+                    for ((o, m), p) in inner.iter_mut().zip(row).zip(h) {
+                        *o = m * p;
+                    }
+                }
+            }
+            // Only the cells from the first to the last with mass move anything; the two cells
+            // either side of them (zero) complete the stencils.
+            let Some(a) = inner.iter().position(|&m| m != 0.0) else {
+                for out in outs[..moves.len()].iter_mut() {
+                    out[iy * nx..(iy + 1) * nx].fill(0.0);
+                }
+                continue;
+            };
+            let b = inner.iter().rposition(|&m| m != 0.0).map_or(a, |i| i + 1);
+            let len = b - a;
+            let q = &padded[a..b + 4];
+            let mid = &q[2..len + 2];
+            let mass: f64 = mid.iter().sum();
+            if parabolic {
+                edge_values(
+                    &q[..len + 1],
+                    &q[1..],
+                    &q[2..],
+                    &q[3..],
+                    &mut edges[..len + 1],
+                );
+            }
+            for (j, mv) in moves.iter().enumerate() {
+                let out = &mut outs[j][iy * nx..(iy + 1) * nx];
+                out.fill(0.0);
+                let (n, c) = mv.x;
+                let offset = a as isize + n;
+                debug_assert!(walls.0 || offset >= 0, "shift leaves the window");
+                debug_assert!(
+                    walls.1 || (b as isize + n + (c > 0.0) as isize) <= nx as isize,
+                    "shift leaves the window"
+                );
+                let last = (b as isize - 1 + n + (c > 0.0) as isize).clamp(0, nx as isize - 1);
+                extents[j].include(
+                    iy,
+                    offset.clamp(0, nx as isize - 1) as usize,
+                    last as usize + 1,
+                );
+                if c == 0.0 {
+                    add_shifted(out, mid, offset, mv.scale);
+                    continue;
+                }
+                let stencil = match scheme {
+                    ShiftScheme::Bilinear => Stencil::Bilinear,
+                    ShiftScheme::LinearLimited => Stencil::Limited {
+                        minus1: &q[1..],
+                        plus1: &q[3..],
+                    },
+                    ShiftScheme::Parabolic => Stencil::Parabolic {
+                        left: &edges[..len],
+                        right: &edges[1..],
+                    },
+                };
+                let (right, left) = (&mut right[..len], &mut left[..len]);
+                right_pieces(c, stencil, mid, right);
+                let pieces: f64 = right.iter().sum();
+                let (up, down) = restore_first_moment(c, mass, pieces);
+                for ((l, &m), r) in left.iter_mut().zip(mid).zip(right.iter_mut()) {
+                    *r += up * (m - *r) + down * *r;
+                    *l = m - *r;
+                }
+                add_shifted(out, left, offset, mv.scale);
+                add_shifted(out, right, offset + 1, mv.scale);
+            }
         }
-    };
-    if c == 0.0 {
-        for iy in 0..len {
-            let t0 = (iy + n).clamp(0, len - 1) as usize;
-            let out = &mut dst[t0 * nx..(t0 + 1) * nx];
-            out.iter_mut().zip(row(iy)).for_each(|(o, m)| *o += m);
-        }
-        return;
     }
-    // Right pieces of every row, and per column the mass and the pieces' sum.
-    work.pieces.resize(nx * ny, 0.0);
-    work.column_mass.clear();
-    work.column_mass.resize(nx, 0.0);
-    work.column_pieces.clear();
-    work.column_pieces.resize(nx, 0.0);
-    for iy in 0..len {
-        let i = iy as usize;
-        let out = &mut work.pieces[i * nx..(i + 1) * nx];
-        let src = row(iy);
-        right_pieces(
-            scheme,
-            c,
-            row(iy - 2),
-            row(iy - 1),
-            src,
-            row(iy + 1),
-            row(iy + 2),
-            out,
-        );
-        work.column_mass
-            .iter_mut()
-            .zip(src)
-            .for_each(|(a, m)| *a += m);
-        work.column_pieces
-            .iter_mut()
-            .zip(out.iter())
-            .for_each(|(a, f)| *a += f);
-    }
-    // Per column, the first-moment fix-up factors, kept in the two sum buffers.
-    for (m, f) in work
-        .column_mass
-        .iter_mut()
-        .zip(work.column_pieces.iter_mut())
-    {
-        (*m, *f) = restore_first_moment(c, *m, *f);
-    }
-    for iy in 0..len {
-        let src = row(iy);
-        let t = iy + n;
-        debug_assert!(
-            src.iter().all(|&m| m == 0.0) || ((t >= 0 || walls.0) && ((t + 1) < len || walls.1)),
-            "shift leaves the window"
-        );
-        let t0 = t.clamp(0, len - 1) as usize;
-        let t1 = (t + 1).clamp(0, len - 1) as usize;
-        let i = iy as usize;
-        let pieces = &mut work.pieces[i * nx..(i + 1) * nx];
-        for (((f, &m), up), down) in pieces
-            .iter_mut()
-            .zip(src)
-            .zip(&work.column_mass)
-            .zip(&work.column_pieces)
-        {
-            *f += up * (m - *f) + down * *f;
+
+    /// The y pass: dst += src (a layer over `window`, zero outside `extent`) shifted along y by
+    /// `shift` (whole cells, fraction); pieces beyond the first or last row stay there.
+    #[allow(clippy::too_many_arguments)]
+    fn columns(
+        &mut self,
+        scheme: ShiftScheme,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: (isize, f64),
+        dst: &mut [f64],
+        walls: (bool, bool),
+    ) {
+        if extent.is_empty() {
+            return;
         }
-        let out = &mut dst[t0 * nx..(t0 + 1) * nx];
-        for ((o, m), f) in out.iter_mut().zip(src).zip(pieces.iter()) {
-            *o += m - f;
+        let (nx, len) = (window.nx, window.ny as isize);
+        let (x0, width) = (extent.x0, extent.x1 - extent.x0);
+        let rows = extent.y0 as isize..extent.y1 as isize;
+        self.fit(nx);
+        let Remap {
+            pieces,
+            column_mass,
+            column_pieces,
+            edges_below,
+            edges_above,
+            zeros,
+            ..
+        } = self;
+        let zeros = &zeros[..width];
+        let row = |i: isize| -> &[f64] {
+            if rows.contains(&i) {
+                let start = i as usize * nx + x0;
+                &src[start..start + width]
+            } else {
+                zeros
+            }
+        };
+        let dst_row = |t: isize| -> std::ops::Range<usize> {
+            let t = t.clamp(0, len - 1) as usize;
+            t * nx + x0..t * nx + x0 + width
+        };
+        let (n, c) = shift;
+        if c == 0.0 {
+            for iy in rows.clone() {
+                let range = dst_row(iy + n);
+                let out = &mut dst[range];
+                out.iter_mut().zip(row(iy)).for_each(|(o, m)| *o += m);
+            }
+            return;
         }
-        let out = &mut dst[t1 * nx..(t1 + 1) * nx];
-        for (o, f) in out.iter_mut().zip(pieces.iter()) {
-            *o += f;
+        // Right pieces of every row, and per column the mass and the pieces' sum.
+        if pieces.len() < rows.len() * width {
+            pieces.resize(rows.len() * width, 0.0);
+        }
+        let (column_mass, column_pieces) = (&mut column_mass[..width], &mut column_pieces[..width]);
+        column_mass.fill(0.0);
+        column_pieces.fill(0.0);
+        let (mut below, mut above) = (&mut edges_below[..width], &mut edges_above[..width]);
+        let parabolic = scheme == ShiftScheme::Parabolic;
+        if parabolic {
+            let iy = rows.start;
+            edge_values(row(iy - 2), row(iy - 1), row(iy), row(iy + 1), below);
+        }
+        for (iy, out) in rows.clone().zip(pieces.chunks_exact_mut(width)) {
+            let src = row(iy);
+            let stencil = match scheme {
+                ShiftScheme::Bilinear => Stencil::Bilinear,
+                ShiftScheme::LinearLimited => Stencil::Limited {
+                    minus1: row(iy - 1),
+                    plus1: row(iy + 1),
+                },
+                ShiftScheme::Parabolic => {
+                    edge_values(row(iy - 1), src, row(iy + 1), row(iy + 2), above);
+                    Stencil::Parabolic {
+                        left: below,
+                        right: above,
+                    }
+                }
+            };
+            right_pieces(c, stencil, src, out);
+            if parabolic {
+                std::mem::swap(&mut below, &mut above);
+            }
+            column_mass.iter_mut().zip(src).for_each(|(a, m)| *a += m);
+            column_pieces
+                .iter_mut()
+                .zip(out.iter())
+                .for_each(|(a, f)| *a += f);
+        }
+        // Per column, the first-moment fix-up factors, kept in the two sum buffers.
+        for (m, f) in column_mass.iter_mut().zip(column_pieces.iter_mut()) {
+            (*m, *f) = restore_first_moment(c, *m, *f);
+        }
+        for (iy, pieces) in rows.clone().zip(pieces.chunks_exact_mut(width)) {
+            let src = row(iy);
+            let t = iy + n;
+            debug_assert!(
+                src.iter().all(|&m| m == 0.0)
+                    || ((t >= 0 || walls.0) && ((t + 1) < len || walls.1)),
+                "shift leaves the window"
+            );
+            for (((f, &m), up), down) in pieces
+                .iter_mut()
+                .zip(src)
+                .zip(column_mass.iter())
+                .zip(column_pieces.iter())
+            {
+                *f += up * (m - *f) + down * *f;
+            }
+            let range = dst_row(t);
+            let out = &mut dst[range];
+            for ((o, m), f) in out.iter_mut().zip(src).zip(pieces.iter()) {
+                *o += m - f;
+            }
+            let range = dst_row(t + 1);
+            let out = &mut dst[range];
+            for (o, f) in out.iter_mut().zip(pieces.iter()) {
+                *o += f;
+            }
         }
     }
 }
@@ -1163,38 +1326,46 @@ fn remap_columns(
 /// model is shared between beliefs and threads, `&self`).
 #[derive(Debug, Default)]
 struct Work {
-    /// One layer: the x-pass's output, the blur's intermediate.
-    layer: Vec<f64>,
-    /// The switching mass of one path after a leg, pooled over headings.
-    switched: Vec<f64>,
+    /// The x pass's outputs, one layer per move.
+    moved: Vec<Vec<f64>>,
+    /// Where each of `moved` holds mass.
+    extents: Vec<Extent>,
+    /// The moves of one x pass.
+    moves: Vec<Move>,
+    /// The switching mass of each path after a leg, pooled over headings.
+    switched: Vec<Vec<f64>>,
     /// The same after the next leg (three-leg paths).
     spare: Vec<f64>,
-    /// The pooled mass times h(k | cell).
-    redrawn: Vec<f64>,
-    /// A row of zeros (the mass beyond the window).
-    zeros: Vec<f64>,
+    /// One layer: the position blur's intermediate.
+    layer: Vec<f64>,
     position_kernel: Vec<f64>,
     heading_kernel: Vec<f64>,
     paths: Vec<SwitchPath>,
-    line: LineWork,
+    remap: Remap,
 }
 
 impl Work {
-    /// Sizes the buffers for `window`.
-    fn fit(&mut self, window: Window) {
+    /// Sizes the buffers for `window`, `moves` moves per x pass and `paths` switch paths.
+    fn fit(&mut self, window: Window, moves: usize, paths: usize) {
         let n = window.cells();
-        for buffer in [
-            &mut self.layer,
-            &mut self.switched,
-            &mut self.spare,
-            &mut self.redrawn,
-        ] {
+        if self.moved.len() < moves {
+            self.moved.resize_with(moves, Vec::new);
+        }
+        if self.switched.len() < paths {
+            self.switched.resize_with(paths, Vec::new);
+        }
+        if self.extents.len() < moves {
+            self.extents.resize(moves, Extent::EMPTY);
+        }
+        for buffer in self
+            .moved
+            .iter_mut()
+            .chain(self.switched.iter_mut())
+            .chain([&mut self.spare, &mut self.layer])
+        {
             if buffer.len() != n {
                 buffer.resize(n, 0.0);
             }
-        }
-        if self.zeros.len() < window.nx {
-            self.zeros.resize(window.nx, 0.0);
         }
     }
 }
@@ -1511,9 +1682,33 @@ mod tests {
             / row.iter().sum::<f64>()
     }
 
+    /// The x pass alone on one row between two walls: row shifted by `d` cells.
+    fn remap_row(row: &[f64], d: f64, scheme: ShiftScheme) -> Vec<f64> {
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            nx: row.len(),
+            ny: 1,
+        };
+        let mv = Move::new((d, 0.0), 1.0);
+        let mut outs = vec![vec![0.0; row.len()]];
+        let mut extents = [Extent::EMPTY];
+        let mut remap = Remap::default();
+        remap.rows(
+            scheme,
+            row,
+            None,
+            window,
+            (true, true),
+            &[mv],
+            &mut outs,
+            &mut extents,
+        );
+        outs.pop().unwrap()
+    }
+
     #[test]
     fn remaps_conserve_mass_and_move_the_centroid_by_the_shift() {
-        let mut work = LineWork::default();
         for scheme in [
             ShiftScheme::Bilinear,
             ShiftScheme::LinearLimited,
@@ -1521,8 +1716,7 @@ mod tests {
         ] {
             for d in [2.5, -1.3, 0.7, 4.0, -0.25] {
                 let row = bump(17.3, 1.5);
-                let mut out = vec![0.0; 40];
-                remap_row(&row, 1.0, d, scheme, &mut out, (true, true), &mut work);
+                let out = remap_row(&row, d, scheme);
                 assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-14);
                 assert!(out.iter().all(|&m| m >= 0.0));
                 // The first moment moves by exactly the shift: bilinear by construction, the
@@ -1539,17 +1733,15 @@ mod tests {
         // A one-cell spike shifted by 0.77: PPM's parabola peaks mid-cell, so its right 0.77
         // holds 0.81 of the mass; the fix-up returns the excess, leaving c m = 0.77.
         let (m, c) = (1.0, 0.77);
+        let cells = [0.0, 0.0, m, 0.0, 0.0];
+        let mut edges = [0.0; 2];
+        edge_values(&cells, &cells[1..], &cells[2..], &cells[3..], &mut edges);
         let mut right = [0.0];
-        right_pieces(
-            ShiftScheme::Parabolic,
-            c,
-            &[0.0],
-            &[0.0],
-            &[m],
-            &[0.0],
-            &[0.0],
-            &mut right,
-        );
+        let stencil = Stencil::Parabolic {
+            left: &edges,
+            right: &edges[1..],
+        };
+        right_pieces(c, stencil, &[m], &mut right);
         assert!((right[0] - 0.8098).abs() < 1e-4, "{}", right[0]);
         let (up, down) = restore_first_moment(c, m, right[0]);
         assert_eq!(up, 0.0);
@@ -1561,67 +1753,114 @@ mod tests {
 
     #[test]
     fn a_wall_keeps_all_mass_and_a_whole_shift_is_exact() {
-        let mut work = LineWork::default();
         let row = bump(36.0, 1.0);
-        let mut out = vec![0.0; 40];
-        remap_row(
-            &row,
-            1.0,
-            7.5,
-            ShiftScheme::Parabolic,
-            &mut out,
-            (true, true),
-            &mut work,
-        );
+        let out = remap_row(&row, 7.5, ShiftScheme::Parabolic);
         assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-14);
         assert!(out[39] > 0.9);
         let row = bump(10.0, 0.7);
-        let mut out = vec![0.0; 40];
-        remap_row(
-            &row,
-            1.0,
-            3.0,
-            ShiftScheme::Parabolic,
-            &mut out,
-            (true, true),
-            &mut work,
-        );
+        let out = remap_row(&row, 3.0, ShiftScheme::Parabolic);
         assert_eq!(out[3..], row[..37]);
     }
 
     #[test]
     fn column_remap_equals_row_remap_transposed() {
-        let mut work = LineWork::default();
         let row = bump(17.3, 1.2);
-        let zeros = vec![0.0; 3];
         // A 3-wide layer whose columns all carry the bump.
         let layer: Vec<f64> = row.iter().flat_map(|&m| [m, m, m]).collect();
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            nx: 3,
+            ny: 40,
+        };
+        let extent = Extent {
+            x0: 0,
+            x1: 3,
+            y0: 0,
+            y1: 40,
+        };
         let mut by_columns = vec![0.0; 120];
-        remap_columns(
+        let shift = split_shift(-2.3);
+        let mut remap = Remap::default();
+        let scheme = ShiftScheme::Parabolic;
+        remap.columns(
+            scheme,
             &layer,
-            3,
-            40,
-            -2.3,
-            ShiftScheme::Parabolic,
+            window,
+            extent,
+            shift,
             &mut by_columns,
-            &zeros,
             (true, true),
-            &mut work,
         );
-        let mut by_row = vec![0.0; 40];
-        remap_row(
-            &row,
-            1.0,
-            -2.3,
-            ShiftScheme::Parabolic,
-            &mut by_row,
-            (true, true),
-            &mut work,
-        );
+        let by_row = remap_row(&row, -2.3, scheme);
         for (i, m) in by_row.iter().enumerate() {
             assert!(
                 (by_columns[3 * i] - m).abs() < 1e-16 && (by_columns[3 * i + 2] - m).abs() < 1e-16
             );
+        }
+    }
+
+    #[test]
+    fn zero_rows_and_columns_are_skipped_without_changing_the_result() {
+        // A layer whose mass fills only a block: the passes over the block's extent give what
+        // the passes over the whole window give.
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            nx: 12,
+            ny: 10,
+        };
+        let mut layer = vec![0.0; 120];
+        for iy in 3..6 {
+            for ix in 4..8 {
+                layer[iy * 12 + ix] = 1.0 + (ix * iy) as f64 * 0.1;
+            }
+        }
+        for scheme in [ShiftScheme::Parabolic, ShiftScheme::LinearLimited] {
+            let mv = Move::new((1.4, -1.7), 0.8);
+            let mut outs = vec![vec![0.0; 120]];
+            let mut extents = [Extent::EMPTY];
+            let mut remap = Remap::default();
+            let walls = (false, false);
+            remap.rows(
+                scheme,
+                &layer,
+                None,
+                window,
+                walls,
+                &[mv],
+                &mut outs,
+                &mut extents,
+            );
+            assert_eq!(
+                extents[0],
+                Extent {
+                    x0: 5,
+                    x1: 10,
+                    y0: 3,
+                    y1: 6
+                }
+            );
+            let full = Extent {
+                x0: 0,
+                x1: 12,
+                y0: 0,
+                y1: 10,
+            };
+            let (mut skipped, mut whole) = (vec![0.0; 120], vec![0.0; 120]);
+            remap.columns(
+                scheme,
+                &outs[0],
+                window,
+                extents[0],
+                mv.y,
+                &mut skipped,
+                walls,
+            );
+            remap.columns(scheme, &outs[0], window, full, mv.y, &mut whole, walls);
+            assert_eq!(skipped, whole);
+            let total: f64 = whole.iter().sum();
+            assert!((total - 0.8 * layer.iter().sum::<f64>()).abs() < 1e-12);
         }
     }
 

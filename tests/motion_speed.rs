@@ -1,0 +1,311 @@
+//! Test idea: not a test of behaviour but the rerunnable timing and answer-check harness for
+//! prediction (eq. 2), ignored by default (speed belongs in benchmarks, never in assertions):
+//!
+//!     cargo test --release --no-default-features --test motion_speed -- --ignored --nocapture
+//!
+//! `prediction_timings` prints the best of several runs of one prediction step on the paper's
+//! scale (60 x 40 cells of 1 m, 36 bins) and the large one (400 x 400 cells of 0.25 m, 72 bins),
+//! for a belief spread over the whole field and for a fresh detection, next to the memcpy floor:
+//! copying the same belief's bytes once, measured the same way.
+//!
+//! `prediction_answers` runs every model variant over fixed beliefs and compares the result
+//! with a reference saved by an earlier build (`PROBMAP_MOTION_REFERENCE=dir`: written when the
+//! files are missing, compared when present), so an optimisation can be shown to leave the
+//! answer unchanged to rounding.
+
+use std::f64::consts::TAU;
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use probmap::motion::{
+    ConstantVelocityModel, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming,
+};
+use probmap::{Belief, Grid, Window};
+
+const DT: f64 = 0.5;
+
+/// A detection's belief: position Gaussian (sigma 0.5 m) and wrapped-normal heading (0.2 rad)
+/// at (x, y, yaw), on the cells within 4 sigma.
+fn detection(grid: &Grid, x: f64, y: f64, yaw: f64) -> Belief {
+    let (sigma_xy, sigma_theta) = (0.5, 0.2);
+    let res = grid.resolution;
+    let (cx, cy) = grid.cell_of(x, y).unwrap();
+    let r = (4.0 * sigma_xy / res).ceil() as usize;
+    let x0 = cx.saturating_sub(r);
+    let y0 = cy.saturating_sub(r);
+    let window = Window {
+        x0,
+        y0,
+        nx: (cx + r + 1).min(grid.nx) - x0,
+        ny: (cy + r + 1).min(grid.ny) - y0,
+    };
+    let mut mass = Vec::with_capacity(window.cells() * grid.heading_bins);
+    for k in 0..grid.heading_bins {
+        let d = probmap::grid::angle_diff(grid.bin_heading(k), yaw);
+        let pk = (-0.5 * (d / sigma_theta).powi(2)).exp()
+            + (-0.5 * ((d.abs() - TAU) / sigma_theta).powi(2)).exp();
+        for iy in window.y0..window.y1() {
+            for ix in window.x0..window.x1() {
+                let (px, py) = grid.cell_centre(ix, iy);
+                let q = ((px - x).powi(2) + (py - y).powi(2)) / (sigma_xy * sigma_xy);
+                mass.push(pk * (-0.5 * q).exp());
+            }
+        }
+    }
+    Belief::from_mass(window, grid.heading_bins, mass, 0.0).unwrap()
+}
+
+/// The large scale of issue 5: a 100 x 100 m field of 0.25 m cells, 72 bins.
+fn large_grid() -> Grid {
+    Grid::new(100.0, 100.0, -50.0, -50.0, 0.25, 72).unwrap()
+}
+
+/// Best and median of `runs` timings of `f` (ms).
+fn best_of(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
+    let mut times: Vec<f64> = (0..runs)
+        .map(|_| {
+            let start = Instant::now();
+            f();
+            start.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    (times[0], times[runs / 2])
+}
+
+/// Times one step of `model` on `belief` (kept stepping: a full-field belief stays one).
+fn time_steps(
+    model: &dyn MotionModel,
+    grid: &Grid,
+    belief: &mut Belief,
+    runs: usize,
+) -> (f64, f64) {
+    model.predict(grid, belief, DT);
+    best_of(runs, || model.predict(grid, black_box(&mut *belief), DT))
+}
+
+/// Times a fresh detection's first step (the clone is outside the timing).
+fn time_fresh(model: &dyn MotionModel, grid: &Grid, fresh: &Belief, runs: usize) -> (f64, f64) {
+    let mut times: Vec<f64> = (0..runs)
+        .map(|_| {
+            let mut b = fresh.clone();
+            let start = Instant::now();
+            model.predict(grid, black_box(&mut b), DT);
+            let t = start.elapsed().as_secs_f64() * 1e3;
+            black_box(&b);
+            t
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    (times[0], times[runs / 2])
+}
+
+/// The floor: copying `len` f64 once into a buffer allocated beforehand.
+fn memcpy_floor(len: usize, runs: usize) -> (f64, f64) {
+    let src: Vec<f64> = (0..len).map(|i| i as f64).collect();
+    let mut dst = vec![0.0; len];
+    dst.copy_from_slice(&src);
+    best_of(runs, || {
+        black_box(&mut dst).copy_from_slice(black_box(&src))
+    })
+}
+
+fn spread(model: &dyn MotionModel, grid: &Grid, mut belief: Belief, steps: usize) -> Belief {
+    for _ in 0..steps {
+        model.predict(grid, &mut belief, DT);
+    }
+    belief
+}
+
+#[test]
+#[ignore = "timing harness, run by hand"]
+fn prediction_timings() {
+    let params = MotionParams::default();
+    let line = |what: &str, (best, median): (f64, f64), floor: f64| {
+        println!(
+            "{what:<44} best {best:>9.3} ms  median {median:>9.3} ms  {:>6.1}x floor",
+            best / floor
+        );
+    };
+    let only = std::env::var("PROBMAP_TIMING_ONLY").unwrap_or_default();
+
+    if only.is_empty() || only == "paper" {
+        let grid = Grid::paper();
+        let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
+        let bilinear = model.clone().with_shift(ShiftScheme::Bilinear);
+        let full = spread(&model, &grid, detection(&grid, -15.0, 0.0, 0.0), 30);
+        assert_eq!(full.window(), grid.full_window());
+        let floor = memcpy_floor(full.mass().len(), 200);
+        line("paper memcpy floor (691 kB)", floor, floor.0);
+        line(
+            "paper full-field step (PPM)",
+            time_steps(&model, &grid, &mut full.clone(), 100),
+            floor.0,
+        );
+        line(
+            "paper full-field step (bilinear)",
+            time_steps(&bilinear, &grid, &mut full.clone(), 100),
+            floor.0,
+        );
+        let fresh = detection(&grid, -15.0, 0.0, 0.0);
+        line(
+            "paper fresh detection, first step",
+            time_fresh(&model, &grid, &fresh, 300),
+            floor.0,
+        );
+        let young = spread(&model, &grid, fresh, 3);
+        line(
+            "paper detection 1.5 s old, one step",
+            time_steps(&model, &grid, &mut young.clone(), 100),
+            floor.0,
+        );
+        let cv = ConstantVelocityModel::new(&grid, &params, DT).unwrap();
+        line(
+            "paper full-field step (constant velocity)",
+            time_steps(&cv, &grid, &mut full.clone(), 100),
+            floor.0,
+        );
+    }
+
+    if only.is_empty() || only == "large" {
+        let grid = large_grid();
+        let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
+        let fresh = detection(&grid, 0.0, 0.0, 0.3);
+        let mid = spread(&model, &grid, fresh.clone(), 10);
+        let full = spread(&model, &grid, mid.clone(), 10);
+        assert_eq!(full.window(), grid.full_window());
+        let floor = memcpy_floor(full.mass().len(), 10);
+        line("large memcpy floor (92 MB)", floor, floor.0);
+        line(
+            "large full-field step (PPM)",
+            time_steps(&model, &grid, &mut full.clone(), 6),
+            floor.0,
+        );
+        line(
+            &format!(
+                "large 5 s old ({} x {}), one step",
+                mid.window().nx,
+                mid.window().ny
+            ),
+            time_steps(&model, &grid, &mut mid.clone(), 6),
+            floor.0,
+        );
+        line(
+            "large fresh detection, first step",
+            time_fresh(&model, &grid, &fresh, 100),
+            floor.0,
+        );
+    }
+}
+
+/// Every model variant the crate offers, by name.
+fn variants(grid: &Grid) -> Vec<(String, Box<dyn MotionModel>)> {
+    let quiet = MotionParams::default();
+    let noisy = MotionParams {
+        position_noise: 0.3,
+        heading_noise: 0.2,
+        ..MotionParams::default()
+    };
+    let mut out: Vec<(String, Box<dyn MotionModel>)> = Vec::new();
+    for (label, params) in [("quiet", &quiet), ("noisy", &noisy)] {
+        for scheme in [
+            ShiftScheme::Parabolic,
+            ShiftScheme::LinearLimited,
+            ShiftScheme::Bilinear,
+        ] {
+            let rf = RoboFlagModel::new(grid, params, DT)
+                .unwrap()
+                .with_shift(scheme);
+            out.push((format!("roboflag {scheme:?} {label}"), Box::new(rf.clone())));
+            out.push((
+                format!("roboflag refined {scheme:?} {label}"),
+                Box::new(rf.with_timing(SwitchTiming::Refined { nodes: 2 })),
+            ));
+            out.push((
+                format!("cv {scheme:?} {label}"),
+                Box::new(
+                    ConstantVelocityModel::new(grid, params, DT)
+                        .unwrap()
+                        .with_shift(scheme),
+                ),
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+#[ignore = "answer check against a saved reference, run by hand"]
+fn prediction_answers() {
+    let dir = PathBuf::from(
+        std::env::var("PROBMAP_MOTION_REFERENCE").expect("set PROBMAP_MOTION_REFERENCE=dir"),
+    );
+    std::fs::create_dir_all(&dir).unwrap();
+    let grids = [
+        ("paper", Grid::paper()),
+        ("odd", Grid::new(13.0, 9.0, 0.0, 0.0, 1.0, 9).unwrap()),
+        (
+            "fine",
+            Grid::new(20.0, 12.0, -10.0, -6.0, 0.25, 24).unwrap(),
+        ),
+    ];
+    let mut worst_all: f64 = 0.0;
+    for (gname, grid) in &grids {
+        let (x1, y1) = (grid.origin_x + grid.length(), grid.origin_y + grid.width());
+        let starts = [
+            (
+                "mid",
+                grid.origin_x + 0.3 * grid.length(),
+                grid.origin_y + 0.55 * grid.width(),
+                0.4,
+            ),
+            ("wall", x1 - 0.6, grid.origin_y + 0.5 * grid.width(), 0.1),
+            ("corner", grid.origin_x + 0.3, y1 - 0.2, 2.0),
+        ];
+        for (name, model) in variants(grid) {
+            for (sname, x, y, yaw) in starts {
+                let mut belief = detection(grid, x, y, yaw);
+                let (mut out, mut windows) = (Vec::new(), String::new());
+                for (i, tau) in [DT, DT, 0.3, DT, 0.45, DT, DT, 0.2, DT, 1.3, DT, DT]
+                    .iter()
+                    .enumerate()
+                {
+                    model.predict(grid, &mut belief, *tau);
+                    if i % 4 == 3 || i == 11 {
+                        windows += &format!("{:?}\n", belief.window());
+                        out.extend_from_slice(belief.mass());
+                    }
+                }
+                let file = dir.join(format!("{gname}-{sname}-{}.bin", name.replace(' ', "_")));
+                let window_file = file.with_extension("windows");
+                if let Ok(bytes) = std::fs::read(&file) {
+                    let reference_windows = std::fs::read_to_string(&window_file).unwrap();
+                    assert_eq!(reference_windows, windows, "{file:?}: windows differ");
+                    let reference: Vec<f64> = bytes
+                        .chunks_exact(8)
+                        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+                        .collect();
+                    assert_eq!(reference.len(), out.len());
+                    let worst = reference
+                        .iter()
+                        .zip(&out)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    let peak = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    if worst > 0.0 {
+                        println!(
+                            "{gname} {sname} {name}: max |diff| {worst:.2e} (peak {peak:.2e})"
+                        );
+                    }
+                    worst_all = worst_all.max(worst);
+                } else {
+                    let bytes: Vec<u8> = out.iter().flat_map(|v| v.to_le_bytes()).collect();
+                    std::fs::write(&file, bytes).unwrap();
+                    std::fs::write(&window_file, windows).unwrap();
+                }
+            }
+        }
+    }
+    println!("largest difference from the reference: {worst_all:.3e}");
+}
