@@ -310,22 +310,21 @@ impl RoboFlagModel {
                 // its first leg along it, and where it arrives the headings are pooled (the
                 // switch forgets the old one).
                 moves.clear();
-                moves.push(Move::new(kin.displacement(k, kin.speed * tau), p_keep));
-                moves.extend(paths.iter().map(|path| {
-                    Move::new(kin.displacement(k, kin.speed * path.legs[0]), path.weight)
-                }));
+                moves.push(kin.movement(k, kin.speed * tau, p_keep));
+                moves.extend(
+                    paths
+                        .iter()
+                        .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
+                );
                 let src = &cur[k * n..(k + 1) * n];
-                remap.rows(
-                    kin.scheme, src, None, window, walls.0, moves, moved, extents,
-                );
+                remap.rows(src, None, window, walls.0, moves, moved, extents);
                 let dst = &mut next[k * n..(k + 1) * n];
-                dst.fill(0.0);
-                remap.columns(
-                    kin.scheme, &moved[0], window, extents[0], moves[0].y, dst, walls.1,
-                );
+                let (keep, y) = (&moved[0], moves[0].y);
+                remap.columns(keep, window, extents[0], y, dst, walls.1, Write::Set);
                 for (j, pooled) in switched.iter_mut().enumerate() {
                     let (moved, extent, y) = (&moved[1 + j], extents[1 + j], moves[1 + j].y);
-                    remap.columns(kin.scheme, moved, window, extent, y, pooled, walls.1);
+                    let add = Write::Add;
+                    remap.columns(moved, window, extent, y, pooled, walls.1, add);
                 }
             }
             for (path, pooled) in paths.iter().zip(switched.iter_mut()) {
@@ -337,21 +336,18 @@ impl RoboFlagModel {
                     // Every later leg: a new heading from h(theta | x, y) of the cell reached,
                     // and that leg's move along it.
                     for k in 0..bins {
-                        let mv = Move::new(kin.displacement(k, kin.speed * leg), 1.0);
+                        let mv = kin.movement(k, kin.speed * leg, 1.0);
                         let h = self.heading_layer(k);
                         let weights = Some((h, kin.nx));
                         let one = std::slice::from_ref(&mv);
-                        remap.rows(
-                            kin.scheme, pooled, weights, window, walls.0, one, moved, extents,
-                        );
+                        remap.rows(pooled, weights, window, walls.0, one, moved, extents);
                         let dst = if last {
                             &mut next[k * n..(k + 1) * n]
                         } else {
                             &mut spare[..]
                         };
-                        remap.columns(
-                            kin.scheme, &moved[0], window, extents[0], mv.y, dst, walls.1,
-                        );
+                        let (moved, add) = (&moved[0], Write::Add);
+                        remap.columns(moved, window, extents[0], mv.y, dst, walls.1, add);
                     }
                     if !last {
                         std::mem::swap(pooled, spare);
@@ -432,7 +428,6 @@ impl ConstantVelocityModel {
                 in_scratch = !in_scratch;
                 std::mem::swap(&mut cur, &mut next);
             }
-            next.fill(0.0);
             let Work {
                 moved,
                 extents,
@@ -440,14 +435,13 @@ impl ConstantVelocityModel {
                 ..
             } = work;
             for k in 0..bins {
-                let mv = Move::new(kin.displacement(k, kin.speed * tau), 1.0);
+                let mv = kin.movement(k, kin.speed * tau, 1.0);
                 let src = &cur[k * n..(k + 1) * n];
                 let one = std::slice::from_ref(&mv);
-                remap.rows(kin.scheme, src, None, window, walls.0, one, moved, extents);
+                remap.rows(src, None, window, walls.0, one, moved, extents);
                 let dst = &mut next[k * n..(k + 1) * n];
-                remap.columns(
-                    kin.scheme, &moved[0], window, extents[0], mv.y, dst, walls.1,
-                );
+                let (moved, set) = (&moved[0], Write::Set);
+                remap.columns(moved, window, extents[0], mv.y, dst, walls.1, set);
             }
             in_scratch = !in_scratch;
             std::mem::swap(&mut cur, &mut next);
@@ -775,6 +769,11 @@ impl Kinematics {
             + self.blur_radius(tau)
     }
 
+    /// The move of `distance` metres along bin k's heading, scaling mass by `scale`.
+    fn movement(&self, k: usize, distance: f64, scale: f64) -> Move {
+        Move::new(self.scheme, self.displacement(k, distance), scale)
+    }
+
     /// Displacement (cells, x and y) of a move of `distance` metres along bin k's heading.
     fn displacement(&self, k: usize, distance: f64) -> (f64, f64) {
         let (c, s) = self.directions[k];
@@ -881,83 +880,201 @@ fn split_shift(d: f64) -> (isize, f64) {
     }
 }
 
-/// What a line's right pieces are computed from: the cells on either side (limited linear) or
-/// the edge values (parabolic), as whole slices aligned with the line's cells, so the loops
-/// vectorise for rows and columns alike.
-#[derive(Clone, Copy)]
-enum Stencil<'a> {
-    /// No neighbours needed.
-    Bilinear,
-    /// Cells i - 1 and i + 1.
-    Limited { minus1: &'a [f64], plus1: &'a [f64] },
-    /// Edge values a_{i-1/2} and a_{i+1/2} ([`edge_values`]).
-    Parabolic { left: &'a [f64], right: &'a [f64] },
+/// How the right pieces of a fractional shift c are computed, prepared once per shift so that
+/// the loops over cells do no division.
+///
+/// For the parabolic and bilinear schemes the unclipped right piece of cell i is linear in the
+/// five nearest cells. PPM's edge values,
+///   a_{i-1/2} = 7/12 (m_{i-1} + m_i) - 1/12 (m_{i-2} + m_{i+1}),
+/// interpolate the cumulative mass by a cubic through the four nearest cell edges; the parabola
+/// p(xi) = aL + xi (da + a6 (1 - xi)) with mean m, da = aR - aL, a6 = 6 m - 3 (aL + aR), has
+/// over [1 - c, 1] the integral c (aR - c/2 (da - (1 - 2c/3) a6)). Collecting terms, the piece
+/// is P aR + Q aL + S m with k1 = c/2, k2 = 1 - 2c/3, P = c - c k1 - 3 c k1 k2,
+/// Q = c k1 - 3 c k1 k2 and S = 6 c k1 k2, that is the taps
+///   (-Q, 7Q - P, 7P + 7Q + 12 S, 7P - Q, -P) / 12
+/// on m_{i-2} ..= m_{i+2} (they sum to c, so a constant line gives c m). Bilinear is the single
+/// tap c on m_i. Each piece is then clipped to [0, max(m, 0)]. The limited linear scheme is not
+/// linear (its slope limiter), so it keeps its own formula.
+#[derive(Debug, Clone, Copy)]
+enum Pieces {
+    /// Taps on cells i - 2 ..= i + 2.
+    Taps([f64; 5]),
+    /// Monotonised-central limited linear, with c and k = c (1 - c) / 2.
+    Limited { c: f64, k: f64 },
 }
 
-/// PPM's edge values a_{i-1/2} from the cumulative mass interpolated by a cubic through the
-/// four nearest cell edges: a_{i-1/2} = 7/12 (m_{i-1} + m_i) - 1/12 (m_{i-2} + m_{i+1}), with
-/// the four cells given as aligned slices.
-fn edge_values(minus2: &[f64], minus1: &[f64], mid: &[f64], plus1: &[f64], out: &mut [f64]) {
-    let len = out.len();
-    let (minus2, minus1, mid, plus1) = (&minus2[..len], &minus1[..len], &mid[..len], &plus1[..len]);
-    for i in 0..len {
-        out[i] = (7.0 * (minus1[i] + mid[i]) - (minus2[i] + plus1[i])) / 12.0;
-    }
-}
-
-/// The right part's mass, for a fractional shift c, of every cell `mid` of one line (a row, or
-/// a row of a column pass), under the stencil's scheme; clipped to [0, m] so no piece is
-/// negative.
-fn right_pieces(c: f64, stencil: Stencil, mid: &[f64], out: &mut [f64]) {
-    let len = out.len();
-    let mid = &mid[..len];
-    match stencil {
-        Stencil::Bilinear => {
-            for (o, m) in out.iter_mut().zip(mid) {
-                *o = c * m;
-            }
-        }
-        Stencil::Limited { minus1, plus1 } => {
-            // Profile m + sigma (xi - 1/2) on xi in [0, 1]: its integral over [1 - c, 1] is
-            // c m + c (1 - c) sigma / 2, sigma the monotonised-central slope.
-            let k = 0.5 * c * (1.0 - c);
-            for (((o, &m), &a), &b) in out.iter_mut().zip(mid).zip(minus1).zip(plus1) {
-                let (dl, dr) = (m - a, b - m);
-                let slope = if dl * dr <= 0.0 {
-                    0.0
-                } else {
-                    (2.0 * dl.abs())
-                        .min(2.0 * dr.abs())
-                        .min(0.5 * (dl + dr).abs())
-                        .copysign(dl)
-                };
-                *o = (c * m + k * slope).clamp(0.0, m);
-            }
-        }
-        Stencil::Parabolic { left, right } => {
-            // The parabola p(xi) = aL + xi (da + a6 (1 - xi)) with mean m (PPM) has over
-            // [1 - c, 1] the integral c (aR - c/2 (da - (1 - 2c/3) a6)).
-            let (k1, k2) = (0.5 * c, 1.0 - 2.0 * c / 3.0);
-            let (left, right) = (&left[..len], &right[..len]);
-            for i in 0..len {
-                let (m, left, right) = (mid[i], left[i], right[i]);
-                let da = right - left;
-                let a6 = 6.0 * m - 3.0 * (left + right);
-                let piece = c * (right - k1 * (da - k2 * a6));
-                // clamp(0, max(m, 0)) written as selects, which vectorise.
-                let top = if m > 0.0 { m } else { 0.0 };
-                let piece = if piece < 0.0 { 0.0 } else { piece };
-                out[i] = if piece > top { top } else { piece };
+impl Pieces {
+    fn new(scheme: ShiftScheme, c: f64) -> Self {
+        match scheme {
+            ShiftScheme::Bilinear => Pieces::Taps([0.0, 0.0, c, 0.0, 0.0]),
+            ShiftScheme::LinearLimited => Pieces::Limited {
+                c,
+                k: 0.5 * c * (1.0 - c),
+            },
+            ShiftScheme::Parabolic => {
+                let (k1, k2) = (0.5 * c, 1.0 - 2.0 * c / 3.0);
+                let p = c - c * k1 - 3.0 * c * k1 * k2;
+                let q = c * k1 - 3.0 * c * k1 * k2;
+                let s = 6.0 * c * k1 * k2;
+                let t = 1.0 / 12.0;
+                Pieces::Taps([
+                    -q * t,
+                    (7.0 * q - p) * t,
+                    (7.0 * (p + q)) * t + s,
+                    (7.0 * p - q) * t,
+                    -p * t,
+                ])
             }
         }
     }
 }
+
+/// The parabolic or bilinear right piece of a cell of mass `m` from its taps (see [`Pieces`]),
+/// clipped to [0, max(m, 0)].
+#[inline(always)]
+fn tapped_piece(w: &[f64; 5], minus2: f64, minus1: f64, m: f64, plus1: f64, plus2: f64) -> f64 {
+    let p = ((w[0] * minus2 + w[1] * minus1) + w[2] * m) + (w[3] * plus1 + w[4] * plus2);
+    // clamp(0, max(m, 0)) written as selects, which vectorise.
+    let top = if m > 0.0 { m } else { 0.0 };
+    let p = if p < 0.0 { 0.0 } else { p };
+    if p > top {
+        top
+    } else {
+        p
+    }
+}
+
+/// The limited linear right piece of a cell of mass `m` between `minus1` and `plus1`, clipped
+/// to [0, m].
+///
+/// Profile m + sigma (xi - 1/2) on xi in [0, 1]: its integral over [1 - c, 1] is
+/// c m + c (1 - c) sigma / 2 = c m + k sigma, sigma the monotonised-central slope.
+#[inline(always)]
+fn limited_piece(c: f64, k: f64, minus1: f64, m: f64, plus1: f64) -> f64 {
+    let (dl, dr) = (m - minus1, plus1 - m);
+    let slope = if dl * dr <= 0.0 {
+        0.0
+    } else {
+        (2.0 * dl.abs())
+            .min(2.0 * dr.abs())
+            .min(0.5 * (dl + dr).abs())
+            .copysign(dl)
+    };
+    (c * m + k * slope).clamp(0.0, m)
+}
+
+/// Runs `body` with the right-piece function of `pieces` (m_{i-2}, m_{i-1}, m_i, m_{i+1},
+/// m_{i+2}) -> piece, so that each scheme gets its own loop, which vectorises.
+macro_rules! with_piece {
+    ($pieces:expr, |$f:ident| $body:expr) => {
+        match $pieces {
+            Pieces::Taps(w) => {
+                let $f = |a, b, m, c, d| tapped_piece(&w, a, b, m, c, d);
+                $body
+            }
+            Pieces::Limited { c, k } => {
+                let $f = |_, b, m, d, _| limited_piece(c, k, b, m, d);
+                $body
+            }
+        }
+    };
+}
+
+/// The right piece of every cell of a line, the cells given as five aligned slices (the line
+/// shifted by -2 ..= 2), into `out`.
+#[inline(always)]
+fn line_pieces(pieces: &Pieces, cells: [&[f64]; 5], out: &mut [f64]) {
+    let len = out.len();
+    let [minus2, minus1, mid, plus1, plus2] = cells.map(|c| &c[..len]);
+    with_piece!(*pieces, |piece| {
+        for i in 0..len {
+            out[i] = piece(minus2[i], minus1[i], mid[i], plus1[i], plus2[i]);
+        }
+    })
+}
+/// The fixed-up right part is r' = alpha r + beta m and the left part m - r' (see
+/// [`restore_first_moment`]); scaled by `scale`, the cell receiving the left part of cell i and
+/// the right part of cell i - 1 holds a m_i + b m_{i-1} + c (r_{i-1} - r_i) with
+/// a = scale (1 - beta), b = scale beta, c = scale alpha. Returns (a, b, c).
+#[inline(always)]
+fn placement(up: f64, down: f64, scale: f64) -> (f64, f64, f64) {
+    let (alpha, beta) = (1.0 - up + down, up);
+    (scale * (1.0 - beta), scale * beta, scale * alpha)
+}
+
+/// out = the left parts of the cells of a line at offset + i and their right parts at
+/// offset + i + 1, fixed up and scaled by the [`placement`] coefficients; what would land
+/// beyond an end of `out` stays in the end cell.
+#[inline(always)]
+fn place_pieces(out: &mut [f64], mid: &[f64], right: &[f64], offset: isize, coef: (f64, f64, f64)) {
+    let (a, b, c) = coef;
+    let (len, n) = (mid.len() as isize, out.len() as isize);
+    // Cell i's left part (a m_i - c r_i) and right part (b m_i + c r_i), zero beyond the line.
+    let left = |i: isize| {
+        if (0..len).contains(&i) {
+            a * mid[i as usize] - c * right[i as usize]
+        } else {
+            0.0
+        }
+    };
+    let right_part = |i: isize| {
+        if (0..len).contains(&i) {
+            b * mid[i as usize] + c * right[i as usize]
+        } else {
+            0.0
+        }
+    };
+    // Cells lo..=hi receive pieces; cell t takes the left part of cell t - offset and the
+    // right part of cell t - offset - 1.
+    let (lo, hi) = (offset.max(0), (offset + len).min(n - 1));
+    if lo > hi {
+        // Everything lands beyond one end.
+        let total: f64 = (0..len).map(|i| left(i) + right_part(i)).sum();
+        out.fill(0.0);
+        out[if offset < 0 { 0 } else { n as usize - 1 }] = total;
+        return;
+    }
+    out[..lo as usize].fill(0.0);
+    out[hi as usize + 1..].fill(0.0);
+    // Both parts exist for i = t - offset in 1..len.
+    let (first, last) = ((offset + 1).max(lo), (offset + len - 1).min(hi));
+    if first <= last {
+        let (i0, count) = ((first - offset) as usize, (last + 1 - first) as usize);
+        let (m, r) = (&mid[i0..i0 + count], &right[i0..i0 + count]);
+        let (m_before, r_before) = (&mid[i0 - 1..i0 - 1 + count], &right[i0 - 1..i0 - 1 + count]);
+        let out = &mut out[first as usize..first as usize + count];
+        for i in 0..count {
+            out[i] = (a * m[i] + b * m_before[i]) + c * (r_before[i] - r[i]);
+        }
+    }
+    for t in [lo, hi] {
+        let i = t - offset;
+        if !(1..len).contains(&i) {
+            out[t as usize] = left(i) + right_part(i - 1);
+        }
+    }
+    // The parts beyond the ends: left parts of cells i < -offset and right parts of cells
+    // i < -offset - 1 below; left parts of i > n - 1 - offset and right parts of
+    // i > n - 2 - offset above.
+    if offset < 0 {
+        let below: f64 =
+            (0..-offset).map(left).sum::<f64>() + (0..-offset - 1).map(right_part).sum::<f64>();
+        out[0] += below;
+    }
+    if offset + len > n - 1 {
+        let above: f64 = (n - offset..len).map(left).sum::<f64>()
+            + (n - 1 - offset..len).map(right_part).sum::<f64>();
+        out[n as usize - 1] += above;
+    }
+}
+
 /// Restores a line's first moment: makes the right pieces sum to c times the line's mass, as
 /// they do before the [0, m] clip (the PPM corrections telescope), keeping every piece in
 /// [0, m]. A deficit is added in proportion to each cell's headroom m - F, an excess taken back
 /// in proportion to F; both have room (headroom (1 - c) * mass + deficit, pieces c * mass +
 /// excess). Without it a sharp belief's mean drifts: a one-cell belief moved diagonally ran
 /// 0.18 m ahead in six steps.
+#[inline(always)]
 fn restore_first_moment(c: f64, mass: f64, pieces: f64) -> (f64, f64) {
     let deficit = c * mass - pieces;
     if deficit > 0.0 {
@@ -970,8 +1087,24 @@ fn restore_first_moment(c: f64, mass: f64, pieces: f64) -> (f64, f64) {
     }
 }
 
+/// The sum of `values` in eight running partial sums (so the loop vectorises and does not wait
+/// on one chain of additions), added at the end.
+#[inline(always)]
+fn sum(values: &[f64]) -> f64 {
+    let mut lanes = [0.0; 8];
+    let chunks = values.chunks_exact(8);
+    let rest: f64 = chunks.remainder().iter().sum();
+    for chunk in chunks {
+        for (lane, v) in lanes.iter_mut().zip(chunk) {
+            *lane += v;
+        }
+    }
+    lanes.iter().sum::<f64>() + rest
+}
+
 /// dst[clamp(i + offset)] += scale * src[i] for every i: the pieces that would land beyond an
 /// end of `dst` stay in its end cell.
+#[inline(always)]
 fn add_shifted(dst: &mut [f64], src: &[f64], offset: isize, scale: f64) {
     let (len, src_len) = (dst.len() as isize, src.len() as isize);
     let lo = (-offset).clamp(0, src_len) as usize;
@@ -993,21 +1126,40 @@ fn add_shifted(dst: &mut [f64], src: &[f64], offset: isize, scale: f64) {
     }
 }
 
-/// A move of a layer by a displacement: per axis whole cells and a fraction ([`split_shift`]),
-/// and the factor its mass is scaled by.
+/// One axis of a move: `n` whole cells and a fraction `c` in [0, 1) ([`split_shift`]), with the
+/// pieces' weights for that fraction.
+#[derive(Debug, Clone, Copy)]
+struct Shift {
+    n: isize,
+    c: f64,
+    pieces: Pieces,
+}
+
+impl Shift {
+    fn new(scheme: ShiftScheme, d: f64) -> Self {
+        let (n, c) = split_shift(d);
+        Self {
+            n,
+            c,
+            pieces: Pieces::new(scheme, c),
+        }
+    }
+}
+
+/// A move of a layer by a displacement, x then y, and the factor its mass is scaled by.
 #[derive(Debug, Clone, Copy)]
 struct Move {
-    x: (isize, f64),
-    y: (isize, f64),
+    x: Shift,
+    y: Shift,
     scale: f64,
 }
 
 impl Move {
-    /// The move by `d` cells (x, y), scaling mass by `scale`.
-    fn new(d: (f64, f64), scale: f64) -> Self {
+    /// The move by `d` cells (x, y) under `scheme`, scaling mass by `scale`.
+    fn new(scheme: ShiftScheme, d: (f64, f64), scale: f64) -> Self {
         Self {
-            x: split_shift(d.0),
-            y: split_shift(d.1),
+            x: Shift::new(scheme, d.0),
+            y: Shift::new(scheme, d.1),
             scale,
         }
     }
@@ -1050,17 +1202,19 @@ impl Extent {
 struct Remap {
     /// A row with two zeros each side.
     padded: Vec<f64>,
-    /// Edge values of a row's cells (parabolic).
-    edges: Vec<f64>,
+    /// A row's right pieces (x pass).
     right: Vec<f64>,
-    left: Vec<f64>,
     /// Right pieces of a layer (y pass), rows of the extent's width.
     pieces: Vec<f64>,
+    /// Per column of the y pass: its mass, then the placement coefficient a.
     column_mass: Vec<f64>,
+    /// Per column: the sum of its pieces, then the placement coefficient c.
     column_pieces: Vec<f64>,
-    /// Edge values below and above the row of the y pass (parabolic).
-    edges_below: Vec<f64>,
-    edges_above: Vec<f64>,
+    /// Per column: the placement coefficient b.
+    column_b: Vec<f64>,
+    /// What the y pass moves beyond the first and the last row (kept there).
+    pile_below: Vec<f64>,
+    pile_above: Vec<f64>,
     /// A row of zeros (the mass beyond the extent).
     zeros: Vec<f64>,
 }
@@ -1069,17 +1223,16 @@ impl Remap {
     /// Sizes the row buffers for rows of `nx` cells.
     fn fit(&mut self, nx: usize) {
         for buffer in [
-            &mut self.edges,
             &mut self.right,
-            &mut self.left,
             &mut self.column_mass,
             &mut self.column_pieces,
-            &mut self.edges_below,
-            &mut self.edges_above,
+            &mut self.column_b,
+            &mut self.pile_below,
+            &mut self.pile_above,
             &mut self.zeros,
         ] {
-            if buffer.len() < nx + 1 {
-                buffer.resize(nx + 1, 0.0);
+            if buffer.len() < nx {
+                buffer.resize(nx, 0.0);
             }
         }
         // The two cells beyond either end of a row are zero, whatever row came before.
@@ -1097,7 +1250,44 @@ impl Remap {
     #[allow(clippy::too_many_arguments)]
     fn rows(
         &mut self,
-        scheme: ShiftScheme,
+        src: &[f64],
+        weights: Option<(&[f64], usize)>,
+        window: Window,
+        walls: (bool, bool),
+        moves: &[Move],
+        outs: &mut [Vec<f64>],
+        extents: &mut [Extent],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.rows_avx2(src, weights, window, walls, moves, outs, extents) };
+        }
+        self.rows_body(src, weights, window, walls, moves, outs, extents)
+    }
+
+    /// [`Remap::rows`] compiled for AVX2 (the same operations in the same order, on four
+    /// numbers at a time: the same results).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn rows_avx2(
+        &mut self,
+        src: &[f64],
+        weights: Option<(&[f64], usize)>,
+        window: Window,
+        walls: (bool, bool),
+        moves: &[Move],
+        outs: &mut [Vec<f64>],
+        extents: &mut [Extent],
+    ) {
+        self.rows_body(src, weights, window, walls, moves, outs, extents)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn rows_body(
+        &mut self,
         src: &[f64],
         weights: Option<(&[f64], usize)>,
         window: Window,
@@ -1110,14 +1300,7 @@ impl Remap {
         self.fit(nx);
         let extents = &mut extents[..moves.len()];
         extents.iter_mut().for_each(|e| *e = Extent::EMPTY);
-        let parabolic = scheme == ShiftScheme::Parabolic && moves.iter().any(|m| m.x.1 > 0.0);
-        let Remap {
-            padded,
-            edges,
-            right,
-            left,
-            ..
-        } = self;
+        let Remap { padded, right, .. } = self;
         for iy in 0..window.ny {
             let row = &src[iy * nx..(iy + 1) * nx];
             let inner = &mut padded[2..nx + 2];
@@ -1143,183 +1326,235 @@ impl Remap {
             let len = b - a;
             let q = &padded[a..b + 4];
             let mid = &q[2..len + 2];
-            let mass: f64 = mid.iter().sum();
-            if parabolic {
-                edge_values(
-                    &q[..len + 1],
-                    &q[1..],
-                    &q[2..],
-                    &q[3..],
-                    &mut edges[..len + 1],
-                );
-            }
+            let mass = sum(mid);
             for (j, mv) in moves.iter().enumerate() {
                 let out = &mut outs[j][iy * nx..(iy + 1) * nx];
-                out.fill(0.0);
-                let (n, c) = mv.x;
+                let Shift { n, c, pieces } = mv.x;
                 let offset = a as isize + n;
+                let split = (c > 0.0) as isize;
                 debug_assert!(walls.0 || offset >= 0, "shift leaves the window");
                 debug_assert!(
-                    walls.1 || (b as isize + n + (c > 0.0) as isize) <= nx as isize,
+                    walls.1 || b as isize + n + split <= nx as isize,
                     "shift leaves the window"
                 );
-                let last = (b as isize - 1 + n + (c > 0.0) as isize).clamp(0, nx as isize - 1);
+                let last = (b as isize - 1 + n + split).clamp(0, nx as isize - 1);
                 extents[j].include(
                     iy,
                     offset.clamp(0, nx as isize - 1) as usize,
                     last as usize + 1,
                 );
                 if c == 0.0 {
+                    out.fill(0.0);
                     add_shifted(out, mid, offset, mv.scale);
                     continue;
                 }
-                let stencil = match scheme {
-                    ShiftScheme::Bilinear => Stencil::Bilinear,
-                    ShiftScheme::LinearLimited => Stencil::Limited {
-                        minus1: &q[1..],
-                        plus1: &q[3..],
-                    },
-                    ShiftScheme::Parabolic => Stencil::Parabolic {
-                        left: &edges[..len],
-                        right: &edges[1..],
-                    },
-                };
-                let (right, left) = (&mut right[..len], &mut left[..len]);
-                right_pieces(c, stencil, mid, right);
-                let pieces: f64 = right.iter().sum();
-                let (up, down) = restore_first_moment(c, mass, pieces);
-                for ((l, &m), r) in left.iter_mut().zip(mid).zip(right.iter_mut()) {
-                    *r += up * (m - *r) + down * *r;
-                    *l = m - *r;
-                }
-                add_shifted(out, left, offset, mv.scale);
-                add_shifted(out, right, offset + 1, mv.scale);
+                let right = &mut right[..len];
+                line_pieces(&pieces, [q, &q[1..], &q[2..], &q[3..], &q[4..]], right);
+                let (up, down) = restore_first_moment(c, mass, sum(right));
+                place_pieces(out, mid, right, offset, placement(up, down, mv.scale));
             }
         }
     }
 
-    /// The y pass: dst += src (a layer over `window`, zero outside `extent`) shifted along y by
-    /// `shift` (whole cells, fraction); pieces beyond the first or last row stay there.
+    /// The y pass: `dst` (= or +=, per `write`) src (a layer over `window`, zero outside
+    /// `extent`) shifted along y by `shift` (whole cells, fraction); pieces beyond the first or
+    /// last row stay there.
     #[allow(clippy::too_many_arguments)]
     fn columns(
         &mut self,
-        scheme: ShiftScheme,
         src: &[f64],
         window: Window,
         extent: Extent,
-        shift: (isize, f64),
+        shift: Shift,
         dst: &mut [f64],
         walls: (bool, bool),
+        write: Write,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.columns_avx2(src, window, extent, shift, dst, walls, write) };
+        }
+        self.columns_body(src, window, extent, shift, dst, walls, write)
+    }
+
+    /// [`Remap::columns`] compiled for AVX2 (same operations, same order, same results).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn columns_avx2(
+        &mut self,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: Shift,
+        dst: &mut [f64],
+        walls: (bool, bool),
+        write: Write,
+    ) {
+        self.columns_body(src, window, extent, shift, dst, walls, write)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn columns_body(
+        &mut self,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: Shift,
+        dst: &mut [f64],
+        walls: (bool, bool),
+        write: Write,
     ) {
         if extent.is_empty() {
+            if write == Write::Set {
+                dst.fill(0.0);
+            }
             return;
         }
         let (nx, len) = (window.nx, window.ny as isize);
         let (x0, width) = (extent.x0, extent.x1 - extent.x0);
-        let rows = extent.y0 as isize..extent.y1 as isize;
+        let (y0, y1) = (extent.y0 as isize, extent.y1 as isize);
+        let Shift {
+            n,
+            c,
+            pieces: weights,
+        } = shift;
+        let split = (c > 0.0) as isize;
+        // Rows first..=last receive mass; what lands beyond the first or last row piles there.
+        let (first, last) = (y0 + n, y1 - 1 + n + split);
+        debug_assert!(
+            (first >= 0 || walls.0) && (last < len || walls.1),
+            "shift leaves the window"
+        );
+        let (lo, hi) = (first.max(0), last.min(len - 1));
+        let mut write = write;
+        if write == Write::Set {
+            if width == nx && lo <= hi {
+                dst[..lo as usize * nx].fill(0.0);
+                dst[(hi as usize + 1) * nx..].fill(0.0);
+            } else {
+                dst.fill(0.0);
+                write = Write::Add;
+            }
+        }
         self.fit(nx);
         let Remap {
             pieces,
             column_mass,
             column_pieces,
-            edges_below,
-            edges_above,
+            column_b,
+            pile_below,
+            pile_above,
             zeros,
             ..
         } = self;
         let zeros = &zeros[..width];
         let row = |i: isize| -> &[f64] {
-            if rows.contains(&i) {
+            if (y0..y1).contains(&i) {
                 let start = i as usize * nx + x0;
                 &src[start..start + width]
             } else {
                 zeros
             }
         };
-        let dst_row = |t: isize| -> std::ops::Range<usize> {
-            let t = t.clamp(0, len - 1) as usize;
-            t * nx + x0..t * nx + x0 + width
+        let (below, above) = (&mut pile_below[..width], &mut pile_above[..width]);
+        let (mut piled_below, mut piled_above) = (false, false);
+        // Row t of dst takes `value`: written in place inside the window, piled beyond it.
+        let mut put = |t: isize, dst: &mut [f64], value: &dyn Fn(&mut [f64], bool)| {
+            if t < 0 {
+                value(below, !std::mem::replace(&mut piled_below, true));
+            } else if t >= len {
+                value(above, !std::mem::replace(&mut piled_above, true));
+            } else {
+                let start = t as usize * nx + x0;
+                value(&mut dst[start..start + width], write == Write::Set);
+            }
         };
-        let (n, c) = shift;
         if c == 0.0 {
-            for iy in rows.clone() {
-                let range = dst_row(iy + n);
-                let out = &mut dst[range];
-                out.iter_mut().zip(row(iy)).for_each(|(o, m)| *o += m);
-            }
-            return;
-        }
-        // Right pieces of every row, and per column the mass and the pieces' sum.
-        if pieces.len() < rows.len() * width {
-            pieces.resize(rows.len() * width, 0.0);
-        }
-        let (column_mass, column_pieces) = (&mut column_mass[..width], &mut column_pieces[..width]);
-        column_mass.fill(0.0);
-        column_pieces.fill(0.0);
-        let (mut below, mut above) = (&mut edges_below[..width], &mut edges_above[..width]);
-        let parabolic = scheme == ShiftScheme::Parabolic;
-        if parabolic {
-            let iy = rows.start;
-            edge_values(row(iy - 2), row(iy - 1), row(iy), row(iy + 1), below);
-        }
-        for (iy, out) in rows.clone().zip(pieces.chunks_exact_mut(width)) {
-            let src = row(iy);
-            let stencil = match scheme {
-                ShiftScheme::Bilinear => Stencil::Bilinear,
-                ShiftScheme::LinearLimited => Stencil::Limited {
-                    minus1: row(iy - 1),
-                    plus1: row(iy + 1),
-                },
-                ShiftScheme::Parabolic => {
-                    edge_values(row(iy - 1), src, row(iy + 1), row(iy + 2), above);
-                    Stencil::Parabolic {
-                        left: below,
-                        right: above,
+            for iy in y0..y1 {
+                let m = row(iy);
+                put(iy + n, dst, &|out, set| {
+                    if set {
+                        out.copy_from_slice(m);
+                    } else {
+                        out.iter_mut().zip(m).for_each(|(o, m)| *o += m);
                     }
-                }
-            };
-            right_pieces(c, stencil, src, out);
-            if parabolic {
-                std::mem::swap(&mut below, &mut above);
+                });
             }
-            column_mass.iter_mut().zip(src).for_each(|(a, m)| *a += m);
-            column_pieces
-                .iter_mut()
-                .zip(out.iter())
-                .for_each(|(a, f)| *a += f);
+        } else {
+            // Right pieces of every row, and per column the mass and the pieces' sum.
+            let rows = (y1 - y0) as usize;
+            if pieces.len() < rows * width {
+                pieces.resize(rows * width, 0.0);
+            }
+            let (mass, sums) = (&mut column_mass[..width], &mut column_pieces[..width]);
+            mass.fill(0.0);
+            sums.fill(0.0);
+            for (iy, out) in (y0..y1).zip(pieces.chunks_exact_mut(width)) {
+                let cells = [row(iy - 2), row(iy - 1), row(iy), row(iy + 1), row(iy + 2)];
+                let [m2, m1, m, p1, p2] = cells;
+                let (m2, m1, p1, p2) = (&m2[..width], &m1[..width], &p1[..width], &p2[..width]);
+                let (mass, sums) = (&mut mass[..width], &mut sums[..width]);
+                with_piece!(weights, |piece| {
+                    for x in 0..width {
+                        let p = piece(m2[x], m1[x], m[x], p1[x], p2[x]);
+                        out[x] = p;
+                        mass[x] += m[x];
+                        sums[x] += p;
+                    }
+                })
+            }
+            // Per column, the first-moment fix-up as placement coefficients: a in `mass`,
+            // b in `column_b`, c in `sums`.
+            let b = &mut column_b[..width];
+            for ((m, f), b) in mass.iter_mut().zip(sums.iter_mut()).zip(b.iter_mut()) {
+                let (up, down) = restore_first_moment(c, *m, *f);
+                (*m, *b, *f) = placement(up, down, 1.0);
+            }
+            let (a, b, c) = (&*mass, &*b, &*sums);
+            // Row t takes the left parts of row t - n and the right parts of row t - n - 1;
+            // the row after the last carries only right parts.
+            let mut before: (&[f64], &[f64]) = (zeros, zeros);
+            let pieces = &pieces[..rows * width];
+            for (iy, r) in (y0..=y1).zip(pieces.chunks_exact(width).chain([zeros])) {
+                let (m, r) = (row(iy), &r[..width]);
+                let (m_before, r_before) = before;
+                put(iy + n, dst, &|out, set| {
+                    let out = &mut out[..width];
+                    if set {
+                        for x in 0..width {
+                            out[x] =
+                                (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);
+                        }
+                    } else {
+                        for x in 0..width {
+                            out[x] +=
+                                (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);
+                        }
+                    }
+                });
+                before = (m, r);
+            }
         }
-        // Per column, the first-moment fix-up factors, kept in the two sum buffers.
-        for (m, f) in column_mass.iter_mut().zip(column_pieces.iter_mut()) {
-            (*m, *f) = restore_first_moment(c, *m, *f);
-        }
-        for (iy, pieces) in rows.clone().zip(pieces.chunks_exact_mut(width)) {
-            let src = row(iy);
-            let t = iy + n;
-            debug_assert!(
-                src.iter().all(|&m| m == 0.0)
-                    || ((t >= 0 || walls.0) && ((t + 1) < len || walls.1)),
-                "shift leaves the window"
-            );
-            for (((f, &m), up), down) in pieces
-                .iter_mut()
-                .zip(src)
-                .zip(column_mass.iter())
-                .zip(column_pieces.iter())
-            {
-                *f += up * (m - *f) + down * *f;
-            }
-            let range = dst_row(t);
-            let out = &mut dst[range];
-            for ((o, m), f) in out.iter_mut().zip(src).zip(pieces.iter()) {
-                *o += m - f;
-            }
-            let range = dst_row(t + 1);
-            let out = &mut dst[range];
-            for (o, f) in out.iter_mut().zip(pieces.iter()) {
-                *o += f;
+        for (piled, pile, t) in [(piled_below, &*below, 0), (piled_above, &*above, len - 1)] {
+            if piled {
+                let start = t as usize * nx + x0;
+                let out = &mut dst[start..start + width];
+                out.iter_mut().zip(pile).for_each(|(o, p)| *o += p);
             }
         }
     }
+}
+
+/// How the y pass writes its destination layer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Write {
+    /// dst = the shifted layer (nothing of what was there is kept).
+    Set,
+    /// dst += the shifted layer.
+    Add,
 }
 
 /// Per-thread work buffers, so a step allocates nothing once the window stops growing (the
@@ -1690,12 +1925,11 @@ mod tests {
             nx: row.len(),
             ny: 1,
         };
-        let mv = Move::new((d, 0.0), 1.0);
+        let mv = Move::new(scheme, (d, 0.0), 1.0);
         let mut outs = vec![vec![0.0; row.len()]];
         let mut extents = [Extent::EMPTY];
         let mut remap = Remap::default();
         remap.rows(
-            scheme,
             row,
             None,
             window,
@@ -1733,15 +1967,10 @@ mod tests {
         // A one-cell spike shifted by 0.77: PPM's parabola peaks mid-cell, so its right 0.77
         // holds 0.81 of the mass; the fix-up returns the excess, leaving c m = 0.77.
         let (m, c) = (1.0, 0.77);
-        let cells = [0.0, 0.0, m, 0.0, 0.0];
-        let mut edges = [0.0; 2];
-        edge_values(&cells, &cells[1..], &cells[2..], &cells[3..], &mut edges);
         let mut right = [0.0];
-        let stencil = Stencil::Parabolic {
-            left: &edges,
-            right: &edges[1..],
-        };
-        right_pieces(c, stencil, &[m], &mut right);
+        let zero = [0.0];
+        let pieces = Pieces::new(ShiftScheme::Parabolic, c);
+        line_pieces(&pieces, [&zero, &zero, &[m], &zero, &zero], &mut right);
         assert!((right[0] - 0.8098).abs() < 1e-4, "{}", right[0]);
         let (up, down) = restore_first_moment(c, m, right[0]);
         assert_eq!(up, 0.0);
@@ -1780,17 +2009,17 @@ mod tests {
             y1: 40,
         };
         let mut by_columns = vec![0.0; 120];
-        let shift = split_shift(-2.3);
+        let shift = Shift::new(ShiftScheme::Parabolic, -2.3);
         let mut remap = Remap::default();
         let scheme = ShiftScheme::Parabolic;
         remap.columns(
-            scheme,
             &layer,
             window,
             extent,
             shift,
             &mut by_columns,
             (true, true),
+            Write::Add,
         );
         let by_row = remap_row(&row, -2.3, scheme);
         for (i, m) in by_row.iter().enumerate() {
@@ -1817,21 +2046,12 @@ mod tests {
             }
         }
         for scheme in [ShiftScheme::Parabolic, ShiftScheme::LinearLimited] {
-            let mv = Move::new((1.4, -1.7), 0.8);
+            let mv = Move::new(scheme, (1.4, -1.7), 0.8);
             let mut outs = vec![vec![0.0; 120]];
             let mut extents = [Extent::EMPTY];
             let mut remap = Remap::default();
             let walls = (false, false);
-            remap.rows(
-                scheme,
-                &layer,
-                None,
-                window,
-                walls,
-                &[mv],
-                &mut outs,
-                &mut extents,
-            );
+            remap.rows(&layer, None, window, walls, &[mv], &mut outs, &mut extents);
             assert_eq!(
                 extents[0],
                 Extent {
@@ -1847,17 +2067,18 @@ mod tests {
                 y0: 0,
                 y1: 10,
             };
-            let (mut skipped, mut whole) = (vec![0.0; 120], vec![0.0; 120]);
+            // Set overwrites whatever was there; Add onto zeros gives the same.
+            let (mut skipped, mut whole) = (vec![7.0; 120], vec![0.0; 120]);
             remap.columns(
-                scheme,
                 &outs[0],
                 window,
                 extents[0],
                 mv.y,
                 &mut skipped,
                 walls,
+                Write::Set,
             );
-            remap.columns(scheme, &outs[0], window, full, mv.y, &mut whole, walls);
+            remap.columns(&outs[0], window, full, mv.y, &mut whole, walls, Write::Add);
             assert_eq!(skipped, whole);
             let total: f64 = whole.iter().sum();
             assert!((total - 0.8 * layer.iter().sum::<f64>()).abs() < 1e-12);

@@ -61,39 +61,15 @@ fn large_grid() -> Grid {
     Grid::new(100.0, 100.0, -50.0, -50.0, 0.25, 72).unwrap()
 }
 
-/// Best and median of `runs` timings of `f` (ms).
-fn best_of(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
+/// Best and median of `runs` timings of `f` (ms); `setup` runs before each, untimed.
+fn best_of<T>(runs: usize, mut setup: impl FnMut() -> T, mut f: impl FnMut(&mut T)) -> (f64, f64) {
     let mut times: Vec<f64> = (0..runs)
         .map(|_| {
+            let mut input = setup();
             let start = Instant::now();
-            f();
-            start.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
-    (times[0], times[runs / 2])
-}
-
-/// Times one step of `model` on `belief` (kept stepping: a full-field belief stays one).
-fn time_steps(
-    model: &dyn MotionModel,
-    grid: &Grid,
-    belief: &mut Belief,
-    runs: usize,
-) -> (f64, f64) {
-    model.predict(grid, belief, DT);
-    best_of(runs, || model.predict(grid, black_box(&mut *belief), DT))
-}
-
-/// Times a fresh detection's first step (the clone is outside the timing).
-fn time_fresh(model: &dyn MotionModel, grid: &Grid, fresh: &Belief, runs: usize) -> (f64, f64) {
-    let mut times: Vec<f64> = (0..runs)
-        .map(|_| {
-            let mut b = fresh.clone();
-            let start = Instant::now();
-            model.predict(grid, black_box(&mut b), DT);
+            f(&mut input);
             let t = start.elapsed().as_secs_f64() * 1e3;
-            black_box(&b);
+            black_box(&input);
             t
         })
         .collect();
@@ -101,14 +77,33 @@ fn time_fresh(model: &dyn MotionModel, grid: &Grid, fresh: &Belief, runs: usize)
     (times[0], times[runs / 2])
 }
 
-/// The floor: copying `len` f64 once into a buffer allocated beforehand.
-fn memcpy_floor(len: usize, runs: usize) -> (f64, f64) {
-    let src: Vec<f64> = (0..len).map(|i| i as f64).collect();
-    let mut dst = vec![0.0; len];
-    dst.copy_from_slice(&src);
-    best_of(runs, || {
-        black_box(&mut dst).copy_from_slice(black_box(&src))
-    })
+/// The floor for `belief`: copying its mass bytes once into a buffer allocated beforehand.
+fn memcpy_floor(belief: &Belief, runs: usize) -> (f64, f64) {
+    let src = belief.mass().to_vec();
+    let mut dst = vec![0.0; src.len()];
+    best_of(
+        runs,
+        || (),
+        |_| black_box(&mut dst).copy_from_slice(black_box(&src)),
+    )
+}
+
+/// Times one step of `model` from `belief` (each run from a clone made outside the timing, so
+/// every run does the same work) and prints it next to the belief's memcpy floor.
+fn report(what: &str, model: &dyn MotionModel, grid: &Grid, belief: &Belief, runs: usize) {
+    let (floor, _) = memcpy_floor(belief, runs.max(20));
+    let (best, median) = best_of(
+        runs,
+        || belief.clone(),
+        |b| model.predict(grid, black_box(b), DT),
+    );
+    let w = belief.window();
+    println!(
+        "{what:<40} {:>3} x {:<3} best {best:>9.3} ms  median {median:>9.3} ms  floor {floor:>7.3} ms  {:>6.1}x",
+        w.nx,
+        w.ny,
+        best / floor
+    );
 }
 
 fn spread(model: &dyn MotionModel, grid: &Grid, mut belief: Belief, steps: usize) -> Belief {
@@ -118,56 +113,46 @@ fn spread(model: &dyn MotionModel, grid: &Grid, mut belief: Belief, steps: usize
     belief
 }
 
+#[inline(never)]
+fn counted_step(model: &dyn MotionModel, grid: &Grid, belief: &Belief) {
+    let mut b = belief.clone();
+    model.predict(grid, black_box(&mut b), DT);
+}
+
 #[test]
 #[ignore = "timing harness, run by hand"]
 fn prediction_timings() {
     let params = MotionParams::default();
-    let line = |what: &str, (best, median): (f64, f64), floor: f64| {
-        println!(
-            "{what:<44} best {best:>9.3} ms  median {median:>9.3} ms  {:>6.1}x floor",
-            best / floor
-        );
-    };
     let only = std::env::var("PROBMAP_TIMING_ONLY").unwrap_or_default();
+    let paper = Grid::paper();
+    let model = RoboFlagModel::new(&paper, &params, DT).unwrap();
+    let fresh = detection(&paper, -15.0, 0.0, 0.0);
+    let young = spread(&model, &paper, fresh.clone(), 3);
+    let full = spread(&model, &paper, fresh.clone(), 30);
+    assert_eq!(full.window(), paper.full_window());
 
-    if only.is_empty() || only == "paper" {
-        let grid = Grid::paper();
-        let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
-        let bilinear = model.clone().with_shift(ShiftScheme::Bilinear);
-        let full = spread(&model, &grid, detection(&grid, -15.0, 0.0, 0.0), 30);
-        assert_eq!(full.window(), grid.full_window());
-        let floor = memcpy_floor(full.mass().len(), 200);
-        line("paper memcpy floor (691 kB)", floor, floor.0);
-        line(
-            "paper full-field step (PPM)",
-            time_steps(&model, &grid, &mut full.clone(), 100),
-            floor.0,
-        );
-        line(
-            "paper full-field step (bilinear)",
-            time_steps(&bilinear, &grid, &mut full.clone(), 100),
-            floor.0,
-        );
-        let fresh = detection(&grid, -15.0, 0.0, 0.0);
-        line(
-            "paper fresh detection, first step",
-            time_fresh(&model, &grid, &fresh, 300),
-            floor.0,
-        );
-        let young = spread(&model, &grid, fresh, 3);
-        line(
-            "paper detection 1.5 s old, one step",
-            time_steps(&model, &grid, &mut young.clone(), 100),
-            floor.0,
-        );
-        let cv = ConstantVelocityModel::new(&grid, &params, DT).unwrap();
-        line(
-            "paper full-field step (constant velocity)",
-            time_steps(&cv, &grid, &mut full.clone(), 100),
-            floor.0,
-        );
+    if only == "count" {
+        // One step of each case for an instruction count (valgrind --tool=callgrind
+        // --toggle-collect=*counted_step*): the same figure however busy the machine is.
+        counted_step(&model, &paper, &full);
+        counted_step(&model, &paper, &fresh);
+        return;
     }
-
+    if only.is_empty() || only == "paper" {
+        report("paper full field", &model, &paper, &full, 100);
+        let bilinear = model.clone().with_shift(ShiftScheme::Bilinear);
+        report("paper full field, bilinear", &bilinear, &paper, &full, 100);
+        let cv = ConstantVelocityModel::new(&paper, &params, DT).unwrap();
+        report(
+            "paper full field, constant velocity",
+            &cv,
+            &paper,
+            &full,
+            100,
+        );
+        report("paper fresh detection", &model, &paper, &fresh, 300);
+        report("paper detection 1.5 s old", &model, &paper, &young, 100);
+    }
     if only.is_empty() || only == "large" {
         let grid = large_grid();
         let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
@@ -175,27 +160,9 @@ fn prediction_timings() {
         let mid = spread(&model, &grid, fresh.clone(), 10);
         let full = spread(&model, &grid, mid.clone(), 10);
         assert_eq!(full.window(), grid.full_window());
-        let floor = memcpy_floor(full.mass().len(), 10);
-        line("large memcpy floor (92 MB)", floor, floor.0);
-        line(
-            "large full-field step (PPM)",
-            time_steps(&model, &grid, &mut full.clone(), 6),
-            floor.0,
-        );
-        line(
-            &format!(
-                "large 5 s old ({} x {}), one step",
-                mid.window().nx,
-                mid.window().ny
-            ),
-            time_steps(&model, &grid, &mut mid.clone(), 6),
-            floor.0,
-        );
-        line(
-            "large fresh detection, first step",
-            time_fresh(&model, &grid, &fresh, 100),
-            floor.0,
-        );
+        report("large full field", &model, &grid, &full, 5);
+        report("large detection 5 s old", &model, &grid, &mid, 8);
+        report("large fresh detection", &model, &grid, &fresh, 100);
     }
 }
 
