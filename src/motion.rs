@@ -304,54 +304,88 @@ impl RoboFlagModel {
             let p_keep = (-self.switch_rate * tau).exp();
             let switched = &mut switched[..paths.len()];
             switched.iter_mut().for_each(|s| s.fill(0.0));
-            for k in 0..bins {
-                // One x pass over the layer serves every move that starts from it: the share
-                // 1 - p_s that keeps heading k moves speed*tau along it; each path's share moves
-                // its first leg along it, and where it arrives the headings are pooled (the
-                // switch forgets the old one).
-                moves.clear();
-                moves.push(kin.movement(k, kin.speed * tau, p_keep));
-                moves.extend(
-                    paths
-                        .iter()
-                        .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
-                );
-                let src = &cur[k * n..(k + 1) * n];
-                remap.rows(src, None, window, walls.0, moves, moved, extents);
-                let dst = &mut next[k * n..(k + 1) * n];
-                let (keep, y) = (&moved[0], moves[0].y);
-                remap.columns(keep, window, extents[0], y, dst, walls.1, Write::Set);
-                for (j, pooled) in switched.iter_mut().enumerate() {
-                    let (moved, extent, y) = (&moved[1 + j], extents[1 + j], moves[1 + j].y);
-                    let add = Write::Add;
-                    remap.columns(moved, window, extent, y, pooled, walls.1, add);
+            // Each path's share of every heading moves its first leg along it; where it
+            // arrives the headings are pooled (the switch forgets the old one). One x pass over
+            // a layer serves every path.
+            if !paths.is_empty() {
+                for k in 0..bins {
+                    moves.clear();
+                    moves.extend(
+                        paths
+                            .iter()
+                            .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
+                    );
+                    let src = &cur[k * n..(k + 1) * n];
+                    remap.rows(src, None, window, walls.0, moves, moved, extents);
+                    for (j, pooled) in switched.iter_mut().enumerate() {
+                        let (moved, extent, y) = (&moved[j], extents[j], moves[j].y);
+                        remap.columns(moved, window, extent, y, pooled, walls.1, Write::Add);
+                    }
                 }
             }
+            // Legs between two switches (three-leg paths): a new heading from h(theta | x, y)
+            // of the cell reached, that leg's move along it, pooled again.
             for (path, pooled) in paths.iter().zip(switched.iter_mut()) {
-                for (i, &leg) in path.legs[..path.count].iter().enumerate().skip(1) {
-                    let last = i + 1 == path.count;
-                    if !last {
-                        spare.fill(0.0);
-                    }
-                    // Every later leg: a new heading from h(theta | x, y) of the cell reached,
-                    // and that leg's move along it.
+                for &leg in &path.legs[1..path.count.saturating_sub(1)] {
+                    spare.fill(0.0);
                     for k in 0..bins {
                         let mv = kin.movement(k, kin.speed * leg, 1.0);
-                        let h = self.heading_layer(k);
-                        let weights = Some((h, kin.nx));
+                        let weights = Some((self.heading_layer(k), kin.nx));
                         let one = std::slice::from_ref(&mv);
                         remap.rows(pooled, weights, window, walls.0, one, moved, extents);
-                        let dst = if last {
-                            &mut next[k * n..(k + 1) * n]
-                        } else {
-                            &mut spare[..]
-                        };
-                        let (moved, add) = (&moved[0], Write::Add);
-                        remap.columns(moved, window, extents[0], mv.y, dst, walls.1, add);
+                        remap.columns(
+                            &moved[0],
+                            window,
+                            extents[0],
+                            mv.y,
+                            spare,
+                            walls.1,
+                            Write::Add,
+                        );
                     }
-                    if !last {
-                        std::mem::swap(pooled, spare);
-                    }
+                    std::mem::swap(pooled, spare);
+                }
+            }
+            // Each heading layer of the result, written while it is in cache: the share 1 - p_s
+            // that keeps heading k moves speed*tau along it; then each path's pooled mass takes
+            // heading k with probability h(k | x, y) of the cell reached and moves its last leg
+            // along it.
+            for k in 0..bins {
+                let dst = &mut next[k * n..(k + 1) * n];
+                let keep = kin.movement(k, kin.speed * tau, p_keep);
+                let one = std::slice::from_ref(&keep);
+                remap.rows(
+                    &cur[k * n..(k + 1) * n],
+                    None,
+                    window,
+                    walls.0,
+                    one,
+                    moved,
+                    extents,
+                );
+                remap.columns(
+                    &moved[0],
+                    window,
+                    extents[0],
+                    keep.y,
+                    dst,
+                    walls.1,
+                    Write::Set,
+                );
+                for (path, pooled) in paths.iter().zip(switched.iter()) {
+                    let mv = kin.movement(k, kin.speed * path.legs[path.count - 1], 1.0);
+                    let weights = Some((self.heading_layer(k), kin.nx));
+                    let one = std::slice::from_ref(&mv);
+                    remap.rows(pooled, weights, window, walls.0, one, moved, extents);
+                    remap.columns(
+                        &moved[0],
+                        window,
+                        extents[0],
+                        mv.y,
+                        dst,
+                        walls.1,
+                        Write::Add,
+                    );
                 }
             }
             std::mem::swap(&mut cur, &mut next);
@@ -897,7 +931,9 @@ fn split_shift(d: f64) -> (isize, f64) {
 /// linear (its slope limiter), so it keeps its own formula.
 #[derive(Debug, Clone, Copy)]
 enum Pieces {
-    /// Taps on cells i - 2 ..= i + 2.
+    /// c m_i (bilinear).
+    Uniform(f64),
+    /// Taps on cells i - 2 ..= i + 2 (parabolic).
     Taps([f64; 5]),
     /// Monotonised-central limited linear, with c and k = c (1 - c) / 2.
     Limited { c: f64, k: f64 },
@@ -906,7 +942,7 @@ enum Pieces {
 impl Pieces {
     fn new(scheme: ShiftScheme, c: f64) -> Self {
         match scheme {
-            ShiftScheme::Bilinear => Pieces::Taps([0.0, 0.0, c, 0.0, 0.0]),
+            ShiftScheme::Bilinear => Pieces::Uniform(c),
             ShiftScheme::LinearLimited => Pieces::Limited {
                 c,
                 k: 0.5 * c * (1.0 - c),
@@ -968,6 +1004,10 @@ fn limited_piece(c: f64, k: f64, minus1: f64, m: f64, plus1: f64) -> f64 {
 macro_rules! with_piece {
     ($pieces:expr, |$f:ident| $body:expr) => {
         match $pieces {
+            Pieces::Uniform(c) => {
+                let $f = |_, _, m: f64, _, _| c * m;
+                $body
+            }
             Pieces::Taps(w) => {
                 let $f = |a, b, m, c, d| tapped_piece(&w, a, b, m, c, d);
                 $body
@@ -1414,13 +1454,9 @@ impl Remap {
             return;
         }
         let (nx, len) = (window.nx, window.ny as isize);
-        let (x0, width) = (extent.x0, extent.x1 - extent.x0);
+        let width = extent.x1 - extent.x0;
         let (y0, y1) = (extent.y0 as isize, extent.y1 as isize);
-        let Shift {
-            n,
-            c,
-            pieces: weights,
-        } = shift;
+        let Shift { n, c, .. } = shift;
         let split = (c > 0.0) as isize;
         // Rows first..=last receive mass; what lands beyond the first or last row piles there.
         let (first, last) = (y0 + n, y1 - 1 + n + split);
@@ -1431,15 +1467,55 @@ impl Remap {
         let (lo, hi) = (first.max(0), last.min(len - 1));
         let mut write = write;
         if write == Write::Set {
-            if width == nx && lo <= hi {
-                dst[..lo as usize * nx].fill(0.0);
-                dst[(hi as usize + 1) * nx..].fill(0.0);
+            // Everything the pass does not write is zero.
+            if lo <= hi {
+                let (lo, hi) = (lo as usize, hi as usize);
+                dst[..lo * nx].fill(0.0);
+                dst[(hi + 1) * nx..].fill(0.0);
+                if width < nx {
+                    for row in dst[lo * nx..(hi + 1) * nx].chunks_exact_mut(nx) {
+                        row[..extent.x0].fill(0.0);
+                        row[extent.x1..].fill(0.0);
+                    }
+                }
             } else {
                 dst.fill(0.0);
                 write = Write::Add;
             }
         }
         self.fit(nx);
+        // Strips of columns narrow enough that a strip's cells and pieces stay in the core's
+        // cache between the two phases (a large layer does not).
+        let strip = (STRIP_CELLS / (y1 - y0) as usize).max(16) / 8 * 8;
+        for x in (extent.x0..extent.x1).step_by(strip) {
+            let strip = Extent {
+                x0: x,
+                x1: (x + strip).min(extent.x1),
+                ..extent
+            };
+            self.column_strip(src, window, strip, shift, dst, write);
+        }
+    }
+
+    /// [`Remap::columns`] over the columns of `extent`, with `dst` prepared for `write`.
+    #[inline(always)]
+    fn column_strip(
+        &mut self,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: Shift,
+        dst: &mut [f64],
+        write: Write,
+    ) {
+        let (nx, len) = (window.nx, window.ny as isize);
+        let (x0, width) = (extent.x0, extent.x1 - extent.x0);
+        let (y0, y1) = (extent.y0 as isize, extent.y1 as isize);
+        let Shift {
+            n,
+            c,
+            pieces: weights,
+        } = shift;
         let Remap {
             pieces,
             column_mass,
@@ -1461,27 +1537,30 @@ impl Remap {
         };
         let (below, above) = (&mut pile_below[..width], &mut pile_above[..width]);
         let (mut piled_below, mut piled_above) = (false, false);
-        // Row t of dst takes `value`: written in place inside the window, piled beyond it.
-        let mut put = |t: isize, dst: &mut [f64], value: &dyn Fn(&mut [f64], bool)| {
-            if t < 0 {
-                value(below, !std::mem::replace(&mut piled_below, true));
-            } else if t >= len {
-                value(above, !std::mem::replace(&mut piled_above, true));
-            } else {
-                let start = t as usize * nx + x0;
-                value(&mut dst[start..start + width], write == Write::Set);
-            }
-        };
+        // Where row t of the result goes, and whether it is written (else added): in place
+        // inside the window, onto a pile beyond it.
+        macro_rules! target {
+            ($t:expr) => {{
+                let t: isize = $t;
+                if t < 0 {
+                    (&mut below[..], !std::mem::replace(&mut piled_below, true))
+                } else if t >= len {
+                    (&mut above[..], !std::mem::replace(&mut piled_above, true))
+                } else {
+                    let start = t as usize * nx + x0;
+                    (&mut dst[start..start + width], write == Write::Set)
+                }
+            }};
+        }
         if c == 0.0 {
             for iy in y0..y1 {
                 let m = row(iy);
-                put(iy + n, dst, &|out, set| {
-                    if set {
-                        out.copy_from_slice(m);
-                    } else {
-                        out.iter_mut().zip(m).for_each(|(o, m)| *o += m);
-                    }
-                });
+                let (out, set) = target!(iy + n);
+                if set {
+                    out.copy_from_slice(m);
+                } else {
+                    out.iter_mut().zip(m).for_each(|(o, m)| *o += m);
+                }
             }
         } else {
             // Right pieces of every row, and per column the mass and the pieces' sum.
@@ -1521,20 +1600,18 @@ impl Remap {
             for (iy, r) in (y0..=y1).zip(pieces.chunks_exact(width).chain([zeros])) {
                 let (m, r) = (row(iy), &r[..width]);
                 let (m_before, r_before) = before;
-                put(iy + n, dst, &|out, set| {
-                    let out = &mut out[..width];
-                    if set {
-                        for x in 0..width {
-                            out[x] =
-                                (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);
-                        }
-                    } else {
-                        for x in 0..width {
-                            out[x] +=
-                                (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);
-                        }
+                let (out, set) = target!(iy + n);
+                let out = &mut out[..width];
+                let (m_before, r_before) = (&m_before[..width], &r_before[..width]);
+                if set {
+                    for x in 0..width {
+                        out[x] = (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);
                     }
-                });
+                } else {
+                    for x in 0..width {
+                        out[x] += (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);
+                    }
+                }
                 before = (m, r);
             }
         }
@@ -1547,6 +1624,10 @@ impl Remap {
         }
     }
 }
+
+/// Cells (rows times columns) of one strip of the y pass: its cells and pieces, 16 kB each per
+/// thousand, stay within a core's 512 kB cache between the pass's two phases.
+const STRIP_CELLS: usize = 16 * 1024;
 
 /// How the y pass writes its destination layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
