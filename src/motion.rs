@@ -1127,6 +1127,15 @@ fn restore_first_moment(c: f64, mass: f64, pieces: f64) -> (f64, f64) {
     }
 }
 
+/// From the first to one past the last non-zero value of `values`, or `None` when all are zero.
+/// (Not inlined: in the large loops it is called from, its counters would live in memory.)
+#[inline(never)]
+fn span(values: &[f64]) -> Option<(usize, usize)> {
+    let a = values.iter().position(|&m| m != 0.0)?;
+    let b = values.iter().rposition(|&m| m != 0.0)? + 1;
+    Some((a, b))
+}
+
 /// The sum of `values` in eight running partial sums (so the loop vectorises and does not wait
 /// on one chain of additions), added at the end.
 #[inline(always)]
@@ -1356,17 +1365,19 @@ impl Remap {
             }
             // Only the cells from the first to the last with mass move anything; the two cells
             // either side of them (zero) complete the stencils.
-            let Some(a) = inner.iter().position(|&m| m != 0.0) else {
+            // (Mass is never negative, so a row whose sum is zero is empty.)
+            let mass = sum(inner);
+            debug_assert!(inner.iter().all(|&m| m >= 0.0), "negative mass");
+            let span = if mass == 0.0 { None } else { span(inner) };
+            let Some((a, b)) = span else {
                 for out in outs[..moves.len()].iter_mut() {
                     out[iy * nx..(iy + 1) * nx].fill(0.0);
                 }
                 continue;
             };
-            let b = inner.iter().rposition(|&m| m != 0.0).map_or(a, |i| i + 1);
             let len = b - a;
             let q = &padded[a..b + 4];
             let mid = &q[2..len + 2];
-            let mass = sum(mid);
             for (j, mv) in moves.iter().enumerate() {
                 let out = &mut outs[j][iy * nx..(iy + 1) * nx];
                 let Shift { n, c, pieces } = mv.x;

@@ -138,6 +138,10 @@ fn prediction_timings() {
         counted_step(&model, &paper, &fresh);
         return;
     }
+    if only == "fresh" {
+        report("paper fresh detection", &model, &paper, &fresh, 20000);
+        return;
+    }
     if only.is_empty() || only == "paper" {
         report("paper full field", &model, &paper, &full, 100);
         let bilinear = model.clone().with_shift(ShiftScheme::Bilinear);
