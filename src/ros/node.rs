@@ -3,7 +3,7 @@
 //!
 //! One task on a current-thread tokio runtime selects over the signals, `/clock`, the pose and
 //! detection subscriptions, the prediction timer and the diagnostics timer, and hands each event
-//! to [`Probmap`], which owns the estimator and every output buffer: no locks around the math,
+//! to `Probmap`, which owns the estimator and every output buffer: no locks around the math,
 //! no copies of the state. The parameter services ([`ParameterServices`]) run beside it as a
 //! second task on the same thread; they only read the parameters the node started with.
 //!
@@ -20,6 +20,15 @@
 //! - within an accepted scan, a detection with a non-finite position, a bad quaternion, or a
 //!   position outside the field is rejected alone; the others are applied, and the scan's
 //!   negative information with them. An empty scan is negative information only.
+//!
+//! Every scan needs the vehicle pose at its stamp, a map-frame one too (the sensor cone);
+//! the pose is interpolated in the history, or the newest one held for [`POSE_HOLD`]. The status
+//! of a detection rejected before the transform carries x, y, yaw as received (in its frame).
+//!
+//! Time: ROS time is the system clock, or with `use_sim_time` the latest `/clock` (the first
+//! one starts the estimator and the timer; a jump back restarts both and clears the pose
+//! history). The timer predicts to "now" every dt of ROS time and publishes the maps, stamped
+//! with the beliefs' time; so does every applied scan.
 
 use std::net::Ipv4Addr;
 use std::sync::Arc;
@@ -39,7 +48,7 @@ use crate::estimator::{Decision, DecisionKind, Estimator, Scan};
 use crate::ros::clock::{
     secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase, NANOS_PER_SEC,
 };
-use crate::ros::convert::{self, InputError};
+use crate::ros::convert::{self, ObstacleView};
 use crate::ros::msg::{
     Clock, DiagnosticArray, DiagnosticStatus, Float32MultiArray, KeyValue, MarkerArray,
     OccupancyGrid, PoseArray, PoseStamped, RosMessage, Time,
@@ -346,6 +355,16 @@ struct Health {
     last_refusal: Option<(Instant, String)>,
 }
 
+/// A scan ready for the estimator.
+struct PreparedScan {
+    /// The valid detections, in the map frame, with the vehicle pose at the stamp.
+    scan: Scan,
+    /// The message index of each detection of `scan`.
+    index: Vec<usize>,
+    /// Decisions for the detections the node rejected alone (message indices).
+    rejected: Vec<Decision>,
+}
+
 /// How a scan was refused.
 enum Refusal {
     /// Counted as rejected.
@@ -371,6 +390,7 @@ struct Probmap {
     health: Health,
     map_buf: Vec<f64>,
     threshold: f64,
+    health_name: String,
 }
 
 impl Probmap {
@@ -383,7 +403,7 @@ impl Probmap {
     fn start_at(&mut self, t: Nanos) -> Result<(), ConfigError> {
         self.estimator = Estimator::new(self.settings.estimator.clone(), 0.0)?;
         self.timebase = TimeBase { epoch: t };
-        self.ticker = Some(Ticker::new(t, convert_dt(self.settings.estimator.dt)));
+        self.ticker = Some(Ticker::new(t, period_of_dt(self.settings.estimator.dt)));
         self.poses.clear();
         Ok(())
     }
@@ -429,7 +449,7 @@ impl Probmap {
         self.counters.poses_received += 1;
         let result = if msg.header.frame_id != self.settings.frame_id {
             Err(format!(
-                "Pose in frame {:?}, not the map frame {:?}",
+                "Pose refused: frame {:?} is not the map frame {:?}",
                 msg.header.frame_id, self.settings.frame_id
             ))
         } else {
@@ -465,54 +485,52 @@ impl Probmap {
             self.note_refusal("scan_flood", &reason);
             return;
         }
-        match self.prepare_scan(&msg) {
-            Err(refusal) => self.refuse_scan(&msg, refusal),
-            Ok((scan, index, mut rejected)) => match self.estimator.apply_scan(&scan) {
-                Ok(mut decisions) => {
-                    for d in &mut decisions {
-                        d.detection_index = index[d.detection_index];
-                    }
-                    let refused_alone = rejected.len();
-                    decisions.append(&mut rejected);
-                    decisions.sort_by_key(|d| d.detection_index);
-                    self.counters.scans_applied += 1;
-                    let rejected_total = decisions
-                        .iter()
-                        .filter(|d| d.kind == DecisionKind::Rejected)
-                        .count();
-                    self.counters.detections_rejected += rejected_total as u64;
-                    self.counters.detections_applied += (decisions.len() - rejected_total) as u64;
-                    self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
-                    self.health.scan_update_last = started.elapsed().as_secs_f64();
-                    if refused_alone > 0 {
-                        let first = decisions
-                            .iter()
-                            .find_map(|d| d.reason.clone())
-                            .unwrap_or_default();
-                        self.note_refusal(
-                            "detection",
-                            &format!("{refused_alone} detection(s) rejected: {first}"),
-                        );
-                    }
-                    self.publish_association(msg.header.stamp, &decisions);
-                    self.publish_maps();
-                }
-                Err(e @ ScanError::TooOld { .. }) => self.refuse_scan(
-                    &msg,
-                    Refusal::Stale("scan_stale", format!("Scan dropped: {e}")),
-                ),
-                Err(e) => self.refuse_scan(
-                    &msg,
-                    Refusal::Rejected("scan", format!("Scan refused: {e}")),
-                ),
-            },
+        let prepared = match self.prepare_scan(&msg) {
+            Ok(prepared) => prepared,
+            Err(refusal) => return self.refuse_scan(&msg, refusal),
+        };
+        let mut decisions = match self.estimator.apply_scan(&prepared.scan) {
+            Ok(decisions) => decisions,
+            Err(e @ ScanError::TooOld { .. }) => {
+                let reason = format!("Scan dropped: {e}");
+                return self.refuse_scan(&msg, Refusal::Stale("scan_stale", reason));
+            }
+            Err(e) => {
+                let reason = format!("Scan refused: {e}");
+                return self.refuse_scan(&msg, Refusal::Rejected("scan", reason));
+            }
+        };
+        // Back to the message's indices, with the detections the node rejected alone.
+        for d in &mut decisions {
+            d.detection_index = prepared.index[d.detection_index];
         }
+        decisions.extend(prepared.rejected);
+        decisions.sort_by_key(|d| d.detection_index);
+
+        self.counters.scans_applied += 1;
+        let rejected: Vec<&Decision> = decisions
+            .iter()
+            .filter(|d| d.kind == DecisionKind::Rejected)
+            .collect();
+        self.counters.detections_rejected += rejected.len() as u64;
+        self.counters.detections_applied += (decisions.len() - rejected.len()) as u64;
+        if let Some(first) = rejected.first() {
+            let reason = format!(
+                "{} detection(s) of a scan rejected: {}",
+                rejected.len(),
+                first.reason.as_deref().unwrap_or("no reason given")
+            );
+            self.note_refusal("detection", &reason);
+        }
+        self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
+        self.health.scan_update_last = started.elapsed().as_secs_f64();
+        self.publish_association(msg.header.stamp, &decisions);
+        self.publish_maps();
     }
 
-    /// The scan in the map frame, the message index of each of its detections, and the
-    /// detections rejected alone; or why the whole scan is refused.
-    #[allow(clippy::type_complexity)]
-    fn prepare_scan(&self, msg: &PoseArray) -> Result<(Scan, Vec<usize>, Vec<Decision>), Refusal> {
+    /// The scan in the map frame with the detections the node rejected alone, or why the whole
+    /// scan is refused.
+    fn prepare_scan(&self, msg: &PoseArray) -> Result<PreparedScan, Refusal> {
         let Some(now) = self.clock.now().filter(|_| self.ticker.is_some()) else {
             return Err(Refusal::Rejected(
                 "scan",
@@ -568,7 +586,11 @@ impl Probmap {
                     detections.push(d);
                     index.push(i);
                 }
-                Err(e) => rejected.push(self.rejected(i, raw_detection(p), reason_of(&e))),
+                Err(e) => rejected.push(self.rejected(
+                    i,
+                    convert::detection_as_received(p),
+                    e.to_string(),
+                )),
             }
         }
         let scan = Scan {
@@ -576,7 +598,11 @@ impl Probmap {
             vehicle,
             detections,
         };
-        Ok((scan, index, rejected))
+        Ok(PreparedScan {
+            scan,
+            index,
+            rejected,
+        })
     }
 
     fn refuse_scan(&mut self, msg: &PoseArray, refusal: Refusal) {
@@ -595,7 +621,7 @@ impl Probmap {
             .poses
             .iter()
             .enumerate()
-            .map(|(i, p)| self.rejected(i, raw_detection(p), reason.clone()))
+            .map(|(i, p)| self.rejected(i, convert::detection_as_received(p), reason.clone()))
             .collect();
         self.note_refusal(kind, &reason);
         self.publish_association(msg.header.stamp, &decisions);
@@ -610,7 +636,7 @@ impl Probmap {
             obstacle: None,
             threshold: self.threshold,
             best: None,
-            p_best: 0.0,
+            p_best: f64::NAN,
             scores: Vec::new(),
             detected_before: self.estimator.tracks().len(),
             p_error: f64::NAN,
@@ -718,7 +744,7 @@ impl Probmap {
         }
         convert::fill_obstacle_markers(
             grid,
-            self.estimator.tracks(),
+            self.estimator.tracks().iter().map(ObstacleView::from),
             stamp,
             &s.frame_id,
             self.outputs.markers.msg_mut(),
@@ -817,7 +843,7 @@ impl Probmap {
         h.step_sum = 0.0;
         h.steps = 0;
 
-        let name = format!("{}: health", self.log.name);
+        let name = self.health_name.clone();
         let frame = self.settings.frame_id.clone();
         let msg = self.outputs.diagnostics.msg_mut();
         convert::set_header(&mut msg.header, stamp, &frame);
@@ -845,22 +871,8 @@ impl Probmap {
 }
 
 /// dt (s) as the timer period (ns), at least 1 ns.
-fn convert_dt(dt: f64) -> Nanos {
+fn period_of_dt(dt: f64) -> Nanos {
     crate::ros::clock::nanos_from_secs(dt).max(1)
-}
-
-/// A detection as received (for the status of a rejected one): position and yaw as given,
-/// NaN where they cannot be read.
-fn raw_detection(p: &crate::ros::msg::Pose) -> Detection {
-    Detection {
-        x: p.position.x,
-        y: p.position.y,
-        yaw: p.orientation.yaw(),
-    }
-}
-
-fn reason_of(e: &InputError) -> String {
-    e.to_string()
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1007,6 +1019,7 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
         counters: Counters::default(),
         health: Health::default(),
         threshold,
+        health_name: format!("{}: health", fqn.trim_start_matches('/')),
         settings,
     };
     let startup = format!(
@@ -1044,11 +1057,8 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
             biased;
             _ = sigint.recv() => break "SIGINT",
             _ = sigterm.recv() => break "SIGTERM",
-            r = async { clock_sub.as_ref().expect("guarded").async_take().await },
-                if clock_sub.is_some() => match r {
-                Ok((msg, _)) => probmap.on_clock(msg),
-                Err(e) => probmap.on_malformed("/clock", e),
-            },
+            // Inputs before /clock: a pose or scan already received is applied before ROS time,
+            // and the timer with it, moves past its stamp (else a busy node drops it as stale).
             r = pose_sub.async_take() => match r {
                 Ok((msg, _)) => probmap.on_pose(msg),
                 Err(e) => probmap.on_malformed("pose", e),
@@ -1056,6 +1066,11 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
             r = scan_sub.async_take() => match r {
                 Ok((msg, _)) => probmap.on_scan(msg),
                 Err(e) => probmap.on_malformed("detections", e),
+            },
+            r = async { clock_sub.as_ref().expect("guarded").async_take().await },
+                if clock_sub.is_some() => match r {
+                Ok((msg, _)) => probmap.on_clock(msg),
+                Err(e) => probmap.on_malformed("/clock", e),
             },
             _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
                 if next_tick.is_some() => probmap.maybe_tick(),
