@@ -2170,10 +2170,72 @@ mod tests {
                 walls,
                 Write::Set,
             );
-            remap.columns(&outs[0], window, full, mv.y, &mut whole, walls, Write::Add);
+            // (The whole window's edge rows are empty, but as far as the pass knows its mass
+            // could reach past them: walls there.)
+            let edges = (true, true);
+            remap.columns(&outs[0], window, full, mv.y, &mut whole, edges, Write::Add);
             assert_eq!(skipped, whole);
             let total: f64 = whole.iter().sum();
             assert!((total - 0.8 * layer.iter().sum::<f64>()).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_avx2_build_gives_the_portable_builds_bits() {
+        // Rust never fuses a multiply and an add on its own, so the AVX2 build of the passes
+        // does the same operations in the same order as the portable one; this also runs the
+        // portable one on a machine that would otherwise always take the AVX2 path.
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            nx: 23,
+            ny: 17,
+        };
+        let mut layer: Vec<f64> = (0..window.cells())
+            .map(|i| ((i * 7919) % 101) as f64 * 0.01)
+            .collect();
+        layer[..40].iter_mut().for_each(|m| *m = 0.0);
+        let h: Vec<f64> = (0..window.cells())
+            .map(|i| 0.2 + (i % 13) as f64 * 0.05)
+            .collect();
+        let full = Extent {
+            x0: 0,
+            x1: 23,
+            y0: 0,
+            y1: 17,
+        };
+        for scheme in [
+            ShiftScheme::Parabolic,
+            ShiftScheme::LinearLimited,
+            ShiftScheme::Bilinear,
+        ] {
+            let moves = [
+                Move::new(scheme, (1.3, -2.6), 0.7),
+                Move::new(scheme, (-0.4, 0.0), 0.3),
+            ];
+            let walls = (true, true);
+            let mut remap = Remap::default();
+            let (mut fast, mut portable) = (vec![vec![0.0; 391]; 2], vec![vec![0.0; 391]; 2]);
+            let (mut e1, mut e2) = ([Extent::EMPTY; 2], [Extent::EMPTY; 2]);
+            let weights = Some((&h[..], 23));
+            remap.rows(&layer, weights, window, walls, &moves, &mut fast, &mut e1);
+            remap.rows_body(
+                &layer,
+                weights,
+                window,
+                walls,
+                &moves,
+                &mut portable,
+                &mut e2,
+            );
+            assert_eq!((&fast, e1), (&portable, e2), "{scheme:?} x pass");
+            for write in [Write::Set, Write::Add] {
+                let (mut a, mut b) = (layer.clone(), layer.clone());
+                let y = moves[0].y;
+                remap.columns(&fast[0], window, full, y, &mut a, walls, write);
+                remap.columns_body(&fast[0], window, full, y, &mut b, walls, write);
+                assert_eq!(a, b, "{scheme:?} y pass");
+            }
         }
     }
 

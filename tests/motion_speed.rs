@@ -170,6 +170,137 @@ fn prediction_timings() {
     }
 }
 
+/// `count` beliefs detected at staggered times over the last 10 s (obstacle i seen 10 i /
+/// (count - 1) s ago, at a seeded place and heading), predicted to now.
+fn staggered(model: &dyn MotionModel, grid: &Grid, count: usize) -> Vec<Belief> {
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..count)
+        .map(|i| {
+            let x = grid.origin_x + grid.length() * (0.1 + 0.8 * uniform());
+            let y = grid.origin_y + grid.width() * (0.1 + 0.8 * uniform());
+            let steps = (20.0 * i as f64 / (count - 1) as f64).round() as usize;
+            spread(model, grid, detection(grid, x, y, TAU * uniform()), steps)
+        })
+        .collect()
+}
+
+/// Best and median of `runs` ticks (ms): every belief predicted by dt, on `threads` threads
+/// (beliefs dealt out in turn), then Map_T fused; each run from clones made outside the timing.
+fn time_tick(
+    model: &dyn MotionModel,
+    grid: &Grid,
+    beliefs: &[Belief],
+    threads: usize,
+    runs: usize,
+) -> ((f64, f64), (f64, f64)) {
+    let mut map = Vec::new();
+    let mut fuse_times = Vec::new();
+    let predict = best_of(
+        runs,
+        || beliefs.to_vec(),
+        |beliefs| {
+            std::thread::scope(|scope| {
+                let mut shares: Vec<Vec<&mut Belief>> = (0..threads).map(|_| Vec::new()).collect();
+                for (i, b) in beliefs.iter_mut().enumerate() {
+                    shares[i % threads].push(b);
+                }
+                for share in shares {
+                    scope.spawn(move || {
+                        for b in share {
+                            model.predict(grid, b, DT);
+                        }
+                    });
+                }
+            });
+            let start = Instant::now();
+            probmap::map::fused_map(grid, beliefs.iter(), 0, None, &mut map);
+            fuse_times.push(start.elapsed().as_secs_f64() * 1e3);
+        },
+    );
+    fuse_times.sort_by(f64::total_cmp);
+    (predict, (fuse_times[0], fuse_times[runs / 2]))
+}
+
+#[test]
+#[ignore = "timing harness, run by hand"]
+fn tick_timings() {
+    let params = MotionParams::default();
+    let only = std::env::var("PROBMAP_TIMING_ONLY").unwrap_or_default();
+    let cases = [
+        ("paper", Grid::paper(), 8, 20),
+        ("large", large_grid(), 32, 3),
+    ];
+    for (name, grid, count, runs) in cases {
+        if !(only.is_empty() || only == name) {
+            continue;
+        }
+        let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
+        let beliefs = staggered(&model, &grid, count);
+        let cells: usize = beliefs.iter().map(|b| b.mass().len()).sum();
+        if std::env::var("PROBMAP_TIMING_SUPPORT").is_ok() {
+            // How much of each window would an epsilon cut keep: the bounding box of the (x, y)
+            // cells whose marginal exceeds eps, and the mass outside it.
+            for eps in [1e-15, 1e-12, 1e-9] {
+                let (mut kept, mut dropped) = (0usize, 0.0f64);
+                for b in &beliefs {
+                    let w = b.window();
+                    let m = b.xy_marginal();
+                    let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+                    for iy in 0..w.ny {
+                        for ix in 0..w.nx {
+                            if m[iy * w.nx + ix] > eps {
+                                (x0, x1, y0, y1) =
+                                    (x0.min(ix), x1.max(ix + 1), y0.min(iy), y1.max(iy + 1));
+                            }
+                        }
+                    }
+                    kept += (x1 - x0) * (y1 - y0) * grid.heading_bins;
+                    let inside: f64 = (y0..y1)
+                        .flat_map(|iy| (x0..x1).map(move |ix| (ix, iy)))
+                        .map(|(ix, iy)| m[iy * w.nx + ix])
+                        .sum();
+                    dropped = dropped.max(1.0 - inside);
+                }
+                println!("{name}: cells of marginal > {eps:e}: bounding boxes hold {:.1}% of the windows' cells; largest mass outside {dropped:.1e}", 100.0 * kept as f64 / cells as f64);
+            }
+        }
+        let bytes = cells as f64 * 8.0 / 1e6;
+        let src: Vec<f64> = vec![0.5; cells];
+        let mut dst = vec![0.0; cells];
+        let floor = best_of(runs.max(5), || (), |_| dst.copy_from_slice(black_box(&src)));
+        println!(
+            "{name}: {count} beliefs, {bytes:.1} MB of mass, memcpy floor {:.3} ms",
+            floor.0
+        );
+        if std::env::var("PROBMAP_TIMING_EACH").is_ok() {
+            for b in &beliefs {
+                let (best, _) = best_of(runs, || b.clone(), |b| model.predict(&grid, b, DT));
+                let w = b.window();
+                let n = b.mass().len();
+                println!(
+                    "  {:>3} x {:<3} {best:>9.3} ms  {:>5.1} ns/cell",
+                    w.nx,
+                    w.ny,
+                    best * 1e6 / n as f64
+                );
+            }
+        }
+        for threads in [1, 2] {
+            let ((best, median), (fuse, _)) = time_tick(&model, &grid, &beliefs, threads, runs);
+            println!(
+                "  {threads} thread(s): predict all best {best:.3} ms (median {median:.3}), {:.1}x floor; fuse {fuse:.3} ms",
+                best / floor.0
+            );
+        }
+    }
+}
+
 /// Every model variant the crate offers, by name.
 fn variants(grid: &Grid) -> Vec<(String, Box<dyn MotionModel>)> {
     let quiet = MotionParams::default();
