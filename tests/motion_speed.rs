@@ -99,7 +99,7 @@ fn report(what: &str, model: &dyn MotionModel, grid: &Grid, belief: &Belief, run
     );
     let w = belief.window();
     println!(
-        "{what:<40} {:>3} x {:<3} best {best:>9.3} ms  median {median:>9.3} ms  floor {floor:>7.3} ms  {:>6.1}x",
+        "{what:<40} {:>3} x {:<3} best {best:>9.3} ms  median {median:>9.3} ms  floor {floor:>8.4} ms  {:>6.1}x",
         w.nx,
         w.ny,
         best / floor
