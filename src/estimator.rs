@@ -19,6 +19,33 @@
 //! 6. with `negative_information`, every obstacle in D not detected in the scan has its mass in
 //!    the cone lowered by the factor (1 - P_d * coverage).
 //!
+//! Prediction, one step of at most dt (MODEL.md "Time"), for every belief of D: the motion
+//! model's step (eq. 2), then the belief's support is trimmed: edge rows and columns of its
+//! window are dropped, lightest first, while the mass dropped in the step stays at most
+//! [`EstimatorTuning::support_epsilon`] (1e-12 by default); the belief is renormalised and the
+//! mass dropped is added to [`ScanStats::trimmed_mass`] and to the obstacle's
+//! [`Estimator::trimmed_mass`], so none is lost silently. The motion model grows a window by
+//! the step's whole margin (reach rounded up, plus a cell per leg); trimming takes back what the
+//! mass did not fill, so a window follows the support rather than its bounding growth.
+//!
+//! A jump longer than [`EstimatorTuning::max_prediction_horizon`] (120 s by default) is not
+//! predicted step by step: every belief of D becomes the model's long-run belief
+//! ([`Estimator::long_run_belief`]). Prediction is a Markov kernel P and the long-run belief pi
+//! is its fixed point, pi P = pi, so total variation to pi never grows under P:
+//! ||b P - pi|| = ||(b - pi) P|| <= ||b - pi||. After the horizon H, every belief is therefore at
+//! most TV(b P^(H/dt), pi) from pi for the rest of the jump: on the paper's field, from the
+//! slowest start we found (a point mass in a corner, heading out of the field) that is 2.3e-9 at
+//! 120 s (`tests/estimator_tick.rs`). A jump thus costs at most H/dt steps of every belief, or
+//! (beyond H) the one-off H/dt steps of one belief that computes pi; an absurd stamp (hours
+//! ahead) cannot hang the caller. Beliefs reach pi faster on smaller fields and slower on larger
+//! ones: the e-folding time is about 5.8 s on the paper's 60 x 40 m at 5 m/s.
+//!
+//! The phases that touch every belief (prediction, negative information) and the p_i of every
+//! obstacle for one detection run across the cores with rayon when the state cells they touch
+//! reach [`EstimatorTuning::parallel_min_cells`]; below that the thread hand-off costs more than
+//! it saves, and they run on the caller's thread. Each belief is computed the same way on any
+//! thread, so the results are bit for bit those of the serial path (`tests/estimator_tick.rs`).
+//!
 //! Deferred confirmation (`confirm_new_after` = N > 1, the paper's remedy for false alarms,
 //! section 4.2), as we read it: a detection declared new starts a *tentative* obstacle (decision
 //! [`DecisionKind::Tentative`]). A tentative obstacle is in D like any other (it is scored, can be
@@ -28,12 +55,16 @@
 //! dropped after N scans however the vehicle moves. N = 1 is the paper: new obstacles are
 //! confirmed at once and the decision is [`DecisionKind::New`].
 
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
 use crate::association::{
     associate, p_error_matched, p_error_new, score, AssociationSpace, Choice, ErrorProbability,
 };
 use crate::belief::Belief;
 use crate::error::{ConfigError, ScanError};
-use crate::grid::{Grid, Pose2};
+use crate::grid::{Grid, Pose2, Window};
 use crate::map::{self, Footprint};
 use crate::motion::{self, MotionModel, MotionParams};
 use crate::sensor::{
@@ -42,6 +73,72 @@ use crate::sensor::{
 
 /// Prediction steps shorter than this (s) only advance the clock: they would move no mass.
 const MIN_STEP: f64 = 1e-9;
+
+/// The long-run belief is taken as reached when one step of dt changes it by less than this in
+/// total variation (at the paper's scale the change then shrinks by about a fifth a step, so
+/// what is left to pi is a few times this).
+const LONG_RUN_TOLERANCE: f64 = 1e-12;
+
+/// How the estimator spends its work. None of it changes the paper's math beyond the stated
+/// epsilon; the defaults suit both the paper's field and a 400 x 400 one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorTuning {
+    /// State cells (beliefs' cells, or likelihood cells times obstacles for the p_i) a phase
+    /// must touch before it is split across the cores (default 200 000; `usize::MAX`: never,
+    /// 0: always). Measured on 2 cores: see `examples/estimator_scale.rs`.
+    pub parallel_min_cells: usize,
+    /// Most probability mass a belief's support trimming may drop per prediction step
+    /// (default 1e-12; 0 disables trimming). At most 1e-6.
+    pub support_epsilon: f64,
+    /// Longest jump (s) predicted step by step (default 120 s); a longer one makes every belief
+    /// the model's long-run belief. See the module docs for why that is sound.
+    pub max_prediction_horizon: f64,
+}
+
+impl Default for EstimatorTuning {
+    fn default() -> Self {
+        Self {
+            parallel_min_cells: 200_000,
+            support_epsilon: 1e-12,
+            max_prediction_horizon: 120.0,
+        }
+    }
+}
+
+impl EstimatorTuning {
+    /// Checks the numbers: the epsilon finite in [0, 1e-6], the horizon finite and positive.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let eps = self.support_epsilon;
+        if !eps.is_finite() {
+            return Err(ConfigError::NotFinite {
+                name: "support_epsilon",
+                value: eps,
+            });
+        }
+        if !(0.0..=1e-6).contains(&eps) {
+            return Err(ConfigError::OutOfRange {
+                name: "support_epsilon",
+                value: eps,
+                min: 0.0,
+                max: 1e-6,
+            });
+        }
+        let horizon = self.max_prediction_horizon;
+        if !horizon.is_finite() {
+            return Err(ConfigError::NotFinite {
+                name: "max_prediction_horizon",
+                value: horizon,
+            });
+        }
+        if horizon <= 0.0 {
+            return Err(ConfigError::NotPositive {
+                name: "max_prediction_horizon",
+                value: horizon,
+            });
+        }
+        Ok(())
+    }
+}
 
 /// Everything the estimator is built from; the fields mirror the node's parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -261,9 +358,9 @@ pub struct Sightings {
     pub missed: usize,
 }
 
-/// What the estimator has done with the scans it applied (refused scans are the caller's to
-/// count: refusing leaves the state untouched).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// What the estimator has done: the scans it applied (refused scans are the caller's to count:
+/// refusing leaves the state untouched) and its predictions.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ScanStats {
     /// Scans applied.
     pub scans_applied: u64,
@@ -280,19 +377,55 @@ pub struct ScanStats {
     pub negative_updates_refused: u64,
     /// Tentative obstacles dropped back to D^c unconfirmed.
     pub tentative_dropped: u64,
+    /// Prediction steps taken, one belief one step (those computing the long-run belief
+    /// included).
+    pub prediction_steps: u64,
+    /// Prediction steps after which a belief's window was trimmed.
+    pub support_trims: u64,
+    /// Probability mass dropped by support trimming, summed over every belief and step (each
+    /// step's share taken of a belief of mass 1, before it was renormalised).
+    pub trimmed_mass: f64,
+    /// Jumps longer than `max_prediction_horizon` that made every belief the long-run belief.
+    pub long_run_jumps: u64,
 }
 
 /// The estimator state: D with its beliefs, D^c implicit and uniform.
+///
+/// Cloning copies every belief (the motion model is shared): a snapshot to replay from.
+#[derive(Clone)]
 pub struct Estimator {
     config: EstimatorConfig,
-    motion: Box<dyn MotionModel>,
+    motion: Arc<dyn MotionModel>,
     footprint: Option<Footprint>,
     time: f64,
     /// D, sorted by id.
     tracks: Vec<Track>,
     /// Sightings of obstacle id at index id - 1 (meaningful while id is in D).
     sightings: Vec<Sightings>,
+    /// Mass trimmed from obstacle id's support since it entered D, at index id - 1.
+    trimmed: Vec<f64>,
     stats: ScanStats,
+    tuning: EstimatorTuning,
+    /// The model's long-run belief, computed on first need.
+    long_run: Option<Arc<Belief>>,
+    /// Buffers reused from tick to tick, so that a tick allocates as little as it can.
+    work: Work,
+}
+
+/// The estimator's reusable buffers; their contents never outlive a call.
+#[derive(Debug, Clone, Default)]
+struct Work {
+    /// Mass trimmed from each track in the current step (`None`: window kept), by position in
+    /// `tracks`.
+    trimmed: Vec<Option<f64>>,
+    /// The scan's usable detections, by index in the scan.
+    usable: Vec<usize>,
+    /// p_i rows, one per usable detection (only the first `usable.len()` are meaningful).
+    rows: Vec<Vec<f64>>,
+    /// Whether each track was detected in the scan, by position in `tracks`.
+    detected: Vec<bool>,
+    /// New obstacles of the scan.
+    new_tracks: Vec<Track>,
 }
 
 impl std::fmt::Debug for Estimator {
@@ -320,17 +453,87 @@ impl Estimator {
                 value: start,
             });
         }
-        let motion = motion::build(&config.grid, &config.motion, config.dt)?;
+        let motion = Arc::from(motion::build(&config.grid, &config.motion, config.dt)?);
         let footprint = Footprint::disc(&config.grid, config.obstacle_radius);
+        let l = config.obstacle_count;
         Ok(Self {
-            sightings: vec![Sightings::default(); config.obstacle_count],
+            sightings: vec![Sightings::default(); l],
+            trimmed: vec![0.0; l],
             config,
             motion,
             footprint,
             time: start,
-            tracks: Vec::new(),
+            tracks: Vec::with_capacity(l),
             stats: ScanStats::default(),
+            tuning: EstimatorTuning::default(),
+            long_run: None,
+            work: Work {
+                trimmed: Vec::with_capacity(l),
+                detected: Vec::with_capacity(l),
+                new_tracks: Vec::with_capacity(l),
+                ..Work::default()
+            },
         })
+    }
+
+    /// An estimator whose detected set D is `tracks` at time `time` (s), every other obstacle
+    /// undetected: a state saved or built elsewhere (benchmarks, replays), loaded as it is.
+    ///
+    /// Each track counts as seen once and missed never since; every belief is taken to hold
+    /// for `time`. Refused (`Invalid`, naming `tracks`) when an id is outside 1..=l or held
+    /// twice, or a belief does not fit the grid (heading bins, window) or has no mass.
+    pub fn with_tracks(
+        config: EstimatorConfig,
+        time: f64,
+        mut tracks: Vec<Track>,
+    ) -> Result<Self, ConfigError> {
+        let mut estimator = Self::new(config, time)?;
+        let grid = estimator.grid();
+        let invalid = |reason: String| ConfigError::Invalid {
+            name: "tracks",
+            reason,
+        };
+        tracks.sort_by_key(|t| t.id);
+        for (i, track) in tracks.iter().enumerate() {
+            let (id, b) = (track.id, &track.belief);
+            if !(1..=estimator.config.obstacle_count).contains(&id) {
+                return Err(invalid(format!(
+                    "Obstacle id {id} is not in 1..={}",
+                    estimator.config.obstacle_count
+                )));
+            }
+            if i > 0 && tracks[i - 1].id == id {
+                return Err(invalid(format!("Obstacle id {id} is given twice")));
+            }
+            let w = b.window();
+            if b.heading_bins() != grid.heading_bins
+                || w.nx == 0
+                || w.ny == 0
+                || w.x1() > grid.nx
+                || w.y1() > grid.ny
+            {
+                return Err(invalid(format!(
+                    "Obstacle {id}'s belief ({w:?}, {} heading bins) does not fit the grid",
+                    b.heading_bins()
+                )));
+            }
+            let total = b.total();
+            if !(total.is_finite() && total > 0.0) {
+                return Err(invalid(format!(
+                    "Obstacle {id}'s belief has no mass (total {total})"
+                )));
+            }
+        }
+        let confirm_after = estimator.config.confirm_new_after;
+        for track in &mut tracks {
+            track.belief.time = time;
+            estimator.sightings[track.id - 1] = Sightings {
+                detections: if track.confirmed { confirm_after } else { 1 },
+                missed: 0,
+            };
+        }
+        estimator.tracks.extend(tracks);
+        Ok(estimator)
     }
 
     /// The configuration it was built from.
@@ -368,9 +571,28 @@ impl Estimator {
         self.config.obstacle_count - self.tracks.len()
     }
 
-    /// Counts of what the applied scans did.
+    /// Counts of what the estimator has done (scans, prediction, support trimming).
     pub fn stats(&self) -> ScanStats {
         self.stats
+    }
+
+    /// Mass trimmed from obstacle `id`'s support since it entered D (see the module docs),
+    /// while it is in D.
+    pub fn trimmed_mass(&self, id: usize) -> Option<f64> {
+        self.track(id).map(|t| self.trimmed[t.id - 1])
+    }
+
+    /// How the work is spent.
+    pub fn tuning(&self) -> EstimatorTuning {
+        self.tuning
+    }
+
+    /// Sets how the work is spent, checked first ([`EstimatorTuning::validate`]); a cached
+    /// long-run belief is kept (it does not depend on the tuning but for its step count).
+    pub fn set_tuning(&mut self, tuning: EstimatorTuning) -> Result<(), ConfigError> {
+        tuning.validate()?;
+        self.tuning = tuning;
+        Ok(())
     }
 
     /// The motion model in use.
@@ -378,30 +600,118 @@ impl Estimator {
         self.motion.as_ref()
     }
 
+    /// Whether a phase touching `cells` state cells is worth splitting across the cores.
+    fn parallel(&self, cells: usize) -> bool {
+        cells >= self.tuning.parallel_min_cells && rayon::current_num_threads() > 1
+    }
+
+    /// The model's long-run belief pi over the whole field: where an obstacle of D is believed
+    /// to be after a jump longer than `max_prediction_horizon` (see the module docs).
+    ///
+    /// Computed once, on first need, by predicting the uniform belief in steps of dt until one
+    /// step changes it by less than 1e-12 in total variation, or for at most
+    /// `max_prediction_horizon` (at the paper's scale about 135 steps, a few tenths of a second);
+    /// call it at start to take that cost before the first tick.
+    pub fn long_run_belief(&mut self) -> &Belief {
+        if self.long_run.is_none() {
+            let grid = &self.config.grid;
+            let dt = self.config.dt;
+            let max_steps = (self.tuning.max_prediction_horizon / dt).ceil().max(1.0) as usize;
+            let mut belief = Belief::uniform(grid, 0.0);
+            let mut previous = Vec::with_capacity(belief.mass().len());
+            for _ in 0..max_steps {
+                previous.clear();
+                previous.extend_from_slice(belief.mass());
+                self.motion.predict(grid, &mut belief, dt);
+                self.stats.prediction_steps += 1;
+                // The uniform belief's window is the field, and stays it: cell by cell.
+                let change: f64 = belief
+                    .mass()
+                    .iter()
+                    .zip(&previous)
+                    .map(|(b, p)| (b - p).abs())
+                    .sum();
+                if 0.5 * change < LONG_RUN_TOLERANCE {
+                    break;
+                }
+            }
+            self.long_run = Some(Arc::new(belief));
+        }
+        self.long_run.as_deref().expect("computed above")
+    }
+
     /// Predicts every belief to `t` in steps of at most dt; earlier `t` does nothing.
     ///
     /// The steps are dt long but the last, which is what remains (a step under 1 ns only moves
-    /// the clock). D^c needs no prediction: its obstacles stay uniform. A non-finite `t` does
-    /// nothing.
+    /// the clock); each is followed by the support trimming of the module docs. A jump longer
+    /// than `max_prediction_horizon` makes every belief the long-run belief instead. D^c needs
+    /// no prediction: its obstacles stay uniform. A non-finite `t` does nothing.
     pub fn predict_to(&mut self, t: f64) {
         if !t.is_finite() || t <= self.time {
             return;
         }
-        let dt = self.config.dt;
-        let mut remaining = t - self.time;
-        while remaining >= MIN_STEP {
-            let tau = remaining.min(dt);
-            for track in &mut self.tracks {
-                self.motion
-                    .predict(&self.config.grid, &mut track.belief, tau);
+        let jump = t - self.time;
+        if jump > self.tuning.max_prediction_horizon {
+            if !self.tracks.is_empty() {
+                self.long_run_belief();
+                let long_run = self.long_run.clone().expect("computed above");
+                for track in &mut self.tracks {
+                    track.belief.clone_from(&long_run);
+                }
+                self.stats.long_run_jumps += 1;
             }
-            remaining -= tau;
+        } else {
+            let dt = self.config.dt;
+            let mut remaining = jump;
+            while remaining >= MIN_STEP {
+                let tau = remaining.min(dt);
+                self.predict_step(tau);
+                remaining -= tau;
+            }
         }
         // Set the clock exactly, not as a sum of steps that rounds.
         self.time = t;
         for track in &mut self.tracks {
             track.belief.time = t;
         }
+    }
+
+    /// One prediction step of `tau` (s) of every belief, each followed by its support trimming.
+    fn predict_step(&mut self, tau: f64) {
+        let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
+        let parallel = self.parallel(cells);
+        let (grid, motion, epsilon) = (
+            &self.config.grid,
+            self.motion.as_ref(),
+            self.tuning.support_epsilon,
+        );
+        let trimmed = &mut self.work.trimmed;
+        trimmed.clear();
+        trimmed.resize(self.tracks.len(), None);
+        let step = |(track, trimmed): (&mut Track, &mut Option<f64>)| {
+            motion.predict(grid, &mut track.belief, tau);
+            *trimmed = trim_support(&mut track.belief, epsilon);
+        };
+        if parallel {
+            self.tracks
+                .par_iter_mut()
+                .zip(trimmed.par_iter_mut())
+                .for_each(step);
+        } else {
+            self.tracks
+                .iter_mut()
+                .zip(trimmed.iter_mut())
+                .for_each(step);
+        }
+        // In track order, whatever thread trimmed what: the sums are the serial ones.
+        for (track, &mass) in self.tracks.iter().zip(trimmed.iter()) {
+            if let Some(mass) = mass {
+                self.trimmed[track.id - 1] += mass;
+                self.stats.trimmed_mass += mass;
+                self.stats.support_trims += 1;
+            }
+        }
+        self.stats.prediction_steps += self.tracks.len() as u64;
     }
 
     /// Predicts to the scan's stamp, associates its detections and applies them, then the
@@ -411,29 +721,31 @@ impl Estimator {
     /// (no retrodiction; see the module docs). Returns one decision per detection, in the scan's
     /// order.
     pub fn apply_scan(&mut self, scan: &Scan) -> Result<Vec<Decision>, ScanError> {
-        if !scan.stamp.is_finite() {
-            return Err(ScanError::NotFinite { what: "stamp" });
-        }
-        if !scan.vehicle.is_finite() {
-            return Err(ScanError::NotFinite {
-                what: "vehicle pose",
-            });
-        }
-        let age = self.time - scan.stamp;
-        if age > self.config.max_scan_age {
-            return Err(ScanError::TooOld {
-                stamp: scan.stamp,
-                age,
-                max_age: self.config.max_scan_age,
-            });
+        let mut decisions = Vec::with_capacity(scan.detections.len());
+        self.apply_scan_into(scan, &mut decisions)?;
+        Ok(decisions)
+    }
+
+    /// [`Estimator::apply_scan`], its decisions written into `decisions`: the vector and each
+    /// decision's `scores` are reused from scan to scan, so a caller that keeps them allocates
+    /// no decisions in steady state. Emptied when the scan is refused.
+    pub fn apply_scan_into(
+        &mut self,
+        scan: &Scan,
+        decisions: &mut Vec<Decision>,
+    ) -> Result<(), ScanError> {
+        if let Err(e) = self.check_scan(scan) {
+            decisions.clear();
+            return Err(e);
         }
         if scan.stamp > self.time {
             self.predict_to(scan.stamp);
-        } else if age > 0.0 {
+        } else if scan.stamp < self.time {
             self.stats.late_scans += 1;
         }
         self.stats.scans_applied += 1;
 
+        let parallel_scores = self.tuning.parallel_min_cells;
         let grid = &self.config.grid;
         let sensor = &self.config.sensor;
         let space = self.config.association_space;
@@ -441,14 +753,20 @@ impl Estimator {
         let l = self.config.obstacle_count;
         let m = self.tracks.len();
         let coverage = coverage(grid, &sensor.cone(scan.vehicle));
+        let Work {
+            usable,
+            rows,
+            detected,
+            new_tracks,
+            ..
+        } = &mut self.work;
+        let tracks = &mut self.tracks;
 
         // Check each detection on its own and score the usable ones with eq. 7 against the
         // predicted beliefs, all before any update of this scan. The likelihoods are not kept:
         // a flood of detections would hold one each, while at most l of them are applied, and
         // those are computed again below (the same numbers, deterministically).
-        let mut decisions: Vec<Decision> = Vec::with_capacity(scan.detections.len());
-        let mut usable: Vec<usize> = Vec::new();
-        let mut scores: Vec<Vec<f64>> = Vec::new();
+        usable.clear();
         for (index, d) in scan.detections.iter().enumerate() {
             let refusal = if !(d.x.is_finite() && d.y.is_finite() && d.yaw.is_finite()) {
                 Some("Detection has a non-finite number".to_string())
@@ -460,13 +778,22 @@ impl Estimator {
             } else {
                 match sensor.likelihood(grid, &coverage, d) {
                     Some(likelihood) => {
+                        if rows.len() == usable.len() {
+                            rows.push(Vec::with_capacity(l));
+                        }
+                        let row = &mut rows[usable.len()];
+                        row.clear();
+                        row.resize(m, 0.0);
+                        let p_i = |(p, t): (&mut f64, &Track)| {
+                            *p = score(grid, space, &likelihood, &t.belief);
+                        };
+                        let cells = likelihood.values.len() * m;
+                        if cells >= parallel_scores && rayon::current_num_threads() > 1 {
+                            row.par_iter_mut().zip(tracks.par_iter()).for_each(p_i);
+                        } else {
+                            row.iter_mut().zip(tracks.iter()).for_each(p_i);
+                        }
                         usable.push(index);
-                        scores.push(
-                            self.tracks
-                                .iter()
-                                .map(|t| score(grid, space, &likelihood, &t.belief))
-                                .collect(),
-                        );
                         None
                     }
                     None => Some(format!(
@@ -475,7 +802,7 @@ impl Estimator {
                     )),
                 }
             };
-            decisions.push(Decision {
+            let fresh = Decision {
                 detection_index: index,
                 detection: *d,
                 kind: DecisionKind::Rejected,
@@ -488,16 +815,28 @@ impl Estimator {
                 p_error: f64::NAN,
                 p_error_bounds: None,
                 reason: refusal,
-            });
+            };
+            match decisions.get_mut(index) {
+                // Keep the old decision's score vector: its allocation is reused below.
+                Some(old) => {
+                    let scores = std::mem::take(&mut old.scores);
+                    *old = Decision { scores, ..fresh };
+                    old.scores.clear();
+                }
+                None => decisions.push(fresh),
+            }
         }
+        decisions.truncate(scan.detections.len());
 
-        let choices = associate(&scores, threshold, l - m);
+        let scores = &rows[..usable.len()];
+        let choices = associate(scores, threshold, l - m);
         debug_assert_eq!(choices.len(), usable.len());
 
         let a = 1.0 / threshold;
         let confirm_after = self.config.confirm_new_after;
-        let mut detected = vec![false; m];
-        let mut new_tracks: Vec<Track> = Vec::new();
+        detected.clear();
+        detected.resize(m, false);
+        new_tracks.clear();
         for (&index, (row, choice)) in usable.iter().zip(scores.iter().zip(choices.iter())) {
             let likelihood = || {
                 sensor
@@ -505,12 +844,9 @@ impl Estimator {
                     .expect("the likelihood existed when the detection was scored")
             };
             let decision = &mut decisions[index];
-            decision.scores = self
-                .tracks
-                .iter()
-                .map(|t| t.id)
-                .zip(row.iter().copied())
-                .collect();
+            decision
+                .scores
+                .extend(tracks.iter().map(|t| t.id).zip(row.iter().copied()));
             // argmax with the lowest id on a tie: only a strictly larger p replaces the best.
             let best = row
                 .iter()
@@ -519,13 +855,13 @@ impl Estimator {
                     Some((_, q)) if p.partial_cmp(&q) != Some(std::cmp::Ordering::Greater) => best,
                     _ => Some((j, p)),
                 });
-            decision.best = best.map(|(j, _)| self.tracks[j].id);
+            decision.best = best.map(|(j, _)| tracks[j].id);
             decision.p_best = best.map_or(0.0, |(_, p)| p);
             decision.reason = None;
             let sum_p: f64 = row.iter().sum();
             let (kind, obstacle, error) = match *choice {
                 Choice::Matched(j) | Choice::Forced(j) => {
-                    let track = &mut self.tracks[j];
+                    let track = &mut tracks[j];
                     let likelihood = likelihood();
                     if measurement_update(&mut track.belief, &likelihood).is_err() {
                         // Disjoint belief and likelihood: only a forced match can get here
@@ -560,7 +896,7 @@ impl Estimator {
                     )
                 }
                 Choice::New => {
-                    let id = lowest_free_id(l, &self.tracks, &new_tracks)
+                    let id = lowest_free_id(l, tracks, new_tracks)
                         .expect("associate keeps new obstacles within |D^c|");
                     let confirmed = confirm_after <= 1;
                     new_tracks.push(Track {
@@ -572,6 +908,7 @@ impl Estimator {
                         detections: 1,
                         missed: 0,
                     };
+                    self.trimmed[id - 1] = 0.0;
                     let kind = if confirmed {
                         DecisionKind::New
                     } else {
@@ -601,26 +938,45 @@ impl Estimator {
         // Negative information for the obstacles of D this scan did not see.
         if self.config.negative_information {
             let p_d = sensor.detection_probability;
-            for (track, _) in self.tracks.iter_mut().zip(&detected).filter(|(_, &d)| !d) {
-                if negative_update(&mut track.belief, &coverage, p_d).is_err() {
-                    self.stats.negative_updates_refused += 1;
-                }
-            }
+            let missed = |(track, &seen): (&mut Track, &bool)| {
+                !seen && negative_update(&mut track.belief, &coverage, p_d).is_err()
+            };
+            let cells: usize = tracks
+                .iter()
+                .zip(detected.iter())
+                .filter(|(_, &seen)| !seen)
+                .map(|(t, _)| t.belief.mass().len())
+                .sum();
+            let refused = if cells >= parallel_scores && rayon::current_num_threads() > 1 {
+                tracks
+                    .par_iter_mut()
+                    .zip(detected.par_iter())
+                    .map(missed)
+                    .filter(|&refused| refused)
+                    .count()
+            } else {
+                tracks
+                    .iter_mut()
+                    .zip(detected.iter())
+                    .map(missed)
+                    .filter(|&refused| refused)
+                    .count()
+            };
+            self.stats.negative_updates_refused += refused as u64;
         }
 
         // Tentative obstacles missed N scans in a row go back to D^c.
-        for (track, &seen) in self.tracks.iter().zip(&detected) {
+        for (track, &seen) in tracks.iter().zip(detected.iter()) {
             let missed = &mut self.sightings[track.id - 1].missed;
             *missed = if seen { 0 } else { *missed + 1 };
         }
-        let before = self.tracks.len();
+        let before = tracks.len();
         let sightings = &self.sightings;
-        self.tracks
-            .retain(|t| t.confirmed || sightings[t.id - 1].missed < confirm_after);
-        self.stats.tentative_dropped += (before - self.tracks.len()) as u64;
+        tracks.retain(|t| t.confirmed || sightings[t.id - 1].missed < confirm_after);
+        self.stats.tentative_dropped += (before - tracks.len()) as u64;
 
-        self.tracks.append(&mut new_tracks);
-        self.tracks.sort_by_key(|t| t.id);
+        tracks.append(new_tracks);
+        tracks.sort_by_key(|t| t.id);
 
         let rejected = decisions
             .iter()
@@ -628,7 +984,28 @@ impl Estimator {
             .count() as u64;
         self.stats.detections_rejected += rejected;
         self.stats.detections_applied += decisions.len() as u64 - rejected;
-        Ok(decisions)
+        Ok(())
+    }
+
+    /// Refuses a scan that is not finite or too old; nothing is touched.
+    fn check_scan(&self, scan: &Scan) -> Result<(), ScanError> {
+        if !scan.stamp.is_finite() {
+            return Err(ScanError::NotFinite { what: "stamp" });
+        }
+        if !scan.vehicle.is_finite() {
+            return Err(ScanError::NotFinite {
+                what: "vehicle pose",
+            });
+        }
+        let age = self.time - scan.stamp;
+        if age > self.config.max_scan_age {
+            return Err(ScanError::TooOld {
+                stamp: scan.stamp,
+                age,
+                max_age: self.config.max_scan_age,
+            });
+        }
+        Ok(())
     }
 
     /// Map_T (eq. 3) over the field, `[iy][ix]`, into `out`.
@@ -658,6 +1035,101 @@ impl Estimator {
             None => map::undetected_occupancy(&self.config.grid, self.footprint.as_ref()),
         }
     }
+}
+
+/// Which edge line of a window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Edge {
+    Bottom,
+    Top,
+    Left,
+    Right,
+}
+
+/// Support trimming (see the module docs): drops edge rows and columns of `belief`'s window,
+/// lightest first, while the mass dropped stays at most `budget`, and renormalises. Returns the
+/// mass dropped (a share of the belief's mass before), or `None` when the window is kept.
+///
+/// Each candidate line's mass is summed only until it exceeds what is left of the budget, so a
+/// belief with mass on its edges (every belief that has spread to the walls) costs a few reads
+/// per heading layer.
+fn trim_support(belief: &mut Belief, budget: f64) -> Option<f64> {
+    if budget <= 0.0 {
+        return None;
+    }
+    let window = belief.window();
+    let (nx, layer) = (window.nx, window.cells());
+    let bins = belief.heading_bins();
+    let mass = belief.mass();
+    // Mass of the line at `edge` of the extent [x0, x1) x [y0, y1) (window-local), or `None`
+    // once it exceeds `limit`.
+    let line = |edge: Edge, (x0, x1, y0, y1): (usize, usize, usize, usize), limit: f64| {
+        let mut sum = 0.0;
+        for k in 0..bins {
+            let layer = &mass[k * layer..(k + 1) * layer];
+            sum += match edge {
+                Edge::Bottom | Edge::Top => {
+                    let iy = if edge == Edge::Bottom { y0 } else { y1 - 1 };
+                    layer[iy * nx + x0..iy * nx + x1].iter().sum::<f64>()
+                }
+                Edge::Left | Edge::Right => {
+                    let ix = if edge == Edge::Left { x0 } else { x1 - 1 };
+                    (y0..y1).map(|iy| layer[iy * nx + ix]).sum::<f64>()
+                }
+            };
+            if sum > limit {
+                return None;
+            }
+        }
+        Some(sum)
+    };
+    let mut extent = (0, nx, 0, window.ny);
+    let mut dropped = 0.0;
+    loop {
+        let left = budget - dropped;
+        let (x0, x1, y0, y1) = extent;
+        let mut edges = [None; 4];
+        if y1 - y0 > 1 {
+            edges[0] = line(Edge::Bottom, extent, left).map(|m| (Edge::Bottom, m));
+            edges[1] = line(Edge::Top, extent, left).map(|m| (Edge::Top, m));
+        }
+        if x1 - x0 > 1 {
+            edges[2] = line(Edge::Left, extent, left).map(|m| (Edge::Left, m));
+            edges[3] = line(Edge::Right, extent, left).map(|m| (Edge::Right, m));
+        }
+        // The lightest; the first in the order above on a tie.
+        let Some((edge, m)) =
+            edges
+                .into_iter()
+                .flatten()
+                .fold(None, |best: Option<(Edge, f64)>, e| match best {
+                    Some(b) if b.1 <= e.1 => Some(b),
+                    _ => Some(e),
+                })
+        else {
+            break;
+        };
+        dropped += m;
+        match edge {
+            Edge::Bottom => extent.2 += 1,
+            Edge::Top => extent.3 -= 1,
+            Edge::Left => extent.0 += 1,
+            Edge::Right => extent.1 -= 1,
+        }
+    }
+    let (x0, x1, y0, y1) = extent;
+    if (x0, x1, y0, y1) == (0, nx, 0, window.ny) {
+        return None;
+    }
+    let kept = Window {
+        x0: window.x0 + x0,
+        y0: window.y0 + y0,
+        nx: x1 - x0,
+        ny: y1 - y0,
+    };
+    // Refused (belief untouched) only if nothing would be left, which a budget below the
+    // belief's mass rules out; then nothing was dropped.
+    belief.restrict_to(kept).ok().map(|()| dropped)
 }
 
 /// The lowest id in 1..=l held neither by D nor by an obstacle added in this scan.
