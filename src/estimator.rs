@@ -413,7 +413,7 @@ pub struct Estimator {
 }
 
 /// The estimator's reusable buffers; their contents never outlive a call.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 struct Work {
     /// Mass trimmed from each track in the current step (`None`: window kept), by position in
     /// `tracks`.
@@ -422,6 +422,10 @@ struct Work {
     usable: Vec<usize>,
     /// p_i rows, one per usable detection (only the first `usable.len()` are meaningful).
     rows: Vec<Vec<f64>>,
+    /// Score vectors of decisions no longer in use, for the next scan's decisions.
+    spare_scores: Vec<Vec<(usize, f64)>>,
+    /// Reason strings of decisions no longer in use, likewise.
+    spare_reasons: Vec<String>,
     /// Whether each track was detected in the scan, by position in `tracks`.
     detected: Vec<bool>,
     /// New obstacles of the scan.
@@ -493,7 +497,7 @@ impl Estimator {
             name: "tracks",
             reason,
         };
-        tracks.sort_by_key(|t| t.id);
+        tracks.sort_unstable_by_key(|t| t.id);
         for (i, track) in tracks.iter().enumerate() {
             let (id, b) = (track.id, &track.belief);
             if !(1..=estimator.config.obstacle_count).contains(&id) {
@@ -756,6 +760,8 @@ impl Estimator {
         let Work {
             usable,
             rows,
+            spare_scores,
+            spare_reasons,
             detected,
             new_tracks,
             ..
@@ -769,11 +775,14 @@ impl Estimator {
         usable.clear();
         for (index, d) in scan.detections.iter().enumerate() {
             let refusal = if !(d.x.is_finite() && d.y.is_finite() && d.yaw.is_finite()) {
-                Some("Detection has a non-finite number".to_string())
+                Some(reuse(
+                    spare_reasons,
+                    format_args!("Detection has a non-finite number"),
+                ))
             } else if !grid.contains(d.x, d.y) {
-                Some(format!(
-                    "Detection at ({:.3}, {:.3}) is outside the field",
-                    d.x, d.y
+                Some(reuse(
+                    spare_reasons,
+                    format_args!("Detection at ({:.3}, {:.3}) is outside the field", d.x, d.y),
                 ))
             } else {
                 match sensor.likelihood(grid, &coverage, d) {
@@ -796,9 +805,12 @@ impl Estimator {
                         usable.push(index);
                         None
                     }
-                    None => Some(format!(
-                        "Detection at ({:.3}, {:.3}) is outside the sensor cone",
-                        d.x, d.y
+                    None => Some(reuse(
+                        spare_reasons,
+                        format_args!(
+                            "Detection at ({:.3}, {:.3}) is outside the sensor cone",
+                            d.x, d.y
+                        ),
                     )),
                 }
             };
@@ -819,14 +831,23 @@ impl Estimator {
             match decisions.get_mut(index) {
                 // Keep the old decision's score vector: its allocation is reused below.
                 Some(old) => {
+                    spare_reasons.extend(old.reason.take());
                     let scores = std::mem::take(&mut old.scores);
                     *old = Decision { scores, ..fresh };
                     old.scores.clear();
                 }
-                None => decisions.push(fresh),
+                None => decisions.push(Decision {
+                    scores: spare_scores.pop().unwrap_or_default(),
+                    ..fresh
+                }),
             }
         }
-        decisions.truncate(scan.detections.len());
+        // Decisions beyond this scan's keep their vectors and strings for the next scans.
+        for mut d in decisions.drain(scan.detections.len()..) {
+            d.scores.clear();
+            spare_scores.push(d.scores);
+            spare_reasons.extend(d.reason);
+        }
 
         let scores = &rows[..usable.len()];
         let choices = associate(scores, threshold, l - m);
@@ -869,10 +890,13 @@ impl Estimator {
                         // know of the obstacle now, so start it afresh from eq. 4.
                         track.belief = posterior_from_uniform(grid, &likelihood, self.time);
                         self.stats.reinitialised += 1;
-                        decision.reason = Some(format!(
-                            "Obstacle {}'s belief did not overlap the detection; reinitialised \
-                             from a uniform prior",
-                            track.id
+                        decision.reason = Some(reuse(
+                            spare_reasons,
+                            format_args!(
+                                "Obstacle {}'s belief did not overlap the detection; \
+                                 reinitialised from a uniform prior",
+                                track.id
+                            ),
                         ));
                     }
                     let seen = &mut self.sightings[track.id - 1];
@@ -885,7 +909,13 @@ impl Estimator {
                         DecisionKind::Matched
                     } else {
                         decision.reason.get_or_insert_with(|| {
-                            "Forced: no score beat the threshold and no undetected obstacle was left".to_string()
+                            reuse(
+                                spare_reasons,
+                                format_args!(
+                                    "Forced: no score beat the threshold and no undetected \
+                                     obstacle was left"
+                                ),
+                            )
                         });
                         DecisionKind::Forced
                     };
@@ -917,8 +947,12 @@ impl Estimator {
                     (kind, Some(id), p_error_new(a, sum_p, l, m))
                 }
                 Choice::Unassigned => {
-                    decision.reason =
-                        Some("No obstacle left for it: the scan has more detections than l".into());
+                    decision.reason = Some(reuse(
+                        spare_reasons,
+                        format_args!(
+                            "No obstacle left for it: the scan has more detections than l"
+                        ),
+                    ));
                     (
                         DecisionKind::Rejected,
                         None,
@@ -976,7 +1010,8 @@ impl Estimator {
         self.stats.tentative_dropped += (before - tracks.len()) as u64;
 
         tracks.append(new_tracks);
-        tracks.sort_by_key(|t| t.id);
+        // Ids are distinct: an unstable sort orders them the same, without a buffer.
+        tracks.sort_unstable_by_key(|t| t.id);
 
         let rejected = decisions
             .iter()
@@ -1035,6 +1070,46 @@ impl Estimator {
             None => map::undetected_occupancy(&self.config.grid, self.footprint.as_ref()),
         }
     }
+}
+
+impl Clone for Work {
+    /// Empty buffers of the same capacities: a clone allocates its buffers once, here, not in
+    /// its first ticks.
+    fn clone(&self) -> Self {
+        let rows = |rows: &[Vec<f64>]| {
+            rows.iter()
+                .map(|r| Vec::with_capacity(r.capacity()))
+                .collect()
+        };
+        Self {
+            trimmed: Vec::with_capacity(self.trimmed.capacity()),
+            usable: Vec::with_capacity(self.usable.capacity()),
+            rows: rows(&self.rows),
+            spare_scores: self
+                .spare_scores
+                .iter()
+                .map(|s| Vec::with_capacity(s.capacity()))
+                .collect(),
+            spare_reasons: self
+                .spare_reasons
+                .iter()
+                .map(|s| String::with_capacity(s.capacity()))
+                .collect(),
+            detected: Vec::with_capacity(self.detected.capacity()),
+            new_tracks: Vec::with_capacity(self.new_tracks.capacity()),
+        }
+    }
+}
+
+/// `args` written into a string from `spare` (or a new one): a reason that allocates nothing
+/// once the strings have grown.
+fn reuse(spare: &mut Vec<String>, args: std::fmt::Arguments) -> String {
+    use std::fmt::Write;
+    let mut text = spare.pop().unwrap_or_default();
+    text.clear();
+    text.write_fmt(args)
+        .expect("writing to a String cannot fail");
+    text
 }
 
 /// Which edge line of a window.
@@ -1213,5 +1288,130 @@ mod tests {
         assert_eq!(lowest_free_id(3, &[track(1), track(3)], &[]), Some(2));
         assert_eq!(lowest_free_id(3, &[track(1), track(3)], &[track(2)]), None);
         assert_eq!(lowest_free_id(4, &[track(2)], &[track(1)]), Some(3));
+    }
+
+    #[test]
+    fn bad_tuning_is_refused_naming_the_number() {
+        let mut est = Estimator::new(EstimatorConfig::paper(), 0.0).unwrap();
+        let bad = |change: fn(&mut EstimatorTuning)| {
+            let mut t = EstimatorTuning::default();
+            change(&mut t);
+            t.validate().unwrap_err()
+        };
+        assert!(matches!(
+            bad(|t| t.support_epsilon = 1e-3),
+            ConfigError::OutOfRange {
+                name: "support_epsilon",
+                ..
+            }
+        ));
+        assert!(matches!(
+            bad(|t| t.support_epsilon = f64::NAN),
+            ConfigError::NotFinite { .. }
+        ));
+        assert!(matches!(
+            bad(|t| t.max_prediction_horizon = 0.0),
+            ConfigError::NotPositive {
+                name: "max_prediction_horizon",
+                ..
+            }
+        ));
+        let wrong = EstimatorTuning {
+            max_prediction_horizon: f64::INFINITY,
+            ..EstimatorTuning::default()
+        };
+        assert!(est.set_tuning(wrong).is_err());
+        assert_eq!(est.tuning(), EstimatorTuning::default());
+    }
+
+    #[test]
+    fn tracks_that_do_not_fit_are_refused() {
+        let g = Grid::paper();
+        let track = |id| Track {
+            id,
+            belief: Belief::uniform(&g, 0.0),
+            confirmed: true,
+        };
+        let load = |tracks| Estimator::with_tracks(EstimatorConfig::paper(), 2.0, tracks);
+        let est = load(vec![track(3), track(1)]).unwrap();
+        assert_eq!(
+            est.tracks().iter().map(|t| t.id).collect::<Vec<_>>(),
+            [1, 3]
+        );
+        assert_eq!((est.undetected(), est.tracks()[0].belief.time), (6, 2.0));
+        assert!(load(vec![track(2), track(2)]).is_err());
+        assert!(load(vec![track(9)]).is_err());
+        let small = Grid::new(4.0, 4.0, 0.0, 0.0, 1.0, 36).unwrap();
+        let foreign = Track {
+            id: 1,
+            belief: Belief::uniform(&small, 0.0),
+            confirmed: true,
+        };
+        // A 4 x 4 window fits the paper's grid; 8 heading bins do not.
+        assert!(load(vec![foreign]).is_ok());
+        let coarse = Grid::new(4.0, 4.0, 0.0, 0.0, 1.0, 8).unwrap();
+        let foreign = Track {
+            id: 1,
+            belief: Belief::uniform(&coarse, 0.0),
+            confirmed: true,
+        };
+        assert!(matches!(
+            load(vec![foreign]),
+            Err(ConfigError::Invalid { name: "tracks", .. })
+        ));
+    }
+
+    /// A 4 x 3 window, 4 heading bins; mass (per cell, all in bin 1) by hand:
+    /// top row 1e-13 each (4e-13 in all), left column below it 3e-13 each (6e-13), the rest
+    /// shares what is left. With a budget of 1e-12 the top row goes first (4e-13), then the
+    /// left column's two remaining cells (6e-13): 1e-12 in all, exactly the budget; the next
+    /// lightest line holds far more.
+    #[test]
+    fn trimming_drops_the_lightest_edges_within_the_budget() {
+        let w = Window {
+            x0: 5,
+            y0: 7,
+            nx: 4,
+            ny: 3,
+        };
+        let mut layer = vec![0.0; 12];
+        for ix in 0..4 {
+            layer[2 * 4 + ix] = 1e-13;
+        }
+        layer[0] = 3e-13;
+        layer[4] = 3e-13;
+        let rest = (1.0 - 1e-12) / 6.0;
+        for i in [1, 2, 3, 5, 6, 7] {
+            layer[i] = rest;
+        }
+        let mut mass = vec![0.0; 48];
+        mass[12..24].copy_from_slice(&layer);
+        // from_mass normalises, which moves no cell's value by more than rounding here.
+        let mut b = Belief::from_mass(w, 4, mass, 0.0).unwrap();
+        let before = b.clone();
+        let dropped = trim_support(&mut b, 1e-12).expect("trimmed");
+        assert!((dropped - 1e-12).abs() < 1e-27, "{dropped:e}");
+        assert_eq!(
+            b.window(),
+            Window {
+                x0: 6,
+                y0: 7,
+                nx: 3,
+                ny: 2
+            }
+        );
+        assert!((b.total() - 1.0).abs() < 1e-15);
+        let kept = 1.0 - dropped;
+        assert!((b.get(1, 7, 6) - before.get(1, 7, 6) / kept).abs() < 1e-16);
+        // A smaller budget keeps the left column (6e-13 does not fit after the top row).
+        let mut c = before.clone();
+        let dropped = trim_support(&mut c, 9e-13).expect("trimmed");
+        assert!((dropped - 4e-13).abs() < 1e-27);
+        assert_eq!(c.window(), Window { ny: 2, ..w });
+        // No budget, or mass on every edge: untouched.
+        let mut d = before.clone();
+        assert_eq!(trim_support(&mut d, 0.0), None);
+        assert_eq!(trim_support(&mut d, 1e-14), None);
+        assert_eq!(d, before);
     }
 }

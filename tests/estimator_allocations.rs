@@ -1,0 +1,226 @@
+//! Test idea: in steady state (every belief's window has stopped changing) a tick of the
+//! estimator allocates nothing of its own. A counting global allocator counts every allocation
+//! of the process (this file holds one test, so nothing else runs beside it):
+//! - `predict_to` one dt ahead allocates nothing, serially and split across a pool of two
+//!   threads, once each thread has taken one step (the motion model's per-thread buffers);
+//! - `apply_scan_into` with a reused decision vector allocates exactly what the library calls
+//!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
+//!   negative information), each counted here on a copy of the state: any allocation the
+//!   estimator adds of its own fails the test. Scans with 0, 1 and 3 detections along a
+//!   simulated mission, matched and forced, after a first pass that sizes the buffers.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use std::f64::consts::TAU;
+
+use probmap::association::{associate, score, AssociationSpace};
+use probmap::estimator::{EstimatorTuning, Track};
+use probmap::sensor::{
+    coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
+};
+use probmap::sim::{Sim, SimConfig};
+use probmap::{Decision, Estimator, EstimatorConfig, Pose2, Scan};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: every call is forwarded unchanged to the system allocator; the counter is an atomic.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded with the caller's layout.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded with the caller's layout.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded unchanged; `ptr` came from this allocator, i.e. from System.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged; `ptr` came from this allocator, i.e. from System.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations<R>(f: impl FnOnce() -> R) -> (usize, R) {
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let out = f();
+    (ALLOCATIONS.load(Ordering::SeqCst) - before, out)
+}
+
+/// Eight obstacles detected 30 s ago: every window is the field and stays it.
+fn steady_state() -> Estimator {
+    let config = EstimatorConfig::paper();
+    let grid = config.grid.clone();
+    let everywhere = SensorParams {
+        range: 200.0,
+        angle: TAU,
+        ..SensorParams::default()
+    };
+    let seen = coverage(&grid, &everywhere.cone(Pose2::default()));
+    let tracks: Vec<Track> = (0..8)
+        .map(|i| {
+            let d = Detection {
+                x: -25.0 + 7.0 * i as f64,
+                y: -15.0 + 4.0 * i as f64,
+                yaw: i as f64,
+            };
+            let likelihood = everywhere.likelihood(&grid, &seen, &d).unwrap();
+            Track {
+                id: i + 1,
+                belief: posterior_from_uniform(&grid, &likelihood, 0.0),
+                confirmed: true,
+            }
+        })
+        .collect();
+    let mut est = Estimator::with_tracks(config, 0.0, tracks).unwrap();
+    est.predict_to(30.0);
+    assert!(est
+        .tracks()
+        .iter()
+        .all(|t| t.belief.window() == grid.full_window()));
+    est
+}
+
+/// What the library calls `apply_scan` makes for `scan` allocate, each counted on a copy of
+/// the state: the cone's coverage, each detection's likelihood (twice: scored, then applied),
+/// the assignment, eq. 1 (or eq. 4 for a new obstacle), and the negative information of every
+/// obstacle not detected. `decided` is the scan's outcome, from a copy of the estimator.
+fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> usize {
+    let (grid, sensor) = (est.grid(), &est.config().sensor);
+    let threshold = est.config().association_space.threshold(grid);
+    let (mut n, cone) = allocations(|| coverage(grid, &sensor.cone(scan.vehicle)));
+    let mut rows = Vec::new();
+    for d in &scan.detections {
+        let (k, likelihood) = allocations(|| sensor.likelihood(grid, &cone, d).unwrap());
+        n += 2 * k;
+        rows.push(
+            est.tracks()
+                .iter()
+                .map(|t| score(grid, AssociationSpace::Xyt, &likelihood, &t.belief))
+                .collect::<Vec<_>>(),
+        );
+    }
+    let undetected = est.config().obstacle_count - est.tracks().len();
+    n += allocations(|| associate(&rows, threshold, undetected)).0;
+    for (d, decision) in scan.detections.iter().zip(decided) {
+        let likelihood = sensor.likelihood(grid, &cone, d).unwrap();
+        let id = decision.obstacle.expect("applied");
+        // A forced match whose belief missed the detection starts afresh (eq. 4).
+        let reinitialised = decision
+            .reason
+            .as_deref()
+            .is_some_and(|r| r.contains("reinitialised"));
+        n += match est.track(id) {
+            Some(track) if !reinitialised => {
+                let mut belief = track.belief.clone();
+                allocations(|| measurement_update(&mut belief, &likelihood).unwrap()).0
+            }
+            _ => allocations(|| posterior_from_uniform(grid, &likelihood, 0.0)).0,
+        };
+    }
+    for track in est.tracks() {
+        if decided.iter().all(|d| d.obstacle != Some(track.id)) {
+            let mut belief = track.belief.clone();
+            let p_d = sensor.detection_probability;
+            n += allocations(|| negative_update(&mut belief, &cone, p_d)).0;
+        }
+    }
+    n
+}
+
+#[test]
+fn a_steady_tick_allocates_nothing_of_its_own() {
+    let steady = steady_state();
+    let dt = steady.config().dt;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    // Each thread's first step sizes its motion buffers: take it on every thread first.
+    let warm = || {
+        let mut belief = steady.tracks()[0].belief.clone();
+        steady.motion().predict(steady.grid(), &mut belief, dt);
+    };
+    warm();
+    pool.broadcast(|_| warm());
+    let mut sim = Sim::new(SimConfig::paper(3));
+    let vehicles: Vec<Pose2> = (0..30).map(|_| sim.step().scan.vehicle).collect();
+    for threshold in [usize::MAX, 0] {
+        let mut est = steady.clone();
+        est.set_tuning(EstimatorTuning {
+            parallel_min_cells: threshold,
+            ..EstimatorTuning::default()
+        })
+        .unwrap();
+        for _ in 0..4 {
+            let t = est.time() + dt;
+            let (n, ()) = pool.install(|| allocations(|| est.predict_to(t)));
+            assert_eq!(
+                n, 0,
+                "predict_to allocated (parallel_min_cells {threshold})"
+            );
+        }
+        // Scans along the simulated vehicle's mission: empty, one detection half way along the
+        // cone's axis, three along it (at 0.3, 0.5 and 0.7 of the range).
+        // The first pass sizes the buffers (decisions, score rows); the second is steady.
+        let mut decisions: Vec<Decision> = Vec::new();
+        let (mut seen, mut several) = (0, 0);
+        for (i, &vehicle) in vehicles.iter().chain(&vehicles).enumerate() {
+            let steady = i >= vehicles.len();
+            let along: &[f64] = match i % 3 {
+                0 => &[],
+                1 => &[0.5],
+                _ => &[0.3, 0.5, 0.7],
+            };
+            let range = est.config().sensor.range;
+            let detections: Vec<Detection> = along
+                .iter()
+                .map(|f| Detection {
+                    x: vehicle.x + f * range * vehicle.yaw.cos(),
+                    y: vehicle.y + f * range * vehicle.yaw.sin(),
+                    yaw: vehicle.yaw,
+                })
+                .collect();
+            if detections.iter().any(|d| !est.grid().contains(d.x, d.y)) {
+                continue;
+            }
+            let scan = Scan {
+                stamp: est.time(),
+                vehicle,
+                detections,
+            };
+            let decided = est.clone().apply_scan(&scan).unwrap();
+            let expected = library_allocations(&est, &scan, &decided);
+            let (n, ()) = pool
+                .install(|| allocations(|| est.apply_scan_into(&scan, &mut decisions).unwrap()));
+            assert!(
+                n == expected || !steady,
+                "scan {i} ({} detections, parallel_min_cells {}): the estimator \
+                 allocated {} of its own",
+                scan.detections.len(),
+                threshold,
+                n as i64 - expected as i64
+            );
+            assert_eq!(format!("{decisions:?}"), format!("{decided:?}"));
+            if steady {
+                seen += scan.detections.len();
+                several += usize::from(scan.detections.len() > 1);
+            }
+        }
+        assert!(
+            seen >= 5 && several >= 2,
+            "{seen} detections, {several} in threes"
+        );
+    }
+}
