@@ -11,8 +11,13 @@
 //!   information);
 //! - `tick_10`: `apply_scan` stamped dt ahead with 10 detections (prediction + scan).
 //!
-//! Each is run serially (`parallel_min_cells` = usize::MAX) and with the default tuning (both
-//! cores when it pays); min and median over the repetitions are printed.
+//! Each in four modes, interleaved; printed: min and median wall time over the repetitions, and
+//! the mean CPU time of all the process's threads (what the call cost, whatever else ran):
+//! - `before`: no support trimming (`support_epsilon` 0, the state built without it too) and
+//!   serial (`parallel_min_cells` usize::MAX): the tick as it was before issue 5;
+//! - `serial`: trimming, serial;
+//! - `parallel`: trimming, every phase split across the cores (`parallel_min_cells` 0);
+//! - `default`: the default tuning (trimming, cores above the default threshold).
 //!
 //! The states, as `benches/scene` builds them: paper, 60 x 40 cells of 1 m, 36 heading bins,
 //! l = 8, detected 2 to 3 s ago; large, 400 x 400 cells of 0.25 m, 72 bins, l = 32, detected at
@@ -37,7 +42,7 @@ struct State {
     seed: u64,
 }
 
-fn build(name: &'static str) -> State {
+fn build(name: &'static str, support_epsilon: f64) -> State {
     let (grid, l, seed) = match name {
         "paper" => (Grid::paper(), 8, 5),
         _ => (
@@ -102,6 +107,7 @@ fn build(name: &'static str) -> State {
             alone
                 .set_tuning(EstimatorTuning {
                     parallel_min_cells: usize::MAX,
+                    support_epsilon,
                     ..EstimatorTuning::default()
                 })
                 .expect("valid tuning");
@@ -164,26 +170,73 @@ impl State {
     }
 }
 
-/// min and median (ms) of `reps` runs of `f` on a fresh clone of `base` each.
-fn time(base: &Estimator, reps: usize, mut f: impl FnMut(&mut Estimator)) -> (f64, f64) {
-    let mut times: Vec<f64> = (0..reps)
-        .map(|_| {
-            let mut e = base.clone();
-            let start = Instant::now();
-            f(&mut e);
-            let t = start.elapsed().as_secs_f64() * 1e3;
-            drop(e);
-            t
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
-    (times[0], times[times.len() / 2])
+/// CPU time (ns) of every thread of the process so far, from the kernel's scheduler
+/// statistics: unlike wall time it does not count the waits for a core another process holds.
+fn cpu_ns() -> u64 {
+    std::fs::read_dir("/proc/self/task")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|task| std::fs::read_to_string(task.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .sum()
+}
+
+/// A call on the estimator that is timed.
+type Call<'a> = Box<dyn Fn(&mut Estimator) + 'a>;
+
+/// One timed call on a fresh clone of `base` (the clone is not timed): wall and CPU time, ms.
+fn once(base: &Estimator, f: &dyn Fn(&mut Estimator)) -> (f64, f64) {
+    let mut e = base.clone();
+    let (start, cpu) = (Instant::now(), cpu_ns());
+    f(&mut e);
+    let t = start.elapsed().as_secs_f64() * 1e3;
+    let c = (cpu_ns() - cpu) as f64 * 1e-6;
+    drop(e);
+    (t, c)
+}
+
+/// The tuning and the support epsilon the state is built with, of each mode.
+fn mode(name: &str) -> (EstimatorTuning, f64) {
+    let default = EstimatorTuning::default();
+    let eps = default.support_epsilon;
+    match name {
+        "before" => (
+            EstimatorTuning {
+                parallel_min_cells: usize::MAX,
+                support_epsilon: 0.0,
+                ..default
+            },
+            0.0,
+        ),
+        "serial" => (
+            EstimatorTuning {
+                parallel_min_cells: usize::MAX,
+                ..default
+            },
+            eps,
+        ),
+        "parallel" => (
+            EstimatorTuning {
+                parallel_min_cells: 0,
+                ..default
+            },
+            eps,
+        ),
+        _ => (default, eps),
+    }
 }
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let which = args.get(1).map_or("both", String::as_str);
     let reps: Option<usize> = args.get(2).and_then(|r| r.parse().ok());
+    let modes: Vec<String> = args
+        .get(3)
+        .map_or("before,serial,parallel,default", String::as_str)
+        .split(',')
+        .map(str::to_string)
+        .collect();
     let names: &[&'static str] = match which {
         "paper" => &["paper"],
         "large" => &["large"],
@@ -197,14 +250,23 @@ fn main() {
             .trim()
     );
     for &name in names {
-        let started = Instant::now();
-        let state = build(name);
-        println!(
-            "{} (built in {:.1} s)",
-            state.describe(),
-            started.elapsed().as_secs_f64()
-        );
+        // One state per support epsilon the modes build with.
+        let mut states: Vec<(f64, State)> = Vec::new();
+        for m in &modes {
+            let eps = mode(m).1;
+            if states.iter().all(|(e, _)| *e != eps) {
+                let started = Instant::now();
+                let state = build(name, eps);
+                println!(
+                    "{} (support_epsilon {eps:e}, built in {:.1} s)",
+                    state.describe(),
+                    started.elapsed().as_secs_f64()
+                );
+                states.push((eps, state));
+            }
+        }
         let reps = reps.unwrap_or(if name == "paper" { 30 } else { 3 });
+        let state = &states[0].1;
         let now = state.estimator.time();
         let dt = state.estimator.config().dt;
         let (scan_1, scan_10, ahead_10) = (
@@ -212,40 +274,61 @@ fn main() {
             state.scan(10, now),
             state.scan(10, now + dt),
         );
-        for (mode, threshold) in [
-            ("serial", usize::MAX),
-            ("default", EstimatorTuning::default().parallel_min_cells),
-        ] {
-            let mut base = state.estimator.clone();
-            base.set_tuning(EstimatorTuning {
-                parallel_min_cells: threshold,
-                ..EstimatorTuning::default()
+        let calls: [(&str, Call); 4] = [
+            (
+                "predict",
+                Box::new(move |e: &mut Estimator| e.predict_to(now + dt)),
+            ),
+            (
+                "scan_1",
+                Box::new(|e: &mut Estimator| {
+                    e.apply_scan(&scan_1).expect("a valid scan");
+                }),
+            ),
+            (
+                "scan_10",
+                Box::new(|e: &mut Estimator| {
+                    e.apply_scan(&scan_10).expect("a valid scan");
+                }),
+            ),
+            (
+                "tick_10",
+                Box::new(|e: &mut Estimator| {
+                    e.apply_scan(&ahead_10).expect("a valid scan");
+                }),
+            ),
+        ];
+        let bases: Vec<Estimator> = modes
+            .iter()
+            .map(|m| {
+                let (tuning, eps) = mode(m);
+                let state = &states.iter().find(|(e, _)| *e == eps).expect("built").1;
+                let mut base = state.estimator.clone();
+                base.set_tuning(tuning).expect("valid tuning");
+                base
             })
-            .expect("valid tuning");
-            let rows = [
-                ("predict", time(&base, reps, |e| e.predict_to(now + dt))),
-                (
-                    "scan_1",
-                    time(&base, reps, |e| {
-                        e.apply_scan(&scan_1).expect("a valid scan");
-                    }),
-                ),
-                (
-                    "scan_10",
-                    time(&base, reps, |e| {
-                        e.apply_scan(&scan_10).expect("a valid scan");
-                    }),
-                ),
-                (
-                    "tick_10",
-                    time(&base, reps, |e| {
-                        e.apply_scan(&ahead_10).expect("a valid scan");
-                    }),
-                ),
-            ];
-            for (what, (min, median)) in rows {
+            .collect();
+        // Interleaved, so that a change in the machine's load hits every mode alike.
+        let mut samples = vec![vec![Vec::new(); calls.len()]; modes.len()];
+        for _ in 0..reps {
+            for (c, (_, call)) in calls.iter().enumerate() {
+                for (m, base) in bases.iter().enumerate() {
+                    samples[m][c].push(once(base, call.as_ref()));
+                }
+            }
+        }
+        for (c, (what, _)) in calls.iter().enumerate() {
+            for (m, mode) in modes.iter().enumerate() {
+                let mut wall: Vec<f64> = samples[m][c].iter().map(|s: &(f64, f64)| s.0).collect();
+                // The kernel counts CPU time in scheduler ticks: the mean over the repetitions.
+                let cpu = samples[m][c].iter().map(|s| s.1).sum::<f64>() / reps as f64;
+                wall.sort_by(f64::total_cmp);
                 println!(
-                    "{name:6} {mode:8} {what:8} min {min:10.3} ms  median {median:10.3} ms  ({reps} reps)"
+                    "{name:6} {what:8} {mode:9} wall min {:10.3} median {:10.3} ms, cpu mean \
+                     {:10.3} ms ({reps} reps)",
+                    wall[0],
+                    wall[wall.len() / 2],
+                    cpu
                 );
             }
         }

@@ -84,8 +84,11 @@ const LONG_RUN_TOLERANCE: f64 = 1e-12;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorTuning {
     /// State cells (beliefs' cells, or likelihood cells times obstacles for the p_i) a phase
-    /// must touch before it is split across the cores (default 200 000; `usize::MAX`: never,
-    /// 0: always). Measured on 2 cores: see `examples/estimator_scale.rs`.
+    /// must touch before it is split across the cores (default 50 000; `usize::MAX`: never,
+    /// 0: always). 50 000 cells are about 3 ms of prediction with main's motion model and
+    /// 0.1 ms of negative information, against a hand-off of a few microseconds; with the
+    /// second core free, 8 beliefs of 1 000 cells each already predict 1.9 times faster on two
+    /// threads (`examples/estimator_scale.rs`; see the closing notes of issue 5).
     pub parallel_min_cells: usize,
     /// Most probability mass a belief's support trimming may drop per prediction step
     /// (default 1e-12; 0 disables trimming). At most 1e-6.
@@ -98,7 +101,7 @@ pub struct EstimatorTuning {
 impl Default for EstimatorTuning {
     fn default() -> Self {
         Self {
-            parallel_min_cells: 200_000,
+            parallel_min_cells: 50_000,
             support_epsilon: 1e-12,
             max_prediction_horizon: 120.0,
         }
