@@ -33,12 +33,17 @@
 //! ([`Estimator::long_run_belief`]). Prediction is a Markov kernel P and the long-run belief pi
 //! is its fixed point, pi P = pi, so total variation to pi never grows under P:
 //! ||b P - pi|| = ||(b - pi) P|| <= ||b - pi||. After the horizon H, every belief is therefore at
-//! most TV(b P^(H/dt), pi) from pi for the rest of the jump: on the paper's field, from the
-//! slowest start we found (a point mass in a corner, heading out of the field) that is 2.3e-9 at
-//! 120 s (`tests/estimator_tick.rs`). A jump thus costs at most H/dt steps of every belief, or
-//! (beyond H) the one-off H/dt steps of one belief that computes pi; an absurd stamp (hours
-//! ahead) cannot hang the caller. Beliefs reach pi faster on smaller fields and slower on larger
-//! ones: the e-folding time is about 5.8 s on the paper's 60 x 40 m at 5 m/s.
+//! most TV(b P^(H/dt), pi) from pi for the rest of the jump. On the paper's field the slowest of
+//! the starts we tried (corners, wall middles and the centre, headings in and out) is a point
+//! mass in a corner heading out of the field: 0.45 from pi after 10 s, 6.7e-5 after 60 s,
+//! 3.9e-7 after 90 s, 2.3e-9 after 120 s (an e-folding time of about 5.8 s;
+//! `tests/estimator_tick.rs` holds it below 1e-8). A jump thus costs at most H/dt steps of every
+//! belief, or, beyond H, the one-off steps of one belief that compute pi (about 135 at the
+//! paper's scale, at most H/dt); an absurd stamp (hours ahead) cannot hang the caller. Larger
+//! fields mix more slowly: raise the horizon with the field's crossing time. pi is not the
+//! uniform belief the paper gives D^c: the RoboFlag obstacle heads for uniform targets, so pi
+//! holds up to 8.7 times the uniform density near the field's centre and 0.003 times it in the
+//! corners (0.62 from uniform in total variation on the paper's field).
 //!
 //! The phases that touch every belief (prediction, negative information) and the p_i of every
 //! obstacle for one detection run across the cores with rayon when the state cells they touch
@@ -74,6 +79,11 @@ use crate::sensor::{
 /// Prediction steps shorter than this (s) only advance the clock: they would move no mass.
 const MIN_STEP: f64 = 1e-9;
 
+/// A cell of a p_i or of negative information (a product, a sum, the renormalisation) costs
+/// about a twentieth of a cell of prediction (2.7 ns against 60 ns with main's motion model, on
+/// this machine), so those phases go parallel at this many times `parallel_min_cells`.
+const CHEAP_PHASE_FACTOR: usize = 20;
+
 /// The long-run belief is taken as reached when one step of dt changes it by less than this in
 /// total variation (at the paper's scale the change then shrinks by about a fifth a step, so
 /// what is left to pi is a few times this).
@@ -83,12 +93,14 @@ const LONG_RUN_TOLERANCE: f64 = 1e-12;
 /// epsilon; the defaults suit both the paper's field and a 400 x 400 one.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorTuning {
-    /// State cells (beliefs' cells, or likelihood cells times obstacles for the p_i) a phase
-    /// must touch before it is split across the cores (default 50 000; `usize::MAX`: never,
-    /// 0: always). 50 000 cells are about 3 ms of prediction with main's motion model and
-    /// 0.1 ms of negative information, against a hand-off of a few microseconds; with the
-    /// second core free, 8 beliefs of 1 000 cells each already predict 1.9 times faster on two
-    /// threads (`examples/estimator_scale.rs`; see the closing notes of issue 5).
+    /// Beliefs' cells a prediction step must touch before it is split across the cores
+    /// (default 50 000; `usize::MAX`: never, 0: always, for every phase). The p_i of a detection
+    /// (likelihood cells times obstacles) and negative information (beliefs' cells) go parallel
+    /// at 20 times as many cells, for a cell of them costs a twentieth of a predicted one.
+    /// 50 000 cells are about 3 ms of prediction with main's motion model, against a hand-off
+    /// of some microseconds and the pool's spinning afterwards (up to a millisecond of CPU);
+    /// with the second core free, 8 beliefs of 1 000 cells each predict 1.9 times faster on two
+    /// threads (`examples/estimator_scale.rs`).
     pub parallel_min_cells: usize,
     /// Most probability mass a belief's support trimming may drop per prediction step
     /// (default 1e-12; 0 disables trimming). At most 1e-6.
@@ -752,7 +764,11 @@ impl Estimator {
         }
         self.stats.scans_applied += 1;
 
-        let parallel_scores = self.tuning.parallel_min_cells;
+        // Scoring and negative information cost a twentieth of prediction per cell.
+        let parallel_cheap = self
+            .tuning
+            .parallel_min_cells
+            .saturating_mul(CHEAP_PHASE_FACTOR);
         let grid = &self.config.grid;
         let sensor = &self.config.sensor;
         let space = self.config.association_space;
@@ -800,7 +816,7 @@ impl Estimator {
                             *p = score(grid, space, &likelihood, &t.belief);
                         };
                         let cells = likelihood.values.len() * m;
-                        if cells >= parallel_scores && rayon::current_num_threads() > 1 {
+                        if cells >= parallel_cheap && rayon::current_num_threads() > 1 {
                             row.par_iter_mut().zip(tracks.par_iter()).for_each(p_i);
                         } else {
                             row.iter_mut().zip(tracks.iter()).for_each(p_i);
@@ -984,7 +1000,7 @@ impl Estimator {
                 .filter(|(_, &seen)| !seen)
                 .map(|(t, _)| t.belief.mass().len())
                 .sum();
-            let refused = if cells >= parallel_scores && rayon::current_num_threads() > 1 {
+            let refused = if cells >= parallel_cheap && rayon::current_num_threads() > 1 {
                 tracks
                     .par_iter_mut()
                     .zip(detected.par_iter())
