@@ -304,88 +304,53 @@ impl RoboFlagModel {
             let p_keep = (-self.switch_rate * tau).exp();
             let switched = &mut switched[..paths.len()];
             switched.iter_mut().for_each(|s| s.fill(0.0));
-            // Each path's share of every heading moves its first leg along it; where it
-            // arrives the headings are pooled (the switch forgets the old one). One x pass over
-            // a layer serves every path.
-            if !paths.is_empty() {
-                for k in 0..bins {
-                    moves.clear();
-                    moves.extend(
-                        paths
-                            .iter()
-                            .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
-                    );
-                    let src = &cur[k * n..(k + 1) * n];
-                    remap.rows(src, None, window, walls.0, moves, moved, extents);
-                    for (j, pooled) in switched.iter_mut().enumerate() {
-                        let (moved, extent, y) = (&moved[j], extents[j], moves[j].y);
-                        remap.columns(moved, window, extent, y, pooled, walls.1, Write::Add);
-                    }
+            // One x pass over each layer serves every move that starts from it: the share
+            // 1 - p_s that keeps heading k moves speed*tau along it into layer k of the result;
+            // each path's share moves its first leg along it, and where it arrives the headings
+            // are pooled (the switch forgets the old one).
+            for k in 0..bins {
+                moves.clear();
+                moves.push(kin.movement(k, kin.speed * tau, p_keep));
+                moves.extend(
+                    paths
+                        .iter()
+                        .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
+                );
+                let src = &cur[k * n..(k + 1) * n];
+                remap.rows(src, None, window, walls.0, moves, moved, extents);
+                let dst = &mut next[k * n..(k + 1) * n];
+                let (keep, y) = (&moved[0], moves[0].y);
+                remap.columns(keep, window, extents[0], y, dst, walls.1, Write::Set);
+                for (j, pooled) in switched.iter_mut().enumerate() {
+                    let (moved, extent, y) = (&moved[1 + j], extents[1 + j], moves[1 + j].y);
+                    remap.columns(moved, window, extent, y, pooled, walls.1, Write::Add);
                 }
             }
-            // Legs between two switches (three-leg paths): a new heading from h(theta | x, y)
-            // of the cell reached, that leg's move along it, pooled again.
+            // Every later leg: a new heading from h(theta | x, y) of the cell reached, and that
+            // leg's move along it; pooled again between two switches (three-leg paths), into
+            // layer k of the result after the last.
             for (path, pooled) in paths.iter().zip(switched.iter_mut()) {
-                for &leg in &path.legs[1..path.count.saturating_sub(1)] {
-                    spare.fill(0.0);
+                for (i, &leg) in path.legs[..path.count].iter().enumerate().skip(1) {
+                    let last = i + 1 == path.count;
+                    if !last {
+                        spare.fill(0.0);
+                    }
                     for k in 0..bins {
                         let mv = kin.movement(k, kin.speed * leg, 1.0);
                         let weights = Some((self.heading_layer(k), kin.nx));
                         let one = std::slice::from_ref(&mv);
                         remap.rows(pooled, weights, window, walls.0, one, moved, extents);
-                        remap.columns(
-                            &moved[0],
-                            window,
-                            extents[0],
-                            mv.y,
-                            spare,
-                            walls.1,
-                            Write::Add,
-                        );
+                        let dst = if last {
+                            &mut next[k * n..(k + 1) * n]
+                        } else {
+                            &mut spare[..]
+                        };
+                        let (moved, add) = (&moved[0], Write::Add);
+                        remap.columns(moved, window, extents[0], mv.y, dst, walls.1, add);
                     }
-                    std::mem::swap(pooled, spare);
-                }
-            }
-            // Each heading layer of the result, written while it is in cache: the share 1 - p_s
-            // that keeps heading k moves speed*tau along it; then each path's pooled mass takes
-            // heading k with probability h(k | x, y) of the cell reached and moves its last leg
-            // along it.
-            for k in 0..bins {
-                let dst = &mut next[k * n..(k + 1) * n];
-                let keep = kin.movement(k, kin.speed * tau, p_keep);
-                let one = std::slice::from_ref(&keep);
-                remap.rows(
-                    &cur[k * n..(k + 1) * n],
-                    None,
-                    window,
-                    walls.0,
-                    one,
-                    moved,
-                    extents,
-                );
-                remap.columns(
-                    &moved[0],
-                    window,
-                    extents[0],
-                    keep.y,
-                    dst,
-                    walls.1,
-                    Write::Set,
-                );
-                for (path, pooled) in paths.iter().zip(switched.iter()) {
-                    let mv = kin.movement(k, kin.speed * path.legs[path.count - 1], 1.0);
-                    let weights = Some((self.heading_layer(k), kin.nx));
-                    let one = std::slice::from_ref(&mv);
-                    remap.rows(pooled, weights, window, walls.0, one, moved, extents);
-                    remap.columns(
-                        &moved[0],
-                        window,
-                        extents[0],
-                        mv.y,
-                        dst,
-                        walls.1,
-                        Write::Add,
-                    );
+                    if !last {
+                        std::mem::swap(pooled, spare);
+                    }
                 }
             }
             std::mem::swap(&mut cur, &mut next);
@@ -1495,22 +1460,12 @@ impl Remap {
             }
         }
         self.fit(nx);
-        // Strips of columns narrow enough that a strip's cells and pieces stay in the core's
-        // cache between the two phases (a large layer does not).
-        let strip = (STRIP_CELLS / (y1 - y0) as usize).max(16) / 8 * 8;
-        for x in (extent.x0..extent.x1).step_by(strip) {
-            let strip = Extent {
-                x0: x,
-                x1: (x + strip).min(extent.x1),
-                ..extent
-            };
-            self.column_strip(src, window, strip, shift, dst, write);
-        }
+        self.shift_columns(src, window, extent, shift, dst, write);
     }
 
-    /// [`Remap::columns`] over the columns of `extent`, with `dst` prepared for `write`.
+    /// The pass proper of [`Remap::columns`], with `dst` prepared for `write`.
     #[inline(always)]
-    fn column_strip(
+    fn shift_columns(
         &mut self,
         src: &[f64],
         window: Window,
@@ -1635,10 +1590,6 @@ impl Remap {
         }
     }
 }
-
-/// Cells (rows times columns) of one strip of the y pass: its cells and pieces, 16 kB each per
-/// thousand, stay within a core's 512 kB cache between the pass's two phases.
-const STRIP_CELLS: usize = 16 * 1024;
 
 /// How the y pass writes its destination layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
