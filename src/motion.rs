@@ -33,6 +33,24 @@
 //! The belief is windowed (see [`crate::belief`]): a step first grows the window by the step's
 //! reach, one cell for the fractional split, and the blur radius, clipped to the field; then it
 //! works on the window only, double-buffered, allocating nothing once the window stops growing.
+//!
+//! How a step is computed. With [`SwitchTiming::Mean`] every cell is remapped three times: the
+//! kept share along its heading, the switching share's first leg (one x pass over a heading
+//! layer serves both), and after pooling and the redraw from h(theta | x, y) (multiplied in as
+//! the layer is read, never stored) the last leg. Each remap is an x pass and a y pass, each
+//! two loops per line: the right pieces, which for PPM are a 5-tap filter on the cells (weights
+//! prepared once per shift, see `Pieces`) clipped to [0, m], with their sum; then the placement,
+//! where the first-moment fix-up folds into three coefficients per line (per column in the y
+//! pass) and every cell is written once. Rows and columns without mass are skipped (a fresh
+//! detection fills few of its window's rows). The y pass loops run across columns, so they are
+//! vectorised whatever the shift; both passes are also compiled for AVX2 and chosen at run time
+//! (Rust never fuses a multiply and an add, so both builds give the same bits). The answer is
+//! the one of the straightforward implementation this replaced to rounding: within 4.5e-16 on
+//! beliefs of peak 0.7 over twelve steps of every model and scheme
+//! (`tests/motion_speed.rs`, `prediction_answers`).
+//!
+//! Models are `Sync` and [`MotionModel::predict`] takes `&self`: its work buffers are per thread,
+//! so different beliefs can be predicted on different threads at once.
 
 use std::cell::RefCell;
 use std::f64::consts::{PI, TAU};

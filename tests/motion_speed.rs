@@ -8,6 +8,15 @@
 //! for a belief spread over the whole field and for a fresh detection, next to the memcpy floor:
 //! copying the same belief's bytes once, measured the same way.
 //!
+//! `tick_timings` times a whole tick's prediction and Map_T fusion for the beliefs a mission
+//! leaves (detections staggered over the last 10 s: 8 at paper scale, 32 at the large one), on
+//! one thread and on two, next to the memcpy floor of all their mass; with
+//! `PROBMAP_TIMING_EACH=1` also each belief alone, with `PROBMAP_TIMING_SUPPORT=1` how much of
+//! the windows an epsilon cut of the support would keep. `PROBMAP_TIMING_ONLY=paper` (or
+//! `large`) limits either to one scale; `count` runs one step for an instruction count
+//! (`valgrind --tool=callgrind --toggle-collect='*counted_step*'`), the same however busy the
+//! machine is.
+//!
 //! `prediction_answers` runs every model variant over fixed beliefs and compares the result
 //! with a reference saved by an earlier build (`PROBMAP_MOTION_REFERENCE=dir`: written when the
 //! files are missing, compared when present), so an optimisation can be shown to leave the
