@@ -1057,8 +1057,11 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
             biased;
             _ = sigint.recv() => break "SIGINT",
             _ = sigterm.recv() => break "SIGTERM",
-            // Inputs before /clock: a pose or scan already received is applied before ROS time,
-            // and the timer with it, moves past its stamp (else a busy node drops it as stale).
+            r = async { clock_sub.as_ref().expect("guarded").async_take().await },
+                if clock_sub.is_some() => match r {
+                Ok((msg, _)) => probmap.on_clock(msg),
+                Err(e) => probmap.on_malformed("/clock", e),
+            },
             r = pose_sub.async_take() => match r {
                 Ok((msg, _)) => probmap.on_pose(msg),
                 Err(e) => probmap.on_malformed("pose", e),
@@ -1066,11 +1069,6 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
             r = scan_sub.async_take() => match r {
                 Ok((msg, _)) => probmap.on_scan(msg),
                 Err(e) => probmap.on_malformed("detections", e),
-            },
-            r = async { clock_sub.as_ref().expect("guarded").async_take().await },
-                if clock_sub.is_some() => match r {
-                Ok((msg, _)) => probmap.on_clock(msg),
-                Err(e) => probmap.on_malformed("/clock", e),
             },
             _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
                 if next_tick.is_some() => probmap.maybe_tick(),
