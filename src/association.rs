@@ -57,7 +57,7 @@ pub fn score(
         lw.cells() * bins,
         "likelihood does not fit its window and the belief's heading bins"
     );
-    let total: f64 = likelihood.values.iter().sum();
+    let total = sum4(&likelihood.values);
     let Some(overlap) = bw.intersection(&lw) else {
         return 0.0;
     };
@@ -72,10 +72,7 @@ pub fn score(
     };
     match space {
         AssociationSpace::Xyt => {
-            let joint: f64 = (0..bins)
-                .flat_map(rows)
-                .map(|(br, lr)| br.iter().zip(lr).map(|(b, l)| b * l).sum::<f64>())
-                .sum();
+            let joint: f64 = (0..bins).flat_map(rows).map(|(br, lr)| dot4(br, lr)).sum();
             joint / (grid.cell_volume() * total)
         }
         AssociationSpace::Xy => {
@@ -96,6 +93,40 @@ pub fn score(
             joint / (grid.cell_area() * total)
         }
     }
+}
+
+/// The sum of `values` in four interleaved partial sums, so that it vectorises: a score's
+/// likelihood total and dot products are a few thousand terms, summed once per obstacle and
+/// detection. Rounding differs from a sequential sum in the last places only.
+fn sum4(values: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let mut chunks = values.chunks_exact(4);
+    for c in &mut chunks {
+        for i in 0..4 {
+            acc[i] += c[i];
+        }
+    }
+    let tail: f64 = chunks.remainder().iter().sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// The dot product of `a` and `b` (equal lengths) in four interleaved partial sums.
+fn dot4(a: &[f64], b: &[f64]) -> f64 {
+    debug_assert_eq!(a.len(), b.len());
+    let mut acc = [0.0; 4];
+    let (mut ca, mut cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// What one detection is associated with; indices are columns of the score matrix.
