@@ -15,7 +15,9 @@
 //!   (Float32MultiArray) filled by `probmap::ros::convert` and encoded to CDR bytes;
 //! - `encode_beliefs`: each obstacle's P_i(c), `beliefs/obstacle_<i>` and `beliefs_raw`, which
 //!   the node also publishes after every step with its default parameters;
-//! - `tick` / `tick_2threads`: predict all (on this thread / on two) + fuse + encode_map.
+//! - `tick` / `tick_2threads`: predict all (on this thread / on two) + fuse + encode_map;
+//! - `mission_step` (paper only): the `Estimator` itself, one scan of the seeded RoboFlag
+//!   mission (prediction to its stamp, association and updates) and Map_T, in steady state.
 //!
 //! The encoding benchmarks need the `node` feature (on by default).
 //!
@@ -201,7 +203,40 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
             scene.encode_map(&map, &mut msgs);
         })
     });
+    if name == "paper" {
+        bench_mission(&mut group);
+    }
     group.finish();
+}
+
+/// The estimator itself on the seeded RoboFlag mission (`SimConfig::paper(1)`), after 120 s of
+/// it: each iteration is one scan dt later, `Estimator::apply_scan` (prediction to the stamp,
+/// association, eq. 1, negative information) and `Estimator::fused_map`. The world's step is
+/// not timed. The mission goes on from iteration to iteration, so this is its steady state.
+fn bench_mission(group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
+    use probmap::sim::{Sim, SimConfig};
+    use probmap::{Estimator, EstimatorConfig};
+    let mut sim = Sim::new(SimConfig::paper(1));
+    let mut estimator = Estimator::new(EstimatorConfig::paper(), 0.0).expect("the paper's config");
+    for _ in 0..240 {
+        let scan = sim.step().scan;
+        estimator
+            .apply_scan(&scan)
+            .expect("the mission's scans are fresh");
+    }
+    let mut map = Vec::new();
+    group.bench_function("mission_step", |b| {
+        timed(
+            b,
+            "paper/mission_step",
+            || sim.step().scan,
+            |scan| {
+                let decisions = estimator.apply_scan(scan).expect("a fresh scan");
+                estimator.fused_map(&mut map);
+                decisions.len()
+            },
+        )
+    });
 }
 
 fn median(values: &[f64]) -> f64 {
