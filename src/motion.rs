@@ -287,55 +287,105 @@ impl RoboFlagModel {
             self.switch_paths(tau, &mut paths);
             let legs = paths.iter().map(|p| p.count).max().unwrap_or(1);
             let window = kin.grow_window(grid, belief, tau, legs);
-            work.fit(window);
+            work.fit(window, 1 + paths.len(), paths.len());
             let n = window.cells();
             let bins = kin.bins;
+            let walls = kin.walls(window);
             let Work {
-                layer,
+                moved,
+                extents,
+                moves,
                 switched,
                 spare,
-                redrawn,
-                zeros,
-                line,
+                remap,
                 ..
             } = work;
             let (mut cur, mut next) = belief.mass_and_scratch();
-            next.fill(0.0);
             let p_keep = (-self.switch_rate * tau).exp();
-            for k in 0..bins {
-                let d = kin.displacement(k, kin.speed * tau);
-                let (src, dst) = (&cur[k * n..(k + 1) * n], &mut next[k * n..(k + 1) * n]);
-                kin.shift_add(src, p_keep, d, dst, window, layer, zeros, line);
-            }
-            for path in &paths {
-                // First leg: the path's share of every heading moves on that heading; where it
-                // arrives, the headings are pooled (the switch forgets the old one).
-                switched.fill(0.0);
+            let switched = &mut switched[..paths.len()];
+            switched.iter_mut().for_each(|s| s.fill(0.0));
+            // Each path's share of every heading moves its first leg along it; where it
+            // arrives the headings are pooled (the switch forgets the old one). One x pass over
+            // a layer serves every path.
+            if !paths.is_empty() {
                 for k in 0..bins {
-                    let d = kin.displacement(k, kin.speed * path.legs[0]);
+                    moves.clear();
+                    moves.extend(
+                        paths
+                            .iter()
+                            .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
+                    );
                     let src = &cur[k * n..(k + 1) * n];
-                    kin.shift_add(src, path.weight, d, switched, window, layer, zeros, line);
+                    remap.rows(src, None, window, walls.0, moves, moved, extents);
+                    for (j, pooled) in switched.iter_mut().enumerate() {
+                        let (moved, extent, y) = (&moved[j], extents[j], moves[j].y);
+                        remap.columns(moved, window, extent, y, pooled, walls.1, Write::Add);
+                    }
                 }
-                for (i, &leg) in path.legs[..path.count].iter().enumerate().skip(1) {
-                    let last = i + 1 == path.count;
-                    if !last {
-                        spare.fill(0.0);
-                    }
-                    // Every later leg: a new heading from h(theta | x, y) of the cell reached,
-                    // and that leg's move along it.
+            }
+            // Legs between two switches (three-leg paths): a new heading from h(theta | x, y)
+            // of the cell reached, that leg's move along it, pooled again.
+            for (path, pooled) in paths.iter().zip(switched.iter_mut()) {
+                for &leg in &path.legs[1..path.count.saturating_sub(1)] {
+                    spare.fill(0.0);
                     for k in 0..bins {
-                        self.times_heading_probability(switched, k, window, redrawn);
-                        let d = kin.displacement(k, kin.speed * leg);
-                        let dst = if last {
-                            &mut next[k * n..(k + 1) * n]
-                        } else {
-                            &mut spare[..]
-                        };
-                        kin.shift_add(redrawn, 1.0, d, dst, window, layer, zeros, line);
+                        let mv = kin.movement(k, kin.speed * leg, 1.0);
+                        let weights = Some((self.heading_layer(k), kin.nx));
+                        let one = std::slice::from_ref(&mv);
+                        remap.rows(pooled, weights, window, walls.0, one, moved, extents);
+                        remap.columns(
+                            &moved[0],
+                            window,
+                            extents[0],
+                            mv.y,
+                            spare,
+                            walls.1,
+                            Write::Add,
+                        );
                     }
-                    if !last {
-                        std::mem::swap(switched, spare);
-                    }
+                    std::mem::swap(pooled, spare);
+                }
+            }
+            // Each heading layer of the result, written while it is in cache: the share 1 - p_s
+            // that keeps heading k moves speed*tau along it; then each path's pooled mass takes
+            // heading k with probability h(k | x, y) of the cell reached and moves its last leg
+            // along it.
+            for k in 0..bins {
+                let dst = &mut next[k * n..(k + 1) * n];
+                let keep = kin.movement(k, kin.speed * tau, p_keep);
+                let one = std::slice::from_ref(&keep);
+                remap.rows(
+                    &cur[k * n..(k + 1) * n],
+                    None,
+                    window,
+                    walls.0,
+                    one,
+                    moved,
+                    extents,
+                );
+                remap.columns(
+                    &moved[0],
+                    window,
+                    extents[0],
+                    keep.y,
+                    dst,
+                    walls.1,
+                    Write::Set,
+                );
+                for (path, pooled) in paths.iter().zip(switched.iter()) {
+                    let mv = kin.movement(k, kin.speed * path.legs[path.count - 1], 1.0);
+                    let weights = Some((self.heading_layer(k), kin.nx));
+                    let one = std::slice::from_ref(&mv);
+                    remap.rows(pooled, weights, window, walls.0, one, moved, extents);
+                    remap.columns(
+                        &moved[0],
+                        window,
+                        extents[0],
+                        mv.y,
+                        dst,
+                        walls.1,
+                        Write::Add,
+                    );
                 }
             }
             std::mem::swap(&mut cur, &mut next);
@@ -353,18 +403,10 @@ impl RoboFlagModel {
         });
     }
 
-    /// out = mass * h(k | cell) over `window`.
-    fn times_heading_probability(&self, mass: &[f64], k: usize, window: Window, out: &mut [f64]) {
-        let (nx, ny) = (self.kin.nx, self.kin.ny);
-        let h = &self.heading_table[k * nx * ny..(k + 1) * nx * ny];
-        for iy in 0..window.ny {
-            let row = (window.y0 + iy) * nx + window.x0;
-            let local = iy * window.nx..(iy + 1) * window.nx;
-            let h_row = &h[row..row + window.nx];
-            for ((o, m), p) in out[local.clone()].iter_mut().zip(&mass[local]).zip(h_row) {
-                *o = m * p;
-            }
-        }
+    /// h(k | cell) over the whole field, `[iy][ix]`.
+    fn heading_layer(&self, k: usize) -> &[f64] {
+        let cells = self.kin.nx * self.kin.ny;
+        &self.heading_table[k * cells..(k + 1) * cells]
     }
 }
 
@@ -408,9 +450,10 @@ impl ConstantVelocityModel {
         let window = kin.grow_window(grid, belief, tau, 1);
         let n = window.cells();
         let bins = kin.bins;
+        let walls = kin.walls(window);
         WORK.with(|work| {
             let work = &mut *work.borrow_mut();
-            work.fit(window);
+            work.fit(window, 1, 0);
             let (mut cur, mut next) = belief.mass_and_scratch();
             let mut in_scratch = false;
             let blur = kin.heading_kernel(0.5 * tau, &mut work.heading_kernel);
@@ -419,20 +462,20 @@ impl ConstantVelocityModel {
                 in_scratch = !in_scratch;
                 std::mem::swap(&mut cur, &mut next);
             }
-            next.fill(0.0);
+            let Work {
+                moved,
+                extents,
+                remap,
+                ..
+            } = work;
             for k in 0..bins {
-                let d = kin.displacement(k, kin.speed * tau);
-                let (src, dst) = (&cur[k * n..(k + 1) * n], &mut next[k * n..(k + 1) * n]);
-                kin.shift_add(
-                    src,
-                    1.0,
-                    d,
-                    dst,
-                    window,
-                    &mut work.layer,
-                    &work.zeros,
-                    &mut work.line,
-                );
+                let mv = kin.movement(k, kin.speed * tau, 1.0);
+                let src = &cur[k * n..(k + 1) * n];
+                let one = std::slice::from_ref(&mv);
+                remap.rows(src, None, window, walls.0, one, moved, extents);
+                let dst = &mut next[k * n..(k + 1) * n];
+                let (moved, set) = (&moved[0], Write::Set);
+                remap.columns(moved, window, extents[0], mv.y, dst, walls.1, set);
             }
             in_scratch = !in_scratch;
             std::mem::swap(&mut cur, &mut next);
@@ -760,6 +803,11 @@ impl Kinematics {
             + self.blur_radius(tau)
     }
 
+    /// The move of `distance` metres along bin k's heading, scaling mass by `scale`.
+    fn movement(&self, k: usize, distance: f64, scale: f64) -> Move {
+        Move::new(self.scheme, self.displacement(k, distance), scale)
+    }
+
     /// Displacement (cells, x and y) of a move of `distance` metres along bin k's heading.
     fn displacement(&self, k: usize, distance: f64) -> (f64, f64) {
         let (c, s) = self.directions[k];
@@ -767,34 +815,13 @@ impl Kinematics {
         (c * scale, s * scale)
     }
 
-    /// dst += shift(scale * src) by `d` cells over `window`, x then y; `layer` is a work layer,
-    /// `zeros` a row of zeros at least as long as the window is wide.
-    #[allow(clippy::too_many_arguments)]
-    fn shift_add(
-        &self,
-        src: &[f64],
-        scale: f64,
-        d: (f64, f64),
-        dst: &mut [f64],
-        window: Window,
-        layer: &mut [f64],
-        zeros: &[f64],
-        line: &mut LineWork,
-    ) {
-        // A fresh detection fills few heading layers; an empty one moves nothing.
-        if src.iter().all(|&m| m == 0.0) {
-            return;
-        }
-        let (nx, ny) = (window.nx, window.ny);
-        layer.fill(0.0);
-        let walls_x = (window.x0 == 0, window.x1() == self.nx);
-        for iy in 0..ny {
-            let row = iy * nx..(iy + 1) * nx;
-            let (src, out) = (&src[row.clone()], &mut layer[row]);
-            remap_row(src, scale, d.0, self.scheme, out, walls_x, line);
-        }
-        let walls_y = (window.y0 == 0, window.y1() == self.ny);
-        remap_columns(layer, nx, ny, d.1, self.scheme, dst, zeros, walls_y, line);
+    /// Which ends of the window's rows (x) and columns (y) are field walls; elsewhere the
+    /// window's margin keeps every piece inside.
+    fn walls(&self, window: Window) -> ((bool, bool), (bool, bool)) {
+        (
+            (window.x0 == 0, window.x1() == self.nx),
+            (window.y0 == 0, window.y1() == self.ny),
+        )
     }
 
     /// Builds the heading blur's kernel for `tau` seconds; false if there is none.
@@ -887,61 +914,197 @@ fn split_shift(d: f64) -> (isize, f64) {
     }
 }
 
-/// The right part's mass, for a fractional shift c, of every cell of one line (a row, or a
-/// row of a column pass), under `scheme`; clipped to [0, m] so no piece is negative.
+/// How the right pieces of a fractional shift c are computed, prepared once per shift so that
+/// the loops over cells do no division.
 ///
-/// `at(j)` is the line's cell j for j in -2..len+2 (zero beyond the window and the walls);
-/// cells are given as whole slices (`minus2, minus1, mid, plus1, plus2`, each `len` long, the
-/// line shifted by -2..=2) so the loops vectorise for rows and columns alike.
-#[allow(clippy::too_many_arguments)]
-fn right_pieces(
-    scheme: ShiftScheme,
-    c: f64,
-    minus2: &[f64],
-    minus1: &[f64],
-    mid: &[f64],
-    plus1: &[f64],
-    plus2: &[f64],
-    out: &mut [f64],
-) {
-    match scheme {
-        ShiftScheme::Bilinear => {
-            for (o, m) in out.iter_mut().zip(mid) {
-                *o = c * m;
+/// For the parabolic and bilinear schemes the unclipped right piece of cell i is linear in the
+/// five nearest cells. PPM's edge values,
+///   a_{i-1/2} = 7/12 (m_{i-1} + m_i) - 1/12 (m_{i-2} + m_{i+1}),
+/// interpolate the cumulative mass by a cubic through the four nearest cell edges; the parabola
+/// p(xi) = aL + xi (da + a6 (1 - xi)) with mean m, da = aR - aL, a6 = 6 m - 3 (aL + aR), has
+/// over [1 - c, 1] the integral c (aR - c/2 (da - (1 - 2c/3) a6)). Collecting terms, the piece
+/// is P aR + Q aL + S m with k1 = c/2, k2 = 1 - 2c/3, P = c - c k1 - 3 c k1 k2,
+/// Q = c k1 - 3 c k1 k2 and S = 6 c k1 k2, that is the taps
+///   (-Q, 7Q - P, 7P + 7Q + 12 S, 7P - Q, -P) / 12
+/// on m_{i-2} ..= m_{i+2} (they sum to c, so a constant line gives c m). Bilinear is the single
+/// tap c on m_i. Each piece is then clipped to [0, max(m, 0)]. The limited linear scheme is not
+/// linear (its slope limiter), so it keeps its own formula.
+#[derive(Debug, Clone, Copy)]
+enum Pieces {
+    /// c m_i (bilinear).
+    Uniform(f64),
+    /// Taps on cells i - 2 ..= i + 2 (parabolic).
+    Taps([f64; 5]),
+    /// Monotonised-central limited linear, with c and k = c (1 - c) / 2.
+    Limited { c: f64, k: f64 },
+}
+
+impl Pieces {
+    fn new(scheme: ShiftScheme, c: f64) -> Self {
+        match scheme {
+            ShiftScheme::Bilinear => Pieces::Uniform(c),
+            ShiftScheme::LinearLimited => Pieces::Limited {
+                c,
+                k: 0.5 * c * (1.0 - c),
+            },
+            ShiftScheme::Parabolic => {
+                let (k1, k2) = (0.5 * c, 1.0 - 2.0 * c / 3.0);
+                let p = c - c * k1 - 3.0 * c * k1 * k2;
+                let q = c * k1 - 3.0 * c * k1 * k2;
+                let s = 6.0 * c * k1 * k2;
+                let t = 1.0 / 12.0;
+                Pieces::Taps([
+                    -q * t,
+                    (7.0 * q - p) * t,
+                    (7.0 * (p + q)) * t + s,
+                    (7.0 * p - q) * t,
+                    -p * t,
+                ])
             }
         }
-        ShiftScheme::LinearLimited => {
-            // Profile m + sigma (xi - 1/2) on xi in [0, 1]: its integral over [1 - c, 1] is
-            // c m + c (1 - c) sigma / 2, sigma the monotonised-central slope.
-            let k = 0.5 * c * (1.0 - c);
-            for (((o, &m), &a), &b) in out.iter_mut().zip(mid).zip(minus1).zip(plus1) {
-                let (dl, dr) = (m - a, b - m);
-                let slope = if dl * dr <= 0.0 {
-                    0.0
-                } else {
-                    (2.0 * dl.abs())
-                        .min(2.0 * dr.abs())
-                        .min(0.5 * (dl + dr).abs())
-                        .copysign(dl)
-                };
-                *o = (c * m + k * slope).clamp(0.0, m);
+    }
+}
+
+/// The parabolic or bilinear right piece of a cell of mass `m` from its taps (see [`Pieces`]),
+/// clipped to [0, max(m, 0)].
+#[inline(always)]
+fn tapped_piece(w: &[f64; 5], minus2: f64, minus1: f64, m: f64, plus1: f64, plus2: f64) -> f64 {
+    let p = ((w[0] * minus2 + w[1] * minus1) + w[2] * m) + (w[3] * plus1 + w[4] * plus2);
+    // clamp(0, max(m, 0)) written as selects, which vectorise.
+    let top = if m > 0.0 { m } else { 0.0 };
+    let p = if p < 0.0 { 0.0 } else { p };
+    if p > top {
+        top
+    } else {
+        p
+    }
+}
+
+/// The limited linear right piece of a cell of mass `m` between `minus1` and `plus1`, clipped
+/// to [0, m].
+///
+/// Profile m + sigma (xi - 1/2) on xi in [0, 1]: its integral over [1 - c, 1] is
+/// c m + c (1 - c) sigma / 2 = c m + k sigma, sigma the monotonised-central slope.
+#[inline(always)]
+fn limited_piece(c: f64, k: f64, minus1: f64, m: f64, plus1: f64) -> f64 {
+    let (dl, dr) = (m - minus1, plus1 - m);
+    let slope = if dl * dr <= 0.0 {
+        0.0
+    } else {
+        (2.0 * dl.abs())
+            .min(2.0 * dr.abs())
+            .min(0.5 * (dl + dr).abs())
+            .copysign(dl)
+    };
+    (c * m + k * slope).clamp(0.0, m)
+}
+
+/// Runs `body` with the right-piece function of `pieces` (m_{i-2}, m_{i-1}, m_i, m_{i+1},
+/// m_{i+2}) -> piece, so that each scheme gets its own loop, which vectorises.
+macro_rules! with_piece {
+    ($pieces:expr, |$f:ident| $body:expr) => {
+        match $pieces {
+            Pieces::Uniform(c) => {
+                let $f = |_, _, m: f64, _, _| c * m;
+                $body
+            }
+            Pieces::Taps(w) => {
+                let $f = |a, b, m, c, d| tapped_piece(&w, a, b, m, c, d);
+                $body
+            }
+            Pieces::Limited { c, k } => {
+                let $f = |_, b, m, d, _| limited_piece(c, k, b, m, d);
+                $body
             }
         }
-        ShiftScheme::Parabolic => {
-            // Edge values from the cumulative mass interpolated by a cubic through the four
-            // nearest cell edges: a_{i+1/2} = 7/12 (m_i + m_{i+1}) - 1/12 (m_{i-1} + m_{i+2}).
-            // The parabola p(xi) = aL + xi (da + a6 (1 - xi)) with mean m (PPM) has over
-            // [1 - c, 1] the integral c (aR - c/2 (da - (1 - 2c/3) a6)).
-            let (k1, k2) = (0.5 * c, 1.0 - 2.0 * c / 3.0);
-            for i in 0..out.len() {
-                let m = mid[i];
-                let left = (7.0 * (minus1[i] + m) - (minus2[i] + plus1[i])) / 12.0;
-                let right = (7.0 * (m + plus1[i]) - (minus1[i] + plus2[i])) / 12.0;
-                let da = right - left;
-                let a6 = 6.0 * m - 3.0 * (left + right);
-                out[i] = (c * (right - k1 * (da - k2 * a6))).clamp(0.0, m.max(0.0));
-            }
+    };
+}
+
+/// The right piece of every cell of a line, the cells given as five aligned slices (the line
+/// shifted by -2 ..= 2), into `out`.
+#[inline(always)]
+fn line_pieces(pieces: &Pieces, cells: [&[f64]; 5], out: &mut [f64]) {
+    let len = out.len();
+    let [minus2, minus1, mid, plus1, plus2] = cells.map(|c| &c[..len]);
+    with_piece!(*pieces, |piece| {
+        for i in 0..len {
+            out[i] = piece(minus2[i], minus1[i], mid[i], plus1[i], plus2[i]);
         }
+    })
+}
+/// The fixed-up right part is r' = alpha r + beta m and the left part m - r' (see
+/// [`restore_first_moment`]); scaled by `scale`, the cell receiving the left part of cell i and
+/// the right part of cell i - 1 holds a m_i + b m_{i-1} + c (r_{i-1} - r_i) with
+/// a = scale (1 - beta), b = scale beta, c = scale alpha. Returns (a, b, c).
+#[inline(always)]
+fn placement(up: f64, down: f64, scale: f64) -> (f64, f64, f64) {
+    let (alpha, beta) = (1.0 - up + down, up);
+    (scale * (1.0 - beta), scale * beta, scale * alpha)
+}
+
+/// out = the left parts of the cells of a line at offset + i and their right parts at
+/// offset + i + 1, fixed up and scaled by the [`placement`] coefficients; what would land
+/// beyond an end of `out` stays in the end cell.
+#[inline(always)]
+fn place_pieces(out: &mut [f64], mid: &[f64], right: &[f64], offset: isize, coef: (f64, f64, f64)) {
+    let (a, b, c) = coef;
+    let (len, n) = (mid.len() as isize, out.len() as isize);
+    // Cell i's left part (a m_i - c r_i) and right part (b m_i + c r_i), zero beyond the line.
+    let left = |i: isize| {
+        if (0..len).contains(&i) {
+            a * mid[i as usize] - c * right[i as usize]
+        } else {
+            0.0
+        }
+    };
+    let right_part = |i: isize| {
+        if (0..len).contains(&i) {
+            b * mid[i as usize] + c * right[i as usize]
+        } else {
+            0.0
+        }
+    };
+    // Cells lo..=hi receive pieces; cell t takes the left part of cell t - offset and the
+    // right part of cell t - offset - 1.
+    let (lo, hi) = (offset.max(0), (offset + len).min(n - 1));
+    if lo > hi {
+        // Everything lands beyond one end.
+        let total: f64 = (0..len).map(|i| left(i) + right_part(i)).sum();
+        out.fill(0.0);
+        out[if offset < 0 { 0 } else { n as usize - 1 }] = total;
+        return;
+    }
+    out[..lo as usize].fill(0.0);
+    out[hi as usize + 1..].fill(0.0);
+    // Both parts exist for i = t - offset in 1..len.
+    let (first, last) = ((offset + 1).max(lo), (offset + len - 1).min(hi));
+    if first <= last {
+        let (i0, count) = ((first - offset) as usize, (last + 1 - first) as usize);
+        let (m, r) = (&mid[i0..i0 + count], &right[i0..i0 + count]);
+        let (m_before, r_before) = (&mid[i0 - 1..i0 - 1 + count], &right[i0 - 1..i0 - 1 + count]);
+        let out = &mut out[first as usize..first as usize + count];
+        for i in 0..count {
+            out[i] = (a * m[i] + b * m_before[i]) + c * (r_before[i] - r[i]);
+        }
+    }
+    for t in [lo, hi] {
+        let i = t - offset;
+        if !(1..len).contains(&i) {
+            out[t as usize] = left(i) + right_part(i - 1);
+        }
+    }
+    // The parts beyond the ends: left parts of cells i < -offset and right parts of cells
+    // i < -offset - 1 below; left parts of i > n - 1 - offset and right parts of
+    // i > n - 2 - offset above.
+    if offset < 0 {
+        let below: f64 =
+            (0..-offset).map(left).sum::<f64>() + (0..-offset - 1).map(right_part).sum::<f64>();
+        out[0] += below;
+    }
+    if offset + len > n - 1 {
+        let above: f64 = (n - offset..len).map(left).sum::<f64>()
+            + (n - 1 - offset..len).map(right_part).sum::<f64>();
+        out[n as usize - 1] += above;
     }
 }
 
@@ -951,6 +1114,7 @@ fn right_pieces(
 /// in proportion to F; both have room (headroom (1 - c) * mass + deficit, pieces c * mass +
 /// excess). Without it a sharp belief's mean drifts: a one-cell belief moved diagonally ran
 /// 0.18 m ahead in six steps.
+#[inline(always)]
 fn restore_first_moment(c: f64, mass: f64, pieces: f64) -> (f64, f64) {
     let deficit = c * mass - pieces;
     if deficit > 0.0 {
@@ -963,19 +1127,44 @@ fn restore_first_moment(c: f64, mass: f64, pieces: f64) -> (f64, f64) {
     }
 }
 
+/// From the first to one past the last non-zero value of `values`, or `None` when all are zero.
+/// (Not inlined: in the large loops it is called from, its counters would live in memory.)
+#[inline(never)]
+fn span(values: &[f64]) -> Option<(usize, usize)> {
+    let a = values.iter().position(|&m| m != 0.0)?;
+    let b = values.iter().rposition(|&m| m != 0.0)? + 1;
+    Some((a, b))
+}
+
+/// The sum of `values` in eight running partial sums (so the loop vectorises and does not wait
+/// on one chain of additions), added at the end.
+#[inline(always)]
+fn sum(values: &[f64]) -> f64 {
+    let mut lanes = [0.0; 8];
+    let chunks = values.chunks_exact(8);
+    let rest: f64 = chunks.remainder().iter().sum();
+    for chunk in chunks {
+        for (lane, v) in lanes.iter_mut().zip(chunk) {
+            *lane += v;
+        }
+    }
+    lanes.iter().sum::<f64>() + rest
+}
+
 /// dst[clamp(i + offset)] += scale * src[i] for every i: the pieces that would land beyond an
 /// end of `dst` stay in its end cell.
+#[inline(always)]
 fn add_shifted(dst: &mut [f64], src: &[f64], offset: isize, scale: f64) {
-    let len = dst.len() as isize;
-    let lo = (-offset).clamp(0, len) as usize;
-    let hi = (len - offset).clamp(0, len) as usize;
+    let (len, src_len) = (dst.len() as isize, src.len() as isize);
+    let lo = (-offset).clamp(0, src_len) as usize;
+    let hi = (len - offset).clamp(0, src_len) as usize;
     if lo < hi {
         let to = &mut dst[(lo as isize + offset) as usize..(hi as isize + offset) as usize];
         for (d, s) in to.iter_mut().zip(&src[lo..hi]) {
             *d += scale * s;
         }
     }
-    // Without overlap lo == hi (0 or len): everything is below or above.
+    // Without overlap lo == hi (0 or src_len): everything is below or above.
     let below: f64 = src[..lo].iter().sum();
     if below != 0.0 {
         dst[0] += scale * below;
@@ -986,215 +1175,524 @@ fn add_shifted(dst: &mut [f64], src: &[f64], offset: isize, scale: f64) {
     }
 }
 
-/// Row buffers for one line remap.
-#[derive(Debug, Default)]
-struct LineWork {
-    /// The row with two zeros each side.
-    padded: Vec<f64>,
-    right: Vec<f64>,
-    left: Vec<f64>,
-    /// Right pieces of a whole layer (column pass).
-    pieces: Vec<f64>,
-    column_mass: Vec<f64>,
-    column_pieces: Vec<f64>,
+/// One axis of a move: `n` whole cells and a fraction `c` in [0, 1) ([`split_shift`]), with the
+/// pieces' weights for that fraction.
+#[derive(Debug, Clone, Copy)]
+struct Shift {
+    n: isize,
+    c: f64,
+    pieces: Pieces,
 }
 
-/// dst += scale * row shifted by `d` cells. A piece that would land beyond the row's end stays
-/// in the end cell; `walls` says which ends are field walls (elsewhere the window's margin
-/// keeps every piece inside).
-fn remap_row(
-    row: &[f64],
-    scale: f64,
-    d: f64,
-    scheme: ShiftScheme,
-    dst: &mut [f64],
-    walls: (bool, bool),
-    work: &mut LineWork,
-) {
-    let len = row.len();
-    let (n, c) = split_shift(d);
-    debug_assert!(
-        walls.0
-            || row
-                .iter()
-                .position(|&m| m != 0.0)
-                .is_none_or(|i| i as isize + n >= 0),
-        "shift leaves the window"
-    );
-    debug_assert!(
-        walls.1
-            || row
-                .iter()
-                .rposition(|&m| m != 0.0)
-                .is_none_or(|i| i as isize + n + ((c > 0.0) as isize) < len as isize),
-        "shift leaves the window"
-    );
-    if c == 0.0 {
-        add_shifted(dst, row, n, scale);
-        return;
-    }
-    let p = &mut work.padded;
-    p.clear();
-    p.extend_from_slice(&[0.0, 0.0]);
-    p.extend_from_slice(row);
-    p.extend_from_slice(&[0.0, 0.0]);
-    work.right.resize(len, 0.0);
-    work.left.resize(len, 0.0);
-    right_pieces(
-        scheme,
-        c,
-        &p[0..len],
-        &p[1..len + 1],
-        &p[2..len + 2],
-        &p[3..len + 3],
-        &p[4..len + 4],
-        &mut work.right,
-    );
-    let mass: f64 = row.iter().sum();
-    let pieces: f64 = work.right.iter().sum();
-    let (up, down) = restore_first_moment(c, mass, pieces);
-    for ((l, &m), r) in work.left.iter_mut().zip(row).zip(work.right.iter_mut()) {
-        *r += up * (m - *r) + down * *r;
-        *l = m - *r;
-    }
-    add_shifted(dst, &work.left, n, scale);
-    add_shifted(dst, &work.right, n + 1, scale);
-}
-
-/// dst += layer (`ny` rows of `nx`) shifted by `d` cells along y; pieces beyond the first or
-/// last row stay there.
-#[allow(clippy::too_many_arguments)]
-fn remap_columns(
-    layer: &[f64],
-    nx: usize,
-    ny: usize,
-    d: f64,
-    scheme: ShiftScheme,
-    dst: &mut [f64],
-    zeros: &[f64],
-    walls: (bool, bool),
-    work: &mut LineWork,
-) {
-    let len = ny as isize;
-    let (n, c) = split_shift(d);
-    let row = |i: isize| -> &[f64] {
-        if (0..len).contains(&i) {
-            &layer[i as usize * nx..(i as usize + 1) * nx]
-        } else {
-            &zeros[..nx]
-        }
-    };
-    if c == 0.0 {
-        for iy in 0..len {
-            let t0 = (iy + n).clamp(0, len - 1) as usize;
-            let out = &mut dst[t0 * nx..(t0 + 1) * nx];
-            out.iter_mut().zip(row(iy)).for_each(|(o, m)| *o += m);
-        }
-        return;
-    }
-    // Right pieces of every row, and per column the mass and the pieces' sum.
-    work.pieces.resize(nx * ny, 0.0);
-    work.column_mass.clear();
-    work.column_mass.resize(nx, 0.0);
-    work.column_pieces.clear();
-    work.column_pieces.resize(nx, 0.0);
-    for iy in 0..len {
-        let i = iy as usize;
-        let out = &mut work.pieces[i * nx..(i + 1) * nx];
-        let src = row(iy);
-        right_pieces(
-            scheme,
+impl Shift {
+    fn new(scheme: ShiftScheme, d: f64) -> Self {
+        let (n, c) = split_shift(d);
+        Self {
+            n,
             c,
-            row(iy - 2),
-            row(iy - 1),
-            src,
-            row(iy + 1),
-            row(iy + 2),
-            out,
-        );
-        work.column_mass
-            .iter_mut()
-            .zip(src)
-            .for_each(|(a, m)| *a += m);
-        work.column_pieces
-            .iter_mut()
-            .zip(out.iter())
-            .for_each(|(a, f)| *a += f);
+            pieces: Pieces::new(scheme, c),
+        }
     }
-    // Per column, the first-moment fix-up factors, kept in the two sum buffers.
-    for (m, f) in work
-        .column_mass
-        .iter_mut()
-        .zip(work.column_pieces.iter_mut())
-    {
-        (*m, *f) = restore_first_moment(c, *m, *f);
+}
+
+/// A move of a layer by a displacement, x then y, and the factor its mass is scaled by.
+#[derive(Debug, Clone, Copy)]
+struct Move {
+    x: Shift,
+    y: Shift,
+    scale: f64,
+}
+
+impl Move {
+    /// The move by `d` cells (x, y) under `scheme`, scaling mass by `scale`.
+    fn new(scheme: ShiftScheme, d: (f64, f64), scale: f64) -> Self {
+        Self {
+            x: Shift::new(scheme, d.0),
+            y: Shift::new(scheme, d.1),
+            scale,
+        }
     }
-    for iy in 0..len {
-        let src = row(iy);
-        let t = iy + n;
+}
+
+/// The cells of a layer (window-local, rows y0..y1 and columns x0..x1) outside which it is
+/// exactly zero; empty when y0 >= y1.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Extent {
+    x0: usize,
+    x1: usize,
+    y0: usize,
+    y1: usize,
+}
+
+impl Extent {
+    const EMPTY: Extent = Extent {
+        x0: usize::MAX,
+        x1: 0,
+        y0: usize::MAX,
+        y1: 0,
+    };
+
+    fn is_empty(&self) -> bool {
+        self.y0 >= self.y1 || self.x0 >= self.x1
+    }
+
+    /// Adds columns x0..x1 of row iy.
+    fn include(&mut self, iy: usize, x0: usize, x1: usize) {
+        self.y0 = self.y0.min(iy);
+        self.y1 = self.y1.max(iy + 1);
+        self.x0 = self.x0.min(x0);
+        self.x1 = self.x1.max(x1);
+    }
+}
+
+/// Line buffers of the remaps: the conservative shift of a layer by a [`Move`], x pass then
+/// y pass, over the cells that hold mass only (a zero cell gives away nothing).
+#[derive(Debug, Default)]
+struct Remap {
+    /// A row with two zeros each side.
+    padded: Vec<f64>,
+    /// A row's right pieces (x pass).
+    right: Vec<f64>,
+    /// Right pieces of a layer (y pass), rows of the extent's width.
+    pieces: Vec<f64>,
+    /// Per column of the y pass: its mass, then the placement coefficient a.
+    column_mass: Vec<f64>,
+    /// Per column: the sum of its pieces, then the placement coefficient c.
+    column_pieces: Vec<f64>,
+    /// Per column: the placement coefficient b.
+    column_b: Vec<f64>,
+    /// What the y pass moves beyond the first and the last row (kept there).
+    pile_below: Vec<f64>,
+    pile_above: Vec<f64>,
+    /// A row of zeros (the mass beyond the extent).
+    zeros: Vec<f64>,
+}
+
+impl Remap {
+    /// Sizes the row buffers for rows of `nx` cells.
+    fn fit(&mut self, nx: usize) {
+        for buffer in [
+            &mut self.right,
+            &mut self.column_mass,
+            &mut self.column_pieces,
+            &mut self.column_b,
+            &mut self.pile_below,
+            &mut self.pile_above,
+            &mut self.zeros,
+        ] {
+            if buffer.len() < nx {
+                buffer.resize(nx, 0.0);
+            }
+        }
+        // The two cells beyond either end of a row are zero, whatever row came before.
+        self.padded.resize(nx + 4, 0.0);
+        self.padded[..2].fill(0.0);
+        self.padded[nx + 2..].fill(0.0);
+    }
+
+    /// The x pass of every move at once: `outs[j]` = moves[j].scale * (src, times `weights`
+    /// cell by cell when given, shifted along x by moves[j].x), row by row over `window`; a piece
+    /// that would land beyond a row's end stays in the end cell (`walls` says which ends are
+    /// field walls; elsewhere the window's margin keeps every piece inside). `extents[j]` is
+    /// set to where `outs[j]` may be non-zero. `weights` is a whole-field layer (rows of
+    /// `.1` cells), read over the window.
+    #[allow(clippy::too_many_arguments)]
+    fn rows(
+        &mut self,
+        src: &[f64],
+        weights: Option<(&[f64], usize)>,
+        window: Window,
+        walls: (bool, bool),
+        moves: &[Move],
+        outs: &mut [Vec<f64>],
+        extents: &mut [Extent],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.rows_avx2(src, weights, window, walls, moves, outs, extents) };
+        }
+        self.rows_body(src, weights, window, walls, moves, outs, extents)
+    }
+
+    /// [`Remap::rows`] compiled for AVX2 (the same operations in the same order, on four
+    /// numbers at a time: the same results).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn rows_avx2(
+        &mut self,
+        src: &[f64],
+        weights: Option<(&[f64], usize)>,
+        window: Window,
+        walls: (bool, bool),
+        moves: &[Move],
+        outs: &mut [Vec<f64>],
+        extents: &mut [Extent],
+    ) {
+        self.rows_body(src, weights, window, walls, moves, outs, extents)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn rows_body(
+        &mut self,
+        src: &[f64],
+        weights: Option<(&[f64], usize)>,
+        window: Window,
+        walls: (bool, bool),
+        moves: &[Move],
+        outs: &mut [Vec<f64>],
+        extents: &mut [Extent],
+    ) {
+        let nx = window.nx;
+        self.fit(nx);
+        let extents = &mut extents[..moves.len()];
+        extents.iter_mut().for_each(|e| *e = Extent::EMPTY);
+        let Remap { padded, right, .. } = self;
+        for iy in 0..window.ny {
+            let row = &src[iy * nx..(iy + 1) * nx];
+            let inner = &mut padded[2..nx + 2];
+            match weights {
+                None => inner.copy_from_slice(row),
+                Some((h, stride)) => {
+                    let start = (window.y0 + iy) * stride + window.x0;
+                    let h = &h[start..start + nx];
+                    for ((o, m), p) in inner.iter_mut().zip(row).zip(h) {
+                        *o = m * p;
+                    }
+                }
+            }
+            // Only the cells from the first to the last with mass move anything; the two cells
+            // either side of them (zero) complete the stencils.
+            // (Mass is never negative, so a row whose sum is zero is empty.)
+            let mass = sum(inner);
+            debug_assert!(inner.iter().all(|&m| m >= 0.0), "negative mass");
+            let span = if mass == 0.0 { None } else { span(inner) };
+            let Some((a, b)) = span else {
+                for out in outs[..moves.len()].iter_mut() {
+                    out[iy * nx..(iy + 1) * nx].fill(0.0);
+                }
+                continue;
+            };
+            let len = b - a;
+            let q = &padded[a..b + 4];
+            let mid = &q[2..len + 2];
+            for (j, mv) in moves.iter().enumerate() {
+                let out = &mut outs[j][iy * nx..(iy + 1) * nx];
+                let Shift { n, c, pieces } = mv.x;
+                let offset = a as isize + n;
+                let split = (c > 0.0) as isize;
+                debug_assert!(walls.0 || offset >= 0, "shift leaves the window");
+                debug_assert!(
+                    walls.1 || b as isize + n + split <= nx as isize,
+                    "shift leaves the window"
+                );
+                let last = (b as isize - 1 + n + split).clamp(0, nx as isize - 1);
+                extents[j].include(
+                    iy,
+                    offset.clamp(0, nx as isize - 1) as usize,
+                    last as usize + 1,
+                );
+                if c == 0.0 {
+                    out.fill(0.0);
+                    add_shifted(out, mid, offset, mv.scale);
+                    continue;
+                }
+                let right = &mut right[..len];
+                line_pieces(&pieces, [q, &q[1..], &q[2..], &q[3..], &q[4..]], right);
+                let (up, down) = restore_first_moment(c, mass, sum(right));
+                place_pieces(out, mid, right, offset, placement(up, down, mv.scale));
+            }
+        }
+    }
+
+    /// The y pass: `dst` (= or +=, per `write`) src (a layer over `window`, zero outside
+    /// `extent`) shifted along y by `shift` (whole cells, fraction); pieces beyond the first or
+    /// last row stay there.
+    #[allow(clippy::too_many_arguments)]
+    fn columns(
+        &mut self,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: Shift,
+        dst: &mut [f64],
+        walls: (bool, bool),
+        write: Write,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.columns_avx2(src, window, extent, shift, dst, walls, write) };
+        }
+        self.columns_body(src, window, extent, shift, dst, walls, write)
+    }
+
+    /// [`Remap::columns`] compiled for AVX2 (same operations, same order, same results).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn columns_avx2(
+        &mut self,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: Shift,
+        dst: &mut [f64],
+        walls: (bool, bool),
+        write: Write,
+    ) {
+        self.columns_body(src, window, extent, shift, dst, walls, write)
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn columns_body(
+        &mut self,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: Shift,
+        dst: &mut [f64],
+        walls: (bool, bool),
+        write: Write,
+    ) {
+        if extent.is_empty() {
+            if write == Write::Set {
+                dst.fill(0.0);
+            }
+            return;
+        }
+        let (nx, len) = (window.nx, window.ny as isize);
+        let width = extent.x1 - extent.x0;
+        let (y0, y1) = (extent.y0 as isize, extent.y1 as isize);
+        let Shift { n, c, .. } = shift;
+        let split = (c > 0.0) as isize;
+        // Rows first..=last receive mass; what lands beyond the first or last row piles there.
+        let (first, last) = (y0 + n, y1 - 1 + n + split);
         debug_assert!(
-            src.iter().all(|&m| m == 0.0) || ((t >= 0 || walls.0) && ((t + 1) < len || walls.1)),
+            (first >= 0 || walls.0) && (last < len || walls.1),
             "shift leaves the window"
         );
-        let t0 = t.clamp(0, len - 1) as usize;
-        let t1 = (t + 1).clamp(0, len - 1) as usize;
-        let i = iy as usize;
-        let pieces = &mut work.pieces[i * nx..(i + 1) * nx];
-        for (((f, &m), up), down) in pieces
-            .iter_mut()
-            .zip(src)
-            .zip(&work.column_mass)
-            .zip(&work.column_pieces)
-        {
-            *f += up * (m - *f) + down * *f;
+        let (lo, hi) = (first.max(0), last.min(len - 1));
+        let mut write = write;
+        if write == Write::Set {
+            // Everything the pass does not write is zero.
+            if lo <= hi {
+                let (lo, hi) = (lo as usize, hi as usize);
+                dst[..lo * nx].fill(0.0);
+                dst[(hi + 1) * nx..].fill(0.0);
+                if width < nx {
+                    for row in dst[lo * nx..(hi + 1) * nx].chunks_exact_mut(nx) {
+                        row[..extent.x0].fill(0.0);
+                        row[extent.x1..].fill(0.0);
+                    }
+                }
+            } else {
+                dst.fill(0.0);
+                write = Write::Add;
+            }
         }
-        let out = &mut dst[t0 * nx..(t0 + 1) * nx];
-        for ((o, m), f) in out.iter_mut().zip(src).zip(pieces.iter()) {
-            *o += m - f;
-        }
-        let out = &mut dst[t1 * nx..(t1 + 1) * nx];
-        for (o, f) in out.iter_mut().zip(pieces.iter()) {
-            *o += f;
+        self.fit(nx);
+        // Strips of columns narrow enough that a strip's cells and pieces stay in the core's
+        // cache between the two phases (a large layer does not).
+        let strip = (STRIP_CELLS / (y1 - y0) as usize).max(16) / 8 * 8;
+        for x in (extent.x0..extent.x1).step_by(strip) {
+            let strip = Extent {
+                x0: x,
+                x1: (x + strip).min(extent.x1),
+                ..extent
+            };
+            self.column_strip(src, window, strip, shift, dst, write);
         }
     }
+
+    /// [`Remap::columns`] over the columns of `extent`, with `dst` prepared for `write`.
+    #[inline(always)]
+    fn column_strip(
+        &mut self,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: Shift,
+        dst: &mut [f64],
+        write: Write,
+    ) {
+        let (nx, len) = (window.nx, window.ny as isize);
+        let (x0, width) = (extent.x0, extent.x1 - extent.x0);
+        let (y0, y1) = (extent.y0 as isize, extent.y1 as isize);
+        let Shift {
+            n,
+            c,
+            pieces: weights,
+        } = shift;
+        let Remap {
+            pieces,
+            column_mass,
+            column_pieces,
+            column_b,
+            pile_below,
+            pile_above,
+            zeros,
+            ..
+        } = self;
+        let zeros = &zeros[..width];
+        let row = |i: isize| -> &[f64] {
+            if (y0..y1).contains(&i) {
+                let start = i as usize * nx + x0;
+                &src[start..start + width]
+            } else {
+                zeros
+            }
+        };
+        let (below, above) = (&mut pile_below[..width], &mut pile_above[..width]);
+        let (mut piled_below, mut piled_above) = (false, false);
+        // Where row t of the result goes, and whether it is written (else added): in place
+        // inside the window, onto a pile beyond it.
+        macro_rules! target {
+            ($t:expr) => {{
+                let t: isize = $t;
+                if t < 0 {
+                    (&mut below[..], !std::mem::replace(&mut piled_below, true))
+                } else if t >= len {
+                    (&mut above[..], !std::mem::replace(&mut piled_above, true))
+                } else {
+                    let start = t as usize * nx + x0;
+                    (&mut dst[start..start + width], write == Write::Set)
+                }
+            }};
+        }
+        if c == 0.0 {
+            for iy in y0..y1 {
+                let m = row(iy);
+                let (out, set) = target!(iy + n);
+                if set {
+                    out.copy_from_slice(m);
+                } else {
+                    out.iter_mut().zip(m).for_each(|(o, m)| *o += m);
+                }
+            }
+        } else {
+            // Right pieces of every row, and per column the mass and the pieces' sum.
+            let rows = (y1 - y0) as usize;
+            if pieces.len() < rows * width {
+                pieces.resize(rows * width, 0.0);
+            }
+            let (mass, sums) = (&mut column_mass[..width], &mut column_pieces[..width]);
+            mass.fill(0.0);
+            sums.fill(0.0);
+            for (iy, out) in (y0..y1).zip(pieces.chunks_exact_mut(width)) {
+                let cells = [row(iy - 2), row(iy - 1), row(iy), row(iy + 1), row(iy + 2)];
+                let [m2, m1, m, p1, p2] = cells;
+                let (m2, m1, p1, p2) = (&m2[..width], &m1[..width], &p1[..width], &p2[..width]);
+                let (mass, sums) = (&mut mass[..width], &mut sums[..width]);
+                with_piece!(weights, |piece| {
+                    for x in 0..width {
+                        let p = piece(m2[x], m1[x], m[x], p1[x], p2[x]);
+                        out[x] = p;
+                        mass[x] += m[x];
+                        sums[x] += p;
+                    }
+                })
+            }
+            // Per column, the first-moment fix-up as placement coefficients: a in `mass`,
+            // b in `column_b`, c in `sums`.
+            let b = &mut column_b[..width];
+            for ((m, f), b) in mass.iter_mut().zip(sums.iter_mut()).zip(b.iter_mut()) {
+                let (up, down) = restore_first_moment(c, *m, *f);
+                (*m, *b, *f) = placement(up, down, 1.0);
+            }
+            let (a, b, c) = (&*mass, &*b, &*sums);
+            // Row t takes the left parts of row t - n and the right parts of row t - n - 1;
+            // the row after the last carries only right parts.
+            let mut before: (&[f64], &[f64]) = (zeros, zeros);
+            let pieces = &pieces[..rows * width];
+            for (iy, r) in (y0..=y1).zip(pieces.chunks_exact(width).chain([zeros])) {
+                let (m, r) = (row(iy), &r[..width]);
+                let (m_before, r_before) = before;
+                let (out, set) = target!(iy + n);
+                let out = &mut out[..width];
+                let (m_before, r_before) = (&m_before[..width], &r_before[..width]);
+                if set {
+                    for x in 0..width {
+                        out[x] = (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);
+                    }
+                } else {
+                    for x in 0..width {
+                        out[x] += (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);
+                    }
+                }
+                before = (m, r);
+            }
+        }
+        for (piled, pile, t) in [(piled_below, &*below, 0), (piled_above, &*above, len - 1)] {
+            if piled {
+                let start = t as usize * nx + x0;
+                let out = &mut dst[start..start + width];
+                out.iter_mut().zip(pile).for_each(|(o, p)| *o += p);
+            }
+        }
+    }
+}
+
+/// Cells (rows times columns) of one strip of the y pass: its cells and pieces, 16 kB each per
+/// thousand, stay within a core's 512 kB cache between the pass's two phases.
+const STRIP_CELLS: usize = 16 * 1024;
+
+/// How the y pass writes its destination layer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Write {
+    /// dst = the shifted layer (nothing of what was there is kept).
+    Set,
+    /// dst += the shifted layer.
+    Add,
 }
 
 /// Per-thread work buffers, so a step allocates nothing once the window stops growing (the
 /// model is shared between beliefs and threads, `&self`).
 #[derive(Debug, Default)]
 struct Work {
-    /// One layer: the x-pass's output, the blur's intermediate.
-    layer: Vec<f64>,
-    /// The switching mass of one path after a leg, pooled over headings.
-    switched: Vec<f64>,
+    /// The x pass's outputs, one layer per move.
+    moved: Vec<Vec<f64>>,
+    /// Where each of `moved` holds mass.
+    extents: Vec<Extent>,
+    /// The moves of one x pass.
+    moves: Vec<Move>,
+    /// The switching mass of each path after a leg, pooled over headings.
+    switched: Vec<Vec<f64>>,
     /// The same after the next leg (three-leg paths).
     spare: Vec<f64>,
-    /// The pooled mass times h(k | cell).
-    redrawn: Vec<f64>,
-    /// A row of zeros (the mass beyond the window).
-    zeros: Vec<f64>,
+    /// One layer: the position blur's intermediate.
+    layer: Vec<f64>,
     position_kernel: Vec<f64>,
     heading_kernel: Vec<f64>,
     paths: Vec<SwitchPath>,
-    line: LineWork,
+    remap: Remap,
 }
 
 impl Work {
-    /// Sizes the buffers for `window`.
-    fn fit(&mut self, window: Window) {
+    /// Sizes the buffers for `window`, `moves` moves per x pass and `paths` switch paths.
+    fn fit(&mut self, window: Window, moves: usize, paths: usize) {
         let n = window.cells();
-        for buffer in [
-            &mut self.layer,
-            &mut self.switched,
-            &mut self.spare,
-            &mut self.redrawn,
-        ] {
+        if self.moved.len() < moves {
+            self.moved.resize_with(moves, Vec::new);
+        }
+        if self.switched.len() < paths {
+            self.switched.resize_with(paths, Vec::new);
+        }
+        if self.extents.len() < moves {
+            self.extents.resize(moves, Extent::EMPTY);
+        }
+        for buffer in self
+            .moved
+            .iter_mut()
+            .chain(self.switched.iter_mut())
+            .chain([&mut self.spare, &mut self.layer])
+        {
             if buffer.len() != n {
                 buffer.resize(n, 0.0);
             }
-        }
-        if self.zeros.len() < window.nx {
-            self.zeros.resize(window.nx, 0.0);
         }
     }
 }
@@ -1511,9 +2009,32 @@ mod tests {
             / row.iter().sum::<f64>()
     }
 
+    /// The x pass alone on one row between two walls: row shifted by `d` cells.
+    fn remap_row(row: &[f64], d: f64, scheme: ShiftScheme) -> Vec<f64> {
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            nx: row.len(),
+            ny: 1,
+        };
+        let mv = Move::new(scheme, (d, 0.0), 1.0);
+        let mut outs = vec![vec![0.0; row.len()]];
+        let mut extents = [Extent::EMPTY];
+        let mut remap = Remap::default();
+        remap.rows(
+            row,
+            None,
+            window,
+            (true, true),
+            &[mv],
+            &mut outs,
+            &mut extents,
+        );
+        outs.pop().unwrap()
+    }
+
     #[test]
     fn remaps_conserve_mass_and_move_the_centroid_by_the_shift() {
-        let mut work = LineWork::default();
         for scheme in [
             ShiftScheme::Bilinear,
             ShiftScheme::LinearLimited,
@@ -1521,8 +2042,7 @@ mod tests {
         ] {
             for d in [2.5, -1.3, 0.7, 4.0, -0.25] {
                 let row = bump(17.3, 1.5);
-                let mut out = vec![0.0; 40];
-                remap_row(&row, 1.0, d, scheme, &mut out, (true, true), &mut work);
+                let out = remap_row(&row, d, scheme);
                 assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-14);
                 assert!(out.iter().all(|&m| m >= 0.0));
                 // The first moment moves by exactly the shift: bilinear by construction, the
@@ -1540,16 +2060,9 @@ mod tests {
         // holds 0.81 of the mass; the fix-up returns the excess, leaving c m = 0.77.
         let (m, c) = (1.0, 0.77);
         let mut right = [0.0];
-        right_pieces(
-            ShiftScheme::Parabolic,
-            c,
-            &[0.0],
-            &[0.0],
-            &[m],
-            &[0.0],
-            &[0.0],
-            &mut right,
-        );
+        let zero = [0.0];
+        let pieces = Pieces::new(ShiftScheme::Parabolic, c);
+        line_pieces(&pieces, [&zero, &zero, &[m], &zero, &zero], &mut right);
         assert!((right[0] - 0.8098).abs() < 1e-4, "{}", right[0]);
         let (up, down) = restore_first_moment(c, m, right[0]);
         assert_eq!(up, 0.0);
@@ -1561,67 +2074,168 @@ mod tests {
 
     #[test]
     fn a_wall_keeps_all_mass_and_a_whole_shift_is_exact() {
-        let mut work = LineWork::default();
         let row = bump(36.0, 1.0);
-        let mut out = vec![0.0; 40];
-        remap_row(
-            &row,
-            1.0,
-            7.5,
-            ShiftScheme::Parabolic,
-            &mut out,
-            (true, true),
-            &mut work,
-        );
+        let out = remap_row(&row, 7.5, ShiftScheme::Parabolic);
         assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-14);
         assert!(out[39] > 0.9);
         let row = bump(10.0, 0.7);
-        let mut out = vec![0.0; 40];
-        remap_row(
-            &row,
-            1.0,
-            3.0,
-            ShiftScheme::Parabolic,
-            &mut out,
-            (true, true),
-            &mut work,
-        );
+        let out = remap_row(&row, 3.0, ShiftScheme::Parabolic);
         assert_eq!(out[3..], row[..37]);
     }
 
     #[test]
     fn column_remap_equals_row_remap_transposed() {
-        let mut work = LineWork::default();
         let row = bump(17.3, 1.2);
-        let zeros = vec![0.0; 3];
         // A 3-wide layer whose columns all carry the bump.
         let layer: Vec<f64> = row.iter().flat_map(|&m| [m, m, m]).collect();
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            nx: 3,
+            ny: 40,
+        };
+        let extent = Extent {
+            x0: 0,
+            x1: 3,
+            y0: 0,
+            y1: 40,
+        };
         let mut by_columns = vec![0.0; 120];
-        remap_columns(
+        let shift = Shift::new(ShiftScheme::Parabolic, -2.3);
+        let mut remap = Remap::default();
+        let scheme = ShiftScheme::Parabolic;
+        remap.columns(
             &layer,
-            3,
-            40,
-            -2.3,
-            ShiftScheme::Parabolic,
+            window,
+            extent,
+            shift,
             &mut by_columns,
-            &zeros,
             (true, true),
-            &mut work,
+            Write::Add,
         );
-        let mut by_row = vec![0.0; 40];
-        remap_row(
-            &row,
-            1.0,
-            -2.3,
-            ShiftScheme::Parabolic,
-            &mut by_row,
-            (true, true),
-            &mut work,
-        );
+        let by_row = remap_row(&row, -2.3, scheme);
         for (i, m) in by_row.iter().enumerate() {
             assert!(
                 (by_columns[3 * i] - m).abs() < 1e-16 && (by_columns[3 * i + 2] - m).abs() < 1e-16
             );
+        }
+    }
+
+    #[test]
+    fn zero_rows_and_columns_are_skipped_without_changing_the_result() {
+        // A layer whose mass fills only a block: the passes over the block's extent give what
+        // the passes over the whole window give.
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            nx: 12,
+            ny: 10,
+        };
+        let mut layer = vec![0.0; 120];
+        for iy in 3..6 {
+            for ix in 4..8 {
+                layer[iy * 12 + ix] = 1.0 + (ix * iy) as f64 * 0.1;
+            }
+        }
+        for scheme in [ShiftScheme::Parabolic, ShiftScheme::LinearLimited] {
+            let mv = Move::new(scheme, (1.4, -1.7), 0.8);
+            let mut outs = vec![vec![0.0; 120]];
+            let mut extents = [Extent::EMPTY];
+            let mut remap = Remap::default();
+            let walls = (false, false);
+            remap.rows(&layer, None, window, walls, &[mv], &mut outs, &mut extents);
+            assert_eq!(
+                extents[0],
+                Extent {
+                    x0: 5,
+                    x1: 10,
+                    y0: 3,
+                    y1: 6
+                }
+            );
+            let full = Extent {
+                x0: 0,
+                x1: 12,
+                y0: 0,
+                y1: 10,
+            };
+            // Set overwrites whatever was there; Add onto zeros gives the same.
+            let (mut skipped, mut whole) = (vec![7.0; 120], vec![0.0; 120]);
+            remap.columns(
+                &outs[0],
+                window,
+                extents[0],
+                mv.y,
+                &mut skipped,
+                walls,
+                Write::Set,
+            );
+            // (The whole window's edge rows are empty, but as far as the pass knows its mass
+            // could reach past them: walls there.)
+            let edges = (true, true);
+            remap.columns(&outs[0], window, full, mv.y, &mut whole, edges, Write::Add);
+            assert_eq!(skipped, whole);
+            let total: f64 = whole.iter().sum();
+            assert!((total - 0.8 * layer.iter().sum::<f64>()).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_avx2_build_gives_the_portable_builds_bits() {
+        // Rust never fuses a multiply and an add on its own, so the AVX2 build of the passes
+        // does the same operations in the same order as the portable one; this also runs the
+        // portable one on a machine that would otherwise always take the AVX2 path.
+        let window = Window {
+            x0: 0,
+            y0: 0,
+            nx: 23,
+            ny: 17,
+        };
+        let mut layer: Vec<f64> = (0..window.cells())
+            .map(|i| ((i * 7919) % 101) as f64 * 0.01)
+            .collect();
+        layer[..40].iter_mut().for_each(|m| *m = 0.0);
+        let h: Vec<f64> = (0..window.cells())
+            .map(|i| 0.2 + (i % 13) as f64 * 0.05)
+            .collect();
+        let full = Extent {
+            x0: 0,
+            x1: 23,
+            y0: 0,
+            y1: 17,
+        };
+        for scheme in [
+            ShiftScheme::Parabolic,
+            ShiftScheme::LinearLimited,
+            ShiftScheme::Bilinear,
+        ] {
+            let moves = [
+                Move::new(scheme, (1.3, -2.6), 0.7),
+                Move::new(scheme, (-0.4, 0.0), 0.3),
+            ];
+            let walls = (true, true);
+            let mut remap = Remap::default();
+            let (mut fast, mut portable) = (vec![vec![0.0; 391]; 2], vec![vec![0.0; 391]; 2]);
+            let (mut e1, mut e2) = ([Extent::EMPTY; 2], [Extent::EMPTY; 2]);
+            let weights = Some((&h[..], 23));
+            remap.rows(&layer, weights, window, walls, &moves, &mut fast, &mut e1);
+            remap.rows_body(
+                &layer,
+                weights,
+                window,
+                walls,
+                &moves,
+                &mut portable,
+                &mut e2,
+            );
+            assert_eq!((&fast, e1), (&portable, e2), "{scheme:?} x pass");
+            for write in [Write::Set, Write::Add] {
+                let (mut a, mut b) = (layer.clone(), layer.clone());
+                let y = moves[0].y;
+                remap.columns(&fast[0], window, full, y, &mut a, walls, write);
+                remap.columns_body(&fast[0], window, full, y, &mut b, walls, write);
+                assert_eq!(a, b, "{scheme:?} y pass");
+            }
         }
     }
 
