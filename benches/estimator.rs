@@ -1,30 +1,32 @@
 //! Criterion benchmarks of the estimator at the paper's scale and a large one (issue 5), and the
 //! floor they are held against: copying the same belief bytes once.
 //!
-//! `cargo bench --bench estimator` runs everything (a few minutes; the large state takes a
-//! minute to build); `cargo bench --bench estimator -- paper` only the paper's scale. Each group
-//! is one scale (see `scene/mod.rs` for the two states):
-//! - `predict_one` / `predict_all` / `predict_all_2threads`: one prediction step of dt, of the
-//!   widest belief, of all of them on this thread, of all of them split over two threads;
+//! `cargo bench --bench estimator` runs everything (about ten minutes on the shared 2-core
+//! machine; the large state takes a minute to build and a large prediction step seconds);
+//! `cargo bench --bench estimator -- paper` only the paper's scale. Each group is one scale (see
+//! `scene/mod.rs` for the two states), and every benchmark calls the estimator's own API:
+//! - `predict_one` / `predict_all` / `predict_all_cores`: `Estimator::predict_to` one dt ahead,
+//!   of the widest belief alone, of all of them on this thread, of all of them split across the
+//!   cores (`EstimatorTuning::parallel_min_cells` 0);
 //! - `memcpy_one` / `memcpy_all`: the floor, each belief's mass copied once into a buffer of its
 //!   size (the bytes a prediction step must at least read and write);
-//! - `scan_1` / `scan_10`: one scan update with association, 1 and 10 detections in the cone;
-//! - `fuse`: Map_T (eq. 3) over the field; `occupancy_all`: every obstacle's P_i(c) over the
-//!   field, one after the other; `fuse_and_occupancy`: both in one pass over the beliefs;
+//! - `scan/1` / `scan/10`: `Estimator::apply_scan` at the beliefs' time (association, eq. 1,
+//!   negative information) with 1 and 10 detections in the cone, default tuning;
+//! - `fuse`: `Estimator::fused_map`, Map_T (eq. 3) over the field;
+//! - `occupancy_all`: `Estimator::occupancy` for every id, as the node asks after fusing;
+//!   `fuse_and_occupancy`: both in one pass (`map::fused_map_and_occupancy`);
 //! - `encode_map`: `probability_map` (OccupancyGrid) and `probability_map_raw`
 //!   (Float32MultiArray) filled by `probmap::ros::convert` and encoded to CDR bytes;
-//! - `encode_beliefs`: each obstacle's P_i(c), `beliefs/obstacle_<i>` and `beliefs_raw`, which
-//!   the node also publishes after every step with its default parameters;
-//! - `tick` / `tick_2threads`: predict all (on this thread / on two) + fuse + encode_map;
-//! - `mission_step` (paper only): the `Estimator` itself, one scan of the seeded RoboFlag
-//!   mission (prediction to its stamp, association and updates) and Map_T, in steady state.
+//!   `encode_beliefs`: `beliefs/obstacle_<i>` and `beliefs_raw`, which the node also publishes
+//!   after every step with its default parameters (both need the `node` feature, on by default);
+//! - `tick` / `tick_cores`: predict all + fuse + encode_map, on this thread / across the cores;
+//! - `mission_step` (paper only): one scan of the seeded RoboFlag mission through
+//!   `Estimator::apply_scan` (prediction to its stamp included) and `fused_map`, in steady state.
 //!
-//! The encoding benchmarks need the `node` feature (on by default).
-//!
-//! Every mutating benchmark starts each iteration from a fresh copy of the scene's beliefs,
-//! made outside the timed region, so each measures one step from the same state. After the
-//! criterion groups, a summary prints each prediction time as a ratio to its memcpy floor,
-//! from the same samples criterion took.
+//! Every mutating benchmark starts each iteration from a fresh clone of the estimator, made
+//! outside the timed region, so each measures one step from the same state. After the criterion
+//! groups, a summary prints each prediction time as a ratio to its memcpy floor, from the same
+//! samples criterion took.
 
 // Each benchmark binary uses its own part of the shared scene.
 #[allow(dead_code)]
@@ -37,8 +39,8 @@ use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, SamplingMode};
 use probmap::map::MapScratch;
-use probmap::Belief;
-use scene::{Scale, Scene};
+use probmap::{Belief, Estimator};
+use scene::{Cores, Scale, Scene};
 
 /// Per-iteration times (s) of every timed call, by benchmark id, for the closing summary.
 static SAMPLES: Mutex<BTreeMap<String, Vec<f64>>> = Mutex::new(BTreeMap::new());
@@ -70,8 +72,8 @@ fn timed<S, R>(
 }
 
 /// The beliefs' masses copied once into `into` (preallocated, same lengths).
-fn copy_masses(beliefs: &[Belief], into: &mut [Vec<f64>]) {
-    for (b, dst) in beliefs.iter().zip(into) {
+fn copy_masses<'a>(beliefs: impl Iterator<Item = &'a Belief>, into: &mut [Vec<f64>]) {
+    for (b, dst) in beliefs.zip(into) {
         dst.copy_from_slice(b.mass());
     }
 }
@@ -81,76 +83,86 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
     println!("{}", scene.describe());
     let mut group = c.benchmark_group(name);
     if name == "large" {
-        // Each iteration copies a gigabyte of beliefs first: few, flat samples.
+        // Each iteration clones a gigabyte of beliefs first: few, flat samples.
         group
             .sample_size(10)
             .sampling_mode(SamplingMode::Flat)
             .warm_up_time(Duration::from_secs(1))
             .measurement_time(Duration::from_secs(10));
     }
-    let widest = scene.widest();
-    let one = std::slice::from_ref(&scene.beliefs[widest]);
-    let fresh_one = || one.to_vec();
-    let fresh_all = || scene.beliefs.clone();
     let id = |what: &str| format!("{name}/{what}");
+    let next = scene.now + scene.estimator.config().dt;
+    let one = scene.widest();
+    let serial = scene.estimator_on(Cores::One);
+    let cores = scene.estimator_on(Cores::All);
+    #[cfg(feature = "node")]
+    let grid = scene.grid();
 
     // The floor first: the same bytes, copied once.
-    let mut dst_one: Vec<Vec<f64>> = one.iter().map(|b| vec![0.0; b.mass().len()]).collect();
+    let buffers = |e: &Estimator| -> Vec<Vec<f64>> {
+        e.tracks()
+            .iter()
+            .map(|t| vec![0.0; t.belief.mass().len()])
+            .collect()
+    };
+    let mut dst_one = buffers(&one);
     group.bench_function("memcpy_one", |b| {
-        timed(b, &id("memcpy_one"), fresh_one, |s| {
-            copy_masses(s, &mut dst_one)
-        })
+        timed(
+            b,
+            &id("memcpy_one"),
+            || one.clone(),
+            |e| copy_masses(e.tracks().iter().map(|t| &t.belief), &mut dst_one),
+        )
     });
-    let mut dst_all: Vec<Vec<f64>> = scene
-        .beliefs
-        .iter()
-        .map(|b| vec![0.0; b.mass().len()])
-        .collect();
+    let mut dst_all = buffers(&serial);
     group.bench_function("memcpy_all", |b| {
-        timed(b, &id("memcpy_all"), fresh_all, |s| {
-            copy_masses(s, &mut dst_all)
-        })
+        timed(
+            b,
+            &id("memcpy_all"),
+            || serial.clone(),
+            |e| copy_masses(e.tracks().iter().map(|t| &t.belief), &mut dst_all),
+        )
     });
     drop((dst_one, dst_all));
 
-    group.bench_function("predict_one", |b| {
-        timed(b, &id("predict_one"), fresh_one, |s| scene.predict_all(s))
-    });
-    group.bench_function("predict_all", |b| {
-        timed(b, &id("predict_all"), fresh_all, |s| scene.predict_all(s))
-    });
-    group.bench_function("predict_all_2threads", |b| {
-        timed(b, &id("predict_all_2threads"), fresh_all, |s| {
-            scene.predict_all_threads(s, 2)
-        })
-    });
-
-    for n in [1, 10] {
-        let detections = scene.scan(n);
-        group.bench_with_input(BenchmarkId::new("scan", n), &detections, |b, d| {
-            timed(b, &id(&format!("scan/{n}")), fresh_all, |s| {
-                scene.scan_update(s, d)
-            })
+    for (what, from) in [
+        ("predict_one", &one),
+        ("predict_all", &serial),
+        ("predict_all_cores", &cores),
+    ] {
+        group.bench_function(what, |b| {
+            timed(b, &id(what), || from.clone(), |e| e.predict_to(next))
         });
     }
 
-    let (mut map, mut scratch) = (Vec::new(), MapScratch::new());
+    for n in [1, 10] {
+        let scan = scene.scan(n);
+        group.bench_with_input(BenchmarkId::new("scan", n), &scan, |b, scan| {
+            timed(
+                b,
+                &id(&format!("scan/{n}")),
+                || scene.estimator.clone(),
+                |e| e.apply_scan(scan).expect("a fresh scan").len(),
+            )
+        });
+    }
+
+    let mut map = Vec::new();
     group.bench_function("fuse", |b| {
         timed(
             b,
             &id("fuse"),
             || (),
-            |_| scene.fuse(&scene.beliefs, &mut scratch, &mut map),
+            |_| scene.estimator.fused_map(&mut map),
         )
     });
-
-    let mut occupancy = Vec::new();
+    let (mut occupancy, mut scratch) = (Vec::new(), MapScratch::new());
     group.bench_function("occupancy_all", |b| {
         timed(
             b,
             &id("occupancy_all"),
             || (),
-            |_| scene.occupancy_all(&scene.beliefs, &mut scratch, &mut occupancy),
+            |_| Scene::occupancy_all(&scene.estimator, &mut occupancy),
         )
     });
     group.bench_function("fuse_and_occupancy", |b| {
@@ -158,51 +170,45 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
             b,
             &id("fuse_and_occupancy"),
             || (),
-            |_| scene.fuse_and_occupancy(&scene.beliefs, &mut scratch, &mut map, &mut occupancy),
+            |_| Scene::fuse_and_occupancy(&scene.estimator, &mut scratch, &mut map, &mut occupancy),
         )
     });
-    drop(occupancy);
 
     #[cfg(feature = "node")]
     let mut msgs = scene::Messages::default();
     #[cfg(feature = "node")]
     {
-        scene.fuse(&scene.beliefs, &mut scratch, &mut map);
-        let fused = map.clone();
+        scene.estimator.fused_map(&mut map);
+        Scene::occupancy_all(&scene.estimator, &mut occupancy);
         group.bench_function("encode_map", |b| {
-            timed(
-                b,
-                &id("encode_map"),
-                || (),
-                |_| scene.encode_map(&fused, &mut msgs),
-            )
+            timed(b, &id("encode_map"), || (), |_| msgs.encode_map(grid, &map))
         });
         group.bench_function("encode_beliefs", |b| {
             timed(
                 b,
                 &id("encode_beliefs"),
                 || (),
-                |_| scene.encode_beliefs(&scene.beliefs, &mut scratch, &mut msgs),
+                |_| msgs.encode_beliefs(grid, &occupancy),
             )
         });
     }
+    drop(occupancy);
 
-    group.bench_function("tick", |b| {
-        timed(b, &id("tick"), fresh_all, |s| {
-            scene.predict_all(s);
-            scene.fuse(s, &mut scratch, &mut map);
-            #[cfg(feature = "node")]
-            scene.encode_map(&map, &mut msgs);
-        })
-    });
-    group.bench_function("tick_2threads", |b| {
-        timed(b, &id("tick_2threads"), fresh_all, |s| {
-            scene.predict_all_threads(s, 2);
-            scene.fuse(s, &mut scratch, &mut map);
-            #[cfg(feature = "node")]
-            scene.encode_map(&map, &mut msgs);
-        })
-    });
+    for (what, from) in [("tick", &serial), ("tick_cores", &cores)] {
+        group.bench_function(what, |b| {
+            timed(
+                b,
+                &id(what),
+                || from.clone(),
+                |e| {
+                    e.predict_to(next);
+                    e.fused_map(&mut map);
+                    #[cfg(feature = "node")]
+                    msgs.encode_map(grid, &map);
+                },
+            )
+        });
+    }
     if name == "paper" {
         bench_mission(&mut group);
     }
@@ -215,7 +221,7 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
 /// not timed. The mission goes on from iteration to iteration, so this is its steady state.
 fn bench_mission(group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
     use probmap::sim::{Sim, SimConfig};
-    use probmap::{Estimator, EstimatorConfig};
+    use probmap::EstimatorConfig;
     let mut sim = Sim::new(SimConfig::paper(1));
     let mut estimator = Estimator::new(EstimatorConfig::paper(), 0.0).expect("the paper's config");
     for _ in 0..240 {
@@ -255,7 +261,7 @@ fn summary() {
         for (what, floor) in [
             ("predict_one", "memcpy_one"),
             ("predict_all", "memcpy_all"),
-            ("predict_all_2threads", "memcpy_all"),
+            ("predict_all_cores", "memcpy_all"),
         ] {
             let (Some(t), Some(f)) = (
                 get(&format!("{name}/{what}")),

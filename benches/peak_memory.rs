@@ -2,9 +2,10 @@
 //!
 //! `cargo bench --bench peak_memory` runs each scale in a child process of its own (VmHWM, the
 //! peak resident set the kernel reports in /proc/self/status, is per process), which builds the
-//! scale's state (see `scene/mod.rs`), runs three ticks (predict all, a 10-detection scan
-//! update, Map_T) and prints its peak, its resident set, the bytes of belief mass, and the heap
-//! allocations of the last tick by phase, counted by a counting global allocator.
+//! scale's state (see `scene/mod.rs`), runs three ticks of its estimator (`predict_to` dt ahead,
+//! `apply_scan` with 10 detections, `fused_map`; default tuning) and prints its peak, its
+//! resident set, the bytes of belief mass, and the heap allocations of the last tick by phase,
+//! counted by a counting global allocator.
 
 // Each benchmark binary uses its own part of the shared scene.
 #[allow(dead_code)]
@@ -14,7 +15,6 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::process::Command;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use probmap::map::MapScratch;
 use scene::{Scale, Scene};
 
 /// The system allocator, counting allocations and bytes asked for.
@@ -80,32 +80,35 @@ fn status_mb(key: &str) -> f64 {
 
 /// The child: one scale, measured.
 fn measure(scale: Scale) {
-    let mut scene = Scene::build(scale);
+    let scene = Scene::build(scale);
     let built_hwm = status_mb("VmHWM:");
     let (description, mass) = (scene.describe(), scene.mass_bytes());
-    // The scene's own beliefs tick: no second copy.
-    let mut beliefs = std::mem::take(&mut scene.beliefs);
-    let detections = scene.scan(10);
-    let (mut map, mut scratch) = (Vec::new(), MapScratch::new());
+    let dt = scene.estimator.config().dt;
+    let mut scan = scene.scan(10);
+    // The scene's own estimator ticks (default tuning): no second copy.
+    let Scene { mut estimator, .. } = scene;
+    let mut map = Vec::new();
     let mut last = (0, 0);
     let mut phases = Vec::new();
-    for tick in 0..3 {
+    for tick in 1..=3 {
+        let t = estimator.time() + dt;
         allocations_since(&mut last);
-        scene.predict_all(&mut beliefs);
+        estimator.predict_to(t);
         let predict = allocations_since(&mut last);
-        scene.scan_update(&mut beliefs, &detections);
-        let scan = allocations_since(&mut last);
-        scene.fuse(&beliefs, &mut scratch, &mut map);
+        scan.stamp = t;
+        estimator.apply_scan(&scan).expect("a fresh scan");
+        let scanned = allocations_since(&mut last);
+        estimator.fused_map(&mut map);
         let fuse = allocations_since(&mut last);
-        if tick == 2 {
-            phases = vec![("predict", predict), ("scan_10", scan), ("fuse", fuse)];
+        if tick == 3 {
+            phases = vec![("predict", predict), ("scan_10", scanned), ("fuse", fuse)];
         }
     }
     println!("{description}");
     println!(
         "{}: peak resident {:.0} MB once built, {:.0} MB after three ticks (resident now \
-         {:.0} MB; the beliefs hold {:.0} MB of mass, besides their scratch)",
-        scene.name,
+         {:.0} MB; the beliefs held {:.0} MB of mass when built, besides their scratch)",
+        scale.name(),
         built_hwm,
         status_mb("VmHWM:"),
         status_mb("VmRSS:"),
@@ -114,7 +117,7 @@ fn measure(scale: Scale) {
     for (phase, (count, bytes)) in phases {
         println!(
             "{}: third tick, {phase}: {count} allocations, {:.3} MB",
-            scene.name,
+            scale.name(),
             bytes as f64 / 1e6
         );
     }
