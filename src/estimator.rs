@@ -38,9 +38,10 @@
 //! mass in a corner heading out of the field: 0.45 from pi after 10 s, 6.7e-5 after 60 s,
 //! 3.9e-7 after 90 s, 2.3e-9 after 120 s (an e-folding time of about 5.8 s;
 //! `tests/estimator_tick.rs` holds it below 1e-8). A jump thus costs at most H/dt steps of every
-//! belief, or, beyond H, the one-off steps of one belief that compute pi (about 135 at the
-//! paper's scale, at most H/dt); an absurd stamp (hours ahead) cannot hang the caller. Larger
-//! fields mix more slowly: raise the horizon with the field's crossing time. pi is not the
+//! belief, or, beyond H, the one-off steps of one belief that compute pi (134 at the paper's
+//! scale, at most H/dt); an absurd stamp (hours ahead) cannot hang the caller, though a jump
+//! just under H costs H/dt whole steps (at the paper's scale about 4 s here). A smaller H bounds
+//! that stall more tightly at the price of a looser TV(b P^(H/dt), pi). pi is not the
 //! uniform belief the paper gives D^c: the RoboFlag obstacle heads for uniform targets, so pi
 //! holds up to 8.7 times the uniform density near the field's centre and 0.003 times it in the
 //! corners (0.62 from uniform in total variation on the paper's field).
@@ -498,8 +499,9 @@ impl Estimator {
     /// An estimator whose detected set D is `tracks` at time `time` (s), every other obstacle
     /// undetected: a state saved or built elsewhere (benchmarks, replays), loaded as it is.
     ///
-    /// Each track counts as seen once and missed never since; every belief is taken to hold
-    /// for `time`. Refused (`Invalid`, naming `tracks`) when an id is outside 1..=l or held
+    /// Each track counts as detected (a confirmed one as often as confirmation needs, a
+    /// tentative one once) and missed in no scan since; every belief is taken to hold for
+    /// `time`. Refused (`Invalid`, naming `tracks`) when an id is outside 1..=l or held
     /// twice, or a belief does not fit the grid (heading bins, window) or has no mass.
     pub fn with_tracks(
         config: EstimatorConfig,
@@ -619,18 +621,14 @@ impl Estimator {
         self.motion.as_ref()
     }
 
-    /// Whether a phase touching `cells` state cells is worth splitting across the cores.
-    fn parallel(&self, cells: usize) -> bool {
-        cells >= self.tuning.parallel_min_cells && rayon::current_num_threads() > 1
-    }
-
     /// The model's long-run belief pi over the whole field: where an obstacle of D is believed
     /// to be after a jump longer than `max_prediction_horizon` (see the module docs).
     ///
     /// Computed once, on first need, by predicting the uniform belief in steps of dt until one
     /// step changes it by less than 1e-12 in total variation, or for at most
-    /// `max_prediction_horizon` (at the paper's scale about 135 steps, a few tenths of a second);
-    /// call it at start to take that cost before the first tick.
+    /// `max_prediction_horizon`: at the paper's scale 134 steps, 0.6 s on this machine; on a
+    /// 400 x 400 field of 0.25 m, 72 bins, the 240 steps of the default horizon, 160 s, the last
+    /// one changing it by 2.8e-11. Call it at start to take that cost before the first tick.
     pub fn long_run_belief(&mut self) -> &Belief {
         if self.long_run.is_none() {
             let grid = &self.config.grid;
@@ -698,7 +696,7 @@ impl Estimator {
     /// One prediction step of `tau` (s) of every belief, each followed by its support trimming.
     fn predict_step(&mut self, tau: f64) {
         let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
-        let parallel = self.parallel(cells);
+        let parallel = worth_splitting(cells, self.tuning.parallel_min_cells);
         let (grid, motion, epsilon) = (
             &self.config.grid,
             self.motion.as_ref(),
@@ -737,8 +735,9 @@ impl Estimator {
     /// negative information. Refused whole (state untouched) when not finite or too old.
     ///
     /// A scan older than the beliefs by at most `max_scan_age` is applied to the current beliefs
-    /// (no retrodiction; see the module docs). Returns one decision per detection, in the scan's
-    /// order.
+    /// (no retrodiction; see the module docs); one stamped more than `max_prediction_horizon`
+    /// ahead finds every belief the long-run belief ([`Estimator::predict_to`]). Returns one
+    /// decision per detection, in the scan's order.
     pub fn apply_scan(&mut self, scan: &Scan) -> Result<Vec<Decision>, ScanError> {
         let mut decisions = Vec::with_capacity(scan.detections.len());
         self.apply_scan_into(scan, &mut decisions)?;
@@ -816,7 +815,7 @@ impl Estimator {
                             *p = score(grid, space, &likelihood, &t.belief);
                         };
                         let cells = likelihood.values.len() * m;
-                        if cells >= parallel_cheap && rayon::current_num_threads() > 1 {
+                        if worth_splitting(cells, parallel_cheap) {
                             row.par_iter_mut().zip(tracks.par_iter()).for_each(p_i);
                         } else {
                             row.iter_mut().zip(tracks.iter()).for_each(p_i);
@@ -1000,7 +999,7 @@ impl Estimator {
                 .filter(|(_, &seen)| !seen)
                 .map(|(t, _)| t.belief.mass().len())
                 .sum();
-            let refused = if cells >= parallel_cheap && rayon::current_num_threads() > 1 {
+            let refused = if worth_splitting(cells, parallel_cheap) {
                 tracks
                     .par_iter_mut()
                     .zip(detected.par_iter())
@@ -1118,6 +1117,11 @@ impl Clone for Work {
             new_tracks: Vec::with_capacity(self.new_tracks.capacity()),
         }
     }
+}
+
+/// Whether a phase touching `cells` cells is worth splitting across the cores, at `threshold`.
+fn worth_splitting(cells: usize, threshold: usize) -> bool {
+    cells >= threshold && rayon::current_num_threads() > 1
 }
 
 /// `args` written into a string from `spare` (or a new one): a reason that allocates nothing
