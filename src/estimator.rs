@@ -28,23 +28,25 @@
 //! the step's whole margin (reach rounded up, plus a cell per leg); trimming takes back what the
 //! mass did not fill, so a window follows the support rather than its bounding growth.
 //!
-//! A jump longer than [`EstimatorTuning::max_prediction_horizon`] (120 s by default) is not
+//! A jump longer than [`EstimatorTuning::max_prediction_horizon`] (60 s by default) is not
 //! predicted step by step: every belief of D becomes the model's long-run belief
 //! ([`Estimator::long_run_belief`]). Prediction is a Markov kernel P and the long-run belief pi
 //! is its fixed point, pi P = pi, so total variation to pi never grows under P:
 //! ||b P - pi|| = ||(b - pi) P|| <= ||b - pi||. After the horizon H, every belief is therefore at
 //! most TV(b P^(H/dt), pi) from pi for the rest of the jump. On the paper's field the slowest of
 //! the starts we tried (corners, wall middles and the centre, headings in and out) is a point
-//! mass in a corner heading out of the field: 0.45 from pi after 10 s, 6.7e-5 after 60 s,
-//! 3.9e-7 after 90 s, 2.3e-9 after 120 s (an e-folding time of about 5.8 s;
-//! `tests/estimator_tick.rs` holds it below 1e-8). A jump thus costs at most H/dt steps of every
-//! belief, or, beyond H, the one-off steps of one belief that compute pi (134 at the paper's
-//! scale, at most H/dt); an absurd stamp (hours ahead) cannot hang the caller, though a jump
-//! just under H costs H/dt whole steps (at the paper's scale about 4 s here). A smaller H bounds
-//! that stall more tightly at the price of a looser TV(b P^(H/dt), pi). pi is not the
-//! uniform belief the paper gives D^c: the RoboFlag obstacle heads for uniform targets, so pi
-//! holds up to 8.7 times the uniform density near the field's centre and 0.003 times it in the
-//! corners (0.62 from uniform in total variation on the paper's field).
+//! mass in a corner heading out of the field: 0.45 from pi after 10 s, 1.2e-2 after 30 s,
+//! 6.7e-5 after 60 s, 3.9e-7 after 90 s, 2.3e-9 after 120 s (an e-folding time of about 5.8 s;
+//! `tests/estimator_tick.rs` holds it below 2e-4 at 60 s), far below the motion model's own
+//! distance from the true dynamics (0.04 in total variation at 3 s and beyond, see
+//! [`crate::motion`]). A jump thus costs at most H/dt steps of every belief, or, beyond H, the
+//! one-off steps of one belief that compute pi; an absurd stamp (hours ahead) cannot hang the
+//! caller, though a jump just under H costs H/dt whole steps (with 8 beliefs on the paper's
+//! field about 6 s here, 12 s for H = 120 s). A smaller H bounds that stall more tightly at the
+//! price of a looser TV(b P^(H/dt), pi). pi is not the uniform belief the paper gives D^c: the
+//! RoboFlag obstacle heads for uniform targets, so pi holds up to 8.7 times the uniform density
+//! near the field's centre and 0.003 times it in the corners (0.62 from uniform in total
+//! variation on the paper's field).
 //!
 //! The phases that touch every belief (prediction, negative information) and the p_i of every
 //! obstacle for one detection run across the cores with rayon when the state cells they touch
@@ -106,7 +108,7 @@ pub struct EstimatorTuning {
     /// Most probability mass a belief's support trimming may drop per prediction step
     /// (default 1e-12; 0 disables trimming). At most 1e-6.
     pub support_epsilon: f64,
-    /// Longest jump (s) predicted step by step (default 120 s); a longer one makes every belief
+    /// Longest jump (s) predicted step by step (default 60 s); a longer one makes every belief
     /// the model's long-run belief. See the module docs for why that is sound.
     pub max_prediction_horizon: f64,
 }
@@ -116,7 +118,7 @@ impl Default for EstimatorTuning {
         Self {
             parallel_min_cells: 50_000,
             support_epsilon: 1e-12,
-            max_prediction_horizon: 120.0,
+            max_prediction_horizon: 60.0,
         }
     }
 }
@@ -625,15 +627,18 @@ impl Estimator {
     /// to be after a jump longer than `max_prediction_horizon` (see the module docs).
     ///
     /// Computed once, on first need, by predicting the uniform belief in steps of dt until one
-    /// step changes it by less than 1e-12 in total variation, or for at most
+    /// step changes it by less than 1e-12 in total variation, or for at most twice
     /// `max_prediction_horizon`: at the paper's scale 134 steps, 0.6 s on this machine; on a
-    /// 400 x 400 field of 0.25 m, 72 bins, the 240 steps of the default horizon, 160 s, the last
-    /// one changing it by 2.8e-11. Call it at start to take that cost before the first tick.
+    /// 400 x 400 field of 0.25 m, 72 bins, the 240 steps of the default cap (120 s), 160 s here,
+    /// the last one changing it by 2.8e-11. Call it at start to take that cost before the first
+    /// tick.
     pub fn long_run_belief(&mut self) -> &Belief {
         if self.long_run.is_none() {
             let grid = &self.config.grid;
             let dt = self.config.dt;
-            let max_steps = (self.tuning.max_prediction_horizon / dt).ceil().max(1.0) as usize;
+            let max_steps = (2.0 * self.tuning.max_prediction_horizon / dt)
+                .ceil()
+                .max(1.0) as usize;
             let mut belief = Belief::uniform(grid, 0.0);
             let mut previous = Vec::with_capacity(belief.mass().len());
             for _ in 0..max_steps {

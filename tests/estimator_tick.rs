@@ -9,12 +9,13 @@
 //!   copy's total to rounding, the kept cells are the copy's divided by the kept mass, and no
 //!   step drops more than the epsilon. Run with the default epsilon (1e-12, which mostly drops
 //!   lines that hold exactly nothing) and a coarse one (1e-7) that drops real mass.
-//! - A stamp absurdly far ahead (a year, 1e300 s) does not hang: the jump takes at most the
-//!   horizon's steps of one belief, every belief becomes the long-run belief, the clock is the
+//! - A stamp absurdly far ahead (a year, 1e300 s) does not hang: the jump takes at most twice
+//!   the horizon's steps of one belief (computing the long-run belief), every belief becomes the long-run belief, the clock is the
 //!   stamp, and the beliefs still hold mass 1.
 //! - The long-run belief is what prediction converges to: it is a fixed point of a step, and
 //!   a point mass in a corner, heading out of the field, predicted for the default horizon
-//!   (120 s), is within 1e-8 of it in total variation (measured 2.3e-9).
+//!   (60 s), is within 2e-4 of it in total variation (measured 6.7e-5); after 10 s it is not
+//!   (0.45).
 
 use probmap::belief::compensated_sum;
 use probmap::estimator::{EstimatorTuning, Track};
@@ -253,7 +254,7 @@ fn a_stamp_far_ahead_is_the_long_run_belief_in_bounded_work() {
     assert!(decisions.is_empty());
     let steps = est.stats().prediction_steps - before;
     assert!(
-        steps >= 1 && steps <= (horizon / dt).ceil() as u64,
+        steps >= 1 && steps <= (2.0 * horizon / dt).ceil() as u64,
         "{steps} steps for a year"
     );
     assert_eq!((est.time(), est.stats().long_run_jumps), (year, 1));
@@ -334,5 +335,5 @@ fn the_long_run_belief_is_what_prediction_converges_to() {
     est.predict_to(horizon);
     assert_eq!(est.stats().long_run_jumps, 0);
     let distance = tv(&est.tracks()[0].belief, &long_run);
-    assert!(distance < 1e-8, "TV after the horizon: {distance:e}");
+    assert!(distance < 2e-4, "TV after the horizon: {distance:e}");
 }
