@@ -1,0 +1,413 @@
+//! Test idea: not a test of behaviour but the rerunnable timing and answer-check harness for
+//! prediction (eq. 2), ignored by default (speed belongs in benchmarks, never in assertions):
+//!
+//!     cargo test --release --no-default-features --test motion_speed -- --ignored --nocapture
+//!
+//! `prediction_timings` prints the best of several runs of one prediction step on the paper's
+//! scale (60 x 40 cells of 1 m, 36 bins) and the large one (400 x 400 cells of 0.25 m, 72 bins),
+//! for a belief spread over the whole field and for a fresh detection, next to the memcpy floor:
+//! copying the same belief's bytes once, measured the same way.
+//!
+//! `prediction_answers` runs every model variant over fixed beliefs and compares the result
+//! with a reference saved by an earlier build (`PROBMAP_MOTION_REFERENCE=dir`: written when the
+//! files are missing, compared when present), so an optimisation can be shown to leave the
+//! answer unchanged to rounding.
+
+use std::f64::consts::TAU;
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use probmap::motion::{
+    ConstantVelocityModel, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming,
+};
+use probmap::{Belief, Grid, Window};
+
+const DT: f64 = 0.5;
+
+/// A detection's belief: position Gaussian (sigma 0.5 m) and wrapped-normal heading (0.2 rad)
+/// at (x, y, yaw), on the cells within 4 sigma.
+fn detection(grid: &Grid, x: f64, y: f64, yaw: f64) -> Belief {
+    let (sigma_xy, sigma_theta) = (0.5, 0.2);
+    let res = grid.resolution;
+    let (cx, cy) = grid.cell_of(x, y).unwrap();
+    let r = (4.0 * sigma_xy / res).ceil() as usize;
+    let x0 = cx.saturating_sub(r);
+    let y0 = cy.saturating_sub(r);
+    let window = Window {
+        x0,
+        y0,
+        nx: (cx + r + 1).min(grid.nx) - x0,
+        ny: (cy + r + 1).min(grid.ny) - y0,
+    };
+    let mut mass = Vec::with_capacity(window.cells() * grid.heading_bins);
+    for k in 0..grid.heading_bins {
+        let d = probmap::grid::angle_diff(grid.bin_heading(k), yaw);
+        let pk = (-0.5 * (d / sigma_theta).powi(2)).exp()
+            + (-0.5 * ((d.abs() - TAU) / sigma_theta).powi(2)).exp();
+        for iy in window.y0..window.y1() {
+            for ix in window.x0..window.x1() {
+                let (px, py) = grid.cell_centre(ix, iy);
+                let q = ((px - x).powi(2) + (py - y).powi(2)) / (sigma_xy * sigma_xy);
+                mass.push(pk * (-0.5 * q).exp());
+            }
+        }
+    }
+    Belief::from_mass(window, grid.heading_bins, mass, 0.0).unwrap()
+}
+
+/// The large scale of issue 5: a 100 x 100 m field of 0.25 m cells, 72 bins.
+fn large_grid() -> Grid {
+    Grid::new(100.0, 100.0, -50.0, -50.0, 0.25, 72).unwrap()
+}
+
+/// Best and median of `runs` timings of `f` (ms); `setup` runs before each, untimed.
+fn best_of<T>(runs: usize, mut setup: impl FnMut() -> T, mut f: impl FnMut(&mut T)) -> (f64, f64) {
+    let mut times: Vec<f64> = (0..runs)
+        .map(|_| {
+            let mut input = setup();
+            let start = Instant::now();
+            f(&mut input);
+            let t = start.elapsed().as_secs_f64() * 1e3;
+            black_box(&input);
+            t
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    (times[0], times[runs / 2])
+}
+
+/// The floor for `belief`: copying its mass bytes once into a buffer allocated beforehand.
+fn memcpy_floor(belief: &Belief, runs: usize) -> (f64, f64) {
+    let src = belief.mass().to_vec();
+    let mut dst = vec![0.0; src.len()];
+    best_of(
+        runs,
+        || (),
+        |_| black_box(&mut dst).copy_from_slice(black_box(&src)),
+    )
+}
+
+/// Times one step of `model` from `belief` (each run from a clone made outside the timing, so
+/// every run does the same work) and prints it next to the belief's memcpy floor.
+fn report(what: &str, model: &dyn MotionModel, grid: &Grid, belief: &Belief, runs: usize) {
+    let (floor, _) = memcpy_floor(belief, runs.max(20));
+    let (best, median) = best_of(
+        runs,
+        || belief.clone(),
+        |b| model.predict(grid, black_box(b), DT),
+    );
+    let w = belief.window();
+    println!(
+        "{what:<40} {:>3} x {:<3} best {best:>9.3} ms  median {median:>9.3} ms  floor {floor:>8.4} ms  {:>6.1}x",
+        w.nx,
+        w.ny,
+        best / floor
+    );
+}
+
+fn spread(model: &dyn MotionModel, grid: &Grid, mut belief: Belief, steps: usize) -> Belief {
+    for _ in 0..steps {
+        model.predict(grid, &mut belief, DT);
+    }
+    belief
+}
+
+#[inline(never)]
+fn counted_step(model: &dyn MotionModel, grid: &Grid, belief: &Belief) {
+    let mut b = belief.clone();
+    model.predict(grid, black_box(&mut b), DT);
+}
+
+#[test]
+#[ignore = "timing harness, run by hand"]
+fn prediction_timings() {
+    let params = MotionParams::default();
+    let only = std::env::var("PROBMAP_TIMING_ONLY").unwrap_or_default();
+    let paper = Grid::paper();
+    let model = RoboFlagModel::new(&paper, &params, DT).unwrap();
+    let fresh = detection(&paper, -15.0, 0.0, 0.0);
+    let young = spread(&model, &paper, fresh.clone(), 3);
+    let full = spread(&model, &paper, fresh.clone(), 30);
+    assert_eq!(full.window(), paper.full_window());
+
+    if only == "count" {
+        // One step of each case for an instruction count (valgrind --tool=callgrind
+        // --toggle-collect=*counted_step*): the same figure however busy the machine is.
+        counted_step(&model, &paper, &full);
+        counted_step(&model, &paper, &fresh);
+        return;
+    }
+    if only == "fresh" {
+        report("paper fresh detection", &model, &paper, &fresh, 20000);
+        return;
+    }
+    if only.is_empty() || only == "paper" {
+        report("paper full field", &model, &paper, &full, 100);
+        let bilinear = model.clone().with_shift(ShiftScheme::Bilinear);
+        report("paper full field, bilinear", &bilinear, &paper, &full, 100);
+        let cv = ConstantVelocityModel::new(&paper, &params, DT).unwrap();
+        report(
+            "paper full field, constant velocity",
+            &cv,
+            &paper,
+            &full,
+            100,
+        );
+        report("paper fresh detection", &model, &paper, &fresh, 300);
+        report("paper detection 1.5 s old", &model, &paper, &young, 100);
+    }
+    if only.is_empty() || only == "large" {
+        let grid = large_grid();
+        let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
+        let fresh = detection(&grid, 0.0, 0.0, 0.3);
+        let mid = spread(&model, &grid, fresh.clone(), 10);
+        let full = spread(&model, &grid, mid.clone(), 10);
+        assert_eq!(full.window(), grid.full_window());
+        report("large full field", &model, &grid, &full, 5);
+        report("large detection 5 s old", &model, &grid, &mid, 8);
+        report("large fresh detection", &model, &grid, &fresh, 100);
+    }
+}
+
+/// `count` beliefs detected at staggered times over the last 10 s (obstacle i seen 10 i /
+/// (count - 1) s ago, at a seeded place and heading), predicted to now.
+fn staggered(model: &dyn MotionModel, grid: &Grid, count: usize) -> Vec<Belief> {
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..count)
+        .map(|i| {
+            let x = grid.origin_x + grid.length() * (0.1 + 0.8 * uniform());
+            let y = grid.origin_y + grid.width() * (0.1 + 0.8 * uniform());
+            let steps = (20.0 * i as f64 / (count - 1) as f64).round() as usize;
+            spread(model, grid, detection(grid, x, y, TAU * uniform()), steps)
+        })
+        .collect()
+}
+
+/// Best and median of `runs` ticks (ms): every belief predicted by dt, on `threads` threads
+/// (beliefs dealt out in turn), then Map_T fused; each run from clones made outside the timing.
+fn time_tick(
+    model: &dyn MotionModel,
+    grid: &Grid,
+    beliefs: &[Belief],
+    threads: usize,
+    runs: usize,
+) -> ((f64, f64), (f64, f64)) {
+    let mut map = Vec::new();
+    let mut fuse_times = Vec::new();
+    let predict = best_of(
+        runs,
+        || beliefs.to_vec(),
+        |beliefs| {
+            std::thread::scope(|scope| {
+                let mut shares: Vec<Vec<&mut Belief>> = (0..threads).map(|_| Vec::new()).collect();
+                for (i, b) in beliefs.iter_mut().enumerate() {
+                    shares[i % threads].push(b);
+                }
+                for share in shares {
+                    scope.spawn(move || {
+                        for b in share {
+                            model.predict(grid, b, DT);
+                        }
+                    });
+                }
+            });
+            let start = Instant::now();
+            probmap::map::fused_map(grid, beliefs.iter(), 0, None, &mut map);
+            fuse_times.push(start.elapsed().as_secs_f64() * 1e3);
+        },
+    );
+    fuse_times.sort_by(f64::total_cmp);
+    (predict, (fuse_times[0], fuse_times[runs / 2]))
+}
+
+#[test]
+#[ignore = "timing harness, run by hand"]
+fn tick_timings() {
+    let params = MotionParams::default();
+    let only = std::env::var("PROBMAP_TIMING_ONLY").unwrap_or_default();
+    let cases = [
+        ("paper", Grid::paper(), 8, 20),
+        ("large", large_grid(), 32, 3),
+    ];
+    for (name, grid, count, runs) in cases {
+        if !(only.is_empty() || only == name) {
+            continue;
+        }
+        let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
+        let beliefs = staggered(&model, &grid, count);
+        let cells: usize = beliefs.iter().map(|b| b.mass().len()).sum();
+        if std::env::var("PROBMAP_TIMING_SUPPORT").is_ok() {
+            // How much of each window would an epsilon cut keep: the bounding box of the (x, y)
+            // cells whose marginal exceeds eps, and the mass outside it.
+            for eps in [1e-15, 1e-12, 1e-9] {
+                let (mut kept, mut dropped) = (0usize, 0.0f64);
+                for b in &beliefs {
+                    let w = b.window();
+                    let m = b.xy_marginal();
+                    let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+                    for iy in 0..w.ny {
+                        for ix in 0..w.nx {
+                            if m[iy * w.nx + ix] > eps {
+                                (x0, x1, y0, y1) =
+                                    (x0.min(ix), x1.max(ix + 1), y0.min(iy), y1.max(iy + 1));
+                            }
+                        }
+                    }
+                    kept += (x1 - x0) * (y1 - y0) * grid.heading_bins;
+                    let inside: f64 = (y0..y1)
+                        .flat_map(|iy| (x0..x1).map(move |ix| (ix, iy)))
+                        .map(|(ix, iy)| m[iy * w.nx + ix])
+                        .sum();
+                    dropped = dropped.max(1.0 - inside);
+                }
+                println!("{name}: cells of marginal > {eps:e}: bounding boxes hold {:.1}% of the windows' cells; largest mass outside {dropped:.1e}", 100.0 * kept as f64 / cells as f64);
+            }
+        }
+        let bytes = cells as f64 * 8.0 / 1e6;
+        let src: Vec<f64> = vec![0.5; cells];
+        let mut dst = vec![0.0; cells];
+        let floor = best_of(runs.max(5), || (), |_| dst.copy_from_slice(black_box(&src)));
+        println!(
+            "{name}: {count} beliefs, {bytes:.1} MB of mass, memcpy floor {:.3} ms",
+            floor.0
+        );
+        if std::env::var("PROBMAP_TIMING_EACH").is_ok() {
+            for b in &beliefs {
+                let (best, _) = best_of(runs, || b.clone(), |b| model.predict(&grid, b, DT));
+                let w = b.window();
+                let n = b.mass().len();
+                println!(
+                    "  {:>3} x {:<3} {best:>9.3} ms  {:>5.1} ns/cell",
+                    w.nx,
+                    w.ny,
+                    best * 1e6 / n as f64
+                );
+            }
+        }
+        for threads in [1, 2] {
+            let ((best, median), (fuse, _)) = time_tick(&model, &grid, &beliefs, threads, runs);
+            println!(
+                "  {threads} thread(s): predict all best {best:.3} ms (median {median:.3}), {:.1}x floor; fuse {fuse:.3} ms",
+                best / floor.0
+            );
+        }
+    }
+}
+
+/// Every model variant the crate offers, by name.
+fn variants(grid: &Grid) -> Vec<(String, Box<dyn MotionModel>)> {
+    let quiet = MotionParams::default();
+    let noisy = MotionParams {
+        position_noise: 0.3,
+        heading_noise: 0.2,
+        ..MotionParams::default()
+    };
+    let mut out: Vec<(String, Box<dyn MotionModel>)> = Vec::new();
+    for (label, params) in [("quiet", &quiet), ("noisy", &noisy)] {
+        for scheme in [
+            ShiftScheme::Parabolic,
+            ShiftScheme::LinearLimited,
+            ShiftScheme::Bilinear,
+        ] {
+            let rf = RoboFlagModel::new(grid, params, DT)
+                .unwrap()
+                .with_shift(scheme);
+            out.push((format!("roboflag {scheme:?} {label}"), Box::new(rf.clone())));
+            out.push((
+                format!("roboflag refined {scheme:?} {label}"),
+                Box::new(rf.with_timing(SwitchTiming::Refined { nodes: 2 })),
+            ));
+            out.push((
+                format!("cv {scheme:?} {label}"),
+                Box::new(
+                    ConstantVelocityModel::new(grid, params, DT)
+                        .unwrap()
+                        .with_shift(scheme),
+                ),
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+#[ignore = "answer check against a saved reference, run by hand"]
+fn prediction_answers() {
+    let dir = PathBuf::from(
+        std::env::var("PROBMAP_MOTION_REFERENCE").expect("set PROBMAP_MOTION_REFERENCE=dir"),
+    );
+    std::fs::create_dir_all(&dir).unwrap();
+    let grids = [
+        ("paper", Grid::paper()),
+        ("odd", Grid::new(13.0, 9.0, 0.0, 0.0, 1.0, 9).unwrap()),
+        (
+            "fine",
+            Grid::new(20.0, 12.0, -10.0, -6.0, 0.25, 24).unwrap(),
+        ),
+    ];
+    let mut worst_all: f64 = 0.0;
+    for (gname, grid) in &grids {
+        let (x1, y1) = (grid.origin_x + grid.length(), grid.origin_y + grid.width());
+        let starts = [
+            (
+                "mid",
+                grid.origin_x + 0.3 * grid.length(),
+                grid.origin_y + 0.55 * grid.width(),
+                0.4,
+            ),
+            ("wall", x1 - 0.6, grid.origin_y + 0.5 * grid.width(), 0.1),
+            ("corner", grid.origin_x + 0.3, y1 - 0.2, 2.0),
+        ];
+        for (name, model) in variants(grid) {
+            for (sname, x, y, yaw) in starts {
+                let mut belief = detection(grid, x, y, yaw);
+                let (mut out, mut windows) = (Vec::new(), String::new());
+                for (i, tau) in [DT, DT, 0.3, DT, 0.45, DT, DT, 0.2, DT, 1.3, DT, DT]
+                    .iter()
+                    .enumerate()
+                {
+                    model.predict(grid, &mut belief, *tau);
+                    if i % 4 == 3 || i == 11 {
+                        windows += &format!("{:?}\n", belief.window());
+                        out.extend_from_slice(belief.mass());
+                    }
+                }
+                let file = dir.join(format!("{gname}-{sname}-{}.bin", name.replace(' ', "_")));
+                let window_file = file.with_extension("windows");
+                if let Ok(bytes) = std::fs::read(&file) {
+                    let reference_windows = std::fs::read_to_string(&window_file).unwrap();
+                    assert_eq!(reference_windows, windows, "{file:?}: windows differ");
+                    let reference: Vec<f64> = bytes
+                        .chunks_exact(8)
+                        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+                        .collect();
+                    assert_eq!(reference.len(), out.len());
+                    let worst = reference
+                        .iter()
+                        .zip(&out)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    let peak = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    if worst > 0.0 {
+                        println!(
+                            "{gname} {sname} {name}: max |diff| {worst:.2e} (peak {peak:.2e})"
+                        );
+                    }
+                    worst_all = worst_all.max(worst);
+                } else {
+                    let bytes: Vec<u8> = out.iter().flat_map(|v| v.to_le_bytes()).collect();
+                    std::fs::write(&file, bytes).unwrap();
+                    std::fs::write(&window_file, windows).unwrap();
+                }
+            }
+        }
+    }
+    println!("largest difference from the reference: {worst_all:.3e}");
+}
