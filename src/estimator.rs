@@ -28,22 +28,25 @@
 //! the step's whole margin (reach rounded up, plus a cell per leg); trimming takes back what the
 //! mass did not fill, so a window follows the support rather than its bounding growth.
 //!
-//! A jump longer than [`EstimatorTuning::max_prediction_horizon`] (120 s by default) is not
+//! A jump longer than [`EstimatorTuning::max_prediction_horizon`] (60 s by default) is not
 //! predicted step by step: every belief of D becomes the model's long-run belief
 //! ([`Estimator::long_run_belief`]). Prediction is a Markov kernel P and the long-run belief pi
 //! is its fixed point, pi P = pi, so total variation to pi never grows under P:
 //! ||b P - pi|| = ||(b - pi) P|| <= ||b - pi||. After the horizon H, every belief is therefore at
 //! most TV(b P^(H/dt), pi) from pi for the rest of the jump. On the paper's field the slowest of
 //! the starts we tried (corners, wall middles and the centre, headings in and out) is a point
-//! mass in a corner heading out of the field: 0.45 from pi after 10 s, 6.7e-5 after 60 s,
-//! 3.9e-7 after 90 s, 2.3e-9 after 120 s (an e-folding time of about 5.8 s;
-//! `tests/estimator_tick.rs` holds it below 1e-8). A jump thus costs at most H/dt steps of every
-//! belief, or, beyond H, the one-off steps of one belief that compute pi (about 135 at the
-//! paper's scale, at most H/dt); an absurd stamp (hours ahead) cannot hang the caller. Larger
-//! fields mix more slowly: raise the horizon with the field's crossing time. pi is not the
-//! uniform belief the paper gives D^c: the RoboFlag obstacle heads for uniform targets, so pi
-//! holds up to 8.7 times the uniform density near the field's centre and 0.003 times it in the
-//! corners (0.62 from uniform in total variation on the paper's field).
+//! mass in a corner heading out of the field: 0.45 from pi after 10 s, 1.2e-2 after 30 s,
+//! 6.7e-5 after 60 s, 3.9e-7 after 90 s, 2.3e-9 after 120 s (an e-folding time of about 5.8 s;
+//! `tests/estimator_tick.rs` holds it below 2e-4 at 60 s), far below the motion model's own
+//! distance from the true dynamics (0.04 in total variation at 3 s and beyond, see
+//! [`crate::motion`]). A jump thus costs at most H/dt steps of every belief, or, beyond H, the
+//! one-off steps of one belief that compute pi; an absurd stamp (hours ahead) cannot hang the
+//! caller, though a jump just under H costs H/dt whole steps (with 8 beliefs on the paper's
+//! field about 6 s here, 12 s for H = 120 s). A smaller H bounds that stall more tightly at the
+//! price of a looser TV(b P^(H/dt), pi). pi is not the uniform belief the paper gives D^c: the
+//! RoboFlag obstacle heads for uniform targets, so pi holds up to 8.7 times the uniform density
+//! near the field's centre and 0.003 times it in the corners (0.62 from uniform in total
+//! variation on the paper's field).
 //!
 //! The phases that touch every belief (prediction, negative information) and the p_i of every
 //! obstacle for one detection run across the cores with rayon when the state cells they touch
@@ -105,7 +108,7 @@ pub struct EstimatorTuning {
     /// Most probability mass a belief's support trimming may drop per prediction step
     /// (default 1e-12; 0 disables trimming). At most 1e-6.
     pub support_epsilon: f64,
-    /// Longest jump (s) predicted step by step (default 120 s); a longer one makes every belief
+    /// Longest jump (s) predicted step by step (default 60 s); a longer one makes every belief
     /// the model's long-run belief. See the module docs for why that is sound.
     pub max_prediction_horizon: f64,
 }
@@ -115,7 +118,7 @@ impl Default for EstimatorTuning {
         Self {
             parallel_min_cells: 50_000,
             support_epsilon: 1e-12,
-            max_prediction_horizon: 120.0,
+            max_prediction_horizon: 60.0,
         }
     }
 }
@@ -498,8 +501,9 @@ impl Estimator {
     /// An estimator whose detected set D is `tracks` at time `time` (s), every other obstacle
     /// undetected: a state saved or built elsewhere (benchmarks, replays), loaded as it is.
     ///
-    /// Each track counts as seen once and missed never since; every belief is taken to hold
-    /// for `time`. Refused (`Invalid`, naming `tracks`) when an id is outside 1..=l or held
+    /// Each track counts as detected (a confirmed one as often as confirmation needs, a
+    /// tentative one once) and missed in no scan since; every belief is taken to hold for
+    /// `time`. Refused (`Invalid`, naming `tracks`) when an id is outside 1..=l or held
     /// twice, or a belief does not fit the grid (heading bins, window) or has no mass.
     pub fn with_tracks(
         config: EstimatorConfig,
@@ -619,23 +623,22 @@ impl Estimator {
         self.motion.as_ref()
     }
 
-    /// Whether a phase touching `cells` state cells is worth splitting across the cores.
-    fn parallel(&self, cells: usize) -> bool {
-        cells >= self.tuning.parallel_min_cells && rayon::current_num_threads() > 1
-    }
-
     /// The model's long-run belief pi over the whole field: where an obstacle of D is believed
     /// to be after a jump longer than `max_prediction_horizon` (see the module docs).
     ///
     /// Computed once, on first need, by predicting the uniform belief in steps of dt until one
-    /// step changes it by less than 1e-12 in total variation, or for at most
-    /// `max_prediction_horizon` (at the paper's scale about 135 steps, a few tenths of a second);
-    /// call it at start to take that cost before the first tick.
+    /// step changes it by less than 1e-12 in total variation, or for at most twice
+    /// `max_prediction_horizon`: at the paper's scale 134 steps, 0.6 s on this machine; on a
+    /// 400 x 400 field of 0.25 m, 72 bins, the 240 steps of the default cap (120 s), 160 s here,
+    /// the last one changing it by 2.8e-11. Call it at start to take that cost before the first
+    /// tick.
     pub fn long_run_belief(&mut self) -> &Belief {
         if self.long_run.is_none() {
             let grid = &self.config.grid;
             let dt = self.config.dt;
-            let max_steps = (self.tuning.max_prediction_horizon / dt).ceil().max(1.0) as usize;
+            let max_steps = (2.0 * self.tuning.max_prediction_horizon / dt)
+                .ceil()
+                .max(1.0) as usize;
             let mut belief = Belief::uniform(grid, 0.0);
             let mut previous = Vec::with_capacity(belief.mass().len());
             for _ in 0..max_steps {
@@ -698,7 +701,7 @@ impl Estimator {
     /// One prediction step of `tau` (s) of every belief, each followed by its support trimming.
     fn predict_step(&mut self, tau: f64) {
         let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
-        let parallel = self.parallel(cells);
+        let parallel = worth_splitting(cells, self.tuning.parallel_min_cells);
         let (grid, motion, epsilon) = (
             &self.config.grid,
             self.motion.as_ref(),
@@ -737,8 +740,9 @@ impl Estimator {
     /// negative information. Refused whole (state untouched) when not finite or too old.
     ///
     /// A scan older than the beliefs by at most `max_scan_age` is applied to the current beliefs
-    /// (no retrodiction; see the module docs). Returns one decision per detection, in the scan's
-    /// order.
+    /// (no retrodiction; see the module docs); one stamped more than `max_prediction_horizon`
+    /// ahead finds every belief the long-run belief ([`Estimator::predict_to`]). Returns one
+    /// decision per detection, in the scan's order.
     pub fn apply_scan(&mut self, scan: &Scan) -> Result<Vec<Decision>, ScanError> {
         let mut decisions = Vec::with_capacity(scan.detections.len());
         self.apply_scan_into(scan, &mut decisions)?;
@@ -816,7 +820,7 @@ impl Estimator {
                             *p = score(grid, space, &likelihood, &t.belief);
                         };
                         let cells = likelihood.values.len() * m;
-                        if cells >= parallel_cheap && rayon::current_num_threads() > 1 {
+                        if worth_splitting(cells, parallel_cheap) {
                             row.par_iter_mut().zip(tracks.par_iter()).for_each(p_i);
                         } else {
                             row.iter_mut().zip(tracks.iter()).for_each(p_i);
@@ -1000,7 +1004,7 @@ impl Estimator {
                 .filter(|(_, &seen)| !seen)
                 .map(|(t, _)| t.belief.mass().len())
                 .sum();
-            let refused = if cells >= parallel_cheap && rayon::current_num_threads() > 1 {
+            let refused = if worth_splitting(cells, parallel_cheap) {
                 tracks
                     .par_iter_mut()
                     .zip(detected.par_iter())
@@ -1118,6 +1122,11 @@ impl Clone for Work {
             new_tracks: Vec::with_capacity(self.new_tracks.capacity()),
         }
     }
+}
+
+/// Whether a phase touching `cells` cells is worth splitting across the cores, at `threshold`.
+fn worth_splitting(cells: usize, threshold: usize) -> bool {
+    cells >= threshold && rayon::current_num_threads() > 1
 }
 
 /// `args` written into a string from `spare` (or a new one): a reason that allocates nothing
