@@ -83,8 +83,9 @@ use crate::sensor::{
 const MIN_STEP: f64 = 1e-9;
 
 /// A cell of a p_i or of negative information (a product, a sum, the renormalisation) costs
-/// about a twentieth of a cell of prediction (2.7 ns against 60 ns with main's motion model, on
-/// this machine), so those phases go parallel at this many times `parallel_min_cells`.
+/// about a fifteenth to a twentieth of a cell of prediction (2.7 ns against 40 to 60 ns with
+/// main's motion model, on this machine), so those phases go parallel at this many times
+/// `parallel_min_cells`.
 const CHEAP_PHASE_FACTOR: usize = 20;
 
 /// The long-run belief is taken as reached when one step of dt changes it by less than this in
@@ -100,7 +101,7 @@ pub struct EstimatorTuning {
     /// (default 50 000; `usize::MAX`: never, 0: always, for every phase). The p_i of a detection
     /// (likelihood cells times obstacles) and negative information (beliefs' cells) go parallel
     /// at 20 times as many cells, for a cell of them costs a twentieth of a predicted one.
-    /// 50 000 cells are about 3 ms of prediction with main's motion model, against a hand-off
+    /// 50 000 cells are 2 to 3 ms of prediction with main's motion model, against a hand-off
     /// of some microseconds and the pool's spinning afterwards (up to a millisecond of CPU);
     /// with the second core free, 8 beliefs of 1 000 cells each predict 1.9 times faster on two
     /// threads (`examples/estimator_scale.rs`).
