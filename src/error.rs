@@ -53,6 +53,24 @@ pub enum ConfigError {
     },
 }
 
+impl ConfigError {
+    /// Checks that parameter `name` is finite and within the closed range [min, max].
+    pub fn require_in(name: &'static str, value: f64, min: f64, max: f64) -> Result<(), Self> {
+        if !value.is_finite() {
+            return Err(Self::NotFinite { name, value });
+        }
+        if !(min..=max).contains(&value) {
+            return Err(Self::OutOfRange {
+                name,
+                value,
+                min,
+                max,
+            });
+        }
+        Ok(())
+    }
+}
+
 /// A numerical operation on a belief that would leave it invalid; the belief is left untouched.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum EstimateError {

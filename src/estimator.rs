@@ -127,21 +127,7 @@ impl Default for EstimatorTuning {
 impl EstimatorTuning {
     /// Checks the numbers: the epsilon finite in [0, 1e-6], the horizon finite and positive.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let eps = self.support_epsilon;
-        if !eps.is_finite() {
-            return Err(ConfigError::NotFinite {
-                name: "support_epsilon",
-                value: eps,
-            });
-        }
-        if !(0.0..=1e-6).contains(&eps) {
-            return Err(ConfigError::OutOfRange {
-                name: "support_epsilon",
-                value: eps,
-                min: 0.0,
-                max: 1e-6,
-            });
-        }
+        ConfigError::require_in("support_epsilon", self.support_epsilon, 0.0, 1e-6)?;
         let horizon = self.max_prediction_horizon;
         if !horizon.is_finite() {
             return Err(ConfigError::NotFinite {
@@ -260,17 +246,7 @@ impl EstimatorConfig {
             ("max_scan_age", self.max_scan_age),
             ("obstacle_radius", self.obstacle_radius),
         ] {
-            if !value.is_finite() {
-                return Err(ConfigError::NotFinite { name, value });
-            }
-            if value < 0.0 {
-                return Err(ConfigError::OutOfRange {
-                    name,
-                    value,
-                    min: 0.0,
-                    max: f64::INFINITY,
-                });
-            }
+            ConfigError::require_in(name, value, 0.0, f64::INFINITY)?;
         }
         self.sensor.validate()
     }

@@ -117,17 +117,7 @@ impl MotionParams {
             ("motion.position_noise", self.position_noise),
             ("motion.heading_noise", self.heading_noise),
         ] {
-            if !value.is_finite() {
-                return Err(ConfigError::NotFinite { name, value });
-            }
-            if value < 0.0 {
-                return Err(ConfigError::OutOfRange {
-                    name,
-                    value,
-                    min: 0.0,
-                    max: f64::INFINITY,
-                });
-            }
+            ConfigError::require_in(name, value, 0.0, f64::INFINITY)?;
         }
         Ok(())
     }
