@@ -7,16 +7,17 @@ each in a namespace of its own, and drives it from rclpy:
 
 - `idle`: no inputs, the timer at 2 Hz (dt 0.5). The node's CPU time (utime + stime of
   /proc/<pid>/stat, all threads) over `--idle-seconds` of wall time, as a share of one core.
-- `latency`: a steady vehicle pose and a detection scan (PoseArray, map frame, `--detections`
-  seeded noisy detections well inside the sensor cone) published together at `--rate` Hz, each
-  stamped with the system time at which it is built. For each of `--scans` scans (after
+- `latency`: a vehicle pose and a detection scan (PoseArray, map frame, `--detections` seeded
+  noisy detections well inside the sensor cone, see `RingScene`) published together at `--rate`
+  Hz, each stamped with the system time at which it is built. For each of `--scans` scans (after
   `--warmup` answered ones that are not counted) it records the time from `publish()` of the scan to
   the arrival of the scan's `association` statuses (found by their `scan_stamp`) and to the
   arrival of the first `probability_map` whose header stamp is >= the scan's stamp.
-  The estimator's model has every obstacle moving at v_m, so it finds a still one less and
-  less likely and now and then declares it a new obstacle; the old track's belief then spreads
-  over the field and costs ~4 ms a scan. The figures therefore depend on the run's length;
-  the report gives the size of D at the window's first and last health report.
+  The obstacles move as the estimator's model expects (at v_m, nearly straight), so D stays
+  the obstacles seen; the report gives the size of D at the window's first and last health
+  report. (An earlier scene of still obstacles contradicted the model, which has every
+  obstacle moving at v_m: the estimator found a still one less and less likely, declared it
+  new now and then, and each such false track spread over the field and cost ~4 ms a scan.)
 - `paper`: the paper's RoboFlag scenario (harness.roboflag: 8 moving obstacles, the vehicle's
   there-and-back mission, the default cone sensor) run in real time and scanned at
   `--paper-rate` Hz (default `--rate`) until the node tracks all 8 obstacles, then the same
@@ -265,8 +266,8 @@ class Bench:
             "scan_update_last": summary(scan),
             "scan_update_series_ms": [x / 1e6 for x in scan],
             "step_time_max_ms": max(step_max),
-            # Obstacles in D at the first and the last report: a static scene makes the
-            # estimator declare spurious new ones over time, each a belief that spreads.
+            # Obstacles in D at the first and the last report: a false new track is a belief
+            # that spreads over the field and slows every later scan.
             "obstacles_detected": [
                 int(hs[0]["obstacles_detected"]),
                 int(last["obstacles_detected"]),
@@ -330,31 +331,41 @@ class Bench:
 # --- scan sources ------------------------------------------------------------------------------
 
 
-class StaticScene:
-    """A vehicle at rest at the origin facing +x and `count` still obstacles well inside its
-    cone (range 4..8 m, bearings within +-15 deg of the 60 deg aperture), each detected every
-    scan with the sensor's default noise (0.5 m, 0.2 rad), seeded."""
+class RingScene:
+    """`count` obstacles in a convoy on a circle of radius 15 m about the field's centre, 2 m
+    apart along it (closer when there are more than four), at the model's speed v_m = 5 m/s; the
+    vehicle on a circle of radius 9 m at the same angle, facing out, so every obstacle stays 6 to
+    6.3 m away and within 19 degrees of the cone's axis. Turning at 1/3 rad/s is 0.017 rad a
+    scan at 20 Hz, well inside the heading noise, so the scene is what the model expects and
+    the estimator keeps one track per obstacle. Each detected every scan with the sensor's
+    default noise (0.5 m, 0.2 rad), seeded."""
+
+    RADIUS = 15.0
+    VEHICLE_RADIUS = 9.0
+    SPEED = 5.0
 
     def __init__(self, count: int, seed: int):
-        self.vehicle = (0.0, 0.0, 0.0)
         self.rng = np.random.default_rng(seed)
-        self.truth = []
-        for i in range(count):
-            r = 4.0 + 4.0 * (i + 0.5) / count
-            bearing = math.radians(-15.0 + 30.0 * (i + 0.5) / count)
-            self.truth.append((r * math.cos(bearing), r * math.sin(bearing), 1.0 + i))
+        spacing = min(2.0, 6.0 / max(count - 1, 1))
+        self.offsets = [spacing * (i - (count - 1) / 2) / self.RADIUS for i in range(count)]
+        self.angle = 0.0
 
     def next(self, elapsed: float):
         """(vehicle, detections) of the scan taken `elapsed` s after the previous one."""
-        dets = [
-            (
-                x + self.rng.normal(0.0, 0.5),
-                y + self.rng.normal(0.0, 0.5),
-                math.remainder(yaw + self.rng.normal(0.0, 0.2), 2 * math.pi),
+        self.angle += self.SPEED / self.RADIUS * elapsed
+        a = self.angle
+        vehicle = (self.VEHICLE_RADIUS * math.cos(a), self.VEHICLE_RADIUS * math.sin(a), a)
+        dets = []
+        for offset in self.offsets:
+            b = a + offset
+            dets.append(
+                (
+                    self.RADIUS * math.cos(b) + self.rng.normal(0.0, 0.5),
+                    self.RADIUS * math.sin(b) + self.rng.normal(0.0, 0.5),
+                    math.remainder(b + math.pi / 2 + self.rng.normal(0.0, 0.2), 2 * math.pi),
+                )
             )
-            for x, y, yaw in self.truth
-        ]
-        return self.vehicle, dets
+        return vehicle, dets
 
 
 class PaperScene:
@@ -549,7 +560,7 @@ def phase_idle(args, bench: Bench) -> dict:
 
 
 def phase_latency(args, bench: Bench) -> dict:
-    scene = StaticScene(args.detections, args.seed)
+    scene = RingScene(args.detections, args.seed)
     started = time.monotonic()
 
     def warming(b):
