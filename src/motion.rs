@@ -993,12 +993,13 @@ macro_rules! with_piece {
     };
 }
 
-/// The right piece of every cell of a line, the cells given as five aligned slices (the line
-/// shifted by -2 ..= 2), into `out`.
+/// The right piece of every cell of a line into `out`, the line given with two cells before and
+/// after it (`cells[i + 2]` is cell i).
 #[inline(always)]
-fn line_pieces(pieces: &Pieces, cells: [&[f64]; 5], out: &mut [f64]) {
+fn line_pieces(pieces: &Pieces, cells: &[f64], out: &mut [f64]) {
     let len = out.len();
-    let [minus2, minus1, mid, plus1, plus2] = cells.map(|c| &c[..len]);
+    let (minus2, minus1, mid) = (&cells[..len], &cells[1..len + 1], &cells[2..len + 2]);
+    let (plus1, plus2) = (&cells[3..len + 3], &cells[4..len + 4]);
     with_piece!(*pieces, |piece| {
         for i in 0..len {
             out[i] = piece(minus2[i], minus1[i], mid[i], plus1[i], plus2[i]);
@@ -1013,6 +1014,20 @@ fn line_pieces(pieces: &Pieces, cells: [&[f64]; 5], out: &mut [f64]) {
 fn placement(up: f64, down: f64, scale: f64) -> (f64, f64, f64) {
     let (alpha, beta) = (1.0 - up + down, up);
     (scale * (1.0 - beta), scale * beta, scale * alpha)
+}
+
+/// out[i] = the left part of cell i of a line and the right part of cell i - 1, fixed up and
+/// scaled by the [`placement`] coefficients, for a line that lands inside its row: `mid` and
+/// `right` (the mass and the right pieces) start one cell before it, with a zero there.
+#[inline(always)]
+fn place_line(out: &mut [f64], mid: &[f64], right: &[f64], coef: (f64, f64, f64)) {
+    let (a, b, c) = coef;
+    let len = out.len();
+    let (m, m_before) = (&mid[1..len + 1], &mid[..len]);
+    let (r, r_before) = (&right[1..len + 1], &right[..len]);
+    for i in 0..len {
+        out[i] = (a * m[i] + b * m_before[i]) + c * (r_before[i] - r[i]);
+    }
 }
 
 /// out = the left parts of the cells of a line at offset + i and their right parts at
@@ -1218,6 +1233,59 @@ impl Extent {
     }
 }
 
+/// Cells a line of [`Lines`] is rounded up to a multiple of: the vector loops then have no
+/// remainder (four f64 to an AVX2 register).
+const LINE_GROUP: usize = 4;
+
+/// The rows and columns of a layer (window-local) outside which it is exactly zero, for the
+/// x pass: every row of it is remapped as the same line of columns x0..x1, the union of the
+/// rows' spans and one cell after it (for the right part of the last cell), rounded up to
+/// whole groups of [`LINE_GROUP`] cells. The extra cells are zero, so their pieces are
+/// zero and add nothing, and every value computed for a cell with mass is what the row's own
+/// span gives, in the same order.
+#[derive(Debug, Clone, Copy)]
+struct Lines {
+    x0: usize,
+    x1: usize,
+    y0: usize,
+    y1: usize,
+}
+
+impl Lines {
+    /// The lines of `layer` over `window`, `None` when it is all zero.
+    fn of(layer: &[f64], window: Window) -> Option<Lines> {
+        let nx = window.nx;
+        let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+        for (iy, row) in layer.chunks_exact(nx).enumerate() {
+            if let Some((a, b)) = span(row) {
+                (x0, x1, y0, y1) = (x0.min(a), x1.max(b), y0.min(iy), iy + 1);
+            }
+        }
+        if y0 >= y1 {
+            return None;
+        }
+        let line = (x1 + 1 - x0).div_ceil(LINE_GROUP) * LINE_GROUP;
+        Some(Lines {
+            x0,
+            x1: x0 + line,
+            y0,
+            y1,
+        })
+    }
+
+    fn width(&self) -> usize {
+        self.x1 - self.x0
+    }
+
+    /// Where in its row the line lands when shifted by `shift`, if all of it lands inside a
+    /// row of `nx` cells and the shift has a fraction (a whole shift is a copy).
+    fn target(&self, shift: Shift, nx: usize) -> Option<usize> {
+        let start = self.x0 as isize + shift.n;
+        let inside = start >= 0 && start as usize + self.width() <= nx;
+        (shift.c > 0.0 && inside).then_some(start as usize)
+    }
+}
+
 /// Line buffers of the remaps: the conservative shift of a layer by a [`Move`], x pass then
 /// y pass, over the cells that hold mass only (a zero cell gives away nothing).
 #[derive(Debug, Default)]
@@ -1226,6 +1294,8 @@ struct Remap {
     padded: Vec<f64>,
     /// A row's right pieces (x pass).
     right: Vec<f64>,
+    /// The right pieces of a line of [`Lines`], after a zero.
+    line_right: Vec<f64>,
     /// Right pieces of a layer (y pass), rows of the extent's width.
     pieces: Vec<f64>,
     /// Per column of the y pass: its mass, then the placement coefficient a.
@@ -1257,8 +1327,12 @@ impl Remap {
                 buffer.resize(nx, 0.0);
             }
         }
-        // The two cells beyond either end of a row are zero, whatever row came before.
-        self.padded.resize(nx + 4, 0.0);
+        if self.line_right.len() < nx + LINE_GROUP + 1 {
+            self.line_right.resize(nx + LINE_GROUP + 1, 0.0);
+        }
+        // The cells beyond either end of a row are zero, whatever row came before: two for the
+        // stencils, and past the end enough for a line of `Lines` rounded up.
+        self.padded.resize(nx + 4 + LINE_GROUP, 0.0);
         self.padded[..2].fill(0.0);
         self.padded[nx + 2..].fill(0.0);
     }
@@ -1322,8 +1396,19 @@ impl Remap {
         self.fit(nx);
         let extents = &mut extents[..moves.len()];
         extents.iter_mut().for_each(|e| *e = Extent::EMPTY);
-        let Remap { padded, right, .. } = self;
-        for iy in 0..window.ny {
+        // The rows and columns where `src` holds mass: every line of the pass is computed over
+        // the same columns (the union of its rows' spans), so that its loops have no ends to
+        // mind and its output rows need no zeros around them (see `Lines`).
+        let Some(lines) = Lines::of(src, window) else {
+            return;
+        };
+        let Remap {
+            padded,
+            right,
+            line_right,
+            ..
+        } = self;
+        for iy in lines.y0..lines.y1 {
             let row = &src[iy * nx..(iy + 1) * nx];
             let inner = &mut padded[2..nx + 2];
             match weights {
@@ -1343,6 +1428,7 @@ impl Remap {
             debug_assert!(inner.iter().all(|&m| m >= 0.0), "negative mass");
             let span = if mass == 0.0 { None } else { span(inner) };
             let Some((a, b)) = span else {
+                // Between rows with mass: the y pass reads it, as zeros.
                 for out in outs[..moves.len()].iter_mut() {
                     out[iy * nx..(iy + 1) * nx].fill(0.0);
                 }
@@ -1361,6 +1447,21 @@ impl Remap {
                     walls.1 || b as isize + n + split <= nx as isize,
                     "shift leaves the window"
                 );
+                if let Some(target) = lines.target(mv.x, nx) {
+                    // All of the line lands inside the row: one loop over the line's cells.
+                    let line = lines.width();
+                    let r = &mut line_right[..line + 1];
+                    r[0] = 0.0;
+                    let cells = &padded[lines.x0..lines.x0 + line + 4];
+                    line_pieces(&pieces, cells, &mut r[1..]);
+                    let own = &r[1 + a - lines.x0..1 + b - lines.x0];
+                    let (up, down) = restore_first_moment(c, mass, sum(own));
+                    let m = &padded[lines.x0 + 1..lines.x0 + line + 2];
+                    let out = &mut out[target..target + line];
+                    place_line(out, m, r, placement(up, down, mv.scale));
+                    extents[j].include(iy, target, target + line);
+                    continue;
+                }
                 let last = (b as isize - 1 + n + split).clamp(0, nx as isize - 1);
                 extents[j].include(
                     iy,
@@ -1373,7 +1474,7 @@ impl Remap {
                     continue;
                 }
                 let right = &mut right[..len];
-                line_pieces(&pieces, [q, &q[1..], &q[2..], &q[3..], &q[4..]], right);
+                line_pieces(&pieces, q, right);
                 let (up, down) = restore_first_moment(c, mass, sum(right));
                 place_pieces(out, mid, right, offset, placement(up, down, mv.scale));
             }
@@ -2019,9 +2120,8 @@ mod tests {
         // holds 0.81 of the mass; the fix-up returns the excess, leaving c m = 0.77.
         let (m, c) = (1.0, 0.77);
         let mut right = [0.0];
-        let zero = [0.0];
         let pieces = Pieces::new(ShiftScheme::Parabolic, c);
-        line_pieces(&pieces, [&zero, &zero, &[m], &zero, &zero], &mut right);
+        line_pieces(&pieces, &[0.0, 0.0, m, 0.0, 0.0], &mut right);
         assert!((right[0] - 0.8098).abs() < 1e-4, "{}", right[0]);
         let (up, down) = restore_first_moment(c, m, right[0]);
         assert_eq!(up, 0.0);

@@ -13,7 +13,9 @@
 //! one thread and on two, next to the memcpy floor of all their mass; with
 //! `PROBMAP_TIMING_EACH=1` also each belief alone, with `PROBMAP_TIMING_SUPPORT=1` how much of
 //! the windows an epsilon cut of the support would keep. `PROBMAP_TIMING_ONLY=paper` (or
-//! `large`) limits either to one scale; `count` runs one step for an instruction count
+//! `large`) limits either to one scale; `count` (full field and fresh detection), `count-young`
+//! (a detection 2.5 s old) or `count-tick` (eight detections 2 to 3 s old, as in the benchmarks'
+//! paper scene) runs one step for an instruction count
 //! (`valgrind --tool=callgrind --toggle-collect='*counted_step*'`), the same however busy the
 //! machine is.
 //!
@@ -122,10 +124,13 @@ fn spread(model: &dyn MotionModel, grid: &Grid, mut belief: Belief, steps: usize
     belief
 }
 
+/// One step of every belief of `beliefs`, alone in its own function so that callgrind can
+/// count just it (the clones are made before).
 #[inline(never)]
-fn counted_step(model: &dyn MotionModel, grid: &Grid, belief: &Belief) {
-    let mut b = belief.clone();
-    model.predict(grid, black_box(&mut b), DT);
+fn counted_step(model: &dyn MotionModel, grid: &Grid, beliefs: &mut [Belief]) {
+    for b in beliefs {
+        model.predict(grid, black_box(b), DT);
+    }
 }
 
 #[test]
@@ -140,11 +145,17 @@ fn prediction_timings() {
     let full = spread(&model, &paper, fresh.clone(), 30);
     assert_eq!(full.window(), paper.full_window());
 
-    if only == "count" {
-        // One step of each case for an instruction count (valgrind --tool=callgrind
+    if let Some(case) = only.strip_prefix("count") {
+        // One step for an instruction count (valgrind --tool=callgrind
         // --toggle-collect=*counted_step*): the same figure however busy the machine is.
-        counted_step(&model, &paper, &full);
-        counted_step(&model, &paper, &fresh);
+        // `count` is the full field and the fresh detection; `count-tick` the eight beliefs
+        // of the benchmarks' paper scene (detected 2 to 3 s ago); `count-young` one of 2.5 s.
+        let mut beliefs = match case {
+            "-tick" => staggered(&model, &paper, 8, (4, 6)),
+            "-young" => vec![spread(&model, &paper, fresh.clone(), 5)],
+            _ => vec![full.clone(), fresh.clone()],
+        };
+        counted_step(&model, &paper, &mut beliefs);
         return;
     }
     if only == "fresh" {
@@ -179,9 +190,14 @@ fn prediction_timings() {
     }
 }
 
-/// `count` beliefs detected at staggered times over the last 10 s (obstacle i seen 10 i /
-/// (count - 1) s ago, at a seeded place and heading), predicted to now.
-fn staggered(model: &dyn MotionModel, grid: &Grid, count: usize) -> Vec<Belief> {
+/// `count` beliefs detected at staggered times (obstacle i seen `steps.0 + (steps.1 - steps.0)
+/// i / (count - 1)` steps of dt ago, rounded, at a seeded place and heading), predicted to now.
+fn staggered(
+    model: &dyn MotionModel,
+    grid: &Grid,
+    count: usize,
+    steps: (usize, usize),
+) -> Vec<Belief> {
     let mut seed = 0x2545_f491_4f6c_dd1du64;
     let mut uniform = move || {
         seed ^= seed << 13;
@@ -193,7 +209,8 @@ fn staggered(model: &dyn MotionModel, grid: &Grid, count: usize) -> Vec<Belief> 
         .map(|i| {
             let x = grid.origin_x + grid.length() * (0.1 + 0.8 * uniform());
             let y = grid.origin_y + grid.width() * (0.1 + 0.8 * uniform());
-            let steps = (20.0 * i as f64 / (count - 1) as f64).round() as usize;
+            let span = (steps.1 - steps.0) as f64;
+            let steps = steps.0 + (span * i as f64 / (count - 1) as f64).round() as usize;
             spread(model, grid, detection(grid, x, y, TAU * uniform()), steps)
         })
         .collect()
@@ -250,7 +267,7 @@ fn tick_timings() {
             continue;
         }
         let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
-        let beliefs = staggered(&model, &grid, count);
+        let beliefs = staggered(&model, &grid, count, (0, 20));
         let cells: usize = beliefs.iter().map(|b| b.mass().len()).sum();
         if std::env::var("PROBMAP_TIMING_SUPPORT").is_ok() {
             // How much of each window would an epsilon cut keep: the bounding box of the (x, y)
