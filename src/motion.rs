@@ -1081,17 +1081,33 @@ fn place_pieces(out: &mut [f64], mid: &[f64], right: &[f64], offset: isize, coef
             out[t as usize] = left(i) + right_part(i - 1);
         }
     }
-    // The parts beyond the ends: left parts of cells i < -offset and right parts of cells
-    // i < -offset - 1 below; left parts of i > n - 1 - offset and right parts of
-    // i > n - 2 - offset above.
+    pile_at_walls(out, mid, right, offset, coef);
+}
+
+/// Adds to the end cells of `out` the parts of a line's cells (`mid`, `right` as for
+/// [`place_pieces`]) that a shift to `offset` sends beyond them: left parts of cells
+/// i < -offset and right parts of cells i < -offset - 1 below; left parts of
+/// i > n - 1 - offset and right parts of i > n - 2 - offset above.
+#[inline(always)]
+fn pile_at_walls(
+    out: &mut [f64],
+    mid: &[f64],
+    right: &[f64],
+    offset: isize,
+    coef: (f64, f64, f64),
+) {
+    let (a, b, c) = coef;
+    let (len, n) = (mid.len() as isize, out.len() as isize);
+    let left = |i: isize| a * mid[i as usize] - c * right[i as usize];
+    let right_part = |i: isize| b * mid[i as usize] + c * right[i as usize];
     if offset < 0 {
-        let below: f64 =
-            (0..-offset).map(left).sum::<f64>() + (0..-offset - 1).map(right_part).sum::<f64>();
+        let below: f64 = (0..(-offset).min(len)).map(left).sum::<f64>()
+            + (0..(-offset - 1).min(len)).map(right_part).sum::<f64>();
         out[0] += below;
     }
     if offset + len > n - 1 {
-        let above: f64 = (n - offset..len).map(left).sum::<f64>()
-            + (n - 1 - offset..len).map(right_part).sum::<f64>();
+        let above: f64 = ((n - offset).max(0)..len).map(left).sum::<f64>()
+            + ((n - 1 - offset).max(0)..len).map(right_part).sum::<f64>();
         out[n as usize - 1] += above;
     }
 }
@@ -1277,12 +1293,12 @@ impl Lines {
         self.x1 - self.x0
     }
 
-    /// Where in its row the line lands when shifted by `shift`, if all of it lands inside a
-    /// row of `nx` cells and the shift has a fraction (a whole shift is a copy).
-    fn target(&self, shift: Shift, nx: usize) -> Option<usize> {
+    /// The cells t0..t1 of a row of `nx` cells that the line shifted by `shift` lands on, if the
+    /// shift has a fraction (a whole shift is a copy) and some of the line lands inside.
+    fn target(&self, shift: Shift, nx: usize) -> Option<(usize, usize)> {
         let start = self.x0 as isize + shift.n;
-        let inside = start >= 0 && start as usize + self.width() <= nx;
-        (shift.c > 0.0 && inside).then_some(start as usize)
+        let (t0, t1) = (start.max(0), (start + self.width() as isize).min(nx as isize));
+        (shift.c > 0.0 && t0 < t1).then_some((t0 as usize, t1 as usize))
     }
 }
 
@@ -1447,19 +1463,25 @@ impl Remap {
                     walls.1 || b as isize + n + split <= nx as isize,
                     "shift leaves the window"
                 );
-                if let Some(target) = lines.target(mv.x, nx) {
-                    // All of the line lands inside the row: one loop over the line's cells.
-                    let line = lines.width();
+                if let Some((t0, t1)) = lines.target(mv.x, nx).filter(|_| {
+                    // (Unless the row's own cells all land beyond one end.)
+                    offset < nx as isize && offset + len as isize > 0
+                }) {
+                    // One loop over the line's cells, then what lands beyond the row's ends.
+                    let (x0, line) = (lines.x0, lines.width());
                     let r = &mut line_right[..line + 1];
                     r[0] = 0.0;
-                    let cells = &padded[lines.x0..lines.x0 + line + 4];
+                    let cells = &padded[x0..x0 + line + 4];
                     line_pieces(&pieces, cells, &mut r[1..]);
-                    let own = &r[1 + a - lines.x0..1 + b - lines.x0];
+                    let own = &r[1 + a - x0..1 + b - x0];
                     let (up, down) = restore_first_moment(c, mass, sum(own));
-                    let m = &padded[lines.x0 + 1..lines.x0 + line + 2];
-                    let out = &mut out[target..target + line];
-                    place_line(out, m, r, placement(up, down, mv.scale));
-                    extents[j].include(iy, target, target + line);
+                    let coef = placement(up, down, mv.scale);
+                    // Cell t of the row takes line cell t - x0 - n.
+                    let skip = (t0 as isize - x0 as isize - n) as usize;
+                    let m = &padded[x0 + 1 + skip..x0 + line + 2];
+                    place_line(&mut out[t0..t1], m, &r[skip..], coef);
+                    pile_at_walls(out, mid, own, offset, coef);
+                    extents[j].include(iy, t0, t1);
                     continue;
                 }
                 let last = (b as isize - 1 + n + split).clamp(0, nx as isize - 1);
