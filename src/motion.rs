@@ -1268,14 +1268,18 @@ struct Lines {
 }
 
 impl Lines {
-    /// The lines of `layer` over `window`, `None` when it is all zero.
-    fn of(layer: &[f64], window: Window) -> Option<Lines> {
+    /// The lines of `layer` over `window`, `None` when it is all zero; each row's own span
+    /// ([`span`]) into `spans`.
+    fn of(layer: &[f64], window: Window, spans: &mut Vec<Option<(usize, usize)>>) -> Option<Lines> {
         let nx = window.nx;
         let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+        spans.clear();
         for (iy, row) in layer.chunks_exact(nx).enumerate() {
-            if let Some((a, b)) = span(row) {
+            let row_span = span(row);
+            if let Some((a, b)) = row_span {
                 (x0, x1, y0, y1) = (x0.min(a), x1.max(b), y0.min(iy), iy + 1);
             }
+            spans.push(row_span);
         }
         if y0 >= y1 {
             return None;
@@ -1312,6 +1316,8 @@ struct Remap {
     right: Vec<f64>,
     /// The right pieces of a line of [`Lines`], after a zero.
     line_right: Vec<f64>,
+    /// Each row's span of cells with mass (x pass).
+    spans: Vec<Option<(usize, usize)>>,
     /// Right pieces of a layer (y pass), rows of the extent's width.
     pieces: Vec<f64>,
     /// Per column of the y pass: its mass, then the placement coefficient a.
@@ -1415,15 +1421,16 @@ impl Remap {
         // The rows and columns where `src` holds mass: every line of the pass is computed over
         // the same columns (the union of its rows' spans), so that its loops have no ends to
         // mind and its output rows need no zeros around them (see `Lines`).
-        let Some(lines) = Lines::of(src, window) else {
-            return;
-        };
         let Remap {
             padded,
             right,
             line_right,
+            spans,
             ..
         } = self;
+        let Some(lines) = Lines::of(src, window, spans) else {
+            return;
+        };
         for iy in lines.y0..lines.y1 {
             let row = &src[iy * nx..(iy + 1) * nx];
             let inner = &mut padded[2..nx + 2];
@@ -1442,7 +1449,12 @@ impl Remap {
             // (Mass is never negative, so a row whose sum is zero is empty.)
             let mass = sum(inner);
             debug_assert!(inner.iter().all(|&m| m >= 0.0), "negative mass");
-            let span = if mass == 0.0 { None } else { span(inner) };
+            // The row's span unless the weights zero one of its end cells.
+            let span = match spans[iy] {
+                _ if mass == 0.0 => None,
+                Some((a, b)) if inner[a] != 0.0 && inner[b - 1] != 0.0 => Some((a, b)),
+                _ => span(inner),
+            };
             let Some((a, b)) = span else {
                 // Between rows with mass: the y pass reads it, as zeros.
                 for out in outs[..moves.len()].iter_mut() {
