@@ -1680,10 +1680,13 @@ impl Remap {
             let (mass, sums) = (&mut column_mass[..width], &mut column_pieces[..width]);
             mass.fill(0.0);
             sums.fill(0.0);
+            // Rows iy - 2 ..= iy + 2, rolled down one row at a time.
+            let mut around = [zeros, zeros, row(y0), row(y0 + 1), row(y0 + 2)];
             for (iy, out) in (y0..y1).zip(pieces.chunks_exact_mut(width)) {
-                let cells = [row(iy - 2), row(iy - 1), row(iy), row(iy + 1), row(iy + 2)];
-                let [m2, m1, m, p1, p2] = cells;
-                let (m2, m1, p1, p2) = (&m2[..width], &m1[..width], &p1[..width], &p2[..width]);
+                let [m2, m1, m, p1, p2] = around;
+                around = [m1, m, p1, p2, row(iy + 3)];
+                let (m2, m1, m) = (&m2[..width], &m1[..width], &m[..width]);
+                let (p1, p2, out) = (&p1[..width], &p2[..width], &mut out[..width]);
                 let (mass, sums) = (&mut mass[..width], &mut sums[..width]);
                 with_piece!(weights, |piece| {
                     for x in 0..width {
