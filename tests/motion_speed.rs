@@ -155,6 +155,11 @@ fn prediction_timings() {
             "-young" => vec![spread(&model, &paper, fresh.clone(), 5)],
             _ => vec![full.clone(), fresh.clone()],
         };
+        // Once uncounted first, so that the per-thread work buffers have reached their size, as
+        // in a running estimator.
+        for b in beliefs.clone().iter_mut() {
+            model.predict(&paper, b, DT);
+        }
         counted_step(&model, &paper, &mut beliefs);
         return;
     }
