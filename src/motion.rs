@@ -42,7 +42,10 @@
 //! prepared once per shift, see `Pieces`) clipped to [0, m], with their sum; then the placement,
 //! where the first-moment fix-up folds into three coefficients per line (per column in the y
 //! pass) and every cell is written once. Rows and columns without mass are skipped (a fresh
-//! detection fills few of its window's rows). The y pass loops run across columns, so they are
+//! detection fills few of its window's rows); the x pass computes every row of a layer over the
+//! same columns (the union of the rows' spans, rounded up to whole vectors; the extra cells are
+//! zero and add exactly nothing), so that its loops have no ends or remainders to mind and the
+//! y pass, which reads only those columns, gets widths of whole vectors too. The y pass loops run across columns, so they are
 //! vectorised whatever the shift; both passes are also compiled for AVX2 and chosen at run time
 //! (Rust never fuses a multiply and an add, so both builds give the same bits). The answer is
 //! the one of the straightforward implementation this replaced to rounding: within 4.5e-16 on
@@ -1301,7 +1304,10 @@ impl Lines {
     /// shift has a fraction (a whole shift is a copy) and some of the line lands inside.
     fn target(&self, shift: Shift, nx: usize) -> Option<(usize, usize)> {
         let start = self.x0 as isize + shift.n;
-        let (t0, t1) = (start.max(0), (start + self.width() as isize).min(nx as isize));
+        let (t0, t1) = (
+            start.max(0),
+            (start + self.width() as isize).min(nx as isize),
+        );
         (shift.c > 0.0 && t0 < t1).then_some((t0 as usize, t1 as usize))
     }
 }
@@ -2240,11 +2246,13 @@ mod tests {
             let mut remap = Remap::default();
             let walls = (false, false);
             remap.rows(&layer, None, window, walls, &[mv], &mut outs, &mut extents);
+            // The rows with mass, and the line of their columns 4..8 and one more, rounded up
+            // to eight cells, moved by one and clipped to the row.
             assert_eq!(
                 extents[0],
                 Extent {
                     x0: 5,
-                    x1: 10,
+                    x1: 12,
                     y0: 3,
                     y1: 6
                 }
