@@ -126,6 +126,23 @@ fn float32_multi_array() -> Float32MultiArray {
     }
 }
 
+/// Long enough for the block writer of `data`: a head of single floats up to the first 16-byte
+/// boundary, five blocks of four, and a tail (the count sits at body offset 4 + 4 + 3 + 1 + 4 +
+/// 4 + 4 = 24, so the floats start at 28: one single, then blocks).
+fn float32_multi_array_blocks() -> Float32MultiArray {
+    Float32MultiArray {
+        layout: MultiArrayLayout {
+            dim: vec![MultiArrayDimension {
+                label: "ab".into(),
+                size: 23,
+                stride: 1,
+            }],
+            data_offset: 0,
+        },
+        data: (0..23).map(|i| i as f32 * 0.375 - 4.0).collect(),
+    }
+}
+
 fn diagnostic_array() -> DiagnosticArray {
     DiagnosticArray {
         header: header(3, 7, "map"),
@@ -284,6 +301,7 @@ fn samples() -> Vec<Sample> {
         sample("pose_array_empty", pose_array_empty()),
         sample("occupancy_grid", occupancy_grid()),
         sample("float32_multi_array", float32_multi_array()),
+        sample("float32_multi_array_blocks", float32_multi_array_blocks()),
         sample("diagnostic_array", diagnostic_array()),
         sample("marker_array", marker_array()),
         sample("marker_array_empty", marker_array_empty()),
@@ -318,6 +336,105 @@ fn samples_round_trip() {
     assert_eq!(arr.layout, float32_multi_array().layout);
     let diag: DiagnosticArray = from_cdr(&to_cdr(&diagnostic_array()).unwrap()).unwrap();
     assert_eq!(diag, diagnostic_array());
+}
+
+/// The two big messages as serde's derive writes them, one element per call: the reference
+/// the block writers of `msg.rs` must match byte for byte.
+#[derive(Serialize)]
+struct PlainOccupancyGrid<'a> {
+    header: &'a Header,
+    info: &'a MapMetaData,
+    data: &'a [i8],
+}
+
+#[derive(Serialize)]
+struct PlainFloat32MultiArray<'a> {
+    layout: &'a MultiArrayLayout,
+    data: &'a [f32],
+}
+
+/// Bit patterns of every kind (NaNs with payloads, subnormals, -0.0, infinities among them), so
+/// that a float written from the wrong lane or byte order cannot go unseen.
+fn f32_patterns(n: usize) -> Vec<f32> {
+    (0..n as u32)
+        .map(|i| f32::from_bits(i.wrapping_mul(0x9E37_79B9) ^ (i << 28)))
+        .collect()
+}
+
+/// The block writers give exactly the element-by-element bytes, for every alignment the data
+/// can start at: frames of 0 to 8 bytes before int8 data of 0 to 17 cells, and layouts whose
+/// labels put the float32 count at each offset modulo 16, with 0 to 21 floats (empty, head only,
+/// head + blocks, blocks + tail). The publisher's serializer (RustDDS's CDR adapter, which
+/// ros2-client publishes with) writes the same body as `to_cdr`.
+#[test]
+fn block_writers_match_the_element_by_element_encoding() {
+    use ros2_client::dds::rustdds::no_key::SerializerAdapter;
+    use ros2_client::dds::rustdds::serialization::CDRSerializerAdapter;
+
+    for frame_len in 0..=8 {
+        for cells in [0, 1, 2, 3, 4, 5, 7, 8, 9, 16, 17] {
+            let grid = OccupancyGrid {
+                header: header(1, 2, &"f".repeat(frame_len)),
+                info: MapMetaData {
+                    width: cells as u32,
+                    height: 1,
+                    ..Default::default()
+                },
+                data: (0..cells).map(|i| (i as i8).wrapping_mul(37) - 1).collect(),
+            };
+            let plain = PlainOccupancyGrid {
+                header: &grid.header,
+                info: &grid.info,
+                data: &grid.data,
+            };
+            let fast = to_cdr(&grid).unwrap();
+            assert_eq!(
+                fast,
+                to_cdr(&plain).unwrap(),
+                "frame {frame_len}, {cells} cells"
+            );
+            let published = CDRSerializerAdapter::<OccupancyGrid>::to_bytes(&grid).unwrap();
+            assert_eq!(published[..], fast[4..], "frame {frame_len}, {cells} cells");
+        }
+    }
+
+    let mut first_float_at = std::collections::BTreeSet::new();
+    for dims in 0..=2 {
+        for label_len in 0..=7 {
+            for n in 0..=21 {
+                let msg = Float32MultiArray {
+                    layout: MultiArrayLayout {
+                        dim: (0..dims)
+                            .map(|d| MultiArrayDimension {
+                                label: "l".repeat(label_len + d),
+                                size: n as u32,
+                                stride: 1,
+                            })
+                            .collect(),
+                        data_offset: 7,
+                    },
+                    data: f32_patterns(n),
+                };
+                let plain = PlainFloat32MultiArray {
+                    layout: &msg.layout,
+                    data: &msg.data,
+                };
+                let want = to_cdr(&plain).unwrap();
+                let fast = to_cdr(&msg).unwrap();
+                let what = format!("{dims} dims, labels from {label_len} bytes, {n} floats");
+                assert_eq!(fast, want, "{what}");
+                let published = CDRSerializerAdapter::<Float32MultiArray>::to_bytes(&msg).unwrap();
+                assert_eq!(published[..], fast[4..], "{what}");
+                // Body offset of the first float: the data end the body, after the header.
+                first_float_at.insert((want.len() - 4 - 4 * n) % 16);
+            }
+        }
+    }
+    assert_eq!(
+        first_float_at.into_iter().collect::<Vec<_>>(),
+        [0, 4, 8, 12],
+        "every alignment of the floats was tried"
+    );
 }
 
 fn env_dir(var: &str) -> PathBuf {

@@ -117,6 +117,10 @@ def samples():
                      dim(label="", size=3, stride=1)],
                 data_offset=0),
             data=np.array([0.0, -0.0, NAN, INF, F32_SMALLEST_SUBNORMAL, F32_MAX], np.float32))),
+        "float32_multi_array_blocks": ("std_msgs/msg/Float32MultiArray", T["std_msgs/msg/Float32MultiArray"](
+            layout=T["std_msgs/msg/MultiArrayLayout"](
+                dim=[dim(label="ab", size=23, stride=1)], data_offset=0),
+            data=np.array([i * 0.375 - 4.0 for i in range(23)], np.float32))),
         "diagnostic_array": ("diagnostic_msgs/msg/DiagnosticArray", T["diagnostic_msgs/msg/DiagnosticArray"](
             header=header(3, 7, "map"),
             status=[

@@ -109,13 +109,29 @@ pub fn detection_as_received(p: &Pose) -> Detection {
     }
 }
 
-/// The published occupancy of a probability `p` in [0, 1]: `round(100 * p)`, clamped to
-/// [0, 100]; a NaN (which the estimator never produces) becomes -1, "unknown".
+/// The published occupancy of a probability `p` in [0, 1]: `round(100 * p)` (halves away from
+/// zero), clamped to [0, 100]; a NaN (which the estimator never produces) becomes -1, "unknown".
 pub fn occupancy_value(p: f64) -> i8 {
+    occupancy_percent(p) as i8
+}
+
+/// [`occupancy_value`] as an `i32`, in a form the fill loop vectorises (`f64::round` is a libm
+/// call on baseline x86-64, and a saturating float-to-int cast costs more than the rest).
+///
+/// Clamping before rounding gives the same value as after it (0 and 100 are integers, rounding
+/// is monotone), and `max` maps NaN to 0 so the clamped value is always in [0, 100]. Adding the
+/// largest double below 0.5 and truncating rounds halves away from zero exactly, with no double
+/// rounding near `k + 0.5` (it is how LLVM itself lowers `round` where SSE4.1 has `roundsd`).
+#[inline(always)]
+fn occupancy_percent(p: f64) -> i32 {
+    const BELOW_HALF: f64 = 0.49999999999999994;
+    let shifted = (100.0 * p).max(0.0).min(100.0) + BELOW_HALF;
+    // SAFETY: `shifted` is finite and in [0, 101), so it truncates to an i32 without overflow.
+    let rounded = unsafe { shifted.to_int_unchecked::<i32>() };
     if p.is_nan() {
         -1
     } else {
-        (100.0 * p).round().clamp(0.0, 100.0) as i8
+        rounded
     }
 }
 
@@ -152,8 +168,20 @@ pub fn fill_occupancy_grid(
         },
         orientation: Quaternion::IDENTITY,
     };
+    // Widening to i32 in one loop and narrowing to i8 in another vectorises both; fused into one
+    // loop, the compiler's narrowing of each lane costs more than the conversion itself.
+    const CHUNK: usize = 64;
     out.data.clear();
-    out.data.extend(values.iter().map(|&p| occupancy_value(p)));
+    out.data.resize(values.len(), 0);
+    for (out, values) in out.data.chunks_mut(CHUNK).zip(values.chunks(CHUNK)) {
+        let mut percent = [0i32; CHUNK];
+        for (q, &p) in percent.iter_mut().zip(values) {
+            *q = occupancy_percent(p);
+        }
+        for (o, &q) in out.iter_mut().zip(&percent) {
+            *o = q as i8;
+        }
+    }
 }
 
 /// The layout of `probability_map_raw`: dims `[row, col]`, row = iy (ny rows), col = ix.
@@ -661,6 +689,72 @@ mod tests {
         assert_eq!(occupancy_value(1.0 + 1e-12), 100);
         assert_eq!(occupancy_value(-1e-12), 0);
         assert_eq!(occupancy_value(f64::NAN), -1);
+    }
+
+    /// Probabilities next to every rounding boundary of `100 p` (the halves `k + 0.5` and the
+    /// integers, with their neighbouring doubles), out of range, non-finite, and pseudo-random.
+    fn awkward_probabilities() -> Vec<f64> {
+        let mut ps = vec![
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -0.0,
+            f64::MIN_POSITIVE,
+            f64::from_bits(1),
+            1e300,
+            -1e300,
+            -0.5,
+            1.5,
+        ];
+        for k in 0..=201 {
+            let p = k as f64 * 0.005;
+            for ulps in 0..=8 {
+                ps.push(f64::from_bits(p.to_bits() + ulps));
+                ps.push(f64::from_bits(p.to_bits().saturating_sub(ulps)));
+            }
+        }
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        for _ in 0..10_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ps.push((state >> 11) as f64 / (1u64 << 53) as f64 * 1.2 - 0.1);
+        }
+        ps
+    }
+
+    /// The vectorising rounding is libm's: `round(100 p)` (halves away from zero) clamped to
+    /// [0, 100], NaN as -1, for single values and for a whole field (whose length is no
+    /// multiple of the fill's chunk).
+    #[test]
+    fn occupancy_values_equal_libm_rounding_at_every_boundary() {
+        let libm = |p: f64| -> i8 {
+            if p.is_nan() {
+                -1
+            } else {
+                (100.0 * p).round().clamp(0.0, 100.0) as i8
+            }
+        };
+        let ps = awkward_probabilities();
+        for &p in &ps {
+            assert_eq!(
+                occupancy_value(p),
+                libm(p),
+                "p = {p:e} ({:#x})",
+                p.to_bits()
+            );
+        }
+        // The double just below 0.5 rounds down, where adding 0.5 would round it up.
+        assert_eq!(occupancy_value(0.49999999999999994 / 100.0), 0);
+
+        let g = Grid::new(6.5, 5.5, 0.0, 0.0, 0.5, 4).unwrap();
+        let mut msg = OccupancyGrid::default();
+        for start in (0..ps.len() - g.cells_xy()).step_by(g.cells_xy()) {
+            let values = &ps[start..start + g.cells_xy()];
+            fill_occupancy_grid(&g, values, Time::ZERO, "map", &mut msg);
+            let want: Vec<i8> = values.iter().map(|&p| libm(p)).collect();
+            assert_eq!(msg.data, want);
+        }
     }
 
     #[test]
