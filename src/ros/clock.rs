@@ -154,10 +154,15 @@ impl Ticker {
         self.next
     }
 
+    /// Whether a tick is due at `now` (without scheduling the next one).
+    pub fn is_due(&self, now: Nanos) -> bool {
+        now >= self.next
+    }
+
     /// Whether a tick is due at `now`; if so, schedules the next one on the grid
     /// `start + k * period` strictly after `now`.
     pub fn fire(&mut self, now: Nanos) -> bool {
-        if now < self.next {
+        if !self.is_due(now) {
             return false;
         }
         let behind = (now - self.next) / self.period;
@@ -215,8 +220,9 @@ mod tests {
     #[test]
     fn ticker_fires_on_its_grid_and_skips_missed_ticks() {
         let mut t = Ticker::new(10, 5);
-        assert!(!t.fire(9));
-        assert!(t.fire(10));
+        assert!(!t.is_due(9) && !t.fire(9));
+        assert!(t.is_due(10) && t.fire(10));
+        assert!(!t.is_due(10));
         assert_eq!(t.next(), 15);
         assert!(!t.fire(14));
         assert!(t.fire(15));

@@ -121,8 +121,10 @@ pub fn occupancy_value(p: f64) -> i8 {
 /// Clamping before rounding gives the same value as after it (0 and 100 are integers, rounding
 /// is monotone), and `max` maps NaN to 0 so the clamped value is always in [0, 100]. Adding the
 /// largest double below 0.5 and truncating rounds halves away from zero exactly, with no double
-/// rounding near `k + 0.5` (it is how LLVM itself lowers `round` where SSE4.1 has `roundsd`).
+/// rounding near `k + 0.5` (LLVM lowers `round` the same way where SSE4.1 gives it a truncation).
 #[inline(always)]
+// `max` then `min`, not `clamp`: `clamp` keeps a NaN, which the unchecked cast must not see.
+#[allow(clippy::manual_clamp)]
 fn occupancy_percent(p: f64) -> i32 {
     const BELOW_HALF: f64 = 0.49999999999999994;
     let shifted = (100.0 * p).max(0.0).min(100.0) + BELOW_HALF;

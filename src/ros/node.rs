@@ -27,8 +27,10 @@
 //!
 //! Time: ROS time is the system clock, or with `use_sim_time` the latest `/clock` (the first
 //! one starts the estimator and the timer; a jump back restarts both and clears the pose
-//! history). The timer predicts to "now" every dt of ROS time and publishes the maps, stamped
-//! with the beliefs' time; so does every applied scan.
+//! history; poses that came before the first `/clock` are kept). The timer predicts to "now"
+//! every dt of ROS time and publishes the maps, stamped with the beliefs' time; so does every
+//! applied scan. Before it predicts, a tick handles the poses and scans already waiting in the
+//! readers, so that a `/clock` taken ahead of them cannot age a scan into a stale drop.
 
 use std::net::Ipv4Addr;
 use std::sync::Arc;
@@ -75,6 +77,10 @@ const POSE_HISTORY_MARGIN: Nanos = NANOS_PER_SEC;
 
 /// Most poses kept (bounds the memory of a fast pose publisher).
 const POSE_HISTORY_CAPACITY: usize = 4096;
+
+/// History depth of the pose and detection subscriptions; also the most messages of each a
+/// tick takes from them before predicting (see [`Probmap::take_ready`]).
+const INPUT_DEPTH: usize = 10;
 
 /// A refusal makes `/diagnostics` WARN for this long (wall time).
 pub const REFUSAL_WARN_WINDOW: Duration = Duration::from_secs(5);
@@ -171,7 +177,7 @@ pub fn context_from_env() -> Result<Context, NodeError> {
 /// Inputs: best-effort (matching reliable and sensor-data publishers alike, as Nav2 does) or,
 /// with `input_qos: reliable`, reliable; volatile, keep-last 10.
 pub fn input_qos(reliable: bool) -> QosProfile {
-    let q = QosProfile::subscription_default().history(History::KeepLast { depth: 10 });
+    let q = QosProfile::subscription_default().history(History::KeepLast { depth: INPUT_DEPTH });
     if reliable {
         q.reliability_reliable(WhenFull::DEFAULT)
     } else {
@@ -216,7 +222,8 @@ impl<T: Serialize> Serialize for Shared<T> {
 
 /// A publisher with its message buffer.
 struct Output<T: Serialize> {
-    publisher: Publisher<Shared<T>>,
+    /// `None` in the unit tests, which run without DDS: the buffer is filled, nothing is sent.
+    publisher: Option<Publisher<Shared<T>>>,
     msg: Arc<T>,
 }
 
@@ -227,7 +234,7 @@ impl<T: RosMessage + Clone + Default> Output<T> {
             .create_publisher(&topic, Some(qos.clone()))
             .map_err(dds)?;
         Ok(Output {
-            publisher,
+            publisher: Some(publisher),
             msg: Arc::new(T::default()),
         })
     }
@@ -238,9 +245,12 @@ impl<T: RosMessage + Clone + Default> Output<T> {
     }
 
     fn publish(&self) -> Result<(), String> {
-        self.publisher
-            .publish(Shared(Arc::clone(&self.msg)))
-            .map_err(|e| e.to_string())
+        match &self.publisher {
+            Some(publisher) => publisher
+                .publish(Shared(Arc::clone(&self.msg)))
+                .map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
     }
 }
 
@@ -261,7 +271,8 @@ struct Outputs {
 /// rosout logging stamped with ROS time, echoed on stderr in rclcpp's console format;
 /// `--log-level`, `--disable-rosout-logs` and `--disable-stdout-logs` apply.
 struct Logger {
-    handle: NodeLoggingHandle,
+    /// `None` in the unit tests, which run without DDS.
+    handle: Option<NodeLoggingHandle>,
     name: String,
     settings: LogSettings,
     last: Vec<(&'static str, Instant)>,
@@ -293,9 +304,8 @@ impl Logger {
                 stamp.sec, stamp.nanosec, self.name
             );
         }
-        if self.settings.rosout {
-            self.handle
-                .rosout_raw(stamp.into(), level, &self.name, msg, file!(), "", line!());
+        if let Some(handle) = self.handle.as_ref().filter(|_| self.settings.rosout) {
+            handle.rosout_raw(stamp.into(), level, &self.name, msg, file!(), "", line!());
         }
     }
 
@@ -374,6 +384,45 @@ enum Refusal {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Inputs waiting
+
+/// Poses and scans received but not handled yet: the DDS readers in the node, queues in the
+/// unit tests. A tick takes them before it predicts.
+trait ReadyInputs {
+    /// The next pose waiting, if any; `Err` is an unreadable message.
+    fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>>;
+    /// The next scan waiting, if any; `Err` is an unreadable message.
+    fn ready_scan(&mut self) -> Option<Result<PoseArray, String>>;
+}
+
+/// The node's input subscriptions, read without waiting.
+struct Subscriptions<'a> {
+    pose: &'a Subscription<PoseStamped>,
+    scan: &'a Subscription<PoseArray>,
+}
+
+impl ReadyInputs for Subscriptions<'_> {
+    fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>> {
+        ready(self.pose.take())
+    }
+
+    fn ready_scan(&mut self) -> Option<Result<PoseArray, String>> {
+        ready(self.scan.take())
+    }
+}
+
+/// A non-blocking take as "a message, an unreadable one, or nothing waiting".
+fn ready<M, I, E: std::fmt::Display>(
+    taken: Result<Option<(M, I)>, E>,
+) -> Option<Result<M, String>> {
+    match taken {
+        Ok(Some((msg, _))) => Some(Ok(msg)),
+        Ok(None) => None,
+        Err(e) => Some(Err(e.to_string())),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // The owner of the estimator
 
 /// The estimator and everything around it that the loop feeds: one owner, no locks.
@@ -400,11 +449,13 @@ impl Probmap {
     }
 
     /// (Re)starts the estimator at ROS time `t`: everything undetected, the timer due at once.
+    ///
+    /// The pose history is kept: at the first `/clock` it holds the poses that came before it,
+    /// which are the vehicle's. Only a jump back clears it ([`Self::on_clock`]).
     fn start_at(&mut self, t: Nanos) -> Result<(), ConfigError> {
         self.estimator = Estimator::new(self.settings.estimator.clone(), 0.0)?;
         self.timebase = TimeBase { epoch: t };
         self.ticker = Some(Ticker::new(t, period_of_dt(self.settings.estimator.dt)));
-        self.poses.clear();
         Ok(())
     }
 
@@ -416,7 +467,7 @@ impl Probmap {
 
     // --- inputs ---
 
-    fn on_clock(&mut self, msg: Clock) {
+    fn on_clock(&mut self, msg: Clock, inputs: &mut impl ReadyInputs) {
         self.counters.clock_messages += 1;
         let t = msg.clock.to_nanos();
         match self.clock.on_clock(t) {
@@ -430,11 +481,13 @@ impl Probmap {
                     "ROS time jumped back {:.3} s: beliefs and pose history reset",
                     secs_from_nanos(from - t)
                 );
+                // The poses describe a future that did not happen.
+                self.poses.clear();
                 self.restart(t, &why);
             }
             Some(ClockUpdate::Advanced) => {}
         }
-        self.maybe_tick();
+        self.maybe_tick(inputs);
     }
 
     fn restart(&mut self, t: Nanos, why: &str) {
@@ -647,10 +700,40 @@ impl Probmap {
 
     // --- the timer ---
 
-    fn maybe_tick(&mut self) {
+    /// Ticks if the timer is due, after taking the inputs already waiting.
+    fn maybe_tick(&mut self, inputs: &mut impl ReadyInputs) {
         let Some(now) = self.clock.now() else { return };
+        if !self.ticker.is_some_and(|t| t.is_due(now)) {
+            return;
+        }
+        self.take_ready(inputs);
         if self.ticker.as_mut().is_some_and(|t| t.fire(now)) {
             self.tick(now);
+        }
+    }
+
+    /// Handles the poses, then the scans, that were received before a tick predicts to "now"
+    /// (at most [`INPUT_DEPTH`] of each, the most the readers hold, so that a flood cannot
+    /// hold the timer back for ever).
+    ///
+    /// A busy node, or `/clock` faster than real time, can find a scan waiting behind a clock
+    /// seconds ahead of it; predicting first would leave the scan older than the beliefs by more
+    /// than `max_scan_age`, and it would be dropped as stale though it came in time. Poses go
+    /// first, as a waiting scan may need the pose of its own instant.
+    fn take_ready(&mut self, inputs: &mut impl ReadyInputs) {
+        for _ in 0..INPUT_DEPTH {
+            match inputs.ready_pose() {
+                Some(Ok(msg)) => self.on_pose(msg),
+                Some(Err(e)) => self.on_malformed("pose", e),
+                None => break,
+            }
+        }
+        for _ in 0..INPUT_DEPTH {
+            match inputs.ready_scan() {
+                Some(Ok(msg)) => self.on_scan(msg),
+                Some(Err(e)) => self.on_malformed("detections", e),
+                None => break,
+            }
         }
     }
 
@@ -994,7 +1077,7 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
     };
 
     let log = Logger {
-        handle: node.logging_handle(),
+        handle: Some(node.logging_handle()),
         name: fqn.trim_start_matches('/').replace('/', "."),
         settings: settings.log.clone(),
         last: Vec::new(),
@@ -1047,7 +1130,11 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
             .log
             .log(LogLevel::Warn, probmap.now_stamp(), &warning);
     }
-    probmap.maybe_tick();
+    let inputs = || Subscriptions {
+        pose: &pose_sub,
+        scan: &scan_sub,
+    };
+    probmap.maybe_tick(&mut inputs());
 
     let mut diagnostics = tokio::time::interval(DIAGNOSTICS_PERIOD);
     diagnostics.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -1059,7 +1146,7 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
             _ = sigterm.recv() => break "SIGTERM",
             r = async { clock_sub.as_ref().expect("guarded").async_take().await },
                 if clock_sub.is_some() => match r {
-                Ok((msg, _)) => probmap.on_clock(msg),
+                Ok((msg, _)) => probmap.on_clock(msg, &mut inputs()),
                 Err(e) => probmap.on_malformed("/clock", e),
             },
             r = pose_sub.async_take() => match r {
@@ -1071,7 +1158,7 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
                 Err(e) => probmap.on_malformed("detections", e),
             },
             _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
-                if next_tick.is_some() => probmap.maybe_tick(),
+                if next_tick.is_some() => probmap.maybe_tick(&mut inputs()),
             _ = diagnostics.tick() => probmap.publish_diagnostics(),
         }
     };
@@ -1097,7 +1184,184 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
 
 #[cfg(test)]
 mod tests {
+    use std::collections::VecDeque;
+
     use super::*;
+    use crate::ros::msg::{Header, Point, Pose, Quaternion};
+    use crate::ros::params::NodeParams;
+
+    impl<T: RosMessage + Clone + Default> Output<T> {
+        fn detached() -> Self {
+            Output {
+                publisher: None,
+                msg: Arc::new(T::default()),
+            }
+        }
+    }
+
+    /// The node's owner of the estimator on simulated time, without DDS: outputs fill their
+    /// buffers and send nothing, logging goes nowhere.
+    fn detached_probmap() -> Probmap {
+        let mut settings = NodeParams::defaults();
+        settings.use_sim_time = true;
+        settings.log.stdout = false;
+        let history_span = crate::ros::clock::nanos_from_secs(settings.estimator.max_scan_age)
+            + POSE_HISTORY_MARGIN;
+        Probmap {
+            estimator: Estimator::new(settings.estimator.clone(), 0.0).unwrap(),
+            timebase: TimeBase { epoch: 0 },
+            clock: RosClock::new(true),
+            ticker: None,
+            poses: PoseHistory::new(history_span, POSE_HOLD, POSE_HISTORY_CAPACITY),
+            outputs: Outputs {
+                map: Output::detached(),
+                map_raw: None,
+                beliefs: Vec::new(),
+                beliefs_raw: None,
+                association: Output::detached(),
+                markers: Output::detached(),
+                diagnostics: Output::detached(),
+            },
+            log: Logger {
+                handle: None,
+                name: "probmap".into(),
+                settings: settings.log.clone(),
+                last: Vec::new(),
+            },
+            counters: Counters::default(),
+            health: Health::default(),
+            map_buf: Vec::new(),
+            threshold: settings
+                .estimator
+                .association_space
+                .threshold(&settings.estimator.grid),
+            health_name: "probmap: health".into(),
+            settings,
+        }
+    }
+
+    /// Messages received but not handled yet, as the DDS readers hold them.
+    #[derive(Default)]
+    struct Waiting {
+        poses: VecDeque<PoseStamped>,
+        scans: VecDeque<PoseArray>,
+    }
+
+    impl ReadyInputs for Waiting {
+        fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>> {
+            self.poses.pop_front().map(Ok)
+        }
+
+        fn ready_scan(&mut self) -> Option<Result<PoseArray, String>> {
+            self.scans.pop_front().map(Ok)
+        }
+    }
+
+    fn header(secs: f64) -> Header {
+        Header {
+            stamp: Time::from_secs_f64(secs),
+            frame_id: "map".into(),
+        }
+    }
+
+    /// The vehicle at (-10, 0) facing +x.
+    fn pose(secs: f64) -> PoseStamped {
+        PoseStamped {
+            header: header(secs),
+            pose: Pose {
+                position: Point {
+                    x: -10.0,
+                    y: 0.0,
+                    z: 0.0,
+                },
+                orientation: Quaternion::IDENTITY,
+            },
+        }
+    }
+
+    /// One obstacle seen 3 m ahead of the vehicle.
+    fn scan(secs: f64) -> PoseArray {
+        PoseArray {
+            header: header(secs),
+            poses: vec![Pose {
+                position: Point {
+                    x: -7.0,
+                    y: 0.0,
+                    z: 0.0,
+                },
+                orientation: Quaternion::IDENTITY,
+            }],
+        }
+    }
+
+    fn clock(secs: f64) -> Clock {
+        Clock {
+            clock: Time::from_secs_f64(secs),
+        }
+    }
+
+    /// The drop seen on a loaded machine under fast simulated time, made deterministic: a scan
+    /// (and its pose) waits in the readers while a `/clock` 4 s ahead is handled first (the
+    /// loop takes `/clock` first). The tick must take the scan before predicting; predicting
+    /// first left the scan 4 s older than the beliefs, beyond `max_scan_age` (1 s), and it was
+    /// dropped as stale.
+    #[test]
+    fn a_scan_waiting_behind_a_clock_far_ahead_is_applied_not_dropped() {
+        let mut node = detached_probmap();
+        let mut waiting = Waiting::default();
+        node.on_pose(pose(99.9));
+        node.on_clock(clock(100.0), &mut waiting);
+        node.on_scan(scan(100.0));
+        assert_eq!(node.counters.scans_applied, 1);
+
+        waiting.poses.push_back(pose(101.0));
+        waiting.scans.push_back(scan(101.0));
+        node.on_clock(clock(105.0), &mut waiting);
+        assert!(waiting.poses.is_empty() && waiting.scans.is_empty());
+        assert_eq!(
+            (
+                node.counters.scans_applied,
+                node.counters.scans_dropped_stale
+            ),
+            (2, 0)
+        );
+        // And the tick still ran: the beliefs are at the new clock.
+        assert_eq!(
+            node.timebase.to_nanos(node.estimator.time()),
+            105 * NANOS_PER_SEC
+        );
+    }
+
+    /// Poses received before the first `/clock` stay in the history when ROS time starts, and a
+    /// scan waiting at the first `/clock` is applied with them (it came after time started as
+    /// far as the node can tell, and before the first prediction).
+    #[test]
+    fn poses_and_a_scan_before_the_first_clock_are_kept() {
+        let mut node = detached_probmap();
+        node.on_pose(pose(49.8));
+        node.on_pose(pose(49.9));
+        let mut waiting = Waiting::default();
+        waiting.scans.push_back(scan(50.0));
+        node.on_clock(clock(50.0), &mut waiting);
+        assert_eq!(node.poses.len(), 2);
+        assert_eq!(
+            (node.counters.scans_applied, node.counters.scans_rejected),
+            (1, 0)
+        );
+        assert_eq!(node.estimator.tracks().len(), 1);
+    }
+
+    /// A jump back still forgets the poses: they lie in a future that did not happen.
+    #[test]
+    fn a_jump_back_clears_the_pose_history() {
+        let mut node = detached_probmap();
+        let mut waiting = Waiting::default();
+        node.on_clock(clock(50.0), &mut waiting);
+        node.on_pose(pose(50.0));
+        node.on_clock(clock(10.0), &mut waiting);
+        assert!(node.poses.is_empty());
+        assert_eq!(node.counters.clock_jumps_back, 1);
+    }
 
     #[test]
     fn domain_id_defaults_to_zero_and_refuses_garbage() {
