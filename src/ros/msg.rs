@@ -4,7 +4,9 @@
 //! `.msg` scalar types mapped to their CDR equivalents (`float64` = `f64`, `byte` = `u8`,
 //! `int8[]` = `Vec<i8>`, `string` = `String`, `T[]` = `Vec<T>`): CDR is not self-describing, so
 //! the field order and types *are* the wire format. Nothing here computes: conversions from and to
-//! the estimator's types live in `convert.rs`.
+//! the estimator's types live in `convert.rs`. Only the two big sequences, `OccupancyGrid.data`
+//! and `Float32MultiArray.data`, have their own `Serialize`, which writes the same bytes in
+//! blocks (see "Large sequences in blocks" below).
 //!
 //! Every struct implements [`RosMessage`], which carries the ROS type name (for
 //! [`MessageTypeName`]) and its REP-2016 type hash (`RIHS01_...`), copied from the `type_hashes`
@@ -245,7 +247,7 @@ ros_message!(
 
 /// A multi-dimensional array of `f32`, flattened as its layout says.
 ///
-/// Its `Serialize` writes `data` in blocks (see [`Float32Sequence`]); it is only ever a whole
+/// Its `Serialize` writes `data` in blocks (see `Float32Sequence`); it is only ever a whole
 /// message (no ROS message embeds it), which that relies on.
 ///
 /// [std_msgs/msg/Float32MultiArray](https://github.com/ros2/common_interfaces/blob/kilted/std_msgs/msg/Float32MultiArray.msg)
