@@ -44,6 +44,14 @@ impl AssociationSpace {
 /// a uniform b_i gives 1/|R|.
 ///
 /// Zero when the belief and the likelihood do not overlap.
+///
+/// `grid`, `likelihood` and `belief` are of one level: for a coarse belief, its own grid
+/// ([`Belief::own_grid`]) and the likelihood coarsened to it ([`Likelihood::coarsened`]). That is
+/// eq. 7 at the field level against the refined belief, exactly: with w(c, C) the share of fine
+/// cell c in coarse cell C and the refined prior b(c) = sum_C w(c, C) B_C / (f^2 h),
+/// sum_c L(c) b(c) / (V sum L) = sum_C G_C B_C / (V_C sum G), where G_C = sum_c w(c, C) L(c) is the
+/// coarsened likelihood (sum G = sum L) and V_C = f^2 h V the coarse cell volume; a uniform
+/// B_C = 1/N_C (N_C V_C = 2*pi*|R|) still gives the threshold exactly.
 pub fn score(
     grid: &Grid,
     space: AssociationSpace,
@@ -52,6 +60,7 @@ pub fn score(
 ) -> f64 {
     let bins = belief.heading_bins();
     let (bw, lw) = (belief.window(), likelihood.window);
+    debug_assert_eq!(grid.heading_bins, bins, "the grid is not the belief's own");
     assert_eq!(
         likelihood.values.len(),
         lw.cells() * bins,

@@ -4,15 +4,29 @@
 //! x fastest; cells outside the window hold exactly zero mass. A fresh detection is a few cells
 //! wide and spreads by the obstacle's reach each prediction step, so the window starts small and
 //! becomes the whole field only once the mass has spread there.
+//!
+//! A belief is held at a [`Level`] of the field's grid: the field's own cells, or (once it has
+//! spread, see [`crate::estimator`]) a coarse grid of `f x f` cells and `h` heading bins per cell
+//! ([`Grid::coarsened`]). Every method taking a `grid` takes the field's grid and reads it at the
+//! belief's own level, so a caller never needs to know which level a belief is on.
+//!
+//! Coarse and fine cells are related by the overlap of their extents: an (x, y) cell lies in
+//! one block; a heading bin lies in one coarse bin when h is odd, and straddles two (half in
+//! each) when h is even, since bins are centred on multiples of their width. Coarsening
+//! ([`Belief::coarsened`]) gives each coarse cell the mass of the fine cells in it, split by that
+//! overlap; refining ([`Belief::refined`]) spreads each coarse cell's mass uniformly over its
+//! extent. Both conserve mass to rounding, and refining is exact for a prior that is constant
+//! over each coarse cell.
 
 use crate::error::EstimateError;
-use crate::grid::{Grid, Window};
+use crate::grid::{Grid, Level, Window};
 
 /// Probability mass of one obstacle over its window, summing to 1, and the time it holds for.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Belief {
     window: Window,
     heading_bins: usize,
+    level: Level,
     mass: Vec<f64>,
     scratch: Vec<f64>,
     /// Time the belief holds for (s, on the estimator's clock).
@@ -22,12 +36,19 @@ pub struct Belief {
 impl Belief {
     /// The uniform belief of an undetected obstacle over the whole field.
     pub fn uniform(grid: &Grid, time: f64) -> Self {
+        Self::uniform_at(grid, Level::FINE, time)
+    }
+
+    /// The uniform belief over the whole field `grid`, held at `level`.
+    pub fn uniform_at(grid: &Grid, level: Level, time: f64) -> Self {
+        let own = grid.coarsened(level);
         // Filled, not normalised: a sum of many equal terms is off by ~1e-11, and the uniform
         // prior must score the threshold exactly.
-        let n = grid.cells();
+        let n = own.cells();
         Self {
-            window: grid.full_window(),
-            heading_bins: grid.heading_bins,
+            window: own.full_window(),
+            heading_bins: own.heading_bins,
+            level,
             mass: vec![1.0 / n as f64; n],
             scratch: Vec::new(),
             time,
@@ -49,6 +70,7 @@ impl Belief {
         let mut belief = Self {
             window,
             heading_bins,
+            level: Level::FINE,
             mass,
             scratch: Vec::new(),
             time,
@@ -62,7 +84,22 @@ impl Belief {
         self.window
     }
 
-    /// Number of heading bins.
+    /// The level of the field's grid the belief is held at.
+    pub fn level(&self) -> Level {
+        self.level
+    }
+
+    /// The grid whose cells the belief's cells are: `field` itself for a fine belief, its
+    /// coarse grid ([`Grid::coarsened`]) for a coarse one.
+    pub fn own_grid(&self, field: &Grid) -> Grid {
+        if self.level.is_fine() {
+            field.clone()
+        } else {
+            field.coarsened(self.level)
+        }
+    }
+
+    /// Number of heading bins (of the belief's own level).
     pub fn heading_bins(&self) -> usize {
         self.heading_bins
     }
@@ -179,43 +216,72 @@ impl Belief {
         out
     }
 
-    /// The (x, y) marginal over the whole field, `[iy][ix]`, zero outside the window.
+    /// The (x, y) marginal over the whole field `grid` (the field's grid), `[iy][ix]`, zero
+    /// outside the window. A coarse belief's cell mass is shared evenly by the field cells in it.
     pub fn field_marginal(&self, grid: &Grid) -> Vec<f64> {
         let mut out = vec![0.0; grid.cells_xy()];
         let w = self.window;
         let local = self.xy_marginal();
+        let f = self.level.xy;
+        let share = 1.0 / (f * f) as f64;
         for iy in w.y0..w.y1() {
             let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
-            out[iy * grid.nx + w.x0..iy * grid.nx + w.x1()].copy_from_slice(row);
+            for fy in iy * f..(iy + 1) * f {
+                let to = &mut out[fy * grid.nx + w.x0 * f..fy * grid.nx + w.x1() * f];
+                if f == 1 {
+                    to.copy_from_slice(row);
+                } else {
+                    for (block, &p) in to.chunks_exact_mut(f).zip(row) {
+                        block.fill(p * share);
+                    }
+                }
+            }
         }
         out
     }
 
-    /// Mean position and its 2x2 covariance `[[xx, xy], [xy, yy]]` (m, m^2), from cell centres.
+    /// Mean position and its 2x2 covariance `[[xx, xy], [xy, yy]]` (m, m^2), from the centres
+    /// of the belief's own cells (`grid` is the field's grid). Allocates nothing.
     pub fn position_moments(&self, grid: &Grid) -> ((f64, f64), [[f64; 2]; 2]) {
+        let grid = &self.own_grid(grid);
         let w = self.window;
-        let marginal = self.xy_marginal();
-        let (mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for iy in w.y0..w.y1() {
-            for ix in w.x0..w.x1() {
-                let p = marginal[w.offset(ix, iy)];
-                let (x, y) = grid.cell_centre(ix, iy);
-                sx += p * x;
-                sy += p * y;
-                sxx += p * x * x;
-                sxy += p * x * y;
-                syy += p * y * y;
+        let res = grid.resolution;
+        // Moments about the window's corner: no cancellation against a far origin.
+        let (cx, cy) = (
+            grid.origin_x + w.x0 as f64 * res,
+            grid.origin_y + w.y0 as f64 * res,
+        );
+        let (mut s, mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for layer in self.mass.chunks_exact(w.cells()) {
+            for (r, row) in layer.chunks_exact(w.nx).enumerate() {
+                let v = (r as f64 + 0.5) * res;
+                let (mut rs, mut rx, mut rxx) = (0.0, 0.0, 0.0);
+                for (c, &p) in row.iter().enumerate() {
+                    let u = (c as f64 + 0.5) * res;
+                    rs += p;
+                    rx += p * u;
+                    rxx += p * u * u;
+                }
+                s += rs;
+                sx += rx;
+                sy += rs * v;
+                sxx += rxx;
+                sxy += rx * v;
+                syy += rs * v * v;
             }
         }
+        let (mx, my) = (sx / s, sy / s);
         let cov = [
-            [sxx - sx * sx, sxy - sx * sy],
-            [sxy - sx * sy, syy - sy * sy],
+            [sxx / s - mx * mx, sxy / s - mx * my],
+            [sxy / s - mx * my, syy / s - my * my],
         ];
-        ((sx, sy), cov)
+        ((cx + mx, cy + my), cov)
     }
 
-    /// Circular mean heading (rad, in [0, 2*pi)) and its mean resultant length in [0, 1].
+    /// Circular mean heading (rad, in [0, 2*pi)) and its mean resultant length in [0, 1], from
+    /// the belief's own bins (`grid` is the field's grid).
     pub fn mean_heading(&self, grid: &Grid) -> (f64, f64) {
+        let grid = &self.own_grid(grid);
         let (mut c, mut s) = (0.0, 0.0);
         for (k, layer) in self.mass.chunks_exact(self.window.cells()).enumerate() {
             let p: f64 = layer.iter().sum();
@@ -225,6 +291,121 @@ impl Belief {
         }
         (crate::grid::wrap_angle(s.atan2(c)), c.hypot(s))
     }
+
+    /// This fine belief held at `level` instead: each coarse cell gets the mass of the fine
+    /// cells in it, shared by overlap (see the module docs). Mass is conserved to rounding; the
+    /// window becomes the coarse cells that hold the fine window. Panics on a coarse belief.
+    pub fn coarsened(&self, level: Level) -> Belief {
+        assert!(self.level.is_fine(), "only a fine belief is coarsened");
+        let (window, mass) = coarsen_mass(self.window, self.heading_bins, &self.mass, level);
+        Belief {
+            window,
+            heading_bins: self.heading_bins / level.heading,
+            level,
+            mass,
+            scratch: Vec::new(),
+            time: self.time,
+        }
+    }
+
+    /// This belief at the field's level over the field cells `window` (clipped to the belief's
+    /// support): each coarse cell's mass spread uniformly over its extent. Not renormalised: it
+    /// holds the belief's mass inside `window` (all of it when `window` covers the support). A
+    /// fine belief is cut to `window` as it is. Refused (`NoMass`) when they do not overlap.
+    pub fn refined(&self, window: Window) -> Result<Belief, EstimateError> {
+        let support = self.window.refined(self.level);
+        let region = support
+            .intersection(&window)
+            .ok_or(EstimateError::NoMass { total: 0.0 })?;
+        let (f, h) = (self.level.xy, self.level.heading);
+        let fine_bins = self.heading_bins * h;
+        let (cw, cells) = (self.window, self.window.cells());
+        let mut mass = vec![0.0; region.cells() * fine_bins];
+        for (k, layer) in mass.chunks_exact_mut(region.cells()).enumerate() {
+            for (coarse, share) in heading_sources(k, h, self.heading_bins) {
+                let weight = share / (f * f) as f64;
+                let src = &self.mass[coarse * cells..(coarse + 1) * cells];
+                for (row, iy) in layer.chunks_exact_mut(region.nx).zip(region.y0..region.y1()) {
+                    let from = &src[cw.offset(region.x0 / f, iy / f)..];
+                    for (cell, ix) in row.iter_mut().zip(region.x0..region.x1()) {
+                        *cell += weight * from[ix / f - region.x0 / f];
+                    }
+                }
+            }
+        }
+        Ok(Belief {
+            window: region,
+            heading_bins: fine_bins,
+            level: Level::FINE,
+            mass,
+            scratch: Vec::new(),
+            time: self.time,
+        })
+    }
+}
+
+/// The fine heading bins of coarse bin 0 as (offset from its centre bin, share of that fine
+/// bin in it), with `h` fine bins per coarse one: h odd, the h bins around the centre, whole;
+/// h even, the h - 1 around it whole and the two at the ends half each.
+fn heading_shares(h: usize) -> impl Iterator<Item = (isize, f64)> {
+    let half = (h / 2) as isize;
+    (-half..=half).map(move |j| {
+        if h % 2 == 0 && j.abs() == half {
+            (j, 0.5)
+        } else {
+            (j, 1.0)
+        }
+    })
+}
+
+/// The coarse bins (of `coarse_bins`) that fine bin `k` lies in, with the share of the coarse
+/// bin's extent it covers (1/h for a whole fine bin, 1/(2h) for a half).
+fn heading_sources(k: usize, h: usize, coarse_bins: usize) -> impl Iterator<Item = (usize, f64)> {
+    let fine_bins = (coarse_bins * h) as isize;
+    heading_shares(h).filter_map(move |(j, share)| {
+        // k = h K + j (mod fine bins) for coarse bin K.
+        let base = (k as isize - j).rem_euclid(fine_bins);
+        (base % h as isize == 0).then(|| ((base / h as isize) as usize, share / h as f64))
+    })
+}
+
+/// Mass laid out as a belief over `window` (`[k][iy - y0][ix - x0]`, `bins` heading bins) summed
+/// into the cells of `level` by overlap (see the module docs); returns the coarse window and
+/// mass. Used for beliefs and for cell-integrated likelihoods alike (both are additive).
+pub fn coarsen_mass(
+    window: Window,
+    bins: usize,
+    values: &[f64],
+    level: Level,
+) -> (Window, Vec<f64>) {
+    let (f, h) = (level.xy, level.heading);
+    assert!(bins % h == 0, "{level:?} does not divide {bins} heading bins");
+    let coarse = window.coarsened(level);
+    let coarse_bins = bins / h;
+    // Blocks first, per fine heading layer; then the headings.
+    let mut blocks = vec![0.0; coarse.cells() * bins];
+    for (layer, out) in values
+        .chunks_exact(window.cells())
+        .zip(blocks.chunks_exact_mut(coarse.cells()))
+    {
+        for (row, iy) in layer.chunks_exact(window.nx).zip(window.y0..window.y1()) {
+            let to = &mut out[(iy / f - coarse.y0) * coarse.nx..];
+            for (&m, ix) in row.iter().zip(window.x0..window.x1()) {
+                to[ix / f - coarse.x0] += m;
+            }
+        }
+    }
+    let mut mass = vec![0.0; coarse.cells() * coarse_bins];
+    for (big, out) in mass.chunks_exact_mut(coarse.cells()).enumerate() {
+        for (j, share) in heading_shares(h) {
+            let k = (big as isize * h as isize + j).rem_euclid(bins as isize) as usize;
+            let from = &blocks[k * coarse.cells()..(k + 1) * coarse.cells()];
+            out.iter_mut()
+                .zip(from)
+                .for_each(|(o, &m)| *o += share * m);
+        }
+    }
+    (coarse, mass)
 }
 
 /// Neumaier's compensated sum: normalisation to 1 must hold to rounding over millions of cells.

@@ -63,7 +63,7 @@
 //! dropped after N scans however the vehicle moves. N = 1 is the paper: new obstacles are
 //! confirmed at once and the decision is [`DecisionKind::New`].
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
@@ -72,8 +72,8 @@ use crate::association::{
 };
 use crate::belief::Belief;
 use crate::error::{ConfigError, ScanError};
-use crate::grid::{Grid, Pose2, Window};
-use crate::map::{self, Footprint};
+use crate::grid::{Grid, Level, Pose2, Window};
+use crate::map::{self, Footprint, MapScratch};
 use crate::motion::{self, MotionModel, MotionParams};
 use crate::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -112,6 +112,17 @@ pub struct EstimatorTuning {
     /// Longest jump (s) predicted step by step (default 60 s); a longer one makes every belief
     /// the model's long-run belief. See the module docs for why that is sound.
     pub max_prediction_horizon: f64,
+    /// Side (m) of the coarse level's cells (default 1.0, the paper's cell; 0 turns the level
+    /// off). The cells are f x f of the field's, f the largest integer up to
+    /// `coarse_cell / resolution` dividing both cell counts; with f < 2 there is no coarse level,
+    /// so a field of 1 m cells (the paper's) is untouched. See the module docs.
+    pub coarse_cell: f64,
+    /// Fewest heading bins of the coarse level (default 36, at least 4): the field's bins are
+    /// pooled h at a time, h the largest divisor of `heading_bins` leaving at least this many.
+    pub coarse_heading_bins: usize,
+    /// Position spread (in coarse cells) from which a belief is held at the coarse level: the
+    /// standard deviation along its narrower principal axis (default 2; at least 0.5).
+    pub coarsen_spread: f64,
 }
 
 impl Default for EstimatorTuning {
@@ -120,14 +131,27 @@ impl Default for EstimatorTuning {
             parallel_min_cells: 50_000,
             support_epsilon: 1e-12,
             max_prediction_horizon: 60.0,
+            coarse_cell: 1.0,
+            coarse_heading_bins: 36,
+            coarsen_spread: 2.0,
         }
     }
 }
 
 impl EstimatorTuning {
-    /// Checks the numbers: the epsilon finite in [0, 1e-6], the horizon finite and positive.
+    /// Checks the numbers: the epsilon finite in [0, 1e-6], the horizon finite and positive, the
+    /// coarse cell finite and not negative, at least 4 coarse heading bins, the coarsening
+    /// spread finite and at least 0.5 coarse cells.
     pub fn validate(&self) -> Result<(), ConfigError> {
         ConfigError::require_in("support_epsilon", self.support_epsilon, 0.0, 1e-6)?;
+        ConfigError::require_in("coarse_cell", self.coarse_cell, 0.0, f64::INFINITY)?;
+        ConfigError::require_in(
+            "coarse_heading_bins",
+            self.coarse_heading_bins as f64,
+            4.0,
+            f64::INFINITY,
+        )?;
+        ConfigError::require_in("coarsen_spread", self.coarsen_spread, 0.5, f64::INFINITY)?;
         let horizon = self.max_prediction_horizon;
         if !horizon.is_finite() {
             return Err(ConfigError::NotFinite {
@@ -382,6 +406,10 @@ pub struct ScanStats {
     pub trimmed_mass: f64,
     /// Jumps longer than `max_prediction_horizon` that made every belief the long-run belief.
     pub long_run_jumps: u64,
+    /// Beliefs moved to the coarse level after a prediction step.
+    pub coarsened: u64,
+    /// Coarse beliefs refined to the field's level by a detection (matched or forced).
+    pub refined: u64,
 }
 
 /// The estimator state: D with its beliefs, D^c implicit and uniform.
@@ -391,6 +419,8 @@ pub struct ScanStats {
 pub struct Estimator {
     config: EstimatorConfig,
     motion: Arc<dyn MotionModel>,
+    /// The coarse level, when the tuning and the grid give one.
+    coarse: Option<CoarseLevel>,
     footprint: Option<Footprint>,
     time: f64,
     /// D, sorted by id.
@@ -405,6 +435,28 @@ pub struct Estimator {
     long_run: Option<Arc<Belief>>,
     /// Buffers reused from tick to tick, so that a tick allocates as little as it can.
     work: Work,
+    /// The map's buffers, behind a lock so that the map can be read through `&self`.
+    map_scratch: MapBuffers,
+}
+
+/// The coarse level of the field's grid and the motion model built for it (same parameters and
+/// dt as the field's).
+#[derive(Clone)]
+struct CoarseLevel {
+    level: Level,
+    grid: Grid,
+    motion: Arc<dyn MotionModel>,
+}
+
+/// [`MapScratch`] and the undetected obstacles' P_u(c), reused by the map calls; a clone starts
+/// empty. Never waited on: a call that finds it taken uses fresh buffers.
+#[derive(Debug, Default)]
+struct MapBuffers(Mutex<(MapScratch, Option<Vec<f64>>)>);
+
+impl Clone for MapBuffers {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
 }
 
 /// The estimator's reusable buffers; their contents never outlive a call.
@@ -454,17 +506,20 @@ impl Estimator {
         }
         let motion = Arc::from(motion::build(&config.grid, &config.motion, config.dt)?);
         let footprint = Footprint::disc(&config.grid, config.obstacle_radius);
+        let tuning = EstimatorTuning::default();
+        let coarse = coarse_level(&config, &tuning)?;
         let l = config.obstacle_count;
         Ok(Self {
             sightings: vec![Sightings::default(); l],
             trimmed: vec![0.0; l],
             config,
             motion,
+            coarse,
             footprint,
             time: start,
             tracks: Vec::with_capacity(l),
             stats: ScanStats::default(),
-            tuning: EstimatorTuning::default(),
+            tuning,
             long_run: None,
             work: Work {
                 trimmed: Vec::with_capacity(l),
@@ -472,6 +527,7 @@ impl Estimator {
                 new_tracks: Vec::with_capacity(l),
                 ..Work::default()
             },
+            map_scratch: MapBuffers::default(),
         })
     }
 
@@ -488,7 +544,7 @@ impl Estimator {
         mut tracks: Vec<Track>,
     ) -> Result<Self, ConfigError> {
         let mut estimator = Self::new(config, time)?;
-        let grid = estimator.grid();
+        let grid = &estimator.config.grid;
         let invalid = |reason: String| ConfigError::Invalid {
             name: "tracks",
             reason,
@@ -506,15 +562,23 @@ impl Estimator {
                 return Err(invalid(format!("Obstacle id {id} is given twice")));
             }
             let w = b.window();
-            if b.heading_bins() != grid.heading_bins
+            let level_known = b.level().is_fine() || Some(b.level()) == estimator.coarse_level();
+            let own = if level_known {
+                b.own_grid(grid)
+            } else {
+                grid.clone()
+            };
+            if !level_known
+                || b.heading_bins() != own.heading_bins
                 || w.nx == 0
                 || w.ny == 0
-                || w.x1() > grid.nx
-                || w.y1() > grid.ny
+                || w.x1() > own.nx
+                || w.y1() > own.ny
             {
                 return Err(invalid(format!(
-                    "Obstacle {id}'s belief ({w:?}, {} heading bins) does not fit the grid",
-                    b.heading_bins()
+                    "Obstacle {id}'s belief ({w:?}, {} heading bins, {:?}) does not fit the grid",
+                    b.heading_bins(),
+                    b.level()
                 )));
             }
             let total = b.total();
@@ -588,11 +652,41 @@ impl Estimator {
     }
 
     /// Sets how the work is spent, checked first ([`EstimatorTuning::validate`]); a cached
-    /// long-run belief is kept (it does not depend on the tuning but for its step count).
+    /// long-run belief is kept (it does not depend on the tuning but for its step count) unless
+    /// the coarse level changes. Then every coarse belief is refined to the field's level over
+    /// its whole support (mass conserved to rounding; the next prediction steps coarsen it again
+    /// at the new level if it is spread enough), and the long-run belief is computed afresh.
     pub fn set_tuning(&mut self, tuning: EstimatorTuning) -> Result<(), ConfigError> {
         tuning.validate()?;
+        let coarse = coarse_level(&self.config, &tuning)?;
+        let level = |c: &Option<CoarseLevel>| c.as_ref().map(|c| c.level);
+        if level(&coarse) != level(&self.coarse) {
+            for track in &mut self.tracks {
+                let b = &track.belief;
+                if !b.level().is_fine() {
+                    track.belief = b
+                        .refined(b.window().refined(b.level()))
+                        .expect("a belief's support overlaps itself");
+                }
+            }
+            self.long_run = None;
+            self.coarse = coarse;
+        }
         self.tuning = tuning;
         Ok(())
+    }
+
+    /// The coarse level beliefs are moved to once spread (see the module docs), or `None` when
+    /// the tuning or the grid gives none. Each belief says which level it is held at
+    /// ([`Belief::level`]) and reads the field's grid at it, so a caller passes
+    /// [`Estimator::grid`] to every belief method whatever its level.
+    pub fn coarse_level(&self) -> Option<Level> {
+        self.coarse.as_ref().map(|c| c.level)
+    }
+
+    /// The grid of the coarse level, when there is one ([`Grid::coarsened`]).
+    pub fn coarse_grid(&self) -> Option<&Grid> {
+        self.coarse.as_ref().map(|c| &c.grid)
     }
 
     /// The motion model in use.
@@ -611,17 +705,20 @@ impl Estimator {
     /// tick.
     pub fn long_run_belief(&mut self) -> &Belief {
         if self.long_run.is_none() {
-            let grid = &self.config.grid;
+            let (grid, motion, level) = match &self.coarse {
+                Some(c) => (&c.grid, &c.motion, c.level),
+                None => (&self.config.grid, &self.motion, Level::FINE),
+            };
             let dt = self.config.dt;
             let max_steps = (2.0 * self.tuning.max_prediction_horizon / dt)
                 .ceil()
                 .max(1.0) as usize;
-            let mut belief = Belief::uniform(grid, 0.0);
+            let mut belief = Belief::uniform_at(&self.config.grid, level, 0.0);
             let mut previous = Vec::with_capacity(belief.mass().len());
             for _ in 0..max_steps {
                 previous.clear();
                 previous.extend_from_slice(belief.mass());
-                self.motion.predict(grid, &mut belief, dt);
+                motion.predict(grid, &mut belief, dt);
                 self.stats.prediction_steps += 1;
                 // The uniform belief's window is the field, and stays it: cell by cell.
                 let change: f64 = belief
@@ -675,7 +772,9 @@ impl Estimator {
         }
     }
 
-    /// One prediction step of `tau` (s) of every belief, each followed by its support trimming.
+    /// One prediction step of `tau` (s) of every belief, each followed by its support trimming
+    /// and, for a fine belief spread enough, its coarsening. Each belief is predicted by the
+    /// model of its own level.
     fn predict_step(&mut self, tau: f64) {
         let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
         let parallel = worth_splitting(cells, self.tuning.parallel_min_cells);
@@ -684,24 +783,48 @@ impl Estimator {
             self.motion.as_ref(),
             self.tuning.support_epsilon,
         );
+        let coarse = self.coarse.as_ref();
+        let spread = coarse.map(|c| self.tuning.coarsen_spread * c.grid.resolution);
         let trimmed = &mut self.work.trimmed;
         trimmed.clear();
         trimmed.resize(self.tracks.len(), None);
-        let step = |(track, trimmed): (&mut Track, &mut Option<f64>)| {
-            motion.predict(grid, &mut track.belief, tau);
-            *trimmed = trim_support(&mut track.belief, epsilon);
+        let step = |(track, trimmed): (&mut Track, &mut Option<f64>)| -> bool {
+            let belief = &mut track.belief;
+            match coarse {
+                Some(c) if !belief.level().is_fine() => {
+                    c.motion.predict(&c.grid, belief, tau);
+                    *trimmed = trim_support(belief, epsilon);
+                    false
+                }
+                _ => {
+                    motion.predict(grid, belief, tau);
+                    *trimmed = trim_support(belief, epsilon);
+                    match (coarse, spread) {
+                        (Some(c), Some(spread)) if spread_at_least(belief, grid, spread) => {
+                            *belief = belief.coarsened(c.level);
+                            true
+                        }
+                        _ => false,
+                    }
+                }
+            }
         };
-        if parallel {
+        let coarsened = if parallel {
             self.tracks
                 .par_iter_mut()
                 .zip(trimmed.par_iter_mut())
-                .for_each(step);
+                .map(step)
+                .filter(|&c| c)
+                .count()
         } else {
             self.tracks
                 .iter_mut()
                 .zip(trimmed.iter_mut())
-                .for_each(step);
-        }
+                .map(step)
+                .filter(|&c| c)
+                .count()
+        };
+        self.stats.coarsened += coarsened as u64;
         // In track order, whatever thread trimmed what: the sums are the serial ones.
         for (track, &mass) in self.tracks.iter().zip(trimmed.iter()) {
             if let Some(mass) = mass {
@@ -757,6 +880,14 @@ impl Estimator {
         let l = self.config.obstacle_count;
         let m = self.tracks.len();
         let coverage = coverage(grid, &sensor.cone(scan.vehicle));
+        // The coarse level's views of the scan, needed only when a belief is held there.
+        let coarse = self
+            .coarse
+            .as_ref()
+            .filter(|_| self.tracks.iter().any(|t| !t.belief.level().is_fine()));
+        let coarse_coverage = coarse
+            .filter(|_| self.config.negative_information)
+            .map(|c| coverage.coarsened(c.level));
         let Work {
             usable,
             rows,
@@ -793,8 +924,14 @@ impl Estimator {
                         let row = &mut rows[usable.len()];
                         row.clear();
                         row.resize(m, 0.0);
+                        let coarse_likelihood = coarse.map(|c| likelihood.coarsened(c.level));
                         let p_i = |(p, t): (&mut f64, &Track)| {
-                            *p = score(grid, space, &likelihood, &t.belief);
+                            *p = match (coarse, &coarse_likelihood) {
+                                (Some(c), Some(l)) if !t.belief.level().is_fine() => {
+                                    score(&c.grid, space, l, &t.belief)
+                                }
+                                _ => score(grid, space, &likelihood, &t.belief),
+                            };
                         };
                         let cells = likelihood.values.len() * m;
                         if worth_splitting(cells, parallel_cheap) {
@@ -884,7 +1021,14 @@ impl Estimator {
                 Choice::Matched(j) | Choice::Forced(j) => {
                     let track = &mut tracks[j];
                     let likelihood = likelihood();
-                    if measurement_update(&mut track.belief, &likelihood).is_err() {
+                    let was_coarse = !track.belief.level().is_fine();
+                    // A coarse belief is refined over the likelihood's window first (exact
+                    // for its piecewise-constant density) and comes back at the field's level.
+                    let updated = measurement_update(&mut track.belief, &likelihood);
+                    if updated.is_ok() && was_coarse {
+                        self.stats.refined += 1;
+                    }
+                    if updated.is_err() {
                         // Disjoint belief and likelihood: only a forced match can get here
                         // (a match has p_j > threshold > 0). The detection is the best we
                         // know of the obstacle now, so start it afresh from eq. 4.
@@ -973,7 +1117,11 @@ impl Estimator {
         if self.config.negative_information {
             let p_d = sensor.detection_probability;
             let missed = |(track, &seen): (&mut Track, &bool)| {
-                !seen && negative_update(&mut track.belief, &coverage, p_d).is_err()
+                let cover = match &coarse_coverage {
+                    Some(c) if !track.belief.level().is_fine() => c,
+                    _ => &coverage,
+                };
+                !seen && negative_update(&mut track.belief, cover, p_d).is_err()
             };
             let cells: usize = tracks
                 .iter()
@@ -1043,15 +1191,61 @@ impl Estimator {
         Ok(())
     }
 
-    /// Map_T (eq. 3) over the field, `[iy][ix]`, into `out`.
+    /// Map_T (eq. 3) over the field, `[iy][ix]`, into `out`, with buffers the estimator keeps
+    /// ([`map::fused_map_with`]): no allocation once they have grown.
     pub fn fused_map(&self, out: &mut Vec<f64>) {
-        map::fused_map(
-            &self.config.grid,
+        let beliefs = self.tracks.iter().map(|t| &t.belief);
+        let (grid, undetected, footprint) =
+            (&self.config.grid, self.undetected(), self.footprint.as_ref());
+        match self.map_scratch.0.try_lock() {
+            Ok(mut kept) => {
+                map::fused_map_with(grid, beliefs, undetected, footprint, &mut kept.0, out)
+            }
+            Err(_) => map::fused_map(grid, beliefs, undetected, footprint, out),
+        }
+    }
+
+    /// Map_T into `out` (as [`Estimator::fused_map`]) and, in the same pass over the beliefs,
+    /// P_i(c) of every obstacle id into `occupancy[id - 1]` (l fields, as
+    /// [`Estimator::occupancy`] gives them, uniform for an undetected id): what a node that
+    /// publishes the map and every obstacle's occupancy needs, reading each belief once.
+    pub fn fused_map_and_occupancy(&self, out: &mut Vec<f64>, occupancy: &mut Vec<Vec<f64>>) {
+        let mut fresh = None;
+        let mut guard = self.map_scratch.0.try_lock().ok();
+        let (scratch, undetected_share) = match guard.as_deref_mut() {
+            Some((s, u)) => (s, u),
+            None => {
+                let (s, u) = fresh.insert((MapScratch::new(), None));
+                (s, u)
+            }
+        };
+        let grid = &self.config.grid;
+        map::fused_map_and_occupancy(
+            grid,
             self.tracks.iter().map(|t| &t.belief),
             self.undetected(),
             self.footprint.as_ref(),
+            scratch,
             out,
+            occupancy,
         );
+        // Track j's field is at j; ids ascend with j and id - 1 >= j, so moving from the last
+        // down never overwrites a field still to be moved.
+        let l = self.config.obstacle_count;
+        occupancy.resize_with(l, Vec::new);
+        for (j, track) in self.tracks.iter().enumerate().rev() {
+            occupancy.swap(j, track.id - 1);
+        }
+        let share = undetected_share.get_or_insert_with(|| {
+            map::undetected_occupancy(grid, self.footprint.as_ref())
+        });
+        for id in 1..=l {
+            if self.track(id).is_none() {
+                let field = &mut occupancy[id - 1];
+                field.clear();
+                field.extend_from_slice(share);
+            }
+        }
     }
 
     /// P_i(c) of obstacle `id` (1..=l) over the field; uniform for an undetected id.
@@ -1210,6 +1404,41 @@ fn trim_support(belief: &mut Belief, budget: f64) -> Option<f64> {
     // Refused (belief untouched) only if nothing would be left, which a budget below the
     // belief's mass rules out; then nothing was dropped.
     belief.restrict_to(kept).ok().map(|()| dropped)
+}
+
+/// The coarse level `tuning` gives `config`'s grid, with its motion model, or `None`.
+fn coarse_level(
+    config: &EstimatorConfig,
+    tuning: &EstimatorTuning,
+) -> Result<Option<CoarseLevel>, ConfigError> {
+    let level = config
+        .grid
+        .coarse_level(tuning.coarse_cell, tuning.coarse_heading_bins);
+    if level.is_fine() {
+        return Ok(None);
+    }
+    let grid = config.grid.coarsened(level);
+    let motion = Arc::from(motion::build(&grid, &config.motion, config.dt)?);
+    Ok(Some(CoarseLevel {
+        level,
+        grid,
+        motion,
+    }))
+}
+
+/// Whether `belief`'s position spreads at least `spread` (m, a standard deviation) along its
+/// narrower principal axis. A window narrower than twice that cannot (no distribution on an
+/// interval of length a has a deviation above a/2), so most fresh beliefs cost no moments.
+fn spread_at_least(belief: &Belief, grid: &Grid, spread: f64) -> bool {
+    let w = belief.window();
+    let res = belief.own_grid(grid).resolution;
+    if (w.nx.min(w.ny) as f64) * res < 2.0 * spread {
+        return false;
+    }
+    let (_, [[xx, xy], [_, yy]]) = belief.position_moments(grid);
+    let half = 0.5 * (xx - yy);
+    let smaller = 0.5 * (xx + yy) - half.hypot(xy);
+    smaller >= spread * spread
 }
 
 /// The lowest id in 1..=l held neither by D nor by an obstacle added in this scan.

@@ -183,6 +183,51 @@ impl Grid {
         (k * self.ny + iy) * self.nx + ix
     }
 
+    /// The coarse level for cells of side about `coarse_cell` (m) and at least `coarse_bins`
+    /// heading bins: xy factor f = the largest integer <= coarse_cell / resolution that divides
+    /// both nx and ny, heading factor h = the largest divisor of heading_bins leaving at least
+    /// `coarse_bins` bins. [`Level::FINE`] (no coarse level) when f < 2, so a grid already as
+    /// coarse as the paper's 1 m cells has none.
+    pub fn coarse_level(&self, coarse_cell: f64, coarse_bins: usize) -> Level {
+        let most = (coarse_cell / self.resolution * (1.0 + 1e-9)).floor();
+        if most.is_nan() || most < 2.0 {
+            return Level::FINE;
+        }
+        let most = most.min(self.nx.min(self.ny) as f64) as usize;
+        let Some(xy) = (2..=most)
+            .rev()
+            .find(|f| self.nx % f == 0 && self.ny % f == 0)
+        else {
+            return Level::FINE;
+        };
+        let heading = (1..=self.heading_bins)
+            .rev()
+            .find(|h| self.heading_bins % h == 0 && self.heading_bins / h >= coarse_bins.max(1))
+            .unwrap_or(1);
+        Level { xy, heading }
+    }
+
+    /// The grid of `level`: the same field in cells of side `xy * resolution` and
+    /// `heading_bins / heading` bins. `level` must divide the grid (as [`Grid::coarse_level`]'s do).
+    pub fn coarsened(&self, level: Level) -> Grid {
+        assert!(
+            level.xy >= 1
+                && level.heading >= 1
+                && self.nx % level.xy == 0
+                && self.ny % level.xy == 0
+                && self.heading_bins % level.heading == 0,
+            "{level:?} does not divide the grid"
+        );
+        Grid {
+            origin_x: self.origin_x,
+            origin_y: self.origin_y,
+            resolution: self.resolution * level.xy as f64,
+            nx: self.nx / level.xy,
+            ny: self.ny / level.xy,
+            heading_bins: self.heading_bins / level.heading,
+        }
+    }
+
     /// The whole field as a window.
     pub fn full_window(&self) -> Window {
         Window {
@@ -191,6 +236,26 @@ impl Grid {
             nx: self.nx,
             ny: self.ny,
         }
+    }
+}
+
+/// How a belief is sampled relative to the field's grid: `xy` x `xy` blocks of cells and `heading`
+/// heading bins per cell of its own grid ([`Grid::coarsened`]). [`Level::FINE`] is the field's grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Level {
+    /// Field cells per side of one cell of this level.
+    pub xy: usize,
+    /// Field heading bins per heading bin of this level.
+    pub heading: usize,
+}
+
+impl Level {
+    /// The field's own grid.
+    pub const FINE: Level = Level { xy: 1, heading: 1 };
+
+    /// Whether this is the field's own grid.
+    pub fn is_fine(&self) -> bool {
+        *self == Level::FINE
     }
 }
 
@@ -268,6 +333,29 @@ impl Window {
             nx: x1 - x0,
             ny: y1 - y0,
         })
+    }
+
+    /// The cells of `level`'s grid that hold this window's cells (blocks of `level.xy`).
+    pub fn coarsened(&self, level: Level) -> Window {
+        let f = level.xy;
+        let (x0, y0) = (self.x0 / f, self.y0 / f);
+        Window {
+            x0,
+            y0,
+            nx: self.x1().div_ceil(f) - x0,
+            ny: self.y1().div_ceil(f) - y0,
+        }
+    }
+
+    /// The field cells of this window of `level`'s grid.
+    pub fn refined(&self, level: Level) -> Window {
+        let f = level.xy;
+        Window {
+            x0: self.x0 * f,
+            y0: self.y0 * f,
+            nx: self.nx * f,
+            ny: self.ny * f,
+        }
     }
 
     /// Offset of grid cell (ix, iy) within one heading layer of the window.

@@ -52,26 +52,52 @@ impl Footprint {
 }
 
 /// P_i(c) of `belief` over the cells its footprint can reach, into `out`; returns that window.
-/// `marginal` is scratch. Values are not yet clamped to [0, 1] (a disc's sum can exceed 1 only
-/// by rounding); the callers clamp as they read.
+/// `coarse` and `marginal` are scratch. Values are not yet clamped to [0, 1] (a disc's sum can
+/// exceed 1 only by rounding); the callers clamp as they read. A coarse belief's cell mass is
+/// shared evenly by the field cells in it (the piecewise-constant density it stands for), and
+/// the footprint is then applied on the field's cells as for any belief.
 fn local_occupancy(
     grid: &Grid,
     belief: &Belief,
     footprint: Option<&Footprint>,
+    coarse: &mut Vec<f64>,
     marginal: &mut Vec<f64>,
     out: &mut Vec<f64>,
 ) -> Window {
-    let w = belief.window();
+    let level = belief.level();
+    let own = belief.window();
+    let w = own.refined(level);
     // The (x, y) marginal, layer by layer (contiguous reads).
     let target = if footprint.is_some() {
         &mut *marginal
     } else {
         &mut *out
     };
-    target.clear();
-    target.resize(w.cells(), 0.0);
-    for layer in belief.mass().chunks_exact(w.cells()) {
-        target.iter_mut().zip(layer).for_each(|(o, m)| *o += m);
+    let sum_layers = |to: &mut Vec<f64>| {
+        to.clear();
+        to.resize(own.cells(), 0.0);
+        for layer in belief.mass().chunks_exact(own.cells()) {
+            to.iter_mut().zip(layer).for_each(|(o, m)| *o += m);
+        }
+    };
+    if level.is_fine() {
+        sum_layers(target);
+    } else {
+        sum_layers(coarse);
+        let f = level.xy;
+        let share = 1.0 / (f * f) as f64;
+        target.clear();
+        target.resize(w.cells(), 0.0);
+        for (rows, from) in target
+            .chunks_exact_mut(w.nx * f)
+            .zip(coarse.chunks_exact(own.nx))
+        {
+            for row in rows.chunks_exact_mut(w.nx) {
+                for (block, &p) in row.chunks_exact_mut(f).zip(from) {
+                    block.fill(p * share);
+                }
+            }
+        }
     }
     let Some(fp) = footprint else {
         return w;
@@ -116,9 +142,12 @@ pub fn occupancy_with(
     out: &mut Vec<f64>,
 ) {
     let MapScratch {
-        marginal, local, ..
+        coarse,
+        marginal,
+        local,
+        ..
     } = scratch;
-    let w = local_occupancy(grid, belief, footprint, marginal, local);
+    let w = local_occupancy(grid, belief, footprint, coarse, marginal, local);
     place_in_field(grid, w, local, out);
 }
 
@@ -169,6 +198,7 @@ pub fn undetected_occupancy(grid: &Grid, footprint: Option<&Footprint>) -> Vec<f
 /// grid, the footprint and their number).
 #[derive(Debug, Clone, Default)]
 pub struct MapScratch {
+    coarse: Vec<f64>,
     marginal: Vec<f64>,
     local: Vec<f64>,
     /// (grid, footprint, undetected count) and prod over them of (1 - P_u(c)), per cell.
@@ -288,10 +318,13 @@ fn fuse<'a>(
         }
     }
     let MapScratch {
-        marginal, local, ..
+        coarse,
+        marginal,
+        local,
+        ..
     } = scratch;
     for (i, belief) in beliefs.into_iter().enumerate() {
-        let w = local_occupancy(grid, belief, footprint, marginal, local);
+        let w = local_occupancy(grid, belief, footprint, coarse, marginal, local);
         each(i, w, local);
         for iy in w.y0..w.y1() {
             let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];

@@ -20,9 +20,9 @@ mod erf;
 
 use std::f64::consts::{PI, TAU};
 
-use crate::belief::{compensated_sum, Belief};
+use crate::belief::{coarsen_mass, compensated_sum, Belief};
 use crate::error::{ConfigError, EstimateError};
-use crate::grid::{angle_diff, Grid, Pose2, Window};
+use crate::grid::{angle_diff, Grid, Level, Pose2, Window};
 
 pub use erf::{erf, erfc, normal_mass};
 
@@ -305,6 +305,30 @@ pub struct Coverage {
 }
 
 impl Coverage {
+    /// The coverage of the cells of `level` (a coarse cell's fraction is the mean of its field
+    /// cells'): what a coarse belief's negative information reads. With it the coarse update
+    /// is exactly the field-level update of the refined belief, coarsened again, and the cone
+    /// is not measured a second time on cells where its edge would be resolved f times worse.
+    pub fn coarsened(&self, level: Level) -> Coverage {
+        let Some(w) = self.window else {
+            return self.clone();
+        };
+        let f = level.xy;
+        let coarse = w.coarsened(level);
+        let mut fraction = vec![0.0; coarse.cells()];
+        let share = 1.0 / (f * f) as f64;
+        for (row, iy) in self.fraction.chunks_exact(w.nx).zip(w.y0..w.y1()) {
+            let to = &mut fraction[(iy / f - coarse.y0) * coarse.nx..];
+            for (&c, ix) in row.iter().zip(w.x0..w.x1()) {
+                to[ix / f - coarse.x0] += share * c;
+            }
+        }
+        Coverage {
+            window: Some(coarse),
+            fraction,
+        }
+    }
+
     /// The fraction of grid cell (ix, iy) inside the cone; 0 outside the window.
     pub fn get(&self, ix: usize, iy: usize) -> f64 {
         match self.window {
@@ -416,6 +440,18 @@ pub struct Likelihood {
     pub window: Window,
     /// Likelihood per state cell of the window.
     pub values: Vec<f64>,
+}
+
+impl Likelihood {
+    /// The likelihood over the cells of `level` (the field-level one summed by overlap,
+    /// [`coarsen_mass`]): cell-integrated likelihoods are additive, so this is the integral of
+    /// f(m | x) over each coarse cell, and eq. 7 against a coarse belief with it is eq. 7 at the
+    /// field level against the refined belief ([`crate::association::score`]).
+    pub fn coarsened(&self, level: Level) -> Likelihood {
+        let bins = self.values.len() / self.window.cells();
+        let (window, values) = coarsen_mass(self.window, bins, &self.values, level);
+        Likelihood { window, values }
+    }
 }
 
 impl SensorParams {
@@ -551,10 +587,20 @@ fn heading_layers(belief: &Belief, likelihood: &Likelihood) -> usize {
 /// of the belief's and the likelihood's. Also refused (`NoMass`, belief untouched) when the
 /// product is zero on the overlap, e.g. a belief whose mass all lies in cells the likelihood
 /// weighs zero.
+///
+/// `likelihood` is at the field's level. A coarse belief is refined first over the
+/// likelihood's window ([`Belief::refined`]), where alone the product can leave mass, and the
+/// result is a fine belief: exact for the piecewise-constant prior the coarse belief stands for.
 pub fn measurement_update(
     belief: &mut Belief,
     likelihood: &Likelihood,
 ) -> Result<(), EstimateError> {
+    if !belief.level().is_fine() {
+        let mut fine = belief.refined(likelihood.window)?;
+        measurement_update(&mut fine, likelihood)?;
+        *belief = fine;
+        return Ok(());
+    }
     let bins = heading_layers(belief, likelihood);
     let (bw, lw) = (belief.window(), likelihood.window);
     let overlap = bw
@@ -581,7 +627,7 @@ pub fn measurement_update(
 }
 
 /// Negative information: b <- b * (1 - P_d * coverage), renormalised, for an obstacle the scan
-/// did not see.
+/// did not see. `coverage` is at the belief's level ([`Coverage::coarsened`] for a coarse one).
 ///
 /// Cells outside the coverage window keep their mass (factor 1). Untouched (`Ok`) when the
 /// belief and the cone do not overlap; refused (`NoMass`, belief untouched) when nothing would

@@ -389,6 +389,8 @@ struct Probmap {
     counters: Counters,
     health: Health,
     map_buf: Vec<f64>,
+    /// P_i(c) of every obstacle id, at id - 1, reused from step to step.
+    occupancy_buf: Vec<Vec<f64>>,
     threshold: f64,
     health_name: String,
 }
@@ -710,7 +712,14 @@ impl Probmap {
         let s = &self.settings;
         let grid = &s.estimator.grid;
         let stamp = self.timebase.to_stamp(self.estimator.time());
-        self.estimator.fused_map(&mut self.map_buf);
+        let per_obstacle = !self.outputs.beliefs.is_empty() || self.outputs.beliefs_raw.is_some();
+        if per_obstacle {
+            // Map_T and every P_i(c) in one pass over the beliefs.
+            self.estimator
+                .fused_map_and_occupancy(&mut self.map_buf, &mut self.occupancy_buf);
+        } else {
+            self.estimator.fused_map(&mut self.map_buf);
+        }
         convert::fill_occupancy_grid(
             grid,
             &self.map_buf,
@@ -723,19 +732,18 @@ impl Probmap {
             convert::fill_map_raw(grid, &self.map_buf, raw.msg_mut());
             failed = failed.or(Self::publish(&mut self.counters, raw).err());
         }
-        if !self.outputs.beliefs.is_empty() || self.outputs.beliefs_raw.is_some() {
+        if per_obstacle {
             let l = s.estimator.obstacle_count;
             if let Some(raw) = &mut self.outputs.beliefs_raw {
                 convert::set_layout(raw.msg_mut(), &convert::beliefs_layout_dims(grid, l));
             }
-            for id in 1..=l {
-                let p = self.estimator.occupancy(id);
+            for (id, p) in (1..=l).zip(&self.occupancy_buf) {
                 if let Some(out) = self.outputs.beliefs.get_mut(id - 1) {
-                    convert::fill_occupancy_grid(grid, &p, stamp, &s.frame_id, out.msg_mut());
+                    convert::fill_occupancy_grid(grid, p, stamp, &s.frame_id, out.msg_mut());
                     failed = failed.or(Self::publish(&mut self.counters, out).err());
                 }
                 if let Some(raw) = &mut self.outputs.beliefs_raw {
-                    convert::push_belief_raw(grid, &p, raw.msg_mut());
+                    convert::push_belief_raw(grid, p, raw.msg_mut());
                 }
             }
             if let Some(raw) = &self.outputs.beliefs_raw {
@@ -1009,6 +1017,7 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
     let clock = RosClock::new(settings.use_sim_time);
     let mut probmap = Probmap {
         map_buf: Vec::with_capacity(grid.cells_xy()),
+        occupancy_buf: Vec::new(),
         estimator,
         timebase: TimeBase { epoch: 0 },
         clock,
