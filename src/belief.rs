@@ -325,7 +325,10 @@ impl Belief {
             for (coarse, share) in heading_sources(k, h, self.heading_bins) {
                 let weight = share / (f * f) as f64;
                 let src = &self.mass[coarse * cells..(coarse + 1) * cells];
-                for (row, iy) in layer.chunks_exact_mut(region.nx).zip(region.y0..region.y1()) {
+                for (row, iy) in layer
+                    .chunks_exact_mut(region.nx)
+                    .zip(region.y0..region.y1())
+                {
                     let from = &src[cw.offset(region.x0 / f, iy / f)..];
                     for (cell, ix) in row.iter_mut().zip(region.x0..region.x1()) {
                         *cell += weight * from[ix / f - region.x0 / f];
@@ -379,7 +382,10 @@ pub fn coarsen_mass(
     level: Level,
 ) -> (Window, Vec<f64>) {
     let (f, h) = (level.xy, level.heading);
-    assert!(bins % h == 0, "{level:?} does not divide {bins} heading bins");
+    assert!(
+        bins % h == 0,
+        "{level:?} does not divide {bins} heading bins"
+    );
     let coarse = window.coarsened(level);
     let coarse_bins = bins / h;
     // Blocks first, per fine heading layer; then the headings.
@@ -400,9 +406,7 @@ pub fn coarsen_mass(
         for (j, share) in heading_shares(h) {
             let k = (big as isize * h as isize + j).rem_euclid(bins as isize) as usize;
             let from = &blocks[k * coarse.cells()..(k + 1) * coarse.cells()];
-            out.iter_mut()
-                .zip(from)
-                .for_each(|(o, &m)| *o += share * m);
+            out.iter_mut().zip(from).for_each(|(o, &m)| *o += share * m);
         }
     }
     (coarse, mass)

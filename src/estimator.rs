@@ -133,7 +133,7 @@ impl Default for EstimatorTuning {
             max_prediction_horizon: 60.0,
             coarse_cell: 1.0,
             coarse_heading_bins: 36,
-            coarsen_spread: 2.0,
+            coarsen_spread: 3.0,
         }
     }
 }
@@ -1195,8 +1195,11 @@ impl Estimator {
     /// ([`map::fused_map_with`]): no allocation once they have grown.
     pub fn fused_map(&self, out: &mut Vec<f64>) {
         let beliefs = self.tracks.iter().map(|t| &t.belief);
-        let (grid, undetected, footprint) =
-            (&self.config.grid, self.undetected(), self.footprint.as_ref());
+        let (grid, undetected, footprint) = (
+            &self.config.grid,
+            self.undetected(),
+            self.footprint.as_ref(),
+        );
         match self.map_scratch.0.try_lock() {
             Ok(mut kept) => {
                 map::fused_map_with(grid, beliefs, undetected, footprint, &mut kept.0, out)
@@ -1236,9 +1239,8 @@ impl Estimator {
         for (j, track) in self.tracks.iter().enumerate().rev() {
             occupancy.swap(j, track.id - 1);
         }
-        let share = undetected_share.get_or_insert_with(|| {
-            map::undetected_occupancy(grid, self.footprint.as_ref())
-        });
+        let share = undetected_share
+            .get_or_insert_with(|| map::undetected_occupancy(grid, self.footprint.as_ref()));
         for id in 1..=l {
             if self.track(id).is_none() {
                 let field = &mut occupancy[id - 1];
