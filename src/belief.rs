@@ -353,7 +353,7 @@ impl Belief {
 fn heading_shares(h: usize) -> impl Iterator<Item = (isize, f64)> {
     let half = (h / 2) as isize;
     (-half..=half).map(move |j| {
-        if h % 2 == 0 && j.abs() == half {
+        if h.is_multiple_of(2) && j.abs() == half {
             (j, 0.5)
         } else {
             (j, 1.0)
@@ -383,7 +383,7 @@ pub fn coarsen_mass(
 ) -> (Window, Vec<f64>) {
     let (f, h) = (level.xy, level.heading);
     assert!(
-        bins % h == 0,
+        bins.is_multiple_of(h),
         "{level:?} does not divide {bins} heading bins"
     );
     let coarse = window.coarsened(level);

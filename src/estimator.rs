@@ -48,6 +48,35 @@
 //! near the field's centre and 0.003 times it in the corners (0.62 from uniform in total
 //! variation on the paper's field).
 //!
+//! The coarse level. A belief that has spread over metres is massively oversampled on a fine
+//! grid (the large benchmark, 32 beliefs at 0.25 m and 72 bins, held 919 MB of mass). Once a
+//! fine belief's position deviation along its narrower principal axis reaches
+//! [`EstimatorTuning::coarsen_spread`] coarse cells after a prediction step, it is held at the
+//! coarse level instead ([`Grid::coarse_level`]: cells of about [`EstimatorTuning::coarse_cell`],
+//! 1 m by default, and [`EstimatorTuning::coarse_heading_bins`], 36), block-summed
+//! ([`Belief::coarsened`]), and from then on predicted on the coarse grid by a second motion
+//! model (the same parameters and dt), trimmed there, and scored and negatively updated there.
+//! Everything is exact for the piecewise-constant density a coarse belief stands for:
+//! - p_i (eq. 7) uses the likelihood summed into the coarse cells
+//!   ([`crate::sensor::Likelihood::coarsened`]), which is eq. 7 against the refined belief, and a
+//!   uniform prior still scores the threshold ([`crate::association::score`]);
+//! - negative information reads the fine coverage averaged over each block
+//!   ([`crate::sensor::Coverage::coarsened`]): the fine update of the refined belief, coarsened
+//!   (the cone measured on the coarse cells would resolve its edge f times worse);
+//! - a matched or forced detection refines the belief over the likelihood's window first
+//!   ([`measurement_update`]); the posterior is a fine belief again;
+//! - the map shares each coarse cell's mass evenly among its field cells
+//!   ([`crate::map`]), and every belief method taking the field's grid reads it at the belief's
+//!   own level ([`Belief::level`]), so callers never pick a grid.
+//!
+//! The long-run belief is computed at the coarse level when there is one. At the paper's 1 m
+//! cells there is no coarse level (f < 2), so nothing changes there. What it costs, against the
+//! level off on the paper's field at 0.25 m (`tests/coarse_level.rs`): after a detection, total
+//! variation of the (x, y) marginal on 1 m cells at most 0.014 (just after coarsening, at 3 s),
+//! 0.003 at 5 s, 0.0006 at 10 s; p_i of a later detection within 7 % just after coarsening, 1 %
+//! at 10 s; a seeded RoboFlag run at 0.5 m makes the same matched/new decisions. A spread of 2
+//! cells coarsens sooner and gives 0.021 at first; 4 gives 0.005 but keeps more beliefs fine.
+//!
 //! The phases that touch every belief (prediction, negative information) and the p_i of every
 //! obstacle for one detection run across the cores with rayon when the state cells they touch
 //! reach [`EstimatorTuning::parallel_min_cells`]; below that the thread hand-off costs more than
@@ -121,7 +150,8 @@ pub struct EstimatorTuning {
     /// pooled h at a time, h the largest divisor of `heading_bins` leaving at least this many.
     pub coarse_heading_bins: usize,
     /// Position spread (in coarse cells) from which a belief is held at the coarse level: the
-    /// standard deviation along its narrower principal axis (default 2; at least 0.5).
+    /// standard deviation along its narrower principal axis (default 3, chosen by measurement,
+    /// see the module docs; at least 0.5).
     pub coarsen_spread: f64,
 }
 

@@ -196,13 +196,15 @@ impl Grid {
         let most = most.min(self.nx.min(self.ny) as f64) as usize;
         let Some(xy) = (2..=most)
             .rev()
-            .find(|f| self.nx % f == 0 && self.ny % f == 0)
+            .find(|f| self.nx.is_multiple_of(*f) && self.ny.is_multiple_of(*f))
         else {
             return Level::FINE;
         };
         let heading = (1..=self.heading_bins)
             .rev()
-            .find(|h| self.heading_bins % h == 0 && self.heading_bins / h >= coarse_bins.max(1))
+            .find(|h| {
+                self.heading_bins.is_multiple_of(*h) && self.heading_bins / h >= coarse_bins.max(1)
+            })
             .unwrap_or(1);
         Level { xy, heading }
     }
@@ -213,9 +215,9 @@ impl Grid {
         assert!(
             level.xy >= 1
                 && level.heading >= 1
-                && self.nx % level.xy == 0
-                && self.ny % level.xy == 0
-                && self.heading_bins % level.heading == 0,
+                && self.nx.is_multiple_of(level.xy)
+                && self.ny.is_multiple_of(level.xy)
+                && self.heading_bins.is_multiple_of(level.heading),
             "{level:?} does not divide the grid"
         );
         Grid {

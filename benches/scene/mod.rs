@@ -10,7 +10,8 @@
 //! Each belief starts as the estimator starts a new obstacle (eq. 4: the normalised likelihood
 //! of its detection, [`posterior_from_uniform`]) and is predicted to `now` by an estimator of
 //! its own (default tuning: support trimming at its epsilon), so the state is what the
-//! estimator's prediction leaves; then one [`Estimator`] holds them all
+//! estimator's prediction leaves (at the large scale most are then at the coarse level of
+//! 1 m and 36 bins, see `probmap::estimator`); then one [`Estimator`] holds them all
 //! ([`Estimator::with_tracks`]). The benchmarks time the estimator's own calls on clones of it.
 
 use std::f64::consts::TAU;
@@ -265,9 +266,17 @@ impl Scene {
         );
         let age = |pick: fn(f64, f64) -> f64| self.ages.iter().copied().fold(self.ages[0], pick);
         let g = self.grid();
+        let coarse = self.beliefs().filter(|b| !b.level().is_fine()).count();
+        let level = match self.estimator.coarse_grid() {
+            Some(c) => format!(
+                "{coarse} at the coarse level ({} m, {} bins)",
+                c.resolution, c.heading_bins
+            ),
+            None => "no coarse level".to_string(),
+        };
         format!(
-            "{}: {} x {} cells of {} m, {} heading bins, l = {}, detected {}..{} s ago, windows \
-             {}..{} of {} cells, {:.1} MB of mass",
+            "{}: {} x {} cells of {} m, {} heading bins, l = {}, detected {}..{} s ago, {level}, \
+             windows {}..{} of {} cells, {:.1} MB of mass",
             self.name,
             g.nx,
             g.ny,
