@@ -71,11 +71,14 @@
 //!
 //! The long-run belief is computed at the coarse level when there is one. At the paper's 1 m
 //! cells there is no coarse level (f < 2), so nothing changes there. What it costs, against the
-//! level off on the paper's field at 0.25 m (`tests/coarse_level.rs`): after a detection, total
-//! variation of the (x, y) marginal on 1 m cells at most 0.014 (just after coarsening, at 3 s),
-//! 0.003 at 5 s, 0.0006 at 10 s; p_i of a later detection within 7 % just after coarsening, 1 %
-//! at 10 s; a seeded RoboFlag run at 0.5 m makes the same matched/new decisions. A spread of 2
-//! cells coarsens sooner and gives 0.021 at first; 4 gives 0.005 but keeps more beliefs fine.
+//! level off on the paper's field at 0.25 m (`tests/coarse_level.rs`, a detection with sigma_xy
+//! 0.5 m coarsened between 1 and 2 s): total variation of the (x, y) marginal on 1 m cells
+//! 0.021 at 2 s, 0.016 at 3 s, 0.003 at 5 s, 0.0006 at 10 s (the motion model is 0.04 from the
+//! true dynamics there); p_i of a later detection within 12 % just after coarsening, 3 % at
+//! 4-5 s, 1 % at 10 s; a seeded RoboFlag run at 0.5 m makes the same matched/new decisions. A
+//! spread of 3 cells halves the p_i difference (7 %, TV 0.014 at most) but keeps the beliefs
+//! of 2-3 s fine: at the large benchmark scale prediction of all beliefs then costs 2.5 times as
+//! much; 2 is the default for that.
 //!
 //! The phases that touch every belief (prediction, negative information) and the p_i of every
 //! obstacle for one detection run across the cores with rayon when the state cells they touch
@@ -150,7 +153,7 @@ pub struct EstimatorTuning {
     /// pooled h at a time, h the largest divisor of `heading_bins` leaving at least this many.
     pub coarse_heading_bins: usize,
     /// Position spread (in coarse cells) from which a belief is held at the coarse level: the
-    /// standard deviation along its narrower principal axis (default 3, chosen by measurement,
+    /// standard deviation along its narrower principal axis (default 2, chosen by measurement,
     /// see the module docs; at least 0.5).
     pub coarsen_spread: f64,
 }
@@ -163,7 +166,7 @@ impl Default for EstimatorTuning {
             max_prediction_horizon: 60.0,
             coarse_cell: 1.0,
             coarse_heading_bins: 36,
-            coarsen_spread: 3.0,
+            coarsen_spread: 2.0,
         }
     }
 }

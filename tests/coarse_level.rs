@@ -255,22 +255,23 @@ fn tv_on_blocks(grid: &Grid, a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Total variation (1 m blocks) between the level on (default tuning: coarsened at a spread of
-/// 3 coarse cells) and off, after (s), as measured, and the largest relative difference of the
-/// p_i of three later detections (at the belief's mean, 3 m and 6 m off it) between the two.
-/// p_i differs most just after coarsening (7 %: the refined prior is flat over 1 m where a
-/// 0.5 m detection resolves it; with 72 coarse heading bins still 6 %, so the cell side, not the
-/// bins, is the cause) and 1 % at 10 s; the threshold decision moves only for a p_i that close
-/// to the threshold. The belief is
-/// coarsened between 2 and 3 s; the distance comes from predicting at 1 m and 10 deg from then
-/// on and decays as both converge. Measured for other spreads (at 2, 3, 4, 5, 10 s): 1.5 cells
-/// 0.040, 0.021, 0.008, 0.003, 0.0006; 2 cells 0.021, 0.016, 0.008, 0.003, 0.0006; 3 cells
-/// 0, 0.014, 0.007, 0.003, 0.0006; 4 cells 0, 0, 0.005, 0.003, 0.0005. The motion model itself
-/// is 0.04 from the true dynamics at 3 s and beyond (`crate::motion`).
-const TV_MEASURED: [(f64, f64, f64); 5] = [
-    (2.0, 0.0, 0.069),
-    (3.0, 0.0139, 0.064),
-    (4.0, 0.0074, 0.029),
-    (5.0, 0.0028, 0.026),
+/// 2 coarse cells, which this belief reaches between 1 and 2 s) and off, after (s), as measured,
+/// and the largest relative difference of the p_i of three later detections (at the belief's
+/// mean, 3 m and 6 m off it) between the two. The distance comes from predicting at 1 m and
+/// 10 deg after coarsening and decays as both converge. p_i differs most just after coarsening
+/// (12 %: the refined prior is flat over 1 m where a 0.5 m detection resolves it; with 72
+/// coarse heading bins about as much, so the cell side, not the bins, is the cause) and 1 % at
+/// 10 s; the threshold decision moves only for a p_i that close to the threshold.
+///
+/// Other spreads, TV at 2, 3, 4, 5, 10 s: 1.5 cells 0.040, 0.021, 0.008, 0.003, 0.0006; 3 cells
+/// 0, 0.014, 0.007, 0.003, 0.0006 (p_i within 7 %); 4 cells 0, 0, 0.005, 0.003, 0.0005. The
+/// motion model itself is 0.04 from the true dynamics at 3 s and beyond (`probmap::motion`).
+const TV_MEASURED: [(f64, f64, f64); 6] = [
+    (1.0, 0.0, 0.0),
+    (2.0, 0.0213, 0.125),
+    (3.0, 0.0163, 0.089),
+    (4.0, 0.0075, 0.031),
+    (5.0, 0.0028, 0.027),
     (10.0, 0.0006, 0.010),
 ];
 const TV_MARGIN: f64 = 0.002;
