@@ -14,7 +14,8 @@
 //!   negative information) with 1 and 10 detections in the cone, default tuning;
 //! - `fuse`: `Estimator::fused_map`, Map_T (eq. 3) over the field;
 //! - `occupancy_all`: `Estimator::occupancy` for every id, as the node asks after fusing;
-//!   `fuse_and_occupancy`: both in one pass (`map::fused_map_and_occupancy`);
+//!   `fuse_and_occupancy`: both in one pass (`Estimator::fused_map_and_occupancy`, as the node
+//!   asks);
 //! - `encode_map`: `probability_map` (OccupancyGrid) and `probability_map_raw`
 //!   (Float32MultiArray) filled by `probmap::ros::convert` and encoded to CDR bytes;
 //!   `encode_beliefs`: `beliefs/obstacle_<i>` and `beliefs_raw`, which the node also publishes
@@ -38,7 +39,6 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, SamplingMode};
-use probmap::map::MapScratch;
 use probmap::{Belief, Estimator};
 use scene::{Cores, Scale, Scene};
 
@@ -156,7 +156,7 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
             |_| scene.estimator.fused_map(&mut map),
         )
     });
-    let (mut occupancy, mut scratch) = (Vec::new(), MapScratch::new());
+    let mut occupancy = Vec::new();
     group.bench_function("occupancy_all", |b| {
         timed(
             b,
@@ -170,7 +170,7 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
             b,
             &id("fuse_and_occupancy"),
             || (),
-            |_| Scene::fuse_and_occupancy(&scene.estimator, &mut scratch, &mut map, &mut occupancy),
+            |_| Scene::fuse_and_occupancy(&scene.estimator, &mut map, &mut occupancy),
         )
     });
 

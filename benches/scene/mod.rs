@@ -18,7 +18,6 @@ use std::f64::consts::TAU;
 
 use probmap::belief::Belief;
 use probmap::estimator::{EstimatorTuning, Track};
-use probmap::map::{fused_map_and_occupancy, Footprint, MapScratch};
 use probmap::sensor::{coverage, posterior_from_uniform, Detection, SensorParams};
 use probmap::{Estimator, EstimatorConfig, Grid, Pose2, Scan};
 use rand::rngs::StdRng;
@@ -236,25 +235,14 @@ impl Scene {
         occupancy.extend((1..=l).map(|id| estimator.occupancy(id)));
     }
 
-    /// Map_T and every detected obstacle's P_i(c) in one pass over the beliefs
-    /// ([`fused_map_and_occupancy`], with the caller's buffers).
+    /// Map_T and every obstacle's P_i(c) in one pass over the beliefs, as the node asks for
+    /// them ([`Estimator::fused_map_and_occupancy`], the estimator's kept buffers).
     pub fn fuse_and_occupancy(
         estimator: &Estimator,
-        scratch: &mut MapScratch,
         out: &mut Vec<f64>,
         occupancy: &mut Vec<Vec<f64>>,
     ) {
-        let config = estimator.config();
-        let footprint = Footprint::disc(&config.grid, config.obstacle_radius);
-        fused_map_and_occupancy(
-            &config.grid,
-            estimator.tracks().iter().map(|t| &t.belief),
-            estimator.undetected(),
-            footprint.as_ref(),
-            scratch,
-            out,
-            occupancy,
-        );
+        estimator.fused_map_and_occupancy(out, occupancy);
     }
 
     /// One line describing the state, for the benchmark log.
