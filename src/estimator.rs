@@ -732,10 +732,11 @@ impl Estimator {
     ///
     /// Computed once, on first need, by predicting the uniform belief in steps of dt until one
     /// step changes it by less than 1e-12 in total variation, or for at most twice
-    /// `max_prediction_horizon`: at the paper's scale 134 steps, 0.6 s on this machine; on a
-    /// 400 x 400 field of 0.25 m, 72 bins, the 240 steps of the default cap (120 s), 160 s here,
-    /// the last one changing it by 2.8e-11. Call it at start to take that cost before the first
-    /// tick.
+    /// `max_prediction_horizon`: at the paper's scale 134 steps, 0.6 s on this machine. It is
+    /// held at the coarse level when there is one: on a 400 x 400 field of 0.25 m, 72 bins, the
+    /// 240 steps of the default cap (120 s) on 1 m cells and 36 bins take 0.9 s here (160 s at
+    /// the field's level, the last step changing it by 2.8e-11). Call it at start to take that
+    /// cost before the first tick.
     pub fn long_run_belief(&mut self) -> &Belief {
         if self.long_run.is_none() {
             let (grid, motion, level) = match &self.coarse {
