@@ -10,14 +10,14 @@
 //! Each belief starts as the estimator starts a new obstacle (eq. 4: the normalised likelihood
 //! of its detection, [`posterior_from_uniform`]) and is predicted to `now` by an estimator of
 //! its own (default tuning: support trimming at its epsilon), so the state is what the
-//! estimator's prediction leaves; then one [`Estimator`] holds them all
+//! estimator's prediction leaves (at the large scale most are then at the coarse level of
+//! 1 m and 36 bins, see `probmap::estimator`); then one [`Estimator`] holds them all
 //! ([`Estimator::with_tracks`]). The benchmarks time the estimator's own calls on clones of it.
 
 use std::f64::consts::TAU;
 
 use probmap::belief::Belief;
 use probmap::estimator::{EstimatorTuning, Track};
-use probmap::map::{fused_map_and_occupancy, Footprint, MapScratch};
 use probmap::sensor::{coverage, posterior_from_uniform, Detection, SensorParams};
 use probmap::{Estimator, EstimatorConfig, Grid, Pose2, Scan};
 use rand::rngs::StdRng;
@@ -235,25 +235,14 @@ impl Scene {
         occupancy.extend((1..=l).map(|id| estimator.occupancy(id)));
     }
 
-    /// Map_T and every detected obstacle's P_i(c) in one pass over the beliefs
-    /// ([`fused_map_and_occupancy`], with the caller's buffers).
+    /// Map_T and every obstacle's P_i(c) in one pass over the beliefs, as the node asks for
+    /// them ([`Estimator::fused_map_and_occupancy`], the estimator's kept buffers).
     pub fn fuse_and_occupancy(
         estimator: &Estimator,
-        scratch: &mut MapScratch,
         out: &mut Vec<f64>,
         occupancy: &mut Vec<Vec<f64>>,
     ) {
-        let config = estimator.config();
-        let footprint = Footprint::disc(&config.grid, config.obstacle_radius);
-        fused_map_and_occupancy(
-            &config.grid,
-            estimator.tracks().iter().map(|t| &t.belief),
-            estimator.undetected(),
-            footprint.as_ref(),
-            scratch,
-            out,
-            occupancy,
-        );
+        estimator.fused_map_and_occupancy(out, occupancy);
     }
 
     /// One line describing the state, for the benchmark log.
@@ -265,9 +254,17 @@ impl Scene {
         );
         let age = |pick: fn(f64, f64) -> f64| self.ages.iter().copied().fold(self.ages[0], pick);
         let g = self.grid();
+        let coarse = self.beliefs().filter(|b| !b.level().is_fine()).count();
+        let level = match self.estimator.coarse_grid() {
+            Some(c) => format!(
+                "{coarse} at the coarse level ({} m, {} bins)",
+                c.resolution, c.heading_bins
+            ),
+            None => "no coarse level".to_string(),
+        };
         format!(
-            "{}: {} x {} cells of {} m, {} heading bins, l = {}, detected {}..{} s ago, windows \
-             {}..{} of {} cells, {:.1} MB of mass",
+            "{}: {} x {} cells of {} m, {} heading bins, l = {}, detected {}..{} s ago, {level}, \
+             windows {}..{} of {} cells, {:.1} MB of mass",
             self.name,
             g.nx,
             g.ny,
