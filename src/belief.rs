@@ -22,7 +22,7 @@ use crate::error::EstimateError;
 use crate::grid::{Grid, Level, Window};
 
 /// Probability mass of one obstacle over its window, summing to 1, and the time it holds for.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Belief {
     window: Window,
     heading_bins: usize,
@@ -31,6 +31,18 @@ pub struct Belief {
     scratch: Vec<f64>,
     /// Time the belief holds for (s, on the estimator's clock).
     pub time: f64,
+}
+
+/// Equal when they hold the same mass over the same window at the same level and time; the
+/// scratch (whatever an earlier update left there) is not part of the belief.
+impl PartialEq for Belief {
+    fn eq(&self, other: &Self) -> bool {
+        self.window == other.window
+            && self.heading_bins == other.heading_bins
+            && self.level == other.level
+            && self.mass == other.mass
+            && self.time == other.time
+    }
 }
 
 impl Belief {
@@ -116,9 +128,17 @@ impl Belief {
 
     /// The mass and a scratch buffer of the same length, for double-buffered updates that
     /// allocate nothing once the window has stopped growing; see [`Belief::swap_scratch`].
+    /// The scratch holds whatever an earlier update or re-layout left there: the caller writes
+    /// every value of it before reading any, so it is sized without keeping its old contents.
     pub fn mass_and_scratch(&mut self) -> (&mut [f64], &mut [f64]) {
-        if self.scratch.len() != self.mass.len() {
-            self.scratch.resize(self.mass.len(), 0.0);
+        let len = self.mass.len();
+        if self.scratch.capacity() < len {
+            // A fresh buffer: growing the old one would copy values no one reads.
+            self.scratch = Vec::new();
+            self.scratch = vec![0.0; len];
+        } else {
+            // Within capacity: only a longer tail is written, the stale rest kept as it is.
+            self.scratch.resize(len, 0.0);
         }
         (&mut self.mass, &mut self.scratch)
     }
@@ -164,16 +184,25 @@ impl Belief {
         if window == self.window {
             return;
         }
+        // Laid out in the scratch, each value written once, then swapped in: the old mass
+        // becomes the scratch, and nothing is allocated once both buffers have held a window
+        // this large.
         let old = self.window;
-        let mut mass = vec![0.0; window.cells() * self.heading_bins];
-        for k in 0..self.heading_bins {
-            for iy in old.y0..old.y1() {
-                let src = k * old.cells() + old.offset(old.x0, iy);
-                let dst = k * window.cells() + window.offset(old.x0, iy);
-                mass[dst..dst + old.nx].copy_from_slice(&self.mass[src..src + old.nx]);
+        let (left, right) = (old.x0 - window.x0, window.x1() - old.x1());
+        let above = (old.y0 - window.y0) * window.nx;
+        let below = (window.y1() - old.y1()) * window.nx;
+        let grown = empty_scratch(&mut self.scratch, window.cells() * self.heading_bins);
+        for layer in self.mass.chunks_exact(old.cells()) {
+            grown.resize(grown.len() + above, 0.0);
+            for row in layer.chunks_exact(old.nx) {
+                grown.resize(grown.len() + left, 0.0);
+                grown.extend_from_slice(row);
+                grown.resize(grown.len() + right, 0.0);
             }
+            grown.resize(grown.len() + below, 0.0);
         }
-        self.mass = mass;
+        debug_assert_eq!(grown.len(), window.cells() * self.heading_bins);
+        std::mem::swap(&mut self.mass, &mut self.scratch);
         self.window = window;
     }
 
@@ -189,20 +218,21 @@ impl Belief {
         if window == self.window {
             return Ok(());
         }
+        // Cut into the scratch (after a prediction step large enough already: it held the
+        // current window) and swapped in only once the kept mass is known to be positive.
         let old = self.window;
-        let mut mass = vec![0.0; window.cells() * self.heading_bins];
-        for k in 0..self.heading_bins {
+        let kept = empty_scratch(&mut self.scratch, window.cells() * self.heading_bins);
+        for layer in self.mass.chunks_exact(old.cells()) {
             for iy in window.y0..window.y1() {
-                let src = k * old.cells() + old.offset(window.x0, iy);
-                let dst = k * window.cells() + window.offset(window.x0, iy);
-                mass[dst..dst + window.nx].copy_from_slice(&self.mass[src..src + window.nx]);
+                let src = old.offset(window.x0, iy);
+                kept.extend_from_slice(&layer[src..src + window.nx]);
             }
         }
-        let total: f64 = mass.iter().sum();
+        let total: f64 = kept.iter().sum();
         if !(total.is_finite() && total > 0.0) {
             return Err(EstimateError::NoMass { total });
         }
-        self.mass = mass;
+        std::mem::swap(&mut self.mass, &mut self.scratch);
         self.window = window;
         self.normalize()
     }
@@ -347,6 +377,17 @@ impl Belief {
     }
 }
 
+/// `buffer` emptied, with room for `len` values; a buffer too small is replaced, not grown, for
+/// growing it would copy values about to be overwritten.
+fn empty_scratch(buffer: &mut Vec<f64>, len: usize) -> &mut Vec<f64> {
+    buffer.clear();
+    if buffer.capacity() < len {
+        *buffer = Vec::new();
+        buffer.reserve_exact(len);
+    }
+    buffer
+}
+
 /// The fine heading bins of coarse bin 0 as (offset from its centre bin, share of that fine
 /// bin in it), with `h` fine bins per coarse one: h odd, the h bins around the centre, whole;
 /// h even, the h - 1 around it whole and the two at the ends half each.
@@ -467,6 +508,38 @@ mod tests {
             .collect();
         assert_eq!(before, after);
         assert!((b.total() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn re_laying_over_a_stale_scratch_gives_what_a_fresh_belief_gets() {
+        // grow_to and restrict_to build in the scratch, which holds the mass of earlier
+        // windows: no stale value may show in the result.
+        let g = small_grid();
+        let small = Window {
+            x0: 2,
+            y0: 1,
+            nx: 2,
+            ny: 2,
+        };
+        let mass: Vec<f64> = (1..=16).map(f64::from).collect();
+        let fresh = Belief::from_mass(small, 4, mass, 0.0).unwrap();
+        let mut b = Belief::uniform(&g, 0.0);
+        b.restrict_to(small).unwrap();
+        b.mass_mut().copy_from_slice(fresh.mass());
+        let (mut grown, mut b_grown) = (fresh.clone(), b.clone());
+        for window in [small.grown(1, &g), g.full_window()] {
+            grown.grow_to(window);
+            b_grown.grow_to(window);
+            assert_eq!(b_grown, grown);
+        }
+        b_grown.restrict_to(small).unwrap();
+        assert_eq!(b_grown, fresh);
+        // A refused cut leaves the belief as it was.
+        let mut c = grown.clone();
+        c.mass_mut().fill(0.0);
+        let zeroed = c.clone();
+        assert!(c.restrict_to(small).is_err());
+        assert_eq!(c, zeroed);
     }
 
     #[test]
