@@ -3,6 +3,9 @@
 //! of the process (this file holds one test, so nothing else runs beside it):
 //! - `predict_to` one dt ahead allocates nothing, serially and split across a pool of two
 //!   threads, once each thread has taken one step (the motion model's per-thread buffers);
+//! - while the beliefs still spread (detected 2 s ago), a step of `predict_to` allocates at most
+//!   a belief's two buffers anew for its grown window, and the support trimming that cuts it
+//!   back nothing (it cuts within the buffers); a cut that allocated would exceed that bound;
 //! - `apply_scan_into` with a reused decision vector allocates exactly what the library calls
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
 //!   negative information), each counted here on a copy of the state: any allocation the
@@ -60,6 +63,17 @@ fn allocations<R>(f: impl FnOnce() -> R) -> (usize, R) {
 
 /// Eight obstacles detected 30 s ago: every window is the field and stays it.
 fn steady_state() -> Estimator {
+    let est = detected_ago(30.0);
+    let grid = est.grid();
+    assert!(est
+        .tracks()
+        .iter()
+        .all(|t| t.belief.window() == grid.full_window()));
+    est
+}
+
+/// Eight obstacles detected `age` s ago (spread over the paper's field), predicted to `age`.
+fn detected_ago(age: f64) -> Estimator {
     let config = EstimatorConfig::paper();
     let grid = config.grid.clone();
     let everywhere = SensorParams {
@@ -84,11 +98,7 @@ fn steady_state() -> Estimator {
         })
         .collect();
     let mut est = Estimator::with_tracks(config, 0.0, tracks).unwrap();
-    est.predict_to(30.0);
-    assert!(est
-        .tracks()
-        .iter()
-        .all(|t| t.belief.window() == grid.full_window()));
+    est.predict_to(age);
     est
 }
 
@@ -169,6 +179,32 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             assert_eq!(
                 n, 0,
                 "predict_to allocated (parallel_min_cells {threshold})"
+            );
+        }
+        // Beliefs still spreading: each step grows every window by its margin and trims it
+        // back to its support. The cut is laid out in the scratch, which held the grown
+        // window: it allocates nothing, only the growth may need a belief's two buffers anew.
+        let mut young = detected_ago(2.0);
+        young.set_tuning(est.tuning()).unwrap();
+        let trimmed = |e: &Estimator| -> Vec<f64> {
+            let ids = e.tracks().iter().map(|t| t.id);
+            ids.map(|id| e.trimmed_mass(id).expect("in D")).collect()
+        };
+        for step in 0..6 {
+            let t = young.time() + dt;
+            let before = trimmed(&young);
+            let (n, ()) = pool.install(|| allocations(|| young.predict_to(t)));
+            let cut = before
+                .iter()
+                .zip(trimmed(&young))
+                .filter(|(b, a)| a > b)
+                .count();
+            assert!(cut > 0, "step {step}: no support was trimmed");
+            assert!(
+                n <= 2 * young.tracks().len(),
+                "step {step} (parallel_min_cells {threshold}): {n} allocations for {} beliefs, \
+                 {cut} of them cut",
+                young.tracks().len()
             );
         }
         // Scans along the simulated vehicle's mission: empty, one detection half way along the
