@@ -13,162 +13,29 @@
 //!
 //! Each in four modes, interleaved; printed: min and median wall time over the repetitions, and
 //! the mean CPU time of all the process's threads (what the call cost, whatever else ran):
-//! - `before`: no support trimming (`support_epsilon` 0, the state built without it too) and
-//!   serial (`parallel_min_cells` usize::MAX): the tick as it was before issue 5;
+//! - `before`: no support trimming (`support_epsilon` 0) nor coarse level (`coarse_cell` 0),
+//!   the state built without them too, and serial (`parallel_min_cells` usize::MAX): the tick
+//!   as it was before issue 5;
 //! - `serial`: trimming, serial;
 //! - `parallel`: trimming, every phase split across the cores (`parallel_min_cells` 0);
 //! - `default`: the default tuning (trimming, cores above the default threshold).
 //!
-//! The states, as `benches/scene` builds them: paper, 60 x 40 cells of 1 m, 36 heading bins,
-//! l = 8, detected 2 to 3 s ago; large, 400 x 400 cells of 0.25 m, 72 bins, l = 32, detected at
-//! ages spaced evenly over the last 10 s (seeded). Each belief starts as the normalised likelihood
-//! of its detection (eq. 4) and is predicted to `now` by an estimator of its own, so the state is
-//! exactly what the estimator's prediction (support trimming included) leaves.
+//! The states are the benchmarks' (`benches/scene`, [`scene::Scene::build_with`], the `before`
+//! one built with its own tuning): paper, 60 x 40 cells of 1 m, 36 heading bins, l = 8,
+//! detected 2 to 3 s ago; large, 400 x 400 cells of 0.25 m, 72 bins, l = 32, detected at ages
+//! spaced evenly over the last 10 s (seeded), each belief predicted to `now` from its
+//! detection's likelihood (eq. 4).
 
-use std::f64::consts::TAU;
+// The benchmarks' scenes: the state is built in one place.
+#[path = "../benches/scene/mod.rs"]
+#[allow(dead_code)]
+mod scene;
+
 use std::time::Instant;
 
-use probmap::estimator::{EstimatorTuning, Track};
-use probmap::sensor::{coverage, posterior_from_uniform, Detection, SensorParams};
-use probmap::{Estimator, EstimatorConfig, Grid, Pose2, Scan};
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
-use rayon::prelude::*;
-
-struct State {
-    name: &'static str,
-    estimator: Estimator,
-    vehicle: Pose2,
-    seed: u64,
-}
-
-fn build(name: &'static str, support_epsilon: f64) -> State {
-    let (grid, l, seed) = match name {
-        "paper" => (Grid::paper(), 8, 5),
-        _ => (
-            Grid::new(100.0, 100.0, -50.0, -50.0, 0.25, 72).expect("a valid field"),
-            32,
-            6,
-        ),
-    };
-    let config = EstimatorConfig {
-        grid: grid.clone(),
-        obstacle_count: l,
-        ..EstimatorConfig::paper()
-    };
-    let dt = config.dt;
-    let mut rng = StdRng::seed_from_u64(seed);
-    let ages: Vec<f64> = if name == "paper" {
-        (0..l)
-            .map(|_| dt * f64::from(rng.gen_range(4u32..=6)))
-            .collect()
-    } else {
-        let mut ages: Vec<f64> = (0..l)
-            .map(|i| dt * (20.0 * i as f64 / (l - 1) as f64).round())
-            .collect();
-        for i in (1..l).rev() {
-            ages.swap(i, rng.gen_range(0..=i));
-        }
-        ages
-    };
-    let detections: Vec<Detection> = (0..l)
-        .map(|_| Detection {
-            x: grid.origin_x + rng.gen_range(1.0..grid.length() - 1.0),
-            y: grid.origin_y + rng.gen_range(1.0..grid.width() - 1.0),
-            yaw: rng.gen_range(0.0..TAU),
-        })
-        .collect();
-    let vehicle = Pose2::new(
-        grid.origin_x + 0.5 * grid.length(),
-        grid.origin_y + 0.5 * grid.width(),
-        rng.gen_range(0.0..TAU),
-    );
-    let now = 10.0;
-    // A fresh obstacle's belief is its likelihood, whatever cone saw it: one that sees everything.
-    let wide = SensorParams {
-        range: 2.0 * (grid.length() + grid.width()),
-        angle: TAU,
-        ..SensorParams::default()
-    };
-    let seen = coverage(&grid, &wide.cone(Pose2::default()));
-    let tracks: Vec<Track> = detections
-        .par_iter()
-        .zip(&ages)
-        .enumerate()
-        .map(|(i, (d, &age))| {
-            let likelihood = wide.likelihood(&grid, &seen, d).expect("inside the field");
-            let track = Track {
-                id: i + 1,
-                belief: posterior_from_uniform(&grid, &likelihood, now - age),
-                confirmed: true,
-            };
-            let mut alone = Estimator::with_tracks(config.clone(), now - age, vec![track])
-                .expect("a valid track");
-            alone
-                .set_tuning(EstimatorTuning {
-                    parallel_min_cells: usize::MAX,
-                    support_epsilon,
-                    ..EstimatorTuning::default()
-                })
-                .expect("valid tuning");
-            alone.predict_to(now);
-            alone.tracks()[0].clone()
-        })
-        .collect();
-    let estimator = Estimator::with_tracks(config, now, tracks).expect("valid tracks");
-    State {
-        name,
-        estimator,
-        vehicle,
-        seed,
-    }
-}
-
-impl State {
-    /// `n` detections uniform over the vehicle's cone, inside the field (seeded by n).
-    fn scan(&self, n: usize, stamp: f64) -> Scan {
-        let grid = self.estimator.grid();
-        let mut rng = StdRng::seed_from_u64(self.seed * 1000 + n as u64);
-        let cone = self.estimator.config().sensor.cone(self.vehicle);
-        let mut detections = Vec::with_capacity(n);
-        while detections.len() < n {
-            let r = cone.range * rng.gen_range(0.0f64..1.0).sqrt();
-            let a = self.vehicle.yaw + rng.gen_range(-cone.half_angle..cone.half_angle);
-            let (x, y) = (self.vehicle.x + r * a.cos(), self.vehicle.y + r * a.sin());
-            if grid.contains(x, y) {
-                detections.push(Detection {
-                    x,
-                    y,
-                    yaw: rng.gen_range(0.0..TAU),
-                });
-            }
-        }
-        Scan {
-            stamp,
-            vehicle: self.vehicle,
-            detections,
-        }
-    }
-
-    fn describe(&self) -> String {
-        let e = &self.estimator;
-        let cells: Vec<usize> = e.tracks().iter().map(|t| t.belief.mass().len()).collect();
-        let total: usize = cells.iter().sum();
-        format!(
-            "{}: {} x {} cells, {} bins, l = {}; belief cells {} in all ({:.0} MB), widest {}, \
-             trimmed so far {:.3e}",
-            self.name,
-            e.grid().nx,
-            e.grid().ny,
-            e.grid().heading_bins,
-            e.tracks().len(),
-            total,
-            total as f64 * 8e-6,
-            cells.iter().max().unwrap_or(&0),
-            e.stats().trimmed_mass,
-        )
-    }
-}
+use probmap::estimator::EstimatorTuning;
+use probmap::{Estimator, Scan};
+use scene::{Scale, Scene};
 
 /// CPU time (ns) of every thread of the process so far, from the kernel's scheduler
 /// statistics: unlike wall time it does not count the waits for a core another process holds.
@@ -196,34 +63,34 @@ fn once(base: &Estimator, f: &dyn Fn(&mut Estimator)) -> (f64, f64) {
     (t, c)
 }
 
-/// The tuning and the support epsilon the state is built with, of each mode.
-fn mode(name: &str) -> (EstimatorTuning, f64) {
+/// The tuning of each mode.
+fn mode(name: &str) -> EstimatorTuning {
     let default = EstimatorTuning::default();
-    let eps = default.support_epsilon;
     match name {
-        "before" => (
-            EstimatorTuning {
-                parallel_min_cells: usize::MAX,
-                support_epsilon: 0.0,
-                ..default
-            },
-            0.0,
-        ),
-        "serial" => (
-            EstimatorTuning {
-                parallel_min_cells: usize::MAX,
-                ..default
-            },
-            eps,
-        ),
-        "parallel" => (
-            EstimatorTuning {
-                parallel_min_cells: 0,
-                ..default
-            },
-            eps,
-        ),
-        _ => (default, eps),
+        "before" => EstimatorTuning {
+            parallel_min_cells: usize::MAX,
+            support_epsilon: 0.0,
+            coarse_cell: 0.0,
+            ..default
+        },
+        "serial" => EstimatorTuning {
+            parallel_min_cells: usize::MAX,
+            ..default
+        },
+        "parallel" => EstimatorTuning {
+            parallel_min_cells: 0,
+            ..default
+        },
+        _ => default,
+    }
+}
+
+/// The tuning a mode's state is built with: the mode's, but for the use of the cores (the
+/// build predicts each belief on one core, whatever the mode).
+fn built_with(name: &str) -> EstimatorTuning {
+    EstimatorTuning {
+        parallel_min_cells: EstimatorTuning::default().parallel_min_cells,
+        ..mode(name)
     }
 }
 
@@ -237,10 +104,9 @@ fn main() {
         .split(',')
         .map(str::to_string)
         .collect();
-    let names: &[&'static str] = match which {
-        "paper" => &["paper"],
-        "large" => &["large"],
-        _ => &["paper", "large"],
+    let scales: &[Scale] = match Scale::from_name(which) {
+        Some(scale) => &[scale],
+        None => &Scale::ALL,
     };
     println!(
         "rayon threads: {}, load average: {}",
@@ -249,31 +115,33 @@ fn main() {
             .unwrap_or_default()
             .trim()
     );
-    for &name in names {
-        // One state per support epsilon the modes build with.
-        let mut states: Vec<(f64, State)> = Vec::new();
+    for &scale in scales {
+        let name = scale.name();
+        // One state per tuning the modes build with.
+        let mut states: Vec<(EstimatorTuning, Scene)> = Vec::new();
         for m in &modes {
-            let eps = mode(m).1;
-            if states.iter().all(|(e, _)| *e != eps) {
+            let tuning = built_with(m);
+            if states.iter().all(|(t, _)| *t != tuning) {
                 let started = Instant::now();
-                let state = build(name, eps);
+                let scene = Scene::build_with(scale, tuning);
                 println!(
-                    "{} (support_epsilon {eps:e}, built in {:.1} s)",
-                    state.describe(),
+                    "{} (support_epsilon {:e}, coarse_cell {}, built in {:.1} s)",
+                    scene.describe(),
+                    tuning.support_epsilon,
+                    tuning.coarse_cell,
                     started.elapsed().as_secs_f64()
                 );
-                states.push((eps, state));
+                states.push((tuning, scene));
             }
         }
-        let reps = reps.unwrap_or(if name == "paper" { 30 } else { 3 });
-        let state = &states[0].1;
-        let now = state.estimator.time();
-        let dt = state.estimator.config().dt;
-        let (scan_1, scan_10, ahead_10) = (
-            state.scan(1, now),
-            state.scan(10, now),
-            state.scan(10, now + dt),
-        );
+        let reps = reps.unwrap_or(if scale == Scale::Paper { 30 } else { 3 });
+        let scene = &states[0].1;
+        let (now, dt) = (scene.now, scene.estimator.config().dt);
+        let (scan_1, scan_10) = (scene.scan(1), scene.scan(10));
+        let ahead_10 = Scan {
+            stamp: now + dt,
+            ..scan_10.clone()
+        };
         let calls: [(&str, Call); 4] = [
             (
                 "predict",
@@ -301,10 +169,10 @@ fn main() {
         let bases: Vec<Estimator> = modes
             .iter()
             .map(|m| {
-                let (tuning, eps) = mode(m);
-                let state = &states.iter().find(|(e, _)| *e == eps).expect("built").1;
-                let mut base = state.estimator.clone();
-                base.set_tuning(tuning).expect("valid tuning");
+                let built = built_with(m);
+                let scene = &states.iter().find(|(t, _)| *t == built).expect("built").1;
+                let mut base = scene.estimator.clone();
+                base.set_tuning(mode(m)).expect("valid tuning");
                 base
             })
             .collect();

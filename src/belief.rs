@@ -485,9 +485,8 @@ mod tests {
         assert!(m.iter().all(|p| (p - 1.0 / 24.0).abs() < 1e-15));
     }
 
-    #[test]
-    fn growing_keeps_every_cell_in_place() {
-        let g = small_grid();
+    /// A belief over 2 x 2 cells of [`small_grid`], its 16 cells' masses in the ratio 1..=16.
+    fn numbered() -> Belief {
         let w = Window {
             x0: 2,
             y0: 1,
@@ -495,7 +494,14 @@ mod tests {
             ny: 2,
         };
         let mass: Vec<f64> = (1..=16).map(f64::from).collect();
-        let mut b = Belief::from_mass(w, 4, mass, 0.0).unwrap();
+        Belief::from_mass(w, 4, mass, 0.0).unwrap()
+    }
+
+    #[test]
+    fn growing_keeps_every_cell_in_place() {
+        let g = small_grid();
+        let mut b = numbered();
+        let w = b.window();
         let before: Vec<f64> = (0..4)
             .flat_map(|k| (0..4).flat_map(move |iy| (0..6).map(move |ix| (k, iy, ix))))
             .map(|(k, iy, ix)| b.get(k, iy, ix))
@@ -515,14 +521,8 @@ mod tests {
         // grow_to and restrict_to build in the scratch, which holds the mass of earlier
         // windows: no stale value may show in the result.
         let g = small_grid();
-        let small = Window {
-            x0: 2,
-            y0: 1,
-            nx: 2,
-            ny: 2,
-        };
-        let mass: Vec<f64> = (1..=16).map(f64::from).collect();
-        let fresh = Belief::from_mass(small, 4, mass, 0.0).unwrap();
+        let fresh = numbered();
+        let small = fresh.window();
         let mut b = Belief::uniform(&g, 0.0);
         b.restrict_to(small).unwrap();
         b.mass_mut().copy_from_slice(fresh.mass());

@@ -64,7 +64,8 @@ pub enum Cores {
 pub struct Scene {
     /// "paper" or "large", the benchmark ids' prefix.
     pub name: &'static str,
-    /// D = all l obstacles, at `now`, default tuning.
+    /// D = all l obstacles, at `now`, with the tuning it was built with (the default unless
+    /// [`Scene::build_with`]).
     pub estimator: Estimator,
     /// Age (s) of each belief's detection.
     pub ages: Vec<f64>,
@@ -77,9 +78,17 @@ pub struct Scene {
 }
 
 impl Scene {
-    /// Builds the scale's state (seeded); predicting it forward takes a second or so at the
-    /// paper's scale, up to a minute at the large one (both cores).
+    /// Builds the scale's state (seeded) with the default tuning; predicting it forward takes a
+    /// second or so at the paper's scale, up to a minute at the large one (both cores).
     pub fn build(scale: Scale) -> Scene {
+        Scene::build_with(scale, EstimatorTuning::default())
+    }
+
+    /// Builds the scale's state with `tuning`: each belief is predicted to `now` by an
+    /// estimator of that tuning on one core (the beliefs in parallel), and D holds `tuning`.
+    /// Its support trimming and coarse level shape the state (`support_epsilon` 0 and
+    /// `coarse_cell` 0 leave every belief whole and fine, as before issue 5).
+    pub fn build_with(scale: Scale, tuning: EstimatorTuning) -> Scene {
         let (grid, l, seed) = match scale {
             Scale::Paper => (Grid::paper(), 8, 5),
             Scale::Large => (
@@ -145,12 +154,14 @@ impl Scene {
                 };
                 let mut alone = Estimator::with_tracks(config.clone(), now - age, vec![track])
                     .expect("a valid track");
+                alone.set_tuning(tuning).expect("a valid tuning");
                 set_cores(&mut alone, Cores::One);
                 alone.predict_to(now);
                 alone.tracks()[0].clone()
             })
             .collect();
-        let estimator = Estimator::with_tracks(config, now, tracks).expect("valid tracks");
+        let mut estimator = Estimator::with_tracks(config, now, tracks).expect("valid tracks");
+        estimator.set_tuning(tuning).expect("a valid tuning");
         Scene {
             name: scale.name(),
             estimator,
