@@ -1240,6 +1240,7 @@ mod tests {
             counters: Counters::default(),
             health: Health::default(),
             map_buf: Vec::new(),
+            occupancy_buf: Vec::new(),
             threshold: settings
                 .estimator
                 .association_space
