@@ -21,6 +21,9 @@
 //!   `encode_beliefs`: `beliefs/obstacle_<i>` and `beliefs_raw`, which the node also publishes
 //!   after every step with its default parameters (both need the `node` feature, on by default);
 //! - `tick` / `tick_cores`: predict all + fuse + encode_map, on this thread / across the cores;
+//!   `tick_all` / `tick_all_cores`: the node's default tick (`publish.raw` and
+//!   `publish.belief_grids` true): predict all + `fuse_and_occupancy` + encode_map +
+//!   encode_beliefs;
 //! - `mission_step` (paper only): one scan of the seeded RoboFlag mission through
 //!   `Estimator::apply_scan` (prediction to its stamp included) and `fused_map`, in steady state.
 //!
@@ -208,6 +211,24 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
                 },
             )
         });
+    }
+    #[cfg(feature = "node")]
+    {
+        let mut occupancy = Vec::new();
+        for (what, from) in [("tick_all", &serial), ("tick_all_cores", &cores)] {
+            group.bench_function(what, |b| {
+                timed(
+                    b,
+                    &id(what),
+                    || from.clone(),
+                    |e| {
+                        e.predict_to(next);
+                        Scene::fuse_and_occupancy(e, &mut map, &mut occupancy);
+                        msgs.encode_map(grid, &map) + msgs.encode_beliefs(grid, &occupancy)
+                    },
+                )
+            });
+        }
     }
     if name == "paper" {
         bench_mission(&mut group);
