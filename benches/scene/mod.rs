@@ -320,23 +320,21 @@ impl Messages {
     }
 
     /// `beliefs/obstacle_<i>` and `beliefs_raw` of every obstacle's P_i(c) (`occupancy`, by id),
-    /// filled and encoded as the node does with its default parameters; returns the bytes'
-    /// length.
+    /// filled and encoded as the node does with its default parameters (the fills across the
+    /// cores from `convert::PARALLEL_FILL_MIN_CELLS`); returns the bytes' length.
     pub fn encode_beliefs(&mut self, grid: &Grid, occupancy: &[Vec<f64>]) -> usize {
         use probmap::ros::{convert, msg};
         let stamp = msg::Time::default();
-        let l = occupancy.len();
-        self.beliefs.resize_with(l, Default::default);
-        convert::set_layout(
-            &mut self.beliefs_raw,
-            &convert::beliefs_layout_dims(grid, l),
-        );
-        let mut bytes = 0;
-        for (p, out) in occupancy.iter().zip(&mut self.beliefs) {
-            convert::fill_occupancy_grid(grid, p, stamp, "map", out);
-            convert::push_belief_raw(grid, p, &mut self.beliefs_raw);
-            bytes += msg::to_cdr(out).expect("an OccupancyGrid encodes").len();
-        }
+        let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
+        self.beliefs.resize_with(occupancy.len(), Default::default);
+        let mut grids: Vec<&mut msg::OccupancyGrid> = self.beliefs.iter_mut().collect();
+        convert::fill_belief_grids(grid, occupancy, stamp, "map", &mut grids, min_cells);
+        convert::fill_beliefs_raw(grid, occupancy, &mut self.beliefs_raw, min_cells);
+        let bytes: usize = self
+            .beliefs
+            .iter()
+            .map(|out| msg::to_cdr(out).expect("an OccupancyGrid encodes").len())
+            .sum();
         bytes
             + msg::to_cdr(&self.beliefs_raw)
                 .expect("a Float32MultiArray encodes")

@@ -9,6 +9,7 @@
 
 use std::fmt::Write as _;
 
+use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::belief::Belief;
@@ -205,6 +206,12 @@ pub fn beliefs_layout_dims(grid: &Grid, obstacles: usize) -> [(&'static str, usi
 /// Sets a multi-array layout (std_msgs convention: dims outermost first, `stride` = entries
 /// spanned by one step of that dim and all inner ones, `data_offset` 0), and clears the data.
 pub fn set_layout(out: &mut Float32MultiArray, dims: &[(&'static str, usize, usize)]) {
+    set_dims(out, dims);
+    out.data.clear();
+}
+
+/// [`set_layout`]'s dims and offset, leaving the data as it is.
+fn set_dims(out: &mut Float32MultiArray, dims: &[(&'static str, usize, usize)]) {
     let same = out.layout.dim.len() == dims.len()
         && out
             .layout
@@ -225,7 +232,6 @@ pub fn set_layout(out: &mut Float32MultiArray, dims: &[(&'static str, usize, usi
             .collect();
     }
     out.layout.data_offset = 0;
-    out.data.clear();
 }
 
 /// Writes Map_T at full (f32) precision as `probability_map_raw`: dims `[row, col]`,
@@ -240,15 +246,72 @@ pub fn fill_map_raw(grid: &Grid, values: &[f64], out: &mut Float32MultiArray) {
     out.data.extend(values.iter().map(|&p| p as f32));
 }
 
-/// Appends one obstacle's P_i(c) (`[iy][ix]`) to `beliefs_raw`, after [`set_layout`] with
-/// [`beliefs_layout_dims`]; obstacles are appended in id order 1..=l.
-pub fn push_belief_raw(grid: &Grid, values: &[f64], out: &mut Float32MultiArray) {
-    assert_eq!(
-        values.len(),
-        grid.cells_xy(),
+/// Cells of all obstacles' fields together (l x nx x ny) from which [`fill_belief_grids`] and
+/// [`fill_beliefs_raw`] split the obstacles across the cores. A cell costs about a nanosecond
+/// to fill, a hand-off to the pool 10-40 us. Measured on the shared 2-core machine
+/// (`cargo run --release --example fill_scale`, best of three runs): 8 x 14 400 cells fill
+/// about as fast on two threads as on one, 32 x 10 000 1.3-1.75 times faster, 32 x 160 000
+/// (the 400 x 400 field) up to 2 times when the second core is free and no slower when it is
+/// busy; the paper's 8 x 2 400 cells are 3 times slower split. 250 000 keeps the paper's field
+/// on one thread and splits from about 32 obstacles on a 90 x 90 field.
+pub const PARALLEL_FILL_MIN_CELLS: usize = 250_000;
+
+/// Whether `cells` of fields are worth splitting across the cores.
+fn fill_in_parallel(cells: usize, parallel_min_cells: usize) -> bool {
+    cells >= parallel_min_cells && rayon::current_num_threads() > 1
+}
+
+/// Every obstacle's P_i(c) (`occupancy[id - 1]`, `[iy][ix]`) as its `beliefs/obstacle_<id>`
+/// grid `grids[id - 1]`, each as [`fill_occupancy_grid`] writes it. The obstacles are
+/// independent, so with at least `parallel_min_cells` cells in all (normally
+/// [`PARALLEL_FILL_MIN_CELLS`]) they are filled across the cores: the same bytes either way.
+pub fn fill_belief_grids(
+    grid: &Grid,
+    occupancy: &[Vec<f64>],
+    stamp: Time,
+    frame_id: &str,
+    grids: &mut [&mut OccupancyGrid],
+    parallel_min_cells: usize,
+) {
+    assert_eq!(occupancy.len(), grids.len(), "one grid per obstacle");
+    let fill = |(p, out): (&Vec<f64>, &mut &mut OccupancyGrid)| {
+        fill_occupancy_grid(grid, p, stamp, frame_id, out)
+    };
+    if fill_in_parallel(occupancy.len() * grid.cells_xy(), parallel_min_cells) {
+        occupancy.par_iter().zip(grids).for_each(fill);
+    } else {
+        occupancy.iter().zip(grids).for_each(fill);
+    }
+}
+
+/// Writes every obstacle's P_i(c) (`occupancy[id - 1]`, `[iy][ix]`) at full (f32) precision as
+/// `beliefs_raw`: dims [`beliefs_layout_dims`], `data[(id - 1) * ny * nx + iy * nx + ix]`. Split
+/// across the cores as [`fill_belief_grids`], with the same bytes either way.
+pub fn fill_beliefs_raw(
+    grid: &Grid,
+    occupancy: &[Vec<f64>],
+    out: &mut Float32MultiArray,
+    parallel_min_cells: usize,
+) {
+    let cells = grid.cells_xy();
+    assert!(
+        occupancy.iter().all(|p| p.len() == cells),
         "values do not cover the field"
     );
-    out.data.extend(values.iter().map(|&p| p as f32));
+    set_dims(out, &beliefs_layout_dims(grid, occupancy.len()));
+    // Every entry is written below; a buffer already of this length (every tick but the first)
+    // is not cleared first, which would cost a pass over all of it.
+    let total = occupancy.len() * cells;
+    out.data.truncate(total);
+    out.data.resize(total, 0.0);
+    let fill = |(to, p): (&mut [f32], &Vec<f64>)| {
+        to.iter_mut().zip(p).for_each(|(t, &p)| *t = p as f32);
+    };
+    if fill_in_parallel(total, parallel_min_cells) {
+        out.data.par_chunks_mut(cells).zip(occupancy).for_each(fill);
+    } else {
+        out.data.chunks_mut(cells).zip(occupancy).for_each(fill);
+    }
 }
 
 /// Writes `x` as C's `printf("%.9e")` does: `-1.234567890e+03`, `0.000000000e+00`, `nan`,
@@ -775,9 +838,12 @@ mod tests {
         assert_eq!(map.data[4], 0.4f32);
 
         let mut beliefs = Float32MultiArray::default();
-        set_layout(&mut beliefs, &beliefs_layout_dims(&g, 2));
-        push_belief_raw(&g, &values, &mut beliefs);
-        push_belief_raw(&g, &values, &mut beliefs);
+        fill_beliefs_raw(
+            &g,
+            &[values.clone(), values.clone()],
+            &mut beliefs,
+            usize::MAX,
+        );
         assert_eq!(beliefs.layout.dim[0].label, "obstacle");
         assert_eq!(
             (beliefs.layout.dim[0].size, beliefs.layout.dim[0].stride),
@@ -786,6 +852,43 @@ mod tests {
         // Element [1][1][2] sits at 1 * stride[1] + 1 * stride[2] + 2 = 6 + 3 + 2.
         assert_eq!(beliefs.data.len(), 12);
         assert_eq!(beliefs.data[6 + 3 + 2], 0.5f32);
+    }
+
+    #[test]
+    fn belief_fills_across_the_cores_write_the_serial_bytes() {
+        let g = Grid::new(7.0, 5.0, -1.0, 2.0, 1.0, 4).unwrap();
+        // Values over [0, 1] with halves and the ends, different per obstacle.
+        let occupancy: Vec<Vec<f64>> = (0..5)
+            .map(|i| {
+                (0..g.cells_xy())
+                    .map(|c| ((c * 7 + i * 3) % 21) as f64 / 20.0)
+                    .collect()
+            })
+            .collect();
+        let stamp = Time { sec: 3, nanosec: 5 };
+        let run = |parallel_min_cells: usize| {
+            let mut grids = vec![OccupancyGrid::default(); occupancy.len()];
+            let mut refs: Vec<&mut OccupancyGrid> = grids.iter_mut().collect();
+            fill_belief_grids(&g, &occupancy, stamp, "map", &mut refs, parallel_min_cells);
+            // A raw buffer left longer by an earlier tick, which every entry must overwrite.
+            let mut raw = Float32MultiArray {
+                data: vec![7.0; 3 * occupancy.len() * g.cells_xy()],
+                ..Default::default()
+            };
+            fill_beliefs_raw(&g, &occupancy, &mut raw, parallel_min_cells);
+            (grids, raw)
+        };
+        let (serial_grids, serial_raw) = run(usize::MAX);
+        let (parallel_grids, parallel_raw) = run(0);
+        assert_eq!(serial_grids, parallel_grids);
+        assert_eq!(serial_raw, parallel_raw);
+        for (p, out) in occupancy.iter().zip(&serial_grids) {
+            let mut one = OccupancyGrid::default();
+            fill_occupancy_grid(&g, p, stamp, "map", &mut one);
+            assert_eq!(&one, out);
+        }
+        let expected: Vec<f32> = occupancy.iter().flatten().map(|&p| p as f32).collect();
+        assert_eq!(serial_raw.data, expected);
     }
 
     fn decision(kind: DecisionKind) -> Decision {

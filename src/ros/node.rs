@@ -816,20 +816,29 @@ impl Probmap {
             failed = failed.or(Self::publish(&mut self.counters, raw).err());
         }
         if per_obstacle {
-            let l = s.estimator.obstacle_count;
+            // Every fill first (across the cores when large), then the writes in id order.
+            let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
+            if !self.outputs.beliefs.is_empty() {
+                let mut grids: Vec<&mut OccupancyGrid> = self
+                    .outputs
+                    .beliefs
+                    .iter_mut()
+                    .map(Output::msg_mut)
+                    .collect();
+                convert::fill_belief_grids(
+                    grid,
+                    &self.occupancy_buf,
+                    stamp,
+                    &s.frame_id,
+                    &mut grids,
+                    min_cells,
+                );
+            }
+            for out in &self.outputs.beliefs {
+                failed = failed.or(Self::publish(&mut self.counters, out).err());
+            }
             if let Some(raw) = &mut self.outputs.beliefs_raw {
-                convert::set_layout(raw.msg_mut(), &convert::beliefs_layout_dims(grid, l));
-            }
-            for (id, p) in (1..=l).zip(&self.occupancy_buf) {
-                if let Some(out) = self.outputs.beliefs.get_mut(id - 1) {
-                    convert::fill_occupancy_grid(grid, p, stamp, &s.frame_id, out.msg_mut());
-                    failed = failed.or(Self::publish(&mut self.counters, out).err());
-                }
-                if let Some(raw) = &mut self.outputs.beliefs_raw {
-                    convert::push_belief_raw(grid, p, raw.msg_mut());
-                }
-            }
-            if let Some(raw) = &self.outputs.beliefs_raw {
+                convert::fill_beliefs_raw(grid, &self.occupancy_buf, raw.msg_mut(), min_cells);
                 failed = failed.or(Self::publish(&mut self.counters, raw).err());
             }
         }
@@ -1240,6 +1249,7 @@ mod tests {
             counters: Counters::default(),
             health: Health::default(),
             map_buf: Vec::new(),
+            occupancy_buf: Vec::new(),
             threshold: settings
                 .estimator
                 .association_space
@@ -1370,6 +1380,35 @@ mod tests {
         node.on_clock(clock(10.0), &mut waiting);
         assert!(node.poses.is_empty());
         assert_eq!(node.counters.clock_jumps_back, 1);
+    }
+
+    /// With its default outputs the node publishes every obstacle's P_i(c) as its grid and in
+    /// beliefs_raw: each the estimator's own occupancy of that id, detected or not.
+    #[test]
+    fn published_beliefs_are_each_obstacles_occupancy() {
+        let mut node = detached_probmap();
+        let l = node.settings.estimator.obstacle_count;
+        node.outputs.beliefs = (0..l).map(|_| Output::detached()).collect();
+        node.outputs.beliefs_raw = Some(Output::detached());
+        let mut waiting = Waiting::default();
+        node.on_pose(pose(49.9));
+        node.on_clock(clock(50.0), &mut waiting);
+        node.on_scan(scan(50.0));
+        node.on_clock(clock(51.0), &mut waiting);
+        assert_eq!(node.estimator.tracks().len(), 1);
+        let grid = &node.settings.estimator.grid;
+        let stamp = node.timebase.to_stamp(node.estimator.time());
+        let mut raw = Vec::new();
+        for (id, out) in (1..=l).zip(&node.outputs.beliefs) {
+            let p = node.estimator.occupancy(id);
+            let mut expected = OccupancyGrid::default();
+            convert::fill_occupancy_grid(grid, &p, stamp, &node.settings.frame_id, &mut expected);
+            assert_eq!(*out.msg, expected, "obstacle {id}");
+            raw.extend(p.iter().map(|&p| p as f32));
+        }
+        let published = &node.outputs.beliefs_raw.as_ref().unwrap().msg;
+        assert_eq!(published.data, raw);
+        assert_eq!(published.layout.dim[0].size as usize, l);
     }
 
     #[test]
