@@ -46,3 +46,12 @@ probmap:
     publish:
       raw: true
       belief_grids: true
+
+    # The coarse level (an addition beyond INTERFACE.md), here at its defaults: a person unseen
+    # long enough to spread 2 m (standard deviation) is held on 1 m cells (10 x 10 of these) with
+    # all 24 heading bins (fewer than 36, so none are pooled); the published maps stay at 0.1 m.
+    # cell: 0.0 keeps every belief at 0.1 m (exact, and slower once people are lost).
+    coarse:
+      cell: 1.0                # m
+      heading_bins: 36
+      spread: 2.0              # coarse cells

@@ -1,6 +1,6 @@
 # probmap: the paper's RoboFlag simulation (Jun & D'Andrea, section 5.1).
-# Every value here is the node's default (INTERFACE.md); the file lists every parameter so that
-# it can be copied and edited. Use:
+# Every value here is the node's default (INTERFACE.md, and for coarse.* an addition beyond it);
+# the file lists every parameter so that it can be copied and edited. Use:
 #   ros2 run probmap probmap_node --ros-args --params-file config/roboflag.yaml
 # `/**` applies to the node whatever its name or namespace (-r __node:=..., -r __ns:=...).
 /**:
@@ -52,3 +52,10 @@
     publish:
       raw: true                # probability_map_raw and beliefs_raw (Float32MultiArray)
       belief_grids: true       # beliefs/obstacle_<i> (one OccupancyGrid per obstacle)
+
+    # The coarse level spread beliefs are held at (an addition beyond INTERFACE.md). On this
+    # field of 1 m cells it does nothing: a coarse cell must be at least two field cells.
+    coarse:
+      cell: 1.0                # m, coarse cell side (0 = no coarse level)
+      heading_bins: 36         # fewest heading bins of the coarse level
+      spread: 2.0              # coarse cells: std (narrower axis) from which a belief is coarse

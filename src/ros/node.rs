@@ -455,7 +455,7 @@ impl Probmap {
     /// The pose history is kept: at the first `/clock` it holds the poses that came before it,
     /// which are the vehicle's. Only a jump back clears it ([`Self::on_clock`]).
     fn start_at(&mut self, t: Nanos) -> Result<(), ConfigError> {
-        self.estimator = Estimator::new(self.settings.estimator.clone(), 0.0)?;
+        self.estimator = new_estimator(&self.settings)?;
         self.timebase = TimeBase { epoch: t };
         self.ticker = Some(Ticker::new(t, period_of_dt(self.settings.estimator.dt)));
         Ok(())
@@ -995,9 +995,16 @@ fn topic_name(settings: &NodeParams, name: &str) -> Result<Name, NodeError> {
     })
 }
 
+/// The estimator `settings` describe, every obstacle undetected at time 0.
+fn new_estimator(settings: &NodeParams) -> Result<Estimator, ConfigError> {
+    let mut estimator = Estimator::new(settings.estimator.clone(), 0.0)?;
+    estimator.set_tuning(settings.tuning)?;
+    Ok(estimator)
+}
+
 async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
     // Refuse a bad configuration before touching the network.
-    let estimator = Estimator::new(settings.estimator.clone(), 0.0)?;
+    let estimator = new_estimator(&settings)?;
     let mut sigint = signal(SignalKind::interrupt())?;
     let mut sigterm = signal(SignalKind::terminate())?;
 
@@ -1226,7 +1233,7 @@ mod tests {
         let history_span = crate::ros::clock::nanos_from_secs(settings.estimator.max_scan_age)
             + POSE_HISTORY_MARGIN;
         Probmap {
-            estimator: Estimator::new(settings.estimator.clone(), 0.0).unwrap(),
+            estimator: new_estimator(&settings).unwrap(),
             timebase: TimeBase { epoch: 0 },
             clock: RosClock::new(true),
             ticker: None,
@@ -1409,6 +1416,27 @@ mod tests {
         let published = &node.outputs.beliefs_raw.as_ref().unwrap().msg;
         assert_eq!(published.data, raw);
         assert_eq!(published.layout.dim[0].size as usize, l);
+    }
+
+    /// The `coarse.*` parameters are the tuning the node's estimator runs with.
+    #[test]
+    fn the_estimator_runs_with_the_coarse_parameters() {
+        let args = [
+            "--ros-args",
+            "-p",
+            "resolution:=0.25",
+            "-p",
+            "coarse.cell:=2.0",
+            "-p",
+            "coarse.spread:=1.5",
+        ];
+        let Ok(crate::ros::params::Invocation::Run(settings)) = NodeParams::from_args(args) else {
+            panic!("valid parameters");
+        };
+        let estimator = new_estimator(&settings).unwrap();
+        assert_eq!(estimator.tuning(), settings.tuning);
+        // 2 m over 0.25 m cells: 8 x 8 field cells a coarse one.
+        assert_eq!(estimator.coarse_level().map(|l| l.xy), Some(8));
     }
 
     #[test]

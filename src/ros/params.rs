@@ -43,7 +43,7 @@ use yaml_rust2::scanner::{Marker, TScalarStyle};
 
 use crate::association::AssociationSpace;
 use crate::error::ConfigError;
-use crate::estimator::EstimatorConfig;
+use crate::estimator::{EstimatorConfig, EstimatorTuning};
 use crate::grid::Grid;
 use crate::motion::{MotionKind, MotionParams};
 use crate::sensor::SensorParams;
@@ -295,8 +295,9 @@ pub const ASSOCIATION_SPACES: &[&str] = &["xyt", "xy"];
 /// Values of `input_qos`.
 pub const INPUT_QOS: &[&str] = &["best_effort", "reliable"];
 
-/// Every declared parameter, in INTERFACE.md order. Defaults are the paper's simulation
-/// (INTERFACE.md) and, for `sensor.*`, [`SensorParams::default`].
+/// Every declared parameter, in INTERFACE.md order, then the additions beyond it (`coarse.*`).
+/// Defaults are the paper's simulation (INTERFACE.md), for `sensor.*` [`SensorParams::default`]
+/// and for `coarse.*` [`EstimatorTuning::default`].
 pub const PARAMETERS: &[Declaration] = &[
     text(
         "frame_id",
@@ -479,6 +480,28 @@ pub const PARAMETERS: &[Declaration] = &[
         "publish.belief_grids",
         true,
         "Publish beliefs/obstacle_<i> (one OccupancyGrid per obstacle)",
+    ),
+    // Beyond INTERFACE.md: the estimator's coarse level (`EstimatorTuning`).
+    double(
+        "coarse.cell",
+        1.0,
+        Range::NON_NEGATIVE,
+        "m",
+        "Cell side of the coarse level spread beliefs are held at (0 = none; none either when \
+         it is under two field cells)",
+    ),
+    integer(
+        "coarse.heading_bins",
+        36,
+        (4, 3600),
+        "Fewest heading bins of the coarse level (heading_bins pooled by a divisor)",
+    ),
+    double(
+        "coarse.spread",
+        2.0,
+        Range::closed(0.5, f64::INFINITY),
+        "coarse cells",
+        "Position spread (standard deviation, narrower axis) from which a belief is coarse",
     ),
 ];
 
@@ -744,6 +767,8 @@ pub struct NodeParams {
     pub remaps: Vec<Remap>,
     /// The estimator's configuration.
     pub estimator: EstimatorConfig,
+    /// The estimator's tuning: the coarse level from `coarse.*`, the rest its defaults.
+    pub tuning: EstimatorTuning,
     /// Map frame (`frame_id`).
     pub frame_id: String,
     /// Vehicle frame (`base_frame`).
@@ -891,8 +916,16 @@ impl NodeParams {
             obstacle_radius: get.f64("obstacle_radius"),
             max_scan_age: get.f64("max_scan_age"),
         };
+        let tuning = EstimatorTuning {
+            coarse_cell: get.f64("coarse.cell"),
+            coarse_heading_bins: get.i64("coarse.heading_bins") as usize,
+            coarsen_spread: get.f64("coarse.spread"),
+            ..EstimatorTuning::default()
+        };
+        tuning.validate()?;
         Ok(NodeParams {
             estimator,
+            tuning,
             frame_id: get.str("frame_id").to_string(),
             base_frame: get.str("base_frame").to_string(),
             input_qos: match get.str("input_qos") {
@@ -1665,6 +1698,42 @@ mod tests {
         assert_eq!(p.input_qos, InputQos::BestEffort);
         assert!(!p.use_sim_time && p.publish_raw && p.publish_belief_grids);
         assert_eq!(p.ros_parameters().len(), PARAMETERS.len());
+        assert_eq!(p.tuning, EstimatorTuning::default());
+    }
+
+    #[test]
+    fn coarse_parameters_reach_the_tuning_and_bad_ones_are_refused_by_name() {
+        let p = run(&[
+            "--ros-args",
+            "-p",
+            "coarse.cell:=2",
+            "-p",
+            "coarse.heading_bins:=18",
+            "-p",
+            "coarse.spread:=3.5",
+        ])
+        .unwrap();
+        let expected = EstimatorTuning {
+            coarse_cell: 2.0,
+            coarse_heading_bins: 18,
+            coarsen_spread: 3.5,
+            ..EstimatorTuning::default()
+        };
+        assert_eq!(p.tuning, expected);
+        assert_eq!(p.value("coarse.cell"), Some(&ParameterValue::Double(2.0)));
+        let off = run(&["--ros-args", "-p", "coarse.cell:=0.0"]).unwrap();
+        assert_eq!(off.tuning.coarse_cell, 0.0);
+        for (arg, name) in [
+            ("coarse.cell:=-1.0", "coarse.cell"),
+            ("coarse.cell:=.nan", "coarse.cell"),
+            ("coarse.heading_bins:=3", "coarse.heading_bins"),
+            ("coarse.heading_bins:=36.0", "coarse.heading_bins"),
+            ("coarse.spread:=0.4", "coarse.spread"),
+            ("coarse.spread:=true", "coarse.spread"),
+        ] {
+            let e = err(&["--ros-args", "-p", arg]);
+            assert!(e.contains(name) && !e.contains('\n'), "{arg}: {e}");
+        }
     }
 
     #[test]
@@ -2042,6 +2111,12 @@ mod tests {
         assert_eq!(p.estimator.motion.speed, 1.0);
         assert_eq!(p.estimator.confirm_new_after, 2);
         assert!(p.estimator.sensor.range < NodeParams::defaults().estimator.sensor.range);
+        // The default coarse level: 1 m cells of 10 x 10 field cells, every heading bin kept.
+        assert_eq!(p.tuning, EstimatorTuning::default());
+        assert_eq!(
+            grid.coarse_level(p.tuning.coarse_cell, p.tuning.coarse_heading_bins),
+            crate::grid::Level { xy: 10, heading: 1 }
+        );
     }
 
     /// Writes what our parser reads from each file of config/ (name, type, value per line) to

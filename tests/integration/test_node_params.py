@@ -7,7 +7,9 @@ A params file (`/**:` and node-name keys) with `-r __node:=other -r __ns:=/ns` a
 remap puts every topic under /ns with the file's values (as many belief topics as
 `obstacle_count`, the map in the file's frame). The parameter services answer rclpy's
 `AsyncParameterClient`: list shows every parameter, get returns the values the node runs with,
-describe says read-only with the declared type, and a set is refused with a reason.
+describe says read-only with the declared type, and a set is refused with a reason. The
+`coarse.*` parameters (beyond INTERFACE.md) are listed, got and described the same way, with the
+values the command line gave.
 `input_qos`, `publish.raw` and `publish.belief_grids` change what the graph shows.
 """
 
@@ -56,6 +58,13 @@ INTERFACE_DEFAULTS = {
     "publish.belief_grids": True,
 }
 
+# The parameters beyond INTERFACE.md (the estimator's coarse level) with their defaults.
+COARSE_DEFAULTS = {
+    "coarse.cell": 1.0,
+    "coarse.heading_bins": 36,
+    "coarse.spread": 2.0,
+}
+
 
 def run_binary(node_binary, *args, timeout=20.0):
     return subprocess.run(
@@ -66,7 +75,7 @@ def run_binary(node_binary, *args, timeout=20.0):
 def test_help_lists_every_parameter_with_its_default(node_binary):
     r = run_binary(node_binary, "--help")
     assert r.returncode == 0
-    for name in INTERFACE_DEFAULTS:
+    for name in {**INTERFACE_DEFAULTS, **COARSE_DEFAULTS}:
         assert name in r.stdout, name
     assert "probability map" in r.stdout
 
@@ -82,6 +91,9 @@ def test_help_lists_every_parameter_with_its_default(node_binary):
         (["-p", "dt:=.nan"], "dt"),  # not finite
         (["-p", "association.space:=xyz"], "association.space"),
         (["-p", "field.length:=60.5"], "field.length"),  # not tiled by 1 m cells
+        (["-p", "coarse.cell:=-1.0"], "coarse.cell"),
+        (["-p", "coarse.heading_bins:=3"], "coarse.heading_bins"),
+        (["-p", "coarse.spread:=0.25"], "coarse.spread"),
     ],
 )
 def test_a_bad_parameter_exits_non_zero_with_one_line_naming_it(node_binary, args, name):
@@ -194,6 +206,42 @@ def test_the_parameter_services_answer_rclpy(probmap, ros_node):
     assert not result.successful and "read-only" in result.reason
     again = wait_future(client.get_parameters(["dt"]), "get after set").values[0]
     assert again.double_value == 0.5
+    assert node.alive()
+
+
+def test_the_coarse_parameters_are_listed_got_and_described(probmap, ros_node):
+    node = probmap("-p", "coarse.cell:=2", "-p", "coarse.heading_bins:=12")
+    client = AsyncParameterClient(ros_node, node.fqn)
+    assert client.wait_for_services(timeout_sec=READY_TIMEOUT)
+
+    listed = wait_future(client.list_parameters(), "list_parameters").result
+    assert set(COARSE_DEFAULTS) <= set(listed.names)
+    assert "coarse" in listed.prefixes
+
+    names = list(COARSE_DEFAULTS)
+    cell, bins, spread = wait_future(client.get_parameters(names), "get_parameters").values
+    # An integer given for a double is the double.
+    assert cell.type == ParameterType.PARAMETER_DOUBLE and cell.double_value == 2.0
+    assert bins.type == ParameterType.PARAMETER_INTEGER and bins.integer_value == 12
+    assert spread.type == ParameterType.PARAMETER_DOUBLE
+    assert spread.double_value == COARSE_DEFAULTS["coarse.spread"]
+
+    described = wait_future(client.describe_parameters(names), "describe").descriptors
+    assert [d.name for d in described] == names
+    assert all(d.read_only and d.description for d in described)
+    cell, bins, spread = described
+    assert cell.type == ParameterType.PARAMETER_DOUBLE
+    assert cell.floating_point_range[0].from_value == 0.0 and "(m)" in cell.description
+    assert bins.type == ParameterType.PARAMETER_INTEGER
+    assert bins.integer_range[0].from_value == 4
+    assert spread.floating_point_range[0].from_value == 0.5
+    assert "coarse cells" in spread.description
+
+    result = wait_future(
+        client.set_parameters([Parameter("coarse.cell", Parameter.Type.DOUBLE, 0.0)]),
+        "set_parameters",
+    ).results[0]
+    assert not result.successful and "read-only" in result.reason
     assert node.alive()
 
 
