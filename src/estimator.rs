@@ -1245,7 +1245,9 @@ impl Estimator {
     /// Map_T into `out` (as [`Estimator::fused_map`]) and, in the same pass over the beliefs,
     /// P_i(c) of every obstacle id into `occupancy[id - 1]` (l fields, as
     /// [`Estimator::occupancy`] gives them, uniform for an undetected id): what a node that
-    /// publishes the map and every obstacle's occupancy needs, reading each belief once.
+    /// publishes the map and every obstacle's occupancy needs, reading each belief once. Split
+    /// across the cores (the same values) when the detected obstacles' fields hold at least
+    /// 20 times [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
     pub fn fused_map_and_occupancy(&self, out: &mut Vec<f64>, occupancy: &mut Vec<Vec<f64>>) {
         let mut fresh = None;
         let mut guard = self.map_scratch.0.try_lock().ok();
@@ -1257,6 +1259,14 @@ impl Estimator {
             }
         };
         let grid = &self.config.grid;
+        // A fused cell costs about what a cheap phase's does: a sum over its heading layers and
+        // a write of each obstacle's field.
+        let parallel = worth_splitting(
+            self.tracks.len() * grid.cells_xy(),
+            self.tuning
+                .parallel_min_cells
+                .saturating_mul(CHEAP_PHASE_FACTOR),
+        );
         map::fused_map_and_occupancy(
             grid,
             self.tracks.iter().map(|t| &t.belief),
@@ -1265,6 +1275,7 @@ impl Estimator {
             scratch,
             out,
             occupancy,
+            parallel,
         );
         // Track j's field is at j; ids ascend with j and id - 1 >= j, so moving from the last
         // down never overwrites a field still to be moved.

@@ -11,6 +11,8 @@
 //!
 //! with P_i(c) = cell_area/|R| (or its footprint's share) for each of the undetected obstacles.
 
+use rayon::prelude::*;
+
 use crate::belief::Belief;
 use crate::grid::{Grid, Window};
 
@@ -255,6 +257,11 @@ pub fn fused_map_with<'a>(
 /// the field into `occupancy[i]` (resized to one field per belief; the values of
 /// [`occupancy_with`] to the bit). A node that publishes Map_T and every obstacle's occupancy
 /// reads each belief once instead of twice.
+///
+/// With `parallel` the beliefs' occupancies are computed across the cores (each worker with
+/// buffers of its own), then the field's rows are split across them for the product, each row
+/// folding the beliefs in their order: the same values to the bit.
+#[allow(clippy::too_many_arguments)]
 pub fn fused_map_and_occupancy<'a>(
     grid: &Grid,
     beliefs: impl IntoIterator<Item = &'a Belief>,
@@ -263,7 +270,13 @@ pub fn fused_map_and_occupancy<'a>(
     scratch: &mut MapScratch,
     out: &mut Vec<f64>,
     occupancy: &mut Vec<Vec<f64>>,
+    parallel: bool,
 ) {
+    if parallel {
+        return fused_map_and_occupancy_split(
+            grid, beliefs, undetected, footprint, scratch, out, occupancy,
+        );
+    }
     let mut count = 0;
     fuse(
         grid,
@@ -283,6 +296,53 @@ pub fn fused_map_and_occupancy<'a>(
     occupancy.truncate(count);
 }
 
+/// [`fused_map_and_occupancy`] across the cores.
+fn fused_map_and_occupancy_split<'a>(
+    grid: &Grid,
+    beliefs: impl IntoIterator<Item = &'a Belief>,
+    undetected: usize,
+    footprint: Option<&Footprint>,
+    scratch: &mut MapScratch,
+    out: &mut Vec<f64>,
+    occupancy: &mut Vec<Vec<f64>>,
+) {
+    let beliefs: Vec<&Belief> = beliefs.into_iter().collect();
+    occupancy.resize_with(beliefs.len(), Vec::new);
+    let windows: Vec<Window> = beliefs
+        .par_iter()
+        .zip(occupancy.par_iter_mut())
+        .map_init(
+            || (Vec::new(), Vec::new(), Vec::new()),
+            |(coarse, marginal, local), (belief, field)| {
+                let w = local_occupancy(grid, belief, footprint, coarse, marginal, local);
+                place_in_field(grid, w, local, field);
+                w
+            },
+        )
+        .collect();
+    undetected_product(grid, undetected, footprint, scratch, out);
+    // Rows in bands of a few, so a band is worth a hand-off; within a row the beliefs are
+    // folded in order, as the serial pass folds them, from their clamped fields (clamping
+    // twice changes nothing).
+    const ROWS_PER_BAND: usize = 8;
+    let nx = grid.nx;
+    out.par_chunks_mut(nx * ROWS_PER_BAND)
+        .enumerate()
+        .for_each(|(band, q)| {
+            let y0 = band * ROWS_PER_BAND;
+            let y1 = y0 + q.len() / nx;
+            for (w, field) in windows.iter().zip(occupancy.iter()) {
+                for iy in w.y0.max(y0)..w.y1().min(y1) {
+                    let row = iy * nx;
+                    let p = &field[row + w.x0..row + w.x1()];
+                    let q = &mut q[row - y0 * nx + w.x0..row - y0 * nx + w.x1()];
+                    q.iter_mut().zip(p).for_each(|(q, p)| *q *= 1.0 - p);
+                }
+            }
+            q.iter_mut().for_each(|q| *q = (1.0 - *q).clamp(0.0, 1.0));
+        });
+}
+
 /// Eq. 3 into `out`, handing each belief's local occupancy (index, window, unclamped values) to
 /// `each` as it is folded in.
 fn fuse<'a>(
@@ -294,9 +354,39 @@ fn fuse<'a>(
     out: &mut Vec<f64>,
     mut each: impl FnMut(usize, Window, &[f64]),
 ) {
+    // `out` holds the product of (1 - P_i) until the last line.
+    undetected_product(grid, undetected, footprint, scratch, out);
+    let MapScratch {
+        coarse,
+        marginal,
+        local,
+        ..
+    } = scratch;
+    for (i, belief) in beliefs.into_iter().enumerate() {
+        let w = local_occupancy(grid, belief, footprint, coarse, marginal, local);
+        each(i, w, local);
+        for iy in w.y0..w.y1() {
+            let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
+            let q = &mut out[iy * grid.nx + w.x0..iy * grid.nx + w.x1()];
+            q.iter_mut()
+                .zip(row)
+                .for_each(|(q, p)| *q *= 1.0 - p.clamp(0.0, 1.0));
+        }
+    }
+    out.iter_mut().for_each(|q| *q = (1.0 - *q).clamp(0.0, 1.0));
+}
+
+/// prod over the `undetected` obstacles of (1 - P_u(c)) into `out` (resized to the field), from
+/// the cache in `scratch` with a footprint.
+fn undetected_product(
+    grid: &Grid,
+    undetected: usize,
+    footprint: Option<&Footprint>,
+    scratch: &mut MapScratch,
+    out: &mut Vec<f64>,
+) {
     let n = grid.cells_xy();
     out.clear();
-    // `out` holds the product of (1 - P_i) until the last line.
     match (undetected, footprint) {
         (0, _) => out.resize(n, 1.0),
         (u, None) => {
@@ -317,24 +407,6 @@ fn fuse<'a>(
             out.extend_from_slice(q);
         }
     }
-    let MapScratch {
-        coarse,
-        marginal,
-        local,
-        ..
-    } = scratch;
-    for (i, belief) in beliefs.into_iter().enumerate() {
-        let w = local_occupancy(grid, belief, footprint, coarse, marginal, local);
-        each(i, w, local);
-        for iy in w.y0..w.y1() {
-            let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
-            let q = &mut out[iy * grid.nx + w.x0..iy * grid.nx + w.x1()];
-            q.iter_mut()
-                .zip(row)
-                .for_each(|(q, p)| *q *= 1.0 - p.clamp(0.0, 1.0));
-        }
-    }
-    out.iter_mut().for_each(|q| *q = (1.0 - *q).clamp(0.0, 1.0));
 }
 
 #[cfg(test)]
@@ -392,6 +464,56 @@ mod tests {
                 "{undetected} undetected, footprint {:?}",
                 footprint.map(|f| f.offsets.len())
             );
+        }
+    }
+
+    #[test]
+    fn fusing_across_the_cores_gives_the_serial_map_and_occupancy_to_the_bit() {
+        let grid = Grid::paper();
+        // More beliefs than rows per band, windows overlapping, one against a corner, one
+        // wider than the field's height.
+        let beliefs: Vec<Belief> = (0..11)
+            .map(|i| {
+                let f = i as f64;
+                blob(&grid, -28.0 + 5.3 * f, -19.0 + 3.7 * f, 0.4 + 1.1 * f)
+            })
+            .chain([blob(&grid, 29.9, 19.9, 1.0)])
+            .collect();
+        let disc = Footprint::disc(&grid, 1.5);
+        for (undetected, footprint) in [(0, None), (3, None), (2, disc.as_ref())] {
+            let mut scratch = MapScratch::new();
+            let (mut serial, mut split) = (Vec::new(), Vec::new());
+            let (mut serial_occ, mut split_occ) = (Vec::new(), vec![vec![0.5; 3]; 20]);
+            let args = (&grid, &beliefs, undetected, footprint);
+            fused_map_and_occupancy(
+                args.0,
+                args.1,
+                args.2,
+                args.3,
+                &mut scratch,
+                &mut serial,
+                &mut serial_occ,
+                false,
+            );
+            fused_map_and_occupancy(
+                args.0,
+                args.1,
+                args.2,
+                args.3,
+                &mut scratch,
+                &mut split,
+                &mut split_occ,
+                true,
+            );
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&serial), bits(&split), "{undetected} undetected");
+            assert_eq!(split_occ.len(), beliefs.len());
+            for (a, b) in serial_occ.iter().zip(&split_occ) {
+                assert_eq!(bits(a), bits(b));
+            }
+            let mut alone = Vec::new();
+            fused_map(&grid, &beliefs, undetected, footprint, &mut alone);
+            assert_eq!(bits(&alone), bits(&serial));
         }
     }
 }
