@@ -23,7 +23,7 @@
 //! - `tick` / `tick_cores`: predict all + fuse + encode_map, on this thread / across the cores;
 //!   `tick_all` / `tick_all_cores`: the node's default tick (`publish.raw` and
 //!   `publish.belief_grids` true): predict all + `fuse_and_occupancy` + encode_map +
-//!   encode_beliefs;
+//!   encode_beliefs, every phase on this thread / each across the cores as the node splits it;
 //! - `mission_step` (paper only): one scan of the seeded RoboFlag mission through
 //!   `Estimator::apply_scan` (prediction to its stamp included) and `fused_map`, in steady state.
 //!
@@ -215,7 +215,11 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
     #[cfg(feature = "node")]
     {
         let mut occupancy = Vec::new();
-        for (what, from) in [("tick_all", &serial), ("tick_all_cores", &cores)] {
+        for (what, from, on) in [
+            ("tick_all", &serial, Cores::One),
+            ("tick_all_cores", &cores, Cores::All),
+        ] {
+            let mut msgs = scene::Messages::on(on);
             group.bench_function(what, |b| {
                 timed(
                     b,

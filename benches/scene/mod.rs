@@ -297,16 +297,40 @@ fn set_cores(estimator: &mut Estimator, cores: Cores) {
 
 /// The messages the node publishes after a step, kept between ticks as the node keeps them.
 #[cfg(feature = "node")]
-#[derive(Default)]
 pub struct Messages {
     map: probmap::ros::msg::OccupancyGrid,
     map_raw: probmap::ros::msg::Float32MultiArray,
     beliefs: Vec<probmap::ros::msg::OccupancyGrid>,
     beliefs_raw: probmap::ros::msg::Float32MultiArray,
+    /// Cells from which the per-obstacle fills are split across the cores.
+    fill_min_cells: usize,
+}
+
+#[cfg(feature = "node")]
+impl Default for Messages {
+    /// As the node fills them: split from `convert::PARALLEL_FILL_MIN_CELLS`.
+    fn default() -> Self {
+        Messages::on(Cores::All)
+    }
 }
 
 #[cfg(feature = "node")]
 impl Messages {
+    /// Empty messages whose per-obstacle fills use the cores as `cores` says: all of them as
+    /// the node does (from `convert::PARALLEL_FILL_MIN_CELLS`), or this thread only.
+    pub fn on(cores: Cores) -> Messages {
+        Messages {
+            map: Default::default(),
+            map_raw: Default::default(),
+            beliefs: Vec::new(),
+            beliefs_raw: Default::default(),
+            fill_min_cells: match cores {
+                Cores::One => usize::MAX,
+                Cores::All => probmap::ros::convert::PARALLEL_FILL_MIN_CELLS,
+            },
+        }
+    }
+
     /// `probability_map` and `probability_map_raw` of `map` (Map_T) filled as the node fills
     /// them (`probmap::ros::convert`) and encoded to CDR bytes; returns the bytes' length.
     pub fn encode_map(&mut self, grid: &Grid, map: &[f64]) -> usize {
@@ -321,11 +345,11 @@ impl Messages {
 
     /// `beliefs/obstacle_<i>` and `beliefs_raw` of every obstacle's P_i(c) (`occupancy`, by id),
     /// filled and encoded as the node does with its default parameters (the fills across the
-    /// cores from `convert::PARALLEL_FILL_MIN_CELLS`); returns the bytes' length.
+    /// cores as [`Messages::on`] says); returns the bytes' length.
     pub fn encode_beliefs(&mut self, grid: &Grid, occupancy: &[Vec<f64>]) -> usize {
         use probmap::ros::{convert, msg};
         let stamp = msg::Time::default();
-        let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
+        let min_cells = self.fill_min_cells;
         self.beliefs.resize_with(occupancy.len(), Default::default);
         let mut grids: Vec<&mut msg::OccupancyGrid> = self.beliefs.iter_mut().collect();
         convert::fill_belief_grids(grid, occupancy, stamp, "map", &mut grids, min_cells);
