@@ -455,7 +455,7 @@ impl Probmap {
     /// The pose history is kept: at the first `/clock` it holds the poses that came before it,
     /// which are the vehicle's. Only a jump back clears it ([`Self::on_clock`]).
     fn start_at(&mut self, t: Nanos) -> Result<(), ConfigError> {
-        self.estimator = Estimator::new(self.settings.estimator.clone(), 0.0)?;
+        self.estimator = new_estimator(&self.settings)?;
         self.timebase = TimeBase { epoch: t };
         self.ticker = Some(Ticker::new(t, period_of_dt(self.settings.estimator.dt)));
         Ok(())
@@ -816,20 +816,29 @@ impl Probmap {
             failed = failed.or(Self::publish(&mut self.counters, raw).err());
         }
         if per_obstacle {
-            let l = s.estimator.obstacle_count;
+            // Every fill first (across the cores when large), then the writes in id order.
+            let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
+            if !self.outputs.beliefs.is_empty() {
+                let mut grids: Vec<&mut OccupancyGrid> = self
+                    .outputs
+                    .beliefs
+                    .iter_mut()
+                    .map(Output::msg_mut)
+                    .collect();
+                convert::fill_belief_grids(
+                    grid,
+                    &self.occupancy_buf,
+                    stamp,
+                    &s.frame_id,
+                    &mut grids,
+                    min_cells,
+                );
+            }
+            for out in &self.outputs.beliefs {
+                failed = failed.or(Self::publish(&mut self.counters, out).err());
+            }
             if let Some(raw) = &mut self.outputs.beliefs_raw {
-                convert::set_layout(raw.msg_mut(), &convert::beliefs_layout_dims(grid, l));
-            }
-            for (id, p) in (1..=l).zip(&self.occupancy_buf) {
-                if let Some(out) = self.outputs.beliefs.get_mut(id - 1) {
-                    convert::fill_occupancy_grid(grid, p, stamp, &s.frame_id, out.msg_mut());
-                    failed = failed.or(Self::publish(&mut self.counters, out).err());
-                }
-                if let Some(raw) = &mut self.outputs.beliefs_raw {
-                    convert::push_belief_raw(grid, p, raw.msg_mut());
-                }
-            }
-            if let Some(raw) = &self.outputs.beliefs_raw {
+                convert::fill_beliefs_raw(grid, &self.occupancy_buf, raw.msg_mut(), min_cells);
                 failed = failed.or(Self::publish(&mut self.counters, raw).err());
             }
         }
@@ -986,9 +995,16 @@ fn topic_name(settings: &NodeParams, name: &str) -> Result<Name, NodeError> {
     })
 }
 
+/// The estimator `settings` describe, every obstacle undetected at time 0.
+fn new_estimator(settings: &NodeParams) -> Result<Estimator, ConfigError> {
+    let mut estimator = Estimator::new(settings.estimator.clone(), 0.0)?;
+    estimator.set_tuning(settings.tuning)?;
+    Ok(estimator)
+}
+
 async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
     // Refuse a bad configuration before touching the network.
-    let estimator = Estimator::new(settings.estimator.clone(), 0.0)?;
+    let estimator = new_estimator(&settings)?;
     let mut sigint = signal(SignalKind::interrupt())?;
     let mut sigterm = signal(SignalKind::terminate())?;
 
@@ -1217,7 +1233,7 @@ mod tests {
         let history_span = crate::ros::clock::nanos_from_secs(settings.estimator.max_scan_age)
             + POSE_HISTORY_MARGIN;
         Probmap {
-            estimator: Estimator::new(settings.estimator.clone(), 0.0).unwrap(),
+            estimator: new_estimator(&settings).unwrap(),
             timebase: TimeBase { epoch: 0 },
             clock: RosClock::new(true),
             ticker: None,
@@ -1371,6 +1387,56 @@ mod tests {
         node.on_clock(clock(10.0), &mut waiting);
         assert!(node.poses.is_empty());
         assert_eq!(node.counters.clock_jumps_back, 1);
+    }
+
+    /// With its default outputs the node publishes every obstacle's P_i(c) as its grid and in
+    /// beliefs_raw: each the estimator's own occupancy of that id, detected or not.
+    #[test]
+    fn published_beliefs_are_each_obstacles_occupancy() {
+        let mut node = detached_probmap();
+        let l = node.settings.estimator.obstacle_count;
+        node.outputs.beliefs = (0..l).map(|_| Output::detached()).collect();
+        node.outputs.beliefs_raw = Some(Output::detached());
+        let mut waiting = Waiting::default();
+        node.on_pose(pose(49.9));
+        node.on_clock(clock(50.0), &mut waiting);
+        node.on_scan(scan(50.0));
+        node.on_clock(clock(51.0), &mut waiting);
+        assert_eq!(node.estimator.tracks().len(), 1);
+        let grid = &node.settings.estimator.grid;
+        let stamp = node.timebase.to_stamp(node.estimator.time());
+        let mut raw = Vec::new();
+        for (id, out) in (1..=l).zip(&node.outputs.beliefs) {
+            let p = node.estimator.occupancy(id);
+            let mut expected = OccupancyGrid::default();
+            convert::fill_occupancy_grid(grid, &p, stamp, &node.settings.frame_id, &mut expected);
+            assert_eq!(*out.msg, expected, "obstacle {id}");
+            raw.extend(p.iter().map(|&p| p as f32));
+        }
+        let published = &node.outputs.beliefs_raw.as_ref().unwrap().msg;
+        assert_eq!(published.data, raw);
+        assert_eq!(published.layout.dim[0].size as usize, l);
+    }
+
+    /// The `coarse.*` parameters are the tuning the node's estimator runs with.
+    #[test]
+    fn the_estimator_runs_with_the_coarse_parameters() {
+        let args = [
+            "--ros-args",
+            "-p",
+            "resolution:=0.25",
+            "-p",
+            "coarse.cell:=2.0",
+            "-p",
+            "coarse.spread:=1.5",
+        ];
+        let Ok(crate::ros::params::Invocation::Run(settings)) = NodeParams::from_args(args) else {
+            panic!("valid parameters");
+        };
+        let estimator = new_estimator(&settings).unwrap();
+        assert_eq!(estimator.tuning(), settings.tuning);
+        // 2 m over 0.25 m cells: 8 x 8 field cells a coarse one.
+        assert_eq!(estimator.coarse_level().map(|l| l.xy), Some(8));
     }
 
     #[test]
