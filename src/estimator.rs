@@ -131,8 +131,9 @@ const LONG_RUN_TOLERANCE: f64 = 1e-12;
 pub struct EstimatorTuning {
     /// Beliefs' cells a prediction step must touch before it is split across the cores
     /// (default 50 000; `usize::MAX`: never, 0: always, for every phase). The p_i of a detection
-    /// (likelihood cells times obstacles) and negative information (beliefs' cells) go parallel
-    /// at 20 times as many cells, for a cell of them costs a twentieth of a predicted one.
+    /// (likelihood cells times obstacles), negative information (beliefs' cells) and the fusion
+    /// of Map_T with every P_i(c) (field cells times obstacles) go parallel at 20 times as many
+    /// cells, for a cell of them costs a twentieth of a predicted one.
     /// 50 000 cells are 2 to 3 ms of prediction with main's motion model, against a hand-off
     /// of some microseconds and the pool's spinning afterwards (up to a millisecond of CPU);
     /// with the second core free, 8 beliefs of 1 000 cells each predict 1.9 times faster on two
