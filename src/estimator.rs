@@ -825,23 +825,19 @@ impl Estimator {
         trimmed.resize(self.tracks.len(), None);
         let step = |(track, trimmed): (&mut Track, &mut Option<f64>)| -> bool {
             let belief = &mut track.belief;
-            match coarse {
-                Some(c) if !belief.level().is_fine() => {
-                    c.motion.predict(&c.grid, belief, tau);
-                    *trimmed = trim_support(belief, epsilon);
-                    false
+            let fine = belief.level().is_fine();
+            let (own_grid, own_motion) = match coarse {
+                Some(c) if !fine => (&c.grid, c.motion.as_ref()),
+                _ => (grid, motion),
+            };
+            own_motion.predict(own_grid, belief, tau);
+            *trimmed = trim_support(belief, epsilon);
+            match (coarse, spread) {
+                (Some(c), Some(spread)) if fine && spread_at_least(belief, grid, spread) => {
+                    *belief = belief.coarsened(c.level);
+                    true
                 }
-                _ => {
-                    motion.predict(grid, belief, tau);
-                    *trimmed = trim_support(belief, epsilon);
-                    match (coarse, spread) {
-                        (Some(c), Some(spread)) if spread_at_least(belief, grid, spread) => {
-                            *belief = belief.coarsened(c.level);
-                            true
-                        }
-                        _ => false,
-                    }
-                }
+                _ => false,
             }
         };
         let coarsened = if parallel {
