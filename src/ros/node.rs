@@ -445,6 +445,36 @@ struct Probmap {
 }
 
 impl Probmap {
+    /// The node's state before time starts: no tick yet, empty pose history and buffers.
+    fn new(
+        settings: NodeParams,
+        estimator: Estimator,
+        outputs: Outputs,
+        log: Logger,
+        health_name: String,
+    ) -> Self {
+        let grid = &settings.estimator.grid;
+        let history_span =
+            crate::ros::clock::nanos_from_secs(settings.estimator.max_scan_age.max(0.0))
+                + POSE_HISTORY_MARGIN;
+        Probmap {
+            map_buf: Vec::with_capacity(grid.cells_xy()),
+            occupancy_buf: Vec::new(),
+            threshold: settings.estimator.association_space.threshold(grid),
+            estimator,
+            timebase: TimeBase { epoch: 0 },
+            clock: RosClock::new(settings.use_sim_time),
+            ticker: None,
+            poses: PoseHistory::new(history_span, POSE_HOLD, POSE_HISTORY_CAPACITY),
+            outputs,
+            log,
+            counters: Counters::default(),
+            health: Health::default(),
+            health_name,
+            settings,
+        }
+    }
+
     /// ROS time now as a stamp (zero before the first `/clock`).
     fn now_stamp(&self) -> Time {
         Time::from_nanos(self.clock.now().unwrap_or(0))
@@ -1109,27 +1139,8 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
     let services = ParameterServices::new(&mut node).map_err(dds)?;
     let service_task = tokio::task::spawn(services.serve(Arc::new(ParameterTable::new(&settings))));
 
-    let grid = &settings.estimator.grid;
-    let threshold = settings.estimator.association_space.threshold(grid);
-    let history_span = crate::ros::clock::nanos_from_secs(settings.estimator.max_scan_age.max(0.0))
-        + POSE_HISTORY_MARGIN;
-    let clock = RosClock::new(settings.use_sim_time);
-    let mut probmap = Probmap {
-        map_buf: Vec::with_capacity(grid.cells_xy()),
-        occupancy_buf: Vec::new(),
-        estimator,
-        timebase: TimeBase { epoch: 0 },
-        clock,
-        ticker: None,
-        poses: PoseHistory::new(history_span, POSE_HOLD, POSE_HISTORY_CAPACITY),
-        outputs,
-        log,
-        counters: Counters::default(),
-        health: Health::default(),
-        threshold,
-        health_name: format!("{}: health", fqn.trim_start_matches('/')),
-        settings,
-    };
+    let health_name = format!("{}: health", fqn.trim_start_matches('/'));
+    let mut probmap = Probmap::new(settings, estimator, outputs, log, health_name);
     let startup = format!(
         "{fqn} started: {} x {} cells of {} m, {} heading bins, {} obstacles, dt {} s, {} time",
         probmap.settings.estimator.grid.nx,
@@ -1230,40 +1241,23 @@ mod tests {
         let mut settings = NodeParams::defaults();
         settings.use_sim_time = true;
         settings.log.stdout = false;
-        let history_span = crate::ros::clock::nanos_from_secs(settings.estimator.max_scan_age)
-            + POSE_HISTORY_MARGIN;
-        Probmap {
-            estimator: new_estimator(&settings).unwrap(),
-            timebase: TimeBase { epoch: 0 },
-            clock: RosClock::new(true),
-            ticker: None,
-            poses: PoseHistory::new(history_span, POSE_HOLD, POSE_HISTORY_CAPACITY),
-            outputs: Outputs {
-                map: Output::detached(),
-                map_raw: None,
-                beliefs: Vec::new(),
-                beliefs_raw: None,
-                association: Output::detached(),
-                markers: Output::detached(),
-                diagnostics: Output::detached(),
-            },
-            log: Logger {
-                handle: None,
-                name: "probmap".into(),
-                settings: settings.log.clone(),
-                last: Vec::new(),
-            },
-            counters: Counters::default(),
-            health: Health::default(),
-            map_buf: Vec::new(),
-            occupancy_buf: Vec::new(),
-            threshold: settings
-                .estimator
-                .association_space
-                .threshold(&settings.estimator.grid),
-            health_name: "probmap: health".into(),
-            settings,
-        }
+        let estimator = new_estimator(&settings).unwrap();
+        let outputs = Outputs {
+            map: Output::detached(),
+            map_raw: None,
+            beliefs: Vec::new(),
+            beliefs_raw: None,
+            association: Output::detached(),
+            markers: Output::detached(),
+            diagnostics: Output::detached(),
+        };
+        let log = Logger {
+            handle: None,
+            name: "probmap".into(),
+            settings: settings.log.clone(),
+            last: Vec::new(),
+        };
+        Probmap::new(settings, estimator, outputs, log, "probmap: health".into())
     }
 
     /// Messages received but not handled yet, as the DDS readers hold them.
