@@ -20,6 +20,7 @@
 
 use crate::error::EstimateError;
 use crate::grid::{Grid, Level, Window};
+use crate::sum::compensated_sum;
 
 /// Probability mass of one obstacle over its window, summing to 1, and the time it holds for.
 #[derive(Debug, Clone)]
@@ -228,13 +229,15 @@ impl Belief {
                 kept.extend_from_slice(&layer[src..src + window.nx]);
             }
         }
-        let total: f64 = kept.iter().sum();
+        let total = compensated_sum(kept);
         if !(total.is_finite() && total > 0.0) {
             return Err(EstimateError::NoMass { total });
         }
         std::mem::swap(&mut self.mass, &mut self.scratch);
         self.window = window;
-        self.normalize()
+        let scale = 1.0 / total;
+        self.mass.iter_mut().for_each(|m| *m *= scale);
+        Ok(())
     }
 
     /// The (x, y) marginal over the window, `[iy - y0][ix - x0]`: P_i(c) of eq. 3.
@@ -451,21 +454,6 @@ pub fn coarsen_mass(
         }
     }
     (coarse, mass)
-}
-
-/// Neumaier's compensated sum: normalisation to 1 must hold to rounding over millions of cells.
-pub fn compensated_sum(values: &[f64]) -> f64 {
-    let (mut sum, mut compensation) = (0.0f64, 0.0f64);
-    for &v in values {
-        let t = sum + v;
-        compensation += if sum.abs() >= v.abs() {
-            (sum - t) + v
-        } else {
-            (v - t) + sum
-        };
-        sum = t;
-    }
-    sum + compensation
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 //! The estimator modules know nothing of ROS: [`grid`] (field and index conventions), [`belief`]
 //! (one obstacle's mass), [`motion`] (prediction, eq. 2), [`sensor`] (the cone and eq. 1),
 //! [`association`] (Algorithm 1, eq. 7-11), [`map`] (Map_T, eq. 3), [`estimator`] (D, time and
-//! scans), and [`sim`] (a seeded RoboFlag world with ground truth).
+//! scans), [`sim`] (a seeded RoboFlag world with ground truth), and [`sum`] (compensated sums).
 #![warn(missing_docs)]
 
 pub mod association;
@@ -16,6 +16,7 @@ pub mod map;
 pub mod motion;
 pub mod sensor;
 pub mod sim;
+pub mod sum;
 
 #[cfg(feature = "node")]
 pub mod ros;

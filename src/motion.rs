@@ -314,7 +314,7 @@ impl RoboFlagModel {
             let (mut cur, mut next) = belief.mass_and_scratch();
             let p_keep = (-self.switch_rate * tau).exp();
             let switched = &mut switched[..paths.len()];
-            switched.iter_mut().for_each(|s| s.fill(0.0));
+            switched.iter_mut().for_each(|s| s[..n].fill(0.0));
             // One x pass over each layer serves every move that starts from it: the share
             // 1 - p_s that keeps heading k moves speed*tau along it into layer k of the result;
             // each path's share moves its first leg along it, and where it arrives the headings
@@ -334,6 +334,7 @@ impl RoboFlagModel {
                 remap.columns(keep, window, extents[0], y, dst, walls.1, Write::Set);
                 for (j, pooled) in switched.iter_mut().enumerate() {
                     let (moved, extent, y) = (&moved[1 + j], extents[1 + j], moves[1 + j].y);
+                    let pooled = &mut pooled[..n];
                     remap.columns(moved, window, extent, y, pooled, walls.1, Write::Add);
                 }
             }
@@ -344,17 +345,17 @@ impl RoboFlagModel {
                 for (i, &leg) in path.legs[..path.count].iter().enumerate().skip(1) {
                     let last = i + 1 == path.count;
                     if !last {
-                        spare.fill(0.0);
+                        spare[..n].fill(0.0);
                     }
                     for k in 0..bins {
                         let mv = kin.movement(k, kin.speed * leg, 1.0);
                         let weights = Some((self.heading_layer(k), kin.nx));
                         let one = std::slice::from_ref(&mv);
-                        remap.rows(pooled, weights, window, walls.0, one, moved, extents);
+                        remap.rows(&pooled[..n], weights, window, walls.0, one, moved, extents);
                         let dst = if last {
                             &mut next[k * n..(k + 1) * n]
                         } else {
-                            &mut spare[..]
+                            &mut spare[..n]
                         };
                         let (moved, add) = (&moved[0], Write::Add);
                         remap.columns(moved, window, extents[0], mv.y, dst, walls.1, add);
@@ -836,7 +837,7 @@ impl Kinematics {
         let total: f64 = kernel.iter().sum();
         kernel.iter_mut().for_each(|w| *w /= total);
         let (nx, ny) = (window.nx, window.ny);
-        let layer = &mut work.layer;
+        let layer = &mut work.layer[..window.cells()];
         for m in mass.chunks_exact_mut(window.cells()) {
             layer.fill(0.0);
             for (src, dst) in m.chunks_exact(nx).zip(layer.chunks_exact_mut(nx)) {
@@ -1775,7 +1776,10 @@ struct Work {
 }
 
 impl Work {
-    /// Sizes the buffers for `window`, `moves` moves per x pass and `paths` switch paths.
+    /// Sizes the buffers for `window`, `moves` moves per x pass and `paths` switch paths: each
+    /// layer buffer holds at least the window's cells and is used as its first `cells()`. They
+    /// only grow, so beliefs of different windows predicted one after the other do not clear
+    /// the difference each time (3 % of a step at the paper's scale).
     fn fit(&mut self, window: Window, moves: usize, paths: usize) {
         let n = window.cells();
         if self.moved.len() < moves {
@@ -1793,7 +1797,7 @@ impl Work {
             .chain(self.switched.iter_mut())
             .chain([&mut self.spare, &mut self.layer])
         {
-            if buffer.len() != n {
+            if buffer.len() < n {
                 buffer.resize(n, 0.0);
             }
         }

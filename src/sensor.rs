@@ -20,9 +20,10 @@ mod erf;
 
 use std::f64::consts::{PI, TAU};
 
-use crate::belief::{coarsen_mass, compensated_sum, Belief};
+use crate::belief::{coarsen_mass, Belief};
 use crate::error::{ConfigError, EstimateError};
 use crate::grid::{angle_diff, Grid, Level, Pose2, Window};
+use crate::sum::LaneSum;
 
 pub use erf::{erf, erfc, normal_mass};
 
@@ -704,7 +705,8 @@ pub fn negative_update(
     let mut done = 0;
     for (at, iy) in (0..bins).flat_map(rows) {
         total.scale(&mut mass[done..at], scale);
-        total.scale_covered(&mut mass[at..at + overlap.nx], cover_row(iy), p_d, scale);
+        let covered = &mut mass[at..at + overlap.nx];
+        scale_covered(&mut total, covered, cover_row(iy), p_d, scale);
         done = at + overlap.nx;
     }
     total.scale(&mut mass[done..], scale);
@@ -725,74 +727,17 @@ pub fn negative_update(
 /// rounding that a prediction step or a plain normalisation leaves anyway.
 pub const RENORMALISE_TOLERANCE: f64 = 4.0 * f64::EPSILON;
 
-/// A compensated sum kept in eight independent lanes, so that it vectorises and streams at the
-/// speed of memory: each lane adds its terms with Knuth's TwoSum (the exact rounding error of
-/// every addition is carried in the lane's compensation), and the lanes and compensations are
-/// combined with [`compensated_sum`] at the end. Accurate to a few units in the last place of
-/// the total for non-negative terms, as the single-lane Neumaier sum of `compensated_sum`.
-#[derive(Debug, Default, Clone, Copy)]
-struct LaneSum {
-    sum: [f64; LANES],
-    compensation: [f64; LANES],
-}
-
-/// Lanes of [`LaneSum`]: two AVX2 vectors, four SSE2 ones.
-const LANES: usize = 8;
-
-impl LaneSum {
-    /// Adds every value of `values`, multiplied first by its factor `factor(j)` for the j-th
-    /// value, and stores it times `scale` in place. The lanes live in locals over the loop, so
-    /// the eight TwoSums of a chunk run side by side (and vectorise).
-    #[inline(always)]
-    fn scale_with(&mut self, values: &mut [f64], scale: f64, factor: impl Fn(usize) -> f64) {
-        let (mut sum, mut comp) = (self.sum, self.compensation);
-        let done = values.len() - values.len() % LANES;
-        let mut chunks = values.chunks_exact_mut(LANES);
-        for (c, chunk) in (&mut chunks).enumerate() {
-            for i in 0..LANES {
-                let x = chunk[i] * factor(c * LANES + i);
-                // TwoSum: sum + x = t + e exactly.
-                let t = sum[i] + x;
-                let z = t - sum[i];
-                comp[i] += (sum[i] - (t - z)) + (x - z);
-                sum[i] = t;
-                chunk[i] = x * scale;
-            }
-        }
-        for (i, v) in chunks.into_remainder().iter_mut().enumerate() {
-            let x = *v * factor(done + i);
-            let t = sum[i] + x;
-            let z = t - sum[i];
-            comp[i] += (sum[i] - (t - z)) + (x - z);
-            sum[i] = t;
-            *v = x * scale;
-        }
-        (self.sum, self.compensation) = (sum, comp);
-    }
-
-    /// Adds every value of `values` and multiplies it by `scale` in place.
-    fn scale(&mut self, values: &mut [f64], scale: f64) {
-        self.scale_with(values, scale, |_| 1.0);
-    }
-
-    /// Multiplies each value by its factor 1 - P_d * coverage, adds the product, and scales it.
-    fn scale_covered(&mut self, values: &mut [f64], cover: &[f64], p_d: f64, scale: f64) {
-        assert_eq!(values.len(), cover.len());
-        self.scale_with(values, scale, |j| 1.0 - p_d * cover[j]);
-    }
-
-    /// The sum of every value added.
-    fn total(&self) -> f64 {
-        let mut parts = [0.0; 2 * LANES];
-        parts[..LANES].copy_from_slice(&self.sum);
-        parts[LANES..].copy_from_slice(&self.compensation);
-        compensated_sum(&parts)
-    }
+/// Multiplies each value by its factor 1 - P_d * coverage, adds the product to `total`, and
+/// scales it.
+fn scale_covered(total: &mut LaneSum, values: &mut [f64], cover: &[f64], p_d: f64, scale: f64) {
+    assert_eq!(values.len(), cover.len());
+    total.scale_with(values, scale, |j| 1.0 - p_d * cover[j]);
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sum::compensated_sum;
     use std::f64::consts::FRAC_PI_2;
 
     fn paper() -> Grid {

@@ -17,9 +17,9 @@
 //!   (60 s), is within 2e-4 of it in total variation (measured 6.7e-5); after 10 s it is not
 //!   (0.45).
 
-use probmap::belief::compensated_sum;
 use probmap::estimator::{EstimatorTuning, Track};
 use probmap::sim::{Sim, SimConfig};
+use probmap::sum::compensated_sum;
 use probmap::{Belief, Detection, Estimator, EstimatorConfig, Pose2, Scan, Window};
 
 fn tuned(estimator: &mut Estimator, change: impl FnOnce(&mut EstimatorTuning)) {

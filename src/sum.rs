@@ -1,0 +1,153 @@
+//! Compensated sums: a belief's mass must sum to 1 to rounding over millions of cells, and a
+//! sum that waits on one chain of additions is slower than the prediction step it checks.
+
+/// The sum of `values`, compensated ([`LaneSum`]): within a few units in the last place of the
+/// exact total for non-negative terms.
+pub fn compensated_sum(values: &[f64]) -> f64 {
+    let mut total = LaneSum::default();
+    total.add(values);
+    total.total()
+}
+
+/// Neumaier's compensated sum, one term after the other: for the few lane sums of [`LaneSum`].
+fn neumaier_sum(values: &[f64]) -> f64 {
+    let (mut sum, mut compensation) = (0.0f64, 0.0f64);
+    for &v in values {
+        let t = sum + v;
+        compensation += if sum.abs() >= v.abs() {
+            (sum - t) + v
+        } else {
+            (v - t) + sum
+        };
+        sum = t;
+    }
+    sum + compensation
+}
+
+/// A compensated sum kept in eight independent lanes, so that it vectorises and streams at the
+/// speed of memory: each lane adds its terms with Knuth's TwoSum (the exact rounding error of
+/// every addition is carried in the lane's compensation), and the lanes and compensations are
+/// combined with Neumaier's sum at the end. Accurate to a few units in the last place of the
+/// total for non-negative terms.
+#[derive(Debug, Default, Clone, Copy)]
+pub(crate) struct LaneSum {
+    sum: [f64; LANES],
+    compensation: [f64; LANES],
+}
+
+/// Lanes of [`LaneSum`]: two AVX2 vectors, four SSE2 ones.
+const LANES: usize = 8;
+
+/// TwoSum: `*sum + x` = t + e exactly; `*sum` becomes t and e is added to `*compensation`.
+#[inline(always)]
+fn two_sum(sum: &mut f64, compensation: &mut f64, x: f64) {
+    let t = *sum + x;
+    let z = t - *sum;
+    *compensation += (*sum - (t - z)) + (x - z);
+    *sum = t;
+}
+
+impl LaneSum {
+    /// Adds every value of `values`.
+    pub(crate) fn add(&mut self, values: &[f64]) {
+        let (mut sum, mut comp) = (self.sum, self.compensation);
+        let mut chunks = values.chunks_exact(LANES);
+        for chunk in &mut chunks {
+            for i in 0..LANES {
+                two_sum(&mut sum[i], &mut comp[i], chunk[i]);
+            }
+        }
+        for (i, &v) in chunks.remainder().iter().enumerate() {
+            two_sum(&mut sum[i], &mut comp[i], v);
+        }
+        (self.sum, self.compensation) = (sum, comp);
+    }
+
+    /// Adds every value of `values`, multiplied first by its factor `factor(j)` for the j-th
+    /// value, and stores it times `scale` in place. The lanes live in locals over the loop, so
+    /// the eight TwoSums of a chunk run side by side (and vectorise).
+    #[inline(always)]
+    pub(crate) fn scale_with(
+        &mut self,
+        values: &mut [f64],
+        scale: f64,
+        factor: impl Fn(usize) -> f64,
+    ) {
+        let (mut sum, mut comp) = (self.sum, self.compensation);
+        let done = values.len() - values.len() % LANES;
+        let mut chunks = values.chunks_exact_mut(LANES);
+        for (c, chunk) in (&mut chunks).enumerate() {
+            for i in 0..LANES {
+                let x = chunk[i] * factor(c * LANES + i);
+                two_sum(&mut sum[i], &mut comp[i], x);
+                chunk[i] = x * scale;
+            }
+        }
+        for (i, v) in chunks.into_remainder().iter_mut().enumerate() {
+            let x = *v * factor(done + i);
+            two_sum(&mut sum[i], &mut comp[i], x);
+            *v = x * scale;
+        }
+        (self.sum, self.compensation) = (sum, comp);
+    }
+
+    /// Adds every value of `values` and multiplies it by `scale` in place.
+    pub(crate) fn scale(&mut self, values: &mut [f64], scale: f64) {
+        self.scale_with(values, scale, |_| 1.0);
+    }
+
+    /// The sum of every value added.
+    pub(crate) fn total(&self) -> f64 {
+        let mut parts = [0.0; 2 * LANES];
+        parts[..LANES].copy_from_slice(&self.sum);
+        parts[LANES..].copy_from_slice(&self.compensation);
+        neumaier_sum(&parts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The exact sum of `values` (all of the form k * 2^-60, |k| < 2^52): their sum in integers.
+    fn exact(values: &[f64]) -> f64 {
+        let scale = 2f64.powi(60);
+        let total: i128 = values.iter().map(|&v| (v * scale) as i128).sum();
+        total as f64 / scale
+    }
+
+    #[test]
+    fn sums_are_exact_to_the_last_place_where_a_plain_sum_drifts() {
+        // 86 400 cells of a uniform-like belief with a spread of magnitudes, on a 2^-60 grid so
+        // that the exact total is known.
+        let mut state = 12345u64;
+        let values: Vec<f64> = (0..86_401)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let k = (state >> 20) as i64 % (1 << 42);
+                k as f64 * 2f64.powi(-60)
+            })
+            .collect();
+        let want = exact(&values);
+        let plain: f64 = values.iter().sum();
+        let ulp = want * f64::EPSILON;
+        assert!((compensated_sum(&values) - want).abs() <= ulp, "lanes");
+        assert!((neumaier_sum(&values) - want).abs() <= ulp, "neumaier");
+        // The plain sum is the control: it does drift here, so the test can tell.
+        assert!((plain - want).abs() > ulp, "plain sum {plain} vs {want}");
+    }
+
+    #[test]
+    fn scaling_sums_the_products_and_scales_in_place() {
+        let mut values: Vec<f64> = (1..=21).map(f64::from).collect();
+        let mut total = LaneSum::default();
+        total.scale_with(&mut values, 0.5, |j| if j % 2 == 0 { 2.0 } else { 1.0 });
+        // Even positions (values 1, 3, .., 21) doubled: 2 * 121 + (2 + 4 + .. + 20) = 352.
+        assert_eq!(total.total(), 352.0);
+        assert_eq!(values[0], 1.0);
+        assert_eq!(values[1], 1.0);
+        assert_eq!(values[20], 21.0);
+    }
+}
