@@ -39,6 +39,15 @@ fn random_belief(grid: &Grid, seed: u64) -> Belief {
     Belief::from_mass(w, grid.heading_bins, mass, 0.0).unwrap()
 }
 
+/// The largest |a_i - b_i| of two masses laid out alike.
+fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "masses of different layouts");
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
 fn likelihood(grid: &Grid, vehicle: Pose2, m: Detection) -> probmap::sensor::Likelihood {
     let sensor = SensorParams::default();
     let cov = coverage(grid, &sensor.cone(vehicle));
@@ -69,12 +78,7 @@ fn coarsening_and_refining_conserve_mass() {
         if level.heading % 2 == 1 {
             let again = back.coarsened(level);
             assert_eq!(again.window(), coarse.window());
-            let worst = again
-                .mass()
-                .iter()
-                .zip(coarse.mass())
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
+            let worst = largest_difference(again.mass(), coarse.mass());
             assert!(worst < 1e-17, "{level:?}: {worst:e}");
         }
         // Moments are those of the coarse cells' centres: the mean moves by less than a cell.
@@ -160,12 +164,7 @@ fn coarse_negative_information_is_the_fine_update_coarsened() {
         .expect("overlaps");
     negative_update(&mut on_fine, &fine_cover, 0.9).unwrap();
     let back = on_fine.coarsened(level);
-    let worst = back
-        .mass()
-        .iter()
-        .zip(on_coarse.mass())
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
+    let worst = largest_difference(back.mass(), on_coarse.mass());
     assert!(worst < 1e-15, "{worst:e}");
     assert!(on_coarse.total() < coarse.total() + 1e-12);
 }
