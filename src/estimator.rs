@@ -493,6 +493,19 @@ impl Clone for MapBuffers {
     }
 }
 
+impl MapBuffers {
+    /// Runs `f` with the kept buffers, or with fresh ones while another call holds them.
+    fn with<R>(&self, f: impl FnOnce(&mut MapScratch, &mut Option<Vec<f64>>) -> R) -> R {
+        match self.0.try_lock() {
+            Ok(mut kept) => {
+                let (scratch, undetected_share) = &mut *kept;
+                f(scratch, undetected_share)
+            }
+            Err(_) => f(&mut MapScratch::new(), &mut None),
+        }
+    }
+}
+
 /// The estimator's reusable buffers; their contents never outlive a call.
 #[derive(Debug, Default)]
 struct Work {
@@ -1231,12 +1244,9 @@ impl Estimator {
             self.undetected(),
             self.footprint.as_ref(),
         );
-        match self.map_scratch.0.try_lock() {
-            Ok(mut kept) => {
-                map::fused_map_with(grid, beliefs, undetected, footprint, &mut kept.0, out)
-            }
-            Err(_) => map::fused_map(grid, beliefs, undetected, footprint, out),
-        }
+        self.map_scratch.with(|scratch, _| {
+            map::fused_map_with(grid, beliefs, undetected, footprint, scratch, out)
+        })
     }
 
     /// Map_T into `out` (as [`Estimator::fused_map`]) and, in the same pass over the beliefs,
@@ -1246,15 +1256,6 @@ impl Estimator {
     /// across the cores (the same values) when the detected obstacles' fields hold at least
     /// 20 times [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
     pub fn fused_map_and_occupancy(&self, out: &mut Vec<f64>, occupancy: &mut Vec<Vec<f64>>) {
-        let mut fresh = None;
-        let mut guard = self.map_scratch.0.try_lock().ok();
-        let (scratch, undetected_share) = match guard.as_deref_mut() {
-            Some((s, u)) => (s, u),
-            None => {
-                let (s, u) = fresh.insert((MapScratch::new(), None));
-                (s, u)
-            }
-        };
         let grid = &self.config.grid;
         // A fused cell costs about what a cheap phase's does: a sum over its heading layers and
         // a write of each obstacle's field.
@@ -1264,32 +1265,34 @@ impl Estimator {
                 .parallel_min_cells
                 .saturating_mul(CHEAP_PHASE_FACTOR),
         );
-        map::fused_map_and_occupancy(
-            grid,
-            self.tracks.iter().map(|t| &t.belief),
-            self.undetected(),
-            self.footprint.as_ref(),
-            scratch,
-            out,
-            occupancy,
-            parallel,
-        );
-        // Track j's field is at j; ids ascend with j and id - 1 >= j, so moving from the last
-        // down never overwrites a field still to be moved.
-        let l = self.config.obstacle_count;
-        occupancy.resize_with(l, Vec::new);
-        for (j, track) in self.tracks.iter().enumerate().rev() {
-            occupancy.swap(j, track.id - 1);
-        }
-        let share = undetected_share
-            .get_or_insert_with(|| map::undetected_occupancy(grid, self.footprint.as_ref()));
-        for id in 1..=l {
-            if self.track(id).is_none() {
-                let field = &mut occupancy[id - 1];
-                field.clear();
-                field.extend_from_slice(share);
+        self.map_scratch.with(|scratch, undetected_share| {
+            map::fused_map_and_occupancy(
+                grid,
+                self.tracks.iter().map(|t| &t.belief),
+                self.undetected(),
+                self.footprint.as_ref(),
+                scratch,
+                out,
+                occupancy,
+                parallel,
+            );
+            // Track j's field is at j; ids ascend with j and id - 1 >= j, so moving from the
+            // last down never overwrites a field still to be moved.
+            let l = self.config.obstacle_count;
+            occupancy.resize_with(l, Vec::new);
+            for (j, track) in self.tracks.iter().enumerate().rev() {
+                occupancy.swap(j, track.id - 1);
             }
-        }
+            let share = undetected_share
+                .get_or_insert_with(|| map::undetected_occupancy(grid, self.footprint.as_ref()));
+            for id in 1..=l {
+                if self.track(id).is_none() {
+                    let field = &mut occupancy[id - 1];
+                    field.clear();
+                    field.extend_from_slice(share);
+                }
+            }
+        })
     }
 
     /// P_i(c) of obstacle `id` (1..=l) over the field; uniform for an undetected id.
