@@ -1342,8 +1342,9 @@ impl Clone for Work {
     }
 }
 
-/// Whether a phase touching `cells` cells is worth splitting across the cores, at `threshold`.
-fn worth_splitting(cells: usize, threshold: usize) -> bool {
+/// Whether a phase touching `cells` cells is worth splitting across the cores, at `threshold`
+/// (and there is more than one).
+pub fn worth_splitting(cells: usize, threshold: usize) -> bool {
     cells >= threshold && rayon::current_num_threads() > 1
 }
 

@@ -1,8 +1,8 @@
 //! Compensated sums: a belief's mass must sum to 1 to rounding over millions of cells, and a
 //! sum that waits on one chain of additions is slower than the prediction step it checks.
 
-/// The sum of `values`, compensated ([`LaneSum`]): within a few units in the last place of the
-/// exact total for non-negative terms.
+/// The sum of `values`, compensated in eight lanes of TwoSum combined by Neumaier's sum: within
+/// a few units in the last place of the exact total for non-negative terms.
 pub fn compensated_sum(values: &[f64]) -> f64 {
     let mut total = LaneSum::default();
     total.add(values);

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::belief::Belief;
-use crate::estimator::{Decision, DecisionKind, Track};
+use crate::estimator::{worth_splitting, Decision, DecisionKind, Track};
 use crate::grid::{wrap_angle, Grid, Pose2};
 use crate::ros::msg::{
     ColorRGBA, DiagnosticStatus, Float32MultiArray, Header, KeyValue, Marker, MarkerArray,
@@ -256,11 +256,6 @@ pub fn fill_map_raw(grid: &Grid, values: &[f64], out: &mut Float32MultiArray) {
 /// on one thread and splits from about 32 obstacles on a 90 x 90 field.
 pub const PARALLEL_FILL_MIN_CELLS: usize = 250_000;
 
-/// Whether `cells` of fields are worth splitting across the cores.
-fn fill_in_parallel(cells: usize, parallel_min_cells: usize) -> bool {
-    cells >= parallel_min_cells && rayon::current_num_threads() > 1
-}
-
 /// Every obstacle's P_i(c) (`occupancy[id - 1]`, `[iy][ix]`) as its `beliefs/obstacle_<id>`
 /// grid `grids[id - 1]`, each as [`fill_occupancy_grid`] writes it. The obstacles are
 /// independent, so with at least `parallel_min_cells` cells in all (normally
@@ -277,7 +272,7 @@ pub fn fill_belief_grids(
     let fill = |(p, out): (&Vec<f64>, &mut &mut OccupancyGrid)| {
         fill_occupancy_grid(grid, p, stamp, frame_id, out)
     };
-    if fill_in_parallel(occupancy.len() * grid.cells_xy(), parallel_min_cells) {
+    if worth_splitting(occupancy.len() * grid.cells_xy(), parallel_min_cells) {
         occupancy.par_iter().zip(grids).for_each(fill);
     } else {
         occupancy.iter().zip(grids).for_each(fill);
@@ -307,7 +302,7 @@ pub fn fill_beliefs_raw(
     let fill = |(to, p): (&mut [f32], &Vec<f64>)| {
         to.iter_mut().zip(p).for_each(|(t, &p)| *t = p as f32);
     };
-    if fill_in_parallel(total, parallel_min_cells) {
+    if worth_splitting(total, parallel_min_cells) {
         out.data.par_chunks_mut(cells).zip(occupancy).for_each(fill);
     } else {
         out.data.chunks_mut(cells).zip(occupancy).for_each(fill);
