@@ -754,18 +754,32 @@ impl Probmap {
     /// first, as a waiting scan may need the pose of its own instant.
     fn take_ready(&mut self, inputs: &mut impl ReadyInputs) {
         for _ in 0..INPUT_DEPTH {
-            match inputs.ready_pose() {
-                Some(Ok(msg)) => self.on_pose(msg),
-                Some(Err(e)) => self.on_malformed("pose", e),
-                None => break,
-            }
+            let Some(taken) = inputs.ready_pose() else {
+                break;
+            };
+            self.on_pose_taken(taken);
         }
         for _ in 0..INPUT_DEPTH {
-            match inputs.ready_scan() {
-                Some(Ok(msg)) => self.on_scan(msg),
-                Some(Err(e)) => self.on_malformed("detections", e),
-                None => break,
-            }
+            let Some(taken) = inputs.ready_scan() else {
+                break;
+            };
+            self.on_scan_taken(taken);
+        }
+    }
+
+    /// A pose as its reader gave it: handled, or counted as unreadable.
+    fn on_pose_taken(&mut self, taken: Result<PoseStamped, impl std::fmt::Display>) {
+        match taken {
+            Ok(msg) => self.on_pose(msg),
+            Err(e) => self.on_malformed("pose", e),
+        }
+    }
+
+    /// A scan as its reader gave it: handled, or counted as unreadable.
+    fn on_scan_taken(&mut self, taken: Result<PoseArray, impl std::fmt::Display>) {
+        match taken {
+            Ok(msg) => self.on_scan(msg),
+            Err(e) => self.on_malformed("detections", e),
         }
     }
 
@@ -1185,14 +1199,8 @@ async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
                 Ok((msg, _)) => probmap.on_clock(msg, &mut inputs()),
                 Err(e) => probmap.on_malformed("/clock", e),
             },
-            r = pose_sub.async_take() => match r {
-                Ok((msg, _)) => probmap.on_pose(msg),
-                Err(e) => probmap.on_malformed("pose", e),
-            },
-            r = scan_sub.async_take() => match r {
-                Ok((msg, _)) => probmap.on_scan(msg),
-                Err(e) => probmap.on_malformed("detections", e),
-            },
+            r = pose_sub.async_take() => probmap.on_pose_taken(r.map(|(msg, _)| msg)),
+            r = scan_sub.async_take() => probmap.on_scan_taken(r.map(|(msg, _)| msg)),
             _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
                 if next_tick.is_some() => probmap.maybe_tick(&mut inputs()),
             _ = diagnostics.tick() => probmap.publish_diagnostics(),
