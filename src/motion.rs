@@ -1072,12 +1072,8 @@ fn place_pieces(out: &mut [f64], mid: &[f64], right: &[f64], offset: isize, coef
     let (first, last) = ((offset + 1).max(lo), (offset + len - 1).min(hi));
     if first <= last {
         let (i0, count) = ((first - offset) as usize, (last + 1 - first) as usize);
-        let (m, r) = (&mid[i0..i0 + count], &right[i0..i0 + count]);
-        let (m_before, r_before) = (&mid[i0 - 1..i0 - 1 + count], &right[i0 - 1..i0 - 1 + count]);
-        let out = &mut out[first as usize..first as usize + count];
-        for i in 0..count {
-            out[i] = (a * m[i] + b * m_before[i]) + c * (r_before[i] - r[i]);
-        }
+        let (m, r) = (&mid[i0 - 1..i0 + count], &right[i0 - 1..i0 + count]);
+        place_line(&mut out[first as usize..first as usize + count], m, r, coef);
     }
     for t in [lo, hi] {
         let i = t - offset;
