@@ -416,6 +416,24 @@ fn heading_sources(k: usize, h: usize, coarse_bins: usize) -> impl Iterator<Item
     })
 }
 
+/// Adds `weight` times each value of `layer` (one layer over `window`) into the cell of `out`
+/// (a layer over `coarse`, the window's blocks of `f` x `f` cells) that holds it.
+pub(crate) fn add_blocks(
+    window: Window,
+    layer: &[f64],
+    f: usize,
+    weight: f64,
+    coarse: Window,
+    out: &mut [f64],
+) {
+    for (row, iy) in layer.chunks_exact(window.nx).zip(window.y0..window.y1()) {
+        let to = &mut out[(iy / f - coarse.y0) * coarse.nx..];
+        for (&m, ix) in row.iter().zip(window.x0..window.x1()) {
+            to[ix / f - coarse.x0] += weight * m;
+        }
+    }
+}
+
 /// Mass laid out as a belief over `window` (`[k][iy - y0][ix - x0]`, `bins` heading bins) summed
 /// into the cells of `level` by overlap (see the module docs); returns the coarse window and
 /// mass. Used for beliefs and for cell-integrated likelihoods alike (both are additive).
@@ -438,12 +456,7 @@ pub fn coarsen_mass(
         .chunks_exact(window.cells())
         .zip(blocks.chunks_exact_mut(coarse.cells()))
     {
-        for (row, iy) in layer.chunks_exact(window.nx).zip(window.y0..window.y1()) {
-            let to = &mut out[(iy / f - coarse.y0) * coarse.nx..];
-            for (&m, ix) in row.iter().zip(window.x0..window.x1()) {
-                to[ix / f - coarse.x0] += m;
-            }
-        }
+        add_blocks(window, layer, f, 1.0, coarse, out);
     }
     let mut mass = vec![0.0; coarse.cells() * coarse_bins];
     for (big, out) in mass.chunks_exact_mut(coarse.cells()).enumerate() {

@@ -20,7 +20,7 @@ mod erf;
 
 use std::f64::consts::{PI, TAU};
 
-use crate::belief::{coarsen_mass, Belief};
+use crate::belief::{add_blocks, coarsen_mass, Belief};
 use crate::error::{ConfigError, EstimateError};
 use crate::grid::{angle_diff, Grid, Level, Pose2, Window};
 use crate::sum::LaneSum;
@@ -318,12 +318,7 @@ impl Coverage {
         let coarse = w.coarsened(level);
         let mut fraction = vec![0.0; coarse.cells()];
         let share = 1.0 / (f * f) as f64;
-        for (row, iy) in self.fraction.chunks_exact(w.nx).zip(w.y0..w.y1()) {
-            let to = &mut fraction[(iy / f - coarse.y0) * coarse.nx..];
-            for (&c, ix) in row.iter().zip(w.x0..w.x1()) {
-                to[ix / f - coarse.x0] += share * c;
-            }
-        }
+        add_blocks(w, &self.fraction, f, share, coarse, &mut fraction);
         Coverage {
             window: Some(coarse),
             fraction,
