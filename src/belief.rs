@@ -242,11 +242,18 @@ impl Belief {
 
     /// The (x, y) marginal over the window, `[iy - y0][ix - x0]`: P_i(c) of eq. 3.
     pub fn xy_marginal(&self) -> Vec<f64> {
-        let mut out = vec![0.0; self.window.cells()];
+        let mut out = Vec::new();
+        self.xy_marginal_into(&mut out);
+        out
+    }
+
+    /// [`Belief::xy_marginal`] into `out` (resized), allocating nothing once it has grown.
+    pub fn xy_marginal_into(&self, out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(self.window.cells(), 0.0);
         for layer in self.mass.chunks_exact(self.window.cells()) {
             out.iter_mut().zip(layer).for_each(|(o, m)| *o += m);
         }
-        out
     }
 
     /// The (x, y) marginal over the whole field `grid` (the field's grid), `[iy][ix]`, zero
@@ -254,22 +261,9 @@ impl Belief {
     pub fn field_marginal(&self, grid: &Grid) -> Vec<f64> {
         let mut out = vec![0.0; grid.cells_xy()];
         let w = self.window;
-        let local = self.xy_marginal();
         let f = self.level.xy;
-        let share = 1.0 / (f * f) as f64;
-        for iy in w.y0..w.y1() {
-            let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
-            for fy in iy * f..(iy + 1) * f {
-                let to = &mut out[fy * grid.nx + w.x0 * f..fy * grid.nx + w.x1() * f];
-                if f == 1 {
-                    to.copy_from_slice(row);
-                } else {
-                    for (block, &p) in to.chunks_exact_mut(f).zip(row) {
-                        block.fill(p * share);
-                    }
-                }
-            }
-        }
+        let rows = &mut out[w.y0 * f * grid.nx..];
+        spread_blocks(&self.xy_marginal(), w.nx, f, rows, grid.nx, w.x0 * f);
         out
     }
 
@@ -414,6 +408,28 @@ fn heading_sources(k: usize, h: usize, coarse_bins: usize) -> impl Iterator<Item
         let base = (k as isize - j).rem_euclid(fine_bins);
         (base % h as isize == 0).then(|| ((base / h as isize) as usize, share / h as f64))
     })
+}
+
+/// Writes each value of `coarse` (rows of `coarse_nx`) shared evenly over its `f` x `f` block
+/// of `fine` (rows of `fine_nx`; coarse row r is fine rows r f ..= r f + f - 1, starting at
+/// column `x0`): the inverse of [`add_blocks`] for a piecewise-constant density.
+pub(crate) fn spread_blocks(
+    coarse: &[f64],
+    coarse_nx: usize,
+    f: usize,
+    fine: &mut [f64],
+    fine_nx: usize,
+    x0: usize,
+) {
+    let share = 1.0 / (f * f) as f64;
+    for (r, from) in coarse.chunks_exact(coarse_nx).enumerate() {
+        for fy in r * f..(r + 1) * f {
+            let to = &mut fine[fy * fine_nx + x0..fy * fine_nx + x0 + coarse_nx * f];
+            for (block, &p) in to.chunks_exact_mut(f).zip(from) {
+                block.fill(p * share);
+            }
+        }
+    }
 }
 
 /// Adds `weight` times each value of `layer` (one layer over `window`) into the cell of `out`

@@ -13,7 +13,7 @@
 
 use rayon::prelude::*;
 
-use crate::belief::Belief;
+use crate::belief::{spread_blocks, Belief};
 use crate::grid::{Grid, Window};
 
 /// Cells covered by a disc of radius `obstacle_radius` around a cell, as (dx, dy) offsets.
@@ -75,31 +75,13 @@ fn local_occupancy(
     } else {
         &mut *out
     };
-    let sum_layers = |to: &mut Vec<f64>| {
-        to.clear();
-        to.resize(own.cells(), 0.0);
-        for layer in belief.mass().chunks_exact(own.cells()) {
-            to.iter_mut().zip(layer).for_each(|(o, m)| *o += m);
-        }
-    };
     if level.is_fine() {
-        sum_layers(target);
+        belief.xy_marginal_into(target);
     } else {
-        sum_layers(coarse);
-        let f = level.xy;
-        let share = 1.0 / (f * f) as f64;
+        belief.xy_marginal_into(coarse);
         target.clear();
         target.resize(w.cells(), 0.0);
-        for (rows, from) in target
-            .chunks_exact_mut(w.nx * f)
-            .zip(coarse.chunks_exact(own.nx))
-        {
-            for row in rows.chunks_exact_mut(w.nx) {
-                for (block, &p) in row.chunks_exact_mut(f).zip(from) {
-                    block.fill(p * share);
-                }
-            }
-        }
+        spread_blocks(coarse, own.nx, level.xy, target, w.nx, 0);
     }
     let Some(fp) = footprint else {
         return w;
