@@ -42,6 +42,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, SamplingMode};
+use probmap::map::Occupancies;
 use probmap::{Belief, Estimator};
 use scene::{Cores, Scale, Scene};
 
@@ -168,12 +169,13 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
             |_| Scene::occupancy_all(&scene.estimator, &mut occupancy),
         )
     });
+    let mut occupancies = Occupancies::new();
     group.bench_function("fuse_and_occupancy", |b| {
         timed(
             b,
             &id("fuse_and_occupancy"),
             || (),
-            |_| Scene::fuse_and_occupancy(&scene.estimator, &mut map, &mut occupancy),
+            |_| Scene::fuse_and_occupancy(&scene.estimator, &mut map, &mut occupancies),
         )
     });
 
@@ -214,7 +216,7 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
     }
     #[cfg(feature = "node")]
     {
-        let mut occupancy = Vec::new();
+        let mut occupancy = Occupancies::new();
         for (what, from, on) in [
             ("tick_all", &serial, Cores::One),
             ("tick_all_cores", &cores, Cores::All),
@@ -228,7 +230,8 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
                     |e| {
                         e.predict_to(next);
                         Scene::fuse_and_occupancy(e, &mut map, &mut occupancy);
-                        msgs.encode_map(grid, &map) + msgs.encode_beliefs(grid, &occupancy)
+                        let fields: Vec<&[f64]> = occupancy.iter().collect();
+                        msgs.encode_map(grid, &map) + msgs.encode_beliefs(grid, &fields)
                     },
                 )
             });

@@ -95,7 +95,7 @@
 //! dropped after N scans however the vehicle moves. N = 1 is the paper: new obstacles are
 //! confirmed at once and the decision is [`DecisionKind::New`].
 
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use rayon::prelude::*;
 
@@ -105,7 +105,7 @@ use crate::association::{
 use crate::belief::Belief;
 use crate::error::{ConfigError, ScanError};
 use crate::grid::{Grid, Level, Pose2, Window};
-use crate::map::{self, Footprint, MapScratch};
+use crate::map::{self, Footprint, MapScratch, Occupancies};
 use crate::motion::{self, MotionModel, MotionParams};
 use crate::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -471,6 +471,9 @@ pub struct Estimator {
     work: Work,
     /// The map's buffers, behind a lock so that the map can be read through `&self`.
     map_scratch: MapBuffers,
+    /// P_u(c) of an undetected obstacle (it depends only on the grid and the footprint),
+    /// computed on first need and shared by every undetected id's field.
+    undetected_occupancy: OnceLock<Arc<[f64]>>,
 }
 
 /// The coarse level of the field's grid and the motion model built for it (same parameters and
@@ -482,10 +485,10 @@ struct CoarseLevel {
     motion: Arc<dyn MotionModel>,
 }
 
-/// [`MapScratch`] and the undetected obstacles' P_u(c), reused by the map calls; a clone starts
-/// empty. Never waited on: a call that finds it taken uses fresh buffers.
+/// [`MapScratch`], reused by the map calls; a clone starts empty. Never waited on: a call that
+/// finds it taken uses fresh buffers.
 #[derive(Debug, Default)]
-struct MapBuffers(Mutex<(MapScratch, Option<Vec<f64>>)>);
+struct MapBuffers(Mutex<MapScratch>);
 
 impl Clone for MapBuffers {
     fn clone(&self) -> Self {
@@ -495,13 +498,10 @@ impl Clone for MapBuffers {
 
 impl MapBuffers {
     /// Runs `f` with the kept buffers, or with fresh ones while another call holds them.
-    fn with<R>(&self, f: impl FnOnce(&mut MapScratch, &mut Option<Vec<f64>>) -> R) -> R {
+    fn with<R>(&self, f: impl FnOnce(&mut MapScratch) -> R) -> R {
         match self.0.try_lock() {
-            Ok(mut kept) => {
-                let (scratch, undetected_share) = &mut *kept;
-                f(scratch, undetected_share)
-            }
-            Err(_) => f(&mut MapScratch::new(), &mut None),
+            Ok(mut kept) => f(&mut kept),
+            Err(_) => f(&mut MapScratch::new()),
         }
     }
 }
@@ -575,6 +575,7 @@ impl Estimator {
                 ..Work::default()
             },
             map_scratch: MapBuffers::default(),
+            undetected_occupancy: OnceLock::new(),
         })
     }
 
@@ -1244,18 +1245,17 @@ impl Estimator {
             self.undetected(),
             self.footprint.as_ref(),
         );
-        self.map_scratch.with(|scratch, _| {
-            map::fused_map_with(grid, beliefs, undetected, footprint, scratch, out)
-        })
+        self.map_scratch
+            .with(|scratch| map::fused_map_with(grid, beliefs, undetected, footprint, scratch, out))
     }
 
     /// Map_T into `out` (as [`Estimator::fused_map`]) and, in the same pass over the beliefs,
-    /// P_i(c) of every obstacle id into `occupancy[id - 1]` (l fields, as
-    /// [`Estimator::occupancy`] gives them, uniform for an undetected id): what a node that
-    /// publishes the map and every obstacle's occupancy needs, reading each belief once. Split
-    /// across the cores (the same values) when the detected obstacles' fields hold at least
-    /// 20 times [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
-    pub fn fused_map_and_occupancy(&self, out: &mut Vec<f64>, occupancy: &mut Vec<Vec<f64>>) {
+    /// P_i(c) of every obstacle id into `occupancy` (as [`Estimator::occupancy`] gives them; the
+    /// undetected ids share one P_u(c)): what a node that publishes the map and every
+    /// obstacle's occupancy needs, reading each belief once. Split across the cores (the same
+    /// values) when the detected obstacles' fields hold at least 20 times
+    /// [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
+    pub fn fused_map_and_occupancy(&self, out: &mut Vec<f64>, occupancy: &mut Occupancies) {
         let grid = &self.config.grid;
         // A fused cell costs about what a cheap phase's does: a sum over its heading layers and
         // a write of each obstacle's field.
@@ -1265,7 +1265,8 @@ impl Estimator {
                 .parallel_min_cells
                 .saturating_mul(CHEAP_PHASE_FACTOR),
         );
-        self.map_scratch.with(|scratch, undetected_share| {
+        let own = &mut occupancy.own;
+        self.map_scratch.with(|scratch| {
             map::fused_map_and_occupancy(
                 grid,
                 self.tracks.iter().map(|t| &t.belief),
@@ -1273,25 +1274,28 @@ impl Estimator {
                 self.footprint.as_ref(),
                 scratch,
                 out,
-                occupancy,
+                own,
                 parallel,
-            );
-            // Track j's field is at j; ids ascend with j and id - 1 >= j, so moving from the
-            // last down never overwrites a field still to be moved.
-            let l = self.config.obstacle_count;
-            occupancy.resize_with(l, Vec::new);
-            for (j, track) in self.tracks.iter().enumerate().rev() {
-                occupancy.swap(j, track.id - 1);
-            }
-            let share = undetected_share
-                .get_or_insert_with(|| map::undetected_occupancy(grid, self.footprint.as_ref()));
-            for id in 1..=l {
-                if self.track(id).is_none() {
-                    let field = &mut occupancy[id - 1];
-                    field.clear();
-                    field.extend_from_slice(share);
-                }
-            }
+            )
+        });
+        // Track j's field is at j; ids ascend with j and id - 1 >= j, so moving from the last
+        // down never overwrites a field still to be moved.
+        let l = self.config.obstacle_count;
+        own.resize_with(l, Vec::new);
+        let detected = &mut occupancy.detected;
+        detected.clear();
+        detected.resize(l, false);
+        for (j, track) in self.tracks.iter().enumerate().rev() {
+            own.swap(j, track.id - 1);
+            detected[track.id - 1] = true;
+        }
+        occupancy.undetected = Arc::clone(self.undetected_occupancy());
+    }
+
+    /// P_u(c) of an undetected obstacle, computed on first need.
+    fn undetected_occupancy(&self) -> &Arc<[f64]> {
+        self.undetected_occupancy.get_or_init(|| {
+            map::undetected_occupancy(&self.config.grid, self.footprint.as_ref()).into()
         })
     }
 
@@ -1308,7 +1312,7 @@ impl Estimator {
             Some(track) => {
                 map::occupancy(&self.config.grid, &track.belief, self.footprint.as_ref())
             }
-            None => map::undetected_occupancy(&self.config.grid, self.footprint.as_ref()),
+            None => self.undetected_occupancy().to_vec(),
         }
     }
 }
@@ -1604,6 +1608,45 @@ mod tests {
         };
         assert!(est.set_tuning(wrong).is_err());
         assert_eq!(est.tuning(), EstimatorTuning::default());
+    }
+
+    /// The map pass gives each detected id its own field and every undetected id the one
+    /// shared P_u(c), each equal to `occupancy(id)`; a buffer reused from a call with other
+    /// tracks holds nothing stale.
+    #[test]
+    fn occupancies_hold_every_id_and_share_the_undetected_field() {
+        // A belief uniform over a 4 x 4 corner of the field: P_i(c) unlike P_u(c).
+        let corner = Grid::new(4.0, 4.0, 0.0, 0.0, 1.0, 36).unwrap();
+        let fresh = |id| Track {
+            id,
+            belief: Belief::uniform(&corner, 2.0),
+            confirmed: true,
+        };
+        let mut occupancy = Occupancies::new();
+        let mut map = Vec::new();
+        for ids in [vec![2, 5], vec![1, 5, 8], vec![]] {
+            let tracks = ids.iter().map(|&id| fresh(id)).collect();
+            let est = Estimator::with_tracks(EstimatorConfig::paper(), 2.0, tracks).unwrap();
+            est.fused_map_and_occupancy(&mut map, &mut occupancy);
+            assert_eq!(occupancy.len(), 8);
+            for id in 1..=8 {
+                assert_eq!(
+                    occupancy.of(id),
+                    est.occupancy(id),
+                    "obstacle {id} of {ids:?}"
+                );
+                assert_eq!(occupancy.is_undetected(id), !ids.contains(&id));
+            }
+            let shared: Vec<*const f64> = (1..=8)
+                .filter(|&id| occupancy.is_undetected(id))
+                .map(|id| occupancy.of(id).as_ptr())
+                .collect();
+            assert!(
+                shared.windows(2).all(|w| w[0] == w[1]),
+                "one P_u(c) for all"
+            );
+            assert_eq!(occupancy.iter().count(), 8);
+        }
     }
 
     #[test]

@@ -11,6 +11,8 @@
 //!
 //! with P_i(c) = cell_area/|R| (or its footprint's share) for each of the undetected obstacles.
 
+use std::sync::Arc;
+
 use rayon::prelude::*;
 
 use crate::belief::{spread_blocks, Belief};
@@ -174,6 +176,62 @@ pub fn undetected_occupancy(grid: &Grid, footprint: Option<&Footprint>) -> Vec<f
         }
     }
     out
+}
+
+/// P_i(c) of every obstacle id 1..=l over the field, `[iy][ix]`, as
+/// [`crate::Estimator::fused_map_and_occupancy`] leaves them: each detected obstacle's own
+/// field, and one P_u(c) shared by the undetected ones instead of a copy each (at 400 x 400
+/// cells with 32 obstacles undetected the copies were 41 MB a call).
+#[derive(Debug, Clone, Default)]
+pub struct Occupancies {
+    /// By id - 1: a detected obstacle's field (buffers kept for reuse while undetected).
+    pub(crate) own: Vec<Vec<f64>>,
+    /// By id - 1: whether `own` holds the obstacle's field.
+    pub(crate) detected: Vec<bool>,
+    /// P_u(c) of an undetected obstacle.
+    pub(crate) undetected: Arc<[f64]>,
+}
+
+impl Occupancies {
+    /// None yet; the estimator fills them.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The number of obstacle ids held (l once filled).
+    pub fn len(&self) -> usize {
+        self.detected.len()
+    }
+
+    /// Whether no id is held.
+    pub fn is_empty(&self) -> bool {
+        self.detected.is_empty()
+    }
+
+    /// P_i(c) of obstacle `id`. Panics unless 1 <= id <= [`Occupancies::len`].
+    pub fn of(&self, id: usize) -> &[f64] {
+        assert!(
+            (1..=self.len()).contains(&id),
+            "Obstacle id {id} is not in 1..={}",
+            self.len()
+        );
+        if self.detected[id - 1] {
+            &self.own[id - 1]
+        } else {
+            &self.undetected
+        }
+    }
+
+    /// Whether obstacle `id`'s field is the undetected obstacles' shared P_u(c). Panics unless
+    /// 1 <= id <= [`Occupancies::len`].
+    pub fn is_undetected(&self, id: usize) -> bool {
+        !self.detected[id - 1]
+    }
+
+    /// Every id's field, in id order.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = &[f64]> + Clone + '_ {
+        (0..self.len()).map(|i| self.of(i + 1))
+    }
 }
 
 /// Reusable buffers for [`fused_map_with`], [`fused_map_and_occupancy`] and [`occupancy_with`],

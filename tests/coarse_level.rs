@@ -12,6 +12,7 @@ use probmap::association::{score, AssociationSpace};
 use probmap::belief::coarsen_mass;
 use probmap::estimator::{EstimatorTuning, Track};
 use probmap::grid::{Level, Window};
+use probmap::map::Occupancies;
 use probmap::sensor::{coverage, negative_update, posterior_from_uniform, Detection, SensorParams};
 use probmap::sim::{Sim, SimConfig};
 use probmap::{Belief, DecisionKind, Estimator, EstimatorConfig, Grid, Pose2, Scan};
@@ -436,15 +437,16 @@ fn the_map_of_coarse_beliefs_is_a_probability_and_one_pass_gives_every_occupancy
         .map(|t| t.belief.level().is_fine())
         .collect();
     assert_eq!(levels, [false, true]);
-    let (mut map, mut again, mut occupancy) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut map, mut again) = (Vec::new(), Vec::new());
+    let mut occupancy = Occupancies::new();
     est.fused_map(&mut map);
     est.fused_map_and_occupancy(&mut again, &mut occupancy);
     assert_eq!(map.len(), config.grid.cells_xy());
     assert!(map.iter().all(|p| (0.0..=1.0).contains(p)));
     assert_eq!(map, again);
     assert_eq!(occupancy.len(), config.obstacle_count);
-    for (id, p) in (1..=config.obstacle_count).zip(&occupancy) {
-        assert_eq!(*p, est.occupancy(id), "obstacle {id}");
+    for (id, p) in (1..=config.obstacle_count).zip(occupancy.iter()) {
+        assert_eq!(p, est.occupancy(id), "obstacle {id}");
     }
     // Without a footprint, a coarse belief's occupancy is its mass, spread evenly per block.
     let plain = EstimatorConfig {

@@ -18,6 +18,7 @@ use std::f64::consts::TAU;
 
 use probmap::belief::Belief;
 use probmap::estimator::{EstimatorTuning, Track};
+use probmap::map::Occupancies;
 use probmap::sensor::{coverage, posterior_from_uniform, Detection, SensorParams};
 use probmap::{Estimator, EstimatorConfig, Grid, Pose2, Scan};
 use rand::rngs::StdRng;
@@ -251,7 +252,7 @@ impl Scene {
     pub fn fuse_and_occupancy(
         estimator: &Estimator,
         out: &mut Vec<f64>,
-        occupancy: &mut Vec<Vec<f64>>,
+        occupancy: &mut Occupancies,
     ) {
         estimator.fused_map_and_occupancy(out, occupancy);
     }
@@ -357,7 +358,11 @@ impl Messages {
     /// `beliefs/obstacle_<i>` and `beliefs_raw` of every obstacle's P_i(c) (`occupancy`, by id),
     /// filled and encoded as the node does with its default parameters (the fills across the
     /// cores as [`Messages::on`] says); returns the bytes' length.
-    pub fn encode_beliefs(&mut self, grid: &Grid, occupancy: &[Vec<f64>]) -> usize {
+    pub fn encode_beliefs<F: AsRef<[f64]> + Sync>(
+        &mut self,
+        grid: &Grid,
+        occupancy: &[F],
+    ) -> usize {
         use probmap::ros::{convert, msg};
         let stamp = msg::Time::default();
         let min_cells = self.fill_min_cells;

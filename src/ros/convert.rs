@@ -260,17 +260,17 @@ pub const PARALLEL_FILL_MIN_CELLS: usize = 250_000;
 /// grid `grids[id - 1]`, each as [`fill_occupancy_grid`] writes it. The obstacles are
 /// independent, so with at least `parallel_min_cells` cells in all (normally
 /// [`PARALLEL_FILL_MIN_CELLS`]) they are filled across the cores: the same bytes either way.
-pub fn fill_belief_grids(
+pub fn fill_belief_grids<F: AsRef<[f64]> + Sync>(
     grid: &Grid,
-    occupancy: &[Vec<f64>],
+    occupancy: &[F],
     stamp: Time,
     frame_id: &str,
     grids: &mut [&mut OccupancyGrid],
     parallel_min_cells: usize,
 ) {
     assert_eq!(occupancy.len(), grids.len(), "one grid per obstacle");
-    let fill = |(p, out): (&Vec<f64>, &mut &mut OccupancyGrid)| {
-        fill_occupancy_grid(grid, p, stamp, frame_id, out)
+    let fill = |(p, out): (&F, &mut &mut OccupancyGrid)| {
+        fill_occupancy_grid(grid, p.as_ref(), stamp, frame_id, out)
     };
     if worth_splitting(occupancy.len() * grid.cells_xy(), parallel_min_cells) {
         occupancy.par_iter().zip(grids).for_each(fill);
@@ -282,15 +282,15 @@ pub fn fill_belief_grids(
 /// Writes every obstacle's P_i(c) (`occupancy[id - 1]`, `[iy][ix]`) at full (f32) precision as
 /// `beliefs_raw`: dims [`beliefs_layout_dims`], `data[(id - 1) * ny * nx + iy * nx + ix]`. Split
 /// across the cores as [`fill_belief_grids`], with the same bytes either way.
-pub fn fill_beliefs_raw(
+pub fn fill_beliefs_raw<F: AsRef<[f64]> + Sync>(
     grid: &Grid,
-    occupancy: &[Vec<f64>],
+    occupancy: &[F],
     out: &mut Float32MultiArray,
     parallel_min_cells: usize,
 ) {
     let cells = grid.cells_xy();
     assert!(
-        occupancy.iter().all(|p| p.len() == cells),
+        occupancy.iter().all(|p| p.as_ref().len() == cells),
         "values do not cover the field"
     );
     set_dims(out, &beliefs_layout_dims(grid, occupancy.len()));
@@ -299,8 +299,10 @@ pub fn fill_beliefs_raw(
     let total = occupancy.len() * cells;
     out.data.truncate(total);
     out.data.resize(total, 0.0);
-    let fill = |(to, p): (&mut [f32], &Vec<f64>)| {
-        to.iter_mut().zip(p).for_each(|(t, &p)| *t = p as f32);
+    let fill = |(to, p): (&mut [f32], &F)| {
+        to.iter_mut()
+            .zip(p.as_ref())
+            .for_each(|(t, &p)| *t = p as f32);
     };
     if worth_splitting(total, parallel_min_cells) {
         out.data.par_chunks_mut(cells).zip(occupancy).for_each(fill);

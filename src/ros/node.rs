@@ -47,6 +47,7 @@ use tokio::signal::unix::{signal, SignalKind};
 
 use crate::error::{ConfigError, ScanError};
 use crate::estimator::{Decision, DecisionKind, Estimator, Scan};
+use crate::map::Occupancies;
 use crate::ros::clock::{
     secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase, NANOS_PER_SEC,
 };
@@ -439,7 +440,7 @@ struct Probmap {
     health: Health,
     map_buf: Vec<f64>,
     /// P_i(c) of every obstacle id, at id - 1, reused from step to step.
-    occupancy_buf: Vec<Vec<f64>>,
+    occupancy_buf: Occupancies,
     threshold: f64,
     health_name: String,
 }
@@ -459,7 +460,7 @@ impl Probmap {
                 + POSE_HISTORY_MARGIN;
         Probmap {
             map_buf: Vec::with_capacity(grid.cells_xy()),
-            occupancy_buf: Vec::new(),
+            occupancy_buf: Occupancies::new(),
             threshold: settings.estimator.association_space.threshold(grid),
             estimator,
             timebase: TimeBase { epoch: 0 },
@@ -862,6 +863,7 @@ impl Probmap {
         if per_obstacle {
             // Every fill first (across the cores when large), then the writes in id order.
             let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
+            let fields: Vec<&[f64]> = self.occupancy_buf.iter().collect();
             if !self.outputs.beliefs.is_empty() {
                 let mut grids: Vec<&mut OccupancyGrid> = self
                     .outputs
@@ -871,7 +873,7 @@ impl Probmap {
                     .collect();
                 convert::fill_belief_grids(
                     grid,
-                    &self.occupancy_buf,
+                    &fields,
                     stamp,
                     &s.frame_id,
                     &mut grids,
@@ -882,7 +884,7 @@ impl Probmap {
                 failed = failed.or(Self::publish(&mut self.counters, out).err());
             }
             if let Some(raw) = &mut self.outputs.beliefs_raw {
-                convert::fill_beliefs_raw(grid, &self.occupancy_buf, raw.msg_mut(), min_cells);
+                convert::fill_beliefs_raw(grid, &fields, raw.msg_mut(), min_cells);
                 failed = failed.or(Self::publish(&mut self.counters, raw).err());
             }
         }
