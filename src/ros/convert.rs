@@ -158,8 +158,7 @@ pub fn fill_occupancy_grid(
         grid.cells_xy(),
         "values do not cover the field"
     );
-    set_header(&mut out.header, stamp, frame_id);
-    out.info.map_load_time = stamp;
+    restamp_occupancy_grid(out, stamp, frame_id);
     out.info.resolution = grid.resolution as f32;
     out.info.width = grid.nx as u32;
     out.info.height = grid.ny as u32;
@@ -244,6 +243,13 @@ pub fn fill_map_raw(grid: &Grid, values: &[f64], out: &mut Float32MultiArray) {
     );
     set_layout(out, &map_layout_dims(grid));
     out.data.extend(values.iter().map(|&p| p as f32));
+}
+
+/// Stamps a grid [`fill_occupancy_grid`] wrote, its values kept: the header and the map's load
+/// time, as that would write them.
+pub fn restamp_occupancy_grid(out: &mut OccupancyGrid, stamp: Time, frame_id: &str) {
+    set_header(&mut out.header, stamp, frame_id);
+    out.info.map_load_time = stamp;
 }
 
 /// Cells of all obstacles' fields together (l x nx x ny) from which [`fill_belief_grids`] and

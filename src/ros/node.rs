@@ -441,6 +441,9 @@ struct Probmap {
     map_buf: Vec<f64>,
     /// P_i(c) of every obstacle id, at id - 1, reused from step to step.
     occupancy_buf: Occupancies,
+    /// By id - 1: whether the obstacle's belief grid already holds the undetected obstacles'
+    /// P_u(c), which does not change, so that while it stays undetected only its stamp is new.
+    grid_holds_undetected: Vec<bool>,
     threshold: f64,
     health_name: String,
 }
@@ -461,6 +464,7 @@ impl Probmap {
         Probmap {
             map_buf: Vec::with_capacity(grid.cells_xy()),
             occupancy_buf: Occupancies::new(),
+            grid_holds_undetected: Vec::new(),
             threshold: settings.estimator.association_space.threshold(grid),
             estimator,
             timebase: TimeBase { epoch: 0 },
@@ -865,15 +869,23 @@ impl Probmap {
             let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
             let fields: Vec<&[f64]> = self.occupancy_buf.iter().collect();
             if !self.outputs.beliefs.is_empty() {
-                let mut grids: Vec<&mut OccupancyGrid> = self
-                    .outputs
-                    .beliefs
-                    .iter_mut()
-                    .map(Output::msg_mut)
-                    .collect();
+                let occupancy = &self.occupancy_buf;
+                let holds = &mut self.grid_holds_undetected;
+                holds.resize(self.outputs.beliefs.len(), false);
+                let (mut changed, mut grids) = (Vec::new(), Vec::new());
+                for (id, (out, holds)) in (1..).zip(self.outputs.beliefs.iter_mut().zip(holds)) {
+                    let undetected = occupancy.is_undetected(id);
+                    if undetected && *holds {
+                        convert::restamp_occupancy_grid(out.msg_mut(), stamp, &s.frame_id);
+                    } else {
+                        changed.push(occupancy.of(id));
+                        grids.push(out.msg_mut());
+                    }
+                    *holds = undetected;
+                }
                 convert::fill_belief_grids(
                     grid,
-                    &fields,
+                    &changed,
                     stamp,
                     &s.frame_id,
                     &mut grids,
@@ -1404,22 +1416,30 @@ mod tests {
         let mut waiting = Waiting::default();
         node.on_pose(pose(49.9));
         node.on_clock(clock(50.0), &mut waiting);
-        node.on_scan(scan(50.0));
-        node.on_clock(clock(51.0), &mut waiting);
-        assert_eq!(node.estimator.tracks().len(), 1);
-        let grid = &node.settings.estimator.grid;
-        let stamp = node.timebase.to_stamp(node.estimator.time());
-        let mut raw = Vec::new();
-        for (id, out) in (1..=l).zip(&node.outputs.beliefs) {
-            let p = node.estimator.occupancy(id);
-            let mut expected = OccupancyGrid::default();
-            convert::fill_occupancy_grid(grid, &p, stamp, &node.settings.frame_id, &mut expected);
-            assert_eq!(*out.msg, expected, "obstacle {id}");
-            raw.extend(p.iter().map(|&p| p as f32));
+        // Before, at and after the first detection: an undetected obstacle's grid is written
+        // once and restamped after, a detected one's rewritten every tick.
+        for (t, tracked) in [(51.0, 0), (52.0, 0), (53.0, 1), (54.0, 1)] {
+            if t == 53.0 {
+                node.on_pose(pose(52.9));
+                node.on_scan(scan(53.0));
+            }
+            node.on_clock(clock(t), &mut waiting);
+            assert_eq!(node.estimator.tracks().len(), tracked);
+            let grid = &node.settings.estimator.grid;
+            let stamp = node.timebase.to_stamp(node.estimator.time());
+            let mut raw = Vec::new();
+            for (id, out) in (1..=l).zip(&node.outputs.beliefs) {
+                let p = node.estimator.occupancy(id);
+                let mut expected = OccupancyGrid::default();
+                let frame = &node.settings.frame_id;
+                convert::fill_occupancy_grid(grid, &p, stamp, frame, &mut expected);
+                assert_eq!(*out.msg, expected, "obstacle {id} at {t} s");
+                raw.extend(p.iter().map(|&p| p as f32));
+            }
+            let published = &node.outputs.beliefs_raw.as_ref().unwrap().msg;
+            assert_eq!(published.data, raw);
+            assert_eq!(published.layout.dim[0].size as usize, l);
         }
-        let published = &node.outputs.beliefs_raw.as_ref().unwrap().msg;
-        assert_eq!(published.data, raw);
-        assert_eq!(published.layout.dim[0].size as usize, l);
     }
 
     /// The `coarse.*` parameters are the tuning the node's estimator runs with.
