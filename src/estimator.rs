@@ -1265,7 +1265,6 @@ impl Estimator {
                 .parallel_min_cells
                 .saturating_mul(CHEAP_PHASE_FACTOR),
         );
-        let own = &mut occupancy.own;
         self.map_scratch.with(|scratch| {
             map::fused_map_and_occupancy(
                 grid,
@@ -1274,20 +1273,15 @@ impl Estimator {
                 self.footprint.as_ref(),
                 scratch,
                 out,
-                own,
+                &mut occupancy.by_track,
                 parallel,
             )
         });
-        // Track j's field is at j; ids ascend with j and id - 1 >= j, so moving from the last
-        // down never overwrites a field still to be moved.
-        let l = self.config.obstacle_count;
-        own.resize_with(l, Vec::new);
-        let detected = &mut occupancy.detected;
-        detected.clear();
-        detected.resize(l, false);
-        for (j, track) in self.tracks.iter().enumerate().rev() {
-            own.swap(j, track.id - 1);
-            detected[track.id - 1] = true;
+        let slot = &mut occupancy.slot;
+        slot.clear();
+        slot.resize(self.config.obstacle_count, None);
+        for (j, track) in self.tracks.iter().enumerate() {
+            slot[track.id - 1] = Some(j);
         }
         occupancy.undetected = Arc::clone(self.undetected_occupancy());
     }

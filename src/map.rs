@@ -184,10 +184,11 @@ pub fn undetected_occupancy(grid: &Grid, footprint: Option<&Footprint>) -> Vec<f
 /// cells with 32 obstacles undetected the copies were 41 MB a call).
 #[derive(Debug, Clone, Default)]
 pub struct Occupancies {
-    /// By id - 1: a detected obstacle's field (buffers kept for reuse while undetected).
-    pub(crate) own: Vec<Vec<f64>>,
-    /// By id - 1: whether `own` holds the obstacle's field.
-    pub(crate) detected: Vec<bool>,
+    /// The detected obstacles' fields, in the order of the estimator's tracks (the order the
+    /// map pass writes them in, so their buffers are reused from call to call).
+    pub(crate) by_track: Vec<Vec<f64>>,
+    /// By id - 1: the obstacle's index in `by_track`, `None` while it is undetected.
+    pub(crate) slot: Vec<Option<usize>>,
     /// P_u(c) of an undetected obstacle.
     pub(crate) undetected: Arc<[f64]>,
 }
@@ -200,37 +201,40 @@ impl Occupancies {
 
     /// The number of obstacle ids held (l once filled).
     pub fn len(&self) -> usize {
-        self.detected.len()
+        self.slot.len()
     }
 
     /// Whether no id is held.
     pub fn is_empty(&self) -> bool {
-        self.detected.is_empty()
+        self.slot.is_empty()
     }
 
     /// P_i(c) of obstacle `id`. Panics unless 1 <= id <= [`Occupancies::len`].
     pub fn of(&self, id: usize) -> &[f64] {
-        assert!(
-            (1..=self.len()).contains(&id),
-            "Obstacle id {id} is not in 1..={}",
-            self.len()
-        );
-        if self.detected[id - 1] {
-            &self.own[id - 1]
-        } else {
-            &self.undetected
+        match self.slot_of(id) {
+            Some(j) => &self.by_track[j],
+            None => &self.undetected,
         }
     }
 
     /// Whether obstacle `id`'s field is the undetected obstacles' shared P_u(c). Panics unless
     /// 1 <= id <= [`Occupancies::len`].
     pub fn is_undetected(&self, id: usize) -> bool {
-        !self.detected[id - 1]
+        self.slot_of(id).is_none()
     }
 
     /// Every id's field, in id order.
     pub fn iter(&self) -> impl ExactSizeIterator<Item = &[f64]> + Clone + '_ {
         (0..self.len()).map(|i| self.of(i + 1))
+    }
+
+    fn slot_of(&self, id: usize) -> Option<usize> {
+        assert!(
+            (1..=self.len()).contains(&id),
+            "Obstacle id {id} is not in 1..={}",
+            self.len()
+        );
+        self.slot[id - 1]
     }
 }
 

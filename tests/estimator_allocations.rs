@@ -10,7 +10,9 @@
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
 //!   negative information), each counted here on a copy of the state: any allocation the
 //!   estimator adds of its own fails the test. Scans with 0, 1 and 3 detections along a
-//!   simulated mission, matched and forced, after a first pass that sizes the buffers.
+//!   simulated mission, matched and forced, after a first pass that sizes the buffers;
+//! - the map pass with every obstacle's P_i(c) (`fused_map_and_occupancy`) allocates nothing
+//!   once its buffers have grown, whichever ids are detected.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -19,6 +21,7 @@ use std::f64::consts::TAU;
 
 use probmap::association::{associate, score, AssociationSpace};
 use probmap::estimator::{EstimatorTuning, Track};
+use probmap::map::Occupancies;
 use probmap::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
 };
@@ -259,4 +262,19 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             "{seen} detections, {several} in threes"
         );
     }
+    // The map pass with every obstacle's P_i(c), as the node asks for it, with ids that are
+    // not 1..n (2, 5 and 7 detected): nothing once its buffers have grown. (Serial, as at the
+    // paper's scale; the split across the cores, from a million cells of the detected
+    // obstacles' fields by default, allocates its per-worker buffers each call.)
+    let some: Vec<Track> = steady
+        .tracks()
+        .iter()
+        .filter(|t| [2, 5, 7].contains(&t.id))
+        .cloned()
+        .collect();
+    let est = Estimator::with_tracks(steady.config().clone(), steady.time(), some).unwrap();
+    let (mut map, mut occupancy) = (Vec::new(), Occupancies::new());
+    est.fused_map_and_occupancy(&mut map, &mut occupancy);
+    let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut map, &mut occupancy));
+    assert_eq!(n, 0, "fused_map_and_occupancy allocated");
 }
