@@ -867,7 +867,6 @@ impl Probmap {
         if per_obstacle {
             // Every fill first (across the cores when large), then the writes in id order.
             let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
-            let fields: Vec<&[f64]> = self.occupancy_buf.iter().collect();
             if !self.outputs.beliefs.is_empty() {
                 let occupancy = &self.occupancy_buf;
                 let holds = &mut self.grid_holds_undetected;
@@ -896,6 +895,7 @@ impl Probmap {
                 failed = failed.or(Self::publish(&mut self.counters, out).err());
             }
             if let Some(raw) = &mut self.outputs.beliefs_raw {
+                let fields: Vec<&[f64]> = self.occupancy_buf.iter().collect();
                 convert::fill_beliefs_raw(grid, &fields, raw.msg_mut(), min_cells);
                 failed = failed.or(Self::publish(&mut self.counters, raw).err());
             }
