@@ -4,7 +4,7 @@
 # Maps are 160 000 cells (beliefs_raw 4 x 160 000 floats = 2.6 MB): subscribe with
 # config/fastdds_large_messages.xml, see its comment. Use:
 #   ros2 run probmap probmap_node --ros-args --params-file config/indoor.yaml
-# Parameters left out keep their defaults (INTERFACE.md).
+# Parameters left out keep their defaults (docs/INTERFACE.md).
 probmap:
   ros__parameters:
     frame_id: map
@@ -47,7 +47,7 @@ probmap:
       raw: true
       belief_grids: true
 
-    # The coarse level (an addition beyond INTERFACE.md), here at its defaults: a person unseen
+    # The coarse level (an addition beyond docs/INTERFACE.md), here at its defaults: a person unseen
     # long enough to spread 2 m (standard deviation) is held on 1 m cells (10 x 10 of these) with
     # all 24 heading bins (fewer than 36, so none are pooled); the published maps stay at 0.1 m.
     # cell: 0.0 keeps every belief at 0.1 m (exact, and slower once people are lost).

@@ -1,5 +1,5 @@
 # probmap: the paper's RoboFlag simulation (Jun & D'Andrea, section 5.1).
-# Every value here is the node's default (INTERFACE.md, and for coarse.* an addition beyond it);
+# Every value here is the node's default (docs/INTERFACE.md, and for coarse.* an addition beyond it);
 # the file lists every parameter so that it can be copied and edited. Use:
 #   ros2 run probmap probmap_node --ros-args --params-file config/roboflag.yaml
 # `/**` applies to the node whatever its name or namespace (-r __node:=..., -r __ns:=...).
@@ -53,7 +53,7 @@
       raw: true                # probability_map_raw and beliefs_raw (Float32MultiArray)
       belief_grids: true       # beliefs/obstacle_<i> (one OccupancyGrid per obstacle)
 
-    # The coarse level spread beliefs are held at (an addition beyond INTERFACE.md). On this
+    # The coarse level spread beliefs are held at (an addition beyond docs/INTERFACE.md). On this
     # field of 1 m cells it does nothing: a coarse cell must be at least two field cells.
     coarse:
       cell: 1.0                # m, coarse cell side (0 = no coarse level)

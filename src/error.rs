@@ -8,7 +8,7 @@ pub enum ConfigError {
     /// A number that must be finite is NaN or infinite.
     #[error("Parameter {name} must be finite, got {value}")]
     NotFinite {
-        /// Parameter name, as in INTERFACE.md.
+        /// Parameter name, as in docs/INTERFACE.md.
         name: &'static str,
         /// The value given.
         value: f64,
@@ -16,7 +16,7 @@ pub enum ConfigError {
     /// A number that must be positive is zero or negative.
     #[error("Parameter {name} must be positive, got {value}")]
     NotPositive {
-        /// Parameter name, as in INTERFACE.md.
+        /// Parameter name, as in docs/INTERFACE.md.
         name: &'static str,
         /// The value given.
         value: f64,
@@ -24,7 +24,7 @@ pub enum ConfigError {
     /// A number outside its declared range.
     #[error("Parameter {name} = {value} is outside [{min}, {max}]")]
     OutOfRange {
-        /// Parameter name, as in INTERFACE.md.
+        /// Parameter name, as in docs/INTERFACE.md.
         name: &'static str,
         /// The value given.
         value: f64,
@@ -36,7 +36,7 @@ pub enum ConfigError {
     /// A field extent that the cells do not tile.
     #[error("Parameter {name} = {extent} is not a whole multiple of resolution {resolution}")]
     NotMultipleOfResolution {
-        /// Parameter name, as in INTERFACE.md.
+        /// Parameter name, as in docs/INTERFACE.md.
         name: &'static str,
         /// The extent given (m).
         extent: f64,
@@ -46,7 +46,7 @@ pub enum ConfigError {
     /// Any other inconsistency, explained.
     #[error("Parameter {name}: {reason}")]
     Invalid {
-        /// Parameter name, as in INTERFACE.md.
+        /// Parameter name, as in docs/INTERFACE.md.
         name: &'static str,
         /// What is wrong with it.
         reason: String,

@@ -1,7 +1,7 @@
 //! The estimator: the detected set D and its beliefs, their time, prediction to a stamp, and
 //! scans applied through association and the measurement update.
 //!
-//! One scan, in order (MODEL.md "Association", "Time"):
+//! One scan, in order (docs/MODEL.md "Association", "Time"):
 //! 1. the scan is refused whole, the state untouched, when its stamp or the vehicle pose is not
 //!    finite, or when it is older than the beliefs by more than `max_scan_age`;
 //! 2. the beliefs are predicted to the stamp when the scan is newer than they are. A late scan
@@ -19,7 +19,7 @@
 //! 6. with `negative_information`, every obstacle in D not detected in the scan has its mass in
 //!    the cone lowered by the factor (1 - P_d * coverage).
 //!
-//! Prediction, one step of at most dt (MODEL.md "Time"), for every belief of D: the motion
+//! Prediction, one step of at most dt (docs/MODEL.md "Time"), for every belief of D: the motion
 //! model's step (eq. 2), then the belief's support is trimmed: edge rows and columns of its
 //! window are dropped, lightest first, while the mass dropped in the step stays at most
 //! [`EstimatorTuning::support_epsilon`] (1e-12 by default); the belief is renormalised and the
@@ -246,7 +246,7 @@ impl EstimatorConfig {
         }
     }
 
-    /// Checks every number, naming the parameter of INTERFACE.md that is wrong. The grid is
+    /// Checks every number, naming the parameter of docs/INTERFACE.md that is wrong. The grid is
     /// checked again here because its fields are public and may not have come from
     /// [`Grid::new`]; the motion parameters are checked by [`motion::build`].
     pub fn validate(&self) -> Result<(), ConfigError> {

@@ -1,7 +1,7 @@
 //! Prediction (eq. 2): the a-priori motion model and the Chapman-Kolmogorov step on the grid.
 //!
 //! Two models implement [`MotionModel`]:
-//! - [`RoboFlagModel`], the paper's obstacles (section 5.1) as MODEL.md reads them: keep the
+//! - [`RoboFlagModel`], the paper's obstacles (section 5.1) as docs/MODEL.md reads them: keep the
 //!   heading with probability exp(-lambda*tau), else switch at a time inside the step and take a
 //!   new heading from h(theta | x, y), the direction to a target uniform over R;
 //! - [`ConstantVelocityModel`], constant speed along a heading that random-walks.
@@ -15,12 +15,12 @@
 //! sub-steps: every remap adds some numerical diffusion, so each leg is one remap.
 //!
 //! How close the result is to the true RoboFlag dynamics (10^6 particles with targets, total
-//! variation of the (x, y) marginal after the detection of MODEL.md, `tests/prediction_accuracy.rs`):
+//! variation of the (x, y) marginal after the detection of docs/MODEL.md, `tests/prediction_accuracy.rs`):
 //!
 //! | horizon (s)                                | 0.5   | 1.0   | 1.5   | 3     | 5     | 10    |
 //! |--------------------------------------------|-------|-------|-------|-------|-------|-------|
-//! | MODEL.md's target                          | 0.17  | 0.15  | 0.13  | 0.07  | 0.07  | 0.07  |
-//! | bilinear shift, E[s \| s < tau] (MODEL.md)  | 0.167 | 0.142 | 0.118 | 0.063 | 0.052 | 0.050 |
+//! | docs/MODEL.md's target                          | 0.17  | 0.15  | 0.13  | 0.07  | 0.07  | 0.07  |
+//! | bilinear shift, E[s \| s < tau] (docs/MODEL.md)  | 0.167 | 0.142 | 0.118 | 0.063 | 0.052 | 0.050 |
 //! | limited linear shift, E[s \| s < tau]       | 0.166 | 0.114 | 0.087 | 0.046 | 0.040 | 0.039 |
 //! | PPM shift, E[s \| s < tau] (default)        | 0.116 | 0.082 | 0.068 | 0.042 | 0.040 | 0.038 |
 //! | PPM shift, [`SwitchTiming::Refined`] (2)   | 0.105 | 0.072 | 0.059 | 0.021 | 0.017 | 0.019 |
@@ -164,7 +164,7 @@ pub enum ShiftScheme {
 /// How the switch times inside a step are modelled (the grid does not carry them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SwitchTiming {
-    /// MODEL.md's rule: all switching mass, p_s = 1 - exp(-lambda*tau), switches once, at
+    /// docs/MODEL.md's rule: all switching mass, p_s = 1 - exp(-lambda*tau), switches once, at
     /// s = E[s | s < tau] ([`mean_switch_time`]).
     Mean,
     /// Closer to the Poisson process: the mass that jumps exactly once,
@@ -187,7 +187,7 @@ struct SwitchPath {
     count: usize,
 }
 
-/// The RoboFlag obstacle (paper section 5.1) without its target, as MODEL.md reads it.
+/// The RoboFlag obstacle (paper section 5.1) without its target, as docs/MODEL.md reads it.
 ///
 /// One step of tau seconds (eq. 2): with p_s = 1 - exp(-lambda*tau),
 /// - mass 1 - p_s keeps its heading theta and moves speed*tau along it;

@@ -81,7 +81,7 @@ impl Default for SensorParams {
 
 impl SensorParams {
     /// Checks every number (finite, positive, P_d in (0, 1], angle in (0, 2*pi]); the error
-    /// names the parameter as INTERFACE.md does (`sensor.range`, ...).
+    /// names the parameter as docs/INTERFACE.md does (`sensor.range`, ...).
     pub fn validate(&self) -> Result<(), ConfigError> {
         let all = [
             ("sensor.range", self.range),

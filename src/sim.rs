@@ -1,7 +1,7 @@
 //! A seeded RoboFlag world (paper section 5.1) with a vehicle and its cone sensor, giving scans
 //! with ground-truth identities for tests and benchmarks.
 //!
-//! The world, as the paper describes it and as MODEL.md reads it:
+//! The world, as the paper describes it and as docs/MODEL.md reads it:
 //! - l obstacles start uniformly over R, each with a target drawn uniformly over R;
 //! - each heads straight for its target at `speed` and stops on reaching it;
 //! - each obstacle has its own Poisson process of rate `switch_rate` per second; at its jumps a

@@ -203,7 +203,7 @@ fn fine_paper() -> EstimatorConfig {
     }
 }
 
-/// An estimator holding one fresh detection at MODEL.md's point, the level on or off.
+/// An estimator holding one fresh detection at docs/MODEL.md's point, the level on or off.
 fn detected(config: &EstimatorConfig, coarse: Option<f64>) -> Estimator {
     let grid = &config.grid;
     let wide = SensorParams {

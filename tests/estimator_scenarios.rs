@@ -1,6 +1,6 @@
 //! Test idea: drive the whole estimator (prediction, association, measurement and negative
 //! updates, the map) through scripted scans with exact detections on the paper's field, and check
-//! what the paper and MODEL.md say must hold: every belief keeps mass 1, the Figure 3 situations
+//! what the paper and docs/MODEL.md say must hold: every belief keeps mass 1, the Figure 3 situations
 //! are decided as the paper decides them, one scan's detections go to different obstacles, bad
 //! input is refused without touching the state, the map of an empty world is
 //! 1 - (1 - cell_area/|R|)^l, and every published P(error) is eq. 10 or 11 of its own scores.

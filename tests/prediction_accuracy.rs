@@ -1,6 +1,6 @@
 //! Test idea: the grid's target-free RoboFlag model (eq. 2) is an approximation of the true
 //! obstacle dynamics, so measure it against those dynamics simulated exactly, with particles,
-//! in code that shares nothing with the grid filter (MODEL.md "How good the prediction is").
+//! in code that shares nothing with the grid filter (docs/MODEL.md "How good the prediction is").
 //!
 //! Truth: every particle has a target uniform over R, heads for it at v_m = 5 m/s, stops when it
 //! gets there, and draws a new target at the jumps of a Poisson process of rate 1.6/s. The
@@ -45,7 +45,7 @@ const DETECTION: (f64, f64, f64) = (-15.0, 0.0, 0.0);
 const SIGMA_XY: f64 = 0.5;
 const SIGMA_THETA: f64 = 0.2;
 const PARTICLES: usize = 1_000_000;
-/// Horizons as whole steps of dt, and MODEL.md's targets for each.
+/// Horizons as whole steps of dt, and docs/MODEL.md's targets for each.
 const HORIZONS: [(usize, f64); 6] = [
     (1, 0.17),
     (2, 0.15),
@@ -260,7 +260,7 @@ fn roboflag_prediction_is_close_to_the_true_dynamics() {
     let tv_bilinear = measure(&grid, &bilinear, &truth);
     let tv_refined = measure(&grid, &refined, &truth);
     println!("{}", row("horizon (s)", &times));
-    println!("{}", row("target (MODEL.md)", &HORIZONS.map(|(_, t)| t)));
+    println!("{}", row("target (docs/MODEL.md)", &HORIZONS.map(|(_, t)| t)));
     println!("{}", row("particle sampling floor", &floor));
     println!("{}", row("default (PPM shift, E[s|s<tau])", &tv_default));
     println!("{}", row("bilinear shift, E[s|s<tau]", &tv_bilinear));

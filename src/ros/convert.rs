@@ -371,7 +371,7 @@ pub fn write_stamp(out: &mut String, stamp: Time) {
 /// `name` of every association status.
 pub const ASSOCIATION_STATUS_NAME: &str = "probmap/association";
 
-/// Writes one association decision as a `diagnostic_msgs/DiagnosticStatus` (INTERFACE.md):
+/// Writes one association decision as a `diagnostic_msgs/DiagnosticStatus` (docs/INTERFACE.md):
 /// `name` `probmap/association`, `level` OK, WARN for forced and rejected; `message` a short
 /// sentence; `values` in this order: `scan_stamp`, `detection_index`, `x`, `y`, `yaw`,
 /// `decision`, `obstacle`, `threshold`, `best`, `p_best`, `p_<i>` for every i in D (by id),

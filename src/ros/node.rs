@@ -1,4 +1,4 @@
-//! The node: its DDS participant, topics and QoS (INTERFACE.md), and the one loop that owns the
+//! The node: its DDS participant, topics and QoS (docs/INTERFACE.md), and the one loop that owns the
 //! estimator.
 //!
 //! One task on a current-thread tokio runtime selects over the signals, `/clock`, the pose and
@@ -7,7 +7,7 @@
 //! no copies of the state. The parameter services ([`ParameterServices`]) run beside it as a
 //! second task on the same thread; they only read the parameters the node started with.
 //!
-//! Input handling, as documented in INTERFACE.md and counted in `/diagnostics`:
+//! Input handling, as documented in docs/INTERFACE.md and counted in `/diagnostics`:
 //! - a pose with a non-finite position, a bad quaternion ([`convert::yaw_of`]), a frame other
 //!   than `frame_id`, or a stamp older than the newest pose is refused;
 //! - a scan is refused whole (every detection gets a `rejected` status) when ROS time has not
@@ -173,7 +173,7 @@ pub fn context_from_env() -> Result<Context, NodeError> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// QoS (INTERFACE.md)
+// QoS (docs/INTERFACE.md)
 
 /// Inputs: best-effort (matching reliable and sensor-data publishers alike, as Nav2 does) or,
 /// with `input_qos: reliable`, reliable; volatile, keep-last 10.

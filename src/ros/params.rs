@@ -1,6 +1,6 @@
 //! The node's command line (`--ros-args`) and its declared parameters, checked at start.
 //!
-//! [`PARAMETERS`] is the one table of declared parameters (INTERFACE.md): name, type, default,
+//! [`PARAMETERS`] is the one table of declared parameters (docs/INTERFACE.md): name, type, default,
 //! allowed values, unit and meaning, rclrs-style. The `--help` text, the validation, the values
 //! served on the parameter services and the [`NodeParams`] the node runs with are all derived from
 //! it.
@@ -295,8 +295,8 @@ pub const ASSOCIATION_SPACES: &[&str] = &["xyt", "xy"];
 /// Values of `input_qos`.
 pub const INPUT_QOS: &[&str] = &["best_effort", "reliable"];
 
-/// Every declared parameter, in INTERFACE.md order, then the additions beyond it (`coarse.*`).
-/// Defaults are the paper's simulation (INTERFACE.md), for `sensor.*` [`SensorParams::default`]
+/// Every declared parameter, in docs/INTERFACE.md order, then the additions beyond it (`coarse.*`).
+/// Defaults are the paper's simulation (docs/INTERFACE.md), for `sensor.*` [`SensorParams::default`]
 /// and for `coarse.*` [`EstimatorTuning::default`].
 pub const PARAMETERS: &[Declaration] = &[
     text(
@@ -481,7 +481,7 @@ pub const PARAMETERS: &[Declaration] = &[
         true,
         "Publish beliefs/obstacle_<i> (one OccupancyGrid per obstacle)",
     ),
-    // Beyond INTERFACE.md: the estimator's coarse level (`EstimatorTuning`).
+    // Beyond docs/INTERFACE.md: the estimator's coarse level (`EstimatorTuning`).
     double(
         "coarse.cell",
         1.0,

@@ -130,7 +130,7 @@ class ScanRecord:
 
 @dataclass
 class Decision:
-    """One association status (INTERFACE.md), values parsed."""
+    """One association status (docs/INTERFACE.md), values parsed."""
 
     stamp: float
     index: int
@@ -162,7 +162,7 @@ class Decision:
         def f(key, default=float("nan")):
             try:
                 return float(v[key])
-            except (KeyError, ValueError):  # absent, or "none" where INTERFACE.md has no value
+            except (KeyError, ValueError):  # absent, or "none" where docs/INTERFACE.md has no value
                 return default
 
         def i(key, default=None):

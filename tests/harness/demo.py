@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def node_parameters(world: WorldConfig, use_sim_time: bool = True) -> dict[str, object]:
-    """The node's parameters (INTERFACE.md names) that must agree with the simulator's world."""
+    """The node's parameters (docs/INTERFACE.md names) that must agree with the simulator's world."""
     return {
         "use_sim_time": use_sim_time,
         "dt": world.dt,

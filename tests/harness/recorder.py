@@ -12,7 +12,7 @@ reads it without our message packages.
 Storage: MCAP (default) or sqlite3, rosbag2 format version 9. Log time is the recorder node's
 clock (sim time when `use_sim_time`), made strictly increasing so receive order survives.
 
-QoS per topic (subscriber side, matching INTERFACE.md's publishers): maps and beliefs reliable +
+QoS per topic (subscriber side, matching docs/INTERFACE.md's publishers): maps and beliefs reliable +
 transient local (so the latched last map is recorded too); `association`, `obstacles`,
 `/diagnostics` and the harness's topics reliable + volatile; `pose` and `detections` reliable
 (they come from the harness's reliable publishers). The offered QoS written into the bag is the
@@ -61,7 +61,7 @@ class TopicSpec:
 
 
 def default_topics(obstacle_count: int = 8) -> list[TopicSpec]:
-    """Inputs, truth and every node output of INTERFACE.md for `obstacle_count` obstacles."""
+    """Inputs, truth and every node output of docs/INTERFACE.md for `obstacle_count` obstacles."""
     grid, floats = "nav_msgs/msg/OccupancyGrid", "std_msgs/msg/Float32MultiArray"
     diag = "diagnostic_msgs/msg/DiagnosticArray"
     topics = [

@@ -1,13 +1,13 @@
 """The RoboFlag world of the paper's section 5.1, in numpy, seeded: obstacles, vehicle, sensor.
 
-Written from the paper (and /work/shared/MODEL.md's readings), independently of the Rust
+Written from the paper (and docs/MODEL.md's readings), independently of the Rust
 `probmap::sim`, so that the two can check each other.
 
 Dynamics (section 5.1, values of 5.2):
 - l obstacles (default 8) start uniform over the field R (60 x 40 m centred on the origin), each
   with a target drawn uniformly over R. An obstacle moves straight at v_m (5 m/s) toward its
   target and stops there (keeping its last heading) until its next switch.
-- Switch times are a Poisson process of rate lambda per second (1.6; MODEL.md's reading of the
+- Switch times are a Poisson process of rate lambda per second (1.6; docs/MODEL.md's reading of the
   paper's "parameter lambda*dt"), independent per obstacle. At a switch a new target is drawn
   uniformly over R and the obstacle turns toward it at once. Motion is integrated exactly
   between events (no sub-stepping), so an obstacle covers at most v_m * dt per step.

@@ -1,6 +1,6 @@
 """Small rclpy helpers shared by the simulator, the recorder, the demo and the tests.
 
-The QoS profiles here are INTERFACE.md's, seen from the subscriber side where that matters (a
+The QoS profiles here are docs/INTERFACE.md's, seen from the subscriber side where that matters (a
 subscriber keeps more than the publisher's depth 1 so that no map is dropped while a callback
 runs).
 """

@@ -1,6 +1,6 @@
 """A stand-in for probmap_node in Python, for testing the harness itself (NOT the paper's filter).
 
-It speaks the outputs of INTERFACE.md (`probability_map`, `probability_map_raw`,
+It speaks the outputs of docs/INTERFACE.md (`probability_map`, `probability_map_raw`,
 `beliefs/obstacle_<i>`, `beliefs_raw`, `association`) from a toy estimator: each track is an
 isotropic Gaussian in (x, y) centred on its last detection, widening at 0.6 v_m per second; a
 detection is scored with the paper's rule in its (x, y) form (p_i = sum_c g(c) h_i(c) / cell
@@ -55,7 +55,7 @@ class ToyEstimator:
         return out
 
     def apply(self, stamp: float, detections: np.ndarray) -> list[dict]:
-        """Associates and applies one scan (map frame); returns INTERFACE.md status values."""
+        """Associates and applies one scan (map frame); returns docs/INTERFACE.md status values."""
         g, l = self.grid, self.l
         area, cell = g.area, g.resolution**2
         prior = self.beliefs(stamp)

@@ -1,7 +1,7 @@
 """Helpers for the harness's pytest files: synthetic bags written straight with rosbags.
 
 `BagBuilder` writes the same topics, types and encodings as the probmap node and the simulator
-(INTERFACE.md), serialised by rosbags' own CDR serialiser, without DDS. Two runs are built
+(docs/INTERFACE.md), serialised by rosbags' own CDR serialiser, without DDS. Two runs are built
 with it:
 - `write_hand_bag`: three scans, two static obstacles, point-mass beliefs: every scorecard
   number can be worked by hand (the test file does);
@@ -119,7 +119,7 @@ class BagBuilder:
         )
 
     def association(self, stamp: float, decisions: list[dict]) -> None:
-        """`association`: one status per decision dict (INTERFACE.md keys; floats as %.9e)."""
+        """`association`: one status per decision dict (docs/INTERFACE.md keys; floats as %.9e)."""
         statuses = []
         for d in decisions:
             values = {k: (f"{v:.9e}" if isinstance(v, float) else v) for k, v in d.items()}

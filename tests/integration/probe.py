@@ -18,7 +18,7 @@ from visualization_msgs.msg import MarkerArray
 
 from conftest import wait_for
 
-# The paper's defaults (INTERFACE.md): l obstacles on a 60 x 40 m field of 1 m cells.
+# The paper's defaults (docs/INTERFACE.md): l obstacles on a 60 x 40 m field of 1 m cells.
 OBSTACLES = 8
 FIELD_AREA = 60.0 * 40.0
 CELL_AREA = 1.0

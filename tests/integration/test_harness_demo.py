@@ -2,7 +2,7 @@
 
 Test idea: what `./run.sh demo` promises does not depend on the estimator: it writes the bag,
 the pictures and the scorecard to OUT, shows progress, and on Ctrl-C finishes a readable bag and
-leaves no child behind. The stand-in node (harness.standin_node) answers on INTERFACE.md's
+leaves no child behind. The stand-in node (harness.standin_node) answers on docs/INTERFACE.md's
 topics, so all of it runs here over real DDS, in seconds; test_harness_node.py runs the demo
 with the real binary.
 """

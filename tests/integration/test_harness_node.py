@@ -1,7 +1,7 @@
 """The harness end to end with probmap_node ($PROBMAP_NODE) over real DDS.
 
 Test idea: drive the real binary the way a user does. (1) A short demo run produces every
-output, and the bag it records holds every topic of INTERFACE.md with the two encodings of each
+output, and the bag it records holds every topic of docs/INTERFACE.md with the two encodings of each
 map agreeing cell for cell. (2) The paper's Figure 3 situations, scripted with exact detections
 at exact sim times whose outcome follows from the dynamics alone: an obstacle cannot travel
 farther than v_m * t, so a detection beyond that reach of every tracked obstacle must be `new`
@@ -29,7 +29,7 @@ from harness.roboflag import WorldConfig
 
 PAPER = WorldConfig()
 THRESHOLD = 1.0 / (2 * math.pi * PAPER.area)
-"""p_i of an undetected obstacle in the (x, y, theta) reading (MODEL.md): 1/(4800 pi)."""
+"""p_i of an undetected obstacle in the (x, y, theta) reading (docs/MODEL.md): 1/(4800 pi)."""
 
 
 def paper_node(start_probmap, **extra):

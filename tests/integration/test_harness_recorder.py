@@ -1,7 +1,7 @@
 """The recorder: what rclpy publishers send, rosbags reads back, in both storages.
 
 Test idea: publish one message of known, distinctive values on every recorded topic (every
-output type of INTERFACE.md with its QoS, the inputs and the truth) from an rclpy node, record
+output type of docs/INTERFACE.md with its QoS, the inputs and the truth) from an rclpy node, record
 with `harness.recorder` into MCAP and into sqlite3, then read the bag with rosbags' AnyReader
 and compare every field with what was sent. The bag must also describe itself: the Kilted type
 hashes of the installed message packages, the publishers' QoS (transient local on the maps).

@@ -1,4 +1,4 @@
-"""The node's ROS interface (INTERFACE.md) as an rclpy peer sees it over real DDS.
+"""The node's ROS interface (docs/INTERFACE.md) as an rclpy peer sees it over real DDS.
 
 Test idea: start the real `probmap_node` and check, from an rclpy node, what a user relies on.
 The graph shows every topic with its type and QoS; a subscriber that joins after the map was
@@ -130,7 +130,7 @@ def eq_11(p, l, m):
 
 
 def check_status(s, index):
-    """Every key of INTERFACE.md, floats in %.9e, p_error recomputed from the status itself."""
+    """Every key of docs/INTERFACE.md, floats in %.9e, p_error recomputed from the status itself."""
     v = s["values"]
     assert s["name"] == "probmap/association"
     assert s["keys"][: len(KEYS_IN_ORDER_HEAD)] == KEYS_IN_ORDER_HEAD

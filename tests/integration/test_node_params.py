@@ -2,13 +2,13 @@
 
 Test idea: start the real binary the ways users do. A bad parameter (unknown name, wrong type,
 out of range, a field the cells do not tile) stops it at once with a non-zero exit code and one
-line naming the parameter; `--help` lists every parameter of INTERFACE.md with its default.
+line naming the parameter; `--help` lists every parameter of docs/INTERFACE.md with its default.
 A params file (`/**:` and node-name keys) with `-r __node:=other -r __ns:=/ns` and a topic
 remap puts every topic under /ns with the file's values (as many belief topics as
 `obstacle_count`, the map in the file's frame). The parameter services answer rclpy's
 `AsyncParameterClient`: list shows every parameter, get returns the values the node runs with,
 describe says read-only with the declared type, and a set is refused with a reason. The
-`coarse.*` parameters (beyond INTERFACE.md) are listed, got and described the same way, with the
+`coarse.*` parameters (beyond docs/INTERFACE.md) are listed, got and described the same way, with the
 values the command line gave.
 `input_qos`, `publish.raw` and `publish.belief_grids` change what the graph shows.
 """
@@ -25,7 +25,7 @@ from rclpy.qos import ReliabilityPolicy
 from conftest import wait_for
 from integration.probe import MESSAGE_TIMEOUT, READY_TIMEOUT
 
-# Every parameter of INTERFACE.md with its default.
+# Every parameter of docs/INTERFACE.md with its default.
 INTERFACE_DEFAULTS = {
     "frame_id": "map",
     "base_frame": "base_link",
@@ -58,7 +58,7 @@ INTERFACE_DEFAULTS = {
     "publish.belief_grids": True,
 }
 
-# The parameters beyond INTERFACE.md (the estimator's coarse level) with their defaults.
+# The parameters beyond docs/INTERFACE.md (the estimator's coarse level) with their defaults.
 COARSE_DEFAULTS = {
     "coarse.cell": 1.0,
     "coarse.heading_bins": 36,
