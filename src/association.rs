@@ -5,7 +5,7 @@ use std::cmp::Ordering;
 use std::ops::{Add, Sub};
 
 use crate::belief::Belief;
-use crate::grid::Grid;
+use crate::grid::{Cell, Grid};
 use crate::sensor::Likelihood;
 
 /// Where p_i is integrated (`association.space`).
@@ -74,8 +74,8 @@ pub fn score(
     // Row slices of layer k over the overlap, in the belief and in the likelihood.
     let rows = |k: usize| {
         (overlap.y0..overlap.y1()).map(move |iy| {
-            let bs = k * bw.cells() + bw.offset(overlap.x0, iy);
-            let ls = k * lw.cells() + lw.offset(overlap.x0, iy);
+            let bs = k * bw.cells() + bw.offset(Cell::new(overlap.x0, iy));
+            let ls = k * lw.cells() + lw.offset(Cell::new(overlap.x0, iy));
             (&b[bs..bs + overlap.nx], &l[ls..ls + overlap.nx])
         })
     };

@@ -19,7 +19,7 @@
 //! over each coarse cell.
 
 use crate::error::EstimateError;
-use crate::grid::{Grid, Level, Window};
+use crate::grid::{Cell, Grid, Level, Window};
 use crate::sum::compensated_sum;
 
 /// Probability mass of one obstacle over its window, summing to 1, and the time it holds for.
@@ -150,10 +150,11 @@ impl Belief {
         std::mem::swap(&mut self.mass, &mut self.scratch);
     }
 
-    /// Mass of state cell (k, iy, ix) in grid indices; zero outside the window.
-    pub fn get(&self, k: usize, iy: usize, ix: usize) -> f64 {
-        if self.window.contains(ix, iy) {
-            self.mass[k * self.window.cells() + self.window.offset(ix, iy)]
+    /// Mass of state cell (k, `cell`) in grid indices (of the belief's own level); zero outside
+    /// the window.
+    pub fn get(&self, k: usize, cell: Cell) -> f64 {
+        if self.window.contains(cell) {
+            self.mass[k * self.window.cells() + self.window.offset(cell)]
         } else {
             0.0
         }
@@ -225,7 +226,7 @@ impl Belief {
         let kept = empty_scratch(&mut self.scratch, window.cells() * self.heading_bins);
         for layer in self.mass.chunks_exact(old.cells()) {
             for iy in window.y0..window.y1() {
-                let src = old.offset(window.x0, iy);
+                let src = old.offset(Cell::new(window.x0, iy));
                 kept.extend_from_slice(&layer[src..src + window.nx]);
             }
         }
@@ -356,7 +357,7 @@ impl Belief {
                     .chunks_exact_mut(region.nx)
                     .zip(region.y0..region.y1())
                 {
-                    let from = &src[cw.offset(region.x0 / f, iy / f)..];
+                    let from = &src[cw.offset(Cell::new(region.x0 / f, iy / f))..];
                     for (cell, ix) in row.iter_mut().zip(region.x0..region.x1()) {
                         *cell += weight * from[ix / f - region.x0 / f];
                     }
@@ -521,13 +522,13 @@ mod tests {
         let w = b.window();
         let before: Vec<f64> = (0..4)
             .flat_map(|k| (0..4).flat_map(move |iy| (0..6).map(move |ix| (k, iy, ix))))
-            .map(|(k, iy, ix)| b.get(k, iy, ix))
+            .map(|(k, iy, ix)| b.get(k, Cell::new(ix, iy)))
             .collect();
         b.grow_to(w.grown(2, &g));
         assert_eq!(b.window(), g.full_window());
         let after: Vec<f64> = (0..4)
             .flat_map(|k| (0..4).flat_map(move |iy| (0..6).map(move |ix| (k, iy, ix))))
-            .map(|(k, iy, ix)| b.get(k, iy, ix))
+            .map(|(k, iy, ix)| b.get(k, Cell::new(ix, iy)))
             .collect();
         assert_eq!(before, after);
         assert!((b.total() - 1.0).abs() < 1e-12);

@@ -1495,6 +1495,7 @@ fn lowest_free_id(l: usize, tracks: &[Track], added: &[Track]) -> Option<usize> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::Cell;
 
     fn refused(change: impl FnOnce(&mut EstimatorConfig)) -> ConfigError {
         let mut config = EstimatorConfig::paper();
@@ -1721,7 +1722,7 @@ mod tests {
         );
         assert!((b.total() - 1.0).abs() < 1e-15);
         let kept = 1.0 - dropped;
-        assert!((b.get(1, 7, 6) - before.get(1, 7, 6) / kept).abs() < 1e-16);
+        assert!((b.get(1, Cell::new(6, 7)) - before.get(1, Cell::new(6, 7)) / kept).abs() < 1e-16);
         // A smaller budget keeps the left column (6e-13 does not fit after the top row).
         let mut c = before.clone();
         let dropped = trim_support(&mut c, 9e-13).expect("trimmed");

@@ -3,12 +3,14 @@
 //! Conventions (used by every other module and by the published messages):
 //! - the field R is the rectangle `[origin_x, origin_x + length] x [origin_y, origin_y + width]`
 //!   in the map frame; `origin` is its lower-left corner;
-//! - cell `(ix, iy)` covers `[origin_x + ix*res, origin_x + (ix+1)*res)` and likewise in y, so
+//! - cell [`Cell`] `{ ix, iy }` (column `ix` along x, row `iy` along y) covers `[origin_x + ix*res, origin_x + (ix+1)*res)` and likewise in y, so
 //!   its centre is `origin + (i + 0.5) * res`;
 //! - heading bin `k` is centred on `k * d_theta` and covers `[(k - 0.5) d_theta, (k + 0.5) d_theta)`,
 //!   so the headings 0, pi/2, pi, 3pi/2 are bin centres whenever `heading_bins` is a multiple of 4;
 //! - a belief over the whole field is stored as `[k][iy][ix]`, x fastest (the OccupancyGrid order
-//!   within one heading layer).
+//!   within one heading layer);
+//! - every function taking a state cell takes the heading bin first, then the cell:
+//!   `(k, cell)`, as in [`Grid::index`] and [`crate::Belief::get`].
 
 use std::f64::consts::{PI, TAU};
 
@@ -149,20 +151,20 @@ impl Grid {
     }
 
     /// The cell holding (x, y); points on the far edges belong to the last cell.
-    pub fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+    pub fn cell_of(&self, x: f64, y: f64) -> Option<Cell> {
         if !self.contains(x, y) {
             return None;
         }
         let ix = (((x - self.origin_x) / self.resolution) as usize).min(self.nx - 1);
         let iy = (((y - self.origin_y) / self.resolution) as usize).min(self.ny - 1);
-        Some((ix, iy))
+        Some(Cell { ix, iy })
     }
 
-    /// Centre of cell (ix, iy) in the map frame.
-    pub fn cell_centre(&self, ix: usize, iy: usize) -> (f64, f64) {
+    /// Centre of `cell` in the map frame.
+    pub fn cell_centre(&self, cell: Cell) -> (f64, f64) {
         (
-            self.origin_x + (ix as f64 + 0.5) * self.resolution,
-            self.origin_y + (iy as f64 + 0.5) * self.resolution,
+            self.origin_x + (cell.ix as f64 + 0.5) * self.resolution,
+            self.origin_y + (cell.iy as f64 + 0.5) * self.resolution,
         )
     }
 
@@ -177,10 +179,10 @@ impl Grid {
         k % self.heading_bins
     }
 
-    /// Flat index of state cell (k, iy, ix) in a full-field belief.
-    pub fn index(&self, k: usize, iy: usize, ix: usize) -> usize {
-        debug_assert!(k < self.heading_bins && iy < self.ny && ix < self.nx);
-        (k * self.ny + iy) * self.nx + ix
+    /// Flat index of state cell (k, `cell`) in a full-field belief, `[k][iy][ix]`.
+    pub fn index(&self, k: usize, cell: Cell) -> usize {
+        debug_assert!(k < self.heading_bins && cell.iy < self.ny && cell.ix < self.nx);
+        (k * self.ny + cell.iy) * self.nx + cell.ix
     }
 
     /// The coarse level for cells of side about `coarse_cell` (m) and at least `coarse_bins`
@@ -241,6 +243,23 @@ impl Grid {
     }
 }
 
+/// An (x, y) cell of a grid: column `ix` (along x) and row `iy` (along y), both from the
+/// field's lower-left corner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Cell {
+    /// Column, along x.
+    pub ix: usize,
+    /// Row, along y.
+    pub iy: usize,
+}
+
+impl Cell {
+    /// The cell in column `ix`, row `iy`.
+    pub const fn new(ix: usize, iy: usize) -> Self {
+        Self { ix, iy }
+    }
+}
+
 /// How a belief is sampled relative to the field's grid: `xy` x `xy` blocks of cells and `heading`
 /// heading bins per cell of its own grid ([`Grid::coarsened`]). [`Level::FINE`] is the field's grid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -290,9 +309,9 @@ impl Window {
         self.y0 + self.ny
     }
 
-    /// Whether grid cell (ix, iy) lies in the window.
-    pub fn contains(&self, ix: usize, iy: usize) -> bool {
-        (self.x0..self.x1()).contains(&ix) && (self.y0..self.y1()).contains(&iy)
+    /// Whether grid cell `cell` lies in the window.
+    pub fn contains(&self, cell: Cell) -> bool {
+        (self.x0..self.x1()).contains(&cell.ix) && (self.y0..self.y1()).contains(&cell.iy)
     }
 
     /// The window grown by `margin` cells on every side, clipped to `grid`.
@@ -360,10 +379,10 @@ impl Window {
         }
     }
 
-    /// Offset of grid cell (ix, iy) within one heading layer of the window.
-    pub fn offset(&self, ix: usize, iy: usize) -> usize {
-        debug_assert!(self.contains(ix, iy));
-        (iy - self.y0) * self.nx + (ix - self.x0)
+    /// Offset of grid cell `cell` within one heading layer of the window.
+    pub fn offset(&self, cell: Cell) -> usize {
+        debug_assert!(self.contains(cell));
+        (cell.iy - self.y0) * self.nx + (cell.ix - self.x0)
     }
 }
 
@@ -436,17 +455,17 @@ mod tests {
     #[test]
     fn cells_and_bins_follow_the_stated_conventions() {
         let g = Grid::paper();
-        assert_eq!(g.cell_of(-30.0, -20.0), Some((0, 0)));
-        assert_eq!(g.cell_of(30.0, 20.0), Some((59, 39)));
-        assert_eq!(g.cell_of(-29.5, -19.01), Some((0, 0)));
+        assert_eq!(g.cell_of(-30.0, -20.0), Some(Cell::new(0, 0)));
+        assert_eq!(g.cell_of(30.0, 20.0), Some(Cell::new(59, 39)));
+        assert_eq!(g.cell_of(-29.5, -19.01), Some(Cell::new(0, 0)));
         assert_eq!(g.cell_of(30.01, 0.0), None);
-        assert_eq!(g.cell_centre(0, 0), (-29.5, -19.5));
+        assert_eq!(g.cell_centre(Cell::new(0, 0)), (-29.5, -19.5));
         assert_eq!(g.bin_of(0.0), 0);
         assert_eq!(g.bin_of(-0.01), 0);
         assert_eq!(g.bin_of(PI), 18);
         assert_eq!(g.bin_of(-PI), 18);
         assert_eq!(g.bin_of(TAU - 0.01), 0);
-        assert_eq!(g.index(1, 0, 0), 2400);
+        assert_eq!(g.index(1, Cell::new(0, 0)), 2400);
     }
 
     #[test]
@@ -527,6 +546,6 @@ mod tests {
                 ny: 8
             }
         );
-        assert_eq!(w.offset(3, 4), 4 + 1);
+        assert_eq!(w.offset(Cell::new(3, 4)), 4 + 1);
     }
 }

@@ -24,5 +24,5 @@ pub mod ros;
 pub use belief::Belief;
 pub use error::{ConfigError, EstimateError, ScanError};
 pub use estimator::{Decision, DecisionKind, Estimator, EstimatorConfig, Scan};
-pub use grid::{Grid, Pose2, Window};
+pub use grid::{Cell, Grid, Pose2, Window};
 pub use sensor::Detection;

@@ -16,7 +16,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::belief::{spread_blocks, Belief};
-use crate::grid::{Grid, Window};
+use crate::grid::{Cell, Grid, Window};
 
 /// Cells covered by a disc of radius `obstacle_radius` around a cell, as (dx, dy) offsets.
 #[derive(Debug, Clone, PartialEq)]
@@ -95,14 +95,14 @@ fn local_occupancy(
     out.resize(grown.cells(), 0.0);
     for iy in w.y0..w.y1() {
         for ix in w.x0..w.x1() {
-            let p = marginal[w.offset(ix, iy)];
+            let p = marginal[w.offset(Cell::new(ix, iy))];
             if p == 0.0 {
                 continue;
             }
             for &(dx, dy) in &fp.offsets {
                 let (tx, ty) = (ix as isize + dx, iy as isize + dy);
                 if tx >= 0 && ty >= 0 && (tx as usize) < grid.nx && (ty as usize) < grid.ny {
-                    out[grown.offset(tx as usize, ty as usize)] += p;
+                    out[grown.offset(Cell::new(tx as usize, ty as usize))] += p;
                 }
             }
         }

@@ -60,7 +60,7 @@ use std::f64::consts::{PI, TAU};
 
 use crate::belief::Belief;
 use crate::error::ConfigError;
-use crate::grid::{Grid, Window};
+use crate::grid::{Cell, Grid, Window};
 
 /// A-priori statistics of obstacle motion, applied to one belief at a time.
 pub trait MotionModel: Send + Sync {
@@ -238,10 +238,10 @@ impl RoboFlagModel {
         self
     }
 
-    /// h(k | cell): the probability that the direction from cell (ix, iy) to a point uniform over
-    /// R falls in heading bin k (sums to 1 over k).
-    pub fn heading_probability(&self, k: usize, ix: usize, iy: usize) -> f64 {
-        self.heading_table[(k * self.kin.ny + iy) * self.kin.nx + ix]
+    /// h(k | cell): the probability that the direction from `cell` to a point uniform over R
+    /// falls in heading bin k (sums to 1 over k).
+    pub fn heading_probability(&self, k: usize, cell: Cell) -> f64 {
+        self.heading_table[(k * self.kin.ny + cell.iy) * self.kin.nx + cell.ix]
     }
 
     /// The switching mass's paths through a step of `tau`, into `paths`; their weights sum to
@@ -1936,9 +1936,11 @@ mod tests {
         let model = paper_model();
         for iy in 0..grid.ny {
             for ix in 0..grid.nx {
-                let total: f64 = (0..36).map(|k| model.heading_probability(k, ix, iy)).sum();
+                let total: f64 = (0..36)
+                    .map(|k| model.heading_probability(k, Cell::new(ix, iy)))
+                    .sum();
                 assert!((total - 1.0).abs() < 1e-12, "cell ({ix}, {iy}): {total}");
-                assert!((0..36).all(|k| model.heading_probability(k, ix, iy) >= 0.0));
+                assert!((0..36).all(|k| model.heading_probability(k, Cell::new(ix, iy)) >= 0.0));
             }
         }
     }
@@ -1962,7 +1964,7 @@ mod tests {
             ] {
                 let direct = heading_distribution(&grid, ix, iy);
                 for (k, p) in direct.iter().enumerate() {
-                    let q = model.heading_probability(k, ix, iy);
+                    let q = model.heading_probability(k, Cell::new(ix, iy));
                     assert!(
                         (p - q).abs() < 1e-12,
                         "{:?} cell ({ix}, {iy}) bin {k}: {p} vs {q}",
@@ -2009,12 +2011,12 @@ mod tests {
         // The bins wholly inside the left half-plane hold less than that.
         let into_wall: f64 = (0..36)
             .filter(|&k| (k as f64 - 0.5) * d > 0.5 * PI && (k as f64 + 0.5) * d < 1.5 * PI)
-            .map(|k| model.heading_probability(k, 0, 20))
+            .map(|k| model.heading_probability(k, Cell::new(0, 20)))
             .sum();
         assert!(into_wall > 0.0 && into_wall < 0.5 / 60.0, "{into_wall}");
         // Its mean direction is +x, away from the wall, and far from uniform.
         let (c, s) = (0..36).fold((0.0, 0.0), |(c, s), k| {
-            let p = model.heading_probability(k, 0, 20);
+            let p = model.heading_probability(k, Cell::new(0, 20));
             (c + p * (k as f64 * d).cos(), s + p * (k as f64 * d).sin())
         });
         assert!(
@@ -2026,7 +2028,7 @@ mod tests {
         // The corner cell (0, 0) looks into the field: mean direction inside the first
         // quadrant, toward the field's far corner and centre.
         let (c, s) = (0..36).fold((0.0, 0.0), |(c, s), k| {
-            let p = model.heading_probability(k, 0, 0);
+            let p = model.heading_probability(k, Cell::new(0, 0));
             (c + p * (k as f64 * d).cos(), s + p * (k as f64 * d).sin())
         });
         let mean = s.atan2(c);
@@ -2035,7 +2037,7 @@ mod tests {
         let (c, s) = (0..36).fold((0.0, 0.0), |(c, s), k| {
             let p: f64 = [(29, 19), (30, 19), (29, 20), (30, 20)]
                 .iter()
-                .map(|&(ix, iy)| model.heading_probability(k, ix, iy))
+                .map(|&(ix, iy)| model.heading_probability(k, Cell::new(ix, iy)))
                 .sum();
             (c + p * (k as f64 * d).cos(), s + p * (k as f64 * d).sin())
         });
@@ -2059,7 +2061,7 @@ mod tests {
                 counts[grid.bin_of((ty - y).atan2(tx - x))] += 1;
             }
             for (k, &c) in counts.iter().enumerate() {
-                let p = model.heading_probability(k, ix, iy);
+                let p = model.heading_probability(k, Cell::new(ix, iy));
                 let sigma = (p * (1.0 - p) / n as f64).sqrt().max(1e-6);
                 let seen = c as f64 / n as f64;
                 assert!(

@@ -22,7 +22,7 @@ use std::f64::consts::{PI, TAU};
 
 use crate::belief::{add_blocks, coarsen_mass, Belief};
 use crate::error::{ConfigError, EstimateError};
-use crate::grid::{angle_diff, Grid, Level, Pose2, Window};
+use crate::grid::{angle_diff, Cell, Grid, Level, Pose2, Window};
 use crate::sum::LaneSum;
 
 pub use erf::{erf, erfc, normal_mass};
@@ -325,10 +325,10 @@ impl Coverage {
         }
     }
 
-    /// The fraction of grid cell (ix, iy) inside the cone; 0 outside the window.
-    pub fn get(&self, ix: usize, iy: usize) -> f64 {
+    /// The fraction of grid cell `cell` inside the cone; 0 outside the window.
+    pub fn get(&self, cell: Cell) -> f64 {
         match self.window {
-            Some(w) if w.contains(ix, iy) => self.fraction[w.offset(ix, iy)],
+            Some(w) if w.contains(cell) => self.fraction[w.offset(cell)],
             _ => 0.0,
         }
     }
@@ -416,7 +416,7 @@ fn crop(values: &[f64], from: Window, to: Window, layers: usize) -> Vec<f64> {
     let mut out = Vec::with_capacity(to.cells() * layers);
     for layer in values.chunks_exact(from.cells()).take(layers) {
         for iy in to.y0..to.y1() {
-            let start = from.offset(to.x0, iy);
+            let start = from.offset(Cell::new(to.x0, iy));
             out.extend_from_slice(&layer[start..start + to.nx]);
         }
     }
@@ -511,7 +511,7 @@ impl SensorParams {
         let mut xy = Vec::with_capacity(window.cells());
         for (j, &qy) in py.iter().enumerate() {
             for (i, &qx) in px.iter().enumerate() {
-                xy.push(qx * qy * cone.get(window.x0 + i, window.y0 + j));
+                xy.push(qx * qy * cone.get(Cell::new(window.x0 + i, window.y0 + j)));
             }
         }
         let tight = positive_bounds(&xy, window)?;
@@ -607,7 +607,10 @@ pub fn measurement_update(
         let b = &belief.mass()[k * bw.cells()..(k + 1) * bw.cells()];
         let l = &likelihood.values[k * lw.cells()..(k + 1) * lw.cells()];
         for iy in overlap.y0..overlap.y1() {
-            let (bs, ls) = (bw.offset(overlap.x0, iy), lw.offset(overlap.x0, iy));
+            let (bs, ls) = (
+                bw.offset(Cell::new(overlap.x0, iy)),
+                lw.offset(Cell::new(overlap.x0, iy)),
+            );
             product.extend(
                 b[bs..bs + overlap.nx]
                     .iter()
@@ -656,12 +659,13 @@ pub fn negative_update(
     let p_d = detection_probability;
     // The coverage row of grid row iy over the overlap's columns.
     let cover_row = |iy: usize| {
-        let at = cw.offset(overlap.x0, iy);
+        let at = cw.offset(Cell::new(overlap.x0, iy));
         &coverage.fraction[at..at + overlap.nx]
     };
     // Each layer's rows of the overlap: (start in the mass, grid row).
     let rows = move |k: usize| {
-        (overlap.y0..overlap.y1()).map(move |iy| (k * cells + bw.offset(overlap.x0, iy), iy))
+        (overlap.y0..overlap.y1())
+            .map(move |iy| (k * cells + bw.offset(Cell::new(overlap.x0, iy)), iy))
     };
     // Decide before touching anything whether mass is left: what the overlap keeps (a sum of
     // non-negative terms, no cancellation), and only if that is nothing, whether any mass lies
@@ -681,7 +685,8 @@ pub fn negative_update(
         let outside = (0..bins).any(|k| {
             (bw.y0..bw.y1()).any(|iy| {
                 (bw.x0..bw.x1()).any(|ix| {
-                    !overlap.contains(ix, iy) && mass[k * cells + bw.offset(ix, iy)] > 0.0
+                    !overlap.contains(Cell::new(ix, iy))
+                        && mass[k * cells + bw.offset(Cell::new(ix, iy))] > 0.0
                 })
             })
         });
@@ -865,8 +870,8 @@ mod tests {
             let mut worst: f64 = 0.0;
             for iy in 0..g.ny {
                 for ix in 0..g.nx {
-                    let f = cov.get(ix, iy);
-                    if !near.contains(ix, iy) {
+                    let f = cov.get(Cell::new(ix, iy));
+                    if !near.contains(Cell::new(ix, iy)) {
                         assert_eq!(f, 0.0);
                         continue;
                     }
@@ -886,7 +891,7 @@ mod tests {
                         assert_eq!(f, 1.0, "cell ({ix}, {iy}) is wholly inside");
                     }
                     let truth = fine_fraction(&g, &cone, ix, iy);
-                    if !w.contains(ix, iy) {
+                    if !w.contains(Cell::new(ix, iy)) {
                         assert_eq!(f, 0.0);
                         assert_eq!(truth, 0.0, "cell ({ix}, {iy}) outside the window is cut");
                     }
@@ -989,7 +994,7 @@ mod tests {
         let lik = p.likelihood(&g, &cov, &m).unwrap();
         let w = lik.window;
         for (k, ix, iy) in [(0, 10, 8), (11, 10, 8), (5, 10, 8), (0, 12, 9), (1, 7, 5)] {
-            let got = lik.values[k * w.cells() + w.offset(ix, iy)];
+            let got = lik.values[k * w.cells() + w.offset(Cell::new(ix, iy))];
             let want = fine_cell_likelihood(&g, &p, &m, k, ix, iy);
             assert!(
                 ((got - want) / want).abs() < 1e-5,
@@ -1044,7 +1049,7 @@ mod tests {
         let mut sampled = vec![0.0; g.cells_xy()];
         for iy in 0..g.ny {
             for ix in 0..g.nx {
-                let (cx, cy) = g.cell_centre(ix, iy);
+                let (cx, cy) = g.cell_centre(Cell::new(ix, iy));
                 let z2 = ((cx - x).powi(2) + (cy - y).powi(2)) / p.sigma_xy.powi(2);
                 sampled[iy * g.nx + ix] = (-0.5 * z2).exp();
             }
@@ -1101,13 +1106,13 @@ mod tests {
         for k in [0, 2, 35] {
             for iy in u.y0..u.y1() {
                 for ix in u.x0..u.x1() {
-                    let full = unmasked.values[k * u.cells() + u.offset(ix, iy)];
-                    let got = if w.contains(ix, iy) {
-                        lik.values[k * w.cells() + w.offset(ix, iy)]
+                    let full = unmasked.values[k * u.cells() + u.offset(Cell::new(ix, iy))];
+                    let got = if w.contains(Cell::new(ix, iy)) {
+                        lik.values[k * w.cells() + w.offset(Cell::new(ix, iy))]
                     } else {
                         0.0
                     };
-                    let f = cov.get(ix, iy);
+                    let f = cov.get(Cell::new(ix, iy));
                     assert!(
                         (got - full * f).abs() <= 1e-15 * full,
                         "cell ({k}, {ix}, {iy})"
@@ -1183,18 +1188,18 @@ mod tests {
         for k in 0..g.heading_bins {
             for iy in 0..g.ny {
                 for ix in 0..g.nx {
-                    let l = if lw.contains(ix, iy) {
-                        lik.values[k * lw.cells() + lw.offset(ix, iy)]
+                    let l = if lw.contains(Cell::new(ix, iy)) {
+                        lik.values[k * lw.cells() + lw.offset(Cell::new(ix, iy))]
                     } else {
                         0.0
                     };
-                    want.push((k, iy, ix, prior.get(k, iy, ix) * l));
+                    want.push((k, iy, ix, prior.get(k, Cell::new(ix, iy)) * l));
                 }
             }
         }
         let z: f64 = want.iter().map(|w| w.3).sum();
         for (k, iy, ix, v) in want {
-            assert!((post.get(k, iy, ix) - v / z).abs() < 1e-15);
+            assert!((post.get(k, Cell::new(ix, iy)) - v / z).abs() < 1e-15);
         }
         assert!((post.total() - 1.0).abs() < 1e-12);
         assert_eq!(post.time, prior.time);
@@ -1255,12 +1260,12 @@ mod tests {
         for k in 0..g.heading_bins {
             for iy in window.y0..window.y1() {
                 for ix in window.x0..window.x1() {
-                    let at = k * window.cells() + window.offset(ix, iy);
+                    let at = k * window.cells() + window.offset(Cell::new(ix, iy));
                     if inside_rows.contains(&iy) {
-                        assert_eq!(cov.get(ix, iy), 1.0);
+                        assert_eq!(cov.get(Cell::new(ix, iy)), 1.0);
                         mass[at] = m / (6.0 * 36.0);
                     } else if outside_rows.contains(&iy) {
-                        assert_eq!(cov.get(ix, iy), 0.0);
+                        assert_eq!(cov.get(Cell::new(ix, iy)), 0.0);
                         mass[at] = (1.0 - m) / (6.0 * 36.0);
                     }
                 }
@@ -1271,7 +1276,7 @@ mod tests {
             (0..g.heading_bins)
                 .flat_map(|k| inside_rows.clone().map(move |iy| (k, iy)))
                 .flat_map(|(k, iy)| (25..28).map(move |ix| (k, iy, ix)))
-                .map(|(k, iy, ix)| b.get(k, iy, ix))
+                .map(|(k, iy, ix)| b.get(k, Cell::new(ix, iy)))
                 .sum()
         };
         for n in 1..=10 {
@@ -1291,7 +1296,9 @@ mod tests {
         for k in 0..g.heading_bins {
             for iy in 0..g.ny {
                 for ix in 0..g.nx {
-                    out.push(b.get(k, iy, ix) * (1.0 - p_d * cov.get(ix, iy)));
+                    out.push(
+                        b.get(k, Cell::new(ix, iy)) * (1.0 - p_d * cov.get(Cell::new(ix, iy))),
+                    );
                 }
             }
         }
@@ -1304,7 +1311,7 @@ mod tests {
     fn field_mass(g: &Grid, b: &Belief) -> Vec<f64> {
         (0..g.heading_bins)
             .flat_map(|k| (0..g.ny).flat_map(move |iy| (0..g.nx).map(move |ix| (k, iy, ix))))
-            .map(|(k, iy, ix)| b.get(k, iy, ix))
+            .map(|(k, iy, ix)| b.get(k, Cell::new(ix, iy)))
             .collect()
     }
 
@@ -1336,14 +1343,17 @@ mod tests {
             mass[k * w.cells()] = 0.9995 / 36.0; // row 19, inside
             mass[k * w.cells() + 14] = 0.0005 / 36.0; // row 33, outside
         }
-        assert_eq!((cov.get(25, 19), cov.get(25, 33)), (1.0, 0.0));
+        assert_eq!(
+            (cov.get(Cell::new(25, 19)), cov.get(Cell::new(25, 33))),
+            (1.0, 0.0)
+        );
         let mut b = Belief::from_mass(w, 36, mass, 0.0).unwrap();
         let want = negative_by_hand(&g, &b, &cov, 1.0);
         negative_update(&mut b, &cov, 1.0).unwrap();
         for (got, want) in field_mass(&g, &b).iter().zip(&want) {
             assert!((got - want).abs() <= 1e-14 * want, "{got:e} vs {want:e}");
         }
-        let outside: f64 = (0..36).map(|k| b.get(k, 33, 25)).sum();
+        let outside: f64 = (0..36).map(|k| b.get(k, Cell::new(25, 33))).sum();
         assert!((outside - 1.0).abs() < 1e-15, "{outside}");
     }
 
@@ -1379,9 +1389,11 @@ mod tests {
         };
         let mut b = Belief::from_mass(w, 36, vec![1.0; w.cells() * 36], 0.0).unwrap();
         negative_update(&mut b, &cov, 1.0).unwrap();
-        let inside: f64 = (0..36).map(|k| b.get(k, 19, 25) + b.get(k, 20, 25)).sum();
+        let inside: f64 = (0..36)
+            .map(|k| b.get(k, Cell::new(25, 19)) + b.get(k, Cell::new(25, 20)))
+            .sum();
         assert_eq!(inside, 0.0);
-        assert_eq!(cov.get(25, 33), 0.0);
+        assert_eq!(cov.get(Cell::new(25, 33)), 0.0);
         assert!((b.total() - 1.0).abs() < 1e-12);
     }
 }

@@ -10,7 +10,7 @@ use probmap::association::{
     algorithm1, associate, p_error_matched, p_error_new, score, AssociationSpace, Choice,
 };
 use probmap::sensor::{coverage, posterior_from_uniform, Likelihood};
-use probmap::{Belief, Detection, Grid, Pose2};
+use probmap::{Belief, Cell, Detection, Grid, Pose2};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -147,8 +147,8 @@ fn score_is_the_integral_of_posterior_times_prior_density() {
     let (v, a) = (grid.cell_volume(), grid.cell_area());
     let lw = lik.window;
     let l_at = |k: usize, iy: usize, ix: usize| {
-        if lw.contains(ix, iy) {
-            lik.values[k * lw.cells() + lw.offset(ix, iy)]
+        if lw.contains(Cell::new(ix, iy)) {
+            lik.values[k * lw.cells() + lw.offset(Cell::new(ix, iy))]
         } else {
             0.0
         }
@@ -160,7 +160,7 @@ fn score_is_the_integral_of_posterior_times_prior_density() {
             let (mut g_xy, mut h_xy) = (0.0, 0.0);
             for k in 0..grid.heading_bins {
                 let g = l_at(k, iy, ix) / (v * total_l);
-                let f = prior.get(k, iy, ix) / v;
+                let f = prior.get(k, Cell::new(ix, iy)) / v;
                 xyt += g * f * v;
                 g_xy += g * grid.d_theta();
                 h_xy += f * grid.d_theta();

@@ -15,7 +15,7 @@ use probmap::grid::{Level, Window};
 use probmap::map::Occupancies;
 use probmap::sensor::{coverage, negative_update, posterior_from_uniform, Detection, SensorParams};
 use probmap::sim::{Sim, SimConfig};
-use probmap::{Belief, DecisionKind, Estimator, EstimatorConfig, Grid, Pose2, Scan};
+use probmap::{Belief, Cell, DecisionKind, Estimator, EstimatorConfig, Grid, Pose2, Scan};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -189,10 +189,10 @@ fn likelihood_coarsening_is_block_sums() {
     let (bx, by) = (w.x0 + 1, w.y0 + 1);
     let by_hand: f64 = (0..2)
         .flat_map(|dy| (0..2).map(move |dx| (2 * bx + dx, 2 * by + dy)))
-        .filter(|&(ix, iy)| lik.window.contains(ix, iy))
-        .map(|(ix, iy)| lik.values[lik.window.offset(ix, iy)])
+        .filter(|&(ix, iy)| lik.window.contains(Cell::new(ix, iy)))
+        .map(|(ix, iy)| lik.values[lik.window.offset(Cell::new(ix, iy))])
         .sum();
-    assert!((values[w.offset(bx, by)] - by_hand).abs() < 1e-18);
+    assert!((values[w.offset(Cell::new(bx, by))] - by_hand).abs() < 1e-18);
 }
 
 /// The paper's field at 0.25 m cells and 72 heading bins: the coarse level is 1 m, 36 bins.
@@ -457,7 +457,7 @@ fn the_map_of_coarse_beliefs_is_a_probability_and_one_pass_gives_every_occupancy
     let p = est.occupancy(1);
     assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12);
     let g = est.grid();
-    let (ix, iy) = g.cell_of(-12.0, 0.0).unwrap();
+    let Cell { ix, iy } = g.cell_of(-12.0, 0.0).unwrap();
     let (bx, by) = (ix / 4 * 4, iy / 4 * 4);
     assert!(p[by * g.nx + bx] > 0.0);
     assert_eq!(p[by * g.nx + bx], p[(by + 3) * g.nx + bx + 3]);

@@ -20,7 +20,7 @@
 use probmap::estimator::{EstimatorTuning, Track};
 use probmap::sim::{Sim, SimConfig};
 use probmap::sum::compensated_sum;
-use probmap::{Belief, Detection, Estimator, EstimatorConfig, Pose2, Scan, Window};
+use probmap::{Belief, Cell, Detection, Estimator, EstimatorConfig, Pose2, Scan, Window};
 
 fn tuned(estimator: &mut Estimator, change: impl FnOnce(&mut EstimatorTuning)) {
     let mut tuning = estimator.tuning();
@@ -152,8 +152,8 @@ fn check_trimming(est: &mut Estimator, epsilon: f64) -> f64 {
             for k in 0..grid.heading_bins {
                 for iy in full.y0..full.y1() {
                     for ix in full.x0..full.x1() {
-                        let m = copy.get(k, iy, ix);
-                        if kept_window.contains(ix, iy) {
+                        let m = copy.get(k, Cell::new(ix, iy));
+                        if kept_window.contains(Cell::new(ix, iy)) {
                             inside.push(m);
                         } else {
                             outside.push(m);
@@ -182,8 +182,10 @@ fn check_trimming(est: &mut Estimator, epsilon: f64) -> f64 {
                 for k in 0..grid.heading_bins {
                     for iy in kept_window.y0..kept_window.y1() {
                         for ix in kept_window.x0..kept_window.x1() {
-                            let (got, want) =
-                                (track.belief.get(k, iy, ix), copy.get(k, iy, ix) / inside);
+                            let (got, want) = (
+                                track.belief.get(k, Cell::new(ix, iy)),
+                                copy.get(k, Cell::new(ix, iy)) / inside,
+                            );
                             assert!((got - want).abs() <= 1e-14 * want.max(1e-300));
                         }
                     }
@@ -295,7 +297,7 @@ fn the_long_run_belief_is_what_prediction_converges_to() {
         for k in 0..grid.heading_bins {
             for iy in 0..grid.ny {
                 for ix in 0..grid.nx {
-                    sum += (a.get(k, iy, ix) - b.get(k, iy, ix)).abs();
+                    sum += (a.get(k, Cell::new(ix, iy)) - b.get(k, Cell::new(ix, iy))).abs();
                 }
             }
         }

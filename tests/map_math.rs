@@ -6,7 +6,7 @@
 
 use probmap::map::{fused_map, occupancy, undetected_occupancy, Footprint};
 use probmap::sensor::{coverage, posterior_from_uniform, SensorParams};
-use probmap::{Belief, Detection, Grid, Pose2, Window};
+use probmap::{Belief, Cell, Detection, Grid, Pose2, Window};
 
 /// A belief around (x, y) as a sensor with no blind spot and noise `sigma_xy` would leave it.
 fn blob(grid: &Grid, x: f64, y: f64, sigma_xy: f64) -> Belief {
@@ -23,7 +23,9 @@ fn blob(grid: &Grid, x: f64, y: f64, sigma_xy: f64) -> Belief {
 
 /// P_i(c) by hand: the mass of cell (ix, iy) summed over heading.
 fn cell_mass(grid: &Grid, b: &Belief, ix: usize, iy: usize) -> f64 {
-    (0..grid.heading_bins).map(|k| b.get(k, iy, ix)).sum()
+    (0..grid.heading_bins)
+        .map(|k| b.get(k, Cell::new(ix, iy)))
+        .sum()
 }
 
 #[test]
@@ -138,11 +140,11 @@ fn footprint_occupancy_is_the_mass_within_the_radius() {
         let got = occupancy(&grid, &b, Some(&fp));
         for iy in 0..grid.ny {
             for ix in 0..grid.nx {
-                let (cx, cy) = grid.cell_centre(ix, iy);
+                let (cx, cy) = grid.cell_centre(Cell::new(ix, iy));
                 let mut want = 0.0;
                 for jy in 0..grid.ny {
                     for jx in 0..grid.nx {
-                        let (ox, oy) = grid.cell_centre(jx, jy);
+                        let (ox, oy) = grid.cell_centre(Cell::new(jx, jy));
                         if (ox - cx).hypot(oy - cy) <= radius {
                             want += cell_mass(&grid, &b, jx, jy);
                         }
@@ -186,6 +188,6 @@ fn footprint_map_fuses_the_footprint_occupancies() {
     let mut centres = Vec::new();
     fused_map(&grid, &beliefs, 2, None, &mut centres);
     let at = |ix: usize, iy: usize| iy * grid.nx + ix;
-    let (ix, iy) = grid.cell_of(6.7, 5.2).unwrap();
+    let Cell { ix, iy } = grid.cell_of(6.7, 5.2).unwrap();
     assert!(map[at(ix, iy)] > centres[at(ix, iy)]);
 }

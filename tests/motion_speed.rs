@@ -32,7 +32,7 @@ use std::time::Instant;
 use probmap::motion::{
     ConstantVelocityModel, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming,
 };
-use probmap::{Belief, Grid, Window};
+use probmap::{Belief, Cell, Grid, Window};
 
 const DT: f64 = 0.5;
 
@@ -41,7 +41,7 @@ const DT: f64 = 0.5;
 fn detection(grid: &Grid, x: f64, y: f64, yaw: f64) -> Belief {
     let (sigma_xy, sigma_theta) = (0.5, 0.2);
     let res = grid.resolution;
-    let (cx, cy) = grid.cell_of(x, y).unwrap();
+    let Cell { ix: cx, iy: cy } = grid.cell_of(x, y).unwrap();
     let r = (4.0 * sigma_xy / res).ceil() as usize;
     let x0 = cx.saturating_sub(r);
     let y0 = cy.saturating_sub(r);
@@ -58,7 +58,7 @@ fn detection(grid: &Grid, x: f64, y: f64, yaw: f64) -> Belief {
             + (-0.5 * ((d.abs() - TAU) / sigma_theta).powi(2)).exp();
         for iy in window.y0..window.y1() {
             for ix in window.x0..window.x1() {
-                let (px, py) = grid.cell_centre(ix, iy);
+                let (px, py) = grid.cell_centre(Cell::new(ix, iy));
                 let q = ((px - x).powi(2) + (py - y).powi(2)) / (sigma_xy * sigma_xy);
                 mass.push(pk * (-0.5 * q).exp());
             }

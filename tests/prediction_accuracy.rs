@@ -36,7 +36,7 @@ use std::f64::consts::{PI, TAU};
 
 use probmap::motion::{self, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming};
 use probmap::sensor::{self, SensorParams};
-use probmap::{Belief, Detection, Grid, Pose2, Window};
+use probmap::{Belief, Cell, Detection, Grid, Pose2, Window};
 
 const SPEED: f64 = 5.0;
 const RATE: f64 = 1.6;
@@ -156,7 +156,7 @@ fn simulate_truth(grid: &Grid, particles: usize, seed: u64, times: &[f64]) -> Ve
                 ty = rng.range(y0, y1);
                 next_switch += rng.exponential(RATE);
             }
-            let (ix, iy) = grid.cell_of(x, y).expect("particles stay in R");
+            let Cell { ix, iy } = grid.cell_of(x, y).expect("particles stay in R");
             h[iy * grid.nx + ix] += weight;
         }
     }
@@ -182,7 +182,7 @@ fn gauss_interval(a: f64, b: f64, mu: f64, sigma: f64) -> f64 {
 /// The eq. 4 posterior of the detection from a uniform prior: position Gaussian and wrapped
 /// normal heading, each integrated over its cell and bin, on an 8 x 8 window around it.
 fn detection_posterior(grid: &Grid) -> Belief {
-    let (cx, cy) = grid.cell_of(DETECTION.0, DETECTION.1).unwrap();
+    let Cell { ix: cx, iy: cy } = grid.cell_of(DETECTION.0, DETECTION.1).unwrap();
     let window = Window {
         x0: cx - 4,
         y0: cy - 4,
@@ -260,7 +260,10 @@ fn roboflag_prediction_is_close_to_the_true_dynamics() {
     let tv_bilinear = measure(&grid, &bilinear, &truth);
     let tv_refined = measure(&grid, &refined, &truth);
     println!("{}", row("horizon (s)", &times));
-    println!("{}", row("target (docs/MODEL.md)", &HORIZONS.map(|(_, t)| t)));
+    println!(
+        "{}",
+        row("target (docs/MODEL.md)", &HORIZONS.map(|(_, t)| t))
+    );
     println!("{}", row("particle sampling floor", &floor));
     println!("{}", row("default (PPM shift, E[s|s<tau])", &tv_default));
     println!("{}", row("bilinear shift, E[s|s<tau]", &tv_bilinear));
@@ -327,7 +330,9 @@ fn the_initial_belief_is_the_estimators_eq4_posterior() {
     for k in 0..grid.heading_bins {
         for iy in 0..grid.ny {
             for ix in 0..grid.nx {
-                worst = worst.max((estimator.get(k, iy, ix) - ours.get(k, iy, ix)).abs());
+                worst = worst.max(
+                    (estimator.get(k, Cell::new(ix, iy)) - ours.get(k, Cell::new(ix, iy))).abs(),
+                );
             }
         }
     }

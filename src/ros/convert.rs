@@ -618,6 +618,7 @@ mod tests {
 
     use super::*;
     use crate::grid::Window;
+    use crate::Cell;
 
     fn quaternion(x: f64, y: f64, z: f64, w: f64) -> Quaternion {
         Quaternion { x, y, z, w }
@@ -738,7 +739,7 @@ mod tests {
         assert_eq!(msg.header.frame_id, "map");
         assert_eq!(msg.header.stamp, stamp);
         // Cell (ix 2, iy 1) covers [-0.5, 0) x [-0.5, 0).
-        let (ix, iy) = g.cell_of(-0.25, -0.25).unwrap();
+        let Cell { ix, iy } = g.cell_of(-0.25, -0.25).unwrap();
         assert_eq!((ix, iy), (2, 1));
         assert_eq!(msg.data[iy * 6 + ix], (iy * 6 + ix) as i8);
         // Refilling reuses the buffer.
