@@ -26,8 +26,9 @@
 //! of a detection rejected before the transform carries x, y, yaw as received (in its frame).
 //!
 //! Time: ROS time is the system clock, or with `use_sim_time` the latest `/clock` (the first
-//! one starts the estimator and the timer; a jump back restarts both and clears the pose
-//! history; poses that came before the first `/clock` are kept). The timer predicts to "now"
+//! one starts the estimator and the timer; a jump back restarts both, clears the pose history
+//! and is logged as a WARN that turns `/diagnostics` WARN as a refusal does; poses that came
+//! before the first `/clock` are kept). The timer predicts to "now"
 //! every dt of ROS time and publishes the maps, stamped with the beliefs' time; so does every
 //! applied scan. Before it predicts, a tick handles the poses and scans already waiting in the
 //! readers, so that a `/clock` taken ahead of them cannot age a scan into a stale drop.
@@ -510,7 +511,9 @@ impl Probmap {
         match self.clock.on_clock(t) {
             None => {}
             Some(ClockUpdate::Started) => {
-                self.restart(t, "ROS time started from /clock");
+                self.restart(t);
+                let why = "ROS time started from /clock";
+                self.log.log(LogLevel::Info, Time::from_nanos(t), why);
             }
             Some(ClockUpdate::JumpedBack { from }) => {
                 self.counters.clock_jumps_back += 1;
@@ -520,19 +523,21 @@ impl Probmap {
                 );
                 // The poses describe a future that did not happen.
                 self.poses.clear();
-                self.restart(t, &why);
+                self.restart(t);
+                // Everything the node knew is gone: a WARN, and /diagnostics WARN for
+                // REFUSAL_WARN_WINDOW, as for refused input.
+                self.note_refusal("clock_jump", &why);
             }
             Some(ClockUpdate::Advanced) => {}
         }
         self.maybe_tick(inputs);
     }
 
-    fn restart(&mut self, t: Nanos, why: &str) {
+    fn restart(&mut self, t: Nanos) {
         if let Err(e) = self.start_at(t) {
             // The configuration was accepted at start; it cannot fail now.
             unreachable!("estimator refused a configuration it accepted at start: {e}");
         }
-        self.log.log(LogLevel::Info, Time::from_nanos(t), why);
     }
 
     fn on_pose(&mut self, msg: PoseStamped) {
@@ -1403,6 +1408,37 @@ mod tests {
         node.on_clock(clock(10.0), &mut waiting);
         assert!(node.poses.is_empty());
         assert_eq!(node.counters.clock_jumps_back, 1);
+    }
+
+    /// The level of the one health status the node last published.
+    fn health_level(node: &Probmap) -> u8 {
+        node.outputs.diagnostics.msg.status[0].level
+    }
+
+    /// Regression: a jump back of ROS time was logged at INFO (through `restart`, as the first
+    /// `/clock` is) and never noted as a refusal, so `/diagnostics` stayed OK although the node
+    /// had thrown away every belief. Now it is a WARN and `/diagnostics` turns WARN; the first
+    /// `/clock` is still no cause for one.
+    #[test]
+    fn a_jump_back_turns_diagnostics_warn_where_the_first_clock_does_not() {
+        let mut node = detached_probmap();
+        let mut waiting = Waiting::default();
+        node.on_clock(clock(50.0), &mut waiting);
+        node.publish_diagnostics();
+        assert_eq!(health_level(&node), DiagnosticStatus::OK);
+        assert!(node.health.last_refusal.is_none());
+
+        node.on_clock(clock(10.0), &mut waiting);
+        node.publish_diagnostics();
+        assert_eq!(health_level(&node), DiagnosticStatus::WARN);
+        let status = &node.outputs.diagnostics.msg.status[0];
+        assert!(
+            status.message.contains("ROS time jumped back 40.000 s"),
+            "{}",
+            status.message
+        );
+        let last = status.values.iter().find(|kv| kv.key == "last_refusal");
+        assert!(last.is_some_and(|kv| kv.value.contains("jumped back")));
     }
 
     /// With its default outputs the node publishes every obstacle's P_i(c) as its grid and in

@@ -17,6 +17,7 @@ from rcl_interfaces.msg import Log
 
 from integration.probe import MESSAGE_TIMEOUT, Collector, make_pose, reliable_qos
 
+OK = 0
 WARN = 1
 
 
@@ -199,10 +200,14 @@ def test_bad_scans_are_rejected_with_a_reason(probmap):
     assert float(s["values"]["x"]) == -15.0 and float(s["values"]["y"]) == 2.0
 
 
-def test_clock_jumping_back_resets_the_beliefs(probmap):
+def test_clock_jumping_back_resets_the_beliefs(probmap, ros_node):
     node = probmap(sim=True)
+    rosout = Collector(ros_node, Log, "/rosout", reliable_qos(100))
     t = 300.0
     node.set_clock(t)
+    # The first /clock is no cause for a warning.
+    h = node.wait_health(lambda h: h["message"] == "running", what="the node to start on /clock")
+    assert h["level"] == OK
     node.send_pose(t, -20.0, 0.0)
     health_after(node, "poses_received", 1)
     node.send_scan(t, [(-15.0, 0.0, 0.0)])
@@ -213,6 +218,14 @@ def test_clock_jumping_back_resets_the_beliefs(probmap):
     node.set_clock(10.0)
     h = health_after(node, "clock_jumps_back", 1)
     assert h["values"]["obstacles_detected"] == "0"
+    # Regression: the reset was logged at INFO and /diagnostics stayed OK. It is a WARN in both.
+    assert h["level"] == WARN and "ROS time jumped back" in h["message"], h
+    logger = node.fqn.lstrip("/").replace("/", ".")
+    log = rosout.wait(
+        lambda m: m.name == logger and "jumped back" in m.msg,
+        what="the jump back on /rosout",
+    )
+    assert log.level == Log.WARN, log
     assert h["values"]["belief_time"] == "10.000000000"
     assert node.alive()
     # The pose history was cleared with it.
