@@ -39,7 +39,7 @@ shared machine these tell the node's work from the machine's queueing.
 Percentiles are numpy's (linear interpolation). Run it only inside the loopback-only network
 namespace (it refuses otherwise):
 
-    PROBMAP_VENV=/work/venv ./run.sh netns /work/venv/bin/python benches/latency.py --out f.json
+    ./run.sh netns .venv/bin/python benches/latency.py --out f.json
 """
 
 from __future__ import annotations
@@ -656,8 +656,8 @@ def table(report: dict) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0],
-        epilog="Run inside the loopback network namespace: PROBMAP_VENV=/work/venv ./run.sh "
-        "netns /work/venv/bin/python benches/latency.py [--out FILE]",
+        epilog="Run inside the loopback network namespace: ./run.sh netns .venv/bin/python "
+        "benches/latency.py [--out FILE]",
     )
     p.add_argument(
         "--node",
