@@ -339,7 +339,7 @@ fn samples_round_trip() {
 }
 
 /// The two big messages as serde's derive writes them, one element per call: the reference
-/// the block writers of `msg.rs` must match byte for byte.
+/// the block writers of `src/ros/msg/blocks.rs` must match byte for byte.
 #[derive(Serialize)]
 struct PlainOccupancyGrid<'a> {
     header: &'a Header,

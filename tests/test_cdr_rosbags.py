@@ -1,6 +1,6 @@
 """Our message structs against rosbags' CDR implementation, both directions.
 
-Test idea: probmap's wire structs (`src/ros/msg.rs`) are right only if an independent CDR
+Test idea: probmap's wire structs (`src/ros/msg/`) are right only if an independent CDR
 implementation generated from the ROS 2 Kilted definitions agrees with them. rosbags is that
 implementation. The samples are written out twice from literal values, in `tests/cdr_roundtrip.rs`
 and below, with awkward values (empty strings and sequences, odd lengths that force padding,
