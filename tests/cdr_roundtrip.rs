@@ -271,6 +271,124 @@ fn clock() -> Clock {
     }
 }
 
+fn transform_stamped(header: Header, child: &str, t: [f64; 3], q: [f64; 4]) -> TransformStamped {
+    TransformStamped {
+        header,
+        child_frame_id: child.into(),
+        transform: Transform {
+            translation: Vector3 {
+                x: t[0],
+                y: t[1],
+                z: t[2],
+            },
+            rotation: Quaternion {
+                x: q[0],
+                y: q[1],
+                z: q[2],
+                w: q[3],
+            },
+        },
+    }
+}
+
+fn tf_message() -> TFMessage {
+    TFMessage {
+        transforms: vec![
+            // "map" then "odom" (4 and 5 bytes with their NULs): the doubles after need padding.
+            transform_stamped(
+                header(1_700_000_000, 1, "map"),
+                "odom",
+                [1.5, -2.25, 0.0],
+                [0.0, 0.0, 0.479425538604203, 0.8775825618903728],
+            ),
+            transform_stamped(
+                header(1_700_000_000, 999_999_999, "odom"),
+                "base_link",
+                [f64::NAN, f64::INFINITY, -0.0],
+                [0.0, 0.0, 0.0, 1.0],
+            ),
+            transform_stamped(
+                header(-5, 0, "base_link"),
+                "камера_optical",
+                [f64::MAX, f64::MIN_POSITIVE, -f64::INFINITY],
+                [0.5, -0.5, 0.5, -0.5],
+            ),
+            // Empty frames and a zero quaternion: the wire carries what the TF buffer refuses.
+            transform_stamped(header(0, 0, ""), "", [0.0; 3], [0.0; 4]),
+        ],
+    }
+}
+
+fn tf_message_empty() -> TFMessage {
+    TFMessage { transforms: vec![] }
+}
+
+/// 36 distinct covariance entries with NaN, -0.0, an infinity, the smallest subnormal and the
+/// largest double among them.
+fn pose_covariance() -> [f64; 36] {
+    let mut c: [f64; 36] = std::array::from_fn(|i| i as f64 * 0.125 - 2.0);
+    c[0] = f64::NAN;
+    c[7] = -0.0;
+    c[14] = f64::INFINITY;
+    c[21] = f64::from_bits(1);
+    c[35] = f64::MAX;
+    c
+}
+
+fn odometry() -> Odometry {
+    Odometry {
+        // A 5-byte frame, then a 10-byte child: the pose's doubles need padding.
+        header: header(42, 7, "odom"),
+        child_frame_id: "base_link".into(),
+        pose: PoseWithCovariance {
+            pose: pose(3.0, -4.5, 0.25, [0.0, 0.0, -0.6, 0.8]),
+            covariance: pose_covariance(),
+        },
+        twist: TwistWithCovariance {
+            twist: Twist {
+                linear: Vector3 {
+                    x: 0.5,
+                    y: -0.0,
+                    z: f64::NAN,
+                },
+                angular: Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: -1.25,
+                },
+            },
+            covariance: std::array::from_fn(|i| (i * i) as f64),
+        },
+    }
+}
+
+fn path() -> Path {
+    let stamped = |sec, nanosec, frame: &str, p: Pose| PoseStamped {
+        header: header(sec, nanosec, frame),
+        pose: p,
+    };
+    Path {
+        header: header(3, 4, "map"),
+        poses: vec![
+            stamped(3, 4, "map", pose(0.0, 0.0, 0.0, [0.0, 0.0, 0.0, 1.0])),
+            stamped(3, 5, "a", pose(1.5, 2.5, -0.0, [0.0, 0.0, 1.0, 0.0])),
+            stamped(
+                -1,
+                999_999_999,
+                "base_link",
+                pose(-30.0, 20.0, 1e-300, [0.5, 0.5, 0.5, 0.5]),
+            ),
+        ],
+    }
+}
+
+fn path_empty() -> Path {
+    Path {
+        header: header(0, 0, ""),
+        poses: vec![],
+    }
+}
+
 /// One sample: its file stem, ROS type, its bytes, and a decoder that re-encodes what it read.
 struct Sample {
     stem: &'static str,
@@ -306,6 +424,11 @@ fn samples() -> Vec<Sample> {
         sample("marker_array", marker_array()),
         sample("marker_array_empty", marker_array_empty()),
         sample("clock", clock()),
+        sample("tf_message", tf_message()),
+        sample("tf_message_empty", tf_message_empty()),
+        sample("odometry", odometry()),
+        sample("path", path()),
+        sample("path_empty", path_empty()),
     ]
 }
 
@@ -336,6 +459,14 @@ fn samples_round_trip() {
     assert_eq!(arr.layout, float32_multi_array().layout);
     let diag: DiagnosticArray = from_cdr(&to_cdr(&diagnostic_array()).unwrap()).unwrap();
     assert_eq!(diag, diagnostic_array());
+    // A float64[36] is 36 doubles without a length: stamp 8, frame 4 + 5 ("odom" + NUL),
+    // padding to 20, child 4 + 10 ("base_link" + NUL), padding to 40, then pose 7 * 8,
+    // covariance 36 * 8, twist 6 * 8, covariance 36 * 8.
+    let odom = to_cdr(&odometry()).unwrap();
+    assert_eq!(odom.len(), 4 + 40 + 7 * 8 + 36 * 8 + 6 * 8 + 36 * 8);
+    let odom: Odometry = from_cdr(&odom).unwrap();
+    assert_eq!(odom.pose.covariance[1..], pose_covariance()[1..]);
+    assert!(odom.pose.covariance[0].is_nan() && odom.pose.covariance[7].is_sign_negative());
 }
 
 /// The two big messages as serde's derive writes them, one element per call: the reference
@@ -476,6 +607,14 @@ fn write_samples_for_rosbags() {
         hash_line::<Marker>(),
         hash_line::<MarkerArray>(),
         hash_line::<Clock>(),
+        hash_line::<Transform>(),
+        hash_line::<TransformStamped>(),
+        hash_line::<Twist>(),
+        hash_line::<PoseWithCovariance>(),
+        hash_line::<TwistWithCovariance>(),
+        hash_line::<TFMessage>(),
+        hash_line::<Odometry>(),
+        hash_line::<Path>(),
     ]
     .into();
     std::fs::write(dir.join("type_hashes.txt"), hashes.join("\n") + "\n").unwrap();
@@ -516,6 +655,14 @@ fn read_rosbags_samples() {
         diagnostic_array()
     );
     assert_eq!(from_cdr::<Clock>(&read("clock")).unwrap(), clock());
+    assert_eq!(from_cdr::<Path>(&read("path")).unwrap(), path());
+    let tf: TFMessage = from_cdr(&read("tf_message")).unwrap();
+    assert_eq!(tf.transforms[0], tf_message().transforms[0]);
+    assert_eq!(tf.transforms[2].child_frame_id, "камера_optical");
+    let odom: Odometry = from_cdr(&read("odometry")).unwrap();
+    assert_eq!(odom.pose.pose, odometry().pose.pose);
+    assert_eq!(odom.twist.covariance, odometry().twist.covariance);
+    assert_eq!(odom.pose.covariance[35], f64::MAX);
 }
 
 /// The `header`, `pose` and `poses` of a msg_examples file, checked against a decoded message.

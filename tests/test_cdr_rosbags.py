@@ -11,7 +11,9 @@ NaN, infinities, -0.0, a subnormal, extreme integers, non-ASCII text).
    forgot or misplaced shows up by name), floats bit for bit at their declared width.
 2. rosbags' `serialize_cdr` writes the samples here; the Rust side decodes them and compares
    with its samples. Both encoders also produce the same bytes.
-3. The REP-2016 type hashes our structs carry equal the installed Kilted definitions'.
+3. The REP-2016 type hashes our structs carry equal the installed Kilted definitions' (for a
+   package the wheels do not install, tf2_msgs, rosbags' hash of its Kilted definition, once
+   rosbags' hasher has matched every installed one).
 """
 
 import json
@@ -68,6 +70,42 @@ F32_SMALLEST_SUBNORMAL = float(np.frombuffer(struct.pack("<I", 1), "<f4")[0])
 I32_MAX = 2**31 - 1
 
 MARKER = T["visualization_msgs/msg/Marker"]
+
+
+def transform_stamped(hdr, child, t, q):
+    return T["geometry_msgs/msg/TransformStamped"](
+        header=hdr, child_frame_id=child,
+        transform=T["geometry_msgs/msg/Transform"](
+            translation=vector3(*t),
+            rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+
+
+def pose_covariance():
+    """36 distinct entries with NaN, -0.0, an infinity, the smallest subnormal and F64_MAX."""
+    c = [i * 0.125 - 2.0 for i in range(36)]
+    c[0], c[7], c[14], c[21], c[35] = NAN, -0.0, INF, 5e-324, F64_MAX
+    return np.array(c, np.float64)
+
+
+def odometry():
+    return T["nav_msgs/msg/Odometry"](
+        header=header(42, 7, "odom"), child_frame_id="base_link",
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=pose(3.0, -4.5, 0.25, [0.0, 0.0, -0.6, 0.8]), covariance=pose_covariance()),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=T["geometry_msgs/msg/Twist"](linear=vector3(0.5, -0.0, NAN),
+                                               angular=vector3(0.0, 0.0, -1.25)),
+            covariance=np.array([float(i * i) for i in range(36)], np.float64)))
+
+
+def path():
+    stamped = T["geometry_msgs/msg/PoseStamped"]
+    return T["nav_msgs/msg/Path"](header=header(3, 4, "map"), poses=[
+        stamped(header=header(3, 4, "map"), pose=pose(0.0, 0.0, 0.0, [0.0, 0.0, 0.0, 1.0])),
+        stamped(header=header(3, 5, "a"), pose=pose(1.5, 2.5, -0.0, [0.0, 0.0, 1.0, 0.0])),
+        stamped(header=header(-1, 999_999_999, "base_link"),
+                pose=pose(-30.0, 20.0, 1e-300, [0.5, 0.5, 0.5, 0.5])),
+    ])
 
 
 def marker(**fields):
@@ -157,6 +195,19 @@ def samples():
         "marker_array_empty": ("visualization_msgs/msg/MarkerArray",
                                T["visualization_msgs/msg/MarkerArray"](markers=[])),
         "clock": ("rosgraph_msgs/msg/Clock", T["rosgraph_msgs/msg/Clock"](clock=time(12, 345_678_901))),
+        "tf_message": ("tf2_msgs/msg/TFMessage", T["tf2_msgs/msg/TFMessage"](transforms=[
+            transform_stamped(header(1_700_000_000, 1, "map"), "odom", [1.5, -2.25, 0.0],
+                              [0.0, 0.0, 0.479425538604203, 0.8775825618903728]),
+            transform_stamped(header(1_700_000_000, 999_999_999, "odom"), "base_link",
+                              [NAN, INF, -0.0], [0.0, 0.0, 0.0, 1.0]),
+            transform_stamped(header(-5, 0, "base_link"), "камера_optical",
+                              [F64_MAX, F64_MIN_POSITIVE, -INF], [0.5, -0.5, 0.5, -0.5]),
+            transform_stamped(header(0, 0, ""), "", [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]),
+        ])),
+        "tf_message_empty": ("tf2_msgs/msg/TFMessage", T["tf2_msgs/msg/TFMessage"](transforms=[])),
+        "odometry": ("nav_msgs/msg/Odometry", odometry()),
+        "path": ("nav_msgs/msg/Path", path()),
+        "path_empty": ("nav_msgs/msg/Path", T["nav_msgs/msg/Path"](header=header(0, 0, ""), poses=[])),
     }
 
 
@@ -222,7 +273,7 @@ def test_rust_decodes_what_rosbags_writes(tmp_path):
 
 
 def test_type_hashes_match_the_installed_definitions(rust_written, monkeypatch):
-    from ament_index_python.packages import get_package_share_directory
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
     # The wheels install an ament prefix into the venv; a sourced ROS install sets this itself.
     if not os.environ.get("AMENT_PREFIX_PATH"):
@@ -231,9 +282,21 @@ def test_type_hashes_match_the_installed_definitions(rust_written, monkeypatch):
     lines = (rust_written / "type_hashes.txt").read_text().split("\n")
     pairs = [line.split() for line in lines if line]
     assert len(pairs) >= 20
+    uninstalled = []
     for ros_type, ours in pairs:
         package, _, name = ros_type.split("/")
-        desc = Path(get_package_share_directory(package)) / "msg" / f"{name}.json"
-        hashes = json.loads(desc.read_text())["type_hashes"]
+        try:
+            share = Path(get_package_share_directory(package))
+        except PackageNotFoundError:
+            uninstalled.append((ros_type, ours))
+            continue
+        hashes = json.loads((share / "msg" / f"{name}.json").read_text())["type_hashes"]
         installed = next(h["hash_string"] for h in hashes if h["type_name"] == ros_type)
         assert ours == installed, f"{ros_type}: ours {ours}, installed {installed}"
+        # rosbags' REP-2016 hasher agrees with every installed definition, ...
+        assert TS.hash_rihs01(ros_type) == installed, f"{ros_type}: rosbags' hash differs"
+    # ... so it stands in for the packages the wheels do not ship (tf2_msgs): hashed from
+    # rosbags' Kilted definition of the type.
+    assert [t for t, _ in uninstalled] == ["tf2_msgs/msg/TFMessage"], uninstalled
+    for ros_type, ours in uninstalled:
+        assert ours == TS.hash_rihs01(ros_type), f"{ros_type}: ours {ours}, rosbags {TS.hash_rihs01(ros_type)}"

@@ -136,7 +136,7 @@ ros_message!(
     "RIHS01_af0cc36d190e104d546d168d6b39df04fa4b4ccecf59cb4c9ed328d3d5004aa0"
 );
 
-/// A 3-D vector (a scale, in Marker).
+/// A 3-D vector: a translation (m), a velocity, a Marker's scale.
 ///
 /// [geometry_msgs/msg/Vector3](https://github.com/ros2/common_interfaces/blob/kilted/geometry_msgs/msg/Vector3.msg)
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -155,6 +155,168 @@ ros_message!(
     "Vector3",
     "RIHS01_cc12fe83e4c02719f1ce8070bfd14aecd40f75a96696a67a2a1f37f7dbb0765d"
 );
+
+/// A rigid transform between two frames: a translation and a rotation.
+///
+/// [geometry_msgs/msg/Transform](https://github.com/ros2/common_interfaces/blob/kilted/geometry_msgs/msg/Transform.msg)
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    /// The child frame's origin in the parent frame (m).
+    pub translation: Vector3,
+    /// The child frame's orientation in the parent frame.
+    pub rotation: Quaternion,
+}
+
+ros_message!(
+    Transform,
+    "geometry_msgs",
+    "Transform",
+    "RIHS01_beb83fbe698636351461f6f35d1abb20010c43d55374d81bd041f1ba2581fddc"
+);
+
+/// The pose of frame `child_frame_id` in frame `header.frame_id` at `header.stamp`: one edge of
+/// the TF tree, `header.frame_id` the parent.
+///
+/// The `.msg` calls it the transform "from `header.frame_id` to `child_frame_id`" (it moves the
+/// parent's axes onto the child's); applied to coordinates it takes a point's child coordinates
+/// to its parent coordinates, which tf2's `lookupTransform(target = header.frame_id, source =
+/// child_frame_id)` calls the transform from source to target. probmap's `tf` module uses tf2's
+/// words.
+///
+/// [geometry_msgs/msg/TransformStamped](https://github.com/ros2/common_interfaces/blob/kilted/geometry_msgs/msg/TransformStamped.msg)
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// When the transform holds, and the parent frame.
+    pub header: Header,
+    /// The child frame.
+    pub child_frame_id: String,
+    /// The child's pose in the parent.
+    pub transform: Transform,
+}
+
+ros_message!(
+    TransformStamped,
+    "geometry_msgs",
+    "TransformStamped",
+    "RIHS01_0a241f87d04668d94099cbb5ba11691d5ad32c2f29682e4eb5653424bd275206"
+);
+
+/// A velocity: linear (m/s) and angular (rad/s) parts.
+///
+/// [geometry_msgs/msg/Twist](https://github.com/ros2/common_interfaces/blob/kilted/geometry_msgs/msg/Twist.msg)
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Twist {
+    /// Linear velocity (m/s).
+    pub linear: Vector3,
+    /// Angular velocity about x, y, z (rad/s).
+    pub angular: Vector3,
+}
+
+ros_message!(
+    Twist,
+    "geometry_msgs",
+    "Twist",
+    "RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a"
+);
+
+/// A pose with its uncertainty.
+///
+/// [geometry_msgs/msg/PoseWithCovariance](https://github.com/ros2/common_interfaces/blob/kilted/geometry_msgs/msg/PoseWithCovariance.msg)
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PoseWithCovariance {
+    /// The pose.
+    pub pose: Pose,
+    /// The 6 x 6 covariance, row-major, of (x, y, z, rotation about x, about y, about z), the
+    /// rotations about fixed axes (m^2, m rad, rad^2).
+    #[serde(with = "float64_36")]
+    pub covariance: [f64; 36],
+}
+
+impl Default for PoseWithCovariance {
+    fn default() -> Self {
+        PoseWithCovariance {
+            pose: Pose::default(),
+            covariance: [0.0; 36],
+        }
+    }
+}
+
+ros_message!(
+    PoseWithCovariance,
+    "geometry_msgs",
+    "PoseWithCovariance",
+    "RIHS01_9a7c0fd234b7f45c6098745ecccd773ca1085670e64107135397aee31c02e1bb"
+);
+
+/// A velocity with its uncertainty.
+///
+/// [geometry_msgs/msg/TwistWithCovariance](https://github.com/ros2/common_interfaces/blob/kilted/geometry_msgs/msg/TwistWithCovariance.msg)
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TwistWithCovariance {
+    /// The velocity.
+    pub twist: Twist,
+    /// The 6 x 6 covariance, row-major, of (vx, vy, vz, wx, wy, wz).
+    #[serde(with = "float64_36")]
+    pub covariance: [f64; 36],
+}
+
+impl Default for TwistWithCovariance {
+    fn default() -> Self {
+        TwistWithCovariance {
+            twist: Twist::default(),
+            covariance: [0.0; 36],
+        }
+    }
+}
+
+ros_message!(
+    TwistWithCovariance,
+    "geometry_msgs",
+    "TwistWithCovariance",
+    "RIHS01_49f574f033f095d8b6cd1beaca5ca7925e296e84af1716d16c89d38b059c8c18"
+);
+
+/// A `float64[36]` as CDR has it: 36 doubles and no length, as serde's tuples. (serde derives
+/// arrays of at most 32 elements.)
+mod float64_36 {
+    use std::fmt;
+
+    use serde::de::{Error, SeqAccess, Visitor};
+    use serde::ser::SerializeTuple;
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(a: &[f64; 36], serializer: S) -> Result<S::Ok, S::Error> {
+        let mut tuple = serializer.serialize_tuple(36)?;
+        for x in a {
+            tuple.serialize_element(x)?;
+        }
+        tuple.end()
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<[f64; 36], D::Error> {
+        struct Array;
+
+        impl<'de> Visitor<'de> for Array {
+            type Value = [f64; 36];
+
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("36 float64")
+            }
+
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[f64; 36], A::Error> {
+                let mut a = [0.0; 36];
+                for (i, x) in a.iter_mut().enumerate() {
+                    *x = seq
+                        .next_element()?
+                        .ok_or_else(|| A::Error::invalid_length(i, &self))?;
+                }
+                Ok(a)
+            }
+        }
+
+        deserializer.deserialize_tuple(36, Array)
+    }
+}
 
 #[cfg(test)]
 mod tests {

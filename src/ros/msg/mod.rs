@@ -65,6 +65,7 @@ mod nav_msgs;
 mod rosgraph_msgs;
 mod sensor_msgs;
 mod std_msgs;
+mod tf2_msgs;
 mod visualization_msgs;
 
 pub use builtin_interfaces::*;
@@ -75,4 +76,5 @@ pub use nav_msgs::*;
 pub use rosgraph_msgs::*;
 pub use sensor_msgs::*;
 pub use std_msgs::*;
+pub use tf2_msgs::*;
 pub use visualization_msgs::*;
