@@ -7,3 +7,4 @@ pub mod node;
 pub mod param_services;
 pub mod params;
 pub mod pose_history;
+pub mod tf;
