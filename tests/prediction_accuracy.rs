@@ -260,7 +260,10 @@ fn roboflag_prediction_is_close_to_the_true_dynamics() {
     let tv_bilinear = measure(&grid, &bilinear, &truth);
     let tv_refined = measure(&grid, &refined, &truth);
     println!("{}", row("horizon (s)", &times));
-    println!("{}", row("target (docs/MODEL.md)", &HORIZONS.map(|(_, t)| t)));
+    println!(
+        "{}",
+        row("target (docs/MODEL.md)", &HORIZONS.map(|(_, t)| t))
+    );
     println!("{}", row("particle sampling floor", &floor));
     println!("{}", row("default (PPM shift, E[s|s<tau])", &tv_default));
     println!("{}", row("bilinear shift, E[s|s<tau]", &tv_bilinear));
