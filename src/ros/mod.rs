@@ -4,6 +4,5 @@ pub mod clock;
 pub mod convert;
 pub mod msg;
 pub mod node;
-pub mod param_services;
 pub mod params;
 pub mod pose_history;

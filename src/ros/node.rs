@@ -56,7 +56,7 @@ use crate::ros::msg::{
     Clock, DiagnosticArray, DiagnosticStatus, Float32MultiArray, KeyValue, MarkerArray,
     OccupancyGrid, PoseArray, PoseStamped, RosMessage, Time,
 };
-use crate::ros::param_services::{ParameterServices, ParameterTable};
+use crate::ros::params::services::{ParameterServices, ParameterTable};
 use crate::ros::params::{InputQos, LogLevel as ParamsLogLevel, LogSettings, NodeParams};
 use crate::ros::pose_history::{PoseHistory, PoseLookupError};
 use crate::sensor::Detection;

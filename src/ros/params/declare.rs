@@ -1,0 +1,553 @@
+//! The one declaration table of the node's parameters: name, type, default, allowed values,
+//! unit and meaning of each, rclrs-style.
+//!
+//! Everything else is derived from [`PARAMETERS`]: the validation ([`check_value`]), the
+//! `--help` text and the README table, the descriptors and values of the parameter services,
+//! and the [`NodeParams`] the node runs with.
+//!
+//! [`check_value`]: super::check_value
+//! [`NodeParams`]: super::NodeParams
+
+use std::f64::consts::{FRAC_PI_3, TAU};
+use std::fmt;
+
+use ros2_client::parameters::{NumericRange, ParameterDescriptor, ParameterType, ParameterValue};
+
+#[cfg(doc)]
+use crate::estimator::EstimatorTuning;
+#[cfg(doc)]
+use crate::sensor::SensorParams;
+
+/// An interval of allowed numbers; each end open or closed, infinite ends allowed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range {
+    /// Lower end.
+    pub min: f64,
+    /// Whether `min` itself is allowed.
+    pub min_inclusive: bool,
+    /// Upper end.
+    pub max: f64,
+    /// Whether `max` itself is allowed.
+    pub max_inclusive: bool,
+}
+
+impl Range {
+    /// Every finite number.
+    pub const FINITE: Range = Range::closed(f64::NEG_INFINITY, f64::INFINITY);
+    /// `(0, inf)`.
+    pub const POSITIVE: Range = Range {
+        min: 0.0,
+        min_inclusive: false,
+        max: f64::INFINITY,
+        max_inclusive: false,
+    };
+    /// `[0, inf)`.
+    pub const NON_NEGATIVE: Range = Range::closed(0.0, f64::INFINITY);
+
+    /// `[min, max]` (infinite ends stay open: the value must be finite anyway).
+    pub const fn closed(min: f64, max: f64) -> Range {
+        Range {
+            min,
+            min_inclusive: true,
+            max,
+            max_inclusive: true,
+        }
+    }
+
+    /// `(min, max]`.
+    pub const fn left_open(min: f64, max: f64) -> Range {
+        Range {
+            min,
+            min_inclusive: false,
+            max,
+            max_inclusive: true,
+        }
+    }
+
+    /// Whether `v` lies in the interval (NaN never does).
+    pub fn contains(&self, v: f64) -> bool {
+        let above = if self.min_inclusive {
+            v >= self.min
+        } else {
+            v > self.min
+        };
+        let below = if self.max_inclusive {
+            v <= self.max
+        } else {
+            v < self.max
+        };
+        above && below
+    }
+}
+
+impl fmt::Display for Range {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.min == f64::NEG_INFINITY && self.max == f64::INFINITY {
+            return f.write_str("the finite numbers");
+        }
+        let lo = if self.min_inclusive && self.min.is_finite() {
+            '['
+        } else {
+            '('
+        };
+        let hi = if self.max_inclusive && self.max.is_finite() {
+            ']'
+        } else {
+            ')'
+        };
+        write!(f, "{lo}{}, {}{hi}", num(self.min), num(self.max))
+    }
+}
+
+/// A number as a user would type it: `-inf`, `inf`, `0.5`, `60`.
+pub(super) fn num(v: f64) -> String {
+    if v == f64::INFINITY {
+        "inf".into()
+    } else if v == f64::NEG_INFINITY {
+        "-inf".into()
+    } else {
+        // Debug keeps the decimal point (60.0), so a double reads as one.
+        format!("{v:?}")
+    }
+}
+
+/// The type, default and allowed values of one parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Spec {
+    /// `true` / `false`.
+    Bool {
+        /// Default value.
+        default: bool,
+    },
+    /// A whole number in `[min, max]`.
+    Integer {
+        /// Default value.
+        default: i64,
+        /// Smallest allowed.
+        min: i64,
+        /// Largest allowed.
+        max: i64,
+    },
+    /// A finite number in `range`; an integer is accepted and converted.
+    Double {
+        /// Default value.
+        default: f64,
+        /// Allowed values.
+        range: Range,
+    },
+    /// A non-empty text, one of `allowed` unless that is empty.
+    Text {
+        /// Default value.
+        default: &'static str,
+        /// The allowed values; empty = any non-empty text.
+        allowed: &'static [&'static str],
+    },
+}
+
+impl Spec {
+    /// The ROS parameter type.
+    pub fn parameter_type(&self) -> ParameterType {
+        match self {
+            Spec::Bool { .. } => ParameterType::Bool,
+            Spec::Integer { .. } => ParameterType::Integer,
+            Spec::Double { .. } => ParameterType::Double,
+            Spec::Text { .. } => ParameterType::String,
+        }
+    }
+
+    /// The type's name as ROS tools print it.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Spec::Bool { .. } => "bool",
+            Spec::Integer { .. } => "integer",
+            Spec::Double { .. } => "double",
+            Spec::Text { .. } => "string",
+        }
+    }
+
+    /// The default value.
+    pub fn default_value(&self) -> ParameterValue {
+        match *self {
+            Spec::Bool { default } => ParameterValue::Boolean(default),
+            Spec::Integer { default, .. } => ParameterValue::Integer(default),
+            Spec::Double { default, .. } => ParameterValue::Double(default),
+            Spec::Text { default, .. } => ParameterValue::String(default.to_string()),
+        }
+    }
+
+    /// The allowed values in words: `[1, 720]`, `(0, inf)`, `roboflag | constant_velocity`.
+    pub fn allowed(&self) -> String {
+        match self {
+            Spec::Bool { .. } => "true | false".into(),
+            Spec::Integer { min, max, .. } => format!("[{min}, {max}]"),
+            Spec::Double { range, .. } => range.to_string(),
+            Spec::Text { allowed: [], .. } => "non-empty".into(),
+            Spec::Text { allowed, .. } => allowed.join(" | "),
+        }
+    }
+}
+
+/// One declared parameter: its name, type with default and allowed values, unit and meaning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Declaration {
+    /// Full name, dots for nesting (`field.length`).
+    pub name: &'static str,
+    /// Type, default, allowed values.
+    pub spec: Spec,
+    /// Unit (`m`, `s`, `1/s`, ...), empty if none.
+    pub unit: &'static str,
+    /// What it means, one sentence.
+    pub description: &'static str,
+}
+
+const fn double(
+    name: &'static str,
+    default: f64,
+    range: Range,
+    unit: &'static str,
+    description: &'static str,
+) -> Declaration {
+    Declaration {
+        name,
+        spec: Spec::Double { default, range },
+        unit,
+        description,
+    }
+}
+
+const fn integer(
+    name: &'static str,
+    default: i64,
+    (min, max): (i64, i64),
+    description: &'static str,
+) -> Declaration {
+    Declaration {
+        name,
+        spec: Spec::Integer { default, min, max },
+        unit: "",
+        description,
+    }
+}
+
+const fn boolean(name: &'static str, default: bool, description: &'static str) -> Declaration {
+    Declaration {
+        name,
+        spec: Spec::Bool { default },
+        unit: "",
+        description,
+    }
+}
+
+const fn text(
+    name: &'static str,
+    default: &'static str,
+    allowed: &'static [&'static str],
+    description: &'static str,
+) -> Declaration {
+    Declaration {
+        name,
+        spec: Spec::Text { default, allowed },
+        unit: "",
+        description,
+    }
+}
+
+/// Values of `motion.model`.
+pub const MOTION_MODELS: &[&str] = &["roboflag", "constant_velocity"];
+/// Values of `association.space`.
+pub const ASSOCIATION_SPACES: &[&str] = &["xyt", "xy"];
+/// Values of `input_qos`.
+pub const INPUT_QOS: &[&str] = &["best_effort", "reliable"];
+
+/// Every declared parameter, in docs/INTERFACE.md order, then the additions beyond it (`coarse.*`).
+/// Defaults are the paper's simulation (docs/INTERFACE.md), for `sensor.*` [`SensorParams::default`]
+/// and for `coarse.*` [`EstimatorTuning::default`].
+pub const PARAMETERS: &[Declaration] = &[
+    text(
+        "frame_id",
+        "map",
+        &[],
+        "Map frame: of the outputs, of map-frame scans and of the pose",
+    ),
+    text(
+        "base_frame",
+        "base_link",
+        &[],
+        "Vehicle frame: scans in it are transformed by the pose at their stamp",
+    ),
+    double(
+        "dt",
+        0.5,
+        Range::POSITIVE,
+        "s",
+        "Prediction step; the maps are published after each",
+    ),
+    double(
+        "field.length",
+        60.0,
+        Range::POSITIVE,
+        "m",
+        "Field extent along x",
+    ),
+    double(
+        "field.width",
+        40.0,
+        Range::POSITIVE,
+        "m",
+        "Field extent along y",
+    ),
+    double(
+        "field.origin_x",
+        -30.0,
+        Range::FINITE,
+        "m",
+        "x of the field's lower-left corner",
+    ),
+    double(
+        "field.origin_y",
+        -20.0,
+        Range::FINITE,
+        "m",
+        "y of the field's lower-left corner",
+    ),
+    double(
+        "resolution",
+        1.0,
+        Range::POSITIVE,
+        "m",
+        "Cell side; field.length and field.width must be whole multiples of it",
+    ),
+    integer("heading_bins", 36, (1, 3600), "Heading bins over [0, 2*pi)"),
+    integer(
+        "obstacle_count",
+        8,
+        (1, 100_000),
+        "l, the number of obstacles in the field",
+    ),
+    text(
+        "motion.model",
+        "roboflag",
+        MOTION_MODELS,
+        "A-priori obstacle motion: the paper's RoboFlag model or constant velocity",
+    ),
+    double(
+        "motion.speed",
+        5.0,
+        Range::NON_NEGATIVE,
+        "m/s",
+        "Obstacle speed v_m",
+    ),
+    double(
+        "motion.switch_rate",
+        1.6,
+        Range::NON_NEGATIVE,
+        "1/s",
+        "Retargeting rate lambda of the Poisson process",
+    ),
+    double(
+        "motion.position_noise",
+        0.0,
+        Range::NON_NEGATIVE,
+        "m/sqrt(s)",
+        "Extra position diffusion: standard deviation after one second",
+    ),
+    double(
+        "motion.heading_noise",
+        0.0,
+        Range::NON_NEGATIVE,
+        "rad/sqrt(s)",
+        "Extra heading diffusion (the random walk of constant_velocity)",
+    ),
+    double(
+        "sensor.range",
+        10.0,
+        Range::POSITIVE,
+        "m",
+        "Sensor cone radius R_s",
+    ),
+    double(
+        "sensor.angle",
+        FRAC_PI_3,
+        Range::left_open(0.0, TAU),
+        "rad",
+        "Sensor cone full aperture Omega_r",
+    ),
+    double(
+        "sensor.sigma_xy",
+        0.5,
+        Range::POSITIVE,
+        "m",
+        "Standard deviation of a detection's position",
+    ),
+    double(
+        "sensor.sigma_theta",
+        0.2,
+        Range::POSITIVE,
+        "rad",
+        "Standard deviation of a detection's heading (wrapped normal)",
+    ),
+    double(
+        "sensor.detection_probability",
+        0.9,
+        Range::left_open(0.0, 1.0),
+        "",
+        "P_d, the probability that an obstacle inside the cone is detected",
+    ),
+    text(
+        "association.space",
+        "xyt",
+        ASSOCIATION_SPACES,
+        "Where p_i is integrated: full state (threshold 1/(2*pi*|R|)) or x, y (1/|R|)",
+    ),
+    integer(
+        "association.confirm_new_after",
+        1,
+        (1, 1000),
+        "Detections a new obstacle needs before it is confirmed (1 = at once, the paper)",
+    ),
+    boolean(
+        "negative_information",
+        true,
+        "Whether a scan that misses an obstacle lowers its mass inside the cone",
+    ),
+    double(
+        "obstacle_radius",
+        0.0,
+        Range::NON_NEGATIVE,
+        "m",
+        "Footprint radius for the map (0 = obstacle centres only)",
+    ),
+    double(
+        "max_scan_age",
+        1.0,
+        Range::NON_NEGATIVE,
+        "s",
+        "How much older than the beliefs a scan may be and still be applied",
+    ),
+    text(
+        "input_qos",
+        "best_effort",
+        INPUT_QOS,
+        "Reliability of the pose and detections subscriptions (keep-last 10)",
+    ),
+    boolean(
+        "use_sim_time",
+        false,
+        "Take time from /clock (rosgraph_msgs/Clock) instead of the system",
+    ),
+    boolean(
+        "publish.raw",
+        true,
+        "Publish probability_map_raw and beliefs_raw (Float32MultiArray)",
+    ),
+    boolean(
+        "publish.belief_grids",
+        true,
+        "Publish beliefs/obstacle_<i> (one OccupancyGrid per obstacle)",
+    ),
+    // Beyond docs/INTERFACE.md: the estimator's coarse level (`EstimatorTuning`).
+    double(
+        "coarse.cell",
+        1.0,
+        Range::NON_NEGATIVE,
+        "m",
+        "Cell side of the coarse level spread beliefs are held at (0 = none; none either when \
+         it is under two field cells)",
+    ),
+    integer(
+        "coarse.heading_bins",
+        36,
+        (4, 3600),
+        "Fewest heading bins of the coarse level (heading_bins pooled by a divisor)",
+    ),
+    double(
+        "coarse.spread",
+        2.0,
+        Range::closed(0.5, f64::INFINITY),
+        "coarse cells",
+        "Position spread (standard deviation, narrower axis) from which a belief is coarse",
+    ),
+];
+
+/// The declaration of `name`, if it is declared.
+pub fn declaration(name: &str) -> Option<&'static Declaration> {
+    PARAMETERS.iter().find(|d| d.name == name)
+}
+
+/// The descriptors of every declared parameter for the `describe_parameters` service: type,
+/// description with unit, allowed values and range. All are read-only: the node reads its
+/// parameters at start.
+pub fn descriptors() -> Vec<ParameterDescriptor> {
+    PARAMETERS
+        .iter()
+        .map(|d| {
+            let range = match d.spec {
+                Spec::Integer { min, max, .. } => NumericRange::IntegerRange {
+                    from_value: min,
+                    to_value: max,
+                    step: 1,
+                },
+                Spec::Double { range, .. } => NumericRange::FloatingPointRange {
+                    from_value: range.min.max(f64::MIN),
+                    to_value: range.max.min(f64::MAX),
+                    step: 0.0,
+                },
+                _ => NumericRange::NotSpecified,
+            };
+            ParameterDescriptor {
+                name: d.name.to_string(),
+                param_type: d.spec.parameter_type(),
+                description: if d.unit.is_empty() {
+                    d.description.to_string()
+                } else {
+                    format!("{} ({})", d.description, d.unit)
+                },
+                additional_constraints: format!("allowed: {}", d.spec.allowed()),
+                read_only: true,
+                dynamic_typing: false,
+                range,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ros::params::check_value;
+
+    #[test]
+    fn every_default_passes_its_own_check() {
+        for d in PARAMETERS {
+            assert_eq!(
+                check_value(d.name, &d.spec.default_value()),
+                Ok(d.spec.default_value())
+            );
+        }
+        let mut names: Vec<_> = PARAMETERS.iter().map(|d| d.name).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), PARAMETERS.len(), "a name is declared twice");
+    }
+
+    #[test]
+    fn descriptors_carry_type_and_range() {
+        let ds = descriptors();
+        assert_eq!(ds.len(), PARAMETERS.len());
+        let bins = ds.iter().find(|d| d.name == "heading_bins").unwrap();
+        assert_eq!(bins.param_type, ParameterType::Integer);
+        assert!(matches!(
+            bins.range,
+            NumericRange::IntegerRange {
+                from_value: 1,
+                to_value: 3600,
+                step: 1
+            }
+        ));
+        let angle = ds.iter().find(|d| d.name == "sensor.angle").unwrap();
+        assert!(angle.description.contains("(rad)"));
+        assert!(
+            matches!(angle.range, NumericRange::FloatingPointRange { to_value, .. } if to_value == TAU)
+        );
+    }
+}

@@ -1,0 +1,503 @@
+//! The node's command line (`--ros-args`) and its declared parameters, checked at start.
+//!
+//! [`PARAMETERS`] is the one table of declared parameters (docs/INTERFACE.md): name, type, default,
+//! allowed values, unit and meaning, rclrs-style. The `--help` text, the validation, the values
+//! served on the parameter services and the [`NodeParams`] the node runs with are all derived from
+//! it.
+//!
+//! The command line follows rcl: `--ros-args` opens a section of ROS arguments that runs to `--`
+//! or the end; several sections may appear. Inside, in order:
+//! - `--params-file FILE`: standard ROS 2 parameter YAML. Every top-level key matching the node's
+//!   fully qualified name (e.g. `probmap`, `/probmap`, `/**`, `/ns/probmap`) has its
+//!   `ros__parameters` applied, in file order; nested keys are flattened with dots.
+//! - `-p NAME:=VALUE` (`--param`), optionally `NODE:NAME:=VALUE`: the value is YAML typed as rcl
+//!   types it (see [`yaml_scalar`]).
+//! - `-r FROM:=TO` (`--remap`), optionally `NODE:FROM:=TO`; `__node:=NAME` and `__ns:=/NS` rename
+//!   the node.
+//! - `--log-level [LOGGER:=]LEVEL`, `--enable-rosout-logs`, `--disable-rosout-logs`,
+//!   `--enable-stdout-logs`, `--disable-stdout-logs`, `--enable-external-lib-logs`,
+//!   `--disable-external-lib-logs`: accepted; the level and the rosout/stdout switches go to
+//!   [`LogSettings`].
+//! - `-e`/`--enclave`, `--log-config-file`: refused with a clear error (no DDS security, no log
+//!   configuration files in ros2-client).
+//!
+//! Params files and `-p` are applied in command-line order, the later value winning (rcl merges
+//! them into one store in the same order).
+//!
+//! Typing: a parameter declared `double` also accepts an integer (`-p dt:=1` is 1.0), which ROS
+//! itself refuses; users type integers for doubles all the time and nothing is lost. The other
+//! direction (`-p heading_bins:=36.0`) is a type error.
+//!
+//! The parts, in the order a command line goes through them:
+//!
+//! | module | job |
+//! |---|---|
+//! | `declare` | the declaration table: [`Declaration`], [`Spec`], [`Range`], [`PARAMETERS`] |
+//! | `args` | the `--ros-args` parser: options and their forms, in command-line order |
+//! | `names` | ROS name rules: tokens, namespaces, expansion, params-file node patterns |
+//! | `yaml` | params files and `-p` values as rcl types them |
+//! | `check` | the one validation of a value against its declaration, and [`ParamError`] |
+//! | this module | [`NodeParams`]: the sources merged, checked and turned into the node's settings |
+//! | `help` | the `--help` text |
+//! | [`services`] | the six `rcl_interfaces` parameter services answered from the table |
+
+use std::collections::BTreeMap;
+
+use ros2_client::parameters::Parameter;
+pub use ros2_client::parameters::ParameterValue;
+
+use crate::association::AssociationSpace;
+use crate::estimator::{EstimatorConfig, EstimatorTuning};
+use crate::grid::Grid;
+use crate::motion::{MotionKind, MotionParams};
+use crate::sensor::SensorParams;
+
+mod args;
+mod check;
+mod declare;
+mod help;
+mod names;
+pub mod services;
+#[cfg(test)]
+mod testing;
+mod yaml;
+
+use args::{parse_args, ParsedArgs, Source};
+pub use args::{LogLevel, LogSettings, Remap};
+pub use check::{check_value, ParamError};
+pub use declare::{
+    declaration, descriptors, Declaration, Range, Spec, ASSOCIATION_SPACES, INPUT_QOS,
+    MOTION_MODELS, PARAMETERS,
+};
+pub use help::help_text;
+use names::{expand_name, fully_qualified, node_pattern_matches};
+use yaml::read_params_file;
+pub use yaml::yaml_scalar;
+
+/// The node name when no `-r __node:=NAME` is given.
+pub const DEFAULT_NODE_NAME: &str = "probmap";
+
+/// Reliability of the input subscriptions (`input_qos`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputQos {
+    /// Best effort, keep-last 10: matches reliable and sensor-data publishers alike.
+    BestEffort,
+    /// Reliable, keep-last 10: matches reliable publishers only.
+    Reliable,
+}
+
+/// Everything the node runs with: the estimator's configuration, the node's own settings, its
+/// name, namespace and remaps, and every declared parameter's value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeParams {
+    /// Node name (`-r __node:=NAME`, default `probmap`).
+    pub node_name: String,
+    /// Node namespace, absolute (`-r __ns:=/NS`, default `/`).
+    pub namespace: String,
+    /// Topic and service remaps, in command-line order (first match wins).
+    pub remaps: Vec<Remap>,
+    /// The estimator's configuration.
+    pub estimator: EstimatorConfig,
+    /// The estimator's tuning: the coarse level from `coarse.*`, the rest its defaults.
+    pub tuning: EstimatorTuning,
+    /// Map frame (`frame_id`).
+    pub frame_id: String,
+    /// Vehicle frame (`base_frame`).
+    pub base_frame: String,
+    /// Input subscriptions' reliability (`input_qos`).
+    pub input_qos: InputQos,
+    /// Time from `/clock` (`use_sim_time`).
+    pub use_sim_time: bool,
+    /// Publish the Float32MultiArray topics (`publish.raw`).
+    pub publish_raw: bool,
+    /// Publish one OccupancyGrid per obstacle (`publish.belief_grids`).
+    pub publish_belief_grids: bool,
+    /// Logging switches.
+    pub log: LogSettings,
+    /// Things worth a WARN at start that are not errors (a params file with no entry for this
+    /// node).
+    pub warnings: Vec<String>,
+    /// Every declared parameter's value, in [`PARAMETERS`] order.
+    values: Vec<(&'static str, ParameterValue)>,
+}
+
+/// What the command line asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Invocation {
+    /// Run the node with these parameters.
+    Run(Box<NodeParams>),
+    /// Print [`help_text`] and exit.
+    Help,
+}
+
+impl NodeParams {
+    /// Parses the command line (without the program name) and checks every parameter.
+    pub fn from_args<I, S>(args: I) -> Result<Invocation, ParamError>
+    where
+        I: IntoIterator<Item = S>,
+        S: AsRef<str>,
+    {
+        let args: Vec<String> = args.into_iter().map(|a| a.as_ref().to_string()).collect();
+        let parsed = parse_args(&args)?;
+        if parsed.help {
+            return Ok(Invocation::Help);
+        }
+        let mut warnings = Vec::new();
+        // Values per parameter; later sources override earlier ones.
+        let mut given: BTreeMap<String, ParameterValue> = BTreeMap::new();
+        let fqn = fully_qualified(&parsed.namespace, &parsed.node_name);
+        for source in &parsed.sources {
+            match source {
+                Source::File(path) => {
+                    let entries = read_params_file(path)?;
+                    let mut matched = false;
+                    for entry in entries {
+                        if node_pattern_matches(&entry.pattern, &fqn) {
+                            matched = true;
+                            for (name, value) in entry.params {
+                                given.insert(name, value);
+                            }
+                        }
+                    }
+                    if !matched {
+                        warnings.push(format!(
+                            "Params file {} has no entry for node {fqn}: nothing taken from it",
+                            path.display()
+                        ));
+                    }
+                }
+                Source::Param { node, name, value } => {
+                    if node.as_deref().is_none_or(|n| n == parsed.node_name) {
+                        given.insert(name.clone(), value.clone());
+                    }
+                }
+            }
+        }
+        Self::from_values(parsed, given, warnings).map(|p| Invocation::Run(Box::new(p)))
+    }
+
+    /// The defaults of every parameter, node `probmap` in `/`: what an empty command line gives.
+    pub fn defaults() -> NodeParams {
+        match Self::from_args(std::iter::empty::<&str>()) {
+            Ok(Invocation::Run(p)) => *p,
+            other => unreachable!("the defaults are valid, got {other:?}"),
+        }
+    }
+
+    fn from_values(
+        parsed: ParsedArgs,
+        given: BTreeMap<String, ParameterValue>,
+        warnings: Vec<String>,
+    ) -> Result<NodeParams, ParamError> {
+        // Unknown names first, so that a typo is reported as such and not as a missing value.
+        let mut checked: BTreeMap<&'static str, ParameterValue> = BTreeMap::new();
+        for (name, value) in &given {
+            let v = check_value(name, value)?;
+            let decl = declaration(name).expect("check_value accepted it");
+            checked.insert(decl.name, v);
+        }
+        let values: Vec<(&'static str, ParameterValue)> = PARAMETERS
+            .iter()
+            .map(|d| {
+                let v = checked
+                    .remove(d.name)
+                    .unwrap_or_else(|| d.spec.default_value());
+                (d.name, v)
+            })
+            .collect();
+        let get = Getter(&values);
+
+        let grid = Grid::new(
+            get.f64("field.length"),
+            get.f64("field.width"),
+            get.f64("field.origin_x"),
+            get.f64("field.origin_y"),
+            get.f64("resolution"),
+            get.i64("heading_bins") as usize,
+        )?;
+        let motion = MotionParams {
+            model: match get.str("motion.model") {
+                "constant_velocity" => MotionKind::ConstantVelocity,
+                _ => MotionKind::RoboFlag,
+            },
+            speed: get.f64("motion.speed"),
+            switch_rate: get.f64("motion.switch_rate"),
+            position_noise: get.f64("motion.position_noise"),
+            heading_noise: get.f64("motion.heading_noise"),
+        };
+        let sensor = SensorParams {
+            range: get.f64("sensor.range"),
+            angle: get.f64("sensor.angle"),
+            sigma_xy: get.f64("sensor.sigma_xy"),
+            sigma_theta: get.f64("sensor.sigma_theta"),
+            detection_probability: get.f64("sensor.detection_probability"),
+        };
+        let estimator = EstimatorConfig {
+            grid,
+            obstacle_count: get.i64("obstacle_count") as usize,
+            dt: get.f64("dt"),
+            motion,
+            sensor,
+            association_space: match get.str("association.space") {
+                "xy" => AssociationSpace::Xy,
+                _ => AssociationSpace::Xyt,
+            },
+            confirm_new_after: get.i64("association.confirm_new_after") as usize,
+            negative_information: get.bool("negative_information"),
+            obstacle_radius: get.f64("obstacle_radius"),
+            max_scan_age: get.f64("max_scan_age"),
+        };
+        let tuning = EstimatorTuning {
+            coarse_cell: get.f64("coarse.cell"),
+            coarse_heading_bins: get.i64("coarse.heading_bins") as usize,
+            coarsen_spread: get.f64("coarse.spread"),
+            ..EstimatorTuning::default()
+        };
+        tuning.validate()?;
+        Ok(NodeParams {
+            estimator,
+            tuning,
+            frame_id: get.str("frame_id").to_string(),
+            base_frame: get.str("base_frame").to_string(),
+            input_qos: match get.str("input_qos") {
+                "reliable" => InputQos::Reliable,
+                _ => InputQos::BestEffort,
+            },
+            use_sim_time: get.bool("use_sim_time"),
+            publish_raw: get.bool("publish.raw"),
+            publish_belief_grids: get.bool("publish.belief_grids"),
+            node_name: parsed.node_name,
+            namespace: parsed.namespace,
+            remaps: parsed.remaps,
+            log: parsed.log,
+            warnings,
+            values,
+        })
+    }
+
+    /// The value of a declared parameter (`None` for an undeclared name).
+    pub fn value(&self, name: &str) -> Option<&ParameterValue> {
+        self.values.iter().find(|(n, _)| *n == name).map(|(_, v)| v)
+    }
+
+    /// Every declared parameter with its value, as ros2-client declares them
+    /// (`NodeOptions::declare_parameter`) and serves them.
+    pub fn ros_parameters(&self) -> Vec<Parameter> {
+        self.values
+            .iter()
+            .map(|(name, value)| Parameter {
+                name: name.to_string(),
+                value: value.clone(),
+            })
+            .collect()
+    }
+
+    /// The node's fully qualified name, e.g. `/probmap` or `/robot1/probmap`.
+    pub fn fully_qualified_name(&self) -> String {
+        fully_qualified(&self.namespace, &self.node_name)
+    }
+
+    /// The fully qualified name of topic or service `name` for this node: a relative name is
+    /// put in the node's namespace, `~` stands for the node's own name, and the first matching
+    /// remap rule (compared after the same expansion) replaces it.
+    pub fn resolve_name(&self, name: &str) -> String {
+        let expanded = expand_name(name, &self.namespace, &self.node_name);
+        for rule in &self.remaps {
+            if rule.node.as_deref().is_some_and(|n| n != self.node_name) {
+                continue;
+            }
+            if expand_name(&rule.from, &self.namespace, &self.node_name) == expanded {
+                return expand_name(&rule.to, &self.namespace, &self.node_name);
+            }
+        }
+        expanded
+    }
+}
+
+/// Reads the checked values by name; the table guarantees each name and type.
+struct Getter<'a>(&'a [(&'static str, ParameterValue)]);
+
+impl Getter<'_> {
+    fn get(&self, name: &str) -> &ParameterValue {
+        &self
+            .0
+            .iter()
+            .find(|(n, _)| *n == name)
+            .unwrap_or_else(|| panic!("{name} is not in PARAMETERS"))
+            .1
+    }
+    fn f64(&self, name: &str) -> f64 {
+        match self.get(name) {
+            ParameterValue::Double(d) => *d,
+            other => panic!("{name} is declared double, holds {other:?}"),
+        }
+    }
+    fn i64(&self, name: &str) -> i64 {
+        match self.get(name) {
+            ParameterValue::Integer(i) => *i,
+            other => panic!("{name} is declared integer, holds {other:?}"),
+        }
+    }
+    fn bool(&self, name: &str) -> bool {
+        match self.get(name) {
+            ParameterValue::Boolean(b) => *b,
+            other => panic!("{name} is declared bool, holds {other:?}"),
+        }
+    }
+    fn str(&self, name: &str) -> &str {
+        match self.get(name) {
+            ParameterValue::String(s) => s,
+            other => panic!("{name} is declared string, holds {other:?}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use super::testing::{config_file, err, run, temp_file};
+    use super::*;
+    use crate::motion::MotionParams;
+    use crate::sensor::SensorParams;
+
+    #[test]
+    fn defaults_are_the_papers_scenario_and_sensor_defaults() {
+        let p = NodeParams::defaults();
+        assert_eq!(p.estimator, EstimatorConfig::paper());
+        assert_eq!(p.estimator.sensor, SensorParams::default());
+        assert_eq!(p.estimator.motion, MotionParams::default());
+        assert_eq!(
+            (p.node_name.as_str(), p.namespace.as_str()),
+            ("probmap", "/")
+        );
+        assert_eq!(
+            (p.frame_id.as_str(), p.base_frame.as_str()),
+            ("map", "base_link")
+        );
+        assert_eq!(p.input_qos, InputQos::BestEffort);
+        assert!(!p.use_sim_time && p.publish_raw && p.publish_belief_grids);
+        assert_eq!(p.ros_parameters().len(), PARAMETERS.len());
+        assert_eq!(p.tuning, EstimatorTuning::default());
+    }
+
+    #[test]
+    fn coarse_parameters_reach_the_tuning_and_bad_ones_are_refused_by_name() {
+        let p = run(&[
+            "--ros-args",
+            "-p",
+            "coarse.cell:=2",
+            "-p",
+            "coarse.heading_bins:=18",
+            "-p",
+            "coarse.spread:=3.5",
+        ])
+        .unwrap();
+        let expected = EstimatorTuning {
+            coarse_cell: 2.0,
+            coarse_heading_bins: 18,
+            coarsen_spread: 3.5,
+            ..EstimatorTuning::default()
+        };
+        assert_eq!(p.tuning, expected);
+        assert_eq!(p.value("coarse.cell"), Some(&ParameterValue::Double(2.0)));
+        let off = run(&["--ros-args", "-p", "coarse.cell:=0.0"]).unwrap();
+        assert_eq!(off.tuning.coarse_cell, 0.0);
+        for (arg, name) in [
+            ("coarse.cell:=-1.0", "coarse.cell"),
+            ("coarse.cell:=.nan", "coarse.cell"),
+            ("coarse.heading_bins:=3", "coarse.heading_bins"),
+            ("coarse.heading_bins:=36.0", "coarse.heading_bins"),
+            ("coarse.spread:=0.4", "coarse.spread"),
+            ("coarse.spread:=true", "coarse.spread"),
+        ] {
+            let e = err(&["--ros-args", "-p", arg]);
+            assert!(e.contains(name) && !e.contains('\n'), "{arg}: {e}");
+        }
+    }
+
+    #[test]
+    fn an_integer_is_accepted_for_a_double() {
+        let p = run(&["--ros-args", "-p", "dt:=1", "-p", "field.length:=80"]).unwrap();
+        assert_eq!(p.estimator.dt, 1.0);
+        assert_eq!(p.estimator.grid.nx, 80);
+        assert_eq!(p.value("dt"), Some(&ParameterValue::Double(1.0)));
+    }
+
+    #[test]
+    fn estimator_consistency_errors_name_the_parameter() {
+        let e = err(&["--ros-args", "-p", "field.length:=60.5"]);
+        assert!(
+            e.contains("field.length") && e.contains("resolution"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn later_sources_override_earlier_ones() {
+        let path = temp_file("order.yaml", "probmap:\n  ros__parameters:\n    dt: 0.25\n");
+        let file = path.to_str().unwrap();
+        let p = run(&["--ros-args", "-p", "dt:=2.0", "--params-file", file]).unwrap();
+        assert_eq!(p.estimator.dt, 0.25);
+        let p = run(&["--ros-args", "--params-file", file, "-p", "dt:=2.0"]).unwrap();
+        assert_eq!(p.estimator.dt, 2.0);
+    }
+
+    #[test]
+    fn roboflag_config_lists_every_parameter_at_its_default() {
+        let path = config_file("roboflag.yaml");
+        let entries = read_params_file(&path).unwrap();
+        let mut names: Vec<&str> = entries[0].params.iter().map(|(n, _)| n.as_str()).collect();
+        names.sort();
+        let mut declared: Vec<&str> = PARAMETERS.iter().map(|d| d.name).collect();
+        declared.sort();
+        assert_eq!(names, declared);
+        let p = run(&["--ros-args", "--params-file", path.to_str().unwrap()]).unwrap();
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        assert_eq!(p, NodeParams::defaults());
+    }
+
+    #[test]
+    fn indoor_config_is_a_400_by_400_hall() {
+        let path = config_file("indoor.yaml");
+        let p = run(&["--ros-args", "--params-file", path.to_str().unwrap()]).unwrap();
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        let grid = &p.estimator.grid;
+        assert_eq!((grid.nx, grid.ny, grid.resolution), (400, 400, 0.1));
+        assert_eq!(p.estimator.motion.speed, 1.0);
+        assert_eq!(p.estimator.confirm_new_after, 2);
+        assert!(p.estimator.sensor.range < NodeParams::defaults().estimator.sensor.range);
+        // The default coarse level: 1 m cells of 10 x 10 field cells, every heading bin kept.
+        assert_eq!(p.tuning, EstimatorTuning::default());
+        assert_eq!(
+            grid.coarse_level(p.tuning.coarse_cell, p.tuning.coarse_heading_bins),
+            crate::grid::Level { xy: 10, heading: 1 }
+        );
+    }
+
+    /// Writes what our parser reads from each file of config/ (name, type, value per line) to
+    /// `$PROBMAP_PARAMS_OUT/<file>.params`, for tests/test_config_files.py to hold against
+    /// rclpy's own loader.
+    #[test]
+    #[ignore = "run by tests/test_config_files.py with PROBMAP_PARAMS_OUT"]
+    fn dump_config_files() {
+        let out =
+            PathBuf::from(std::env::var_os("PROBMAP_PARAMS_OUT").expect("PROBMAP_PARAMS_OUT"));
+        for file in ["roboflag.yaml", "indoor.yaml"] {
+            let mut text = String::new();
+            for entry in read_params_file(&config_file(file)).unwrap() {
+                for (name, value) in entry.params {
+                    let (kind, shown) = match value {
+                        ParameterValue::Boolean(b) => ("bool", b.to_string()),
+                        ParameterValue::Integer(i) => ("integer", i.to_string()),
+                        ParameterValue::Double(d) => ("double", format!("{d:?}")),
+                        ParameterValue::String(s) => ("string", s),
+                        other => panic!("{name}: unexpected {other:?} in a config file"),
+                    };
+                    text.push_str(&format!("{name}\t{kind}\t{shown}\n"));
+                }
+            }
+            std::fs::write(out.join(format!("{file}.params")), text).unwrap();
+        }
+    }
+}
