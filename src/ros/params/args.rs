@@ -111,118 +111,84 @@ pub(super) struct ParsedArgs {
     pub log: LogSettings,
 }
 
-pub(super) fn parse_args(args: &[String]) -> Result<ParsedArgs, ParamError> {
-    let mut parsed = ParsedArgs {
-        help: false,
-        node_name: DEFAULT_NODE_NAME.to_string(),
-        namespace: "/".to_string(),
-        remaps: Vec::new(),
-        sources: Vec::new(),
-        log: LogSettings::default(),
-    };
-    let mut in_ros = false;
-    let mut it = args.iter();
-    while let Some(arg) = it.next() {
-        if !in_ros {
-            match arg.as_str() {
-                "--ros-args" => in_ros = true,
-                "-h" | "--help" => parsed.help = true,
-                _ => return Err(arg_error(
-                    arg,
-                    "probmap_node takes no arguments of its own; ROS arguments go after --ros-args",
-                )),
-            }
-            continue;
+impl Default for ParsedArgs {
+    fn default() -> Self {
+        ParsedArgs {
+            help: false,
+            node_name: DEFAULT_NODE_NAME.to_string(),
+            namespace: "/".to_string(),
+            remaps: Vec::new(),
+            sources: Vec::new(),
+            log: LogSettings::default(),
         }
+    }
+}
+
+/// Which part of the command line an argument is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Section {
+    /// Before `--ros-args`, or after `--`: the program's own arguments.
+    Program,
+    /// After `--ros-args`, up to `--` or the end.
+    Ros,
+}
+
+/// Parses the command line (without the program name). Each option's form is checked here;
+/// the parameter values are checked later, against their declarations.
+pub(super) fn parse_args(args: &[String]) -> Result<ParsedArgs, ParamError> {
+    let mut parsed = ParsedArgs::default();
+    let mut section = Section::Program;
+    let mut rest = args.iter();
+    while let Some(arg) = rest.next() {
+        section = match section {
+            Section::Program => parsed.program_argument(arg)?,
+            Section::Ros => parsed.ros_argument(arg, &mut rest)?,
+        };
+    }
+    Ok(parsed)
+}
+
+impl ParsedArgs {
+    /// An argument outside `--ros-args`: the node takes none but `--help`.
+    fn program_argument(&mut self, arg: &str) -> Result<Section, ParamError> {
+        match arg {
+            "--ros-args" => Ok(Section::Ros),
+            "-h" | "--help" => {
+                self.help = true;
+                Ok(Section::Program)
+            }
+            _ => Err(arg_error(
+                arg,
+                "probmap_node takes no arguments of its own; ROS arguments go after --ros-args",
+            )),
+        }
+    }
+
+    /// One ROS argument; an option's operand is taken from `rest`.
+    fn ros_argument(
+        &mut self,
+        arg: &str,
+        rest: &mut std::slice::Iter<'_, String>,
+    ) -> Result<Section, ParamError> {
         let mut operand = |what: &str| {
-            it.next()
+            rest.next()
                 .cloned()
                 .ok_or_else(|| arg_error(arg, format!("needs {what}")))
         };
-        match arg.as_str() {
-            "--" => in_ros = false,
+        match arg {
+            "--" => return Ok(Section::Program),
             "--ros-args" => {}
-            "-h" | "--help" => parsed.help = true,
-            "--params-file" => {
-                parsed.sources.push(Source::File(operand("a file")?.into()));
-            }
-            "-p" | "--param" => {
-                let rule = operand("NAME:=VALUE")?;
-                let (node, name, value) = split_rule(&rule)
-                    .ok_or_else(|| arg_error(&rule, "a parameter is given as NAME:=VALUE"))?;
-                let value = parse_value_text(&value).map_err(|reason| ParamError::Argument {
-                    arg: format!("-p {rule}"),
-                    reason,
-                })?;
-                parsed.sources.push(Source::Param { node, name, value });
-            }
-            "-r" | "--remap" => {
-                let rule = operand("FROM:=TO")?;
-                let (node, from, to) = split_rule(&rule)
-                    .ok_or_else(|| arg_error(&rule, "a remap is given as FROM:=TO"))?;
-                // A `NODE:__node:=` rule for another node of the process is not ours; a prefixed
-                // topic rule is kept and matched against the final name in `resolve_name`.
-                let special = from.starts_with("__");
-                if special && node.as_deref().is_some_and(|n| n != DEFAULT_NODE_NAME) {
-                    continue;
-                }
-                match from.as_str() {
-                    "__node" | "__name" => {
-                        if !valid_token(&to) {
-                            return Err(arg_error(
-                                &format!("-r {rule}"),
-                                "a node name is letters, digits and _, not starting with a digit",
-                            ));
-                        }
-                        parsed.node_name = to;
-                    }
-                    "__ns" => {
-                        if !valid_namespace(&to) {
-                            return Err(arg_error(
-                                &format!("-r {rule}"),
-                                "a namespace is absolute (/NS), its tokens letters, digits and _",
-                            ));
-                        }
-                        parsed.namespace = if to.len() > 1 {
-                            to.trim_end_matches('/').to_string()
-                        } else {
-                            to
-                        };
-                    }
-                    _ if from.starts_with("__") => {
-                        return Err(arg_error(&format!("-r {rule}"), "unknown special remap"));
-                    }
-                    _ => {
-                        for n in [&from, &to] {
-                            if !valid_name(n) {
-                                return Err(arg_error(
-                                    &format!("-r {rule}"),
-                                    format!("{n:?} is not a valid topic name"),
-                                ));
-                            }
-                        }
-                        parsed.remaps.push(Remap { node, from, to });
-                    }
-                }
-            }
+            "-h" | "--help" => self.help = true,
+            "--params-file" => self.sources.push(Source::File(operand("a file")?.into())),
+            "-p" | "--param" => self.param(&operand("NAME:=VALUE")?)?,
+            "-r" | "--remap" => self.remap(&operand("FROM:=TO")?)?,
             "--log-level" => {
-                let level = operand("a level (debug, info, warn, error, fatal)")?;
-                // `LOGGER:=LEVEL` sets one logger; only ours is ours to honour.
-                let text = match level.split_once(":=") {
-                    Some((_, l)) => l.to_string(),
-                    None => level.clone(),
-                };
-                parsed.log.level = LogLevel::parse(&text).ok_or_else(|| {
-                    arg_error(
-                        &format!("--log-level {level}"),
-                        "the level is one of debug, info, warn, error, fatal",
-                    )
-                })?;
+                self.log.level = log_level(&operand("a level (debug, info, warn, error, fatal)")?)?
             }
-            "--enable-rosout-logs" => parsed.log.rosout = true,
-            "--disable-rosout-logs" => parsed.log.rosout = false,
-            "--enable-stdout-logs" => parsed.log.stdout = true,
-            "--disable-stdout-logs" => parsed.log.stdout = false,
+            "--enable-rosout-logs" => self.log.rosout = true,
+            "--disable-rosout-logs" => self.log.rosout = false,
+            "--enable-stdout-logs" => self.log.stdout = true,
+            "--disable-stdout-logs" => self.log.stdout = false,
             "--enable-external-lib-logs" | "--disable-external-lib-logs" => {}
             "-e" | "--enclave" => {
                 return Err(arg_error(
@@ -238,8 +204,95 @@ pub(super) fn parse_args(args: &[String]) -> Result<ParsedArgs, ParamError> {
             }
             other => return Err(arg_error(other, "not a ROS argument this node knows")),
         }
+        Ok(Section::Ros)
     }
-    Ok(parsed)
+
+    /// `-p [NODE:]NAME:=VALUE`, the value typed as YAML.
+    fn param(&mut self, rule: &str) -> Result<(), ParamError> {
+        let (node, name, value) = split_rule(rule)
+            .ok_or_else(|| arg_error(rule, "a parameter is given as NAME:=VALUE"))?;
+        let value = parse_value_text(&value).map_err(|reason| ParamError::Argument {
+            arg: format!("-p {rule}"),
+            reason,
+        })?;
+        self.sources.push(Source::Param { node, name, value });
+        Ok(())
+    }
+
+    /// `-r [NODE:]FROM:=TO`: the node's name (`__node`, `__name`), its namespace (`__ns`), or a
+    /// topic remap.
+    fn remap(&mut self, rule: &str) -> Result<(), ParamError> {
+        let (node, from, to) =
+            split_rule(rule).ok_or_else(|| arg_error(rule, "a remap is given as FROM:=TO"))?;
+        let arg = format!("-r {rule}");
+        // A `NODE:__node:=` rule for another node of the process is not ours; a prefixed topic
+        // rule is kept and matched against the final name in `NodeParams::resolve_name`.
+        let special = from.starts_with("__");
+        if special && node.as_deref().is_some_and(|n| n != DEFAULT_NODE_NAME) {
+            return Ok(());
+        }
+        match from.as_str() {
+            "__node" | "__name" => self.node_name = node_name(&arg, to)?,
+            "__ns" => self.namespace = namespace(&arg, to)?,
+            _ if special => return Err(arg_error(&arg, "unknown special remap")),
+            _ => self.remaps.push(topic_remap(&arg, node, from, to)?),
+        }
+        Ok(())
+    }
+}
+
+/// The node name of `-r __node:=NAME`: one name token.
+fn node_name(arg: &str, name: String) -> Result<String, ParamError> {
+    if valid_token(&name) {
+        Ok(name)
+    } else {
+        Err(arg_error(
+            arg,
+            "a node name is letters, digits and _, not starting with a digit",
+        ))
+    }
+}
+
+/// The namespace of `-r __ns:=/NS`, without a trailing `/`.
+fn namespace(arg: &str, ns: String) -> Result<String, ParamError> {
+    if !valid_namespace(&ns) {
+        return Err(arg_error(
+            arg,
+            "a namespace is absolute (/NS), its tokens letters, digits and _",
+        ));
+    }
+    Ok(if ns.len() > 1 {
+        ns.trim_end_matches('/').to_string()
+    } else {
+        ns
+    })
+}
+
+/// A topic remap rule, both names valid topic names.
+fn topic_remap(
+    arg: &str,
+    node: Option<String>,
+    from: String,
+    to: String,
+) -> Result<Remap, ParamError> {
+    for n in [&from, &to] {
+        if !valid_name(n) {
+            return Err(arg_error(arg, format!("{n:?} is not a valid topic name")));
+        }
+    }
+    Ok(Remap { node, from, to })
+}
+
+/// The level of `--log-level [LOGGER:=]LEVEL`. `LOGGER:=LEVEL` sets one logger; only ours is
+/// ours to honour, so the logger name is not looked at.
+fn log_level(operand: &str) -> Result<LogLevel, ParamError> {
+    let level = operand.split_once(":=").map_or(operand, |(_, l)| l);
+    LogLevel::parse(level).ok_or_else(|| {
+        arg_error(
+            &format!("--log-level {operand}"),
+            "the level is one of debug, info, warn, error, fatal",
+        )
+    })
 }
 
 /// Splits `[NODE:]FROM:=TO` into its parts; `None` without `:=` or with an empty name.

@@ -42,6 +42,7 @@
 //! | [`services`] | the six `rcl_interfaces` parameter services answered from the table |
 
 use std::collections::BTreeMap;
+use std::path::Path;
 
 use ros2_client::parameters::Parameter;
 pub use ros2_client::parameters::ParameterValue;
@@ -118,7 +119,7 @@ pub struct NodeParams {
     /// node).
     pub warnings: Vec<String>,
     /// Every declared parameter's value, in [`PARAMETERS`] order.
-    values: Vec<(&'static str, ParameterValue)>,
+    values: Values,
 }
 
 /// What the command line asks for.
@@ -131,7 +132,9 @@ pub enum Invocation {
 }
 
 impl NodeParams {
-    /// Parses the command line (without the program name) and checks every parameter.
+    /// Parses the command line (without the program name) and checks every parameter: the
+    /// arguments' forms, then the values given (params files and `-p` merged in command-line
+    /// order) against their declarations, then the combination the estimator is built from.
     pub fn from_args<I, S>(args: I) -> Result<Invocation, ParamError>
     where
         I: IntoIterator<Item = S>,
@@ -142,38 +145,9 @@ impl NodeParams {
         if parsed.help {
             return Ok(Invocation::Help);
         }
-        let mut warnings = Vec::new();
-        // Values per parameter; later sources override earlier ones.
-        let mut given: BTreeMap<String, ParameterValue> = BTreeMap::new();
-        let fqn = fully_qualified(&parsed.namespace, &parsed.node_name);
-        for source in &parsed.sources {
-            match source {
-                Source::File(path) => {
-                    let entries = read_params_file(path)?;
-                    let mut matched = false;
-                    for entry in entries {
-                        if node_pattern_matches(&entry.pattern, &fqn) {
-                            matched = true;
-                            for (name, value) in entry.params {
-                                given.insert(name, value);
-                            }
-                        }
-                    }
-                    if !matched {
-                        warnings.push(format!(
-                            "Params file {} has no entry for node {fqn}: nothing taken from it",
-                            path.display()
-                        ));
-                    }
-                }
-                Source::Param { node, name, value } => {
-                    if node.as_deref().is_none_or(|n| n == parsed.node_name) {
-                        given.insert(name.clone(), value.clone());
-                    }
-                }
-            }
-        }
-        Self::from_values(parsed, given, warnings).map(|p| Invocation::Run(Box::new(p)))
+        let given = Given::merge(&parsed)?;
+        let values = Values::check(&given.values)?;
+        Self::from_values(parsed, values, given.warnings).map(|p| Invocation::Run(Box::new(p)))
     }
 
     /// The defaults of every parameter, node `probmap` in `/`: what an empty command line gives.
@@ -186,86 +160,21 @@ impl NodeParams {
 
     fn from_values(
         parsed: ParsedArgs,
-        given: BTreeMap<String, ParameterValue>,
+        values: Values,
         warnings: Vec<String>,
     ) -> Result<NodeParams, ParamError> {
-        // Unknown names first, so that a typo is reported as such and not as a missing value.
-        let mut checked: BTreeMap<&'static str, ParameterValue> = BTreeMap::new();
-        for (name, value) in &given {
-            let v = check_value(name, value)?;
-            let decl = declaration(name).expect("check_value accepted it");
-            checked.insert(decl.name, v);
-        }
-        let values: Vec<(&'static str, ParameterValue)> = PARAMETERS
-            .iter()
-            .map(|d| {
-                let v = checked
-                    .remove(d.name)
-                    .unwrap_or_else(|| d.spec.default_value());
-                (d.name, v)
-            })
-            .collect();
-        let get = Getter(&values);
-
-        let grid = Grid::new(
-            get.f64("field.length"),
-            get.f64("field.width"),
-            get.f64("field.origin_x"),
-            get.f64("field.origin_y"),
-            get.f64("resolution"),
-            get.i64("heading_bins") as usize,
-        )?;
-        let motion = MotionParams {
-            model: match get.str("motion.model") {
-                "constant_velocity" => MotionKind::ConstantVelocity,
-                _ => MotionKind::RoboFlag,
-            },
-            speed: get.f64("motion.speed"),
-            switch_rate: get.f64("motion.switch_rate"),
-            position_noise: get.f64("motion.position_noise"),
-            heading_noise: get.f64("motion.heading_noise"),
-        };
-        let sensor = SensorParams {
-            range: get.f64("sensor.range"),
-            angle: get.f64("sensor.angle"),
-            sigma_xy: get.f64("sensor.sigma_xy"),
-            sigma_theta: get.f64("sensor.sigma_theta"),
-            detection_probability: get.f64("sensor.detection_probability"),
-        };
-        let estimator = EstimatorConfig {
-            grid,
-            obstacle_count: get.i64("obstacle_count") as usize,
-            dt: get.f64("dt"),
-            motion,
-            sensor,
-            association_space: match get.str("association.space") {
-                "xy" => AssociationSpace::Xy,
-                _ => AssociationSpace::Xyt,
-            },
-            confirm_new_after: get.i64("association.confirm_new_after") as usize,
-            negative_information: get.bool("negative_information"),
-            obstacle_radius: get.f64("obstacle_radius"),
-            max_scan_age: get.f64("max_scan_age"),
-        };
-        let tuning = EstimatorTuning {
-            coarse_cell: get.f64("coarse.cell"),
-            coarse_heading_bins: get.i64("coarse.heading_bins") as usize,
-            coarsen_spread: get.f64("coarse.spread"),
-            ..EstimatorTuning::default()
-        };
-        tuning.validate()?;
         Ok(NodeParams {
-            estimator,
-            tuning,
-            frame_id: get.str("frame_id").to_string(),
-            base_frame: get.str("base_frame").to_string(),
-            input_qos: match get.str("input_qos") {
+            estimator: values.estimator()?,
+            tuning: values.tuning()?,
+            frame_id: values.str("frame_id").to_string(),
+            base_frame: values.str("base_frame").to_string(),
+            input_qos: match values.str("input_qos") {
                 "reliable" => InputQos::Reliable,
                 _ => InputQos::BestEffort,
             },
-            use_sim_time: get.bool("use_sim_time"),
-            publish_raw: get.bool("publish.raw"),
-            publish_belief_grids: get.bool("publish.belief_grids"),
+            use_sim_time: values.bool("use_sim_time"),
+            publish_raw: values.bool("publish.raw"),
+            publish_belief_grids: values.bool("publish.belief_grids"),
             node_name: parsed.node_name,
             namespace: parsed.namespace,
             remaps: parsed.remaps,
@@ -277,13 +186,14 @@ impl NodeParams {
 
     /// The value of a declared parameter (`None` for an undeclared name).
     pub fn value(&self, name: &str) -> Option<&ParameterValue> {
-        self.values.iter().find(|(n, _)| *n == name).map(|(_, v)| v)
+        self.values.find(name)
     }
 
     /// Every declared parameter with its value, as ros2-client declares them
     /// (`NodeOptions::declare_parameter`) and serves them.
     pub fn ros_parameters(&self) -> Vec<Parameter> {
         self.values
+            .0
             .iter()
             .map(|(name, value)| Parameter {
                 name: name.to_string(),
@@ -314,41 +224,188 @@ impl NodeParams {
     }
 }
 
-/// Reads the checked values by name; the table guarantees each name and type.
-struct Getter<'a>(&'a [(&'static str, ParameterValue)]);
+/// The values given on the command line for this node, not yet checked.
+struct Given {
+    /// Per name, the last value given (later sources override earlier ones).
+    values: BTreeMap<String, ParameterValue>,
+    /// A params file with no entry for this node, in words.
+    warnings: Vec<String>,
+}
 
-impl Getter<'_> {
-    fn get(&self, name: &str) -> &ParameterValue {
-        &self
-            .0
-            .iter()
-            .find(|(n, _)| *n == name)
-            .unwrap_or_else(|| panic!("{name} is not in PARAMETERS"))
-            .1
+impl Given {
+    /// Merges the params files and `-p` values meant for this node, in command-line order.
+    fn merge(parsed: &ParsedArgs) -> Result<Given, ParamError> {
+        let mut given = Given {
+            values: BTreeMap::new(),
+            warnings: Vec::new(),
+        };
+        let fqn = fully_qualified(&parsed.namespace, &parsed.node_name);
+        for source in &parsed.sources {
+            match source {
+                Source::File(path) => given.take_file(path, &fqn)?,
+                Source::Param { node, name, value } => {
+                    if node.as_deref().is_none_or(|n| n == parsed.node_name) {
+                        given.values.insert(name.clone(), value.clone());
+                    }
+                }
+            }
+        }
+        Ok(given)
     }
+
+    /// Takes the values of every entry of the params file at `path` that names node `fqn`, in
+    /// file order; a file without one is a warning, not an error (rcl says nothing).
+    fn take_file(&mut self, path: &Path, fqn: &str) -> Result<(), ParamError> {
+        let mut matched = false;
+        for entry in read_params_file(path)? {
+            if node_pattern_matches(&entry.pattern, fqn) {
+                matched = true;
+                self.values.extend(entry.params);
+            }
+        }
+        if !matched {
+            self.warnings.push(format!(
+                "Params file {} has no entry for node {fqn}: nothing taken from it",
+                path.display()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Every declared parameter's checked value, in [`PARAMETERS`] order. The accessors panic on an
+/// undeclared name or a value of another type: the table and [`check_value`] rule both out.
+#[derive(Debug, Clone, PartialEq)]
+struct Values(Vec<(&'static str, ParameterValue)>);
+
+impl Values {
+    /// Checks each given value against its declaration, the others taking their defaults.
+    /// Every given name is checked before any is used, so that a typo is reported as such.
+    fn check(given: &BTreeMap<String, ParameterValue>) -> Result<Values, ParamError> {
+        let mut checked: BTreeMap<&'static str, ParameterValue> = BTreeMap::new();
+        for (name, value) in given {
+            let v = check_value(name, value)?;
+            let decl = declaration(name).expect("check_value accepted it");
+            checked.insert(decl.name, v);
+        }
+        let values = PARAMETERS.iter().map(|d| {
+            let v = checked
+                .remove(d.name)
+                .unwrap_or_else(|| d.spec.default_value());
+            (d.name, v)
+        });
+        Ok(Values(values.collect()))
+    }
+
+    fn find(&self, name: &str) -> Option<&ParameterValue> {
+        self.0.iter().find(|(n, _)| *n == name).map(|(_, v)| v)
+    }
+
+    fn get(&self, name: &str) -> &ParameterValue {
+        self.find(name)
+            .unwrap_or_else(|| panic!("{name} is not in PARAMETERS"))
+    }
+
     fn f64(&self, name: &str) -> f64 {
         match self.get(name) {
             ParameterValue::Double(d) => *d,
             other => panic!("{name} is declared double, holds {other:?}"),
         }
     }
+
     fn i64(&self, name: &str) -> i64 {
         match self.get(name) {
             ParameterValue::Integer(i) => *i,
             other => panic!("{name} is declared integer, holds {other:?}"),
         }
     }
+
+    /// An integer parameter whose range is non-negative, as a count.
+    fn count(&self, name: &str) -> usize {
+        usize::try_from(self.i64(name))
+            .unwrap_or_else(|_| panic!("{name} is declared with a non-negative range"))
+    }
+
     fn bool(&self, name: &str) -> bool {
         match self.get(name) {
             ParameterValue::Boolean(b) => *b,
             other => panic!("{name} is declared bool, holds {other:?}"),
         }
     }
+
     fn str(&self, name: &str) -> &str {
         match self.get(name) {
             ParameterValue::String(s) => s,
             other => panic!("{name} is declared string, holds {other:?}"),
         }
+    }
+
+    /// `field.*`, `resolution`, `heading_bins`; the grid refuses a field its cells do not tile.
+    fn grid(&self) -> Result<Grid, ParamError> {
+        Ok(Grid::new(
+            self.f64("field.length"),
+            self.f64("field.width"),
+            self.f64("field.origin_x"),
+            self.f64("field.origin_y"),
+            self.f64("resolution"),
+            self.count("heading_bins"),
+        )?)
+    }
+
+    /// `motion.*`.
+    fn motion(&self) -> MotionParams {
+        MotionParams {
+            model: match self.str("motion.model") {
+                "constant_velocity" => MotionKind::ConstantVelocity,
+                _ => MotionKind::RoboFlag,
+            },
+            speed: self.f64("motion.speed"),
+            switch_rate: self.f64("motion.switch_rate"),
+            position_noise: self.f64("motion.position_noise"),
+            heading_noise: self.f64("motion.heading_noise"),
+        }
+    }
+
+    /// `sensor.*`.
+    fn sensor(&self) -> SensorParams {
+        SensorParams {
+            range: self.f64("sensor.range"),
+            angle: self.f64("sensor.angle"),
+            sigma_xy: self.f64("sensor.sigma_xy"),
+            sigma_theta: self.f64("sensor.sigma_theta"),
+            detection_probability: self.f64("sensor.detection_probability"),
+        }
+    }
+
+    /// The estimator's configuration: the grid, the motion and sensor models, association.
+    fn estimator(&self) -> Result<EstimatorConfig, ParamError> {
+        Ok(EstimatorConfig {
+            grid: self.grid()?,
+            obstacle_count: self.count("obstacle_count"),
+            dt: self.f64("dt"),
+            motion: self.motion(),
+            sensor: self.sensor(),
+            association_space: match self.str("association.space") {
+                "xy" => AssociationSpace::Xy,
+                _ => AssociationSpace::Xyt,
+            },
+            confirm_new_after: self.count("association.confirm_new_after"),
+            negative_information: self.bool("negative_information"),
+            obstacle_radius: self.f64("obstacle_radius"),
+            max_scan_age: self.f64("max_scan_age"),
+        })
+    }
+
+    /// `coarse.*`, the rest of the tuning its defaults; the tuning checks the combination.
+    fn tuning(&self) -> Result<EstimatorTuning, ParamError> {
+        let tuning = EstimatorTuning {
+            coarse_cell: self.f64("coarse.cell"),
+            coarse_heading_bins: self.count("coarse.heading_bins"),
+            coarsen_spread: self.f64("coarse.spread"),
+            ..EstimatorTuning::default()
+        };
+        tuning.validate()?;
+        Ok(tuning)
     }
 }
 
