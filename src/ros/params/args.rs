@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use ros2_client::parameters::ParameterValue;
 
 use super::check::ParamError;
+use super::declare::declaration;
 use super::names::{valid_name, valid_namespace, valid_token};
 use super::yaml::parse_value_text;
 use super::DEFAULT_NODE_NAME;
@@ -211,7 +212,8 @@ impl ParsedArgs {
     fn param(&mut self, rule: &str) -> Result<(), ParamError> {
         let (node, name, value) = split_rule(rule)
             .ok_or_else(|| arg_error(rule, "a parameter is given as NAME:=VALUE"))?;
-        let value = parse_value_text(&value).map_err(|reason| ParamError::Argument {
+        let declared = declaration(&name).map(|d| &d.spec);
+        let value = parse_value_text(declared, &value).map_err(|reason| ParamError::Argument {
             arg: format!("-p {rule}"),
             reason,
         })?;

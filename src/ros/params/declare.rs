@@ -142,6 +142,25 @@ pub enum Spec {
         /// The allowed values; empty = any non-empty text.
         allowed: &'static [&'static str],
     },
+    /// A list of at most `max_len` finite numbers, each in `range`; a list of integers is
+    /// accepted and converted.
+    DoubleArray {
+        /// Default value.
+        default: &'static [f64],
+        /// Allowed values of each element.
+        range: Range,
+        /// Most elements allowed.
+        max_len: usize,
+    },
+    /// A list of at most `max_len` non-empty texts, each one of `allowed` unless that is empty.
+    TextArray {
+        /// Default value.
+        default: &'static [&'static str],
+        /// The allowed values of each element; empty = any non-empty text.
+        allowed: &'static [&'static str],
+        /// Most elements allowed.
+        max_len: usize,
+    },
 }
 
 impl Spec {
@@ -152,6 +171,8 @@ impl Spec {
             Spec::Integer { .. } => ParameterType::Integer,
             Spec::Double { .. } => ParameterType::Double,
             Spec::Text { .. } => ParameterType::String,
+            Spec::DoubleArray { .. } => ParameterType::DoubleArray,
+            Spec::TextArray { .. } => ParameterType::StringArray,
         }
     }
 
@@ -162,6 +183,8 @@ impl Spec {
             Spec::Integer { .. } => "integer",
             Spec::Double { .. } => "double",
             Spec::Text { .. } => "string",
+            Spec::DoubleArray { .. } => "double array",
+            Spec::TextArray { .. } => "string array",
         }
     }
 
@@ -172,18 +195,77 @@ impl Spec {
             Spec::Integer { default, .. } => ParameterValue::Integer(default),
             Spec::Double { default, .. } => ParameterValue::Double(default),
             Spec::Text { default, .. } => ParameterValue::String(default.to_string()),
+            Spec::DoubleArray { default, .. } => ParameterValue::DoubleArray(default.to_vec()),
+            Spec::TextArray { default, .. } => {
+                ParameterValue::StringArray(default.iter().map(|s| s.to_string()).collect())
+            }
         }
     }
 
-    /// The allowed values in words: `[1, 720]`, `(0, inf)`, `roboflag | constant_velocity`.
+    /// The default as a user would type it: `0.5`, `36`, `true`, `map`, `[]`, `[1.0, 2.5]`.
+    pub fn default_text(&self) -> String {
+        match *self {
+            Spec::Bool { default } => default.to_string(),
+            Spec::Integer { default, .. } => default.to_string(),
+            Spec::Double { default, .. } => num(default),
+            Spec::Text { default, .. } => default.to_string(),
+            Spec::DoubleArray { default, .. } => {
+                let items: Vec<String> = default.iter().map(|&v| num(v)).collect();
+                format!("[{}]", items.join(", "))
+            }
+            Spec::TextArray { default, .. } => format!("[{}]", default.join(", ")),
+        }
+    }
+
+    /// The value an empty list stands for: YAML gives it no element type, so it takes the
+    /// declared one. `None` for the scalar kinds.
+    pub fn empty_array(&self) -> Option<ParameterValue> {
+        match self {
+            Spec::DoubleArray { .. } => Some(ParameterValue::DoubleArray(Vec::new())),
+            Spec::TextArray { .. } => Some(ParameterValue::StringArray(Vec::new())),
+            _ => None,
+        }
+    }
+
+    /// The allowed values in words: `[1, 720]`, `(0, inf)`, `roboflag | constant_velocity`,
+    /// `at most 10, each in (0.0, 30.0]`.
     pub fn allowed(&self) -> String {
         match self {
             Spec::Bool { .. } => "true | false".into(),
             Spec::Integer { min, max, .. } => format!("[{min}, {max}]"),
             Spec::Double { range, .. } => range.to_string(),
-            Spec::Text { allowed: [], .. } => "non-empty".into(),
-            Spec::Text { allowed, .. } => allowed.join(" | "),
+            Spec::Text { allowed, .. } => texts_allowed(allowed),
+            Spec::DoubleArray { range, max_len, .. } => {
+                format!("{}, each in {range}", how_many(*max_len))
+            }
+            Spec::TextArray {
+                allowed, max_len, ..
+            } => match allowed {
+                [] => format!("{}, each non-empty", how_many(*max_len)),
+                _ => format!(
+                    "{}, each one of {}",
+                    how_many(*max_len),
+                    allowed.join(" | ")
+                ),
+            },
         }
+    }
+}
+
+/// `non-empty`, or the allowed texts: `xyt | xy`.
+pub(super) fn texts_allowed(allowed: &[&str]) -> String {
+    match allowed {
+        [] => "non-empty".into(),
+        _ => allowed.join(" | "),
+    }
+}
+
+/// `at most 10`, or `any number` for no limit.
+fn how_many(max_len: usize) -> String {
+    if max_len == usize::MAX {
+        "any number".into()
+    } else {
+        format!("at most {max_len}")
     }
 }
 
@@ -474,47 +556,53 @@ pub fn declaration(name: &str) -> Option<&'static Declaration> {
     PARAMETERS.iter().find(|d| d.name == name)
 }
 
-/// The descriptors of every declared parameter for the `describe_parameters` service: type,
-/// description with unit, allowed values and range. All are read-only: the node reads its
-/// parameters at start.
-pub fn descriptors() -> Vec<ParameterDescriptor> {
-    PARAMETERS
-        .iter()
-        .map(|d| {
-            let range = match d.spec {
-                Spec::Integer { min, max, .. } => NumericRange::IntegerRange {
-                    from_value: min,
-                    to_value: max,
-                    step: 1,
-                },
-                Spec::Double { range, .. } => NumericRange::FloatingPointRange {
+impl Declaration {
+    /// The descriptor the `describe_parameters` service answers with: type, description with
+    /// unit, allowed values and range (of each element, for a list: rclcpp checks a double
+    /// array's elements against the floating-point range). Read-only: the node reads its
+    /// parameters at start.
+    pub fn descriptor(&self) -> ParameterDescriptor {
+        let range = match self.spec {
+            Spec::Integer { min, max, .. } => NumericRange::IntegerRange {
+                from_value: min,
+                to_value: max,
+                step: 1,
+            },
+            Spec::Double { range, .. } | Spec::DoubleArray { range, .. } => {
+                NumericRange::FloatingPointRange {
                     from_value: range.min.max(f64::MIN),
                     to_value: range.max.min(f64::MAX),
                     step: 0.0,
-                },
-                _ => NumericRange::NotSpecified,
-            };
-            ParameterDescriptor {
-                name: d.name.to_string(),
-                param_type: d.spec.parameter_type(),
-                description: if d.unit.is_empty() {
-                    d.description.to_string()
-                } else {
-                    format!("{} ({})", d.description, d.unit)
-                },
-                additional_constraints: format!("allowed: {}", d.spec.allowed()),
-                read_only: true,
-                dynamic_typing: false,
-                range,
+                }
             }
-        })
-        .collect()
+            _ => NumericRange::NotSpecified,
+        };
+        ParameterDescriptor {
+            name: self.name.to_string(),
+            param_type: self.spec.parameter_type(),
+            description: if self.unit.is_empty() {
+                self.description.to_string()
+            } else {
+                format!("{} ({})", self.description, self.unit)
+            },
+            additional_constraints: format!("allowed: {}", self.spec.allowed()),
+            read_only: true,
+            dynamic_typing: false,
+            range,
+        }
+    }
+}
+
+/// The descriptors of every declared parameter, in [`PARAMETERS`] order.
+pub fn descriptors() -> Vec<ParameterDescriptor> {
+    PARAMETERS.iter().map(Declaration::descriptor).collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::ros::params::check_value;
+    use crate::ros::params::testing::{HORIZONS, SOURCES};
 
     #[test]
     fn every_default_passes_its_own_check() {
@@ -549,5 +637,39 @@ mod tests {
         assert!(
             matches!(angle.range, NumericRange::FloatingPointRange { to_value, .. } if to_value == TAU)
         );
+    }
+
+    #[test]
+    fn a_list_parameter_is_described_with_its_element_range() {
+        let d = HORIZONS.descriptor();
+        assert_eq!(d.param_type, ParameterType::DoubleArray);
+        assert!(matches!(
+            d.range,
+            NumericRange::FloatingPointRange { from_value, to_value, .. }
+                if from_value == 0.0 && to_value == 30.0
+        ));
+        assert_eq!(
+            d.additional_constraints,
+            "allowed: at most 3, each in (0.0, 30.0]"
+        );
+        assert_eq!(d.description, "Seconds ahead (s)");
+        let d = SOURCES.descriptor();
+        assert_eq!(d.param_type, ParameterType::StringArray);
+        assert!(matches!(d.range, NumericRange::NotSpecified));
+        assert_eq!(
+            d.additional_constraints,
+            "allowed: at most 2, each one of pose | tf"
+        );
+        assert_eq!(
+            SOURCES.spec.default_value(),
+            ParameterValue::StringArray(vec!["pose".into()])
+        );
+        let two = Spec::DoubleArray {
+            default: &[1.0, 2.5],
+            range: Range::FINITE,
+            max_len: 2,
+        };
+        assert_eq!(two.default_text(), "[1.0, 2.5]");
+        assert_eq!(SOURCES.spec.default_text(), "[pose]");
     }
 }

@@ -1,9 +1,6 @@
 //! The `--help` text, rendered from the declaration table.
 
-use ros2_client::parameters::ParameterValue;
-
-use super::declare::{num, PARAMETERS};
-
+use super::declare::{Declaration, PARAMETERS};
 /// The `--help` text: what the node does, how to call it, every parameter with its default.
 pub fn help_text() -> String {
     let mut s = String::new();
@@ -24,32 +21,33 @@ pub fn help_text() -> String {
     );
     let width = PARAMETERS.iter().map(|d| d.name.len()).max().unwrap_or(0);
     for d in PARAMETERS {
-        let default = match d.spec.default_value() {
-            ParameterValue::Double(v) => num(v),
-            ParameterValue::Integer(v) => v.to_string(),
-            ParameterValue::Boolean(v) => v.to_string(),
-            ParameterValue::String(v) => v,
-            other => format!("{other:?}"),
-        };
-        let unit = if d.unit.is_empty() {
-            String::new()
-        } else {
-            format!(" {}", d.unit)
-        };
-        s.push_str(&format!(
-            "  {:width$}  {} = {default}{unit}; allowed: {}\n  {:width$}  {}\n",
-            d.name,
-            d.spec.type_name(),
-            d.spec.allowed(),
-            "",
-            d.description,
-        ));
+        s.push_str(&help_entry(d, width));
     }
     s
 }
 
+/// Two lines of `--help` for one parameter, its name padded to `width`:
+/// `  dt  double = 0.5 s; allowed: (0.0, inf)`, then its description.
+fn help_entry(d: &Declaration, width: usize) -> String {
+    let unit = if d.unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {}", d.unit)
+    };
+    format!(
+        "  {:width$}  {} = {}{unit}; allowed: {}\n  {:width$}  {}\n",
+        d.name,
+        d.spec.type_name(),
+        d.spec.default_text(),
+        d.spec.allowed(),
+        "",
+        d.description,
+    )
+}
+
 #[cfg(test)]
 mod tests {
+    use super::super::testing::{HORIZONS, NAMES};
     use super::*;
 
     #[test]
@@ -65,5 +63,27 @@ mod tests {
         }
         assert!(help.contains("dt") && help.contains("double = 0.5 s; allowed: (0.0, inf)"));
         assert!(help.contains("--params-file"));
+    }
+
+    #[test]
+    fn a_list_parameter_shows_its_default_and_element_rule() {
+        // The description goes under the type, past the name's column.
+        let under = |width: usize| " ".repeat(2 + width + 2);
+        assert_eq!(
+            help_entry(&HORIZONS, 13),
+            format!(
+                "  test.horizons  double array = [] s; allowed: at most 3, each in (0.0, 30.0]\n\
+                 {}Seconds ahead\n",
+                under(13)
+            )
+        );
+        assert_eq!(
+            help_entry(&NAMES, 12),
+            format!(
+                "  test.names    string array = [a, b]; allowed: any number, each non-empty\n\
+                 {}Names\n",
+                under(12)
+            )
+        );
     }
 }

@@ -26,7 +26,10 @@
 //!
 //! Typing: a parameter declared `double` also accepts an integer (`-p dt:=1` is 1.0), which ROS
 //! itself refuses; users type integers for doubles all the time and nothing is lost. The other
-//! direction (`-p heading_bins:=36.0`) is a type error.
+//! direction (`-p heading_bins:=36.0`) is a type error. Likewise a list of integers is taken for
+//! a double list. A list parameter is given as a YAML sequence (`-p x:=[1.0, 2.5]`, or a block
+//! sequence in a params file); an empty list `[]`, which YAML leaves without an element type,
+//! takes the declared list type (rcl leaves it untyped, rclcpp refuses it).
 //!
 //! The parts, in the order a command line goes through them:
 //!

@@ -282,4 +282,33 @@ mod tests {
         assert!(!r.successful);
         assert!(t.refuse_set("nope").reason.contains("not declared"));
     }
+
+    #[test]
+    fn serves_list_values_with_their_array_types() {
+        let t = ParameterTable {
+            values: vec![
+                Parameter {
+                    name: "h".into(),
+                    value: ParameterValue::DoubleArray(vec![0.5, 1.0]),
+                },
+                Parameter {
+                    name: "v".into(),
+                    value: ParameterValue::StringArray(vec!["a".into()]),
+                },
+            ],
+        };
+        let names = vec!["h".to_string(), "v".to_string()];
+        let v = t.get(&names);
+        assert_eq!(v[0].ptype, raw::ParameterType::DOUBLE_ARRAY);
+        assert_eq!(v[0].double_array, [0.5, 1.0]);
+        assert_eq!(v[1].ptype, raw::ParameterType::STRING_ARRAY);
+        assert_eq!(v[1].string_array, ["a"]);
+        assert_eq!(
+            t.types(&names),
+            [
+                raw::ParameterType::DOUBLE_ARRAY,
+                raw::ParameterType::STRING_ARRAY
+            ]
+        );
+    }
 }

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{Invocation, NodeParams, ParamError};
+use super::{Declaration, Invocation, NodeParams, ParamError, Range, Spec};
 
 /// The parameters of command line `args` (without the program name); panics on `--help`.
 pub(super) fn run(args: &[&str]) -> Result<NodeParams, ParamError> {
@@ -35,3 +35,39 @@ pub(super) fn config_file(name: &str) -> PathBuf {
         .join("config")
         .join(name)
 }
+
+/// A double list parameter as the declarations could hold one (none is declared yet).
+pub(super) const HORIZONS: Declaration = Declaration {
+    name: "test.horizons",
+    spec: Spec::DoubleArray {
+        default: &[],
+        range: Range::left_open(0.0, 30.0),
+        max_len: 3,
+    },
+    unit: "s",
+    description: "Seconds ahead",
+};
+
+/// A text list parameter of any non-empty texts, any number of them.
+pub(super) const NAMES: Declaration = Declaration {
+    name: "test.names",
+    spec: Spec::TextArray {
+        default: &["a", "b"],
+        allowed: &[],
+        max_len: usize::MAX,
+    },
+    unit: "",
+    description: "Names",
+};
+
+/// A text list parameter whose elements are one of a few values.
+pub(super) const SOURCES: Declaration = Declaration {
+    name: "test.sources",
+    spec: Spec::TextArray {
+        default: &["pose"],
+        allowed: &["pose", "tf"],
+        max_len: 2,
+    },
+    unit: "",
+    description: "Sources",
+};

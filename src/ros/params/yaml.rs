@@ -13,6 +13,7 @@ use yaml_rust2::parser::{Event, MarkedEventReceiver, Parser};
 use yaml_rust2::scanner::{Marker, TScalarStyle};
 
 use super::check::ParamError;
+use super::declare::{declaration, Spec};
 
 /// A YAML node with the scalar style kept (quoted scalars are strings, as in rcl).
 #[derive(Debug, Clone, PartialEq)]
@@ -198,41 +199,64 @@ fn yaml_to_value(y: &Yaml) -> Result<ParameterValue, String> {
                 .iter()
                 .map(yaml_to_value)
                 .collect::<Result<Vec<_>, _>>()?;
-            let mixed = || format!("a list mixes types (line {})", line);
-            if values.is_empty() {
-                return Err(format!("an empty list has no type (line {})", line));
-            }
-            macro_rules! all {
-                ($variant:ident) => {
-                    values
-                        .iter()
-                        .map(|v| match v {
-                            ParameterValue::$variant(x) => Ok(x.clone()),
-                            _ => Err(mixed()),
-                        })
-                        .collect::<Result<Vec<_>, _>>()
-                };
-            }
-            Ok(match &values[0] {
-                ParameterValue::Boolean(_) => ParameterValue::BooleanArray(all!(Boolean)?),
-                ParameterValue::Integer(_) => ParameterValue::IntegerArray(all!(Integer)?),
-                ParameterValue::Double(_) => ParameterValue::DoubleArray(all!(Double)?),
-                ParameterValue::String(_) => ParameterValue::StringArray(all!(String)?),
-                _ => return Err(format!("lists of lists are not parameters (line {})", line)),
-            })
+            list_value(values, *line)
         }
         Yaml::Map(_, line) => Err(format!("a map is not a parameter value (line {})", line)),
     }
 }
 
-/// The value text of `-p NAME:=VALUE`, typed as YAML.
-pub(super) fn parse_value_text(text: &str) -> Result<ParameterValue, String> {
+/// A list of scalars as the array of their one type; rcl refuses a list that mixes types
+/// (integers and doubles too) and an empty one, whose type it cannot tell.
+fn list_value(values: Vec<ParameterValue>, line: usize) -> Result<ParameterValue, String> {
+    let mixed = || format!("a list mixes types (line {})", line);
+    macro_rules! all {
+        ($variant:ident) => {
+            values
+                .iter()
+                .map(|v| match v {
+                    ParameterValue::$variant(x) => Ok(x.clone()),
+                    _ => Err(mixed()),
+                })
+                .collect::<Result<Vec<_>, _>>()
+        };
+    }
+    Ok(match values.first() {
+        None => return Err(empty_list(line)),
+        Some(ParameterValue::Boolean(_)) => ParameterValue::BooleanArray(all!(Boolean)?),
+        Some(ParameterValue::Integer(_)) => ParameterValue::IntegerArray(all!(Integer)?),
+        Some(ParameterValue::Double(_)) => ParameterValue::DoubleArray(all!(Double)?),
+        Some(ParameterValue::String(_)) => ParameterValue::StringArray(all!(String)?),
+        Some(_) => return Err(format!("lists of lists are not parameters (line {})", line)),
+    })
+}
+
+fn empty_list(line: usize) -> String {
+    format!("an empty list has no type (line {})", line)
+}
+
+/// The value of a parameter declared as `declared` (`None`: not declared) given as YAML `y`.
+/// An empty list, which YAML leaves without an element type, takes the declared list type;
+/// for any other parameter it is refused, as rcl refuses it.
+fn parameter_value(declared: Option<&Spec>, y: &Yaml) -> Result<ParameterValue, String> {
+    match y {
+        Yaml::Seq(items, line) if items.is_empty() => declared
+            .and_then(Spec::empty_array)
+            .ok_or_else(|| empty_list(*line)),
+        _ => yaml_to_value(y),
+    }
+}
+
+/// The value text of `-p NAME:=VALUE` for a parameter declared as `declared`, typed as YAML.
+pub(super) fn parse_value_text(
+    declared: Option<&Spec>,
+    text: &str,
+) -> Result<ParameterValue, String> {
     if text.is_empty() {
         return Err("the value is empty".into());
     }
     let docs = parse_yaml(text)?;
     match docs.as_slice() {
-        [one] => yaml_to_value(one),
+        [one] => parameter_value(declared, one),
         _ => Err("the value is not one YAML value".into()),
     }
 }
@@ -328,7 +352,9 @@ fn flatten_params(
             Ok(())
         }
         leaf => {
-            let value = yaml_to_value(leaf).map_err(|e| format!("parameter {prefix}: {e}"))?;
+            let declared = declaration(prefix).map(|d| &d.spec);
+            let value =
+                parameter_value(declared, leaf).map_err(|e| format!("parameter {prefix}: {e}"))?;
             out.push((prefix.clone(), value));
             Ok(())
         }
@@ -339,7 +365,7 @@ fn flatten_params(
 mod tests {
     use super::*;
     use crate::motion::MotionKind;
-    use crate::ros::params::testing::{err, run, temp_file};
+    use crate::ros::params::testing::{err, run, temp_file, HORIZONS, NAMES};
 
     #[test]
     fn yaml_scalars_follow_rcl_typing() {
@@ -356,10 +382,10 @@ mod tests {
         assert_eq!(yaml_scalar("map", false), V::String("map".into()));
         assert_eq!(yaml_scalar("99999999999999999999", false), V::Double(1e20));
         assert_eq!(
-            parse_value_text("[1, 2, 3]"),
+            parse_value_text(None, "[1, 2, 3]"),
             Ok(V::IntegerArray(vec![1, 2, 3]))
         );
-        assert!(parse_value_text("[1, a]")
+        assert!(parse_value_text(None, "[1, a]")
             .unwrap_err()
             .contains("mixes types"));
     }
@@ -438,5 +464,60 @@ mod tests {
         let path = temp_file("noval.yaml", "probmap:\n  ros__parameters:\n    dt:\n");
         let e = err(&["--ros-args", "--params-file", path.to_str().unwrap()]);
         assert!(e.contains("parameter dt: no value"), "{e}");
+    }
+
+    #[test]
+    fn lists_parse_from_flow_and_block_sequences_and_empty_ones_take_the_declared_type() {
+        use ParameterValue as V;
+        let horizons = Some(&HORIZONS.spec);
+        assert_eq!(
+            parse_value_text(horizons, "[1.0, 2.5]"),
+            Ok(V::DoubleArray(vec![1.0, 2.5]))
+        );
+        assert_eq!(parse_value_text(horizons, "[]"), Ok(V::DoubleArray(vec![])));
+        assert_eq!(
+            parse_value_text(Some(&NAMES.spec), "[]"),
+            Ok(V::StringArray(vec![]))
+        );
+        assert_eq!(
+            parse_value_text(Some(&NAMES.spec), "[a, 'b c']"),
+            Ok(V::StringArray(vec!["a".into(), "b c".into()]))
+        );
+        // rcl refuses a list mixing integers and doubles; the check then converts [1, 2].
+        assert!(parse_value_text(horizons, "[1, 2.5]")
+            .unwrap_err()
+            .contains("mixes types"));
+        let dt = crate::ros::params::declaration("dt").map(|d| &d.spec);
+        assert!(parse_value_text(dt, "[]")
+            .unwrap_err()
+            .contains("an empty list has no type"));
+        assert!(parse_value_text(None, "[]")
+            .unwrap_err()
+            .contains("an empty list has no type"));
+
+        let entries = parse_params_yaml(
+            "probmap:\n  ros__parameters:\n    a: [p, q]\n    b:\n      - 1.0\n      - 2.5\n",
+        )
+        .unwrap();
+        assert_eq!(
+            entries[0].params,
+            [
+                (
+                    "a".to_string(),
+                    V::StringArray(vec!["p".into(), "q".into()])
+                ),
+                ("b".to_string(), V::DoubleArray(vec![1.0, 2.5])),
+            ]
+        );
+    }
+
+    #[test]
+    fn an_empty_list_in_a_params_file_for_a_scalar_parameter_is_refused() {
+        let path = temp_file("empty.yaml", "probmap:\n  ros__parameters:\n    dt: []\n");
+        let e = err(&["--ros-args", "--params-file", path.to_str().unwrap()]);
+        assert!(
+            e.contains("empty.yaml") && e.contains("parameter dt: an empty list has no type"),
+            "{e}"
+        );
     }
 }
