@@ -280,6 +280,9 @@ pub struct Declaration {
     pub unit: &'static str,
     /// What it means, one sentence.
     pub description: &'static str,
+    /// An addition beyond docs/INTERFACE.md (the README marks it so), not part of the
+    /// interface's contract.
+    pub beyond_interface: bool,
 }
 
 const fn double(
@@ -294,6 +297,7 @@ const fn double(
         spec: Spec::Double { default, range },
         unit,
         description,
+        beyond_interface: false,
     }
 }
 
@@ -308,6 +312,7 @@ const fn integer(
         spec: Spec::Integer { default, min, max },
         unit: "",
         description,
+        beyond_interface: false,
     }
 }
 
@@ -317,6 +322,7 @@ const fn boolean(name: &'static str, default: bool, description: &'static str) -
         spec: Spec::Bool { default },
         unit: "",
         description,
+        beyond_interface: false,
     }
 }
 
@@ -331,6 +337,15 @@ const fn text(
         spec: Spec::Text { default, allowed },
         unit: "",
         description,
+        beyond_interface: false,
+    }
+}
+
+/// `declaration`, marked as an addition beyond docs/INTERFACE.md.
+const fn beyond_interface(declaration: Declaration) -> Declaration {
+    Declaration {
+        beyond_interface: true,
+        ..declaration
     }
 }
 
@@ -362,35 +377,35 @@ pub const PARAMETERS: &[Declaration] = &[
         0.5,
         Range::POSITIVE,
         "s",
-        "Prediction step; the maps are published after each",
+        "Prediction step, the timer's period; the maps are published after each",
     ),
     double(
         "field.length",
         60.0,
         Range::POSITIVE,
         "m",
-        "Field extent along x",
+        "Extent of the field R along x (a whole multiple of resolution)",
     ),
     double(
         "field.width",
         40.0,
         Range::POSITIVE,
         "m",
-        "Field extent along y",
+        "Extent of the field R along y (a whole multiple of resolution)",
     ),
     double(
         "field.origin_x",
         -30.0,
         Range::FINITE,
         "m",
-        "x of the field's lower-left corner",
+        "x of the lower-left corner of R",
     ),
     double(
         "field.origin_y",
         -20.0,
         Range::FINITE,
         "m",
-        "y of the field's lower-left corner",
+        "y of the lower-left corner of R",
     ),
     double(
         "resolution",
@@ -445,14 +460,14 @@ pub const PARAMETERS: &[Declaration] = &[
         10.0,
         Range::POSITIVE,
         "m",
-        "Sensor cone radius R_s",
+        "Sensor cone radius R_s (the default is our choice: the paper gives none)",
     ),
     double(
         "sensor.angle",
         FRAC_PI_3,
         Range::left_open(0.0, TAU),
         "rad",
-        "Sensor cone full aperture Omega_r",
+        "Sensor cone full aperture Omega_r (the default is our choice: the paper gives none)",
     ),
     double(
         "sensor.sigma_xy",
@@ -527,28 +542,30 @@ pub const PARAMETERS: &[Declaration] = &[
         true,
         "Publish beliefs/obstacle_<i> (one OccupancyGrid per obstacle)",
     ),
-    // Beyond docs/INTERFACE.md: the estimator's coarse level (`EstimatorTuning`).
-    double(
+    // The estimator's coarse level (`EstimatorTuning`), beyond docs/INTERFACE.md.
+    beyond_interface(double(
         "coarse.cell",
         1.0,
         Range::NON_NEGATIVE,
         "m",
-        "Cell side of the coarse level spread beliefs are held at (0 = none; none either when \
-         it is under two field cells)",
-    ),
-    integer(
+        "Cell side of the coarse level spread beliefs are held at; 0 = none, and none either \
+         when it is under two field cells (so none on the paper's 1 m field)",
+    )),
+    beyond_interface(integer(
         "coarse.heading_bins",
         36,
         (4, 3600),
-        "Fewest heading bins of the coarse level (heading_bins pooled by a divisor)",
-    ),
-    double(
+        "Fewest heading bins of the coarse level (the field's heading_bins are pooled by a \
+         divisor of it)",
+    )),
+    beyond_interface(double(
         "coarse.spread",
         2.0,
         Range::closed(0.5, f64::INFINITY),
         "coarse cells",
-        "Position spread (standard deviation, narrower axis) from which a belief is coarse",
-    ),
+        "Position spread (standard deviation along the narrower axis) from which a belief is \
+         held coarse",
+    )),
 ];
 
 /// The declaration of `name`, if it is declared.

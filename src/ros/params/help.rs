@@ -1,6 +1,13 @@
-//! The `--help` text, rendered from the declaration table.
+//! The `--help` text and the README's parameter table, both rendered from the declaration
+//! table.
+//!
+//! README.md holds [`markdown_table`] between the lines `<!-- parameters:begin -->` and
+//! `<!-- parameters:end -->`; a test fails when the two differ, and the ignored test
+//! `write_readme_parameters` rewrites the README's copy
+//! (`cargo test --release --lib -- --ignored write_readme_parameters`).
 
-use super::declare::{Declaration, PARAMETERS};
+use super::declare::{Declaration, Spec, PARAMETERS};
+
 /// The `--help` text: what the node does, how to call it, every parameter with its default.
 pub fn help_text() -> String {
     let mut s = String::new();
@@ -45,10 +52,82 @@ fn help_entry(d: &Declaration, width: usize) -> String {
     )
 }
 
+/// The parameter table of the README in GitHub markdown, one row per declared parameter:
+/// name, type, default with unit, allowed values, meaning (an addition beyond
+/// docs/INTERFACE.md marked so).
+pub fn markdown_table() -> String {
+    markdown_rows(PARAMETERS)
+}
+
+fn markdown_rows(declarations: &[Declaration]) -> String {
+    let mut s =
+        String::from("| name | type | default | allowed | meaning |\n|---|---|---|---|---|\n");
+    for d in declarations {
+        let beyond = if d.beyond_interface {
+            "*beyond INTERFACE.md*: "
+        } else {
+            ""
+        };
+        s.push_str(&format!(
+            "| `{}` | {} | {} | {} | {beyond}{} |\n",
+            d.name,
+            d.spec.type_name(),
+            markdown_default(d),
+            markdown_text(&d.spec.allowed()),
+            markdown_text(d.description),
+        ));
+    }
+    s
+}
+
+/// The default with its unit; a text (or list of texts) as code, as it is typed.
+fn markdown_default(d: &Declaration) -> String {
+    let value = match d.spec {
+        Spec::Text { .. } | Spec::TextArray { .. } => format!("`{}`", d.spec.default_text()),
+        _ => d.spec.default_text(),
+    };
+    if d.unit.is_empty() {
+        value
+    } else {
+        format!("{value} {}", markdown_text(d.unit))
+    }
+}
+
+/// Plain text as a table cell shows it: `|` would end the cell, `*` start emphasis, `<` a tag.
+fn markdown_text(text: &str) -> String {
+    let mut s = String::with_capacity(text.len());
+    for c in text.chars() {
+        if matches!(c, '\\' | '|' | '*' | '<' | '`') {
+            s.push('\\');
+        }
+        s.push(c);
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{HORIZONS, NAMES};
+    use std::path::PathBuf;
+
+    use super::super::testing::{HORIZONS, NAMES, SOURCES};
     use super::*;
+
+    /// The line before the parameter table in README.md.
+    const README_BEGIN: &str = "<!-- parameters:begin -->";
+    /// The line after the parameter table in README.md.
+    const README_END: &str = "<!-- parameters:end -->";
+
+    fn readme_path() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("README.md")
+    }
+
+    /// `readme` with the text between its [`README_BEGIN`] and [`README_END`] lines replaced by
+    /// `table`; `None` when the markers are missing or out of order.
+    fn with_readme_table(readme: &str, table: &str) -> Option<String> {
+        let begin = readme.find(README_BEGIN)? + README_BEGIN.len();
+        let end = begin + readme[begin..].find(README_END)?;
+        Some(format!("{}\n{table}{}", &readme[..begin], &readme[end..]))
+    }
 
     #[test]
     fn help_lists_every_parameter_with_its_default() {
@@ -85,5 +164,79 @@ mod tests {
                 under(12)
             )
         );
+    }
+
+    #[test]
+    fn markdown_rows_escape_cell_text_and_mark_additions_beyond_the_interface() {
+        let table = markdown_rows(&[
+            HORIZONS,
+            SOURCES,
+            Declaration {
+                name: "x",
+                spec: Spec::Text {
+                    default: "a",
+                    allowed: &["a", "b"],
+                },
+                unit: "",
+                description: "Threshold 1/(2*pi*|R|) of beliefs/obstacle_<i>",
+                beyond_interface: false,
+            },
+        ]);
+        assert_eq!(
+            table,
+            "| name | type | default | allowed | meaning |\n\
+             |---|---|---|---|---|\n\
+             | `test.horizons` | double array | [] s | at most 3, each in (0.0, 30.0] | Seconds ahead |\n\
+             | `test.sources` | string array | `[pose]` | at most 2, each one of pose \\| tf | \
+             *beyond INTERFACE.md*: Sources |\n\
+             | `x` | string | `a` | a \\| b | Threshold 1/(2\\*pi\\*\\|R\\|) of beliefs/obstacle_\\<i> |\n"
+        );
+    }
+
+    #[test]
+    fn the_readme_table_is_spliced_between_its_markers() {
+        let readme = format!("# T\n\n{README_BEGIN}\nold\n{README_END}\n\nafter\n");
+        assert_eq!(
+            with_readme_table(&readme, "| new |\n").as_deref(),
+            Some(format!("# T\n\n{README_BEGIN}\n| new |\n{README_END}\n\nafter\n").as_str())
+        );
+        assert_eq!(with_readme_table("no markers", "| new |\n"), None);
+        let reversed = format!("{README_END}\n{README_BEGIN}\n");
+        assert_eq!(with_readme_table(&reversed, "| new |\n"), None);
+    }
+
+    /// README.md's parameter table is the declarations' (one row per parameter, its default,
+    /// range and meaning): a parameter added, removed or changed in `PARAMETERS` without the
+    /// README, or the README edited by hand, fails here.
+    #[test]
+    fn readme_parameter_table_is_rendered_from_the_declarations() {
+        let readme = std::fs::read_to_string(readme_path()).unwrap();
+        let expected = with_readme_table(&readme, &markdown_table())
+            .expect("README.md has the parameters:begin and parameters:end markers, in order");
+        if let Some((line, (have, want))) = readme
+            .lines()
+            .zip(expected.lines())
+            .enumerate()
+            .find(|(_, (have, want))| have != want)
+        {
+            panic!(
+                "README.md line {} differs from the declarations:\n  README: {have}\n  \
+                 wanted: {want}\nrewrite it with \
+                 `cargo test --release --lib -- --ignored write_readme_parameters`",
+                line + 1
+            );
+        }
+        assert_eq!(readme, expected, "README.md's table has rows more or fewer");
+    }
+
+    /// Rewrites the parameter table of README.md from the declarations.
+    #[test]
+    #[ignore = "rewrites README.md; run after changing a declaration"]
+    fn write_readme_parameters() {
+        let path = readme_path();
+        let readme = std::fs::read_to_string(&path).unwrap();
+        let updated = with_readme_table(&readme, &markdown_table())
+            .expect("README.md has the parameters:begin and parameters:end markers, in order");
+        std::fs::write(&path, updated).unwrap();
     }
 }

@@ -41,7 +41,7 @@
 //! | `yaml` | params files and `-p` values as rcl types them |
 //! | `check` | the one validation of a value against its declaration, and [`ParamError`] |
 //! | this module | [`NodeParams`]: the sources merged, checked and turned into the node's settings |
-//! | `help` | the `--help` text |
+//! | `help` | the `--help` text and the README's parameter table |
 //! | [`services`] | the six `rcl_interfaces` parameter services answered from the table |
 
 use std::collections::BTreeMap;
@@ -73,7 +73,7 @@ pub use declare::{
     declaration, descriptors, Declaration, Range, Spec, ASSOCIATION_SPACES, INPUT_QOS,
     MOTION_MODELS, PARAMETERS,
 };
-pub use help::help_text;
+pub use help::{help_text, markdown_table};
 use names::{expand_name, fully_qualified, node_pattern_matches};
 use yaml::read_params_file;
 pub use yaml::yaml_scalar;
@@ -514,6 +514,15 @@ mod tests {
         assert_eq!(names, declared);
         let p = run(&["--ros-args", "--params-file", path.to_str().unwrap()]).unwrap();
         assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        for d in PARAMETERS {
+            let default = d.spec.default_value();
+            assert_eq!(
+                p.value(d.name),
+                Some(&default),
+                "{} in roboflag.yaml",
+                d.name
+            );
+        }
         assert_eq!(p, NodeParams::defaults());
     }
 

@@ -46,6 +46,7 @@ pub(super) const HORIZONS: Declaration = Declaration {
     },
     unit: "s",
     description: "Seconds ahead",
+    beyond_interface: false,
 };
 
 /// A text list parameter of any non-empty texts, any number of them.
@@ -58,6 +59,7 @@ pub(super) const NAMES: Declaration = Declaration {
     },
     unit: "",
     description: "Names",
+    beyond_interface: false,
 };
 
 /// A text list parameter whose elements are one of a few values.
@@ -70,4 +72,5 @@ pub(super) const SOURCES: Declaration = Declaration {
     },
     unit: "",
     description: "Sources",
+    beyond_interface: true,
 };
