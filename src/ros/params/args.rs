@@ -72,6 +72,7 @@ pub struct Remap {
     pub to: String,
 }
 
+/// A [`ParamError::Argument`] naming `arg`.
 fn arg_error(arg: &str, reason: impl Into<String>) -> ParamError {
     ParamError::Argument {
         arg: arg.to_string(),

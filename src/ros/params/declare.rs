@@ -285,6 +285,8 @@ pub struct Declaration {
     pub beyond_interface: bool,
 }
 
+// The constructors the table is written with, one per kind.
+
 const fn double(
     name: &'static str,
     default: f64,

@@ -59,6 +59,7 @@ pub fn markdown_table() -> String {
     markdown_rows(PARAMETERS)
 }
 
+/// The table of `declarations`, header first.
 fn markdown_rows(declarations: &[Declaration]) -> String {
     let mut s =
         String::from("| name | type | default | allowed | meaning |\n|---|---|---|---|---|\n");

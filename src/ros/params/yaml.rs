@@ -58,6 +58,7 @@ impl Builder {
     }
 }
 
+/// The value of a map pair whose value has not been parsed yet.
 fn placeholder() -> Yaml {
     Yaml::Scalar {
         text: String::new(),
@@ -67,6 +68,7 @@ fn placeholder() -> Yaml {
     }
 }
 
+/// Whether `y` is a [`placeholder`].
 fn is_placeholder(y: &Yaml) -> bool {
     matches!(
         y,
@@ -111,6 +113,7 @@ impl MarkedEventReceiver for Builder {
     }
 }
 
+/// The documents of `text`, as trees.
 fn parse_yaml(text: &str) -> Result<Vec<Yaml>, String> {
     let mut builder = Builder::default();
     Parser::new_from_str(text)
@@ -164,6 +167,7 @@ pub fn yaml_scalar(text: &str, quoted: bool) -> ParameterValue {
     ParameterValue::String(text.to_string())
 }
 
+/// A decimal or `0x` hex integer with an optional sign; `None` beyond i64.
 fn parse_int(text: &str) -> Option<i64> {
     let (neg, body) = match text.as_bytes().first()? {
         b'-' => (true, &text[1..]),
@@ -230,6 +234,7 @@ fn list_value(values: Vec<ParameterValue>, line: usize) -> Result<ParameterValue
     })
 }
 
+/// The error of an empty list where its type cannot be told.
 fn empty_list(line: usize) -> String {
     format!("an empty list has no type (line {})", line)
 }
@@ -270,6 +275,7 @@ pub(super) struct FileEntry {
     pub params: Vec<(String, ParameterValue)>,
 }
 
+/// The node entries of the params file at `path`, its read and YAML errors naming it.
 pub(super) fn read_params_file(path: &Path) -> Result<Vec<FileEntry>, ParamError> {
     let file_error = |reason: String| ParamError::ParamsFile {
         path: path.to_path_buf(),
@@ -289,6 +295,7 @@ fn parse_params_yaml(text: &str) -> Result<Vec<FileEntry>, String> {
     Ok(entries)
 }
 
+/// A map key as text; params files have only text keys.
 fn key_text(key: &Yaml) -> Result<&str, String> {
     match key {
         Yaml::Scalar { text, .. } => Ok(text),
@@ -332,6 +339,7 @@ fn collect_nodes(
     Ok(())
 }
 
+/// The values under `node`, their names `prefix` and the keys down to them joined with dots.
 fn flatten_params(
     node: &Yaml,
     prefix: &mut String,
