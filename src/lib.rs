@@ -14,6 +14,7 @@ pub mod estimator;
 pub mod grid;
 pub mod map;
 pub mod motion;
+pub mod planner;
 pub mod sensor;
 pub mod sim;
 pub mod sum;
