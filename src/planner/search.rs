@@ -79,8 +79,9 @@ struct Label {
     closed: bool,
 }
 
-/// An entry of the open list; the heap pops the lowest f, then the highest g (the deepest),
-/// then the lowest key, so that the search is deterministic.
+/// An entry of the open list; the heap pops the lowest f, then the highest g (the deepest, so
+/// that of equally promising states the one nearer the goal goes first). Ties beyond that
+/// are broken by the order of the pushes, which is itself deterministic.
 #[derive(Debug, Clone, Copy)]
 struct Open {
     f: f64,
@@ -90,11 +91,7 @@ struct Open {
 
 impl Ord for Open {
     fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .total_cmp(&self.f)
-            .then(self.g.total_cmp(&other.g))
-            .then(other.key.cmp(&self.key))
+        other.f.total_cmp(&self.f).then(self.g.total_cmp(&other.g))
     }
 }
 
@@ -271,18 +268,19 @@ impl Search<'_> {
             };
             let t = label.t + dt;
             let to_key = self.key(to, t);
+            let known = work.labels.entry(to_key);
             // Risk is never negative: a state known at no more than the bare move's cost
             // gains nothing, and its risk need not be computed.
-            let known = work.labels.get(&to_key);
-            if known.is_some_and(|known| known.closed || known.g <= label.g + dt) {
-                continue;
+            if let Entry::Occupied(known) = &known {
+                if known.get().closed || known.get().g <= label.g + dt {
+                    continue;
+                }
             }
-            let to_map = self.series.map_at(t);
             let step = Step {
                 from: cell,
                 from_map,
                 to,
-                to_map,
+                to_map: self.series.map_at(t),
             };
             let blocking = self.config.blocking_probability;
             let Some(q) = step_collision(self.series, &work.footprint, step, blocking) else {
@@ -295,28 +293,23 @@ impl Search<'_> {
                 parent: key,
                 closed: false,
             };
-            self.relax(work, to_key, next, self.heuristic(to));
-        }
-    }
-
-    /// Keeps `next` for state `key` if it is cheaper than what is known there.
-    fn relax(&self, work: &mut Workspace, key: Key, next: Label, heuristic: f64) {
-        match work.labels.entry(key) {
-            Entry::Occupied(mut known) => {
-                if known.get().closed || next.g >= known.get().g {
-                    return;
+            match known {
+                Entry::Occupied(mut known) => {
+                    if next.g >= known.get().g {
+                        continue;
+                    }
+                    known.insert(next);
                 }
-                known.insert(next);
+                Entry::Vacant(slot) => {
+                    slot.insert(next);
+                }
             }
-            Entry::Vacant(slot) => {
-                slot.insert(next);
-            }
+            work.open.push(Open {
+                f: next.g + self.heuristic(to),
+                g: next.g,
+                key: to_key,
+            });
         }
-        work.open.push(Open {
-            f: next.g + heuristic,
-            g: next.g,
-            key,
-        });
     }
 
     /// The way to `goal_key`, from the start's state on.
