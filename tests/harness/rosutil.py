@@ -31,19 +31,23 @@ MAP_QOS_SUB = QoSProfile(
 
 EVENTS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=200,
+    depth=5000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-"""Subscriber for `association`, `obstacles`, `/diagnostics` and the harness's own topics."""
+"""Subscriber for `association`, `obstacles`, `/diagnostics` and the harness's own topics. The
+history is deep because the executor that takes the messages may fall seconds behind on a loaded
+machine (poses and /clock come 20 a sim second each) and what it cannot hold until then is lost."""
 
 INPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=10,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-"""The simulator's publishers (rclpy's default profile; the node's best-effort inputs match)."""
+"""The simulator's publishers: reliable and volatile as rclpy's default profile (the node's
+best-effort inputs match), with a history of 1000 so that a reliable reader that falls behind on a
+loaded machine gets every message resent rather than overwritten in the writer's history."""
 
 
 def time_msg(seconds: float):

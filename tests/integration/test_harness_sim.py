@@ -192,7 +192,11 @@ def test_sim_node_publishes_what_the_seeded_world_says(ros_node, tmp_path):
         wait_for(lambda: rec.publisher_counts()["/detections"] > 0, 10, "the recorder to match the simulator")
         wait_for(lambda: sim.clock_pub.get_subscription_count() > 0, 10, "the /clock subscriber")
         sim.run(threading.Event())
-        wait_for(lambda: rec.counts["/detections"] == 21, 10, "every scan recorded")
+        # Close the bag only once it holds every scan and every pose: the executor that takes
+        # them can be seconds behind on a loaded machine (closing at the 21st scan lost poses).
+        wait_for(
+            lambda: rec.counts["/detections"] == 21 and rec.counts["/pose"] == 201, 60, "every scan and pose recorded"
+        )
     sim.destroy_node()
     rec_node.destroy_node()
 
