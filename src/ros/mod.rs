@@ -5,7 +5,6 @@ pub mod convert;
 pub mod msg;
 pub mod node;
 pub mod odometry;
-pub mod param_services;
 pub mod params;
 pub mod pose_history;
 pub mod tf;
