@@ -7,10 +7,9 @@ use std::path::PathBuf;
 use ros2_client::parameters::ParameterValue;
 
 use super::check::ParamError;
-use super::declare::declaration;
+use super::declare::Executable;
 use super::names::{valid_name, valid_namespace, valid_token};
 use super::yaml::parse_value_text;
-use super::DEFAULT_NODE_NAME;
 
 /// A log severity, as `--log-level` names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -99,9 +98,11 @@ pub(super) enum Source {
 /// The command line, its forms checked.
 #[derive(Debug, Clone, PartialEq)]
 pub(super) struct ParsedArgs {
+    /// The executable whose command line this is.
+    pub exe: &'static Executable,
     /// `-h` / `--help` was given.
     pub help: bool,
-    /// `-r __node:=NAME`, else [`DEFAULT_NODE_NAME`].
+    /// `-r __node:=NAME`, else the executable's node name.
     pub node_name: String,
     /// `-r __ns:=/NS`, else `/`.
     pub namespace: String,
@@ -113,11 +114,13 @@ pub(super) struct ParsedArgs {
     pub log: LogSettings,
 }
 
-impl Default for ParsedArgs {
-    fn default() -> Self {
+impl ParsedArgs {
+    /// An empty command line of `exe`.
+    fn new(exe: &'static Executable) -> Self {
         ParsedArgs {
+            exe,
             help: false,
-            node_name: DEFAULT_NODE_NAME.to_string(),
+            node_name: exe.node_name.to_string(),
             namespace: "/".to_string(),
             remaps: Vec::new(),
             sources: Vec::new(),
@@ -135,10 +138,13 @@ enum Section {
     Ros,
 }
 
-/// Parses the command line (without the program name). Each option's form is checked here;
-/// the parameter values are checked later, against their declarations.
-pub(super) fn parse_args(args: &[String]) -> Result<ParsedArgs, ParamError> {
-    let mut parsed = ParsedArgs::default();
+/// Parses the command line of `exe` (without the program name). Each option's form is checked
+/// here; the parameter values are checked later, against their declarations.
+pub(super) fn parse_args(
+    args: &[String],
+    exe: &'static Executable,
+) -> Result<ParsedArgs, ParamError> {
+    let mut parsed = ParsedArgs::new(exe);
     let mut section = Section::Program;
     let mut rest = args.iter();
     while let Some(arg) = rest.next() {
@@ -161,7 +167,10 @@ impl ParsedArgs {
             }
             _ => Err(arg_error(
                 arg,
-                "probmap_node takes no arguments of its own; ROS arguments go after --ros-args",
+                format!(
+                    "{} takes no arguments of its own; ROS arguments go after --ros-args",
+                    self.exe.program
+                ),
             )),
         }
     }
@@ -213,7 +222,7 @@ impl ParsedArgs {
     fn param(&mut self, rule: &str) -> Result<(), ParamError> {
         let (node, name, value) = split_rule(rule)
             .ok_or_else(|| arg_error(rule, "a parameter is given as NAME:=VALUE"))?;
-        let declared = declaration(&name).map(|d| &d.spec);
+        let declared = self.exe.declaration(&name).map(|d| &d.spec);
         let value = parse_value_text(declared, &value).map_err(|reason| ParamError::Argument {
             arg: format!("-p {rule}"),
             reason,
@@ -231,7 +240,7 @@ impl ParsedArgs {
         // A `NODE:__node:=` rule for another node of the process is not ours; a prefixed topic
         // rule is kept and matched against the final name in `NodeParams::resolve_name`.
         let special = from.starts_with("__");
-        if special && node.as_deref().is_some_and(|n| n != DEFAULT_NODE_NAME) {
+        if special && node.as_deref().is_some_and(|n| n != self.exe.node_name) {
             return Ok(());
         }
         match from.as_str() {

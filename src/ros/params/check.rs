@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use ros2_client::parameters::ParameterValue;
 use thiserror::Error;
 
-use super::declare::{declaration, num, texts_allowed, Declaration, Range, Spec, PARAMETERS};
+use super::declare::{num, texts_allowed, Declaration, Executable, Range, Spec, PROBMAP_NODE};
 use crate::error::ConfigError;
 
 /// A command line or parameter the node cannot start with. Display is one line naming the
@@ -14,10 +14,14 @@ use crate::error::ConfigError;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ParamError {
     /// A parameter that is not declared.
-    #[error("Unknown parameter {name}{}", suggestion(.name))]
+    #[error("Unknown parameter {name}{}", hint(*.suggestion, .program))]
     Unknown {
         /// The name given.
         name: String,
+        /// The declared name closest to it, if one is close.
+        suggestion: Option<&'static str>,
+        /// The program whose `--help` lists the parameters.
+        program: &'static str,
     },
     /// A value of the wrong type.
     #[error("Parameter {name} must be {expected}, got {got}")]
@@ -104,15 +108,22 @@ pub enum ParamError {
     },
 }
 
-/// ` (did you mean field.length?)` for a name close to a declared one, else nothing.
-fn suggestion(name: &str) -> String {
-    PARAMETERS
+/// ` (did you mean field.length?)` for a near miss, else where the parameters are listed.
+fn hint(suggestion: Option<&str>, program: &str) -> String {
+    match suggestion {
+        Some(n) => format!(" (did you mean {n}?)"),
+        None => format!(" ({program} --help lists the parameters)"),
+    }
+}
+
+/// The declared name within three edits of `name`, the closest one.
+fn suggestion(exe: &Executable, name: &str) -> Option<&'static str> {
+    exe.parameters
         .iter()
         .map(|d| (edit_distance(name, d.name), d.name))
         .filter(|(dist, _)| *dist <= 3)
         .min()
-        .map(|(_, n)| format!(" (did you mean {n}?)"))
-        .unwrap_or_else(|| " (probmap_node --help lists the parameters)".into())
+        .map(|(_, n)| n)
 }
 
 /// Levenshtein distance, for suggestions.
@@ -146,14 +157,28 @@ fn describe_value(v: &ParameterValue) -> String {
     }
 }
 
-/// Checks `value` against the declaration of `name` and returns it in its declared type (an
-/// integer given for a double becomes a double). This is the one validation, used at start and
-/// for sets through the parameter services.
+/// Checks `value` against the declaration of node parameter `name`; see
+/// [`Executable::check_value`].
 pub fn check_value(name: &str, value: &ParameterValue) -> Result<ParameterValue, ParamError> {
-    let decl = declaration(name).ok_or_else(|| ParamError::Unknown {
-        name: name.to_string(),
-    })?;
-    decl.check(value)
+    PROBMAP_NODE.check_value(name, value)
+}
+
+impl Executable {
+    /// Checks `value` against the declaration of `name` and returns it in its declared type (an
+    /// integer given for a double becomes a double). This is the one validation, used at start
+    /// and for sets through the parameter services.
+    pub fn check_value(
+        &self,
+        name: &str,
+        value: &ParameterValue,
+    ) -> Result<ParameterValue, ParamError> {
+        let decl = self.declaration(name).ok_or_else(|| ParamError::Unknown {
+            name: name.to_string(),
+            suggestion: suggestion(self, name),
+            program: self.program,
+        })?;
+        decl.check(value)
+    }
 }
 
 impl Declaration {

@@ -287,7 +287,7 @@ pub struct Declaration {
 
 // The constructors the table is written with, one per kind.
 
-const fn double(
+pub(super) const fn double(
     name: &'static str,
     default: f64,
     range: Range,
@@ -303,7 +303,7 @@ const fn double(
     }
 }
 
-const fn integer(
+pub(super) const fn integer(
     name: &'static str,
     default: i64,
     (min, max): (i64, i64),
@@ -318,7 +318,11 @@ const fn integer(
     }
 }
 
-const fn boolean(name: &'static str, default: bool, description: &'static str) -> Declaration {
+pub(super) const fn boolean(
+    name: &'static str,
+    default: bool,
+    description: &'static str,
+) -> Declaration {
     Declaration {
         name,
         spec: Spec::Bool { default },
@@ -328,7 +332,7 @@ const fn boolean(name: &'static str, default: bool, description: &'static str) -
     }
 }
 
-const fn text(
+pub(super) const fn text(
     name: &'static str,
     default: &'static str,
     allowed: &'static [&'static str],
@@ -570,9 +574,44 @@ pub const PARAMETERS: &[Declaration] = &[
     )),
 ];
 
-/// The declaration of `name`, if it is declared.
+/// One executable's command line: its program name, its node's default name and its one table
+/// of declared parameters. Each executable of the package declares its own; the parser, the
+/// validation, the `--help` entries and the parameter services take the one they are given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Executable {
+    /// The program, as errors and `--help` name it (`probmap_node`).
+    pub program: &'static str,
+    /// The node name when no `-r __node:=NAME` is given.
+    pub node_name: &'static str,
+    /// Every declared parameter, in the order `--help` and the services list them.
+    pub parameters: &'static [Declaration],
+}
+
+impl Executable {
+    /// The declaration of `name`, if it is declared.
+    pub fn declaration(&self, name: &str) -> Option<&'static Declaration> {
+        self.parameters.iter().find(|d| d.name == name)
+    }
+
+    /// The descriptors of every declared parameter, in declaration order.
+    pub fn descriptors(&self) -> Vec<ParameterDescriptor> {
+        self.parameters
+            .iter()
+            .map(Declaration::descriptor)
+            .collect()
+    }
+}
+
+/// The node's executable: `probmap_node`, node `probmap`, parameters [`PARAMETERS`].
+pub const PROBMAP_NODE: Executable = Executable {
+    program: "probmap_node",
+    node_name: super::DEFAULT_NODE_NAME,
+    parameters: PARAMETERS,
+};
+
+/// The declaration of node parameter `name`, if it is declared.
 pub fn declaration(name: &str) -> Option<&'static Declaration> {
-    PARAMETERS.iter().find(|d| d.name == name)
+    PROBMAP_NODE.declaration(name)
 }
 
 impl Declaration {
@@ -612,9 +651,9 @@ impl Declaration {
     }
 }
 
-/// The descriptors of every declared parameter, in [`PARAMETERS`] order.
+/// The descriptors of every declared node parameter, in [`PARAMETERS`] order.
 pub fn descriptors() -> Vec<ParameterDescriptor> {
-    PARAMETERS.iter().map(Declaration::descriptor).collect()
+    PROBMAP_NODE.descriptors()
 }
 
 #[cfg(test)]

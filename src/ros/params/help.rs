@@ -26,11 +26,15 @@ pub fn help_text() -> String {
          nested keys join with dots). Later -p and params files override earlier ones. A double\n\
          parameter also accepts an integer.\n\nParameters:\n",
     );
-    let width = PARAMETERS.iter().map(|d| d.name.len()).max().unwrap_or(0);
-    for d in PARAMETERS {
-        s.push_str(&help_entry(d, width));
-    }
+    s.push_str(&parameters_help(PARAMETERS));
     s
+}
+
+/// The `Parameters:` part of a `--help` text: every declaration with its default, the names
+/// in one column.
+pub(super) fn parameters_help(declarations: &[Declaration]) -> String {
+    let width = declarations.iter().map(|d| d.name.len()).max().unwrap_or(0);
+    declarations.iter().map(|d| help_entry(d, width)).collect()
 }
 
 /// Two lines of `--help` for one parameter, its name padded to `width`:
@@ -60,7 +64,7 @@ pub fn markdown_table() -> String {
 }
 
 /// The table of `declarations`, header first.
-fn markdown_rows(declarations: &[Declaration]) -> String {
+pub(super) fn markdown_rows(declarations: &[Declaration]) -> String {
     let mut s =
         String::from("| name | type | default | allowed | meaning |\n|---|---|---|---|---|\n");
     for d in declarations {

@@ -1,9 +1,12 @@
-//! The node's command line (`--ros-args`) and its declared parameters, checked at start.
+//! The command line (`--ros-args`) of the package's executables and their declared parameters,
+//! checked at start.
 //!
-//! [`PARAMETERS`] is the one table of declared parameters (docs/INTERFACE.md): name, type, default,
-//! allowed values, unit and meaning, rclrs-style. The `--help` text, the validation, the values
-//! served on the parameter services and the [`NodeParams`] the node runs with are all derived from
-//! it.
+//! [`PARAMETERS`] is the node's one table of declared parameters (docs/INTERFACE.md): name, type,
+//! default, allowed values, unit and meaning, rclrs-style. The `--help` text, the validation, the
+//! values served on the parameter services and the [`NodeParams`] the node runs with are all
+//! derived from it. Each executable has one such table, named with it in an [`Executable`]:
+//! [`PROBMAP_NODE`] for `probmap_node`, [`planner::PROBMAP_PLANNER`] for `probmap_planner`
+//! (whose settings are [`PlannerParams`]); the parser and the checks below serve both.
 //!
 //! The command line follows rcl: `--ros-args` opens a section of ROS arguments that runs to `--`
 //! or the end; several sections may appear. Inside, in order:
@@ -35,12 +38,13 @@
 //!
 //! | module | job |
 //! |---|---|
-//! | `declare` | the declaration table: [`Declaration`], [`Spec`], [`Range`], [`PARAMETERS`] |
+//! | `declare` | the declaration table: [`Declaration`], [`Spec`], [`Range`], [`PARAMETERS`], [`Executable`] |
 //! | `args` | the `--ros-args` parser: options and their forms, in command-line order |
 //! | `names` | ROS name rules: tokens, namespaces, expansion, params-file node patterns |
 //! | `yaml` | params files and `-p` values as rcl types them |
 //! | `check` | the one validation of a value against its declaration, and [`ParamError`] |
-//! | this module | [`NodeParams`]: the sources merged, checked and turned into the node's settings |
+//! | this module | [`CommandLine`]: the sources merged and checked; [`NodeParams`]: the node's settings |
+//! | [`planner`] | the planner's declarations and [`PlannerParams`] |
 //! | `help` | the `--help` text and the README's parameter table |
 //! | [`services`] | the six `rcl_interfaces` parameter services answered from the table |
 
@@ -61,6 +65,7 @@ mod check;
 mod declare;
 mod help;
 mod names;
+pub mod planner;
 pub mod services;
 #[cfg(test)]
 mod testing;
@@ -70,11 +75,12 @@ use args::{parse_args, ParsedArgs, Source};
 pub use args::{LogLevel, LogSettings, Remap};
 pub use check::{check_value, ParamError};
 pub use declare::{
-    declaration, descriptors, Declaration, Range, Spec, ASSOCIATION_SPACES, INPUT_QOS,
-    MOTION_MODELS, PARAMETERS,
+    declaration, descriptors, Declaration, Executable, Range, Spec, ASSOCIATION_SPACES, INPUT_QOS,
+    MOTION_MODELS, PARAMETERS, PROBMAP_NODE,
 };
 pub use help::{help_text, markdown_table};
-use names::{expand_name, fully_qualified, node_pattern_matches};
+use names::{fully_qualified, node_pattern_matches, resolve_name};
+pub use planner::PlannerParams;
 use yaml::read_params_file;
 pub use yaml::yaml_scalar;
 
@@ -127,11 +133,45 @@ pub struct NodeParams {
 
 /// What the command line asks for.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Invocation {
-    /// Run the node with these parameters.
-    Run(Box<NodeParams>),
-    /// Print [`help_text`] and exit.
+pub enum Invocation<P = NodeParams> {
+    /// Run the executable with these parameters.
+    Run(Box<P>),
+    /// Print its help text (for the node, [`help_text`]) and exit.
     Help,
+}
+
+/// A command line read for one executable: its forms checked, its sources merged in
+/// command-line order, every value checked against the executable's declarations.
+#[derive(Debug, Clone, PartialEq)]
+struct CommandLine {
+    /// The node name, namespace, remaps and logging switches.
+    parsed: ParsedArgs,
+    /// Every declared parameter's value.
+    values: Values,
+    /// A params file with no entry for this node, in words.
+    warnings: Vec<String>,
+}
+
+impl CommandLine {
+    /// Reads `args` (without the program name) for `exe`; `None` when they ask for help.
+    fn read<I, S>(exe: &'static Executable, args: I) -> Result<Option<CommandLine>, ParamError>
+    where
+        I: IntoIterator<Item = S>,
+        S: AsRef<str>,
+    {
+        let args: Vec<String> = args.into_iter().map(|a| a.as_ref().to_string()).collect();
+        let parsed = parse_args(&args, exe)?;
+        if parsed.help {
+            return Ok(None);
+        }
+        let given = Given::merge(&parsed)?;
+        let values = Values::check(exe, &given.values)?;
+        Ok(Some(CommandLine {
+            parsed,
+            values,
+            warnings: given.warnings,
+        }))
+    }
 }
 
 impl NodeParams {
@@ -143,14 +183,11 @@ impl NodeParams {
         I: IntoIterator<Item = S>,
         S: AsRef<str>,
     {
-        let args: Vec<String> = args.into_iter().map(|a| a.as_ref().to_string()).collect();
-        let parsed = parse_args(&args)?;
-        if parsed.help {
+        let Some(line) = CommandLine::read(&PROBMAP_NODE, args)? else {
             return Ok(Invocation::Help);
-        }
-        let given = Given::merge(&parsed)?;
-        let values = Values::check(&given.values)?;
-        Self::from_values(parsed, values, given.warnings).map(|p| Invocation::Run(Box::new(p)))
+        };
+        Self::from_values(line.parsed, line.values, line.warnings)
+            .map(|p| Invocation::Run(Box::new(p)))
     }
 
     /// The defaults of every parameter, node `probmap` in `/`: what an empty command line gives.
@@ -195,14 +232,7 @@ impl NodeParams {
     /// Every declared parameter with its value, as ros2-client declares them
     /// (`NodeOptions::declare_parameter`) and serves them.
     pub fn ros_parameters(&self) -> Vec<Parameter> {
-        self.values
-            .0
-            .iter()
-            .map(|(name, value)| Parameter {
-                name: name.to_string(),
-                value: value.clone(),
-            })
-            .collect()
+        self.values.ros_parameters()
     }
 
     /// The node's fully qualified name, e.g. `/probmap` or `/robot1/probmap`.
@@ -214,16 +244,7 @@ impl NodeParams {
     /// put in the node's namespace, `~` stands for the node's own name, and the first matching
     /// remap rule (compared after the same expansion) replaces it.
     pub fn resolve_name(&self, name: &str) -> String {
-        let expanded = expand_name(name, &self.namespace, &self.node_name);
-        for rule in &self.remaps {
-            if rule.node.as_deref().is_some_and(|n| n != self.node_name) {
-                continue;
-            }
-            if expand_name(&rule.from, &self.namespace, &self.node_name) == expanded {
-                return expand_name(&rule.to, &self.namespace, &self.node_name);
-            }
-        }
-        expanded
+        resolve_name(name, &self.namespace, &self.node_name, &self.remaps)
     }
 }
 
@@ -245,7 +266,7 @@ impl Given {
         let fqn = fully_qualified(&parsed.namespace, &parsed.node_name);
         for source in &parsed.sources {
             match source {
-                Source::File(path) => given.take_file(path, &fqn)?,
+                Source::File(path) => given.take_file(path, parsed.exe, &fqn)?,
                 Source::Param { node, name, value } => {
                     if node.as_deref().is_none_or(|n| n == parsed.node_name) {
                         given.values.insert(name.clone(), value.clone());
@@ -258,9 +279,9 @@ impl Given {
 
     /// Takes the values of every entry of the params file at `path` that names node `fqn`, in
     /// file order; a file without one is a warning, not an error (rcl says nothing).
-    fn take_file(&mut self, path: &Path, fqn: &str) -> Result<(), ParamError> {
+    fn take_file(&mut self, path: &Path, exe: &Executable, fqn: &str) -> Result<(), ParamError> {
         let mut matched = false;
-        for entry in read_params_file(path)? {
+        for entry in read_params_file(path, exe)? {
             if node_pattern_matches(&entry.pattern, fqn) {
                 matched = true;
                 self.values.extend(entry.params);
@@ -276,7 +297,7 @@ impl Given {
     }
 }
 
-/// Every declared parameter's checked value, in [`PARAMETERS`] order. The accessors panic on an
+/// Every declared parameter's checked value, in declaration order. The accessors panic on an
 /// undeclared name or a value of another type: the table and [`check_value`] rule both out.
 #[derive(Debug, Clone, PartialEq)]
 struct Values(Vec<(&'static str, ParameterValue)>);
@@ -284,14 +305,17 @@ struct Values(Vec<(&'static str, ParameterValue)>);
 impl Values {
     /// Checks each given value against its declaration, the others taking their defaults.
     /// Every given name is checked before any is used, so that a typo is reported as such.
-    fn check(given: &BTreeMap<String, ParameterValue>) -> Result<Values, ParamError> {
+    fn check(
+        exe: &Executable,
+        given: &BTreeMap<String, ParameterValue>,
+    ) -> Result<Values, ParamError> {
         let mut checked: BTreeMap<&'static str, ParameterValue> = BTreeMap::new();
         for (name, value) in given {
-            let v = check_value(name, value)?;
-            let decl = declaration(name).expect("check_value accepted it");
+            let v = exe.check_value(name, value)?;
+            let decl = exe.declaration(name).expect("check_value accepted it");
             checked.insert(decl.name, v);
         }
-        let values = PARAMETERS.iter().map(|d| {
+        let values = exe.parameters.iter().map(|d| {
             let v = checked
                 .remove(d.name)
                 .unwrap_or_else(|| d.spec.default_value());
@@ -304,9 +328,20 @@ impl Values {
         self.0.iter().find(|(n, _)| *n == name).map(|(_, v)| v)
     }
 
+    /// Every value as ros2-client declares and serves it.
+    fn ros_parameters(&self) -> Vec<Parameter> {
+        self.0
+            .iter()
+            .map(|(name, value)| Parameter {
+                name: name.to_string(),
+                value: value.clone(),
+            })
+            .collect()
+    }
+
     fn get(&self, name: &str) -> &ParameterValue {
         self.find(name)
-            .unwrap_or_else(|| panic!("{name} is not in PARAMETERS"))
+            .unwrap_or_else(|| panic!("{name} is not declared"))
     }
 
     fn f64(&self, name: &str) -> f64 {
@@ -506,7 +541,7 @@ mod tests {
     #[test]
     fn roboflag_config_lists_every_parameter_at_its_default() {
         let path = config_file("roboflag.yaml");
-        let entries = read_params_file(&path).unwrap();
+        let entries = read_params_file(&path, &PROBMAP_NODE).unwrap();
         let mut names: Vec<&str> = entries[0].params.iter().map(|(n, _)| n.as_str()).collect();
         names.sort();
         let mut declared: Vec<&str> = PARAMETERS.iter().map(|d| d.name).collect();
@@ -554,7 +589,7 @@ mod tests {
             PathBuf::from(std::env::var_os("PROBMAP_PARAMS_OUT").expect("PROBMAP_PARAMS_OUT"));
         for file in ["roboflag.yaml", "indoor.yaml"] {
             let mut text = String::new();
-            for entry in read_params_file(&config_file(file)).unwrap() {
+            for entry in read_params_file(&config_file(file), &PROBMAP_NODE).unwrap() {
                 for (name, value) in entry.params {
                     let (kind, shown) = match value {
                         ParameterValue::Boolean(b) => ("bool", b.to_string()),

@@ -1,6 +1,8 @@
 //! ROS name rules: name tokens, namespaces, topic names, their expansion to fully qualified
 //! names, and the node-name patterns of params files.
 
+use super::args::Remap;
+
 /// A name token: `[A-Za-z_][A-Za-z0-9_]*`.
 pub(super) fn valid_token(s: &str) -> bool {
     let mut chars = s.chars();
@@ -45,6 +47,23 @@ pub(super) fn expand_name(name: &str, namespace: &str, node: &str) -> String {
     } else {
         fully_qualified(namespace, name)
     }
+}
+
+/// The fully qualified name of topic or service `name` for node `node` in `namespace`: a
+/// relative name is put in the namespace, `~` stands for the node's own name, and the first
+/// matching rule of `remaps` (compared after the same expansion; a rule naming another node
+/// skipped) replaces it.
+pub(super) fn resolve_name(name: &str, namespace: &str, node: &str, remaps: &[Remap]) -> String {
+    let expanded = expand_name(name, namespace, node);
+    for rule in remaps {
+        if rule.node.as_deref().is_some_and(|n| n != node) {
+            continue;
+        }
+        if expand_name(&rule.from, namespace, node) == expanded {
+            return expand_name(&rule.to, namespace, node);
+        }
+    }
+    expanded
 }
 
 /// Whether params-file key `pattern` (tokens joined with `/`, `*` = one token, `**` = any

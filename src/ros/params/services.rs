@@ -6,12 +6,12 @@
 //! list and get correctly, but `describe_parameters` replies a generic descriptor for every name
 //! (`read_only: false`, no range, description "(description missing, not implemented)"), and a
 //! remote `set_parameters` of `use_sim_time` bypasses every validator and replies success although
-//! nothing changes. Here every descriptor is [`params::descriptors`] (type, unit, range, read-only),
+//! nothing changes. Here every descriptor is the declaration's (type, unit, range, read-only),
 //! and every set is refused with a reason: the node reads its parameters once, at start.
 
 use std::sync::Arc;
 
-use ros2_client::parameters::{raw, Parameter, ParameterValue};
+use ros2_client::parameters::{raw, Parameter, ParameterDescriptor, ParameterValue};
 use ros2_client::qos::{History, QosProfile, WhenFull};
 use ros2_client::rcl_interfaces::{
     DescribeParametersRequest, DescribeParametersResponse, GetParameterTypesRequest,
@@ -21,19 +21,26 @@ use ros2_client::rcl_interfaces::{
 };
 use ros2_client::{Name, Node, Server, ServiceMapping, ServiceTypeName};
 
-use crate::ros::params::{self, NodeParams};
+use crate::ros::params::{Executable, NodeParams, PROBMAP_NODE};
 
-/// The node's parameters as the services report them: names in [`params::PARAMETERS`] order.
+/// An executable's parameters as the services report them: names in declaration order.
 #[derive(Debug, Clone)]
 pub struct ParameterTable {
     values: Vec<Parameter>,
+    descriptors: Vec<ParameterDescriptor>,
 }
 
 impl ParameterTable {
     /// The table of `node`'s parameters.
     pub fn new(node: &NodeParams) -> Self {
+        Self::of(&PROBMAP_NODE, node.ros_parameters())
+    }
+
+    /// The table of `values`, the parameters `exe` declares, described as it declares them.
+    pub fn of(exe: &Executable, values: Vec<Parameter>) -> Self {
         ParameterTable {
-            values: node.ros_parameters(),
+            values,
+            descriptors: exe.descriptors(),
         }
     }
 
@@ -89,7 +96,7 @@ impl ParameterTable {
 
     /// `describe_parameters`: the declared descriptors; an unknown name gets type NOT_SET.
     pub fn describe(&self, names: &[String]) -> Vec<raw::ParameterDescriptor> {
-        let mut all = params::descriptors();
+        let mut all = self.descriptors.clone();
         names
             .iter()
             .map(|name| match all.iter().position(|d| &d.name == name) {
@@ -296,6 +303,7 @@ mod tests {
                     value: ParameterValue::StringArray(vec!["a".into()]),
                 },
             ],
+            descriptors: Vec::new(),
         };
         let names = vec!["h".to_string(), "v".to_string()];
         let v = t.get(&names);

@@ -13,7 +13,7 @@ use yaml_rust2::parser::{Event, MarkedEventReceiver, Parser};
 use yaml_rust2::scanner::{Marker, TScalarStyle};
 
 use super::check::ParamError;
-use super::declare::{declaration, Spec};
+use super::declare::{Executable, Spec};
 
 /// A YAML node with the scalar style kept (quoted scalars are strings, as in rcl).
 #[derive(Debug, Clone, PartialEq)]
@@ -275,22 +275,27 @@ pub(super) struct FileEntry {
     pub params: Vec<(String, ParameterValue)>,
 }
 
-/// The node entries of the params file at `path`, its read and YAML errors naming it.
-pub(super) fn read_params_file(path: &Path) -> Result<Vec<FileEntry>, ParamError> {
+/// The node entries of the params file at `path`, its values typed by `exe`'s declarations, its
+/// read and YAML errors naming it.
+pub(super) fn read_params_file(
+    path: &Path,
+    exe: &Executable,
+) -> Result<Vec<FileEntry>, ParamError> {
     let file_error = |reason: String| ParamError::ParamsFile {
         path: path.to_path_buf(),
         reason,
     };
     let text = std::fs::read_to_string(path).map_err(|e| file_error(e.to_string()))?;
-    parse_params_yaml(&text).map_err(file_error)
+    parse_params_yaml(&text, exe).map_err(file_error)
 }
 
-/// Parses the text of a params file into its node entries, nested keys flattened with dots.
-fn parse_params_yaml(text: &str) -> Result<Vec<FileEntry>, String> {
+/// Parses the text of a params file into its node entries, nested keys flattened with dots (an
+/// empty list takes the type `exe` declares).
+fn parse_params_yaml(text: &str, exe: &Executable) -> Result<Vec<FileEntry>, String> {
     let docs = parse_yaml(text)?;
     let mut entries = Vec::new();
     for doc in &docs {
-        collect_nodes(doc, &mut Vec::new(), &mut entries)?;
+        collect_nodes(doc, exe, &mut Vec::new(), &mut entries)?;
     }
     Ok(entries)
 }
@@ -306,6 +311,7 @@ fn key_text(key: &Yaml) -> Result<&str, String> {
 /// Walks the node-name levels down to `ros__parameters`.
 fn collect_nodes(
     node: &Yaml,
+    exe: &Executable,
     path: &mut Vec<String>,
     out: &mut Vec<FileEntry>,
 ) -> Result<(), String> {
@@ -325,14 +331,14 @@ fn collect_nodes(
                 ));
             }
             let mut params = Vec::new();
-            flatten_params(v, &mut String::new(), &mut params)?;
+            flatten_params(v, exe, &mut String::new(), &mut params)?;
             out.push(FileEntry {
                 pattern: path.join("/"),
                 params,
             });
         } else {
             path.push(key.trim_matches('/').to_string());
-            collect_nodes(v, path, out)?;
+            collect_nodes(v, exe, path, out)?;
             path.pop();
         }
     }
@@ -342,6 +348,7 @@ fn collect_nodes(
 /// The values under `node`, their names `prefix` and the keys down to them joined with dots.
 fn flatten_params(
     node: &Yaml,
+    exe: &Executable,
     prefix: &mut String,
     out: &mut Vec<(String, ParameterValue)>,
 ) -> Result<(), String> {
@@ -354,13 +361,13 @@ fn flatten_params(
                     prefix.push('.');
                 }
                 prefix.push_str(key);
-                flatten_params(v, prefix, out)?;
+                flatten_params(v, exe, prefix, out)?;
                 prefix.truncate(saved);
             }
             Ok(())
         }
         leaf => {
-            let declared = declaration(prefix).map(|d| &d.spec);
+            let declared = exe.declaration(prefix).map(|d| &d.spec);
             let value =
                 parameter_value(declared, leaf).map_err(|e| format!("parameter {prefix}: {e}"))?;
             out.push((prefix.clone(), value));
@@ -505,6 +512,7 @@ mod tests {
 
         let entries = parse_params_yaml(
             "probmap:\n  ros__parameters:\n    a: [p, q]\n    b:\n      - 1.0\n      - 2.5\n",
+            &crate::ros::params::PROBMAP_NODE,
         )
         .unwrap();
         assert_eq!(
