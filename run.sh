@@ -3,7 +3,8 @@
 #   ./run.sh demo    the node on the paper's RoboFlag scenario with synthetic detections: out/
 #   ./run.sh test    every test (cargo and pytest); .ci/run calls exactly this
 # and, for a ROS 2 install:
-#   ./run.sh install PREFIX   lay out the ament prefix `ros2 run probmap probmap_node` needs
+#   ./run.sh install PREFIX   lay out the ament prefix `ros2 run probmap probmap_node` (and
+#                             probmap_planner) needs
 # Each installs what it needs (a venv from tests/requirements.txt, a cargo build) by itself.
 # DDS traffic of `demo` and `test` stays inside a fresh network namespace holding only loopback.
 set -euo pipefail
@@ -29,7 +30,7 @@ setup_python() {
 }
 
 build() {
-    log "building probmap_node (cargo build --release)"
+    log "building probmap_node and probmap_planner (cargo build --release)"
     cargo build --release --locked --quiet
 }
 
@@ -49,6 +50,7 @@ ros_env() {
     export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
     export FASTDDS_DEFAULT_PROFILES_FILE=$ROOT/config/fastdds_large_messages.xml
     export PROBMAP_NODE=${PROBMAP_NODE:-$ROOT/target/release/probmap_node}
+    export PROBMAP_PLANNER=${PROBMAP_PLANNER:-$ROOT/target/release/probmap_planner}
     export PYTHONPATH=$ROOT/tests${PYTHONPATH:+:$PYTHONPATH}
 }
 
@@ -81,6 +83,7 @@ cmd_install() {
     mkdir -p "$prefix/lib/probmap" "$prefix/share/probmap/config" \
         "$prefix/share/ament_index/resource_index/packages"
     install -m 755 target/release/probmap_node "$prefix/lib/probmap/probmap_node"
+    install -m 755 target/release/probmap_planner "$prefix/lib/probmap/probmap_planner"
     install -m 644 package.xml "$prefix/share/probmap/package.xml"
     install -m 644 config/* "$prefix/share/probmap/config/"
     : >"$prefix/share/ament_index/resource_index/packages/probmap"
@@ -92,5 +95,5 @@ case "${1:-}" in
     test) shift; cmd_test "$@" ;;
     install) shift; cmd_install "$@" ;;
     netns) shift; ros_env; in_netns "$@" ;;
-    *) sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; exit 2 ;;
+    *) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 2 ;;
 esac

@@ -52,6 +52,15 @@ def test_executable_is_where_ros2_run_looks_and_runs(on_ament_path):
         assert name in proc.stdout
 
 
+def test_the_planner_is_installed_beside_the_node(on_ament_path):
+    exe = on_ament_path / "lib/probmap/probmap_planner"
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("--params-file", "horizons", "vehicle_speed", "risk_weight"):
+        assert name in proc.stdout
+
+
 def test_installed_manifest_and_config(on_ament_path):
     share = on_ament_path / "share/probmap"
     root = ET.parse(share / "package.xml").getroot()

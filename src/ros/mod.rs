@@ -6,5 +6,6 @@ pub mod msg;
 pub mod node;
 pub mod odometry;
 pub mod params;
+pub mod planner;
 pub mod pose_history;
 pub mod tf;
