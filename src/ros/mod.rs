@@ -1,5 +1,7 @@
 //! The ROS 2 node: the only code that touches `ros2_client` and `tokio`.
 
+#[cfg(feature = "replay")]
+pub mod bag;
 pub mod clock;
 pub mod convert;
 pub mod msg;
