@@ -296,7 +296,7 @@ mod tests {
         let p = run(&[
             "--ros-args",
             "-p",
-            "horizons:=[2.0, 0.5, 1]",
+            "horizons:=[2.0, 0.5, 1.0]",
             "-p",
             "vehicle_speed:=4",
             "-p",

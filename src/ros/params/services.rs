@@ -11,7 +11,7 @@
 
 use std::sync::Arc;
 
-use ros2_client::parameters::{raw, Parameter, ParameterDescriptor, ParameterValue};
+use ros2_client::parameters::{raw, Parameter, ParameterValue};
 use ros2_client::qos::{History, QosProfile, WhenFull};
 use ros2_client::rcl_interfaces::{
     DescribeParametersRequest, DescribeParametersResponse, GetParameterTypesRequest,
@@ -27,7 +27,7 @@ use crate::ros::params::{Executable, NodeParams, PROBMAP_NODE};
 #[derive(Debug, Clone)]
 pub struct ParameterTable {
     values: Vec<Parameter>,
-    descriptors: Vec<ParameterDescriptor>,
+    exe: &'static Executable,
 }
 
 impl ParameterTable {
@@ -37,11 +37,8 @@ impl ParameterTable {
     }
 
     /// The table of `values`, the parameters `exe` declares, described as it declares them.
-    pub fn of(exe: &Executable, values: Vec<Parameter>) -> Self {
-        ParameterTable {
-            values,
-            descriptors: exe.descriptors(),
-        }
+    pub fn of(exe: &'static Executable, values: Vec<Parameter>) -> Self {
+        ParameterTable { values, exe }
     }
 
     fn value(&self, name: &str) -> ParameterValue {
@@ -96,7 +93,7 @@ impl ParameterTable {
 
     /// `describe_parameters`: the declared descriptors; an unknown name gets type NOT_SET.
     pub fn describe(&self, names: &[String]) -> Vec<raw::ParameterDescriptor> {
-        let mut all = self.descriptors.clone();
+        let mut all = self.exe.descriptors();
         names
             .iter()
             .map(|name| match all.iter().position(|d| &d.name == name) {
@@ -303,7 +300,7 @@ mod tests {
                     value: ParameterValue::StringArray(vec!["a".into()]),
                 },
             ],
-            descriptors: Vec::new(),
+            exe: &PROBMAP_NODE,
         };
         let names = vec!["h".to_string(), "v".to_string()];
         let v = t.get(&names);
