@@ -1,4 +1,4 @@
-"""The RoboFlag world of the paper's section 5.1, in numpy, seeded: obstacles, vehicle, sensor.
+"""The RoboFlag world of the paper's section 5.1, in numpy, seeded: obstacles, vehicles, sensors.
 
 Written from the paper (and docs/MODEL.md's readings), independently of the Rust
 `probmap::sim`, so that the two can check each other.
@@ -13,20 +13,44 @@ Dynamics (section 5.1, values of 5.2):
   between events (no sub-stepping), so an obstacle covers at most v_m * dt per step.
 - Heading theta in [0, 2*pi), counter-clockwise from +x: the direction of travel.
 
-Vehicle: flies a there-and-back mission between `home` (-25, 0) and `target` (25, 0) at
-`vehicle_speed` (8 m/s), repeating it (home -> target -> home -> target ...), heading along the
-leg, so that it revisits obstacles it saw on the way out (the paper's reason to remember them).
+Vehicles: N (default 1) vehicles, each on a `Route` flown there and back at `vehicle_speed`
+(8 m/s), repeated (home -> target -> home -> target ...), heading along the leg, so that each
+revisits obstacles it saw on the way out (the paper's reason to remember them). The routes
+(`default_routes`), unless `routes` gives them:
+- one vehicle: `home` (-25, 0) -> `target` (25, 0), across the field through its centre;
+- N > 1: vehicle v (1..N) flies the lane y_v = origin_y + width * (v - 1/2) / N, between
+  LANE_MARGIN (5 m) from the field's west and east ends, the odd vehicles from west to east, the
+  even ones from east to west (two vehicles: (-25, -10) -> (25, -10) and (25, 10) -> (-25, 10)).
+  For N = 1 the same rule gives the one-vehicle route.
+A vehicle may instead be flown by a caller (the simulator's closed loop): `scan` takes any pose.
 
-Sensor: a cone at the vehicle pose, radius `sensor_range` (10 m), full aperture `sensor_angle`
-(60 deg) centred on the vehicle heading. Each obstacle inside the cone is detected with
-probability `detection_probability` (0.9); its detection is the true (x, y) plus N(0, sigma_xy^2)
-per axis (0.5 m) and the true heading plus N(0, sigma_theta^2) (0.2 rad), wrapped to [0, 2*pi).
-False alarms (optional): a Poisson number with mean `false_alarm_rate` per scan, uniform over the
-cone's area, heading uniform. The detections of a scan are shuffled, so their order says nothing
-about identity. Noisy positions are not clipped to the field or the cone (a real sensor's aren't).
+Sensor: each vehicle's, a cone at its pose, radius `sensor_range` (10 m), full aperture
+`sensor_angle` (60 deg) centred on the vehicle heading. Each obstacle inside the cone is detected
+with probability `detection_probability` (0.9); its detection is the true (x, y) plus
+N(0, sigma_xy^2) per axis (0.5 m) and the true heading plus N(0, sigma_theta^2) (0.2 rad),
+wrapped to [0, 2*pi). False alarms (optional): a Poisson number with mean `false_alarm_rate` per
+scan, uniform over the cone's area, heading uniform. The detections of a scan are shuffled, so
+their order says nothing about identity. Noisy positions are not clipped to the field or the
+cone (a real sensor's aren't).
 
-Randomness: one seed; the obstacle dynamics and the sensor draw from two independent streams
-(numpy SeedSequence.spawn), so sensor settings (noise, false alarms) never change the truth.
+Randomness: one seed, and one numpy Generator per thing that draws, each seeded by
+`SeedSequence(seed, spawn_key=key)` (`stream`), so that no draw of one shifts the draws of another:
+
+| spawn key | stream | draws |
+|---|---|---|
+| (0, i, 0) | obstacle i's start | its initial (x, y), uniform over R |
+| (0, i, 1) | obstacle i's targets | its first target, then one per switch |
+| (0, i, 2) | obstacle i's switches | the intervals between its switches, Exp(lambda) |
+| (1, v, 0) | vehicle v's detections | per scan: which obstacles in its cone it detects, their noise |
+| (1, v, 1) | vehicle v's false alarms | per scan: their number, range, bearing, heading |
+| (1, v, 2) | vehicle v's shuffle | per scan: the order of its detections |
+
+(i = 1..l the obstacle ids, v = 1..N the vehicles.) So the same seed gives the same obstacle
+trajectories whatever the vehicles do (how many, on which routes, following which plans) and
+whatever the sensor settings; obstacle i's trajectory does not depend on l either, nor on how
+`advance` is cut into steps (up to rounding); a vehicle's detections do not depend on the other
+vehicles. (Before the streams were split, one stream drew every obstacle's motion and one every
+detection, so a run's numbers differ from those of the same seed then.)
 """
 
 from __future__ import annotations
@@ -38,6 +62,9 @@ import numpy as np
 
 TAU = 2.0 * math.pi
 
+LANE_MARGIN = 5.0
+"""Distance (m) of the default routes' ends from the field's west and east edges."""
+
 
 def wrap_2pi(angle):
     """Angle(s) wrapped to [0, 2*pi) (rad)."""
@@ -47,6 +74,11 @@ def wrap_2pi(angle):
 def wrap_pi(angle):
     """Angle(s) wrapped to [-pi, pi) (rad)."""
     return np.mod(np.asarray(angle) + math.pi, TAU) - math.pi
+
+
+def stream(seed: int, *key: int) -> np.random.Generator:
+    """The Generator of spawn key `key` under `seed` (the module doc's table)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
 
 
 @dataclass
@@ -72,9 +104,13 @@ class WorldConfig:
     vehicle_speed: float = 8.0
     """Vehicle speed along the mission (m/s)."""
     home: tuple[float, float] = (-25.0, 0.0)
-    """Where the mission starts and returns to (m)."""
+    """Where the one vehicle's mission starts and returns to (m); see `default_routes`."""
     target: tuple[float, float] = (25.0, 0.0)
-    """The far end of the mission (m)."""
+    """The far end of the one vehicle's mission (m)."""
+    vehicle_names: tuple[str, ...] = ()
+    """Names of the vehicles; empty = one vehicle with no name (topics without a prefix)."""
+    routes: tuple = ()
+    """((home x, y), (target x, y)) per vehicle (m); empty = `default_routes`."""
     sensor_range: float = 10.0
     """Cone radius R_s (m)."""
     sensor_angle: float = math.radians(60.0)
@@ -95,21 +131,81 @@ class WorldConfig:
         """|R| (m^2)."""
         return self.length * self.width
 
+    @property
+    def vehicle_count(self) -> int:
+        """N: the named vehicles, or the one unnamed vehicle."""
+        return max(1, len(self.vehicle_names))
+
     def as_dict(self) -> dict:
         """The settings as plain JSON-able values."""
         d = asdict(self)
         d["home"] = list(self.home)
         d["target"] = list(self.target)
+        d["vehicle_names"] = list(self.vehicle_names)
+        d["routes"] = [[list(home), list(target)] for home, target in self.routes]
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> WorldConfig:
         """Inverse of `as_dict`; unknown keys are ignored."""
         known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
-        for k in ("home", "target"):
+        for k in ("home", "target", "vehicle_names"):
             if k in known:
                 known[k] = tuple(known[k])
+        if "routes" in known:
+            known["routes"] = tuple((tuple(home), tuple(target)) for home, target in known["routes"])
         return cls(**known)
+
+
+@dataclass(frozen=True)
+class Route:
+    """A there-and-back route between `home` and `target` at `speed`, repeated."""
+
+    home: tuple[float, float]
+    """Where the route starts and returns to (m)."""
+    target: tuple[float, float]
+    """The far end (m)."""
+    speed: float
+    """m/s along the route."""
+
+    @property
+    def leg_time(self) -> float:
+        """Time of one leg, home to target (s); inf at speed 0."""
+        length = math.dist(self.home, self.target)
+        return length / self.speed if self.speed > 0 else math.inf
+
+    def pose(self, time: float) -> tuple[float, float, float]:
+        """Pose (x, y, yaw) at `time` s after leaving home, yaw along the leg flown."""
+        home = np.asarray(self.home, dtype=float)
+        leg = np.asarray(self.target, dtype=float) - home
+        length = float(np.hypot(*leg))
+        if length == 0.0 or self.speed == 0.0:
+            return (float(home[0]), float(home[1]), 0.0)
+        unit = leg / length
+        s = math.fmod(self.speed * time, 2.0 * length)
+        if s < length:
+            p, yaw = home + unit * s, math.atan2(unit[1], unit[0])
+        else:
+            p, yaw = home + unit * (2.0 * length - s), math.atan2(-unit[1], -unit[0])
+        return (float(p[0]), float(p[1]), float(wrap_2pi(yaw)))
+
+
+def default_routes(c: WorldConfig) -> list[Route]:
+    """The routes of the module doc: `c.routes` if given, else one per vehicle."""
+    n = c.vehicle_count
+    if c.routes:
+        if len(c.routes) != n:
+            raise ValueError(f"{len(c.routes)} routes for {n} vehicles")
+        return [Route(tuple(h), tuple(t), c.vehicle_speed) for h, t in c.routes]
+    if n == 1:
+        return [Route(tuple(c.home), tuple(c.target), c.vehicle_speed)]
+    west, east = c.origin_x + LANE_MARGIN, c.origin_x + c.length - LANE_MARGIN
+    routes = []
+    for v in range(1, n + 1):
+        y = c.origin_y + c.width * (v - 0.5) / n
+        ends = ((west, y), (east, y)) if v % 2 else ((east, y), (west, y))
+        routes.append(Route(*ends, c.vehicle_speed))
+    return routes
 
 
 @dataclass
@@ -129,115 +225,122 @@ class Scan:
 
 
 class World:
-    """The seeded RoboFlag world: obstacle truth, the vehicle's mission and its cone sensor."""
+    """The seeded RoboFlag world: obstacle truth, the vehicles' routes and their cone sensors."""
 
     def __init__(self, config: WorldConfig | None = None):
         self.config = config or WorldConfig()
         c = self.config
-        dyn_seq, sensor_seq = np.random.SeedSequence(c.seed).spawn(2)
-        self._rng = np.random.default_rng(dyn_seq)
-        self._sensor_rng = np.random.default_rng(sensor_seq)
-        self.time = 0.0
         n = c.obstacle_count
-        self.positions = self._uniform_points(n)
-        self.targets = self._uniform_points(n)
+        ids = range(1, n + 1)
+        self._target_rngs = [stream(c.seed, 0, i, 1) for i in ids]
+        self._switch_rngs = [stream(c.seed, 0, i, 2) for i in ids]
+        self.routes = default_routes(c)
+        """One route per vehicle (module doc)."""
+        self._sensor_rngs = [
+            tuple(stream(c.seed, 1, v, k) for k in range(3)) for v in range(1, c.vehicle_count + 1)
+        ]
+        self.time = 0.0
+        self.positions = np.array([self._uniform_point(stream(c.seed, 0, i, 0)) for i in ids]).reshape(-1, 2)
+        self.targets = np.array([self._uniform_point(rng) for rng in self._target_rngs]).reshape(-1, 2)
         delta = self.targets - self.positions
         self.headings = wrap_2pi(np.arctan2(delta[:, 1], delta[:, 0]))
-        self._next_switch = self._rng.exponential(1.0 / c.switch_rate, size=n)
+        self._next_switch = np.array([rng.exponential(1.0 / c.switch_rate) for rng in self._switch_rngs])
         self.switch_log: list[tuple[float, int]] = []
         """(time s, obstacle id) of every switch so far, for statistics."""
         self.target_log: list[tuple[float, float]] = [tuple(t) for t in self.targets]
         """Every target drawn so far (initial ones included), for statistics."""
+        self.paths: list[np.ndarray] = [np.array([[0.0, *p]]) for p in self.positions]
+        """Per obstacle (row i-1 = obstacle i), its path over the last `advance`: rows (t s, x, y)
+        at the step's start, at each switch and arrival within it, and at its end. The motion is
+        straight at constant speed between two rows, so the path holds exactly (for collisions)."""
 
     # --- obstacles -------------------------------------------------------------------------
 
-    def _uniform_points(self, n: int) -> np.ndarray:
+    def _uniform_point(self, rng: np.random.Generator) -> np.ndarray:
         c = self.config
-        u = self._rng.random((n, 2))
-        return np.column_stack((c.origin_x + u[:, 0] * c.length, c.origin_y + u[:, 1] * c.width))
+        u = rng.random(2)
+        return np.array((c.origin_x + u[0] * c.length, c.origin_y + u[1] * c.width))
 
-    def _move(self, i: int, duration: float) -> None:
-        """Obstacle i heads toward its target for `duration` s and stops on arrival."""
+    def _move(self, i: int, t: float, duration: float, path: list) -> None:
+        """Obstacle i heads toward its target from time t for `duration` s, stops on arrival;
+        the arrival, if any, is added to `path`."""
         delta = self.targets[i] - self.positions[i]
         dist = float(np.hypot(*delta))
         step = self.config.speed * duration
         if dist <= step:
+            if dist > 0.0:
+                path.append((t + dist / self.config.speed, *self.targets[i]))
             self.positions[i] = self.targets[i]
         else:
             self.positions[i] = self.positions[i] + delta * (step / dist)
 
     def advance(self, duration: float | None = None) -> None:
-        """Advances obstacles and vehicle by `duration` s (default dt), exactly between switches."""
-        duration = self.config.dt if duration is None else duration
+        """Advances the obstacles by `duration` s (default dt), exactly between switches."""
+        c = self.config
+        duration = c.dt if duration is None else duration
         end = self.time + duration
-        for i in range(self.config.obstacle_count):
+        for i in range(c.obstacle_count):
             t = self.time
+            path = [(t, *self.positions[i])]
             while self._next_switch[i] <= end:
                 ts = self._next_switch[i]
-                self._move(i, ts - t)
+                self._move(i, t, ts - t, path)
                 t = ts
-                (self.targets[i],) = self._uniform_points(1)
+                path.append((t, *self.positions[i]))
+                self.targets[i] = self._uniform_point(self._target_rngs[i])
                 self.target_log.append(tuple(self.targets[i]))
                 delta = self.targets[i] - self.positions[i]
                 if np.hypot(*delta) > 0.0:
                     self.headings[i] = wrap_2pi(math.atan2(delta[1], delta[0]))
                 self.switch_log.append((ts, i + 1))
-                self._next_switch[i] = ts + self._rng.exponential(1.0 / self.config.switch_rate)
-            self._move(i, end - t)
+                self._next_switch[i] = ts + self._switch_rngs[i].exponential(1.0 / c.switch_rate)
+            self._move(i, t, end - t, path)
+            path.append((end, *self.positions[i]))
+            self.paths[i] = np.array(path, dtype=float)
         self.time = end
 
     def truth(self) -> np.ndarray:
         """(l, 3): x, y, heading of obstacles 1..l now (row i-1 is obstacle i)."""
         return np.column_stack((self.positions, self.headings))
 
-    # --- vehicle ---------------------------------------------------------------------------
+    # --- vehicles --------------------------------------------------------------------------
 
-    def vehicle(self, time: float | None = None) -> tuple[float, float, float]:
-        """Vehicle pose (x, y, yaw) at `time` (default now) on the repeated there-and-back path."""
-        c = self.config
-        time = self.time if time is None else time
-        home = np.asarray(c.home, dtype=float)
-        leg = np.asarray(c.target, dtype=float) - home
-        length = float(np.hypot(*leg))
-        if length == 0.0 or c.vehicle_speed == 0.0:
-            return (float(home[0]), float(home[1]), 0.0)
-        unit = leg / length
-        s = math.fmod(c.vehicle_speed * time, 2.0 * length)
-        if s < length:
-            p, yaw = home + unit * s, math.atan2(unit[1], unit[0])
-        else:
-            p, yaw = home + unit * (2.0 * length - s), math.atan2(-unit[1], -unit[0])
-        return (float(p[0]), float(p[1]), float(wrap_2pi(yaw)))
+    def vehicle(self, time: float | None = None, index: int = 0) -> tuple[float, float, float]:
+        """Pose (x, y, yaw) of vehicle `index` (0 = the first) on its route at `time` (default now)."""
+        return self.routes[index].pose(self.time if time is None else time)
 
     # --- sensor ----------------------------------------------------------------------------
 
     def in_cone(self, points: np.ndarray, vehicle=None) -> np.ndarray:
-        """Boolean mask of the (n, 2) points inside the sensor cone of `vehicle` (default now)."""
+        """Boolean mask of the (n, 2) points inside the sensor cone of `vehicle` (default: the
+        first vehicle on its route now)."""
         c = self.config
         return in_cone(points, self.vehicle() if vehicle is None else vehicle, c.sensor_range, c.sensor_angle)
 
-    def scan(self) -> Scan:
-        """Takes one scan now: noisy detections of the obstacles in the cone, plus false alarms."""
-        c, rng = self.config, self._sensor_rng
-        vehicle = self.vehicle()
+    def scan(self, vehicle=None, index: int = 0) -> Scan:
+        """Takes one scan now with vehicle `index`'s sensor from the pose `vehicle` (default: its
+        route's pose now): noisy detections of the obstacles in the cone, plus false alarms."""
+        c = self.config
+        detect, alarms, shuffle = self._sensor_rngs[index]
+        vehicle = self.vehicle(index=index) if vehicle is None else tuple(float(v) for v in vehicle)
         inside = np.flatnonzero(self.in_cone(self.positions, vehicle))
-        seen = inside[rng.random(inside.size) < c.detection_probability]
-        xy = self.positions[seen] + rng.normal(0.0, c.sigma_xy, (seen.size, 2))
-        th = wrap_2pi(self.headings[seen] + rng.normal(0.0, c.sigma_theta, seen.size))
+        seen = inside[detect.random(inside.size) < c.detection_probability]
+        xy = self.positions[seen] + detect.normal(0.0, c.sigma_xy, (seen.size, 2))
+        th = wrap_2pi(self.headings[seen] + detect.normal(0.0, c.sigma_theta, seen.size))
         dets = [np.column_stack((xy, th))]
         truth = [seen + 1]
-        n_false = rng.poisson(c.false_alarm_rate) if c.false_alarm_rate > 0 else 0
+        n_false = alarms.poisson(c.false_alarm_rate) if c.false_alarm_rate > 0 else 0
         if n_false:
-            r = c.sensor_range * np.sqrt(rng.random(n_false))
-            b = vehicle[2] + (rng.random(n_false) - 0.5) * c.sensor_angle
+            r = c.sensor_range * np.sqrt(alarms.random(n_false))
+            b = vehicle[2] + (alarms.random(n_false) - 0.5) * c.sensor_angle
             fa = np.column_stack(
-                (vehicle[0] + r * np.cos(b), vehicle[1] + r * np.sin(b), rng.random(n_false) * TAU)
+                (vehicle[0] + r * np.cos(b), vehicle[1] + r * np.sin(b), alarms.random(n_false) * TAU)
             )
             dets.append(fa)
             truth.append(np.zeros(n_false, dtype=int))
         dets_a = np.concatenate(dets).reshape(-1, 3)
         truth_a = np.concatenate(truth).astype(int)
-        order = rng.permutation(truth_a.size)
+        order = shuffle.permutation(truth_a.size)
         return Scan(self.time, vehicle, dets_a[order], truth_a[order], inside + 1)
 
 
