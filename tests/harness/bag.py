@@ -12,6 +12,14 @@ Two things the topics don't say and this module works out:
   broken by receive time. This also checks that the two encodings agree (`Frame.mismatch`).
 - Detections in the vehicle frame (`base_link`) are put into the map frame with the recorded
   pose of the same stamp, as the node does.
+
+Several vehicles (the simulator's `--vehicles`, named in the bag's `harness.world`): a topic
+`<name>/pose`, `<name>/detections`, ... whose parent segment is a vehicle's name is that
+vehicle's (`Run.vehicles`, `Run.vehicle_poses`, `ScanRecord.vehicle`); detection labels are
+matched per vehicle, and to a decision by its status's `vehicle` key. `pose_t` / `poses` then
+hold the first vehicle's poses. The simulator's `/clock`, `mission` (`harness.mission`),
+`goal` and a planner's `plan` are read too (`Run.clock`, `missions`, `encounters`, `goals`,
+`plans`).
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from .mission import COLLISION, MISSION, Encounter, MissionStatus
 from .roboflag import WorldConfig, to_map_frame
 from .rosutil import quaternion_yaw, stamp_seconds, status_values
 
@@ -126,6 +135,8 @@ class ScanRecord:
     """(n, 3) x, y, yaw in the map frame."""
     truth: np.ndarray | None
     """(n,) true ids (0 = false alarm) from `detections_truth`, if recorded."""
+    vehicle: str = ""
+    """The vehicle that scanned ("" for the one vehicle without a name)."""
 
 
 @dataclass
@@ -153,6 +164,9 @@ class Decision:
     log_ns: int
     truth: int | None = None
     """True id of the detection (0 = false alarm), when `detections_truth` was recorded."""
+    vehicle: str = ""
+    """The status's `vehicle` (the node's `vehicles`); without one, the run's first vehicle (a
+    node fed one vehicle; "" for the one vehicle without a name)."""
 
     @classmethod
     def parse(cls, status, log_ns: int) -> Decision:
@@ -190,7 +204,21 @@ class Decision:
             else int(status.level),
             message=status.message,
             log_ns=log_ns,
+            vehicle=v.get("vehicle", ""),
         )
+
+
+@dataclass
+class PlanRecord:
+    """One `plan` (nav_msgs/Path) received."""
+
+    stamp: float
+    """header.stamp (s)."""
+    log_ns: int
+    points: np.ndarray
+    """(n, 2) x, y of the poses (m, map frame)."""
+    times: np.ndarray
+    """(n,) the poses' stamps: planned times (s)."""
 
 
 @dataclass
@@ -219,6 +247,20 @@ class Run:
     counts: dict[str, int] = field(default_factory=dict)
     """Messages per topic."""
     custom: dict[str, str] = field(default_factory=dict)
+    vehicles: list[str] = field(default_factory=lambda: [""])
+    """The vehicles' names (module doc); [""] for the one vehicle without a name."""
+    vehicle_poses: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    """Per vehicle: (T,) stamps and (T, 3) x, y, yaw of its `pose`."""
+    clock: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Every /clock recorded (s), in receive order."""
+    missions: list[MissionStatus] = field(default_factory=list)
+    """Every `harness/mission` status, in receive order."""
+    encounters: list[Encounter] = field(default_factory=list)
+    """Every `harness/collision` status (one per encounter), in receive order."""
+    goals: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
+    """Per vehicle: (stamp s, x, y) of each `goal`."""
+    plans: dict[str, list[PlanRecord]] = field(default_factory=dict)
+    """Per vehicle: each `plan`, in receive order."""
 
     def _nearest(self, times: np.ndarray, stamp: float, tol: float) -> int | None:
         if times.size == 0:
@@ -235,6 +277,21 @@ class Run:
         """(3,) vehicle pose at `stamp` (nearest within `tol` s), or None."""
         k = self._nearest(self.pose_t, stamp, tol)
         return None if k is None else self.poses[k]
+
+    def vehicle_pose_at(self, vehicle: str, stamp: float, tol: float = 1e-3) -> np.ndarray | None:
+        """(3,) pose of `vehicle` at `stamp` (nearest within `tol` s), or None."""
+        t, poses = self.vehicle_poses.get(vehicle, (np.zeros(0), np.zeros((0, 3))))
+        k = self._nearest(t, stamp, tol)
+        return None if k is None else poses[k]
+
+    def mission_summary(self) -> dict[str, MissionStatus]:
+        """Each vehicle's last mission status (the run's outcome), by name."""
+        return {m.vehicle: m for m in self.missions}
+
+    def plan_before(self, vehicle: str, stamp: float) -> PlanRecord | None:
+        """The newest plan of `vehicle` stamped at or before `stamp`, or None."""
+        older = [p for p in self.plans.get(vehicle, []) if p.stamp <= stamp + 1e-6]
+        return older[-1] if older else None
 
     def maps_at(self, stamp: float, tol: float = 1e-3) -> list[Frame]:
         """The raw maps stamped `stamp`, in receive order (after a timer step, after the scan)."""
@@ -345,28 +402,35 @@ def load_run(path: Path | str) -> Run:
     )
     start_time = float(custom.get("harness.start_time", "1.0"))
     run = Run(path=path, config=config, start_time=start_time, custom=custom)
-    truth_t, truth, pose_t, poses = [], [], [], []
-    labels: dict[int, dict[int, int]] = {}
-    raw_scans = []
+    run.vehicles = list(config.vehicle_names) or [""]
+    truth_t, truth = [], []
+    vposes: dict[str, list] = {v: [] for v in run.vehicles}
+    labels: dict[tuple[str, int], dict[int, int]] = {}
+    raw_scans, clock = [], []
+
+    def vehicle_of(topic: str) -> str:
+        parts = topic.rsplit("/", 2)
+        return parts[-2] if len(parts) == 3 and parts[-2] in config.vehicle_names else ""
+
     for topic, log_ns, msg in messages(path):
         run.counts[topic] = run.counts.get(topic, 0) + 1
-        name = topic.rsplit("/", 1)[-1]
+        name, vehicle = topic.rsplit("/", 1)[-1], vehicle_of(topic)
         if name == "ground_truth":
             truth_t.append(stamp_seconds(msg.header.stamp))
             truth.append([(p.position.x, p.position.y, quaternion_yaw(p.orientation)) for p in msg.poses])
         elif name == "pose":
-            pose_t.append(stamp_seconds(msg.header.stamp))
-            poses.append((msg.pose.position.x, msg.pose.position.y, quaternion_yaw(msg.pose.orientation)))
+            pose = (msg.pose.position.x, msg.pose.position.y, quaternion_yaw(msg.pose.orientation))
+            vposes.setdefault(vehicle, []).append((stamp_seconds(msg.header.stamp), *pose))
         elif name == "detections":
             dets = np.array(
                 [(p.position.x, p.position.y, quaternion_yaw(p.orientation)) for p in msg.poses], dtype=float
             ).reshape(-1, 3)
-            raw_scans.append((stamp_seconds(msg.header.stamp), msg.header.frame_id, dets))
+            raw_scans.append((stamp_seconds(msg.header.stamp), msg.header.frame_id, dets, vehicle))
         elif name == "detections_truth":
-            labels.setdefault(int(round(stamp_seconds(msg.header.stamp) * 1000)), {})
+            labels.setdefault((vehicle, int(round(stamp_seconds(msg.header.stamp) * 1000))), {})
             for status in msg.status:
                 v = status_values(status)
-                key = int(round(float(v["scan_stamp"]) * 1000))
+                key = (vehicle, int(round(float(v["scan_stamp"]) * 1000)))
                 labels.setdefault(key, {})[int(v["detection_index"])] = int(v["obstacle"])
         elif name == "association":
             for status in msg.status:
@@ -380,22 +444,53 @@ def load_run(path: Path | str) -> Run:
             run.maps.append(Frame(float("nan"), log_ns, _array(msg)))
         elif name == "beliefs_raw":
             run.beliefs.append(Frame(float("nan"), log_ns, _array(msg)))
+        else:
+            _read_closed_loop(run, topic, name, vehicle, log_ns, msg, clock)
     run.truth_t = np.asarray(truth_t, dtype=float)
     run.truth = np.asarray(truth, dtype=float).reshape(len(truth_t), -1, 3) if truth else np.zeros((0, 0, 3))
-    run.pose_t = np.asarray(pose_t, dtype=float)
-    run.poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-    for stamp, frame, dets in raw_scans:
+    for v, rows in vposes.items():
+        a = np.asarray(rows, dtype=float).reshape(-1, 4)
+        run.vehicle_poses[v] = (a[:, 0], a[:, 1:])
+    run.pose_t, run.poses = run.vehicle_poses.get(run.vehicles[0], (np.zeros(0), np.zeros((0, 3))))
+    run.clock = np.asarray(clock, dtype=float)
+    for stamp, frame, dets, vehicle in raw_scans:
         if frame not in ("", "map"):
-            pose = run.pose_at(stamp)
+            pose = run.vehicle_pose_at(vehicle, stamp)
             if pose is not None:
                 dets = to_map_frame(dets, pose)
-        lab = labels.get(int(round(stamp * 1000)))
+        lab = labels.get((vehicle, int(round(stamp * 1000))))
         truth_ids = None if lab is None else np.array([lab.get(k, -1) for k in range(len(dets))], dtype=int)
-        run.scans.append(ScanRecord(stamp, frame, dets, truth_ids))
+        run.scans.append(ScanRecord(stamp, frame, dets, truth_ids, vehicle))
     for d in run.decisions:
-        lab = labels.get(int(round(d.stamp * 1000)))
+        d.vehicle = d.vehicle or run.vehicles[0]  # a node fed one vehicle: the first
+        lab = labels.get((d.vehicle, int(round(d.stamp * 1000))))
         if lab is not None:
             d.truth = lab.get(d.index)
     _pair(run.maps, run.grids, lambda a: a)
     _pair(run.beliefs, run.grids, fused_map)
     return run
+
+
+def _read_closed_loop(run: Run, topic: str, name: str, vehicle: str, log_ns: int, msg, clock: list) -> None:
+    """/clock, `mission`, `goal` and `plan` into `run` (and `clock`), each only of its type;
+    other topics are counted only."""
+    msgtype = getattr(msg, "__msgtype__", "")
+    if topic == "/clock" and msgtype == "rosgraph_msgs/msg/Clock":
+        clock.append(stamp_seconds(msg.clock))
+    elif name == "mission" and msgtype == "diagnostic_msgs/msg/DiagnosticArray":
+        stamp = stamp_seconds(msg.header.stamp)
+        for status in msg.status:
+            if status.name == MISSION:
+                run.missions.append(MissionStatus.parse(stamp, status_values(status)))
+            elif status.name == COLLISION:
+                run.encounters.append(Encounter.parse(status_values(status)))
+    elif name == "goal" and msgtype == "geometry_msgs/msg/PoseStamped":
+        run.goals.setdefault(vehicle, []).append(
+            (stamp_seconds(msg.header.stamp), msg.pose.position.x, msg.pose.position.y)
+        )
+    elif name == "plan" and msgtype == "nav_msgs/msg/Path":
+        points = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses], dtype=float)
+        times = np.array([stamp_seconds(p.header.stamp) for p in msg.poses], dtype=float)
+        run.plans.setdefault(vehicle, []).append(
+            PlanRecord(stamp_seconds(msg.header.stamp), log_ns, points.reshape(-1, 2), times)
+        )

@@ -12,11 +12,15 @@ reads it without our message packages.
 Storage: MCAP (default) or sqlite3, rosbag2 format version 9. Log time is the recorder node's
 clock (sim time when `use_sim_time`), made strictly increasing so receive order survives.
 
-QoS per topic (subscriber side, matching docs/INTERFACE.md's publishers): maps and beliefs reliable +
-transient local (so the latched last map is recorded too); `association`, `obstacles`,
-`/diagnostics` and the harness's topics reliable + volatile; `pose` and `detections` reliable
-(they come from the harness's reliable publishers). The offered QoS written into the bag is the
-publisher's, so `ros2 bag play` re-offers transient local on the maps.
+QoS per topic (subscriber side, matching docs/INTERFACE.md's publishers): maps, beliefs and the
+simulator's `goal` reliable + transient local (so the latched last one is recorded too); every
+other topic (`association`, `obstacles`, `/diagnostics`, `plan`, the simulator's inputs, truth,
+`mission` and `/clock`) reliable + volatile with `harness.rosutil.EVENTS_QOS`'s deep history: the
+executor that takes the messages may fall far behind on a loaded machine (poses and /clock come
+20 per sim second each, the run faster than real time), and whatever a subscription's history
+cannot hold until then is lost. The offered QoS written into the bag is the publisher's, so `ros2 bag play`
+re-offers transient local on the maps. `/clock` is recorded (the sim time of the run) so that a
+run can be replayed with its clock.
 
 Run `python -m harness.recorder --help` for the command line.
 """
@@ -46,7 +50,6 @@ TYPESTORE = get_typestore(Stores.ROS2_KILTED)
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 """Storage plugins by their rosbag2 names."""
 
-
 @dataclass(frozen=True)
 class TopicSpec:
     """One recorded topic: name (relative ones follow the recorder's namespace), type, QoS."""
@@ -57,18 +60,28 @@ class TopicSpec:
     latched: bool = False
     """Transient local (the maps and beliefs)."""
     inputs: bool = False
-    """One of the harness's own publishers (rclpy default profile)."""
+    """One of the simulator's own volatile publishers (`harness.rosutil.INPUT_QOS`)."""
 
 
-def default_topics(obstacle_count: int = 8) -> list[TopicSpec]:
-    """Inputs, truth and every node output of docs/INTERFACE.md for `obstacle_count` obstacles."""
+def default_topics(obstacle_count: int = 8, vehicles=()) -> list[TopicSpec]:
+    """/clock, the simulator's topics for `vehicles` (names; empty = the one vehicle without a
+    prefix), the truth, and every node output of docs/INTERFACE.md for `obstacle_count`
+    obstacles, with a planner's `plan` per vehicle."""
     grid, floats = "nav_msgs/msg/OccupancyGrid", "std_msgs/msg/Float32MultiArray"
-    diag = "diagnostic_msgs/msg/DiagnosticArray"
-    topics = [
-        TopicSpec("pose", "geometry_msgs/msg/PoseStamped", inputs=True),
-        TopicSpec("detections", "geometry_msgs/msg/PoseArray", inputs=True),
+    diag, pose = "diagnostic_msgs/msg/DiagnosticArray", "geometry_msgs/msg/PoseStamped"
+    topics = [TopicSpec("/clock", "rosgraph_msgs/msg/Clock", inputs=True)]
+    for name in vehicles or [""]:
+        prefix = f"{name}/" if name else ""
+        topics += [
+            TopicSpec(prefix + "pose", pose, inputs=True),
+            TopicSpec(prefix + "detections", "geometry_msgs/msg/PoseArray", inputs=True),
+            TopicSpec(prefix + "detections_truth", diag, inputs=True),
+            TopicSpec(prefix + "goal", pose, latched=True),
+            TopicSpec(prefix + "plan", "nav_msgs/msg/Path"),
+        ]
+    topics += [
         TopicSpec("ground_truth", "geometry_msgs/msg/PoseArray", inputs=True),
-        TopicSpec("detections_truth", diag, inputs=True),
+        TopicSpec("mission", diag, inputs=True),
         TopicSpec("probability_map", grid, latched=True),
         TopicSpec("probability_map_raw", floats, latched=True),
         TopicSpec("beliefs_raw", floats, latched=True),
@@ -208,6 +221,21 @@ class Recorder:
         """Matched publishers per recorded topic."""
         return {s.topic_name: s.get_publisher_count() for s in self._subs}
 
+    def wait_for_counts(self, expected: dict[str, int], timeout: float) -> bool:
+        """Waits (wall s, bounded) until at least `expected[topic]` messages are written for each
+        topic (resolved names); whether they were. The executor may still be taking messages
+        a publisher sent long ago: wait for what the bag must hold before closing it."""
+        import time
+
+        deadline = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                if all(self.counts.get(t, 0) >= n for t, n in expected.items()):
+                    return True
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.02)
+
     def close(self) -> None:
         """Stops recording and finishes the bag (metadata.yaml written)."""
         for sub in self._subs:
@@ -249,8 +277,18 @@ def main(argv=None) -> int:
     parser.add_argument("out", type=Path, help="bag directory to create (must not exist)")
     parser.add_argument("--storage", choices=sorted(STORAGES), default="mcap")
     parser.add_argument("--obstacles", type=int, default=8, help="l, for beliefs/obstacle_<i> (%(default)s)")
+    parser.add_argument(
+        "--vehicles", type=int, default=1, help="N, for <name>/pose etc. of v1..vN when N > 1 (%(default)s)"
+    )
+    parser.add_argument("--vehicle-names", help="the vehicles' names, comma-separated (instead of v1..vN)")
     parser.add_argument("--use-sim-time", action="store_true", help="log time from /clock")
     args = parser.parse_args(argv)
+    from .sim_node import parse_vehicle_names
+
+    try:
+        vehicles = parse_vehicle_names(args.vehicles, args.vehicle_names)
+    except ValueError as err:
+        parser.error(str(err))
     # Ctrl-C and SIGTERM end the run cleanly (KeyboardInterrupt), even when started with SIGINT
     # ignored, as background jobs of a script are.
     signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -262,7 +300,7 @@ def main(argv=None) -> int:
         "probmap_recorder",
         parameter_overrides=[Parameter("use_sim_time", value=args.use_sim_time)],
     )
-    recorder = Recorder(node, args.out, default_topics(args.obstacles), storage=args.storage)
+    recorder = Recorder(node, args.out, default_topics(args.obstacles, vehicles), storage=args.storage)
     try:
         with recorder, spinning(node):
             threading.Event().wait()

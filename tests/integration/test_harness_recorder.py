@@ -1,8 +1,9 @@
 """The recorder: what rclpy publishers send, rosbags reads back, in both storages.
 
 Test idea: publish one message of known, distinctive values on every recorded topic (every
-output type of docs/INTERFACE.md with its QoS, the inputs and the truth) from an rclpy node, record
-with `harness.recorder` into MCAP and into sqlite3, then read the bag with rosbags' AnyReader
+output type of docs/INTERFACE.md with its QoS, the inputs and the truth, /clock and the
+simulator's `goal`, `plan` and `mission`) from an rclpy node, record with `harness.recorder` into
+MCAP and into sqlite3, then read the bag with rosbags' AnyReader
 and compare every field with what was sent. The bag must also describe itself: the Kilted type
 hashes of the installed message packages, the publishers' QoS (transient local on the maps).
 """
@@ -28,7 +29,8 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-    from nav_msgs.msg import OccupancyGrid
+    from nav_msgs.msg import OccupancyGrid, Path
+    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float32MultiArray, MultiArrayDimension
     from visualization_msgs.msg import Marker, MarkerArray
 
@@ -99,6 +101,18 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
     labels.status = [
         DiagnosticStatus(name="harness/detection_truth", values=[KeyValue(key="obstacle", value="2")])
     ]
+    clock = Clock(clock=time_msg(12.5))
+    goal = PoseStamped()
+    goal.header.stamp, goal.header.frame_id = time_msg(1.0), "map"
+    goal.pose.position.x, goal.pose.position.y = 25.0, -10.0
+    plan = Path()
+    plan.header.stamp, plan.header.frame_id = time_msg(12.0), "map"
+    plan.poses = [PoseStamped(), PoseStamped()]
+    plan.poses[1].header.stamp = time_msg(12.75)
+    plan.poses[1].pose.position.x = 6.0
+    mission = DiagnosticArray()
+    mission.header.stamp = time_msg(12.0)
+    mission.status = [DiagnosticStatus(name="harness/mission", values=[KeyValue(key="phase", value="return")])]
 
     sent = {
         "/probability_map": (OccupancyGrid, grid, MAP_QOS_PUB),
@@ -113,6 +127,10 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
         "/detections": (PoseArray, dets, INPUT_QOS),
         "/ground_truth": (PoseArray, truth, INPUT_QOS),
         "/detections_truth": (DiagnosticArray, labels, INPUT_QOS),
+        "/clock": (Clock, clock, INPUT_QOS),
+        "/goal": (PoseStamped, goal, MAP_QOS_PUB),
+        "/plan": (Path, plan, EVENTS_QOS),
+        "/mission": (DiagnosticArray, mission, INPUT_QOS),
     }
     publishers = {topic: ros_node.create_publisher(t, topic, qos) for topic, (t, _, qos) in sent.items()}
     rec_node = rclpy.create_node(f"rec_test_{storage}")
@@ -165,6 +183,12 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
     assert (d.poses[1].position.x, d.poses[1].position.y, d.poses[0].orientation.w) == (3.5, -1.25, 1.0)
     assert got["/ground_truth"].poses[0].position.y == 7.0
     assert got["/detections_truth"].status[0].values[0].value == "2"
+    assert (got["/clock"].clock.sec, got["/clock"].clock.nanosec) == (12, 500_000_000)
+    assert (got["/goal"].pose.position.x, got["/goal"].pose.position.y) == (25.0, -10.0)
+    pl = got["/plan"]
+    assert len(pl.poses) == 2 and pl.poses[1].pose.position.x == 6.0
+    assert (pl.poses[1].header.stamp.sec, pl.poses[1].header.stamp.nanosec) == (12, 750_000_000)
+    assert got["/mission"].status[0].values[0].value == "return"
 
     # The bag describes itself: Kilted type hashes, the publishers' QoS, the storage asked for.
     from rosbags.highlevel import AnyReader
@@ -178,6 +202,7 @@ def test_every_recorded_message_reads_back_with_rosbags(ros_node, tmp_path, stor
                 "/probability_map",
                 "/probability_map_raw",
                 "/beliefs_raw",
+                "/goal",
             ) or conn.topic.startswith("/beliefs/")
             assert durability == (QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE), (
                 conn.topic

@@ -164,7 +164,12 @@ def test_vehicle_frame_round_trip():
 
 
 def test_sim_node_publishes_what_the_seeded_world_says(ros_node, tmp_path):
-    """Over DDS: the sim node's topics, recorded, against an independent replay of the seed."""
+    """Over DDS: the sim node's topics, recorded, against an independent replay of the seed.
+
+    The bag is closed only once it holds every message the simulator published (`published`):
+    the executor that takes them can be seconds behind on a loaded machine, and closing at the
+    21st scan lost the poses still queued (the flake of tests/integration/
+    test_harness_recorder_backlog.py)."""
     import threading
 
     import rclpy
@@ -179,24 +184,24 @@ def test_sim_node_publishes_what_the_seeded_world_says(ros_node, tmp_path):
 
     clocks = []
     ros_node.create_subscription(
-        Clock, "/clock", lambda m: clocks.append(m.clock.sec + m.clock.nanosec * 1e-9), 100
+        Clock, "/clock", lambda m: clocks.append(m.clock.sec + m.clock.nanosec * 1e-9), 1000
     )
     world = WorldConfig(seed=7, false_alarm_rate=0.3)
     options = SimOptions(world=world, duration=10.0, rate=20.0, frame="base_link")
     sim = SimNode(options)
     rec_node = rclpy.create_node("rec_sim_test", parameter_overrides=[Parameter("use_sim_time", value=True)])
+    sim_topics = ["/pose", "/detections", "/detections_truth", "/ground_truth", "/mission", "/clock", "/goal"]
     with (
         Recorder(rec_node, tmp_path / "bag", default_topics(world.obstacle_count)) as rec,
         spinning(sim, rec_node),
     ):
-        wait_for(lambda: rec.publisher_counts()["/detections"] > 0, 10, "the recorder to match the simulator")
-        wait_for(lambda: sim.clock_pub.get_subscription_count() > 0, 10, "the /clock subscriber")
-        sim.run(threading.Event())
-        # Close the bag only once it holds every scan and every pose: the executor that takes
-        # them can be seconds behind on a loaded machine (closing at the 21st scan lost poses).
         wait_for(
-            lambda: rec.counts["/detections"] == 21 and rec.counts["/pose"] == 201, 60, "every scan and pose recorded"
+            lambda: all(rec.publisher_counts()[t] > 0 for t in sim_topics), 10, "the recorder to match the simulator"
         )
+        wait_for(lambda: sim.clock_pub.get_subscription_count() > 1, 10, "the /clock subscribers")
+        sim.run(threading.Event())
+        assert rec.wait_for_counts(dict(sim.published), 60), (rec.counts, sim.published)
+        wait_for(lambda: len(clocks) >= sim.published["/clock"], 30, "every /clock to the test's subscriber")
     sim.destroy_node()
     rec_node.destroy_node()
 
@@ -220,5 +225,76 @@ def test_sim_node_publishes_what_the_seeded_world_says(ros_node, tmp_path):
         assert list(scan.truth) == list(expected.truth)
         replay.advance()
     assert len(run.pose_t) == 20 * 10 + 1, "a pose at every /clock step (0.05 s) of the mission"
+    # The fixed route, by hand: (-25, 0) -> (25, 0) at 8 m/s (6.25 s), then back, at every pose.
+    for t, (x, y, yaw) in zip(run.pose_t - 1.0, run.poses):
+        out = t < 6.25
+        assert (x, y) == pytest.approx((-25.0 + 8.0 * t if out else 25.0 - 8.0 * (t - 6.25), 0.0), abs=1e-9)
+        if abs(t - 6.25) > 1e-6:  # at the turn itself either heading is the route's
+            assert wrap_pi(yaw - (0.0 if out else math.pi)) == pytest.approx(0.0, abs=1e-9), t
     assert clocks and np.all(np.diff(clocks) > 0), "/clock only moves forward"
     assert min(clocks) == pytest.approx(1.0) and max(clocks) >= 11.0
+    assert list(run.clock) == pytest.approx(clocks, abs=1e-9), "the bag holds the run's /clock"
+    (summary,) = run.mission_summary().values()
+    # 10 s of the 12.5 s there and back: on the way home, past the target's 1 m tolerance.
+    assert (summary.mode, summary.phase, summary.done) == ("fixed_route", "return", False)
+    assert summary.mission_time == pytest.approx(10.0)
+    assert [g[1:] for g in run.goals[""]] == [(25.0, 0.0), (-25.0, 0.0)], "the target, then home"
+
+
+def test_two_vehicles_fly_their_own_routes_cones_and_topics(ros_node, tmp_path):
+    """Over DDS: two vehicles, each on its own lane, topics and base frame, recorded, against a
+    replay of the seed; the obstacles are those of the same seed with one vehicle."""
+    import threading
+
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from conftest import wait_for
+    from harness.bag import load_run
+    from harness.recorder import Recorder, default_topics
+    from harness.rosutil import spinning
+    from harness.sim_node import SimNode, SimOptions
+
+    world = WorldConfig(seed=11, false_alarm_rate=0.5, vehicle_names=("v1", "v2"))
+    options = SimOptions(world=world, duration=5.0, rate=20.0, frame="base_link")
+    sim = SimNode(options, name="sim_two")
+    rec_node = rclpy.create_node("rec_two", parameter_overrides=[Parameter("use_sim_time", value=True)])
+    topics = default_topics(world.obstacle_count, world.vehicle_names)
+    custom = {"harness.world": world.as_dict()}
+    with Recorder(rec_node, tmp_path / "bag", topics, custom_data=custom) as rec, spinning(sim, rec_node):
+        inputs = [f"/{v}/{t}" for v in ("v1", "v2") for t in ("pose", "detections", "detections_truth", "goal")]
+        wait_for(lambda: all(rec.publisher_counts()[t] > 0 for t in inputs), 10, "the recorder to match")
+        sim.run(threading.Event())
+        assert rec.wait_for_counts(dict(sim.published), 60), (rec.counts, sim.published)
+    sim.destroy_node()
+    rec_node.destroy_node()
+    assert "/pose" not in sim.published and sim.published["/v2/pose"] == 5 * 20 + 1
+
+    run = load_run(tmp_path / "bag")
+    assert run.vehicles == ["v1", "v2"]
+    replay, alone = World(world), World(WorldConfig(seed=11))
+    scans = {(s.vehicle, round(s.stamp, 6)): s for s in run.scans}
+    assert len(scans) == len(run.scans) == 2 * 11
+    seen = 0
+    for n in range(11):
+        stamp = 1.0 + 0.5 * n
+        for k, name in enumerate(("v1", "v2")):
+            expected = replay.scan(index=k)
+            scan = scans[(name, round(stamp, 6))]
+            assert scan.frame == f"{name}/base_link"
+            assert scan.detections[:, :2] == pytest.approx(expected.detections[:, :2], abs=1e-9)
+            assert list(scan.truth) == list(expected.truth)
+            seen += len(scan.truth)
+        assert run.truth[n][:, :2] == pytest.approx(alone.truth()[:, :2], abs=1e-9), "the same obstacles"
+        replay.advance(), alone.advance()
+    # The lanes by hand: v1 (-25, -10) -> east, v2 (25, 10) -> west, 8 m/s, at every /clock step.
+    for name, x0, y, sign in (("v1", -25.0, -10.0, 1.0), ("v2", 25.0, 10.0, -1.0)):
+        t, poses = run.vehicle_poses[name]
+        assert len(t) == 101
+        assert poses[:, 0] == pytest.approx(x0 + sign * 8.0 * (t - 1.0), abs=1e-9)
+        assert poses[:, 1] == pytest.approx(np.full(len(t), y), abs=1e-9)
+        assert wrap_pi(poses[:, 2] - (0.0 if sign > 0 else math.pi)) == pytest.approx(np.zeros(len(t)), abs=1e-9)
+    summary = run.mission_summary()
+    assert sorted(summary) == ["v1", "v2"] and all(m.mode == "fixed_route" for m in summary.values())
+    assert [g[1:] for g in run.goals["v2"]] == [(-25.0, 10.0)], "v2's target, its lane's west end"
+    assert seen > 0, "the vehicles saw something"
