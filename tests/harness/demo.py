@@ -10,6 +10,10 @@ waiting for the node's answer, with one line of progress. Then it writes
     OUT/scorecard.json     the scorecard (harness.scorecard), also printed
     OUT/probmap_node.log   the node's output
 
+With `--vehicles N` (N > 1) the simulator flies v1..vN and the bag holds them all, but the node
+takes one vehicle today: it is fed v1 only (its `pose` and `detections` remapped to v1's, its
+`base_frame` v1/base_link), and the map and the scorecard's association are v1's.
+
 Ctrl-C or an error stops the simulator, finishes the bag and stops the node (SIGINT, then SIGKILL
 after 5 s). Run `python -m harness.demo --help` for the options.
 """
@@ -17,6 +21,7 @@ after 5 s). Run `python -m harness.demo --help` for the options.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -172,11 +177,21 @@ def run_demo(args: argparse.Namespace) -> int:
     bag_path = out / "bag"
     if bag_path.exists():
         shutil.rmtree(bag_path)
-    options: SimOptions = options_from_arguments(args)
+    try:
+        options: SimOptions = options_from_arguments(args)
+    except ValueError as err:
+        raise RuntimeError(str(err)) from None
     params_file = args.params_file or (ROOT / "config/roboflag.yaml")
     params_file = params_file if params_file.exists() else None
     world = options.world
-    command = node_command(args.node) + ["--ros-args", *ros_arguments(node_parameters(world), params_file)]
+    params, remaps = node_parameters(world), []
+    if world.vehicle_names:
+        # The node takes one vehicle: it is fed the first; the others are flown and recorded.
+        first = world.vehicle_names[0]
+        options = dataclasses.replace(options, node_vehicles=1)
+        params["base_frame"] = f"{first}/base_link"
+        remaps = ["-r", f"pose:={first}/pose", "-r", f"detections:={first}/detections"]
+    command = node_command(args.node) + ["--ros-args", *ros_arguments(params, params_file), *remaps]
     print(f"[demo] node: {' '.join(command)}", file=sys.stderr)
     print(
         f"[demo] world: seed {world.seed}, {world.obstacle_count} obstacles, {options.duration:.0f} s, "
@@ -184,6 +199,12 @@ def run_demo(args: argparse.Namespace) -> int:
         f"false alarms {world.false_alarm_rate:g}/scan",
         file=sys.stderr,
     )
+    if world.vehicle_names:
+        print(
+            f"[demo] vehicles: {', '.join(world.vehicle_names)}; the node maps "
+            f"{world.vehicle_names[0]}'s scans only (it takes one vehicle)",
+            file=sys.stderr,
+        )
 
     stop = threading.Event()
     node = NodeProcess(command, out / "probmap_node.log")
@@ -200,7 +221,11 @@ def run_demo(args: argparse.Namespace) -> int:
         "harness.node_command": json.dumps(command),
     }
     recorder = Recorder(
-        rec_node, bag_path, default_topics(world.obstacle_count), storage=args.storage, custom_data=custom
+        rec_node,
+        bag_path,
+        default_topics(world.obstacle_count, world.vehicle_names),
+        storage=args.storage,
+        custom_data=custom,
     )
     progress = Progress(options.duration)
     interrupted = False

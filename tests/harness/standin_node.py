@@ -183,7 +183,7 @@ def main(argv=None) -> int:
         dets = np.array(
             [(p.position.x, p.position.y, quaternion_yaw(p.orientation)) for p in msg.poses]
         ).reshape(-1, 3)
-        if msg.header.frame_id == "base_link":
+        if msg.header.frame_id == param("base_frame", "base_link"):
             pose = poses.get(int(round(stamp * 1000)))
             if pose is None:
                 return

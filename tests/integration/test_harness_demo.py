@@ -39,6 +39,25 @@ def test_demo_with_the_standin_writes_everything(tmp_path):
         assert str(out / name) in stdout, f"where {name} is, is printed"
 
 
+def test_demo_flies_two_vehicles_and_maps_the_first(tmp_path):
+    """`--vehicles 2`: both vehicles flown and recorded; the node (one vehicle) fed v1's scans,
+    in v1's frame, and every one of them answered."""
+    from harness.bag import load_run
+
+    proc = _demo(tmp_path / "out", "--duration", "5", "--seed", "2", "--vehicles", "2", "--frame", "base_link")
+    stdout, stderr = proc.communicate(timeout=180)
+    assert proc.returncode == 0, stdout + stderr
+    assert "did not answer" not in stderr, stderr
+    run = load_run(tmp_path / "out" / "bag")
+    assert run.vehicles == ["v1", "v2"]
+    assert run.counts["/v1/pose"] == run.counts["/v2/pose"] == 101
+    v1_detections = sum(len(s.detections) for s in run.scans if s.vehicle == "v1")
+    assert v1_detections > 0 and len(run.decisions) == v1_detections, "every v1 detection decided"
+    assert all(d.vehicle == "v1" and d.truth is not None for d in run.decisions)
+    card = json.loads((tmp_path / "out" / "scorecard.json").read_text())
+    assert card["association"]["labelled"] == v1_detections
+
+
 def test_ctrl_c_finishes_the_bag_and_stops_the_node(tmp_path):
     out = tmp_path / "out"
     proc = _demo(out, "--duration", "600", "--rate", "2")
