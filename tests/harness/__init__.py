@@ -2,9 +2,13 @@
 pictures, a scorecard and the demo behind `./run.sh demo`.
 
 Modules:
-- `roboflag`: the world (obstacles, vehicle mission, cone sensor) in numpy, no ROS;
-- `sim_node`: that world on ROS topics (`pose`, `detections`, `ground_truth`,
-  `detections_truth`, `/clock`), sim time faster than real time;
+- `roboflag`: the world (obstacles, N vehicles' routes, cone sensors, seeded streams) in numpy,
+  no ROS;
+- `mission`: a vehicle's mission home -> target -> home and its collisions, no ROS;
+- `pursuit`: pure pursuit of a planned path (nav_msgs/Path), no ROS;
+- `sim_node`: that world on ROS topics (`[<name>/]pose`, `detections`, `detections_truth`,
+  `goal`, `ground_truth`, `mission`, `/clock`; `plan` followed with --follow-plan), sim time
+  faster than real time;
 - `recorder`: raw rclpy subscriptions written into a rosbag2 bag (MCAP or sqlite3) by rosbags;
 - `bag`: a recorded bag read back with rosbags' AnyReader into numpy arrays (`load_run`);
 - `pictures`: the paper's Figure 1 and Figure 3 situations and a Map_T strip, as PNG;
@@ -17,7 +21,7 @@ Modules:
 Each command has --help; run them inside `./run.sh netns` (loopback-only, PYTHONPATH=tests):
 
     python -m harness.demo --out out/ [--duration 120] [--seed 0] [--false-alarms 0.2]
-    python -m harness.sim_node --duration 60 --rate 10 [--frame base_link]
+    python -m harness.sim_node --duration 60 --rate 10 [--frame base_link] [--vehicles 2] [--follow-plan]
     python -m harness.recorder BAG_DIR [--storage sqlite3] [--use-sim-time]
     python -m harness.pictures BAG_DIR OUT_DIR
     python -m harness.scorecard BAG_DIR [--json FILE]

@@ -76,6 +76,19 @@ def ros_arguments(params: dict[str, object], params_file: Path | None = None) ->
     return args
 
 
+def feed_first_vehicle(options: SimOptions, params: dict[str, object]):
+    """With named vehicles, the node (one vehicle) is fed the first: returns the options with
+    `node_vehicles` 1, the node's parameters with that vehicle's `base_frame`, and the remaps of
+    its `pose` and `detections` to that vehicle's topics; unchanged, with no remaps, otherwise."""
+    names = options.world.vehicle_names
+    if not names:
+        return options, params, []
+    first = names[0]
+    params = {**params, "base_frame": f"{first}/base_link"}
+    remaps = ["-r", f"pose:={first}/pose", "-r", f"detections:={first}/detections"]
+    return dataclasses.replace(options, node_vehicles=1), params, remaps
+
+
 def _die_with_parent() -> None:
     """In the child: get SIGTERM when the demo dies, even by SIGKILL (Linux prctl)."""
     try:
@@ -160,6 +173,8 @@ class Progress:
             self.stream.write("\n")
 
 
+# The demo's one sequence (start, hand-shake, run, stop in order, write) reads best in one piece:
+# its teardown must see every resource the setup made.
 def run_demo(args: argparse.Namespace) -> int:
     """The whole demo (module doc)."""
     import rclpy
@@ -184,13 +199,7 @@ def run_demo(args: argparse.Namespace) -> int:
     params_file = args.params_file or (ROOT / "config/roboflag.yaml")
     params_file = params_file if params_file.exists() else None
     world = options.world
-    params, remaps = node_parameters(world), []
-    if world.vehicle_names:
-        # The node takes one vehicle: it is fed the first; the others are flown and recorded.
-        first = world.vehicle_names[0]
-        options = dataclasses.replace(options, node_vehicles=1)
-        params["base_frame"] = f"{first}/base_link"
-        remaps = ["-r", f"pose:={first}/pose", "-r", f"detections:={first}/detections"]
+    options, params, remaps = feed_first_vehicle(options, node_parameters(world))
     command = node_command(args.node) + ["--ros-args", *ros_arguments(params, params_file), *remaps]
     print(f"[demo] node: {' '.join(command)}", file=sys.stderr)
     print(

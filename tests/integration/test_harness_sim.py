@@ -298,3 +298,14 @@ def test_two_vehicles_fly_their_own_routes_cones_and_topics(ros_node, tmp_path):
     assert sorted(summary) == ["v1", "v2"] and all(m.mode == "fixed_route" for m in summary.values())
     assert [g[1:] for g in run.goals["v2"]] == [(-25.0, 10.0)], "v2's target, its lane's west end"
     assert seen > 0, "the vehicles saw something"
+
+
+def test_vehicle_names_from_the_command_line():
+    from harness.sim_node import parse_vehicle_names
+
+    assert parse_vehicle_names(1, None) == (), "one vehicle: no name, topics without a prefix"
+    assert parse_vehicle_names(3, None) == ("v1", "v2", "v3")
+    assert parse_vehicle_names(1, "a, b") == ("a", "b") == parse_vehicle_names(2, "a,b")
+    for count, names in ((2, "a,a"), (2, "a/b,c"), (2, "a,"), (3, "a,b"), (0, None)):
+        with pytest.raises(ValueError):
+            parse_vehicle_names(count, names)
