@@ -263,6 +263,10 @@ def run_demo(args: argparse.Namespace) -> int:
             while not sim.answered(sim.sim_time, 0) and time.monotonic() < deadline:
                 time.sleep(0.05)
             time.sleep(0.3)
+            # The bag is closed once it holds all the simulator published (the recorder's
+            # executor may be seconds behind on a loaded machine), or after 30 s.
+            if not recorder.wait_for_counts(dict(sim.published), 30.0):
+                print("[demo] warning: the bag misses messages the simulator published", file=sys.stderr)
     except KeyboardInterrupt:
         interrupted = True
         progress.done()

@@ -256,9 +256,10 @@ def record_mission(bag: Path, options, storage: str = "mcap", on_scan=None, wait
         f"rec_{time.monotonic_ns() % 10**9}", parameter_overrides=[Parameter("use_sim_time", value=True)]
     )
     custom = {"harness.world": options.world.as_dict(), "harness.start_time": str(options.start_time)}
+    topics = default_topics(options.world.obstacle_count, options.world.vehicle_names)
     try:
         with (
-            Recorder(rec_node, bag, default_topics(options.world.obstacle_count), storage, custom) as rec,
+            Recorder(rec_node, bag, topics, storage, custom) as rec,
             spinning(sim, rec_node),
         ):
             if not sim.handshake(wait):
@@ -273,6 +274,7 @@ def record_mission(bag: Path, options, storage: str = "mcap", on_scan=None, wait
             while not sim.answered(sim.sim_time, 0) and time.monotonic() < deadline:
                 time.sleep(0.05)
             time.sleep(0.3)
+            rec.wait_for_counts(dict(sim.published), 30.0)  # the executor may be behind
     finally:
         sim.destroy_node()
         rec_node.destroy_node()
