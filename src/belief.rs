@@ -20,7 +20,7 @@
 
 use crate::error::EstimateError;
 use crate::grid::{Cell, Grid, Level, Window};
-use crate::sum::compensated_sum;
+use crate::sum::{compensated_sum, LaneSum};
 
 /// Probability mass of one obstacle over its window, summing to 1, and the time it holds for.
 #[derive(Debug, Clone)]
@@ -29,13 +29,12 @@ pub struct Belief {
     heading_bins: usize,
     level: Level,
     mass: Vec<f64>,
-    scratch: Vec<f64>,
     /// Time the belief holds for (s, on the estimator's clock).
     pub time: f64,
 }
 
-/// Equal when they hold the same mass over the same window at the same level and time; the
-/// scratch (whatever an earlier update left there) is not part of the belief.
+/// Equal when they hold the same mass over the same window at the same level and time (the
+/// spare capacity of the mass buffer is not part of the belief).
 impl PartialEq for Belief {
     fn eq(&self, other: &Self) -> bool {
         self.window == other.window
@@ -63,7 +62,6 @@ impl Belief {
             heading_bins: own.heading_bins,
             level,
             mass: vec![1.0 / n as f64; n],
-            scratch: Vec::new(),
             time,
         }
     }
@@ -85,7 +83,6 @@ impl Belief {
             heading_bins,
             level: Level::FINE,
             mass,
-            scratch: Vec::new(),
             time,
         };
         belief.normalize()?;
@@ -127,27 +124,17 @@ impl Belief {
         &mut self.mass
     }
 
-    /// The mass and a scratch buffer of the same length, for double-buffered updates that
-    /// allocate nothing once the window has stopped growing; see [`Belief::swap_scratch`].
-    /// The scratch holds whatever an earlier update or re-layout left there: the caller writes
-    /// every value of it before reading any, so it is sized without keeping its old contents.
-    pub fn mass_and_scratch(&mut self) -> (&mut [f64], &mut [f64]) {
-        let len = self.mass.len();
-        if self.scratch.capacity() < len {
-            // A fresh buffer: growing the old one would copy values no one reads.
-            self.scratch = Vec::new();
-            self.scratch = vec![0.0; len];
-        } else {
-            // Within capacity: only a longer tail is written, the stale rest kept as it is.
-            self.scratch.resize(len, 0.0);
-        }
-        (&mut self.mass, &mut self.scratch)
+    /// How many values the mass buffer holds without growing.
+    pub(crate) fn mass_capacity(&self) -> usize {
+        self.mass.capacity()
     }
 
-    /// Makes the scratch buffer (filled by the caller) the mass.
-    pub fn swap_scratch(&mut self) {
-        debug_assert_eq!(self.scratch.len(), self.mass.len());
-        std::mem::swap(&mut self.mass, &mut self.scratch);
+    /// Swaps the mass with `buffer`, which holds as many values: the new mass of a
+    /// double-buffered update ([`crate::motion::Workspace`]) taken in without a copy, the old
+    /// buffer given back for the next update.
+    pub(crate) fn swap_mass(&mut self, buffer: &mut Vec<f64>) {
+        assert_eq!(buffer.len(), self.mass.len(), "swap_mass: lengths differ");
+        std::mem::swap(&mut self.mass, buffer);
     }
 
     /// Mass of state cell (k, `cell`) in grid indices (of the belief's own level); zero outside
@@ -186,25 +173,34 @@ impl Belief {
         if window == self.window {
             return;
         }
-        // Laid out in the scratch, each value written once, then swapped in: the old mass
-        // becomes the scratch, and nothing is allocated once both buffers have held a window
-        // this large.
+        // In place: the buffer is lengthened (allocating only when it has never held a window
+        // this large), then every row moved to its new place, the last first (each lands at or
+        // after where it was, so none is overwritten before it has moved), and the cells
+        // around the old window zeroed.
         let old = self.window;
-        let (left, right) = (old.x0 - window.x0, window.x1() - old.x1());
-        let above = (old.y0 - window.y0) * window.nx;
-        let below = (window.y1() - old.y1()) * window.nx;
-        let grown = empty_scratch(&mut self.scratch, window.cells() * self.heading_bins);
-        for layer in self.mass.chunks_exact(old.cells()) {
-            grown.resize(grown.len() + above, 0.0);
-            for row in layer.chunks_exact(old.nx) {
-                grown.resize(grown.len() + left, 0.0);
-                grown.extend_from_slice(row);
-                grown.resize(grown.len() + right, 0.0);
+        let len = window.cells() * self.heading_bins;
+        self.mass.reserve_exact(len - self.mass.len());
+        self.mass.resize(len, 0.0);
+        let (left, above) = (old.x0 - window.x0, old.y0 - window.y0);
+        let row_start = |k: usize, r: usize| k * window.cells() + (above + r) * window.nx + left;
+        for k in (0..self.heading_bins).rev() {
+            for r in (0..old.ny).rev() {
+                let from = k * old.cells() + r * old.nx;
+                self.mass.copy_within(from..from + old.nx, row_start(k, r));
             }
-            grown.resize(grown.len() + below, 0.0);
         }
-        debug_assert_eq!(grown.len(), window.cells() * self.heading_bins);
-        std::mem::swap(&mut self.mass, &mut self.scratch);
+        for (k, layer) in self.mass.chunks_exact_mut(window.cells()).enumerate() {
+            layer[..row_start(0, 0)].fill(0.0);
+            for r in 0..old.ny {
+                let start = row_start(k, r) - k * window.cells();
+                let end = if r + 1 < old.ny {
+                    row_start(k, r + 1) - k * window.cells()
+                } else {
+                    window.cells()
+                };
+                layer[start + old.nx..end].fill(0.0);
+            }
+        }
         self.window = window;
     }
 
@@ -220,21 +216,25 @@ impl Belief {
         if window == self.window {
             return Ok(());
         }
-        // Cut into the scratch (after a prediction step large enough already: it held the
-        // current window) and swapped in only once the kept mass is known to be positive.
-        let old = self.window;
-        let kept = empty_scratch(&mut self.scratch, window.cells() * self.heading_bins);
-        for layer in self.mass.chunks_exact(old.cells()) {
-            for iy in window.y0..window.y1() {
-                let src = old.offset(Cell::new(window.x0, iy));
-                kept.extend_from_slice(&layer[src..src + window.nx]);
-            }
-        }
-        let total = compensated_sum(kept);
+        // The kept cells' total first, in their order in the cut (refused, untouched, when it
+        // is not positive); then the cut in place, each kept row moved to its new place, the
+        // first first (each lands at or before where it was), and the buffer shortened (its
+        // capacity kept for the next growth).
+        let (old, bins) = (self.window, self.heading_bins);
+        let rows = || {
+            (0..bins).flat_map(move |k| {
+                (window.y0..window.y1())
+                    .map(move |iy| k * old.cells() + old.offset(Cell::new(window.x0, iy)))
+            })
+        };
+        let total = sum_in_order(rows().map(|from| &self.mass[from..from + window.nx]));
         if !(total.is_finite() && total > 0.0) {
             return Err(EstimateError::NoMass { total });
         }
-        std::mem::swap(&mut self.mass, &mut self.scratch);
+        for (i, from) in rows().enumerate() {
+            self.mass.copy_within(from..from + window.nx, i * window.nx);
+        }
+        self.mass.truncate(window.cells() * self.heading_bins);
         self.window = window;
         let scale = 1.0 / total;
         self.mass.iter_mut().for_each(|m| *m *= scale);
@@ -331,7 +331,6 @@ impl Belief {
             heading_bins: self.heading_bins / level.heading,
             level,
             mass,
-            scratch: Vec::new(),
             time: self.time,
         }
     }
@@ -369,22 +368,33 @@ impl Belief {
             heading_bins: fine_bins,
             level: Level::FINE,
             mass,
-            scratch: Vec::new(),
             time: self.time,
         })
     }
 }
 
-/// `buffer` emptied, with room for `len` values; a buffer too small is replaced, not grown, for
-/// growing it would copy values about to be overwritten.
-fn empty_scratch(buffer: &mut Vec<f64>, len: usize) -> &mut Vec<f64> {
-    buffer.clear();
-    if buffer.capacity() < len {
-        *buffer = Vec::new();
-        buffer.reserve_exact(len);
+/// [`compensated_sum`] of the values of `pieces` one after the other, as if they were one
+/// slice (to the bit: the lanes are fed whole chunks of [`SUM_CHUNK`] values, the remainder
+/// last, as the slice's own sum feeds them), allocating nothing.
+fn sum_in_order<'a>(pieces: impl Iterator<Item = &'a [f64]>) -> f64 {
+    let mut total = LaneSum::default();
+    let (mut chunk, mut filled) = ([0.0; SUM_CHUNK], 0);
+    for piece in pieces {
+        for &v in piece {
+            chunk[filled] = v;
+            filled += 1;
+            if filled == SUM_CHUNK {
+                total.add(&chunk);
+                filled = 0;
+            }
+        }
     }
-    buffer
+    total.add(&chunk[..filled]);
+    total.total()
 }
+
+/// Values [`sum_in_order`] hands on at a time: a multiple of the lanes of [`LaneSum`] (8).
+const SUM_CHUNK: usize = 64;
 
 /// The fine heading bins of coarse bin 0 as (offset from its centre bin, share of that fine
 /// bin in it), with `h` fine bins per coarse one: h odd, the h bins around the centre, whole;
@@ -535,16 +545,17 @@ mod tests {
     }
 
     #[test]
-    fn re_laying_over_a_stale_scratch_gives_what_a_fresh_belief_gets() {
-        // grow_to and restrict_to build in the scratch, which holds the mass of earlier
-        // windows: no stale value may show in the result.
+    fn re_laying_in_a_buffer_that_held_other_windows_gives_what_a_fresh_belief_gets() {
+        // grow_to and restrict_to re-lay the mass in place, in a buffer that held the mass of
+        // larger windows before: no stale value may show in the result.
         let g = small_grid();
         let fresh = numbered();
         let small = fresh.window();
         let mut b = Belief::uniform(&g, 0.0);
         b.restrict_to(small).unwrap();
         b.mass_mut().copy_from_slice(fresh.mass());
-        let (mut grown, mut b_grown) = (fresh.clone(), b.clone());
+        // (Not a clone of `b`: a clone's buffer holds its window only.)
+        let (mut grown, mut b_grown) = (fresh.clone(), b);
         for window in [small.grown(1, &g), g.full_window()] {
             grown.grow_to(window);
             b_grown.grow_to(window);
@@ -558,6 +569,27 @@ mod tests {
         let zeroed = c.clone();
         assert!(c.restrict_to(small).is_err());
         assert_eq!(c, zeroed);
+    }
+
+    #[test]
+    fn a_sum_in_pieces_is_the_sum_of_their_concatenation_to_the_bit() {
+        // restrict_to sums the kept rows where they lie; the cut's own sum is the reference.
+        let mut state = 7u64;
+        let values: Vec<f64> = (0..1000)
+            .map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                (state >> 11) as f64 / (1u64 << 53) as f64 * 1e-3
+            })
+            .collect();
+        for width in [1, 3, 7, 8, 13, 64, 65] {
+            let pieces = values.chunks(width).step_by(2);
+            let kept: Vec<f64> = pieces.clone().flatten().copied().collect();
+            assert_eq!(
+                sum_in_order(pieces),
+                compensated_sum(&kept),
+                "rows of {width}"
+            );
+        }
     }
 
     #[test]

@@ -469,6 +469,10 @@ pub struct Estimator {
     long_run: Option<Arc<Belief>>,
     /// Buffers reused from tick to tick, so that a tick allocates as little as it can.
     work: Work,
+    /// One motion workspace per worker of the prediction step: the tracks are split into as
+    /// many chunks, each predicted with its own (serially too, so each serves the same beliefs
+    /// either way).
+    prediction_work: Vec<motion::Workspace>,
     /// The map's buffers, behind a lock so that the map can be read through `&self`.
     map_scratch: MapBuffers,
     /// P_u(c) of an undetected obstacle (it depends only on the grid and the footprint),
@@ -574,6 +578,7 @@ impl Estimator {
                 new_tracks: Vec::with_capacity(l),
                 ..Work::default()
             },
+            prediction_work: Vec::new(),
             map_scratch: MapBuffers::default(),
             undetected_occupancy: OnceLock::new(),
         })
@@ -764,10 +769,11 @@ impl Estimator {
                 .max(1.0) as usize;
             let mut belief = Belief::uniform_at(&self.config.grid, level, 0.0);
             let mut previous = Vec::with_capacity(belief.mass().len());
+            let mut work = motion::Workspace::new();
             for _ in 0..max_steps {
                 previous.clear();
                 previous.extend_from_slice(belief.mass());
-                motion.predict(grid, &mut belief, dt);
+                motion.predict(grid, &mut belief, dt, &mut work);
                 self.stats.prediction_steps += 1;
                 // The uniform belief's window is the field, and stays it: cell by cell.
                 let change: f64 = belief
@@ -837,14 +843,23 @@ impl Estimator {
         let trimmed = &mut self.work.trimmed;
         trimmed.clear();
         trimmed.resize(self.tracks.len(), None);
-        let step = |(track, trimmed): (&mut Track, &mut Option<f64>)| -> bool {
+        // One chunk of tracks per worker, each with a motion workspace of its own.
+        let workers = rayon::current_num_threads().max(1);
+        if self.prediction_work.len() < workers {
+            self.prediction_work
+                .resize_with(workers, motion::Workspace::new);
+        }
+        let chunk = self.tracks.len().div_ceil(workers).max(1);
+        let step = |(track, trimmed): (&mut Track, &mut Option<f64>),
+                    work: &mut motion::Workspace|
+         -> bool {
             let belief = &mut track.belief;
             let fine = belief.level().is_fine();
             let (own_grid, own_motion) = match coarse {
                 Some(c) if !fine => (&c.grid, c.motion.as_ref()),
                 _ => (grid, motion),
             };
-            own_motion.predict(own_grid, belief, tau);
+            own_motion.predict(own_grid, belief, tau, work);
             *trimmed = trim_support(belief, epsilon);
             match (coarse, spread) {
                 (Some(c), Some(spread)) if fine && spread_at_least(belief, grid, spread) => {
@@ -854,20 +869,29 @@ impl Estimator {
                 _ => false,
             }
         };
-        let coarsened = if parallel {
+        type Chunk<'a> = (
+            (&'a mut [Track], &'a mut [Option<f64>]),
+            &'a mut motion::Workspace,
+        );
+        let step_chunk = |((tracks, trimmed), work): Chunk<'_>| -> usize {
+            let each = tracks.iter_mut().zip(trimmed.iter_mut());
+            each.map(|t| step(t, work)).filter(|&c| c).count()
+        };
+        let work = &mut self.prediction_work[..workers];
+        let coarsened: usize = if parallel {
             self.tracks
-                .par_iter_mut()
-                .zip(trimmed.par_iter_mut())
-                .map(step)
-                .filter(|&c| c)
-                .count()
+                .par_chunks_mut(chunk)
+                .zip(trimmed.par_chunks_mut(chunk))
+                .zip(work.par_iter_mut())
+                .map(step_chunk)
+                .sum()
         } else {
             self.tracks
-                .iter_mut()
-                .zip(trimmed.iter_mut())
-                .map(step)
-                .filter(|&c| c)
-                .count()
+                .chunks_mut(chunk)
+                .zip(trimmed.chunks_mut(chunk))
+                .zip(work.iter_mut())
+                .map(step_chunk)
+                .sum()
         };
         self.stats.coarsened += coarsened as u64;
         // In track order, whatever thread trimmed what: the sums are the serial ones.

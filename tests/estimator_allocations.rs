@@ -2,10 +2,12 @@
 //! estimator allocates nothing of its own. A counting global allocator counts every allocation
 //! of the process (this file holds one test, so nothing else runs beside it):
 //! - `predict_to` one dt ahead allocates nothing, serially and split across a pool of two
-//!   threads, once each thread has taken one step (the motion model's per-thread buffers);
+//!   threads, once the estimator's per-worker motion workspaces have served the beliefs (the
+//!   steps that made the state steady sized them);
 //! - while the beliefs still spread (detected 2 s ago), a step of `predict_to` allocates at most
-//!   a belief's two buffers anew for its grown window, and the support trimming that cuts it
-//!   back nothing (it cuts within the buffers); a cut that allocated would exceed that bound;
+//!   two buffers per belief anew for the grown windows (its mass, its worker's workspace), and
+//!   the support trimming that cuts them back nothing (it cuts in place); a cut that allocated
+//!   would exceed that bound;
 //! - `apply_scan_into` with a reused decision vector allocates exactly what the library calls
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
 //!   negative information), each counted here on a copy of the state: any allocation the
@@ -160,13 +162,8 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         .num_threads(2)
         .build()
         .unwrap();
-    // Each thread's first step sizes its motion buffers: take it on every thread first.
-    let warm = || {
-        let mut belief = steady.tracks()[0].belief.clone();
-        steady.motion().predict(steady.grid(), &mut belief, dt);
-    };
-    warm();
-    pool.broadcast(|_| warm());
+    // The steps that brought `steady` here sized its motion workspaces, one per worker, each
+    // serving the same chunk of beliefs in the serial and the split path; a clone has them too.
     let mut sim = Sim::new(SimConfig::paper(3));
     let vehicles: Vec<Pose2> = (0..30).map(|_| sim.step().scan.vehicle).collect();
     for threshold in [usize::MAX, 0] {
@@ -185,8 +182,8 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             );
         }
         // Beliefs still spreading: each step grows every window by its margin and trims it
-        // back to its support. The cut is laid out in the scratch, which held the grown
-        // window: it allocates nothing, only the growth may need a belief's two buffers anew.
+        // back to its support. The cut is made in place: it allocates nothing, only the growth
+        // may need a belief's buffer or its worker's workspace anew.
         let mut young = detected_ago(2.0);
         young.set_tuning(est.tuning()).unwrap();
         let trimmed = |e: &Estimator| -> Vec<f64> {

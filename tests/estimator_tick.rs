@@ -18,6 +18,7 @@
 //!   (0.45).
 
 use probmap::estimator::{EstimatorTuning, Track};
+use probmap::motion::Workspace;
 use probmap::sim::{Sim, SimConfig};
 use probmap::sum::compensated_sum;
 use probmap::{Belief, Cell, Detection, Estimator, EstimatorConfig, Pose2, Scan, Window};
@@ -131,7 +132,8 @@ fn check_trimming(est: &mut Estimator, epsilon: f64) -> f64 {
             .iter()
             .map(|t| {
                 let mut b = t.belief.clone();
-                est.motion().predict(&grid, &mut b, dt);
+                est.motion()
+                    .predict(&grid, &mut b, dt, &mut Workspace::new());
                 b
             })
             .collect();
@@ -305,7 +307,8 @@ fn the_long_run_belief_is_what_prediction_converges_to() {
     };
     // A fixed point of one step.
     let mut stepped = long_run.clone();
-    est.motion().predict(&grid, &mut stepped, 0.5);
+    est.motion()
+        .predict(&grid, &mut stepped, 0.5, &mut Workspace::new());
     assert!(tv(&stepped, &long_run) < 1e-11);
     // A point mass in the corner cell, heading out of the field (225 deg), predicted for the
     // horizon in whole steps.

@@ -10,11 +10,11 @@
 //!   initial support, but for the numerical front: a conservative remap of cell averages
 //!   spreads a front by a fraction of a cell per move (any linear split does; bilinear most),
 //!   so what lies beyond is bounded, not zero: below 1e-4 beyond one cell, 1e-6 beyond four
-//!   (measured for the default scheme: 1.2e-5 and 4e-8). Step by step the bound is exact: mass
-//!   moves at most the step's margin (reach rounded up, plus one cell per leg after the first)
-//!   from where it was;
+//!   (the test prints what it finds). Step by step the bound is exact: mass moves at most the
+//!   step's margin (reach rounded up, plus one cell per leg after the first) from where it was;
 //! - the window grows by at most that margin per step, clipped to the field;
-//! - a step allocates nothing once the window has stopped growing (a counting allocator).
+//! - a step allocates nothing once the window has stopped growing (a counting allocator), nor
+//!   when beliefs of different sizes and models are predicted in turn with one workspace.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -22,6 +22,7 @@ use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
 use probmap::motion::{
     ConstantVelocityModel, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming,
+    Workspace,
 };
 use probmap::{Belief, Grid, Window};
 
@@ -139,9 +140,10 @@ fn mass_stays_one_over_1000_steps_mid_field_at_a_wall_and_in_a_corner() {
             // heading into it (5 pi / 4).
             for (ix, iy, bin) in [(6, 4, 1), (0, 4, 4), (0, 0, 5)] {
                 let mut belief = point_belief(&grid, ix, iy, Some(bin));
+                let mut work = Workspace::new();
                 let mut worst: f64 = 0.0;
                 for _ in 0..1000 {
-                    model.predict(&grid, &mut belief, DT);
+                    model.predict(&grid, &mut belief, DT, &mut work);
                     worst = worst.max((belief.total() - 1.0).abs());
                     assert!(belief.mass().iter().all(|&m| m >= 0.0));
                 }
@@ -178,6 +180,7 @@ fn without_switching_the_mean_moves_speed_tau_along_the_heading() {
                     point_belief(&grid, cx, cy, Some(bin))
                 };
                 let ((x0, y0), _) = belief.position_moments(&grid);
+                let mut work = Workspace::new();
                 let mut steps = 0;
                 loop {
                     // Walls stop mass, and with it the mean: stop once more than 1e-13 of the
@@ -194,7 +197,7 @@ fn without_switching_the_mean_moves_speed_tau_along_the_heading() {
                     if at_walls > 1e-13 {
                         break;
                     }
-                    model.predict(&grid, &mut belief, tau);
+                    model.predict(&grid, &mut belief, tau, &mut work);
                     steps += 1;
                     let ((x, y), _) = belief.position_moments(&grid);
                     let travelled = params.speed * tau * steps as f64;
@@ -254,10 +257,11 @@ fn with_switching_mass_stays_in_the_reachable_disc() {
             (0, 0, None),
         ] {
             let mut belief = point_belief(&grid, cx, cy, bin);
+            let mut work = Workspace::new();
             let (mut near, mut far): (f64, f64) = (0.0, 0.0);
             for step in 1..=12 {
                 let before = support(&grid, &belief);
-                model.predict(&grid, &mut belief, DT);
+                model.predict(&grid, &mut belief, DT, &mut work);
                 // Step by step, exactly: nothing beyond the old support plus the margin.
                 let margin = (params.speed * DT / grid.resolution).ceil() as usize + extra;
                 let after = support(&grid, &belief);
@@ -309,12 +313,13 @@ fn the_window_grows_no_faster_than_the_reach() {
             let extra = if name == "roboflag refined" { 2 } else { 1 };
             for tau in [DT, 0.2] {
                 let mut belief = point_belief(&grid, 8, 13, None);
+                let mut work = Workspace::new();
                 for _ in 0..30 {
                     if belief.window() == grid.full_window() {
                         break;
                     }
                     let before = belief.window();
-                    model.predict(&grid, &mut belief, tau);
+                    model.predict(&grid, &mut belief, tau, &mut work);
                     let after = belief.window();
                     let sigma = params.position_noise * tau.sqrt() / grid.resolution;
                     let blur = if sigma > 0.0 {
@@ -349,12 +354,13 @@ fn a_step_allocates_nothing_once_the_window_stops_growing() {
     };
     for (name, model) in models(&grid, &params) {
         let mut belief = Belief::uniform(&grid, 0.0);
-        // The first steps size the scratch and work buffers; variable steps reuse them.
-        model.predict(&grid, &mut belief, DT);
-        model.predict(&grid, &mut belief, 0.3);
+        // The first steps size the workspace; variable steps reuse it.
+        let mut work = Workspace::new();
+        model.predict(&grid, &mut belief, DT, &mut work);
+        model.predict(&grid, &mut belief, 0.3, &mut work);
         let before = ALLOCATIONS.with(|c| c.get());
         for tau in [DT, 0.3, 0.45, DT] {
-            model.predict(&grid, &mut belief, tau);
+            model.predict(&grid, &mut belief, tau, &mut work);
         }
         let allocations = ALLOCATIONS.with(|c| c.get()) - before;
         assert_eq!(
@@ -366,15 +372,55 @@ fn a_step_allocates_nothing_once_the_window_stops_growing() {
 }
 
 #[test]
+fn beliefs_of_different_sizes_share_a_workspace_without_allocating() {
+    // As in the estimator, where one workspace serves fine and coarse beliefs of any window:
+    // three fields, their beliefs predicted in turn. A step's result is swapped into the
+    // belief only when that leaves the workspace a buffer at least as large; a small belief's
+    // buffer swapped into it would have to grow again for the next large belief, every step.
+    let params = MotionParams {
+        position_noise: 0.3,
+        heading_noise: 0.2,
+        ..MotionParams::default()
+    };
+    let fields = [
+        Grid::paper(),
+        Grid::new(12.0, 8.0, 0.0, 0.0, 1.0, 8).unwrap(),
+        Grid::new(30.0, 20.0, -15.0, -10.0, 1.0, 36).unwrap(),
+    ];
+    let mut runs: Vec<(Grid, Box<dyn MotionModel>, Belief)> = Vec::new();
+    for grid in fields {
+        for (_, model) in models(&grid, &params) {
+            runs.push((grid.clone(), model, Belief::uniform(&grid, 0.0)));
+        }
+    }
+    let mut work = Workspace::new();
+    let mut tick = |runs: &mut Vec<(Grid, Box<dyn MotionModel>, Belief)>| {
+        for (grid, model, belief) in runs.iter_mut() {
+            model.predict(grid, belief, DT, &mut work);
+        }
+    };
+    // The first tick sizes the workspace.
+    tick(&mut runs);
+    let before = ALLOCATIONS.with(|c| c.get());
+    for _ in 0..3 {
+        tick(&mut runs);
+    }
+    let allocations = ALLOCATIONS.with(|c| c.get()) - before;
+    assert_eq!(allocations, 0, "{allocations} allocations in three ticks");
+    assert!(runs.iter().all(|(_, _, b)| (b.total() - 1.0).abs() < 1e-12));
+}
+
+#[test]
 fn long_and_empty_predictions() {
     let grid = Grid::paper();
     let model = RoboFlagModel::new(&grid, &MotionParams::default(), DT).unwrap();
     // tau > dt is taken in equal steps of at most dt: 1.2 s is three steps of 0.4 s.
     let mut once = point_belief(&grid, 30, 20, Some(5));
     let mut thrice = once.clone();
-    model.predict(&grid, &mut once, 1.2);
+    let mut work = Workspace::new();
+    model.predict(&grid, &mut once, 1.2, &mut work);
     for _ in 0..3 {
-        model.predict(&grid, &mut thrice, 0.4);
+        model.predict(&grid, &mut thrice, 0.4, &mut work);
     }
     // (0.4 and 1.2 / 3 differ in the last bit; compare to rounding, and never print a belief.)
     assert_eq!(once.window(), thrice.window());
@@ -388,6 +434,6 @@ fn long_and_empty_predictions() {
     assert!((once.time - 1.2).abs() < 1e-15 && (thrice.time - 1.2).abs() < 1e-12);
     // tau = 0 changes nothing.
     let before = once.clone();
-    model.predict(&grid, &mut once, 0.0);
+    model.predict(&grid, &mut once, 0.0, &mut work);
     assert!(once == before, "tau = 0 changed the belief");
 }

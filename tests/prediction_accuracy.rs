@@ -34,7 +34,9 @@
 
 use std::f64::consts::{PI, TAU};
 
-use probmap::motion::{self, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming};
+use probmap::motion::{
+    self, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming, Workspace,
+};
 use probmap::sensor::{self, SensorParams};
 use probmap::{Belief, Cell, Detection, Grid, Pose2, Window};
 
@@ -220,11 +222,12 @@ fn total_variation(p: &[f64], q: &[f64]) -> f64 {
 /// TV between the model's belief and the particle histograms at each horizon.
 fn measure(grid: &Grid, model: &dyn MotionModel, truth: &[Vec<f64>]) -> Vec<f64> {
     let mut belief = detection_posterior(grid);
+    let mut work = Workspace::new();
     let mut out = Vec::new();
     let mut done = 0;
     for ((steps, _), hist) in HORIZONS.iter().zip(truth) {
         while done < *steps {
-            model.predict(grid, &mut belief, DT);
+            model.predict(grid, &mut belief, DT, &mut work);
             done += 1;
         }
         assert!((belief.time - *steps as f64 * DT).abs() < 1e-9);

@@ -1,0 +1,101 @@
+//! [`ConstantVelocityModel`]: constant speed along a heading that random-walks.
+
+use crate::belief::Belief;
+use crate::error::ConfigError;
+use crate::grid::{Grid, Window};
+
+use super::blur::heading_blur;
+use super::kinematics::{Kinematics, Walls};
+use super::remap::{ShiftScheme, Write};
+use super::workspace::{DoubleBuffer, Passes, Workspace};
+use super::{MotionModel, MotionParams};
+
+/// Constant speed along a heading that random-walks: heading noise sigma_h rad/sqrt(s) as a
+/// wrapped-normal blur across heading bins, half before and half after the move (so the
+/// position spread it causes is neither a step early nor a step late), then the optional
+/// position blur.
+#[derive(Debug, Clone)]
+pub struct ConstantVelocityModel {
+    kin: Kinematics,
+}
+
+impl ConstantVelocityModel {
+    /// The model for `grid` with `params` (whose `model` and `switch_rate` are not consulted),
+    /// stepping at most `dt` seconds.
+    pub fn new(grid: &Grid, params: &MotionParams, dt: f64) -> Result<Self, ConfigError> {
+        Ok(Self {
+            kin: Kinematics::new(grid, params, dt)?,
+        })
+    }
+
+    /// The same model with another shift scheme (default [`ShiftScheme::Parabolic`]).
+    pub fn with_shift(mut self, scheme: ShiftScheme) -> Self {
+        self.kin.scheme = scheme;
+        self
+    }
+
+    /// One step of `tau` (at most dt): the window grown, half the heading blur, the move, the
+    /// other half, the position blur.
+    fn step(&self, grid: &Grid, belief: &mut Belief, tau: f64, work: &mut Workspace) {
+        let kin = &self.kin;
+        let window = kin.grow_window(grid, belief, tau, 1);
+        let walls = kin.walls(window);
+        work.fit(kin.field(), belief.mass().len(), 1, 0);
+        let Workspace {
+            next, passes, blur, ..
+        } = work;
+        let mut buffer = DoubleBuffer::new(belief.mass_mut(), next);
+        let half = kin.blur.heading_kernel(0.5 * tau, &mut blur.heading_kernel);
+        let (bins, kernel) = (kin.bins, &blur.heading_kernel);
+        if half {
+            buffer.pass(|src, dst| heading_blur(src, dst, bins, kernel));
+        }
+        buffer.pass(|src, dst| self.move_layers(src, dst, window, walls, tau, passes));
+        if half {
+            buffer.pass(|src, dst| heading_blur(src, dst, bins, kernel));
+        }
+        kin.blur.position(buffer.current(), window, tau, blur);
+        let in_next = buffer.in_next();
+        work.settle(belief, in_next);
+    }
+
+    /// Every heading layer of `src` moved speed*tau along its heading into `dst`.
+    fn move_layers(
+        &self,
+        src: &[f64],
+        dst: &mut [f64],
+        window: Window,
+        walls: Walls,
+        tau: f64,
+        passes: &mut Passes,
+    ) {
+        let kin = &self.kin;
+        let n = window.cells();
+        let Passes {
+            moved,
+            extents,
+            remap,
+            ..
+        } = passes;
+        for k in 0..kin.bins {
+            let mv = kin.movement(k, kin.speed * tau, 1.0);
+            let src = &src[k * n..(k + 1) * n];
+            let one = std::slice::from_ref(&mv);
+            remap.rows(src, None, window, walls.x, one, moved, extents);
+            let dst = &mut dst[k * n..(k + 1) * n];
+            let (moved, set) = (&moved[0], Write::Set);
+            remap.columns(moved, window, extents[0], mv.y, dst, walls.y, set);
+        }
+    }
+}
+
+impl MotionModel for ConstantVelocityModel {
+    fn predict(&self, grid: &Grid, belief: &mut Belief, tau: f64, work: &mut Workspace) {
+        self.kin
+            .in_steps(grid, belief, tau, |b, t| self.step(grid, b, t, work));
+    }
+
+    fn reach(&self, tau: f64) -> f64 {
+        self.kin.speed * tau.max(0.0)
+    }
+}

@@ -1,0 +1,168 @@
+//! Prediction (eq. 2): the a-priori motion model and the Chapman-Kolmogorov step on the grid.
+//!
+//! Two models implement [`MotionModel`]:
+//! - [`RoboFlagModel`], the paper's obstacles (section 5.1) as docs/MODEL.md reads them: keep the
+//!   heading with probability exp(-lambda*tau), else switch at a time inside the step
+//!   ([`SwitchTiming`]) and take a new heading from h(theta | x, y), the direction to a target
+//!   uniform over R ([`heading_distribution`]);
+//! - [`ConstantVelocityModel`], constant speed along a heading that random-walks.
+//!
+//! Both move mass with one conservative remap per leg of motion ([`ShiftScheme`]): the shift
+//! of a heading layer by a displacement of n + c cells along x, then along y, sends every cell's
+//! mass to the two cells its shifted image overlaps, split by integrating a sub-cell
+//! reconstruction of the mass over each overlap. Every cell gives away exactly its own mass, so
+//! the remap conserves mass to rounding; a piece that would leave the field is kept in the wall
+//! cell it would cross, so no mass is lost at walls or corners. Moves are never cut into
+//! sub-steps: every remap adds some numerical diffusion, so each leg is one remap. How close the
+//! result is to the true RoboFlag dynamics, per scheme and timing, is in docs/MODEL.md "How good
+//! the prediction is".
+//!
+//! The belief is windowed (see [`crate::belief`]): a step first grows the window by the step's
+//! reach, one cell for the fractional split, and the blur radius, clipped to the field; then it
+//! works on the window only.
+//!
+//! Models are `Sync` and [`MotionModel::predict`] takes `&self` and a caller-owned
+//! [`Workspace`] holding every buffer a step needs, the second half of the step's double buffer
+//! included: different beliefs can be predicted on different threads at once, each thread with
+//! a workspace of its own, and a step allocates nothing once its workspace has served a window
+//! that large and the belief's window has stopped growing. The engine gives the answer of the
+//! straightforward implementation it replaced to rounding (`tests/prediction_answers/`).
+//!
+//! The files: `roboflag.rs` and `constant_velocity.rs` the models and their steps,
+//! `switching.rs` the switch times inside a step, `heading.rs` the h(theta | x, y) table,
+//! `kinematics.rs` the steps, windows and moves both models share, `blur.rs` the process noise,
+//! `remap/` the conservative shift, `workspace.rs` the buffers.
+
+mod blur;
+mod constant_velocity;
+mod heading;
+mod kinematics;
+mod remap;
+mod roboflag;
+mod switching;
+mod workspace;
+
+pub use constant_velocity::ConstantVelocityModel;
+pub use heading::heading_distribution;
+pub use remap::ShiftScheme;
+pub use roboflag::RoboFlagModel;
+pub use switching::{mean_first_of_several, mean_switch_time, switch_probability, SwitchTiming};
+pub use workspace::Workspace;
+
+use crate::belief::Belief;
+use crate::error::ConfigError;
+use crate::grid::Grid;
+
+/// A-priori statistics of obstacle motion, applied to one belief at a time.
+pub trait MotionModel: Send + Sync {
+    /// Advances `belief` by `tau` seconds (0 < tau <= dt), conserving its mass; grows its window
+    /// as the mass spreads and sets `belief.time += tau`. `work` holds the step's buffers
+    /// (a model of the caller's own may ignore it); its contents never change the result.
+    fn predict(&self, grid: &Grid, belief: &mut Belief, tau: f64, work: &mut Workspace);
+
+    /// The farthest (m) any mass can travel in `tau` seconds (for support windows and tests),
+    /// not counting the Gaussian tails of an optional position blur.
+    fn reach(&self, tau: f64) -> f64;
+}
+
+/// Which model `motion.model` names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MotionKind {
+    /// The paper's RoboFlag dynamics (section 5.1): head for a uniform target, retarget at Poisson times.
+    RoboFlag,
+    /// Constant speed along a heading that random-walks.
+    ConstantVelocity,
+}
+
+/// The `motion.*` parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionParams {
+    /// The model (`motion.model`, default RoboFlag).
+    pub model: MotionKind,
+    /// Obstacle speed v_m (m/s, default 5).
+    pub speed: f64,
+    /// Retargeting rate lambda of the Poisson process (1/s, default 1.6).
+    pub switch_rate: f64,
+    /// Extra position diffusion: standard deviation after one second (m/sqrt(s), default 0).
+    pub position_noise: f64,
+    /// Extra heading diffusion: standard deviation after one second (rad/sqrt(s), default 0).
+    /// For the constant-velocity model this is its random walk.
+    pub heading_noise: f64,
+}
+
+impl Default for MotionParams {
+    fn default() -> Self {
+        Self {
+            model: MotionKind::RoboFlag,
+            speed: 5.0,
+            switch_rate: 1.6,
+            position_noise: 0.0,
+            heading_noise: 0.0,
+        }
+    }
+}
+
+impl MotionParams {
+    /// Checks every number: finite and not negative (a speed or rate of zero is allowed: the
+    /// obstacles then stand still, or never retarget).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for (name, value) in [
+            ("motion.speed", self.speed),
+            ("motion.switch_rate", self.switch_rate),
+            ("motion.position_noise", self.position_noise),
+            ("motion.heading_noise", self.heading_noise),
+        ] {
+            ConfigError::require_in(name, value, 0.0, f64::INFINITY)?;
+        }
+        Ok(())
+    }
+}
+
+/// Builds the model `params` names for `grid`, stepping at most `dt` seconds.
+pub fn build(
+    grid: &Grid,
+    params: &MotionParams,
+    dt: f64,
+) -> Result<Box<dyn MotionModel>, ConfigError> {
+    Ok(match params.model {
+        MotionKind::RoboFlag => Box::new(RoboFlagModel::new(grid, params, dt)?),
+        MotionKind::ConstantVelocity => Box::new(ConstantVelocityModel::new(grid, params, dt)?),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_parameters_are_refused_with_their_name() {
+        let grid = Grid::paper();
+        let bad = MotionParams {
+            speed: -1.0,
+            ..MotionParams::default()
+        };
+        assert!(matches!(
+            build(&grid, &bad, 0.5),
+            Err(ConfigError::OutOfRange {
+                name: "motion.speed",
+                ..
+            })
+        ));
+        let bad = MotionParams {
+            heading_noise: f64::NAN,
+            ..MotionParams::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(ConfigError::NotFinite {
+                name: "motion.heading_noise",
+                ..
+            })
+        ));
+        assert!(matches!(
+            build(&grid, &MotionParams::default(), 0.0),
+            Err(ConfigError::NotPositive { name: "dt", .. })
+        ));
+        assert!(build(&grid, &MotionParams::default(), 0.5).is_ok());
+    }
+}

@@ -1,0 +1,271 @@
+//! The x pass: every row of a layer shifted along x by each of several moves at once, over the
+//! columns that hold mass only.
+//!
+//! Each row is read once (times h(theta | x, y) cell by cell when the pass redraws headings),
+//! its mass and span found; then for each move the right pieces, the first-moment fix-up and
+//! the placement. Every row of a layer is computed as the same line of columns ([`Lines`]), so
+//! that the loops have no ends or remainders to mind and the y pass, which reads only those
+//! columns, gets widths of whole vectors too.
+
+use super::pieces::{line_pieces, placement, restore_first_moment};
+use super::place::{add_shifted, pile_at_walls, place_line, place_pieces};
+use super::{Extent, Move, Remap, Shift};
+use crate::grid::Window;
+
+/// Cells a line of [`Lines`] is rounded up to a multiple of: the vector loops then have no
+/// remainder (four f64 to an AVX2 register).
+pub(super) const LINE_GROUP: usize = 4;
+
+/// The rows and columns of a layer (window-local) outside which it is exactly zero, for the
+/// x pass: every row of it is remapped as the same line of columns x0..x1, the union of the
+/// rows' spans and one cell after it (for the right part of the last cell), rounded up to
+/// whole groups of [`LINE_GROUP`] cells. The extra cells are zero, so their pieces are
+/// zero and add nothing, and every value computed for a cell with mass is what the row's own
+/// span gives, in the same order.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Lines {
+    x0: usize,
+    x1: usize,
+    y0: usize,
+    y1: usize,
+}
+
+impl Lines {
+    /// The lines of `layer` over `window`, `None` when it is all zero; each row's own span
+    /// ([`span`]) into `spans`.
+    fn of(layer: &[f64], window: Window, spans: &mut Vec<Option<(usize, usize)>>) -> Option<Lines> {
+        let nx = window.nx;
+        let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+        spans.clear();
+        for (iy, row) in layer.chunks_exact(nx).enumerate() {
+            let row_span = span(row);
+            if let Some((a, b)) = row_span {
+                (x0, x1, y0, y1) = (x0.min(a), x1.max(b), y0.min(iy), iy + 1);
+            }
+            spans.push(row_span);
+        }
+        if y0 >= y1 {
+            return None;
+        }
+        let line = (x1 + 1 - x0).div_ceil(LINE_GROUP) * LINE_GROUP;
+        Some(Lines {
+            x0,
+            x1: x0 + line,
+            y0,
+            y1,
+        })
+    }
+
+    fn width(&self) -> usize {
+        self.x1 - self.x0
+    }
+
+    /// The cells t0..t1 of a row of `nx` cells that the line shifted by `shift` lands on, if the
+    /// shift has a fraction (a whole shift is a copy) and some of the line lands inside.
+    fn target(&self, shift: Shift, nx: usize) -> Option<(usize, usize)> {
+        let start = self.x0 as isize + shift.n;
+        let (t0, t1) = (
+            start.max(0),
+            (start + self.width() as isize).min(nx as isize),
+        );
+        (shift.c > 0.0 && t0 < t1).then_some((t0 as usize, t1 as usize))
+    }
+}
+
+/// From the first to one past the last non-zero value of `values`, or `None` when all are zero.
+/// (Not inlined: in the large loops it is called from, its counters would live in memory.)
+#[inline(never)]
+fn span(values: &[f64]) -> Option<(usize, usize)> {
+    let a = values.iter().position(|&m| m != 0.0)?;
+    let b = values.iter().rposition(|&m| m != 0.0)? + 1;
+    Some((a, b))
+}
+
+/// The sum of `values` in eight running partial sums (so the loop vectorises and does not wait
+/// on one chain of additions), added at the end.
+#[inline(always)]
+fn sum(values: &[f64]) -> f64 {
+    let mut lanes = [0.0; 8];
+    let chunks = values.chunks_exact(8);
+    let rest: f64 = chunks.remainder().iter().sum();
+    for chunk in chunks {
+        for (lane, v) in lanes.iter_mut().zip(chunk) {
+            *lane += v;
+        }
+    }
+    lanes.iter().sum::<f64>() + rest
+}
+
+/// One row of the x pass as read: `padded` holds it with two zeros each side (cell i at
+/// i + 2, zeros beyond a line of [`Lines`] too), its cells a..b hold all its mass, `mass`.
+#[derive(Debug, Clone, Copy)]
+struct Row<'a> {
+    padded: &'a [f64],
+    a: usize,
+    b: usize,
+    mass: f64,
+}
+
+impl Remap {
+    /// The body of [`Remap::rows`], compiled into its portable and its AVX2 build.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn rows_body(
+        &mut self,
+        src: &[f64],
+        weights: Option<(&[f64], usize)>,
+        window: Window,
+        walls: (bool, bool),
+        moves: &[Move],
+        outs: &mut [Vec<f64>],
+        extents: &mut [Extent],
+    ) {
+        let nx = window.nx;
+        self.fit(nx);
+        let extents = &mut extents[..moves.len()];
+        extents.iter_mut().for_each(|e| *e = Extent::EMPTY);
+        // The rows and columns where `src` holds mass: every line of the pass is computed over
+        // the same columns (the union of its rows' spans), so that its loops have no ends to
+        // mind and its output rows need no zeros around them (see `Lines`).
+        let Remap {
+            padded,
+            right,
+            line_right,
+            spans,
+            ..
+        } = self;
+        let Some(lines) = Lines::of(src, window, spans) else {
+            return;
+        };
+        for iy in lines.y0..lines.y1 {
+            let row = &src[iy * nx..(iy + 1) * nx];
+            let Some(row) = read_row(row, weights, window, iy, spans[iy], padded) else {
+                // Between rows with mass: the y pass reads it, as zeros.
+                for out in outs[..moves.len()].iter_mut() {
+                    out[iy * nx..(iy + 1) * nx].fill(0.0);
+                }
+                continue;
+            };
+            for (j, mv) in moves.iter().enumerate() {
+                let out = &mut outs[j][iy * nx..(iy + 1) * nx];
+                let landed = shift_row(row, &lines, mv, walls, out, line_right, right);
+                let (x0, x1) = landed;
+                extents[j].include(iy, x0, x1);
+            }
+        }
+    }
+}
+
+/// Reads row `iy` of the layer into `padded` (times the whole-field `weights`, rows of `.1`
+/// cells, when given) and finds its mass and span, `None` when it is empty. `own_span` is the
+/// span of the row as it was before the weights.
+#[inline(always)]
+fn read_row<'a>(
+    row: &[f64],
+    weights: Option<(&[f64], usize)>,
+    window: Window,
+    iy: usize,
+    own_span: Option<(usize, usize)>,
+    padded: &'a mut [f64],
+) -> Option<Row<'a>> {
+    let nx = window.nx;
+    let inner = &mut padded[2..nx + 2];
+    match weights {
+        None => inner.copy_from_slice(row),
+        Some((h, stride)) => {
+            let start = (window.y0 + iy) * stride + window.x0;
+            let h = &h[start..start + nx];
+            for ((o, m), p) in inner.iter_mut().zip(row).zip(h) {
+                *o = m * p;
+            }
+        }
+    }
+    // Only the cells from the first to the last with mass move anything; the two cells
+    // either side of them (zero) complete the stencils.
+    // (Mass is never negative, so a row whose sum is zero is empty.)
+    let mass = sum(inner);
+    debug_assert!(inner.iter().all(|&m| m >= 0.0), "negative mass");
+    // The row's span unless the weights zero one of its end cells.
+    let span = match own_span {
+        _ if mass == 0.0 => None,
+        Some((a, b)) if inner[a] != 0.0 && inner[b - 1] != 0.0 => Some((a, b)),
+        _ => span(inner),
+    };
+    let (a, b) = span?;
+    Some(Row { padded, a, b, mass })
+}
+
+/// `out` = `row` moved along x by `mv`, scaled; returns the columns x0..x1 of `out` that may be
+/// non-zero. `line_right` and `right` are buffers for the right pieces.
+#[inline(always)]
+fn shift_row(
+    row: Row<'_>,
+    lines: &Lines,
+    mv: &Move,
+    walls: (bool, bool),
+    out: &mut [f64],
+    line_right: &mut [f64],
+    right: &mut [f64],
+) -> (usize, usize) {
+    let nx = out.len();
+    let Row { padded, a, b, mass } = row;
+    let len = b - a;
+    let q = &padded[a..b + 4];
+    let mid = &q[2..len + 2];
+    let Shift { n, c, pieces } = mv.x;
+    let offset = a as isize + n;
+    let split = (c > 0.0) as isize;
+    debug_assert!(walls.0 || offset >= 0, "shift leaves the window");
+    debug_assert!(
+        walls.1 || b as isize + n + split <= nx as isize,
+        "shift leaves the window"
+    );
+    if let Some((t0, t1)) = lines.target(mv.x, nx).filter(|_| {
+        // (Unless the row's own cells all land beyond one end.)
+        offset < nx as isize && offset + len as isize > 0
+    }) {
+        shift_line(row, lines, mv, (t0, t1), out, line_right);
+        return (t0, t1);
+    }
+    let last = (b as isize - 1 + n + split).clamp(0, nx as isize - 1);
+    let landed = (offset.clamp(0, nx as isize - 1) as usize, last as usize + 1);
+    if c == 0.0 {
+        out.fill(0.0);
+        add_shifted(out, mid, offset, mv.scale);
+        return landed;
+    }
+    let right = &mut right[..len];
+    line_pieces(&pieces, q, right);
+    let (up, down) = restore_first_moment(c, mass, sum(right));
+    place_pieces(out, mid, right, offset, placement(up, down, mv.scale));
+    landed
+}
+
+/// [`shift_row`] for a fractional shift that lands the line of `lines` on the cells t0..t1 of
+/// `out`: one loop over the line's cells, then what lands beyond the row's ends.
+#[inline(always)]
+fn shift_line(
+    row: Row<'_>,
+    lines: &Lines,
+    mv: &Move,
+    (t0, t1): (usize, usize),
+    out: &mut [f64],
+    line_right: &mut [f64],
+) {
+    let Row { padded, a, b, mass } = row;
+    let Shift { n, c, pieces } = mv.x;
+    let (x0, line) = (lines.x0, lines.width());
+    let r = &mut line_right[..line + 1];
+    r[0] = 0.0;
+    let cells = &padded[x0..x0 + line + 4];
+    line_pieces(&pieces, cells, &mut r[1..]);
+    let own = &r[1 + a - x0..1 + b - x0];
+    let (up, down) = restore_first_moment(c, mass, sum(own));
+    let coef = placement(up, down, mv.scale);
+    // Cell t of the row takes line cell t - x0 - n.
+    let skip = (t0 as isize - x0 as isize - n) as usize;
+    let m = &padded[x0 + 1 + skip..x0 + line + 2];
+    place_line(&mut out[t0..t1], m, &r[skip..], coef);
+    let mid = &padded[a + 2..b + 2];
+    pile_at_walls(out, mid, own, a as isize + n, coef);
+}

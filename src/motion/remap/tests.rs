@@ -1,0 +1,252 @@
+//! The remap's own tests: conservation, the first moment, walls, the skipping of empty rows and
+//! columns, and the AVX2 build against the portable one.
+
+use std::f64::consts::PI;
+
+use super::*;
+
+#[test]
+fn shifts_split_into_whole_and_fraction() {
+    assert_eq!(split_shift(2.5), (2, 0.5));
+    assert_eq!(split_shift(-2.5), (-3, 0.5));
+    assert_eq!(split_shift(3.0), (3, 0.0));
+    // cos(pi/2) * 2.5 cells is 1.5e-16, not 0: snapped to no shift at all.
+    assert_eq!(split_shift((0.5 * PI).cos() * 2.5), (0, 0.0));
+    assert_eq!(split_shift(-1e-16), (0, 0.0));
+    assert_eq!(split_shift(1.0 - 1e-12), (1, 0.0));
+}
+
+/// A smooth bump of unit mass on a row of 40 cells, centred at `centre` (cells).
+fn bump(centre: f64, width: f64) -> Vec<f64> {
+    let row: Vec<f64> = (0..40)
+        .map(|i| (-0.5 * ((i as f64 + 0.5 - centre) / width).powi(2)).exp())
+        .collect();
+    let total: f64 = row.iter().sum();
+    row.into_iter().map(|m| m / total).collect()
+}
+
+fn centroid(row: &[f64]) -> f64 {
+    row.iter()
+        .enumerate()
+        .map(|(i, m)| (i as f64 + 0.5) * m)
+        .sum::<f64>()
+        / row.iter().sum::<f64>()
+}
+
+/// The x pass alone on one row between two walls: row shifted by `d` cells.
+fn remap_row(row: &[f64], d: f64, scheme: ShiftScheme) -> Vec<f64> {
+    let window = Window {
+        x0: 0,
+        y0: 0,
+        nx: row.len(),
+        ny: 1,
+    };
+    let mv = Move::new(scheme, (d, 0.0), 1.0);
+    let mut outs = vec![vec![0.0; row.len()]];
+    let mut extents = [Extent::EMPTY];
+    let mut remap = Remap::default();
+    remap.rows(
+        row,
+        None,
+        window,
+        (true, true),
+        &[mv],
+        &mut outs,
+        &mut extents,
+    );
+    outs.pop().unwrap()
+}
+
+#[test]
+fn remaps_conserve_mass_and_move_the_centroid_by_the_shift() {
+    for scheme in [
+        ShiftScheme::Bilinear,
+        ShiftScheme::LinearLimited,
+        ShiftScheme::Parabolic,
+    ] {
+        for d in [2.5, -1.3, 0.7, 4.0, -0.25] {
+            let row = bump(17.3, 1.5);
+            let out = remap_row(&row, d, scheme);
+            assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+            assert!(out.iter().all(|&m| m >= 0.0));
+            // The first moment moves by exactly the shift: bilinear by construction, the
+            // others by the fix-up after the clip.
+            let tol = 1e-12;
+            let moved = centroid(&out) - centroid(&row);
+            assert!((moved - d).abs() < tol, "{scheme:?} by {d}: moved {moved}");
+        }
+    }
+}
+
+#[test]
+fn a_wall_keeps_all_mass_and_a_whole_shift_is_exact() {
+    let row = bump(36.0, 1.0);
+    let out = remap_row(&row, 7.5, ShiftScheme::Parabolic);
+    assert!((out.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+    assert!(out[39] > 0.9);
+    let row = bump(10.0, 0.7);
+    let out = remap_row(&row, 3.0, ShiftScheme::Parabolic);
+    assert_eq!(out[3..], row[..37]);
+}
+
+#[test]
+fn column_remap_equals_row_remap_transposed() {
+    let row = bump(17.3, 1.2);
+    // A 3-wide layer whose columns all carry the bump.
+    let layer: Vec<f64> = row.iter().flat_map(|&m| [m, m, m]).collect();
+    let window = Window {
+        x0: 0,
+        y0: 0,
+        nx: 3,
+        ny: 40,
+    };
+    let extent = Extent {
+        x0: 0,
+        x1: 3,
+        y0: 0,
+        y1: 40,
+    };
+    let mut by_columns = vec![0.0; 120];
+    let shift = Shift::new(ShiftScheme::Parabolic, -2.3);
+    let mut remap = Remap::default();
+    let scheme = ShiftScheme::Parabolic;
+    remap.columns(
+        &layer,
+        window,
+        extent,
+        shift,
+        &mut by_columns,
+        (true, true),
+        Write::Add,
+    );
+    let by_row = remap_row(&row, -2.3, scheme);
+    for (i, m) in by_row.iter().enumerate() {
+        assert!((by_columns[3 * i] - m).abs() < 1e-16 && (by_columns[3 * i + 2] - m).abs() < 1e-16);
+    }
+}
+
+#[test]
+fn zero_rows_and_columns_are_skipped_without_changing_the_result() {
+    // A layer whose mass fills only a block: the passes over the block's extent give what
+    // the passes over the whole window give.
+    let window = Window {
+        x0: 0,
+        y0: 0,
+        nx: 12,
+        ny: 10,
+    };
+    let mut layer = vec![0.0; 120];
+    for iy in 3..6 {
+        for ix in 4..8 {
+            layer[iy * 12 + ix] = 1.0 + (ix * iy) as f64 * 0.1;
+        }
+    }
+    for scheme in [ShiftScheme::Parabolic, ShiftScheme::LinearLimited] {
+        let mv = Move::new(scheme, (1.4, -1.7), 0.8);
+        let mut outs = vec![vec![0.0; 120]];
+        let mut extents = [Extent::EMPTY];
+        let mut remap = Remap::default();
+        let walls = (false, false);
+        remap.rows(&layer, None, window, walls, &[mv], &mut outs, &mut extents);
+        // The rows with mass, and the line of their columns 4..8 and one more, rounded up
+        // to eight cells, moved by one and clipped to the row.
+        assert_eq!(
+            extents[0],
+            Extent {
+                x0: 5,
+                x1: 12,
+                y0: 3,
+                y1: 6
+            }
+        );
+        let full = Extent {
+            x0: 0,
+            x1: 12,
+            y0: 0,
+            y1: 10,
+        };
+        // Set overwrites whatever was there; Add onto zeros gives the same.
+        let (mut skipped, mut whole) = (vec![7.0; 120], vec![0.0; 120]);
+        remap.columns(
+            &outs[0],
+            window,
+            extents[0],
+            mv.y,
+            &mut skipped,
+            walls,
+            Write::Set,
+        );
+        // (The whole window's edge rows are empty, but as far as the pass knows its mass
+        // could reach past them: walls there.)
+        let edges = (true, true);
+        remap.columns(&outs[0], window, full, mv.y, &mut whole, edges, Write::Add);
+        assert_eq!(skipped, whole);
+        let total: f64 = whole.iter().sum();
+        assert!((total - 0.8 * layer.iter().sum::<f64>()).abs() < 1e-12);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_avx2_build_gives_the_portable_builds_bits() {
+    // Rust never fuses a multiply and an add on its own, so the AVX2 build of the passes
+    // does the same operations in the same order as the portable one.
+    if !std::is_x86_feature_detected!("avx2") {
+        println!("no AVX2 on this CPU: only the portable build runs");
+        return;
+    }
+    let window = Window {
+        x0: 0,
+        y0: 0,
+        nx: 23,
+        ny: 17,
+    };
+    let mut layer: Vec<f64> = (0..window.cells())
+        .map(|i| ((i * 7919) % 101) as f64 * 0.01)
+        .collect();
+    layer[..40].iter_mut().for_each(|m| *m = 0.0);
+    let h: Vec<f64> = (0..window.cells())
+        .map(|i| 0.2 + (i % 13) as f64 * 0.05)
+        .collect();
+    let full = Extent {
+        x0: 0,
+        x1: 23,
+        y0: 0,
+        y1: 17,
+    };
+    for scheme in [
+        ShiftScheme::Parabolic,
+        ShiftScheme::LinearLimited,
+        ShiftScheme::Bilinear,
+    ] {
+        let moves = [
+            Move::new(scheme, (1.3, -2.6), 0.7),
+            Move::new(scheme, (-0.4, 0.0), 0.3),
+        ];
+        let walls = (true, true);
+        let mut remap = Remap::default();
+        let (mut fast, mut portable) = (vec![vec![0.0; 391]; 2], vec![vec![0.0; 391]; 2]);
+        let (mut e1, mut e2) = ([Extent::EMPTY; 2], [Extent::EMPTY; 2]);
+        let weights = Some((&h[..], 23));
+        // SAFETY: the CPU has AVX2, checked above.
+        unsafe { remap.rows_avx2(&layer, weights, window, walls, &moves, &mut fast, &mut e1) };
+        remap.rows_portable(
+            &layer,
+            weights,
+            window,
+            walls,
+            &moves,
+            &mut portable,
+            &mut e2,
+        );
+        assert_eq!((&fast, e1), (&portable, e2), "{scheme:?} x pass");
+        for write in [Write::Set, Write::Add] {
+            let (mut a, mut b) = (layer.clone(), layer.clone());
+            let y = moves[0].y;
+            // SAFETY: as above.
+            unsafe { remap.columns_avx2(&fast[0], window, full, y, &mut a, walls, write) };
+            remap.columns_portable(&fast[0], window, full, y, &mut b, walls, write);
+            assert_eq!(a, b, "{scheme:?} y pass");
+        }
+    }
+}

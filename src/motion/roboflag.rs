@@ -1,0 +1,215 @@
+//! [`RoboFlagModel`]: the paper's obstacles (section 5.1) without their target, as docs/MODEL.md
+//! ("The RoboFlag model") reads them.
+//!
+//! How a step is computed. With [`SwitchTiming::Mean`] every cell is remapped three times: the
+//! kept share along its heading, the switching share's first leg (one x pass over a heading
+//! layer serves both, [`RoboFlagModel::kept_and_first_legs`]), and after pooling and the redraw
+//! from h(theta | x, y) (multiplied in as the layer is read, never stored) the last leg
+//! ([`RoboFlagModel::later_legs`]); then the optional blurs. Each remap is an x pass and a y
+//! pass (see `remap/`).
+
+use crate::belief::Belief;
+use crate::error::ConfigError;
+use crate::grid::{Cell, Grid, Window};
+
+use super::blur::heading_blur;
+use super::heading::HeadingTable;
+use super::kinematics::{Kinematics, Walls};
+use super::remap::{ShiftScheme, Write};
+use super::switching::{switch_paths, SwitchPath, SwitchTiming};
+use super::workspace::{DoubleBuffer, Passes, Workspace};
+use super::{MotionModel, MotionParams};
+
+/// The RoboFlag obstacle (paper section 5.1) without its target, as docs/MODEL.md reads it.
+///
+/// One step of tau seconds (eq. 2): with p_s = 1 - exp(-lambda*tau),
+/// - mass 1 - p_s keeps its heading theta and moves speed*tau along it;
+/// - mass p_s switches inside the step: it moves speed*s on its old heading, takes a new heading
+///   from h(theta | x, y) of the cell it has reached, and moves speed*(tau - s) on that, with
+///   s = E[s | s < tau] ([`SwitchTiming::Mean`], the default; see [`SwitchTiming::Refined`] for
+///   the alternative).
+///
+/// h(theta | x, y) is the distribution of the direction from (x, y) to a point uniform over R:
+/// the area of R inside each heading bin's wedge, over |R|, averaged over the cell
+/// ([`heading_distribution`](super::heading_distribution)); near a wall it has almost no mass
+/// pointing into the wall.
+#[derive(Debug, Clone)]
+pub struct RoboFlagModel {
+    kin: Kinematics,
+    switch_rate: f64,
+    timing: SwitchTiming,
+    /// h(k | cell) over the whole field.
+    heading: HeadingTable,
+}
+
+impl RoboFlagModel {
+    /// The model for `grid` with `params` (whose `model` is not consulted), stepping at most `dt`
+    /// seconds; builds the h(theta | x, y) table.
+    pub fn new(grid: &Grid, params: &MotionParams, dt: f64) -> Result<Self, ConfigError> {
+        let kin = Kinematics::new(grid, params, dt)?;
+        Ok(Self {
+            kin,
+            switch_rate: params.switch_rate,
+            timing: SwitchTiming::Mean,
+            heading: HeadingTable::new(grid),
+        })
+    }
+
+    /// The same model with another shift scheme (default [`ShiftScheme::Parabolic`]).
+    pub fn with_shift(mut self, scheme: ShiftScheme) -> Self {
+        self.kin.scheme = scheme;
+        self
+    }
+
+    /// The same model with another switch timing (default [`SwitchTiming::Mean`]).
+    pub fn with_timing(mut self, timing: SwitchTiming) -> Self {
+        self.timing = match timing {
+            SwitchTiming::Refined { nodes } => SwitchTiming::Refined {
+                nodes: nodes.max(1),
+            },
+            t => t,
+        };
+        self
+    }
+
+    /// h(k | cell): the probability that the direction from `cell` to a point uniform over R
+    /// falls in heading bin k (sums to 1 over k).
+    pub fn heading_probability(&self, k: usize, cell: Cell) -> f64 {
+        self.heading.get(k, cell)
+    }
+
+    /// One step of `tau` (at most dt): the window grown, the moves, the blurs.
+    fn step(&self, grid: &Grid, belief: &mut Belief, tau: f64, work: &mut Workspace) {
+        let mut paths = std::mem::take(&mut work.paths);
+        switch_paths(self.switch_rate, self.timing, tau, &mut paths);
+        let legs = paths.iter().map(|p| p.count).max().unwrap_or(1);
+        let window = self.kin.grow_window(grid, belief, tau, legs);
+        let len = belief.mass().len();
+        work.fit(self.kin.field(), len, 1 + paths.len(), paths.len());
+        let walls = self.kin.walls(window);
+        let p_keep = (-self.switch_rate * tau).exp();
+        let Workspace {
+            next, passes, blur, ..
+        } = work;
+        let mut buffer = DoubleBuffer::new(belief.mass_mut(), next);
+        buffer.pass(|mass, next| {
+            let first = (tau, p_keep, &paths[..]);
+            self.kept_and_first_legs(mass, next, window, walls, first, passes);
+            self.later_legs(next, window, walls, &paths, passes);
+        });
+        if self.kin.blur.heading_kernel(tau, &mut blur.heading_kernel) {
+            let (bins, kernel) = (self.kin.bins, &blur.heading_kernel);
+            buffer.pass(|src, dst| heading_blur(src, dst, bins, kernel));
+        }
+        self.kin.blur.position(buffer.current(), window, tau, blur);
+        let in_next = buffer.in_next();
+        work.settle(belief, in_next);
+        work.paths = paths;
+    }
+
+    /// The first remap of every cell, from `mass` (the belief's, over `window`): one x pass
+    /// over each heading layer serves every move that starts from it. The share `p_keep`
+    /// (1 - p_s) that keeps heading k moves speed*tau along it into layer k of `next`; each
+    /// path's share moves its first leg along it, and where it arrives the headings are pooled
+    /// into the path's layer of `passes.switched` (the switch forgets the old one).
+    fn kept_and_first_legs(
+        &self,
+        mass: &[f64],
+        next: &mut [f64],
+        window: Window,
+        walls: Walls,
+        (tau, p_keep, paths): (f64, f64, &[SwitchPath]),
+        passes: &mut Passes,
+    ) {
+        let kin = &self.kin;
+        let n = window.cells();
+        let Passes {
+            moved,
+            extents,
+            moves,
+            switched,
+            remap,
+            ..
+        } = passes;
+        let switched = &mut switched[..paths.len()];
+        switched.iter_mut().for_each(|s| s[..n].fill(0.0));
+        for k in 0..kin.bins {
+            moves.clear();
+            moves.push(kin.movement(k, kin.speed * tau, p_keep));
+            moves.extend(
+                paths
+                    .iter()
+                    .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
+            );
+            let src = &mass[k * n..(k + 1) * n];
+            remap.rows(src, None, window, walls.x, moves, moved, extents);
+            let dst = &mut next[k * n..(k + 1) * n];
+            let (keep, y) = (&moved[0], moves[0].y);
+            remap.columns(keep, window, extents[0], y, dst, walls.y, Write::Set);
+            for (j, pooled) in switched.iter_mut().enumerate() {
+                let (moved, extent, y) = (&moved[1 + j], extents[1 + j], moves[1 + j].y);
+                let pooled = &mut pooled[..n];
+                remap.columns(moved, window, extent, y, pooled, walls.y, Write::Add);
+            }
+        }
+    }
+
+    /// Every later leg of every path: a new heading from h(theta | x, y) of the cell reached
+    /// (multiplied in as the x pass reads the pooled layer), and that leg's move along it;
+    /// pooled again between two switches (three-leg paths), added into layer k of `next` after
+    /// the last.
+    fn later_legs(
+        &self,
+        next: &mut [f64],
+        window: Window,
+        walls: Walls,
+        paths: &[SwitchPath],
+        passes: &mut Passes,
+    ) {
+        let kin = &self.kin;
+        let n = window.cells();
+        let Passes {
+            moved,
+            extents,
+            switched,
+            spare,
+            remap,
+            ..
+        } = passes;
+        for (path, pooled) in paths.iter().zip(switched.iter_mut()) {
+            for (i, &leg) in path.legs[..path.count].iter().enumerate().skip(1) {
+                let last = i + 1 == path.count;
+                if !last {
+                    spare[..n].fill(0.0);
+                }
+                for k in 0..kin.bins {
+                    let mv = kin.movement(k, kin.speed * leg, 1.0);
+                    let weights = Some((self.heading.layer(k), self.heading.stride()));
+                    let one = std::slice::from_ref(&mv);
+                    remap.rows(&pooled[..n], weights, window, walls.x, one, moved, extents);
+                    let dst = if last {
+                        &mut next[k * n..(k + 1) * n]
+                    } else {
+                        &mut spare[..n]
+                    };
+                    let (moved, add) = (&moved[0], Write::Add);
+                    remap.columns(moved, window, extents[0], mv.y, dst, walls.y, add);
+                }
+                if !last {
+                    std::mem::swap(pooled, spare);
+                }
+            }
+        }
+    }
+}
+
+impl MotionModel for RoboFlagModel {
+    fn predict(&self, grid: &Grid, belief: &mut Belief, tau: f64, work: &mut Workspace) {
+        self.kin
+            .in_steps(grid, belief, tau, |b, t| self.step(grid, b, t, work));
+    }
+
+    fn reach(&self, tau: f64) -> f64 {
+        self.kin.speed * tau.max(0.0)
+    }
+}
