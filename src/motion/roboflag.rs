@@ -86,16 +86,19 @@ impl RoboFlagModel {
         let window = self.kin.grow_window(grid, belief, tau, legs);
         let len = belief.mass().len();
         work.fit(self.kin.field(), len, 1 + paths.len(), paths.len());
-        let walls = self.kin.walls(window);
-        let p_keep = (-self.switch_rate * tau).exp();
+        let step = Step {
+            window,
+            walls: self.kin.walls(window),
+            tau,
+            paths: &paths,
+        };
         let Workspace {
             next, passes, blur, ..
         } = work;
         let mut buffer = DoubleBuffer::new(belief.mass_mut(), next);
         buffer.pass(|mass, next| {
-            let first = (tau, p_keep, &paths[..]);
-            self.kept_and_first_legs(mass, next, window, walls, first, passes);
-            self.later_legs(next, window, walls, &paths, passes);
+            self.kept_and_first_legs(mass, next, &step, passes);
+            self.later_legs(next, &step, passes);
         });
         if self.kin.blur.heading_kernel(tau, &mut blur.heading_kernel) {
             let (bins, kernel) = (self.kin.bins, &blur.heading_kernel);
@@ -107,22 +110,27 @@ impl RoboFlagModel {
         work.paths = paths;
     }
 
-    /// The first remap of every cell, from `mass` (the belief's, over `window`): one x pass
-    /// over each heading layer serves every move that starts from it. The share `p_keep`
-    /// (1 - p_s) that keeps heading k moves speed*tau along it into layer k of `next`; each
-    /// path's share moves its first leg along it, and where it arrives the headings are pooled
-    /// into the path's layer of `passes.switched` (the switch forgets the old one).
+    /// The first remap of every cell, from `mass` (the belief's): one x pass over each heading
+    /// layer serves every move that starts from it. The share exp(-lambda*tau) that keeps
+    /// heading k moves speed*tau along it into layer k of `next`; each path's share moves its
+    /// first leg along it, and where it arrives the headings are pooled into the path's layer
+    /// of `passes.switched` (the switch forgets the old one).
     fn kept_and_first_legs(
         &self,
         mass: &[f64],
         next: &mut [f64],
-        window: Window,
-        walls: Walls,
-        (tau, p_keep, paths): (f64, f64, &[SwitchPath]),
+        step: &Step<'_>,
         passes: &mut Passes,
     ) {
         let kin = &self.kin;
+        let Step {
+            window,
+            walls,
+            tau,
+            paths,
+        } = *step;
         let n = window.cells();
+        let p_keep = (-self.switch_rate * tau).exp();
         let Passes {
             moved,
             extents,
@@ -158,15 +166,14 @@ impl RoboFlagModel {
     /// (multiplied in as the x pass reads the pooled layer), and that leg's move along it;
     /// pooled again between two switches (three-leg paths), added into layer k of `next` after
     /// the last.
-    fn later_legs(
-        &self,
-        next: &mut [f64],
-        window: Window,
-        walls: Walls,
-        paths: &[SwitchPath],
-        passes: &mut Passes,
-    ) {
+    fn later_legs(&self, next: &mut [f64], step: &Step<'_>, passes: &mut Passes) {
         let kin = &self.kin;
+        let Step {
+            window,
+            walls,
+            paths,
+            ..
+        } = *step;
         let n = window.cells();
         let Passes {
             moved,
@@ -201,6 +208,16 @@ impl RoboFlagModel {
             }
         }
     }
+}
+
+/// What the phases of a step share: the window the step works on, its walls, the step's
+/// length (s) and the switching mass's paths through it.
+#[derive(Clone, Copy)]
+struct Step<'a> {
+    window: Window,
+    walls: Walls,
+    tau: f64,
+    paths: &'a [SwitchPath],
 }
 
 impl MotionModel for RoboFlagModel {
