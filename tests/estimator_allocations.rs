@@ -162,6 +162,9 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         .num_threads(2)
         .build()
         .unwrap();
+    // The pool's threads start (and allocate their own state) before anything is counted:
+    // built just above, they may still be starting when the first step is measured.
+    pool.broadcast(|_| ());
     // The steps that brought `steady` here sized its motion workspaces, one per worker, each
     // serving the same chunk of beliefs in the serial and the split path; a clone has them too.
     let mut sim = Sim::new(SimConfig::paper(3));
