@@ -8,7 +8,15 @@ Modules:
 - `recorder`: raw rclpy subscriptions written into a rosbag2 bag (MCAP or sqlite3) by rosbags;
 - `bag`: a recorded bag read back with rosbags' AnyReader into numpy arrays (`load_run`);
 - `pictures`: the paper's Figure 1 and Figure 3 situations and a Map_T strip, as PNG;
-- `scorecard`: association vs truth, CLEAR-MOT, GOSPA, P(error) calibration, Brier scores;
+- `play`: a recorded bag played back on its topics with /clock (`ros2 bag play --clock`);
+- `metrics`: map scores (Brier, log score, reliability), P(error) calibration, CLEAR-MOT, GOSPA;
+- `decay_map`: the costmap-style exponential-decay map, the baseline, offline and as a node
+  (`decay_node`);
+- `scorecard`: association vs truth, CLEAR-MOT, GOSPA, P(error) calibration, Brier scores, and
+  probmap's map scored next to the baselines';
+- `sweep`: the decay map's tau and hit swept over recorded runs;
+- `evaluate`: seeded missions through the live node, scored next to the baselines, mean and
+  95 % interval;
 - `demo`: node + simulator + recorder on the RoboFlag mission, writing out/;
 - `standin_node`: a toy Python node on the same topics, to test the harness without the binary;
 - `rosutil`: QoS profiles, stamps, a background executor;
@@ -20,5 +28,9 @@ Each command has --help; run them inside `./run.sh netns` (loopback-only, PYTHON
     python -m harness.sim_node --duration 60 --rate 10 [--frame base_link]
     python -m harness.recorder BAG_DIR [--storage sqlite3] [--use-sim-time]
     python -m harness.pictures BAG_DIR OUT_DIR
-    python -m harness.scorecard BAG_DIR [--json FILE]
+    python -m harness.scorecard BAG_DIR [--json FILE] [--decay-tau T] [--decay-hit H] [--png DIR]
+    python -m harness.play BAG_DIR [--rate 1] [--clock-hz 100] [--topics ...] [--loop]
+    python -m harness.decay_map --ros-args -p use_sim_time:=true -p decay.tau:=2.0
+    python -m harness.sweep BAG_DIR [BAG_DIR ...] [--tau 0.1 1 10] [--hit 1 0.5]
+    python -m harness.evaluate OUT --seeds 1-10 [--run] [--duration 120]
 """
