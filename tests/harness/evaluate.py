@@ -1,0 +1,296 @@
+"""Seeded missions through the live node, scored next to the baselines, with mean and 95 % interval.
+
+`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run]` scores the bags
+OUT/seed<N>/bag; with `--run` it first records every missing one with `harness.demo --seed N
+--duration D` (node + simulator + recorder, so run it inside `./run.sh netns`: it speaks DDS).
+There is no offline replay yet (`probmap_replay`, issue 12 item 2): every mission goes through the
+live node, one after another, a couple of minutes each on a loaded two-core machine.
+
+Per mission, the scorecard (`harness.scorecard.score`) gives probmap's Map_T, the uniform prior
+and the decay map at a fixed setting (`--decay-hit`, `--decay-tau`), all on the same frames
+against the same truth; the decay map is also swept (`harness.sweep.decay_sweep`, `--tau`,
+`--hit`) and scored at the setting of least Brier on the *other* missions (leave one out, so the
+tuned baseline is scored out of sample); with the association's P(error) ECE and error rate
+(issue 12's error, `harness.metrics`), identity switches, MOTA and GOSPA.
+
+Over the missions, each column's mean and its 95 % Student-t interval (mean +- t s / sqrt(n),
+the missions taken as independent draws), and the same of the paired difference probmap minus
+each baseline, mission by mission (a difference's interval excluding 0 says which map wins).
+Writes OUT/missions.csv (a row per mission), OUT/evaluation.json, OUT/reliability.png (cells
+pooled over every mission and frame) and OUT/p_error_calibration.png (decisions pooled), and
+prints the table as markdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .bag import Run, load_run
+from .decay_map import DEFAULT_HIT, DEFAULT_TAU_S
+from .metrics import association_outcomes, p_error_calibration, write_calibration_png, write_reliability_png
+from .scorecard import Baselines, fmt, score
+from .sweep import HITS, TAUS, decay_sweep
+
+MAP_KEYS = ("brier", "brier_near", "log", "log_near")
+SERIES = ("probmap", "uniform", "decay", "decay_loo")
+"""Map series of the table: `decay` at the fixed setting, `decay_loo` tuned on the other missions."""
+OTHER_KEYS = ("decisions", "error_rate", "mean_p_error", "ece", "identity_switches", "mota", "gospa")
+T_975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160)
+T_975 += (2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056)
+T_975 += (2.052, 2.048, 2.045, 2.042)
+"""Student-t 97.5 % quantiles for 1 to 30 degrees of freedom (1.96 beyond)."""
+
+
+def interval(values) -> dict:
+    """Mean and 95 % Student-t interval of `values` (None ignored); no interval below two."""
+    v = np.array([x for x in values if x is not None], dtype=float)
+    if len(v) == 0:
+        return {"n": 0, "mean": None, "lo": None, "hi": None}
+    mean = float(v.mean())
+    if len(v) < 2:
+        return {"n": 1, "mean": mean, "lo": None, "hi": None}
+    t = T_975[len(v) - 2] if len(v) - 1 <= len(T_975) else 1.96
+    half = t * float(v.std(ddof=1)) / math.sqrt(len(v))
+    return {"n": int(len(v)), "mean": mean, "lo": mean - half, "hi": mean + half}
+
+
+def parse_seeds(text: str) -> list[int]:
+    """`1-10` or `1,4,7` or `1-3,9` as a list of seeds."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.partition("-")
+        seeds.extend(range(int(lo), int(hi) + 1) if sep else [int(lo)])
+    return seeds
+
+
+def record_missions(out: Path, seeds: list[int], duration: float) -> None:
+    """Runs `harness.demo` for every seed whose bag is missing (inside ./run.sh netns)."""
+    for seed in seeds:
+        target = out / f"seed{seed}"
+        if (target / "bag").exists():
+            continue
+        cmd = [sys.executable, "-m", "harness.demo", "--out", str(target), "--seed", str(seed)]
+        cmd += ["--duration", str(duration)]
+        print(f"[evaluate] recording seed {seed}: {' '.join(cmd)}", file=sys.stderr)
+        with open(out / f"seed{seed}.log", "w") as log:
+            if subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT) != 0:
+                raise RuntimeError(f"The mission of seed {seed} failed: see {out / f'seed{seed}.log'}")
+
+
+def leave_one_out(sweep: dict, n: int) -> list[dict]:
+    """Per run i, the sweep's setting of least mean Brier over the other runs, and run i's scores
+    there (`hit`, `tau_s` and MAP_KEYS)."""
+    out = []
+    for i in range(n):
+
+        def others(row):
+            v = [x for j, x in enumerate(row["per_run"]["brier"]) if j != i and x is not None]
+            return float(np.mean(v)) if v else math.inf
+
+        best = min(sweep["rows"], key=others)
+        out.append({"hit": best["hit"], "tau_s": best["tau_s"], **{k: best["per_run"][k][i] for k in MAP_KEYS}})
+    return out
+
+
+def mission_row(seed: int, card: dict, loo: dict) -> dict:
+    """One mission's flat row of the table (module doc)."""
+    series = card["maps"]["series"]
+    row: dict = {"seed": seed, "frames": card["maps"]["frames"], "scans": card["counts"]["scans"]}
+    for name in ("probmap", "uniform", "decay"):
+        for k in MAP_KEYS:
+            row[f"{name}_{k}"] = series[name][k]
+    for k in MAP_KEYS:
+        row[f"decay_loo_{k}"] = loo[k]
+    row["decay_loo_hit"], row["decay_loo_tau_s"] = loo["hit"], loo["tau_s"]
+    cal = card["p_error_calibration"]
+    bins = [b for b in cal["bins"] if b["count"]]
+    errors = sum(b["errors"] for b in bins)
+    row["decisions"] = cal["decisions"]
+    row["error_rate"] = errors / cal["decisions"] if cal["decisions"] else None
+    row["mean_p_error"] = (
+        sum(b["mean_p_error"] * b["count"] for b in bins) / cal["decisions"] if cal["decisions"] else None
+    )
+    row["ece"] = cal["ece"]
+    row["identity_switches"] = card["clear_mot"]["all"]["identity_switches"]
+    row["mota"] = card["clear_mot"]["all"]["mota"]
+    row["gospa"] = card["gospa"]["mean"]
+    return row
+
+
+def pooled_reliability(cards: list[dict], name: str) -> dict:
+    """The reliability bins of series `name` summed over the cards (cells pooled)."""
+    bins = None
+    for card in cards:
+        rel = card["maps"]["series"][name]["reliability"]["bins"]
+        if bins is None:
+            bins = [{"lo": b["lo"], "hi": b["hi"], "count": 0, "sum": 0.0, "occupied": 0} for b in rel]
+        for acc, b in zip(bins, rel):
+            acc["count"] += b["count"]
+            acc["occupied"] += b["occupied"]
+            acc["sum"] += (b["mean_predicted"] or 0.0) * b["count"]
+    out = []
+    for b in bins or []:
+        n = b["count"]
+        out.append(
+            {
+                "lo": b["lo"],
+                "hi": b["hi"],
+                "count": n,
+                "mean_predicted": b["sum"] / n if n else None,
+                "occupied": b["occupied"],
+                "observed": b["occupied"] / n if n else None,
+            }
+        )
+    return {"bins": out}
+
+
+def evaluate(runs: list[tuple[int, Run]], hit: float, tau: float, taus=TAUS, hits=HITS) -> dict:
+    """Rows, summaries, the sweep's in-sample best and the pooled diagrams (module doc)."""
+    sweep = decay_sweep([r for _, r in runs], taus, hits)
+    loo = leave_one_out(sweep, len(runs))
+    cards, rows, pairs = [], [], []
+    for (seed, run), tuned in zip(runs, loo):
+        card = score(run, Baselines(decay_tau=tau, decay_hit=hit))
+        cards.append(card)
+        rows.append(mission_row(seed, card, tuned))
+        decisions = sorted(run.decisions, key=lambda d: (d.stamp, d.index))
+        pairs.extend(association_outcomes(decisions).calibration)
+    summary = {}
+    for name in SERIES:
+        for k in MAP_KEYS:
+            summary[f"{name}_{k}"] = interval(r[f"{name}_{k}"] for r in rows)
+            if name != "probmap":
+                diffs = [
+                    None if r[f"probmap_{k}"] is None or r[f"{name}_{k}"] is None else r[f"probmap_{k}"] - r[f"{name}_{k}"]
+                    for r in rows
+                ]
+                summary[f"probmap_minus_{name}_{k}"] = interval(diffs)
+    for k in OTHER_KEYS:
+        summary[k] = interval(r[k] for r in rows)
+    best = sweep["best"]
+    return {
+        "missions": len(rows),
+        "seeds": [s for s, _ in runs],
+        "decay_fixed": {"hit": hit, "tau_s": tau},
+        "decay_in_sample_best": best,
+        "rows": rows,
+        "summary": summary,
+        "reliability": {name: pooled_reliability(cards, name) for name in ("probmap", "uniform", "decay")},
+        "p_error_calibration": p_error_calibration(pairs),
+    }
+
+
+def _cell(s: dict, digits: int = 4) -> str:
+    if s["mean"] is None:
+        return "-"
+    if s["lo"] is None:
+        return fmt(s["mean"])
+    return f"{s['mean']:.{digits}g} [{s['lo']:.{digits}g}, {s['hi']:.{digits}g}]"
+
+
+def format_evaluation(ev: dict) -> str:
+    """The summary as markdown tables: maps, differences, association and tracking."""
+    s = ev["summary"]
+    fixed = ev["decay_fixed"]
+    labels = {
+        "probmap": "probmap Map_T",
+        "uniform": "uniform prior",
+        "decay": f"decay, hit {fixed['hit']:g}, tau {fixed['tau_s']:g} s",
+        "decay_loo": "decay, tuned on the other missions",
+    }
+    lines = [
+        f"{ev['missions']} missions (seeds {', '.join(map(str, ev['seeds']))}); mean [95 % interval]",
+        "",
+        "| map | Brier | Brier within 15 m | log | log within 15 m |",
+        "|---|---|---|---|---|",
+    ]
+    for name in SERIES:
+        lines.append(f"| {labels[name]} | " + " | ".join(_cell(s[f"{name}_{k}"]) for k in MAP_KEYS) + " |")
+    lines += ["", "| probmap minus | Brier | Brier within 15 m | log | log within 15 m |", "|---|---|---|---|---|"]
+    for name in SERIES[1:]:
+        lines.append(
+            f"| {labels[name]} | " + " | ".join(_cell(s[f"probmap_minus_{name}_{k}"], 3) for k in MAP_KEYS) + " |"
+        )
+    lines += ["", "| " + " | ".join(OTHER_KEYS) + " |", "|" + "---|" * len(OTHER_KEYS)]
+    lines.append("| " + " | ".join(_cell(s[k]) for k in OTHER_KEYS) + " |")
+    best = ev["decay_in_sample_best"]
+    tuned = sorted({(r["decay_loo_hit"], r["decay_loo_tau_s"]) for r in ev["rows"]})
+    lines += [
+        "",
+        f"decay in-sample best over all missions: hit {best['hit']:g}, tau {best['tau_s']:g} s; "
+        f"leave-one-out settings (hit, tau): {', '.join(f'({h:g}, {t:g})' for h, t in tuned)}",
+    ]
+    cal = ev["p_error_calibration"]
+    cells = [
+        f"[{b['lo']:g}, {b['hi']:g}): {b['errors']}/{b['count']} seen vs {b['mean_p_error']:.3f} published"
+        for b in cal["bins"]
+        if b["count"]
+    ]
+    lines.append(f"P(error) pooled over {cal['decisions']} decisions, ECE {fmt(cal['ece'])}: " + "; ".join(cells))
+    return "\n".join(lines)
+
+
+def write_outputs(ev: dict, out: Path, pictures: bool = True) -> list[Path]:
+    """missions.csv, evaluation.json and, with `pictures`, reliability.png and
+    p_error_calibration.png into `out`."""
+    paths = [out / "missions.csv", out / "evaluation.json"]
+    with open(paths[0], "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(ev["rows"][0]))
+        writer.writeheader()
+        writer.writerows(ev["rows"])
+    paths[1].write_text(json.dumps(ev, indent=2, allow_nan=False) + "\n")
+    if not pictures:
+        return paths
+    title = f"reliability, {ev['missions']} missions pooled"
+    paths.append(write_reliability_png(ev["reliability"], out / "reliability.png", title))
+    paths.append(write_calibration_png(ev["p_error_calibration"], out / "p_error_calibration.png"))
+    return paths
+
+
+def main(argv=None) -> int:
+    """`python -m harness.evaluate OUT --seeds 1-10 [--run] [options]` (module doc)."""
+    parser = argparse.ArgumentParser(prog="python -m harness.evaluate", description=__doc__.split("\n")[0])
+    parser.add_argument("out", type=Path, help="directory of the missions (OUT/seed<N>/bag)")
+    parser.add_argument("--seeds", default="1-10", help="seeds, e.g. 1-10 or 1,3,5 (%(default)s)")
+    parser.add_argument("--run", action="store_true", help="record missing missions first (inside netns)")
+    parser.add_argument("--duration", type=float, default=120.0, help="mission length, sim s (%(default)s)")
+    parser.add_argument("--decay-hit", type=float, default=DEFAULT_HIT, help="fixed decay hit (%(default)s)")
+    parser.add_argument("--decay-tau", type=float, default=DEFAULT_TAU_S, help="fixed decay tau, s (%(default)s)")
+    parser.add_argument("--tau", type=float, nargs="+", default=list(TAUS), help="taus swept (%(default)s)")
+    parser.add_argument("--hit", type=float, nargs="+", default=list(HITS), help="hits swept (%(default)s)")
+    args = parser.parse_args(argv)
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError:
+        parser.error(f"--seeds wants e.g. 1-10 or 1,3,5, got {args.seeds!r}")
+    if any(t <= 0 for t in args.tau + [args.decay_tau]):
+        parser.error("every tau must be positive")
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.run:
+        try:
+            record_missions(args.out, seeds, args.duration)
+        except RuntimeError as err:
+            print(f"[evaluate] {err}", file=sys.stderr)
+            return 1
+    missing = [s for s in seeds if not (args.out / f"seed{s}" / "bag").exists()]
+    if missing:
+        print(f"[evaluate] No bag for seeds {missing} under {args.out} (record them with --run)", file=sys.stderr)
+        return 2
+    runs = [(s, load_run(args.out / f"seed{s}" / "bag")) for s in seeds]
+    ev = evaluate(runs, args.decay_hit, args.decay_tau, args.tau, args.hit)
+    print(format_evaluation(ev))
+    for path in write_outputs(ev, args.out):
+        print(f"written {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
