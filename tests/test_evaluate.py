@@ -60,7 +60,8 @@ def test_evaluation_of_two_identical_missions(tmp_path):
     assert pooled["decisions"] == 6 and pooled["ece"] == pytest.approx(card["p_error_calibration"]["ece"])
     rel = ev["reliability"]["probmap"]["bins"]
     assert sum(b["count"] for b in rel) == 600 and rel[-1]["occupied"] == 8
-    assert "| probmap Map_T |" in format_evaluation(ev)
+    assert [(r["hit"], r["tau_s"]) for r in ev["decay_sweep"]] == [(1.0, 0.5), (1.0, 1.0)]
+    assert "| probmap Map_T |" in format_evaluation(ev) and "| 1 | 0.5 |" in format_evaluation(ev)
     names = {p.name for p in write_outputs(ev, tmp_path, pictures=False)}  # the PNGs: test_metrics
     assert names == {"missions.csv", "evaluation.json"}
     assert json.loads((tmp_path / "evaluation.json").read_text())["missions"] == 2

@@ -18,7 +18,7 @@ the missions taken as independent draws), and the same of the paired difference 
 each baseline, mission by mission (a difference's interval excluding 0 says which map wins).
 Writes OUT/missions.csv (a row per mission), OUT/evaluation.json, OUT/reliability.png (cells
 pooled over every mission and frame) and OUT/p_error_calibration.png (decisions pooled), and
-prints the table as markdown.
+prints the tables as markdown (the decay sweep's means over all missions among them).
 """
 
 from __future__ import annotations
@@ -181,6 +181,7 @@ def evaluate(runs: list[tuple[int, Run]], hit: float, tau: float, taus=TAUS, hit
         "seeds": [s for s, _ in runs],
         "decay_fixed": {"hit": hit, "tau_s": tau},
         "decay_in_sample_best": best,
+        "decay_sweep": [{k: r[k] for k in ("hit", "tau_s", *MAP_KEYS)} for r in sweep["rows"]],
         "rows": rows,
         "summary": summary,
         "reliability": {name: pooled_reliability(cards, name) for name in ("probmap", "uniform", "decay")},
@@ -228,6 +229,9 @@ def format_evaluation(ev: dict) -> str:
         f"decay in-sample best over all missions: hit {best['hit']:g}, tau {best['tau_s']:g} s; "
         f"leave-one-out settings (hit, tau): {', '.join(f'({h:g}, {t:g})' for h, t in tuned)}",
     ]
+    lines += ["", "| decay hit | tau (s) | Brier | Brier within 15 m | log | log within 15 m |", "|---|---|---|---|---|---|"]
+    for r in ev["decay_sweep"]:
+        lines.append(f"| {r['hit']:g} | {r['tau_s']:g} | " + " | ".join(fmt(r[k]) for k in MAP_KEYS) + " |")
     cal = ev["p_error_calibration"]
     cells = [
         f"[{b['lo']:g}, {b['hi']:g}): {b['errors']}/{b['count']} seen vs {b['mean_p_error']:.3f} published"
