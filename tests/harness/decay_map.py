@@ -4,8 +4,8 @@ Per cell c a value v(c) in [0, 1], starting at the prior p0 (by default the unif
 value, 1 - (1 - cell_area/|R|)^l, what probmap's Map_T is with nothing seen). At a scan at
 time t (its stamp), after decaying to t:
 - mark: the cell holding each detection's (x, y) (inside the field) is set to `hit` (a
-  costmap's lethal obstacle is 1; the default DEFAULT_HIT is the value the sweep on the demo
-  run found best, since the true centre lies in the detection's cell only part of the time);
+  costmap's lethal obstacle is 1; the default DEFAULT_HIT is the sweep's best, since the true
+  centre lies in the detection's cell only part of the time);
 - clear: every other cell whose centre lies inside the sensor cone at the vehicle pose (the
   closed sector of radius `sensor.range`, full aperture `sensor.angle`, as `roboflag.in_cone`)
   is set to `free` (0, a costmap's free space): seen empty;
@@ -42,9 +42,9 @@ from .metrics import uniform_prior
 from .roboflag import in_cone, wrap_pi
 
 DEFAULT_TAU_S = 0.25
-"""decay.tau's default (s): the best of the sweep on the demo run (docs/EVALUATION.md)."""
+"""decay.tau's default (s): the setting of least mean Brier in docs/EVALUATION.md's sweep."""
 DEFAULT_HIT = 0.4
-"""decay.hit's default: the best of the sweep on the demo run; 1 is a costmap's lethal mark."""
+"""decay.hit's default: the same sweep's best; 1 is a costmap's lethal mark."""
 POSE_HOLD_S = 0.5
 """How long past its stamp the newest pose stands for the vehicle (probmap_node's hold)."""
 
