@@ -4,5 +4,7 @@ pub mod clock;
 pub mod convert;
 pub mod msg;
 pub mod node;
+pub mod odometry;
 pub mod params;
 pub mod pose_history;
+pub mod tf;
