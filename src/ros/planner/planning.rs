@@ -107,7 +107,7 @@ impl PlannerState {
         if let Err(e) = convert::pose2_of(&msg.pose) {
             return Outcome::Refused(format!("Goal refused: {e}"));
         }
-        self.goal = Some(msg.pose.clone());
+        self.goal = Some(msg.pose);
         match self.series.take() {
             Some((base, series)) => {
                 let outcome = self.plan(base, &series);
@@ -148,7 +148,7 @@ impl PlannerState {
 
     /// The plan from the newest pose to the goal over `series` (times in s after `base`).
     fn plan(&mut self, base: Nanos, series: &MapSeries) -> Outcome {
-        let Some(goal) = self.goal.clone() else {
+        let Some(goal) = self.goal else {
             return Outcome::Waiting;
         };
         let Some(start) = self.pose else {
@@ -196,12 +196,12 @@ pub fn path_of(plan: &planner::Plan, base: Nanos, frame: &str, goal: &Quaternion
                     heading = Quaternion::from_yaw(dy.atan2(dx));
                 }
             } else {
-                heading = goal.clone();
+                heading = *goal;
             }
             let mut pose = Pose::default();
             pose.position.x = w.x;
             pose.position.y = w.y;
-            pose.orientation = heading.clone();
+            pose.orientation = heading;
             PoseStamped {
                 header: header(base + nanos_from_secs(w.t)),
                 pose,
