@@ -6,7 +6,7 @@
 //! arrives (on the newest maps planned on). Every input is checked first; a refusal or a plan
 //! that cannot be made is an [`Outcome::Refused`] the loop logs, never a panic.
 
-use crate::planner::{self, MapSeries, Point, Workspace};
+use crate::planner::{self, Endpoint, MapSeries, Point, Workspace};
 use crate::ros::clock::{nanos_from_secs, Nanos};
 use crate::ros::convert;
 use crate::ros::msg::{Header, OccupancyGrid, Path, Pose, PoseStamped, Quaternion, Time};
@@ -104,8 +104,15 @@ impl PlannerState {
         if let Err(e) = self.check_frame("Goal", &msg.header) {
             return e;
         }
-        if let Err(e) = convert::pose2_of(&msg.pose) {
-            return Outcome::Refused(format!("Goal refused: {e}"));
+        let p = match convert::pose2_of(&msg.pose) {
+            Ok(p) => Point::new(p.x, p.y),
+            Err(e) => return Outcome::Refused(format!("Goal refused: {e}")),
+        };
+        // A goal outside the newest maps' field is refused and the goal before it stays.
+        if let Some((_, series)) = &self.series {
+            if let Err(e) = series.endpoint_cell(Endpoint::Goal, p) {
+                return Outcome::Refused(format!("Goal refused: {e}"));
+            }
         }
         self.goal = Some(msg.pose);
         match self.series.take() {
@@ -296,6 +303,19 @@ mod tests {
             s.on_goal(&pose(3.5, 0.5, "map")),
             Outcome::Plan(_)
         ));
+    }
+
+    #[test]
+    fn a_goal_outside_the_field_keeps_the_goal_before_it() {
+        let mut s = state();
+        assert_eq!(s.on_pose(&pose(0.5, 0.5, "map")), Outcome::Waiting);
+        assert_eq!(s.on_map(0, &grid(T, 0), 0), Outcome::Waiting);
+        assert!(matches!(
+            s.on_goal(&pose(3.5, 0.5, "map")),
+            Outcome::Plan(_)
+        ));
+        refused(s.on_goal(&pose(50.0, 0.5, "map")), "outside the field");
+        assert!(matches!(s.on_map(0, &grid(T + 1, 0), 0), Outcome::Plan(_)));
     }
 
     #[test]
