@@ -120,6 +120,10 @@ def test_the_plan_goes_around_a_certain_wall_and_bad_input_is_survived(planner, 
     rig.goal_pub.publish(pose_msg(18.5, 1.5))
     rig.logged("no map has arrived")
     rig.no_plan_after(0, "a goal before any map")
+    # The first pose can go before the planner's reader has matched the publisher (discovery
+    # is one-sided for a moment); the goal has demonstrably arrived by now, so send it again.
+    rig.pose_pub.publish(pose_msg(1.5, 1.5))
+    time.sleep(0.3)
 
     # An empty map: straight to the goal.
     rig.map_pub.publish(grid(100.0))
