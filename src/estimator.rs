@@ -105,7 +105,7 @@ use crate::association::{
 use crate::belief::Belief;
 use crate::error::{ConfigError, ScanError};
 use crate::grid::{Grid, Level, Pose2, Window};
-use crate::map::{self, Footprint, MapScratch, Occupancies};
+use crate::map::{self, Footprint, Occupancies};
 use crate::motion::{self, MotionModel, MotionParams};
 use crate::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -485,10 +485,10 @@ struct CoarseLevel {
     motion: Arc<dyn MotionModel>,
 }
 
-/// [`MapScratch`], reused by the map calls; a clone starts empty. Never waited on: a call that
-/// finds it taken uses fresh buffers.
+/// [`map::Workspace`], reused by the map calls; a clone starts empty. Never waited on: a call
+/// that finds it taken uses fresh buffers.
 #[derive(Debug, Default)]
-struct MapBuffers(Mutex<MapScratch>);
+struct MapBuffers(Mutex<map::Workspace>);
 
 impl Clone for MapBuffers {
     fn clone(&self) -> Self {
@@ -498,10 +498,10 @@ impl Clone for MapBuffers {
 
 impl MapBuffers {
     /// Runs `f` with the kept buffers, or with fresh ones while another call holds them.
-    fn with<R>(&self, f: impl FnOnce(&mut MapScratch) -> R) -> R {
+    fn with<R>(&self, f: impl FnOnce(&mut map::Workspace) -> R) -> R {
         match self.0.try_lock() {
             Ok(mut kept) => f(&mut kept),
-            Err(_) => f(&mut MapScratch::new()),
+            Err(_) => f(&mut map::Workspace::new()),
         }
     }
 }

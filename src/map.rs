@@ -55,19 +55,22 @@ impl Footprint {
     }
 }
 
-/// P_i(c) of `belief` over the cells its footprint can reach, into `out`; returns that window.
-/// `coarse` and `marginal` are scratch. Values are not yet clamped to [0, 1] (a disc's sum can
-/// exceed 1 only by rounding); the callers clamp as they read. A coarse belief's cell mass is
-/// shared evenly by the field cells in it (the piecewise-constant density it stands for), and
-/// the footprint is then applied on the field's cells as for any belief.
+/// P_i(c) of `belief` over the cells its footprint can reach, into `buffers.local`; returns
+/// that window. Values are not yet clamped to [0, 1] (a disc's sum can exceed 1 only by
+/// rounding); the callers clamp as they read. A coarse belief's cell mass is shared evenly by
+/// the field cells in it (the piecewise-constant density it stands for), and the footprint is
+/// then applied on the field's cells as for any belief.
 fn local_occupancy(
     grid: &Grid,
     belief: &Belief,
     footprint: Option<&Footprint>,
-    coarse: &mut Vec<f64>,
-    marginal: &mut Vec<f64>,
-    out: &mut Vec<f64>,
+    buffers: &mut Buffers,
 ) -> Window {
+    let Buffers {
+        coarse,
+        marginal,
+        local: out,
+    } = buffers;
     let level = belief.level();
     let own = belief.window();
     let w = own.refined(level);
@@ -114,27 +117,22 @@ fn local_occupancy(
 /// probability that the obstacle's disc covers c. Allocates; [`occupancy_with`] does not.
 pub fn occupancy(grid: &Grid, belief: &Belief, footprint: Option<&Footprint>) -> Vec<f64> {
     let mut field = Vec::new();
-    occupancy_with(grid, belief, footprint, &mut MapScratch::new(), &mut field);
+    occupancy_with(grid, belief, footprint, &mut Workspace::new(), &mut field);
     field
 }
 
-/// [`occupancy`] into `out` (resized to the field), with caller-owned buffers: the same values,
-/// and no allocation once `scratch` and `out` have grown.
+/// [`occupancy`] into `out` (resized to the field), with a caller-owned workspace: the same
+/// values, and no allocation once `work` and `out` have grown.
 pub fn occupancy_with(
     grid: &Grid,
     belief: &Belief,
     footprint: Option<&Footprint>,
-    scratch: &mut MapScratch,
+    work: &mut Workspace,
     out: &mut Vec<f64>,
 ) {
-    let MapScratch {
-        coarse,
-        marginal,
-        local,
-        ..
-    } = scratch;
-    let w = local_occupancy(grid, belief, footprint, coarse, marginal, local);
-    place_in_field(grid, w, local, out);
+    let buffers = work.serial();
+    let w = local_occupancy(grid, belief, footprint, buffers);
+    place_in_field(grid, w, &buffers.local, out);
 }
 
 /// The local occupancy `local` over window `w`, clamped to [0, 1], laid over the whole field in
@@ -180,8 +178,8 @@ pub fn undetected_occupancy(grid: &Grid, footprint: Option<&Footprint>) -> Vec<f
 
 /// P_i(c) of every obstacle id 1..=l over the field, `[iy][ix]`, as
 /// [`crate::Estimator::fused_map_and_occupancy`] leaves them: each detected obstacle's own
-/// field, and one P_u(c) shared by the undetected ones instead of a copy each (at 400 x 400
-/// cells with 32 obstacles undetected the copies were 41 MB a call).
+/// field, and one P_u(c) shared by the undetected ones instead of a copy each (a copy per
+/// undetected id would cost as many fields a call).
 #[derive(Debug, Clone, Default)]
 pub struct Occupancies {
     /// The detected obstacles' fields, in the order of the estimator's tracks (the order the
@@ -238,23 +236,58 @@ impl Occupancies {
     }
 }
 
-/// Reusable buffers for [`fused_map_with`], [`fused_map_and_occupancy`] and [`occupancy_with`],
-/// so that the map of every tick allocates nothing once they have grown to the largest window
-/// (with a footprint they also cache the undetected obstacles' share, which depends only on the
-/// grid, the footprint and their number).
+/// The map's workspace, owned by the caller of [`fused_map_with`], [`fused_map_and_occupancy`]
+/// and [`occupancy_with`] and passed in, so that the map of every tick allocates nothing once
+/// it has grown.
+///
+/// It holds the buffers one belief's P_i(c) is computed in (its (x, y) marginal, a coarse
+/// belief's coarse marginal, the local occupancy), one set per worker of the pass split across
+/// the cores (the serial pass uses the first), each grown to the largest window it has seen;
+/// the split pass's window of each belief; and, with a footprint, the undetected obstacles'
+/// prod (1 - P_u(c)), which depends only on the grid, the footprint and their number and costs
+/// a pass over the footprint of every cell to build. Its contents never change a result: a
+/// fresh workspace gives the same values to the bit.
 #[derive(Debug, Clone, Default)]
-pub struct MapScratch {
-    coarse: Vec<f64>,
-    marginal: Vec<f64>,
-    local: Vec<f64>,
+pub struct Workspace {
+    /// One set per worker; the serial pass uses the first.
+    workers: Vec<Buffers>,
+    /// The split pass's window of each belief's local occupancy, in the beliefs' order.
+    windows: Vec<Window>,
     /// (grid, footprint, undetected count) and prod over them of (1 - P_u(c)), per cell.
     undetected: Option<(Grid, Footprint, usize, Vec<f64>)>,
 }
 
-impl MapScratch {
-    /// Empty buffers; they grow on first use.
+/// The buffers one belief's P_i(c) is computed in.
+#[derive(Debug, Clone, Default)]
+struct Buffers {
+    /// A coarse belief's (x, y) marginal on its own cells.
+    coarse: Vec<f64>,
+    /// The (x, y) marginal on the field's cells, with a footprint.
+    marginal: Vec<f64>,
+    /// P_i(c) over the window the belief's footprint can reach.
+    local: Vec<f64>,
+}
+
+impl Workspace {
+    /// Empty; it grows on first use.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The serial pass's buffers: the first worker's.
+    fn serial(&mut self) -> &mut Buffers {
+        &mut Buffers::first(&mut self.workers, 1)[0]
+    }
+}
+
+impl Buffers {
+    /// The first `n` sets of `sets`, grown to `n` when it holds fewer (it keeps more when an
+    /// earlier call had more workers).
+    fn first(sets: &mut Vec<Buffers>, n: usize) -> &mut [Buffers] {
+        if sets.len() < n {
+            sets.resize_with(n, Buffers::default);
+        }
+        &mut sets[..n]
     }
 }
 
@@ -263,7 +296,7 @@ impl MapScratch {
 ///
 /// Each belief touches only the cells of its window (grown by the footprint's reach); the field
 /// is passed over once for the undetected obstacles and once at the end. Values lie in [0, 1].
-/// Allocates its scratch on every call; [`fused_map_with`] takes it from the caller.
+/// Allocates its workspace on every call; [`fused_map_with`] takes it from the caller.
 pub fn fused_map<'a>(
     grid: &Grid,
     beliefs: impl IntoIterator<Item = &'a Belief>,
@@ -271,19 +304,19 @@ pub fn fused_map<'a>(
     footprint: Option<&Footprint>,
     out: &mut Vec<f64>,
 ) {
-    let mut scratch = MapScratch::new();
-    fused_map_with(grid, beliefs, undetected, footprint, &mut scratch, out);
+    let mut work = Workspace::new();
+    fused_map_with(grid, beliefs, undetected, footprint, &mut work, out);
 }
 
-/// [`fused_map`] with caller-owned buffers: the same values to the bit, and no allocation once
-/// `scratch` and `out` have grown (the first call with a footprint also fills the undetected
+/// [`fused_map`] with a caller-owned workspace: the same values to the bit, and no allocation
+/// once `work` and `out` have grown (the first call with a footprint also fills the undetected
 /// obstacles' cache, again whenever the grid, the footprint or the undetected count changes).
 pub fn fused_map_with<'a>(
     grid: &Grid,
     beliefs: impl IntoIterator<Item = &'a Belief>,
     undetected: usize,
     footprint: Option<&Footprint>,
-    scratch: &mut MapScratch,
+    work: &mut Workspace,
     out: &mut Vec<f64>,
 ) {
     fuse(
@@ -291,7 +324,7 @@ pub fn fused_map_with<'a>(
         beliefs,
         undetected,
         footprint,
-        scratch,
+        work,
         out,
         |_, _, _| {},
     );
@@ -302,23 +335,33 @@ pub fn fused_map_with<'a>(
 /// [`occupancy_with`] to the bit). A node that publishes Map_T and every obstacle's occupancy
 /// reads each belief once instead of twice.
 ///
-/// With `parallel` the beliefs' occupancies are computed across the cores (each worker with
-/// buffers of its own), then the field's rows are split across them for the product, each row
-/// folding the beliefs in their order: the same values to the bit.
+/// With `parallel` the beliefs are split into as many runs as the pool has threads, each run's
+/// occupancies computed by one worker in buffers of its own, then the field's rows are split
+/// across the cores for the product, each row folding the beliefs in their order: the same
+/// values to the bit, and no allocation either once the workspace has grown.
 #[allow(clippy::too_many_arguments)]
-pub fn fused_map_and_occupancy<'a>(
+pub fn fused_map_and_occupancy<'a, I>(
     grid: &Grid,
-    beliefs: impl IntoIterator<Item = &'a Belief>,
+    beliefs: I,
     undetected: usize,
     footprint: Option<&Footprint>,
-    scratch: &mut MapScratch,
+    work: &mut Workspace,
     out: &mut Vec<f64>,
     occupancy: &mut Vec<Vec<f64>>,
     parallel: bool,
-) {
+) where
+    I: IntoIterator<Item = &'a Belief>,
+    I::IntoIter: Clone + Sync,
+{
     if parallel {
         return fused_map_and_occupancy_split(
-            grid, beliefs, undetected, footprint, scratch, out, occupancy,
+            grid,
+            beliefs.into_iter(),
+            undetected,
+            footprint,
+            work,
+            out,
+            occupancy,
         );
     }
     let mut count = 0;
@@ -327,7 +370,7 @@ pub fn fused_map_and_occupancy<'a>(
         beliefs,
         undetected,
         footprint,
-        scratch,
+        work,
         out,
         |i, w, local| {
             if occupancy.len() <= i {
@@ -343,28 +386,40 @@ pub fn fused_map_and_occupancy<'a>(
 /// [`fused_map_and_occupancy`] across the cores.
 fn fused_map_and_occupancy_split<'a>(
     grid: &Grid,
-    beliefs: impl IntoIterator<Item = &'a Belief>,
+    beliefs: impl Iterator<Item = &'a Belief> + Clone + Sync,
     undetected: usize,
     footprint: Option<&Footprint>,
-    scratch: &mut MapScratch,
+    work: &mut Workspace,
     out: &mut Vec<f64>,
     occupancy: &mut Vec<Vec<f64>>,
 ) {
-    let beliefs: Vec<&Belief> = beliefs.into_iter().collect();
-    occupancy.resize_with(beliefs.len(), Vec::new);
-    let windows: Vec<Window> = beliefs
-        .par_iter()
-        .zip(occupancy.par_iter_mut())
-        .map_init(
-            || (Vec::new(), Vec::new(), Vec::new()),
-            |(coarse, marginal, local), (belief, field)| {
-                let w = local_occupancy(grid, belief, footprint, coarse, marginal, local);
-                place_in_field(grid, w, local, field);
-                w
-            },
-        )
-        .collect();
-    undetected_product(grid, undetected, footprint, scratch, out);
+    undetected_product(grid, undetected, footprint, work, out);
+    let n = beliefs.clone().count();
+    occupancy.resize_with(n, Vec::new);
+    let unset = Window {
+        x0: 0,
+        y0: 0,
+        nx: 0,
+        ny: 0,
+    };
+    work.windows.clear();
+    work.windows.resize(n, unset);
+    // Runs of consecutive beliefs, one per worker, each with the worker's own buffers.
+    let workers = rayon::current_num_threads().clamp(1, n.max(1));
+    let run = n.div_ceil(workers).max(1);
+    occupancy
+        .par_chunks_mut(run)
+        .zip(work.windows.par_chunks_mut(run))
+        .zip(Buffers::first(&mut work.workers, workers).par_iter_mut())
+        .enumerate()
+        .for_each(|(r, ((fields, windows), buffers))| {
+            let mine = beliefs.clone().skip(r * run);
+            for ((belief, field), w) in mine.zip(fields).zip(windows) {
+                *w = local_occupancy(grid, belief, footprint, buffers);
+                place_in_field(grid, *w, &buffers.local, field);
+            }
+        });
+    let windows = &work.windows;
     // Rows in bands of a few, so a band is worth a hand-off; within a row the beliefs are
     // folded in order, as the serial pass folds them, from their clamped fields (clamping
     // twice changes nothing).
@@ -394,20 +449,16 @@ fn fuse<'a>(
     beliefs: impl IntoIterator<Item = &'a Belief>,
     undetected: usize,
     footprint: Option<&Footprint>,
-    scratch: &mut MapScratch,
+    work: &mut Workspace,
     out: &mut Vec<f64>,
     mut each: impl FnMut(usize, Window, &[f64]),
 ) {
     // `out` holds the product of (1 - P_i) until the last line.
-    undetected_product(grid, undetected, footprint, scratch, out);
-    let MapScratch {
-        coarse,
-        marginal,
-        local,
-        ..
-    } = scratch;
+    undetected_product(grid, undetected, footprint, work, out);
+    let buffers = work.serial();
     for (i, belief) in beliefs.into_iter().enumerate() {
-        let w = local_occupancy(grid, belief, footprint, coarse, marginal, local);
+        let w = local_occupancy(grid, belief, footprint, buffers);
+        let local = &buffers.local;
         each(i, w, local);
         for iy in w.y0..w.y1() {
             let row = &local[(iy - w.y0) * w.nx..(iy - w.y0 + 1) * w.nx];
@@ -421,12 +472,12 @@ fn fuse<'a>(
 }
 
 /// prod over the `undetected` obstacles of (1 - P_u(c)) into `out` (resized to the field), from
-/// the cache in `scratch` with a footprint.
+/// the cache in `work` with a footprint.
 fn undetected_product(
     grid: &Grid,
     undetected: usize,
     footprint: Option<&Footprint>,
-    scratch: &mut MapScratch,
+    work: &mut Workspace,
     out: &mut Vec<f64>,
 ) {
     let n = grid.cells_xy();
@@ -438,16 +489,16 @@ fn undetected_product(
             out.resize(n, q);
         }
         (u, Some(fp)) => {
-            let fresh = !matches!(&scratch.undetected,
+            let fresh = !matches!(&work.undetected,
                 Some((g, f, count, _)) if g == grid && f == fp && *count == u);
             if fresh {
                 let q = undetected_occupancy(grid, footprint)
                     .into_iter()
                     .map(|p| (1.0 - p).powf(u as f64))
                     .collect();
-                scratch.undetected = Some((grid.clone(), fp.clone(), u, q));
+                work.undetected = Some((grid.clone(), fp.clone(), u, q));
             }
-            let (_, _, _, q) = scratch.undetected.as_ref().expect("filled above");
+            let (_, _, _, q) = work.undetected.as_ref().expect("filled above");
             out.extend_from_slice(q);
         }
     }
@@ -472,7 +523,7 @@ mod tests {
     }
 
     #[test]
-    fn a_reused_scratch_gives_the_fresh_map_to_the_bit() {
+    fn a_reused_workspace_gives_the_fresh_map_to_the_bit() {
         let grid = Grid::paper();
         // Windows of different sizes, so the buffers grow and shrink between beliefs; a wide
         // one (more than a block of cells) and one against a corner.
@@ -480,7 +531,7 @@ mod tests {
         let b = [blob(&grid, 29.9, 19.9, 1.0)];
         let disc = Footprint::disc(&grid, 1.5);
         let small = Footprint::disc(&grid, 0.9);
-        let mut scratch = MapScratch::new();
+        let mut work = Workspace::new();
         let (mut reused, mut fresh) = (Vec::new(), Vec::new());
         for (beliefs, undetected, footprint) in [
             (&a[..], 6, None),
@@ -495,7 +546,7 @@ mod tests {
                 beliefs,
                 undetected,
                 footprint,
-                &mut scratch,
+                &mut work,
                 &mut reused,
             );
             fused_map(&grid, beliefs, undetected, footprint, &mut fresh);
@@ -525,7 +576,7 @@ mod tests {
             .collect();
         let disc = Footprint::disc(&grid, 1.5);
         for (undetected, footprint) in [(0, None), (3, None), (2, disc.as_ref())] {
-            let mut scratch = MapScratch::new();
+            let mut work = Workspace::new();
             let (mut serial, mut split) = (Vec::new(), Vec::new());
             let (mut serial_occ, mut split_occ) = (Vec::new(), vec![vec![0.5; 3]; 20]);
             let args = (&grid, &beliefs, undetected, footprint);
@@ -534,7 +585,7 @@ mod tests {
                 args.1,
                 args.2,
                 args.3,
-                &mut scratch,
+                &mut work,
                 &mut serial,
                 &mut serial_occ,
                 false,
@@ -544,7 +595,7 @@ mod tests {
                 args.1,
                 args.2,
                 args.3,
-                &mut scratch,
+                &mut work,
                 &mut split,
                 &mut split_occ,
                 true,

@@ -12,7 +12,8 @@
 //!   estimator adds of its own fails the test. Scans with 0, 1 and 3 detections along a
 //!   simulated mission, matched and forced, after a first pass that sizes the buffers;
 //! - the map pass with every obstacle's P_i(c) (`fused_map_and_occupancy`) allocates nothing
-//!   once its buffers have grown, whichever ids are detected.
+//!   once its buffers have grown, whichever ids are detected, serially and split across a pool
+//!   of two threads (once each worker's buffers have grown).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -263,9 +264,8 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         );
     }
     // The map pass with every obstacle's P_i(c), as the node asks for it, with ids that are
-    // not 1..n (2, 5 and 7 detected): nothing once its buffers have grown. (Serial, as at the
-    // paper's scale; the split across the cores, from a million cells of the detected
-    // obstacles' fields by default, allocates its per-worker buffers each call.)
+    // not 1..n (2, 5 and 7 detected): nothing once its buffers have grown. Serial first, as at
+    // the paper's scale.
     let some: Vec<Track> = steady
         .tracks()
         .iter()
@@ -277,4 +277,23 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     est.fused_map_and_occupancy(&mut map, &mut occupancy);
     let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut map, &mut occupancy));
     assert_eq!(n, 0, "fused_map_and_occupancy allocated");
+    // Split across the cores (by default from a million cells of the detected obstacles'
+    // fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing either,
+    // once the first call has sized every worker's buffers.
+    let mut split = est.clone();
+    split
+        .set_tuning(EstimatorTuning {
+            parallel_min_cells: 0,
+            ..EstimatorTuning::default()
+        })
+        .unwrap();
+    pool.install(|| split.fused_map_and_occupancy(&mut map, &mut occupancy));
+    for call in 0..3 {
+        let (n, ()) = pool
+            .install(|| allocations(|| split.fused_map_and_occupancy(&mut map, &mut occupancy)));
+        assert_eq!(
+            n, 0,
+            "call {call}: fused_map_and_occupancy split across the cores allocated"
+        );
+    }
 }
