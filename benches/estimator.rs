@@ -42,7 +42,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, SamplingMode};
-use probmap::map::Occupancies;
+use probmap::map::{self, Occupancies};
 use probmap::{Belief, Estimator};
 use scene::{Cores, Scale, Scene};
 
@@ -151,13 +151,13 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
         });
     }
 
-    let mut map = Vec::new();
+    let (mut work, mut map) = (map::Workspace::new(), Vec::new());
     group.bench_function("fuse", |b| {
         timed(
             b,
             &id("fuse"),
             || (),
-            |_| scene.estimator.fused_map(&mut map),
+            |_| scene.estimator.fused_map(&mut work, &mut map),
         )
     });
     let mut occupancy = Vec::new();
@@ -175,7 +175,7 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
             b,
             &id("fuse_and_occupancy"),
             || (),
-            |_| Scene::fuse_and_occupancy(&scene.estimator, &mut map, &mut occupancies),
+            |_| Scene::fuse_and_occupancy(&scene.estimator, &mut work, &mut map, &mut occupancies),
         )
     });
 
@@ -183,7 +183,7 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
     let mut msgs = scene::Messages::default();
     #[cfg(feature = "node")]
     {
-        scene.estimator.fused_map(&mut map);
+        scene.estimator.fused_map(&mut work, &mut map);
         Scene::occupancy_all(&scene.estimator, &mut occupancy);
         group.bench_function("encode_map", |b| {
             timed(b, &id("encode_map"), || (), |_| msgs.encode_map(grid, &map))
@@ -207,7 +207,7 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
                 || from.clone(),
                 |e| {
                     e.predict_to(next);
-                    e.fused_map(&mut map);
+                    e.fused_map(&mut work, &mut map);
                     #[cfg(feature = "node")]
                     msgs.encode_map(grid, &map);
                 },
@@ -229,7 +229,7 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
                     || from.clone(),
                     |e| {
                         e.predict_to(next);
-                        Scene::fuse_and_occupancy(e, &mut map, &mut occupancy);
+                        Scene::fuse_and_occupancy(e, &mut work, &mut map, &mut occupancy);
                         let fields: Vec<&[f64]> = occupancy.iter().collect();
                         msgs.encode_map(grid, &map) + msgs.encode_beliefs(grid, &fields)
                     },
@@ -258,7 +258,7 @@ fn bench_mission(group: &mut criterion::BenchmarkGroup<'_, criterion::measuremen
             .apply_scan(&scan)
             .expect("the mission's scans are fresh");
     }
-    let mut map = Vec::new();
+    let (mut work, mut map) = (probmap::map::Workspace::new(), Vec::new());
     group.bench_function("mission_step", |b| {
         timed(
             b,
@@ -266,7 +266,7 @@ fn bench_mission(group: &mut criterion::BenchmarkGroup<'_, criterion::measuremen
             || sim.step().scan,
             |scan| {
                 let decisions = estimator.apply_scan(scan).expect("a fresh scan");
-                estimator.fused_map(&mut map);
+                estimator.fused_map(&mut work, &mut map);
                 decisions.len()
             },
         )

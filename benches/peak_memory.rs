@@ -87,7 +87,7 @@ fn measure(scale: Scale) {
     let mut scan = scene.scan(10);
     // The scene's own estimator ticks (default tuning): no second copy.
     let Scene { mut estimator, .. } = scene;
-    let mut map = Vec::new();
+    let (mut work, mut map) = (probmap::map::Workspace::new(), Vec::new());
     let mut last = (0, 0);
     let mut phases = Vec::new();
     for tick in 1..=3 {
@@ -98,7 +98,7 @@ fn measure(scale: Scale) {
         scan.stamp = t;
         estimator.apply_scan(&scan).expect("a fresh scan");
         let scanned = allocations_since(&mut last);
-        estimator.fused_map(&mut map);
+        estimator.fused_map(&mut work, &mut map);
         let fuse = allocations_since(&mut last);
         if tick == 3 {
             phases = vec![("predict", predict), ("scan_10", scanned), ("fuse", fuse)];

@@ -95,7 +95,7 @@
 //! dropped after N scans however the vehicle moves. N = 1 is the paper: new obstacles are
 //! confirmed at once and the decision is [`DecisionKind::New`].
 
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;
 
@@ -469,8 +469,6 @@ pub struct Estimator {
     long_run: Option<Arc<Belief>>,
     /// Buffers reused from tick to tick, so that a tick allocates as little as it can.
     work: Work,
-    /// The map's buffers, behind a lock so that the map can be read through `&self`.
-    map_scratch: MapBuffers,
     /// P_u(c) of an undetected obstacle (it depends only on the grid and the footprint),
     /// computed on first need and shared by every undetected id's field.
     undetected_occupancy: OnceLock<Arc<[f64]>>,
@@ -483,27 +481,6 @@ struct CoarseLevel {
     level: Level,
     grid: Grid,
     motion: Arc<dyn MotionModel>,
-}
-
-/// [`map::Workspace`], reused by the map calls; a clone starts empty. Never waited on: a call
-/// that finds it taken uses fresh buffers.
-#[derive(Debug, Default)]
-struct MapBuffers(Mutex<map::Workspace>);
-
-impl Clone for MapBuffers {
-    fn clone(&self) -> Self {
-        Self::default()
-    }
-}
-
-impl MapBuffers {
-    /// Runs `f` with the kept buffers, or with fresh ones while another call holds them.
-    fn with<R>(&self, f: impl FnOnce(&mut map::Workspace) -> R) -> R {
-        match self.0.try_lock() {
-            Ok(mut kept) => f(&mut kept),
-            Err(_) => f(&mut map::Workspace::new()),
-        }
-    }
 }
 
 /// The estimator's reusable buffers; their contents never outlive a call.
@@ -574,7 +551,6 @@ impl Estimator {
                 new_tracks: Vec::with_capacity(l),
                 ..Work::default()
             },
-            map_scratch: MapBuffers::default(),
             undetected_occupancy: OnceLock::new(),
         })
     }
@@ -1236,26 +1212,30 @@ impl Estimator {
         Ok(())
     }
 
-    /// Map_T (eq. 3) over the field, `[iy][ix]`, into `out`, with buffers the estimator keeps
-    /// ([`map::fused_map_with`]): no allocation once they have grown.
-    pub fn fused_map(&self, out: &mut Vec<f64>) {
+    /// Map_T (eq. 3) over the field, `[iy][ix]`, into `out`, in the caller's workspace
+    /// ([`map::fused_map_with`]): no allocation once `work` and `out` have grown.
+    pub fn fused_map(&self, work: &mut map::Workspace, out: &mut Vec<f64>) {
         let beliefs = self.tracks.iter().map(|t| &t.belief);
         let (grid, undetected, footprint) = (
             &self.config.grid,
             self.undetected(),
             self.footprint.as_ref(),
         );
-        self.map_scratch
-            .with(|scratch| map::fused_map_with(grid, beliefs, undetected, footprint, scratch, out))
+        map::fused_map_with(grid, beliefs, undetected, footprint, work, out)
     }
 
-    /// Map_T into `out` (as [`Estimator::fused_map`]) and, in the same pass over the beliefs,
-    /// P_i(c) of every obstacle id into `occupancy` (as [`Estimator::occupancy`] gives them; the
-    /// undetected ids share one P_u(c)): what a node that publishes the map and every
-    /// obstacle's occupancy needs, reading each belief once. Split across the cores (the same
-    /// values) when the detected obstacles' fields hold at least 20 times
-    /// [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
-    pub fn fused_map_and_occupancy(&self, out: &mut Vec<f64>, occupancy: &mut Occupancies) {
+    /// Map_T into `out` (as [`Estimator::fused_map`], in the caller's workspace `work`) and, in
+    /// the same pass over the beliefs, P_i(c) of every obstacle id into `occupancy` (as
+    /// [`Estimator::occupancy`] gives them; the undetected ids share one P_u(c)): what a node
+    /// that publishes the map and every obstacle's occupancy needs, reading each belief once.
+    /// Split across the cores (the same values) when the detected obstacles' fields hold at
+    /// least 20 times [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
+    pub fn fused_map_and_occupancy(
+        &self,
+        work: &mut map::Workspace,
+        out: &mut Vec<f64>,
+        occupancy: &mut Occupancies,
+    ) {
         let grid = &self.config.grid;
         // A fused cell costs about what a cheap phase's does: a sum over its heading layers and
         // a write of each obstacle's field.
@@ -1265,18 +1245,16 @@ impl Estimator {
                 .parallel_min_cells
                 .saturating_mul(CHEAP_PHASE_FACTOR),
         );
-        self.map_scratch.with(|scratch| {
-            map::fused_map_and_occupancy(
-                grid,
-                self.tracks.iter().map(|t| &t.belief),
-                self.undetected(),
-                self.footprint.as_ref(),
-                scratch,
-                out,
-                &mut occupancy.by_track,
-                parallel,
-            )
-        });
+        map::fused_map_and_occupancy(
+            grid,
+            self.tracks.iter().map(|t| &t.belief),
+            self.undetected(),
+            self.footprint.as_ref(),
+            work,
+            out,
+            &mut occupancy.by_track,
+            parallel,
+        );
         let slot = &mut occupancy.slot;
         slot.clear();
         slot.resize(self.config.obstacle_count, None);
@@ -1618,11 +1596,11 @@ mod tests {
             confirmed: true,
         };
         let mut occupancy = Occupancies::new();
-        let mut map = Vec::new();
+        let (mut work, mut map) = (map::Workspace::new(), Vec::new());
         for ids in [vec![2, 5], vec![1, 5, 8], vec![]] {
             let tracks = ids.iter().map(|&id| fresh(id)).collect();
             let est = Estimator::with_tracks(EstimatorConfig::paper(), 2.0, tracks).unwrap();
-            est.fused_map_and_occupancy(&mut map, &mut occupancy);
+            est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy);
             assert_eq!(occupancy.len(), 8);
             for id in 1..=8 {
                 assert_eq!(

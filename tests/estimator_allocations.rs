@@ -22,7 +22,7 @@ use std::f64::consts::TAU;
 
 use probmap::association::{associate, score, AssociationSpace};
 use probmap::estimator::{EstimatorTuning, Track};
-use probmap::map::Occupancies;
+use probmap::map::{Occupancies, Workspace};
 use probmap::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
 };
@@ -273,9 +273,9 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         .cloned()
         .collect();
     let est = Estimator::with_tracks(steady.config().clone(), steady.time(), some).unwrap();
-    let (mut map, mut occupancy) = (Vec::new(), Occupancies::new());
-    est.fused_map_and_occupancy(&mut map, &mut occupancy);
-    let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut map, &mut occupancy));
+    let (mut work, mut map, mut occupancy) = (Workspace::new(), Vec::new(), Occupancies::new());
+    est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy);
+    let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     assert_eq!(n, 0, "fused_map_and_occupancy allocated");
     // Split across the cores (by default from a million cells of the detected obstacles'
     // fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing either,
@@ -287,10 +287,11 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             ..EstimatorTuning::default()
         })
         .unwrap();
-    pool.install(|| split.fused_map_and_occupancy(&mut map, &mut occupancy));
+    pool.install(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     for call in 0..3 {
-        let (n, ()) = pool
-            .install(|| allocations(|| split.fused_map_and_occupancy(&mut map, &mut occupancy)));
+        let (n, ()) = pool.install(|| {
+            allocations(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy))
+        });
         assert_eq!(
             n, 0,
             "call {call}: fused_map_and_occupancy split across the cores allocated"

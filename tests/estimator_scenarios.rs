@@ -11,6 +11,7 @@
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use probmap::estimator::Track;
+use probmap::map::Workspace;
 use probmap::sim::{Sim, SimConfig};
 use probmap::{
     Decision, DecisionKind, Detection, Estimator, EstimatorConfig, Pose2, Scan, ScanError,
@@ -351,8 +352,8 @@ fn bad_detections_are_rejected_and_the_others_applied() {
 fn with_nothing_detected_the_map_is_the_uniform_prior_everywhere() {
     let mut est = estimator();
     let expected = 1.0 - (1.0 - 1.0 / 2400.0f64).powi(8);
-    let mut map = Vec::new();
-    est.fused_map(&mut map);
+    let (mut work, mut map) = (Workspace::new(), Vec::new());
+    est.fused_map(&mut work, &mut map);
     assert_eq!(map.len(), 2400);
     assert!(
         map.iter().all(|c| (c - expected).abs() < 1e-15),
@@ -361,7 +362,7 @@ fn with_nothing_detected_the_map_is_the_uniform_prior_everywhere() {
     // Empty scans and time change nothing while D is empty.
     apply(&mut est, &scan(0.5, (0.0, 0.0, 0.0), &[]));
     est.predict_to(10.0);
-    est.fused_map(&mut map);
+    est.fused_map(&mut work, &mut map);
     assert!(map.iter().all(|c| (c - expected).abs() < 1e-15));
     for id in 1..=8 {
         assert!(est
@@ -377,8 +378,8 @@ fn the_map_is_eq_3_of_the_beliefs() {
     let d = detection(0.0, 0.0, 0.0);
     apply(&mut est, &scan(0.0, behind(&d), &[d]));
     est.predict_to(1.0);
-    let mut map = Vec::new();
-    est.fused_map(&mut map);
+    let (mut work, mut map) = (Workspace::new(), Vec::new());
+    est.fused_map(&mut work, &mut map);
     let p1 = est.occupancy(1);
     let u: f64 = 1.0 / 2400.0;
     for (c, (m, p)) in map.iter().zip(&p1).enumerate() {

@@ -18,7 +18,7 @@ use std::f64::consts::TAU;
 
 use probmap::belief::Belief;
 use probmap::estimator::{EstimatorTuning, Track};
-use probmap::map::Occupancies;
+use probmap::map::{self, Occupancies};
 use probmap::sensor::{coverage, posterior_from_uniform, Detection, SensorParams};
 use probmap::{Estimator, EstimatorConfig, Grid, Pose2, Scan};
 use rand::rngs::StdRng;
@@ -248,13 +248,14 @@ impl Scene {
     }
 
     /// Map_T and every obstacle's P_i(c) in one pass over the beliefs, as the node asks for
-    /// them ([`Estimator::fused_map_and_occupancy`], the estimator's kept buffers).
+    /// them ([`Estimator::fused_map_and_occupancy`], in the caller's workspace).
     pub fn fuse_and_occupancy(
         estimator: &Estimator,
+        work: &mut map::Workspace,
         out: &mut Vec<f64>,
         occupancy: &mut Occupancies,
     ) {
-        estimator.fused_map_and_occupancy(out, occupancy);
+        estimator.fused_map_and_occupancy(work, out, occupancy);
     }
 
     /// One line describing the state, for the benchmark log.

@@ -48,7 +48,7 @@ use tokio::signal::unix::{signal, SignalKind};
 
 use crate::error::{ConfigError, ScanError};
 use crate::estimator::{Decision, DecisionKind, Estimator, Scan};
-use crate::map::Occupancies;
+use crate::map::{self, Occupancies};
 use crate::ros::clock::{
     secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase, NANOS_PER_SEC,
 };
@@ -440,6 +440,8 @@ struct Probmap {
     counters: Counters,
     health: Health,
     map_buf: Vec<f64>,
+    /// The map pass's workspace, reused from step to step.
+    map_work: map::Workspace,
     /// P_i(c) of every obstacle id, at id - 1, reused from step to step.
     occupancy_buf: Occupancies,
     /// By id - 1: whether the obstacle's belief grid already holds the undetected obstacles'
@@ -464,6 +466,7 @@ impl Probmap {
                 + POSE_HISTORY_MARGIN;
         Probmap {
             map_buf: Vec::with_capacity(grid.cells_xy()),
+            map_work: map::Workspace::new(),
             occupancy_buf: Occupancies::new(),
             grid_holds_undetected: Vec::new(),
             threshold: settings.estimator.association_space.threshold(grid),
@@ -852,10 +855,14 @@ impl Probmap {
         let per_obstacle = !self.outputs.beliefs.is_empty() || self.outputs.beliefs_raw.is_some();
         if per_obstacle {
             // Map_T and every P_i(c) in one pass over the beliefs.
-            self.estimator
-                .fused_map_and_occupancy(&mut self.map_buf, &mut self.occupancy_buf);
+            self.estimator.fused_map_and_occupancy(
+                &mut self.map_work,
+                &mut self.map_buf,
+                &mut self.occupancy_buf,
+            );
         } else {
-            self.estimator.fused_map(&mut self.map_buf);
+            self.estimator
+                .fused_map(&mut self.map_work, &mut self.map_buf);
         }
         convert::fill_occupancy_grid(
             grid,
