@@ -95,7 +95,7 @@
 //! dropped after N scans however the vehicle moves. N = 1 is the paper: new obstacles are
 //! confirmed at once and the decision is [`DecisionKind::New`].
 
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;
 
@@ -105,7 +105,7 @@ use crate::association::{
 use crate::belief::Belief;
 use crate::error::{ConfigError, ScanError};
 use crate::grid::{Grid, Level, Pose2, Window};
-use crate::map::{self, Footprint, MapScratch, Occupancies};
+use crate::map::{self, Footprint, Occupancies};
 use crate::motion::{self, MotionModel, MotionParams};
 use crate::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -469,8 +469,10 @@ pub struct Estimator {
     long_run: Option<Arc<Belief>>,
     /// Buffers reused from tick to tick, so that a tick allocates as little as it can.
     work: Work,
-    /// The map's buffers, behind a lock so that the map can be read through `&self`.
-    map_scratch: MapBuffers,
+    /// One motion workspace per worker of the prediction step: the tracks are split into as
+    /// many chunks, each predicted with its own (serially too, so each serves the same beliefs
+    /// either way).
+    prediction_work: Vec<motion::Workspace>,
     /// P_u(c) of an undetected obstacle (it depends only on the grid and the footprint),
     /// computed on first need and shared by every undetected id's field.
     undetected_occupancy: OnceLock<Arc<[f64]>>,
@@ -483,27 +485,6 @@ struct CoarseLevel {
     level: Level,
     grid: Grid,
     motion: Arc<dyn MotionModel>,
-}
-
-/// [`MapScratch`], reused by the map calls; a clone starts empty. Never waited on: a call that
-/// finds it taken uses fresh buffers.
-#[derive(Debug, Default)]
-struct MapBuffers(Mutex<MapScratch>);
-
-impl Clone for MapBuffers {
-    fn clone(&self) -> Self {
-        Self::default()
-    }
-}
-
-impl MapBuffers {
-    /// Runs `f` with the kept buffers, or with fresh ones while another call holds them.
-    fn with<R>(&self, f: impl FnOnce(&mut MapScratch) -> R) -> R {
-        match self.0.try_lock() {
-            Ok(mut kept) => f(&mut kept),
-            Err(_) => f(&mut MapScratch::new()),
-        }
-    }
 }
 
 /// The estimator's reusable buffers; their contents never outlive a call.
@@ -574,7 +555,7 @@ impl Estimator {
                 new_tracks: Vec::with_capacity(l),
                 ..Work::default()
             },
-            map_scratch: MapBuffers::default(),
+            prediction_work: Vec::new(),
             undetected_occupancy: OnceLock::new(),
         })
     }
@@ -764,10 +745,11 @@ impl Estimator {
                 .max(1.0) as usize;
             let mut belief = Belief::uniform_at(&self.config.grid, level, 0.0);
             let mut previous = Vec::with_capacity(belief.mass().len());
+            let mut work = motion::Workspace::new();
             for _ in 0..max_steps {
                 previous.clear();
                 previous.extend_from_slice(belief.mass());
-                motion.predict(grid, &mut belief, dt);
+                motion.predict(grid, &mut belief, dt, &mut work);
                 self.stats.prediction_steps += 1;
                 // The uniform belief's window is the field, and stays it: cell by cell.
                 let change: f64 = belief
@@ -837,14 +819,23 @@ impl Estimator {
         let trimmed = &mut self.work.trimmed;
         trimmed.clear();
         trimmed.resize(self.tracks.len(), None);
-        let step = |(track, trimmed): (&mut Track, &mut Option<f64>)| -> bool {
+        // One chunk of tracks per worker, each with a motion workspace of its own.
+        let workers = rayon::current_num_threads().max(1);
+        if self.prediction_work.len() < workers {
+            self.prediction_work
+                .resize_with(workers, motion::Workspace::new);
+        }
+        let chunk = self.tracks.len().div_ceil(workers).max(1);
+        let step = |(track, trimmed): (&mut Track, &mut Option<f64>),
+                    work: &mut motion::Workspace|
+         -> bool {
             let belief = &mut track.belief;
             let fine = belief.level().is_fine();
             let (own_grid, own_motion) = match coarse {
                 Some(c) if !fine => (&c.grid, c.motion.as_ref()),
                 _ => (grid, motion),
             };
-            own_motion.predict(own_grid, belief, tau);
+            own_motion.predict(own_grid, belief, tau, work);
             *trimmed = trim_support(belief, epsilon);
             match (coarse, spread) {
                 (Some(c), Some(spread)) if fine && spread_at_least(belief, grid, spread) => {
@@ -854,20 +845,29 @@ impl Estimator {
                 _ => false,
             }
         };
-        let coarsened = if parallel {
+        type Chunk<'a> = (
+            (&'a mut [Track], &'a mut [Option<f64>]),
+            &'a mut motion::Workspace,
+        );
+        let step_chunk = |((tracks, trimmed), work): Chunk<'_>| -> usize {
+            let each = tracks.iter_mut().zip(trimmed.iter_mut());
+            each.map(|t| step(t, work)).filter(|&c| c).count()
+        };
+        let work = &mut self.prediction_work[..workers];
+        let coarsened: usize = if parallel {
             self.tracks
-                .par_iter_mut()
-                .zip(trimmed.par_iter_mut())
-                .map(step)
-                .filter(|&c| c)
-                .count()
+                .par_chunks_mut(chunk)
+                .zip(trimmed.par_chunks_mut(chunk))
+                .zip(work.par_iter_mut())
+                .map(step_chunk)
+                .sum()
         } else {
             self.tracks
-                .iter_mut()
-                .zip(trimmed.iter_mut())
-                .map(step)
-                .filter(|&c| c)
-                .count()
+                .chunks_mut(chunk)
+                .zip(trimmed.chunks_mut(chunk))
+                .zip(work.iter_mut())
+                .map(step_chunk)
+                .sum()
         };
         self.stats.coarsened += coarsened as u64;
         // In track order, whatever thread trimmed what: the sums are the serial ones.
@@ -1236,26 +1236,30 @@ impl Estimator {
         Ok(())
     }
 
-    /// Map_T (eq. 3) over the field, `[iy][ix]`, into `out`, with buffers the estimator keeps
-    /// ([`map::fused_map_with`]): no allocation once they have grown.
-    pub fn fused_map(&self, out: &mut Vec<f64>) {
+    /// Map_T (eq. 3) over the field, `[iy][ix]`, into `out`, in the caller's workspace
+    /// ([`map::fused_map_with`]): no allocation once `work` and `out` have grown.
+    pub fn fused_map(&self, work: &mut map::Workspace, out: &mut Vec<f64>) {
         let beliefs = self.tracks.iter().map(|t| &t.belief);
         let (grid, undetected, footprint) = (
             &self.config.grid,
             self.undetected(),
             self.footprint.as_ref(),
         );
-        self.map_scratch
-            .with(|scratch| map::fused_map_with(grid, beliefs, undetected, footprint, scratch, out))
+        map::fused_map_with(grid, beliefs, undetected, footprint, work, out)
     }
 
-    /// Map_T into `out` (as [`Estimator::fused_map`]) and, in the same pass over the beliefs,
-    /// P_i(c) of every obstacle id into `occupancy` (as [`Estimator::occupancy`] gives them; the
-    /// undetected ids share one P_u(c)): what a node that publishes the map and every
-    /// obstacle's occupancy needs, reading each belief once. Split across the cores (the same
-    /// values) when the detected obstacles' fields hold at least 20 times
-    /// [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
-    pub fn fused_map_and_occupancy(&self, out: &mut Vec<f64>, occupancy: &mut Occupancies) {
+    /// Map_T into `out` (as [`Estimator::fused_map`], in the caller's workspace `work`) and, in
+    /// the same pass over the beliefs, P_i(c) of every obstacle id into `occupancy` (as
+    /// [`Estimator::occupancy`] gives them; the undetected ids share one P_u(c)): what a node
+    /// that publishes the map and every obstacle's occupancy needs, reading each belief once.
+    /// Split across the cores (the same values) when the detected obstacles' fields hold at
+    /// least 20 times [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
+    pub fn fused_map_and_occupancy(
+        &self,
+        work: &mut map::Workspace,
+        out: &mut Vec<f64>,
+        occupancy: &mut Occupancies,
+    ) {
         let grid = &self.config.grid;
         // A fused cell costs about what a cheap phase's does: a sum over its heading layers and
         // a write of each obstacle's field.
@@ -1265,18 +1269,16 @@ impl Estimator {
                 .parallel_min_cells
                 .saturating_mul(CHEAP_PHASE_FACTOR),
         );
-        self.map_scratch.with(|scratch| {
-            map::fused_map_and_occupancy(
-                grid,
-                self.tracks.iter().map(|t| &t.belief),
-                self.undetected(),
-                self.footprint.as_ref(),
-                scratch,
-                out,
-                &mut occupancy.by_track,
-                parallel,
-            )
-        });
+        map::fused_map_and_occupancy(
+            grid,
+            self.tracks.iter().map(|t| &t.belief),
+            self.undetected(),
+            self.footprint.as_ref(),
+            work,
+            out,
+            &mut occupancy.by_track,
+            parallel,
+        );
         let slot = &mut occupancy.slot;
         slot.clear();
         slot.resize(self.config.obstacle_count, None);
@@ -1618,11 +1620,11 @@ mod tests {
             confirmed: true,
         };
         let mut occupancy = Occupancies::new();
-        let mut map = Vec::new();
+        let (mut work, mut map) = (map::Workspace::new(), Vec::new());
         for ids in [vec![2, 5], vec![1, 5, 8], vec![]] {
             let tracks = ids.iter().map(|&id| fresh(id)).collect();
             let est = Estimator::with_tracks(EstimatorConfig::paper(), 2.0, tracks).unwrap();
-            est.fused_map_and_occupancy(&mut map, &mut occupancy);
+            est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy);
             assert_eq!(occupancy.len(), 8);
             for id in 1..=8 {
                 assert_eq!(

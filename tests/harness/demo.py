@@ -10,6 +10,10 @@ waiting for the node's answer, with one line of progress. Then it writes
     OUT/scorecard.json     the scorecard (harness.scorecard), also printed
     OUT/probmap_node.log   the node's output
 
+With `--vehicles N` (N > 1) the simulator flies v1..vN and the bag holds them all, but the node
+takes one vehicle today: it is fed v1 only (its `pose` and `detections` remapped to v1's, its
+`base_frame` v1/base_link), and the map and the scorecard's association are v1's.
+
 Ctrl-C or an error stops the simulator, finishes the bag and stops the node (SIGINT, then SIGKILL
 after 5 s). Run `python -m harness.demo --help` for the options.
 """
@@ -17,6 +21,7 @@ after 5 s). Run `python -m harness.demo --help` for the options.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -69,6 +74,19 @@ def ros_arguments(params: dict[str, object], params_file: Path | None = None) ->
         )
         args += ["-p", f"{name}:={text}"]
     return args
+
+
+def feed_first_vehicle(options: SimOptions, params: dict[str, object]):
+    """With named vehicles, the node (one vehicle) is fed the first: returns the options with
+    `node_vehicles` 1, the node's parameters with that vehicle's `base_frame`, and the remaps of
+    its `pose` and `detections` to that vehicle's topics; unchanged, with no remaps, otherwise."""
+    names = options.world.vehicle_names
+    if not names:
+        return options, params, []
+    first = names[0]
+    params = {**params, "base_frame": f"{first}/base_link"}
+    remaps = ["-r", f"pose:={first}/pose", "-r", f"detections:={first}/detections"]
+    return dataclasses.replace(options, node_vehicles=1), params, remaps
 
 
 def _die_with_parent() -> None:
@@ -155,6 +173,8 @@ class Progress:
             self.stream.write("\n")
 
 
+# The demo's one sequence (start, hand-shake, run, stop in order, write) reads best in one piece:
+# its teardown must see every resource the setup made.
 def run_demo(args: argparse.Namespace) -> int:
     """The whole demo (module doc)."""
     import rclpy
@@ -172,11 +192,15 @@ def run_demo(args: argparse.Namespace) -> int:
     bag_path = out / "bag"
     if bag_path.exists():
         shutil.rmtree(bag_path)
-    options: SimOptions = options_from_arguments(args)
+    try:
+        options: SimOptions = options_from_arguments(args)
+    except ValueError as err:
+        raise RuntimeError(str(err)) from None
     params_file = args.params_file or (ROOT / "config/roboflag.yaml")
     params_file = params_file if params_file.exists() else None
     world = options.world
-    command = node_command(args.node) + ["--ros-args", *ros_arguments(node_parameters(world), params_file)]
+    options, params, remaps = feed_first_vehicle(options, node_parameters(world))
+    command = node_command(args.node) + ["--ros-args", *ros_arguments(params, params_file), *remaps]
     print(f"[demo] node: {' '.join(command)}", file=sys.stderr)
     print(
         f"[demo] world: seed {world.seed}, {world.obstacle_count} obstacles, {options.duration:.0f} s, "
@@ -184,6 +208,12 @@ def run_demo(args: argparse.Namespace) -> int:
         f"false alarms {world.false_alarm_rate:g}/scan",
         file=sys.stderr,
     )
+    if world.vehicle_names:
+        print(
+            f"[demo] vehicles: {', '.join(world.vehicle_names)}; the node maps "
+            f"{world.vehicle_names[0]}'s scans only (it takes one vehicle)",
+            file=sys.stderr,
+        )
 
     stop = threading.Event()
     node = NodeProcess(command, out / "probmap_node.log")
@@ -200,7 +230,11 @@ def run_demo(args: argparse.Namespace) -> int:
         "harness.node_command": json.dumps(command),
     }
     recorder = Recorder(
-        rec_node, bag_path, default_topics(world.obstacle_count), storage=args.storage, custom_data=custom
+        rec_node,
+        bag_path,
+        default_topics(world.obstacle_count, world.vehicle_names),
+        storage=args.storage,
+        custom_data=custom,
     )
     progress = Progress(options.duration)
     interrupted = False
@@ -229,6 +263,10 @@ def run_demo(args: argparse.Namespace) -> int:
             while not sim.answered(sim.sim_time, 0) and time.monotonic() < deadline:
                 time.sleep(0.05)
             time.sleep(0.3)
+            # The bag is closed once it holds all the simulator published (the recorder's
+            # executor may be seconds behind on a loaded machine), or after 30 s.
+            if not recorder.wait_for_counts(dict(sim.published), 30.0):
+                print("[demo] warning: the bag misses messages the simulator published", file=sys.stderr)
     except KeyboardInterrupt:
         interrupted = True
         progress.done()
