@@ -78,7 +78,7 @@ def test_demo_writes_bag_pictures_and_scorecard(node_binary, tmp_path):
     assert sum(card["counts"]["decisions"].values()) == card["counts"]["detections"] > 0, (
         "a status per detection"
     )
-    assert 0.0 <= card["brier"]["map"] < card["brier"]["uniform_prior"] * 2
+    assert 0.0 <= card["brier"]["map"] < card["brier"]["uniform_prior"], "the map beats the uniform prior"
 
     from harness.bag import load_run
 
