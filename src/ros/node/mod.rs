@@ -50,7 +50,7 @@ use crate::ros::params::NodeParams;
 
 pub use self::health::Counters;
 pub use self::qos::{clock_qos, input_qos, latched_qos, reliable_qos};
-pub use self::wiring::{context_from_env, domain_id, localhost_only};
+pub use self::wiring::{context_from_env, create_node, domain_id, localhost_only};
 
 /// Most detections one scan may hold. More than l detections happen (false alarms), hundreds
 /// mean a broken sensor; the joint association's cost grows with the cube of the count.
@@ -108,7 +108,8 @@ pub enum NodeError {
     Runtime(#[from] std::io::Error),
 }
 
-fn dds<E: std::fmt::Display>(e: E) -> NodeError {
+/// A DDS or ros2-client error as the node's error.
+pub(crate) fn dds<E: std::fmt::Display>(e: E) -> NodeError {
     NodeError::Dds(e.to_string())
 }
 

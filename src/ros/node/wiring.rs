@@ -68,6 +68,27 @@ pub fn context_from_env() -> Result<Context, NodeError> {
     Context::from_domain_participant(participant).map_err(dds)
 }
 
+/// The ROS node `namespace`/`name` on `context`, for the probmap node and the example planner.
+///
+/// ros2-client's own parameter services are replaced by ours (`params::services`), and its
+/// Spinner is not run: it would also subscribe `/clock` as builtin_interfaces/Time, which puts a
+/// second, wrong type on `/clock` in the ROS graph.
+pub fn create_node(
+    context: &Context,
+    namespace: &str,
+    name: &str,
+    rosout: bool,
+) -> Result<Node, NodeError> {
+    let node_name = NodeName::new(namespace, name).map_err(|e| NodeError::Name {
+        name: format!("{namespace}/{name}"),
+        reason: e.to_string(),
+    })?;
+    let options = NodeOptions::new()
+        .enable_rosout(rosout)
+        .start_parameter_services(false);
+    context.new_node(node_name, options).map_err(dds)
+}
+
 // Publishing from kept buffers
 
 /// A message published from a buffer the node keeps: serialising reads it in place, and the
@@ -167,18 +188,12 @@ pub(super) async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
     let mut sigterm = signal(SignalKind::terminate())?;
 
     let context = context_from_env()?;
-    let node_name =
-        NodeName::new(&settings.namespace, &settings.node_name).map_err(|e| NodeError::Name {
-            name: format!("{}/{}", settings.namespace, settings.node_name),
-            reason: e.to_string(),
-        })?;
-    // ros2-client's own parameter services are replaced by ours (see param_services), and its
-    // Spinner is not run: it would also subscribe `/clock` as builtin_interfaces/Time, which
-    // puts a second, wrong type on `/clock` in the ROS graph.
-    let options = NodeOptions::new()
-        .enable_rosout(settings.log.rosout)
-        .start_parameter_services(false);
-    let mut node = context.new_node(node_name, options).map_err(dds)?;
+    let mut node = create_node(
+        &context,
+        &settings.namespace,
+        &settings.node_name,
+        settings.log.rosout,
+    )?;
     let fqn = node.fully_qualified_name();
 
     let s = &settings;

@@ -26,13 +26,15 @@ use std::time::Duration;
 
 use ros2_client::log::LogLevel;
 use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
-use ros2_client::{Name, NodeName, NodeOptions, Publisher, Subscription};
+use ros2_client::{Name, Publisher, Subscription};
 use tokio::signal::unix::{signal, SignalKind};
 use tokio::sync::mpsc;
 
 use crate::ros::clock::{system_now, Nanos};
 use crate::ros::msg::{OccupancyGrid, Path, PoseStamped, RosMessage, Time};
-use crate::ros::node::{context_from_env, input_qos, latched_qos, reliable_qos, NodeError};
+use crate::ros::node::{
+    context_from_env, create_node, dds, input_qos, latched_qos, reliable_qos, NodeError,
+};
 use crate::ros::params::planner::{horizon_ms, PROBMAP_PLANNER};
 use crate::ros::params::services::{ParameterServices, ParameterTable};
 use crate::ros::params::{LogLevel as ParamsLogLevel, LogSettings, PlannerParams};
@@ -47,10 +49,6 @@ pub fn run(settings: PlannerParams) -> Result<(), NodeError> {
         .enable_all()
         .build()?;
     runtime.block_on(run_planner(settings))
-}
-
-fn dds<E: std::fmt::Display>(e: E) -> NodeError {
-    NodeError::Dds(e.to_string())
 }
 
 fn topic_name(settings: &PlannerParams, name: &str) -> Result<Name, NodeError> {
@@ -103,15 +101,12 @@ async fn run_planner(settings: PlannerParams) -> Result<(), NodeError> {
     let mut sigint = signal(SignalKind::interrupt())?;
     let mut sigterm = signal(SignalKind::terminate())?;
     let context = context_from_env()?;
-    let node_name =
-        NodeName::new(&settings.namespace, &settings.node_name).map_err(|e| NodeError::Name {
-            name: format!("{}/{}", settings.namespace, settings.node_name),
-            reason: e.to_string(),
-        })?;
-    let options = NodeOptions::new()
-        .enable_rosout(settings.log.rosout)
-        .start_parameter_services(false);
-    let mut node = context.new_node(node_name, options).map_err(dds)?;
+    let mut node = create_node(
+        &context,
+        &settings.namespace,
+        &settings.node_name,
+        settings.log.rosout,
+    )?;
     let fqn = node.fully_qualified_name();
     let s = &settings;
 
