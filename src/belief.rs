@@ -23,7 +23,7 @@ use crate::grid::{Cell, Grid, Level, Window};
 use crate::sum::{compensated_sum, LaneSum};
 
 /// Probability mass of one obstacle over its window, summing to 1, and the time it holds for.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Belief {
     window: Window,
     heading_bins: usize,
@@ -42,6 +42,27 @@ impl PartialEq for Belief {
             && self.level == other.level
             && self.mass == other.mass
             && self.time == other.time
+    }
+}
+
+impl Clone for Belief {
+    fn clone(&self) -> Self {
+        Self {
+            window: self.window,
+            heading_bins: self.heading_bins,
+            level: self.level,
+            mass: self.mass.clone(),
+            time: self.time,
+        }
+    }
+
+    /// Copies `source` into this belief's own mass buffer: no allocation while it has room.
+    fn clone_from(&mut self, source: &Self) {
+        self.window = source.window;
+        self.heading_bins = source.heading_bins;
+        self.level = source.level;
+        self.mass.clone_from(&source.mass);
+        self.time = source.time;
     }
 }
 

@@ -95,6 +95,10 @@
 //! dropped after N scans however the vehicle moves. N = 1 is the paper: new obstacles are
 //! confirmed at once and the decision is [`DecisionKind::New`].
 
+mod forecast;
+
+pub use forecast::{Advance, Forecast};
+
 use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;

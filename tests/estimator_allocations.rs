@@ -15,7 +15,9 @@
 //!   simulated mission, matched and forced, after a first pass that sizes the buffers;
 //! - the map pass with every obstacle's P_i(c) (`fused_map_and_occupancy`) allocates nothing
 //!   once its buffers have grown, whichever ids are detected, serially and split across a pool
-//!   of two threads (once each worker's buffers have grown).
+//!   of two threads (once each worker's buffers have grown);
+//! - a forecast (the maps at T + h for horizons [0.5, 1, 1.5, 2, 3] s) allocates nothing once
+//!   its first one has sized its copy of the beliefs, serially and split across the pool.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -23,7 +25,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::f64::consts::TAU;
 
 use probmap::association::{associate, score, AssociationSpace};
-use probmap::estimator::{EstimatorTuning, Track};
+use probmap::estimator::{EstimatorTuning, Forecast, Track};
 use probmap::map::{Occupancies, Workspace};
 use probmap::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -296,5 +298,26 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             n, 0,
             "call {call}: fused_map_and_occupancy split across the cores allocated"
         );
+    }
+    // The forecast: its first call clones the estimator into its copy and sizes the maps and
+    // the stops; from then on the beliefs are copied into the copy's buffers, predicted by the
+    // copy's own per-worker workspaces and fused in its workspace.
+    for threshold in [usize::MAX, 0] {
+        let mut est = steady.clone();
+        est.set_tuning(EstimatorTuning {
+            parallel_min_cells: threshold,
+            ..EstimatorTuning::default()
+        })
+        .unwrap();
+        let mut forecast = Forecast::new(&[0.5, 1.0, 1.5, 2.0, 3.0]).unwrap();
+        pool.install(|| est.forecast(&mut forecast));
+        for call in 0..3 {
+            est.predict_to(est.time() + dt);
+            let (n, ()) = pool.install(|| allocations(|| est.forecast(&mut forecast)));
+            assert_eq!(
+                n, 0,
+                "call {call}: the forecast allocated (parallel_min_cells {threshold})"
+            );
+        }
     }
 }
