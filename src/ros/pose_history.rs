@@ -5,8 +5,9 @@
 //! arrive on separate topics at their own rates, so the pose at a stamp is interpolated between
 //! the two poses around it (position linearly, yaw along the shorter arc). A stamp after the
 //! newest pose gets the newest pose if it is at most `hold` newer (zero-order hold: the
-//! vehicle pose usually arrives just before or just after the scan of the same instant); a
-//! stamp before the oldest pose kept is refused, as is any stamp when no pose came yet.
+//! vehicle pose usually arrives just before or just after the scan of the same instant; no hold
+//! limit at all for a fixed sensor whose pose is published once); a stamp before the oldest pose
+//! kept is refused, as is any stamp when no pose came yet.
 
 use std::collections::VecDeque;
 
@@ -27,8 +28,11 @@ pub enum PoseLookupError {
         /// How much older than the oldest pose (s).
         age: f64,
     },
-    /// The stamp is newer than the newest pose by more than the hold time.
-    #[error("Newest vehicle pose is {gap:.3} s older than the stamp, beyond the {hold:.3} s hold")]
+    /// The stamp is newer than the newest pose by more than the hold time (`pose_timeout`).
+    #[error(
+        "Newest vehicle pose is {gap:.3} s older than the stamp, beyond pose_timeout \
+         ({hold:.3} s): raise pose_timeout, or set it to 0 to hold the newest pose forever"
+    )]
     NoRecentPose {
         /// Stamp minus newest pose stamp (s).
         gap: f64,
@@ -53,14 +57,15 @@ pub enum PoseOrderError {
 pub struct PoseHistory {
     poses: VecDeque<(Nanos, Pose2)>,
     span: Nanos,
-    hold: Nanos,
+    /// `None`: the newest pose stands for every later stamp.
+    hold: Option<Nanos>,
     capacity: usize,
 }
 
 impl PoseHistory {
     /// A history keeping poses up to `span` older than the newest (at most `capacity` of them),
-    /// and holding the newest pose for stamps up to `hold` after it.
-    pub fn new(span: Nanos, hold: Nanos, capacity: usize) -> Self {
+    /// and holding the newest pose for stamps up to `hold` after it (`None`: for any later stamp).
+    pub fn new(span: Nanos, hold: Option<Nanos>, capacity: usize) -> Self {
         let capacity = capacity.max(2);
         PoseHistory {
             poses: VecDeque::with_capacity(capacity),
@@ -122,13 +127,12 @@ impl PoseHistory {
             _ => return Err(PoseLookupError::Empty),
         };
         if stamp >= newest {
-            return if stamp - newest <= self.hold {
-                Ok(last)
-            } else {
-                Err(PoseLookupError::NoRecentPose {
+            return match self.hold {
+                Some(hold) if stamp - newest > hold => Err(PoseLookupError::NoRecentPose {
                     gap: secs_from_nanos(stamp - newest),
-                    hold: secs_from_nanos(self.hold),
-                })
+                    hold: secs_from_nanos(hold),
+                }),
+                _ => Ok(last),
             };
         }
         if stamp < oldest {
@@ -167,7 +171,7 @@ mod tests {
     const S: Nanos = NANOS_PER_SEC;
 
     fn history() -> PoseHistory {
-        PoseHistory::new(2 * S, S / 2, 100)
+        PoseHistory::new(2 * S, Some(S / 2), 100)
     }
 
     #[test]
@@ -204,6 +208,30 @@ mod tests {
     }
 
     #[test]
+    fn with_no_hold_limit_the_newest_pose_stands_for_any_later_stamp_only() {
+        let mut h = PoseHistory::new(2 * S, None, 100);
+        h.push(10 * S, Pose2::new(1.0, 2.0, 0.3)).unwrap();
+        assert_eq!(h.at(10 * S + 3600 * S).unwrap(), Pose2::new(1.0, 2.0, 0.3));
+        // Still no pose before the first one: the hold runs forward only.
+        assert!(matches!(
+            h.at(10 * S - 1),
+            Err(PoseLookupError::OlderThanHistory { .. })
+        ));
+    }
+
+    #[test]
+    fn the_refusal_beyond_the_hold_names_the_parameter_to_raise() {
+        let mut h = history();
+        h.push(10 * S, Pose2::default()).unwrap();
+        let text = h.at(11 * S).unwrap_err().to_string();
+        assert_eq!(
+            text,
+            "Newest vehicle pose is 1.000 s older than the stamp, beyond pose_timeout (0.500 s): \
+             raise pose_timeout, or set it to 0 to hold the newest pose forever"
+        );
+    }
+
+    #[test]
     fn stamps_older_than_the_history_are_refused_and_old_poses_dropped() {
         let mut h = history();
         for k in 0..=10 {
@@ -233,7 +261,7 @@ mod tests {
 
     #[test]
     fn capacity_bounds_the_history() {
-        let mut h = PoseHistory::new(100 * S, 0, 4);
+        let mut h = PoseHistory::new(100 * S, Some(0), 4);
         for k in 0..10 {
             h.push(k, Pose2::default()).unwrap();
         }

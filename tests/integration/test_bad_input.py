@@ -13,6 +13,8 @@ still applied, and the number of detected obstacles moves only with accepted det
 
 import math
 
+import pytest
+
 from rcl_interfaces.msg import Log
 
 from integration.probe import MESSAGE_TIMEOUT, Collector, make_pose, reliable_qos
@@ -232,3 +234,26 @@ def test_clock_jumping_back_resets_the_beliefs(probmap, ros_node):
     node.send_scan(10.0, [(-15.0, 0.0, 0.0)])
     (s,) = node.wait_association(10.0)
     rejected(s, "No vehicle pose received yet")
+
+
+
+@pytest.mark.parametrize("timeout, later", [(None, 2.0), ("3.0", 2.0), ("0", 60.0)])
+def test_pose_timeout_bounds_the_hold_of_the_newest_pose(probmap, timeout, later):
+    """A pose published once and a scan `later` s after it, as a newcomer with `ros2 topic pub
+    --once` would: refused by default (0.5 s), the status naming the parameter to raise; taken
+    with `pose_timeout: 3`, and with `pose_timeout: 0` (held forever) even a minute later."""
+    t = 300.0
+    node = probmap(*(["-p", f"pose_timeout:={timeout}"] if timeout else []), sim=True)
+    node.set_clock(t)
+    node.send_pose(t, -20.0, 0.0)
+    health_after(node, "poses_received", 1)
+    node.set_clock(t + later)
+    node.wait_health(lambda h: h["values"]["clock_messages"] == "2")
+    node.send_scan(t + later, [(5.0, 0.0, 0.0)], frame="base_link")
+    (s,) = node.wait_association(t + later)
+    if timeout is None:
+        rejected(s, "beyond pose_timeout (0.500 s): raise pose_timeout")
+        return
+    assert s["values"]["decision"] == "new", s
+    # base_link (5, 0) from the one pose (-20, 0) heading 0 is (-15, 0) in the map frame.
+    assert float(s["values"]["x"]) == -15.0 and float(s["values"]["y"]) == 0.0

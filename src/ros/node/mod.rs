@@ -22,7 +22,7 @@
 //!   negative information with them. An empty scan is negative information only.
 //!
 //! Every scan needs the vehicle pose at its stamp, a map-frame one too (the sensor cone);
-//! the pose is interpolated in the history, or the newest one held for [`POSE_HOLD`]. The status
+//! the pose is interpolated in the history, or the newest one held for `pose_timeout`. The status
 //! of a detection rejected before the transform carries x, y, yaw as received (in its frame).
 //!
 //! Time: ROS time is the system clock, or with `use_sim_time` the latest `/clock` (the first
@@ -60,8 +60,11 @@ pub const MAX_DETECTIONS_PER_SCAN: usize = 256;
 /// would predict the beliefs into the future.
 pub const FUTURE_TOLERANCE: Nanos = NANOS_PER_SEC;
 
-/// How long after the newest pose a scan may be stamped and still use it (zero-order hold).
-pub const POSE_HOLD: Nanos = NANOS_PER_SEC / 2;
+/// How long after the newest pose a scan may be stamped and still use it (zero-order hold),
+/// from `pose_timeout` (s): 0 is no limit, the newest pose held forever (a fixed sensor).
+pub(super) fn pose_hold(pose_timeout: f64) -> Option<Nanos> {
+    (pose_timeout > 0.0).then(|| crate::ros::clock::nanos_from_secs(pose_timeout))
+}
 
 /// How much pose history is kept beyond `max_scan_age` (s): scans that old are still applied,
 /// and need the pose at their stamp.

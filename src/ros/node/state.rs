@@ -10,7 +10,7 @@ use super::inputs::ReadyInputs;
 use super::log::Logger;
 use super::wiring::{Output, Outputs};
 use super::{
-    INPUT_DEPTH, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN, POSE_HOLD, REFUSAL_WARN_WINDOW,
+    pose_hold, INPUT_DEPTH, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN, REFUSAL_WARN_WINDOW,
 };
 use crate::error::ConfigError;
 use crate::estimator::{Decision, Estimator};
@@ -72,7 +72,11 @@ impl Probmap {
             timebase: TimeBase { epoch: 0 },
             clock: RosClock::new(settings.use_sim_time),
             ticker: None,
-            poses: PoseHistory::new(history_span, POSE_HOLD, POSE_HISTORY_CAPACITY),
+            poses: PoseHistory::new(
+                history_span,
+                pose_hold(settings.pose_timeout),
+                POSE_HISTORY_CAPACITY,
+            ),
             outputs,
             log,
             counters: Counters::default(),

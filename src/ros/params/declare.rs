@@ -527,6 +527,13 @@ pub const PARAMETERS: &[Declaration] = &[
         "s",
         "How much older than the beliefs a scan may be and still be applied",
     ),
+    double(
+        "pose_timeout",
+        0.5,
+        Range::NON_NEGATIVE,
+        "s",
+        "How much newer than the newest pose a scan may be and still take it (0 = held forever)",
+    ),
     text(
         "input_qos",
         "best_effort",

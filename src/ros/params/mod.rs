@@ -114,6 +114,8 @@ pub struct NodeParams {
     pub frame_id: String,
     /// Vehicle frame (`base_frame`).
     pub base_frame: String,
+    /// How much newer than the newest pose a scan may be (s, `pose_timeout`; 0 = no limit).
+    pub pose_timeout: f64,
     /// Input subscriptions' reliability (`input_qos`).
     pub input_qos: InputQos,
     /// Time from `/clock` (`use_sim_time`).
@@ -208,6 +210,7 @@ impl NodeParams {
             tuning: values.tuning()?,
             frame_id: values.str("frame_id").to_string(),
             base_frame: values.str("base_frame").to_string(),
+            pose_timeout: values.f64("pose_timeout"),
             input_qos: match values.str("input_qos") {
                 "reliable" => InputQos::Reliable,
                 _ => InputQos::BestEffort,
