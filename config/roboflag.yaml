@@ -53,6 +53,8 @@
     publish:
       raw: true                # probability_map_raw and beliefs_raw (Float32MultiArray)
       belief_grids: true       # beliefs/obstacle_<i> (one OccupancyGrid per obstacle)
+    prediction:
+      horizons: []             # s, each in (0, 30], at most 10: predicted/map_<ms>ms at T + h
 
     # The coarse level spread beliefs are held at (an addition beyond docs/INTERFACE.md). On this
     # field of 1 m cells it does nothing: a coarse cell must be at least two field cells.

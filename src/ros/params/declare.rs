@@ -347,6 +347,26 @@ pub(super) const fn text(
     }
 }
 
+/// Most horizons of the predicted maps: of the node's `prediction.horizons` and of the
+/// planner's `horizons`, which subscribes them.
+pub const MAX_HORIZONS: usize = 10;
+
+/// A list of horizons of the predicted maps (s): at most [`MAX_HORIZONS`], each in (0, 30],
+/// default none. Their millisecond names must differ too ([`super::Values::horizons`]).
+pub(super) const fn horizons(name: &'static str, description: &'static str) -> Declaration {
+    Declaration {
+        name,
+        spec: Spec::DoubleArray {
+            default: &[],
+            range: Range::left_open(0.0, 30.0),
+            max_len: MAX_HORIZONS,
+        },
+        unit: "s",
+        description,
+        beyond_interface: false,
+    }
+}
+
 /// `declaration`, marked as an addition beyond docs/INTERFACE.md.
 const fn beyond_interface(declaration: Declaration) -> Declaration {
     Declaration {
@@ -554,6 +574,11 @@ pub const PARAMETERS: &[Declaration] = &[
         "publish.belief_grids",
         true,
         "Publish beliefs/obstacle_<i> (one OccupancyGrid per obstacle)",
+    ),
+    horizons(
+        "prediction.horizons",
+        "Horizons h of the predicted maps: after each step at belief time T, the map at T + h \
+         with no further scan on predicted/map_<ms>ms (ms = round(1000 h), each its own)",
     ),
     // The estimator's coarse level (`EstimatorTuning`), beyond docs/INTERFACE.md.
     beyond_interface(double(

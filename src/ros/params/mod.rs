@@ -55,6 +55,7 @@ use ros2_client::parameters::Parameter;
 pub use ros2_client::parameters::ParameterValue;
 
 use crate::association::AssociationSpace;
+use crate::error::ConfigError;
 use crate::estimator::{EstimatorConfig, EstimatorTuning};
 use crate::grid::Grid;
 use crate::motion::{MotionKind, MotionParams};
@@ -124,6 +125,9 @@ pub struct NodeParams {
     pub publish_raw: bool,
     /// Publish one OccupancyGrid per obstacle (`publish.belief_grids`).
     pub publish_belief_grids: bool,
+    /// The horizons of the predicted maps (s, ascending, each with a millisecond name of its
+    /// own; `prediction.horizons`).
+    pub prediction_horizons: Vec<f64>,
     /// Logging switches.
     pub log: LogSettings,
     /// Things worth a WARN at start that are not errors (a params file with no entry for this
@@ -131,6 +135,17 @@ pub struct NodeParams {
     pub warnings: Vec<String>,
     /// Every declared parameter's value, in [`PARAMETERS`] order.
     values: Values,
+}
+
+/// The millisecond name of horizon `h` (s): `round(1000 h)`, as in `predicted/map_<ms>ms`.
+pub fn horizon_ms(h: f64) -> u64 {
+    (1000.0 * h).round() as u64
+}
+
+/// The topic of the map predicted for horizon `h` (s): `predicted/map_<ms>ms`, ms =
+/// round(1000 h); its f32 twin adds `_raw`.
+pub fn predicted_map_topic(h: f64) -> String {
+    format!("predicted/map_{}ms", horizon_ms(h))
 }
 
 /// What the command line asks for.
@@ -218,6 +233,7 @@ impl NodeParams {
             use_sim_time: values.bool("use_sim_time"),
             publish_raw: values.bool("publish.raw"),
             publish_belief_grids: values.bool("publish.belief_grids"),
+            prediction_horizons: values.horizons("prediction.horizons")?,
             node_name: parsed.node_name,
             namespace: parsed.namespace,
             remaps: parsed.remaps,
@@ -362,6 +378,35 @@ impl Values {
     }
 
     /// An integer parameter whose range is non-negative, as a count.
+    /// The horizons of double array `name`, ascending; refused when two share a millisecond
+    /// name (one topic, `predicted/map_<ms>ms`).
+    fn horizons(&self, name: &'static str) -> Result<Vec<f64>, ParamError> {
+        let ParameterValue::DoubleArray(given) = self.get(name) else {
+            unreachable!(
+                "{name} is declared a double array, holds {:?}",
+                self.get(name)
+            )
+        };
+        let mut sorted = given.clone();
+        sorted.sort_by(f64::total_cmp);
+        if let Some(pair) = sorted
+            .windows(2)
+            .find(|w| horizon_ms(w[0]) == horizon_ms(w[1]))
+        {
+            return Err(ConfigError::Invalid {
+                name,
+                reason: format!(
+                    "{} s and {} s are one topic, {}",
+                    pair[0],
+                    pair[1],
+                    predicted_map_topic(pair[0])
+                ),
+            }
+            .into());
+        }
+        Ok(sorted)
+    }
+
     fn count(&self, name: &str) -> usize {
         usize::try_from(self.i64(name))
             .unwrap_or_else(|_| panic!("{name} is declared with a non-negative range"))
@@ -477,6 +522,37 @@ mod tests {
         assert!(!p.use_sim_time && p.publish_raw && p.publish_belief_grids);
         assert_eq!(p.ros_parameters().len(), PARAMETERS.len());
         assert_eq!(p.tuning, EstimatorTuning::default());
+    }
+
+    /// `prediction.horizons` reaches the settings sorted (none by default); a horizon not in
+    /// (0, 30], more than ten, or two with one millisecond name are refused naming it.
+    #[test]
+    fn prediction_horizons_are_sorted_and_bad_ones_refused_by_name() {
+        assert!(NodeParams::defaults().prediction_horizons.is_empty());
+        let p = run(&["--ros-args", "-p", "prediction.horizons:=[3.0, 0.5, 1.5]"]).unwrap();
+        assert_eq!(p.prediction_horizons, [0.5, 1.5, 3.0]);
+        assert_eq!(
+            p.value("prediction.horizons"),
+            Some(&ParameterValue::DoubleArray(vec![3.0, 0.5, 1.5]))
+        );
+        let eleven = format!("prediction.horizons:=[{}]", ["1.0"; 11].join(", "));
+        for arg in [
+            "prediction.horizons:=[0.0]",
+            "prediction.horizons:=[-1.0]",
+            "prediction.horizons:=[30.5]",
+            "prediction.horizons:=[.nan]",
+            "prediction.horizons:=[1.0, 1.0004]",
+            "prediction.horizons:=1.0",
+            eleven.as_str(),
+        ] {
+            let e = err(&["--ros-args", "-p", arg]);
+            assert!(
+                e.contains("prediction.horizons") && !e.contains('\n'),
+                "{arg}: {e}"
+            );
+        }
+        let e = err(&["--ros-args", "-p", "prediction.horizons:=[1.0, 1.0004]"]);
+        assert!(e.contains("predicted/map_1000ms"), "{e}");
     }
 
     #[test]

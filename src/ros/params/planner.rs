@@ -8,11 +8,10 @@ use ros2_client::parameters::{Parameter, ParameterValue};
 
 use super::args::{LogSettings, Remap};
 use super::check::ParamError;
-use super::declare::{boolean, double, integer, text, Declaration, Executable, Range, Spec};
+use super::declare::{boolean, double, horizons, integer, text, Declaration, Executable, Range};
 use super::help::parameters_help;
 use super::names::{fully_qualified, resolve_name};
 use super::{CommandLine, Invocation, Values};
-use crate::error::ConfigError;
 use crate::planner::PlannerConfig;
 
 /// The planner's executable: `probmap_planner`, node `probmap_planner`.
@@ -22,9 +21,6 @@ pub const PROBMAP_PLANNER: Executable = Executable {
     parameters: PLANNER_PARAMETERS,
 };
 
-/// Most horizons the planner subscribes (as many as the node predicts).
-pub const MAX_HORIZONS: usize = 10;
-
 /// Every parameter of `probmap_planner`, in docs/INTERFACE.md order.
 pub const PLANNER_PARAMETERS: &[Declaration] = &[
     text(
@@ -33,18 +29,11 @@ pub const PLANNER_PARAMETERS: &[Declaration] = &[
         &[],
         "Map frame: of the maps, the pose, the goal and the plan",
     ),
-    Declaration {
-        name: "horizons",
-        spec: Spec::DoubleArray {
-            default: &[],
-            range: Range::left_open(0.0, 30.0),
-            max_len: MAX_HORIZONS,
-        },
-        unit: "s",
-        description: "The node's prediction.horizons: predicted/map_<ms>ms is subscribed for each \
-                      (ms = round(1000 h), each its own)",
-        beyond_interface: false,
-    },
+    horizons(
+        "horizons",
+        "The node's prediction.horizons: predicted/map_<ms>ms is subscribed for each \
+         (ms = round(1000 h), each its own)",
+    ),
     double(
         "vehicle_speed",
         8.0,
@@ -101,11 +90,6 @@ pub const PLANNER_PARAMETERS: &[Declaration] = &[
          time)",
     ),
 ];
-
-/// The millisecond name of horizon `h` (s): `round(1000 h)`, as in `predicted/map_<ms>ms`.
-pub fn horizon_ms(h: f64) -> u64 {
-    (1000.0 * h).round() as u64
-}
 
 /// Everything the planner runs with.
 #[derive(Debug, Clone, PartialEq)]
@@ -170,7 +154,7 @@ impl PlannerParams {
         planner.validate()?;
         Ok(PlannerParams {
             frame_id: v.str("frame_id").to_string(),
-            horizons: horizons(v.get("horizons"))?,
+            horizons: v.horizons("horizons")?,
             planner,
             unknown_probability: v.f64("unknown_probability"),
             map_timeout: v.f64("map_timeout"),
@@ -203,31 +187,6 @@ impl PlannerParams {
     pub fn resolve_name(&self, name: &str) -> String {
         resolve_name(name, &self.namespace, &self.node_name, &self.remaps)
     }
-}
-
-/// The horizons ascending, refused when two share a millisecond name (one topic).
-fn horizons(value: &ParameterValue) -> Result<Vec<f64>, ParamError> {
-    let ParameterValue::DoubleArray(given) = value else {
-        unreachable!("horizons is declared a double array, holds {value:?}")
-    };
-    let mut sorted = given.clone();
-    sorted.sort_by(f64::total_cmp);
-    if let Some(pair) = sorted
-        .windows(2)
-        .find(|w| horizon_ms(w[0]) == horizon_ms(w[1]))
-    {
-        return Err(ConfigError::Invalid {
-            name: "horizons",
-            reason: format!(
-                "{} s and {} s are one topic, predicted/map_{}ms",
-                pair[0],
-                pair[1],
-                horizon_ms(pair[0])
-            ),
-        }
-        .into());
-    }
-    Ok(sorted)
 }
 
 /// The `--help` text of `probmap_planner`.

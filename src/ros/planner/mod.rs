@@ -35,7 +35,8 @@ use crate::ros::msg::{OccupancyGrid, Path, PoseStamped, RosMessage, Time};
 use crate::ros::node::{
     context_from_env, create_node, dds, input_qos, latched_qos, reliable_qos, NodeError,
 };
-use crate::ros::params::planner::{horizon_ms, PROBMAP_PLANNER};
+use crate::ros::params::planner::PROBMAP_PLANNER;
+use crate::ros::params::predicted_map_topic;
 use crate::ros::params::services::{ParameterServices, ParameterTable};
 use crate::ros::params::{LogLevel as ParamsLogLevel, LogSettings, PlannerParams};
 use planning::{Outcome, PlannerState};
@@ -110,11 +111,8 @@ async fn run_planner(settings: PlannerParams) -> Result<(), NodeError> {
     let fqn = node.fully_qualified_name();
     let s = &settings;
 
-    let map_names = std::iter::once("probability_map".to_string()).chain(
-        s.horizons
-            .iter()
-            .map(|&h| format!("predicted/map_{}ms", horizon_ms(h))),
-    );
+    let map_names = std::iter::once("probability_map".to_string())
+        .chain(s.horizons.iter().map(|&h| predicted_map_topic(h)));
     let (map_tx, mut map_rx) = mpsc::channel::<MapEvent>(16);
     let mut map_tasks = Vec::new();
     for (slot, name) in map_names.enumerate() {

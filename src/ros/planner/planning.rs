@@ -178,10 +178,7 @@ impl PlannerState {
 fn topic_of(settings: &PlannerParams, slot: usize) -> String {
     match slot.checked_sub(1) {
         None => "probability_map".into(),
-        Some(i) => format!(
-            "predicted/map_{}ms",
-            crate::ros::params::planner::horizon_ms(settings.horizons[i])
-        ),
+        Some(i) => crate::ros::params::predicted_map_topic(settings.horizons[i]),
     }
 }
 
