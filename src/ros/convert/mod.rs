@@ -8,6 +8,7 @@
 //! every tick reuses its buffers instead of allocating new ones.
 
 mod association;
+mod diagnostics;
 mod grid;
 mod markers;
 mod pose;
@@ -15,6 +16,7 @@ mod pose;
 pub use self::association::{
     association_status, fmt_e9, write_e9, write_stamp, ASSOCIATION_STATUS_NAME,
 };
+pub use self::diagnostics::{fill_health_diagnostics, Condition, HealthReport};
 pub use self::grid::{
     beliefs_layout_dims, fill_belief_grids, fill_beliefs_raw, fill_map_raw, fill_occupancy_grid,
     map_layout_dims, occupancy_value, restamp_occupancy_grid, set_layout, PARALLEL_FILL_MIN_CELLS,

@@ -1,11 +1,9 @@
 //! What `/diagnostics` reports: the counters of everything received, applied and refused,
 //! and the health figures.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crate::ros::clock::Nanos;
-
-// Health
 
 /// Counts of everything the node received, applied and refused, for `/diagnostics`.
 #[derive(Debug, Default, Clone)]
@@ -36,14 +34,57 @@ pub struct Counters {
     pub publish_failures: u64,
 }
 
+/// The health figures `/diagnostics` reports beside the counters.
 #[derive(Debug, Default)]
-pub(super) struct Health {
-    pub(super) step_last: f64,
-    pub(super) step_max: f64,
-    pub(super) step_sum: f64,
-    pub(super) steps: u64,
-    pub(super) scan_update_last: f64,
-    pub(super) last_pose_stamp: Option<Nanos>,
-    pub(super) last_scan_stamp: Option<Nanos>,
-    pub(super) last_refusal: Option<(Instant, String)>,
+pub struct Health {
+    /// Wall time of the last prediction step (s).
+    pub step_last: f64,
+    /// The longest prediction step since the last report (s).
+    pub step_max: f64,
+    /// The prediction steps' wall time since the last report (s).
+    pub step_sum: f64,
+    /// Prediction steps since the last report.
+    pub steps: u64,
+    /// Wall time of the last scan update (s).
+    pub scan_update_last: f64,
+    /// Stamp of the newest pose accepted.
+    pub last_pose_stamp: Option<Nanos>,
+    /// Stamp of the newest scan applied.
+    pub last_scan_stamp: Option<Nanos>,
+    /// When (wall time) and why input was last refused.
+    pub last_refusal: Option<(Instant, String)>,
+}
+
+impl Health {
+    /// Counts a prediction step of `step` s.
+    pub fn record_step(&mut self, step: f64) {
+        self.step_last = step;
+        self.step_max = self.step_max.max(step);
+        self.step_sum += step;
+        self.steps += 1;
+    }
+
+    /// The mean prediction step since the last report (s), 0 when none ran.
+    pub fn mean_step(&self) -> f64 {
+        if self.steps > 0 {
+            self.step_sum / self.steps as f64
+        } else {
+            0.0
+        }
+    }
+
+    /// Starts the per-report step times over (the last step's time stays).
+    pub fn reset_step_times(&mut self) {
+        self.step_max = 0.0;
+        self.step_sum = 0.0;
+        self.steps = 0;
+    }
+
+    /// The last refusal's reason, if it came within `window` (wall time).
+    pub fn recent_refusal(&self, window: Duration) -> Option<&str> {
+        self.last_refusal
+            .as_ref()
+            .filter(|(at, _)| at.elapsed() < window)
+            .map(|(_, reason)| reason.as_str())
+    }
 }

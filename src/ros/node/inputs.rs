@@ -3,6 +3,7 @@
 
 use std::time::Instant;
 
+use super::sink::Sink;
 use super::state::Probmap;
 use super::{FUTURE_TOLERANCE, MAX_DETECTIONS_PER_SCAN};
 use crate::error::ScanError;
@@ -40,7 +41,7 @@ pub(super) trait ReadyInputs {
     fn ready_scan(&mut self) -> Option<Result<PoseArray, String>>;
 }
 
-impl Probmap {
+impl<S: Sink> Probmap<S> {
     pub(super) fn on_pose(&mut self, msg: PoseStamped) {
         self.counters.poses_received += 1;
         let result = if msg.header.frame_id != self.settings.frame_id {

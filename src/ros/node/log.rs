@@ -1,37 +1,35 @@
-//! The logger: rosout stamped with ROS time and stderr, with throttling.
+//! The logger: stderr in rclcpp's console format, and rosout through the [`Sink`], with
+//! throttling. A driver without DDS logs to stderr only.
 
 use std::time::{Duration, Instant};
 
-use ros2_client::log::LogLevel;
-use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
-
+use super::sink::Sink;
 use crate::ros::msg::Time;
-use crate::ros::params::{LogLevel as ParamsLogLevel, LogSettings};
+use crate::ros::params::{LogLevel, LogSettings};
 
 /// The same kind of refusal is logged to rosout at most this often (the counters count all).
-pub(super) const LOG_THROTTLE: Duration = Duration::from_secs(1);
+const LOG_THROTTLE: Duration = Duration::from_secs(1);
 
-/// rosout logging stamped with ROS time, echoed on stderr in rclcpp's console format;
+/// Logging stamped with ROS time, echoed on stderr in rclcpp's console format;
 /// `--log-level`, `--disable-rosout-logs` and `--disable-stdout-logs` apply.
 pub(super) struct Logger {
-    /// `None` in the unit tests, which run without DDS.
-    pub(super) handle: Option<NodeLoggingHandle>,
-    pub(super) name: String,
-    pub(super) settings: LogSettings,
-    pub(super) last: Vec<(&'static str, Instant)>,
+    name: String,
+    settings: LogSettings,
+    last: Vec<(&'static str, Instant)>,
 }
 
 impl Logger {
-    pub(super) fn log(&self, level: LogLevel, stamp: Time, msg: &str) {
-        let min = match self.settings.level {
-            ParamsLogLevel::Debug => LogLevel::Debug,
-            ParamsLogLevel::Info => LogLevel::Info,
-            ParamsLogLevel::Warn => LogLevel::Warn,
-            ParamsLogLevel::Error => LogLevel::Error,
-            ParamsLogLevel::Fatal => LogLevel::Fatal,
-        };
-        // LogLevel's discriminants are the rcl severities (10 debug .. 50 fatal).
-        if (level as u8) < (min as u8) {
+    /// A logger named `name` (rcl's dotted form, `ns.node`).
+    pub(super) fn new(name: String, settings: LogSettings) -> Self {
+        Logger {
+            name,
+            settings,
+            last: Vec::new(),
+        }
+    }
+
+    pub(super) fn log(&self, sink: &mut impl Sink, level: LogLevel, stamp: Time, msg: &str) {
+        if level < self.settings.level {
             return;
         }
         let tag = match level {
@@ -47,14 +45,15 @@ impl Logger {
                 stamp.sec, stamp.nanosec, self.name
             );
         }
-        if let Some(handle) = self.handle.as_ref().filter(|_| self.settings.rosout) {
-            handle.rosout_raw(stamp.into(), level, &self.name, msg, file!(), "", line!());
+        if self.settings.rosout {
+            sink.rosout(level, stamp, &self.name, msg);
         }
     }
 
     /// Logs unless the same `kind` was logged within [`LOG_THROTTLE`].
     pub(super) fn log_throttled(
         &mut self,
+        sink: &mut impl Sink,
         kind: &'static str,
         level: LogLevel,
         stamp: Time,
@@ -66,6 +65,6 @@ impl Logger {
             Some((_, at)) => *at = now,
             None => self.last.push((kind, now)),
         }
-        self.log(level, stamp, msg);
+        self.log(sink, level, stamp, msg);
     }
 }

@@ -1,10 +1,11 @@
 //! The node: its DDS participant, topics and QoS (docs/INTERFACE.md), and the one loop that owns the
 //! estimator.
 //!
-//! One task on a current-thread tokio runtime selects over the signals, `/clock`, the pose and
-//! detection subscriptions, the prediction timer and the diagnostics timer, and hands each event
-//! to `Probmap`, which owns the estimator and every output buffer: no locks around the math,
-//! no copies of the state. The parameter services ([`ParameterServices`](crate::ros::params::services::ParameterServices)) run beside it as a
+//! One task on a current-thread tokio runtime (`wiring.rs`) selects over the signals, `/clock`,
+//! the pose and detection subscriptions, the prediction timer and the diagnostics timer, and
+//! hands each event to `Probmap` (`state.rs`), which owns the estimator and every output buffer
+//! and knows nothing of DDS: it publishes through a [`Sink`]. No locks around the math, no copies
+//! of the state. The parameter services ([`ParameterServices`](crate::ros::params::services::ParameterServices)) run beside it as a
 //! second task on the same thread; they only read the parameters the node started with.
 //!
 //! Input handling, as documented in docs/INTERFACE.md and counted in `/diagnostics`:
@@ -18,8 +19,12 @@
 //! - a scan of more than [`MAX_DETECTIONS_PER_SCAN`] detections is refused whole without
 //!   statuses (a broken sensor; one status per detection would be a flood of its own);
 //! - within an accepted scan, a detection with a non-finite position, a bad quaternion, or a
-//!   position outside the field is rejected alone; the others are applied, and the scan's
-//!   negative information with them. An empty scan is negative information only.
+//!   position outside the field is rejected alone by the node; the estimator rejects alone a
+//!   detection outside the sensor cone so far that its likelihood has no mass on any cell the
+//!   cone covers (one nearer is accepted, its likelihood cut to the cone), and one for which no
+//!   obstacle is left (each obstacle takes at most one detection of a scan). The others are
+//!   applied, and the scan's negative information with them. An empty scan is negative
+//!   information only.
 //!
 //! Every scan needs the vehicle pose at its stamp, a map-frame one too (the sensor cone);
 //! the pose is interpolated in the history, or the newest one held for [`POSE_HOLD`]. The status
@@ -36,7 +41,9 @@
 mod health;
 mod inputs;
 mod log;
+mod outputs;
 mod qos;
+mod sink;
 mod state;
 mod wiring;
 
@@ -48,8 +55,9 @@ use crate::error::ConfigError;
 use crate::ros::clock::{Nanos, NANOS_PER_SEC};
 use crate::ros::params::NodeParams;
 
-pub use self::health::Counters;
+pub use self::health::{Counters, Health};
 pub use self::qos::{clock_qos, input_qos, latched_qos, reliable_qos};
+pub use self::sink::{Message, PublishError, Sink, Topic};
 pub use self::wiring::{context_from_env, create_node, domain_id, localhost_only};
 
 /// Most detections one scan may hold. More than l detections happen (false alarms), hundreds

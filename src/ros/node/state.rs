@@ -1,32 +1,24 @@
 //! `Probmap`: the estimator and everything around it that the loop feeds, one owner, no
-//! locks.
+//! locks, no DDS. Every message goes out through a [`Sink`].
 
-use std::time::{Duration, Instant};
-
-use ros2_client::log::LogLevel;
+use std::time::Instant;
 
 use super::health::{Counters, Health};
 use super::inputs::ReadyInputs;
 use super::log::Logger;
-use super::wiring::{Output, Outputs};
-use super::{
-    INPUT_DEPTH, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN, POSE_HOLD, REFUSAL_WARN_WINDOW,
-};
+use super::outputs::Outputs;
+use super::sink::Sink;
+use super::{INPUT_DEPTH, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN, POSE_HOLD};
 use crate::error::ConfigError;
-use crate::estimator::{Decision, Estimator};
+use crate::estimator::Estimator;
 use crate::map::{self, Occupancies};
 use crate::ros::clock::{secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase};
-use crate::ros::convert::{self, ObstacleView};
-use crate::ros::msg::{
-    Clock, DiagnosticStatus, KeyValue, PoseArray, PoseStamped, RosMessage, Time,
-};
-use crate::ros::params::NodeParams;
+use crate::ros::msg::{Clock, PoseArray, PoseStamped, Time};
+use crate::ros::params::{LogLevel, NodeParams};
 use crate::ros::pose_history::PoseHistory;
 
-// The owner of the estimator
-
 /// The estimator and everything around it that the loop feeds: one owner, no locks.
-pub(super) struct Probmap {
+pub(super) struct Probmap<S: Sink> {
     pub(super) settings: NodeParams,
     pub(super) estimator: Estimator,
     pub(super) timebase: TimeBase,
@@ -34,6 +26,7 @@ pub(super) struct Probmap {
     pub(super) ticker: Option<Ticker>,
     pub(super) poses: PoseHistory,
     pub(super) outputs: Outputs,
+    pub(super) sink: S,
     pub(super) log: Logger,
     pub(super) counters: Counters,
     pub(super) health: Health,
@@ -49,12 +42,12 @@ pub(super) struct Probmap {
     pub(super) health_name: String,
 }
 
-impl Probmap {
+impl<S: Sink> Probmap<S> {
     /// The node's state before time starts: no tick yet, empty pose history and buffers.
     pub(super) fn new(
         settings: NodeParams,
         estimator: Estimator,
-        outputs: Outputs,
+        sink: S,
         log: Logger,
         health_name: String,
     ) -> Self {
@@ -73,13 +66,35 @@ impl Probmap {
             clock: RosClock::new(settings.use_sim_time),
             ticker: None,
             poses: PoseHistory::new(history_span, POSE_HOLD, POSE_HISTORY_CAPACITY),
-            outputs,
+            outputs: Outputs::new(&settings),
+            sink,
             log,
             counters: Counters::default(),
             health: Health::default(),
             health_name,
             settings,
         }
+    }
+
+    /// Starts the estimator if ROS time has started (the system clock; `/clock` starts it at
+    /// its first message), then logs `startup` and the parameters' warnings.
+    pub(super) fn start(&mut self, startup: &str) -> Result<(), ConfigError> {
+        if let Some(now) = self.clock.now() {
+            self.start_at(now)?;
+        }
+        self.log_info(startup);
+        for warning in self.settings.warnings.clone() {
+            let stamp = self.now_stamp();
+            self.log
+                .log(&mut self.sink, LogLevel::Warn, stamp, &warning);
+        }
+        Ok(())
+    }
+
+    /// Logs `msg` at INFO, stamped with ROS time now.
+    pub(super) fn log_info(&mut self, msg: &str) {
+        let stamp = self.now_stamp();
+        self.log.log(&mut self.sink, LogLevel::Info, stamp, msg);
     }
 
     /// ROS time now as a stamp (zero before the first `/clock`).
@@ -101,7 +116,8 @@ impl Probmap {
     pub(super) fn note_refusal(&mut self, kind: &'static str, reason: &str) {
         self.health.last_refusal = Some((Instant::now(), reason.to_string()));
         let stamp = self.now_stamp();
-        self.log.log_throttled(kind, LogLevel::Warn, stamp, reason);
+        self.log
+            .log_throttled(&mut self.sink, kind, LogLevel::Warn, stamp, reason);
     }
 
     // --- inputs ---
@@ -114,7 +130,8 @@ impl Probmap {
             Some(ClockUpdate::Started) => {
                 self.restart(t);
                 let why = "ROS time started from /clock";
-                self.log.log(LogLevel::Info, Time::from_nanos(t), why);
+                self.log
+                    .log(&mut self.sink, LogLevel::Info, Time::from_nanos(t), why);
             }
             Some(ClockUpdate::JumpedBack { from }) => {
                 self.counters.clock_jumps_back += 1;
@@ -200,236 +217,17 @@ impl Probmap {
         self.estimator.predict_to(self.timebase.to_secs(now));
         let step = started.elapsed().as_secs_f64();
         let h = &mut self.health;
-        h.step_last = step;
-        h.step_max = h.step_max.max(step);
-        h.step_sum += step;
-        h.steps += 1;
+        h.record_step(step);
         self.publish_maps();
     }
 
-    /// When the system-clock timer is due, as a tokio instant.
-    pub(super) fn next_tick_instant(&self) -> Option<tokio::time::Instant> {
+    /// When the system-clock timer is due (ns of system time); `None` on simulated time, where
+    /// `/clock` drives the timer, and before time starts.
+    pub(super) fn next_system_tick(&self) -> Option<Nanos> {
         if self.clock.is_sim() {
             return None;
         }
-        let next = self.ticker.as_ref()?.next();
-        let wait = (next - crate::ros::clock::system_now()).max(0) as u64;
-        Some(tokio::time::Instant::now() + Duration::from_nanos(wait))
-    }
-
-    // --- outputs ---
-
-    pub(super) fn publish<T: RosMessage + Clone + Default>(
-        counters: &mut Counters,
-        out: &Output<T>,
-    ) -> Result<(), String> {
-        out.publish()
-            .inspect_err(|_| counters.publish_failures += 1)
-    }
-
-    pub(super) fn publish_association(&mut self, stamp: Time, decisions: &[Decision]) {
-        if decisions.is_empty() {
-            return;
-        }
-        let frame = self.settings.frame_id.clone();
-        let msg = self.outputs.association.msg_mut();
-        convert::set_header(&mut msg.header, stamp, &frame);
-        msg.status.clear();
-        msg.status.extend(
-            decisions
-                .iter()
-                .map(|d| convert::association_status(d, stamp)),
-        );
-        if let Err(e) = Self::publish(&mut self.counters, &self.outputs.association) {
-            self.note_refusal("publish", &format!("Publishing association failed: {e}"));
-        }
-    }
-
-    /// Map_T, the per-obstacle beliefs and the markers, stamped with the beliefs' time.
-    pub(super) fn publish_maps(&mut self) {
-        let s = &self.settings;
-        let grid = &s.estimator.grid;
-        let stamp = self.timebase.to_stamp(self.estimator.time());
-        let per_obstacle = !self.outputs.beliefs.is_empty() || self.outputs.beliefs_raw.is_some();
-        if per_obstacle {
-            // Map_T and every P_i(c) in one pass over the beliefs.
-            self.estimator.fused_map_and_occupancy(
-                &mut self.map_work,
-                &mut self.map_buf,
-                &mut self.occupancy_buf,
-            );
-        } else {
-            self.estimator
-                .fused_map(&mut self.map_work, &mut self.map_buf);
-        }
-        convert::fill_occupancy_grid(
-            grid,
-            &self.map_buf,
-            stamp,
-            &s.frame_id,
-            self.outputs.map.msg_mut(),
-        );
-        let mut failed = Self::publish(&mut self.counters, &self.outputs.map).err();
-        if let Some(raw) = &mut self.outputs.map_raw {
-            convert::fill_map_raw(grid, &self.map_buf, raw.msg_mut());
-            failed = failed.or(Self::publish(&mut self.counters, raw).err());
-        }
-        if per_obstacle {
-            // Every fill first (across the cores when large), then the writes in id order.
-            let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
-            if !self.outputs.beliefs.is_empty() {
-                let occupancy = &self.occupancy_buf;
-                let holds = &mut self.grid_holds_undetected;
-                holds.resize(self.outputs.beliefs.len(), false);
-                let (mut changed, mut grids) = (Vec::new(), Vec::new());
-                for (id, (out, holds)) in (1..).zip(self.outputs.beliefs.iter_mut().zip(holds)) {
-                    let undetected = occupancy.is_undetected(id);
-                    if undetected && *holds {
-                        convert::restamp_occupancy_grid(out.msg_mut(), stamp, &s.frame_id);
-                    } else {
-                        changed.push(occupancy.of(id));
-                        grids.push(out.msg_mut());
-                    }
-                    *holds = undetected;
-                }
-                convert::fill_belief_grids(
-                    grid,
-                    &changed,
-                    stamp,
-                    &s.frame_id,
-                    &mut grids,
-                    min_cells,
-                );
-            }
-            for out in &self.outputs.beliefs {
-                failed = failed.or(Self::publish(&mut self.counters, out).err());
-            }
-            if let Some(raw) = &mut self.outputs.beliefs_raw {
-                let fields: Vec<&[f64]> = self.occupancy_buf.iter().collect();
-                convert::fill_beliefs_raw(grid, &fields, raw.msg_mut(), min_cells);
-                failed = failed.or(Self::publish(&mut self.counters, raw).err());
-            }
-        }
-        convert::fill_obstacle_markers(
-            grid,
-            self.estimator.tracks().iter().map(ObstacleView::from),
-            stamp,
-            &s.frame_id,
-            self.outputs.markers.msg_mut(),
-        );
-        failed = failed.or(Self::publish(&mut self.counters, &self.outputs.markers).err());
-        if let Some(e) = failed {
-            self.note_refusal("publish", &format!("Publishing maps failed: {e}"));
-        }
-    }
-
-    /// Node health on `/diagnostics`: WARN while waiting for `/clock` or when input was refused
-    /// within [`REFUSAL_WARN_WINDOW`].
-    pub(super) fn publish_diagnostics(&mut self) {
-        let now = self.clock.now();
-        let stamp = self.now_stamp();
-        let c = self.counters.clone();
-        let h = &mut self.health;
-        let age = |t: Option<Nanos>| match (t, now) {
-            (Some(t), Some(now)) => convert::fmt_e9(secs_from_nanos(now - t)),
-            _ => "never".to_string(),
-        };
-        let recent_refusal = h
-            .last_refusal
-            .as_ref()
-            .filter(|(at, _)| at.elapsed() < REFUSAL_WARN_WINDOW);
-        let started = self.ticker.is_some();
-        let (level, message) = if !started {
-            (
-                DiagnosticStatus::WARN,
-                "waiting for /clock (use_sim_time is true)".to_string(),
-            )
-        } else if let Some((_, reason)) = recent_refusal {
-            (
-                DiagnosticStatus::WARN,
-                format!("input refused recently: {reason}"),
-            )
-        } else {
-            (DiagnosticStatus::OK, "running".to_string())
-        };
-        let mean_step = if h.steps > 0 {
-            h.step_sum / h.steps as f64
-        } else {
-            0.0
-        };
-        let mut values: Vec<(&str, String)> = vec![
-            ("belief_time", {
-                let mut s = String::new();
-                convert::write_stamp(&mut s, self.timebase.to_stamp(self.estimator.time()));
-                s
-            }),
-            (
-                "obstacles_detected",
-                self.estimator.tracks().len().to_string(),
-            ),
-            (
-                "obstacle_count",
-                self.settings.estimator.obstacle_count.to_string(),
-            ),
-            ("step_time_last_s", convert::fmt_e9(h.step_last)),
-            ("step_time_mean_s", convert::fmt_e9(mean_step)),
-            ("step_time_max_s", convert::fmt_e9(h.step_max)),
-            (
-                "scan_update_time_last_s",
-                convert::fmt_e9(h.scan_update_last),
-            ),
-            ("scans_received", c.scans_received.to_string()),
-            ("scans_applied", c.scans_applied.to_string()),
-            ("scans_dropped_stale", c.scans_dropped_stale.to_string()),
-            ("scans_rejected", c.scans_rejected.to_string()),
-            ("detections_applied", c.detections_applied.to_string()),
-            ("detections_rejected", c.detections_rejected.to_string()),
-            ("poses_received", c.poses_received.to_string()),
-            ("poses_rejected", c.poses_rejected.to_string()),
-            ("last_pose_age_s", age(h.last_pose_stamp)),
-            ("last_scan_age_s", age(h.last_scan_stamp)),
-            ("clock_messages", c.clock_messages.to_string()),
-            ("clock_jumps_back", c.clock_jumps_back.to_string()),
-            ("malformed_messages", c.malformed_messages.to_string()),
-            ("publish_failures", c.publish_failures.to_string()),
-        ];
-        values.push((
-            "last_refusal",
-            h.last_refusal
-                .as_ref()
-                .map_or_else(String::new, |(_, r)| r.clone()),
-        ));
-        values.push((
-            "last_refusal_age_wall_s",
-            h.last_refusal.as_ref().map_or_else(
-                || "never".to_string(),
-                |(at, _)| convert::fmt_e9(at.elapsed().as_secs_f64()),
-            ),
-        ));
-        // Step times are per report.
-        h.step_max = 0.0;
-        h.step_sum = 0.0;
-        h.steps = 0;
-
-        let name = self.health_name.clone();
-        let frame = self.settings.frame_id.clone();
-        let msg = self.outputs.diagnostics.msg_mut();
-        convert::set_header(&mut msg.header, stamp, &frame);
-        msg.status.clear();
-        msg.status.push(DiagnosticStatus {
-            level,
-            name,
-            message,
-            hardware_id: String::new(),
-            values: values
-                .into_iter()
-                .map(|(key, value)| KeyValue {
-                    key: key.to_string(),
-                    value,
-                })
-                .collect(),
-        });
-        let _ = Self::publish(&mut self.counters, &self.outputs.diagnostics);
+        Some(self.ticker.as_ref()?.next())
     }
 
     pub(super) fn on_malformed(&mut self, topic: &'static str, e: impl std::fmt::Display) {
@@ -453,45 +251,96 @@ pub(super) fn new_estimator(settings: &NodeParams) -> Result<Estimator, ConfigEr
 #[cfg(test)]
 mod tests {
     use std::collections::VecDeque;
-    use std::sync::Arc;
 
     use super::*;
     use crate::ros::clock::NANOS_PER_SEC;
-    use crate::ros::msg::{Header, OccupancyGrid, Point, Pose, Quaternion};
+    use crate::ros::convert;
+    use crate::ros::msg::{
+        DiagnosticArray, DiagnosticStatus, Float32MultiArray, Header, MarkerArray, OccupancyGrid,
+        Point, Pose, Quaternion,
+    };
+    use crate::ros::node::sink::{Message, PublishError, Topic};
     use crate::ros::params::NodeParams;
 
-    impl<T: RosMessage + Clone + Default> Output<T> {
-        fn detached() -> Self {
-            Output {
-                publisher: None,
-                msg: Arc::new(T::default()),
-            }
+    /// One message a [`Recorder`] received.
+    #[derive(Debug, Clone)]
+    enum Recorded {
+        Grid(OccupancyGrid),
+        Array(Float32MultiArray),
+        Statuses(DiagnosticArray),
+        Markers(MarkerArray),
+    }
+
+    /// A sink that keeps every message, with its topic and ROS time, and every rosout line.
+    #[derive(Default)]
+    struct Recorder {
+        published: Vec<(Topic, Recorded, Time)>,
+        rosout: Vec<(LogLevel, String)>,
+    }
+
+    impl Sink for Recorder {
+        fn publish(
+            &mut self,
+            topic: Topic,
+            msg: Message<'_>,
+            now: Time,
+        ) -> Result<(), PublishError> {
+            let msg = match msg {
+                Message::Grid(m) => Recorded::Grid((**m).clone()),
+                Message::Array(m) => Recorded::Array((**m).clone()),
+                Message::Statuses(m) => Recorded::Statuses((**m).clone()),
+                Message::Markers(m) => Recorded::Markers((**m).clone()),
+            };
+            self.published.push((topic, msg, now));
+            Ok(())
+        }
+
+        fn rosout(&mut self, level: LogLevel, _stamp: Time, _name: &str, text: &str) {
+            self.rosout.push((level, text.to_string()));
         }
     }
 
-    /// The node's owner of the estimator on simulated time, without DDS: outputs fill their
-    /// buffers and send nothing, logging goes nowhere.
-    fn detached_probmap() -> Probmap {
+    impl Recorder {
+        /// The topics published, in order.
+        fn topics(&self) -> Vec<Topic> {
+            self.published.iter().map(|(t, _, _)| *t).collect()
+        }
+
+        /// The statuses of every message on `topic`, with its ROS time.
+        fn statuses(&self, topic: Topic) -> Vec<(&DiagnosticArray, Time)> {
+            self.published
+                .iter()
+                .filter(|(t, _, _)| *t == topic)
+                .filter_map(|(_, m, now)| match m {
+                    Recorded::Statuses(s) => Some((s, *now)),
+                    _ => None,
+                })
+                .collect()
+        }
+    }
+
+    /// The node's owner of the estimator on simulated time, without DDS: outputs go to a
+    /// [`Recorder`], logging nowhere but the recorder's rosout; no raw arrays, no belief grids
+    /// unless `per_obstacle`.
+    fn recording_probmap(per_obstacle: bool) -> Probmap<Recorder> {
         let mut settings = NodeParams::defaults();
         settings.use_sim_time = true;
         settings.log.stdout = false;
+        settings.publish_raw = per_obstacle;
+        settings.publish_belief_grids = per_obstacle;
         let estimator = new_estimator(&settings).unwrap();
-        let outputs = Outputs {
-            map: Output::detached(),
-            map_raw: None,
-            beliefs: Vec::new(),
-            beliefs_raw: None,
-            association: Output::detached(),
-            markers: Output::detached(),
-            diagnostics: Output::detached(),
-        };
-        let log = Logger {
-            handle: None,
-            name: "probmap".into(),
-            settings: settings.log.clone(),
-            last: Vec::new(),
-        };
-        Probmap::new(settings, estimator, outputs, log, "probmap: health".into())
+        let log = Logger::new("probmap".into(), settings.log.clone());
+        Probmap::new(
+            settings,
+            estimator,
+            Recorder::default(),
+            log,
+            "probmap: health".into(),
+        )
+    }
+
+    fn detached_probmap() -> Probmap<Recorder> {
+        recording_probmap(false)
     }
 
     /// Messages received but not handled yet, as the DDS readers hold them.
@@ -618,8 +467,8 @@ mod tests {
     }
 
     /// The level of the one health status the node last published.
-    fn health_level(node: &Probmap) -> u8 {
-        node.outputs.diagnostics.msg.status[0].level
+    fn health_level(node: &Probmap<Recorder>) -> u8 {
+        node.outputs.diagnostics.status[0].level
     }
 
     /// Regression: a jump back of ROS time was logged at INFO (through `restart`, as the first
@@ -638,7 +487,7 @@ mod tests {
         node.on_clock(clock(10.0), &mut waiting);
         node.publish_diagnostics();
         assert_eq!(health_level(&node), DiagnosticStatus::WARN);
-        let status = &node.outputs.diagnostics.msg.status[0];
+        let status = &node.outputs.diagnostics.status[0];
         assert!(
             status.message.contains("ROS time jumped back 40.000 s"),
             "{}",
@@ -652,10 +501,8 @@ mod tests {
     /// beliefs_raw: each the estimator's own occupancy of that id, detected or not.
     #[test]
     fn published_beliefs_are_each_obstacles_occupancy() {
-        let mut node = detached_probmap();
+        let mut node = recording_probmap(true);
         let l = node.settings.estimator.obstacle_count;
-        node.outputs.beliefs = (0..l).map(|_| Output::detached()).collect();
-        node.outputs.beliefs_raw = Some(Output::detached());
         let mut waiting = Waiting::default();
         node.on_pose(pose(49.9));
         node.on_clock(clock(50.0), &mut waiting);
@@ -676,11 +523,22 @@ mod tests {
                 let mut expected = OccupancyGrid::default();
                 let frame = &node.settings.frame_id;
                 convert::fill_occupancy_grid(grid, &p, stamp, frame, &mut expected);
-                assert_eq!(*out.msg, expected, "obstacle {id} at {t} s");
+                assert_eq!(**out, expected, "obstacle {id} at {t} s");
                 raw.extend(p.iter().map(|&p| p as f32));
             }
-            let published = &node.outputs.beliefs_raw.as_ref().unwrap().msg;
+            let published = node.outputs.beliefs_raw.as_ref().unwrap();
             assert_eq!(published.data, raw);
+            // And the sink received that array, on beliefs_raw.
+            let sent = node
+                .sink
+                .published
+                .iter()
+                .rev()
+                .find_map(|(topic, msg, _)| match (topic, msg) {
+                    (Topic::BeliefsRaw, Recorded::Array(a)) => Some(a),
+                    _ => None,
+                });
+            assert_eq!(sent.map(|a| &a.data), Some(&raw));
             assert_eq!(published.layout.dim[0].size as usize, l);
         }
     }
@@ -704,5 +562,77 @@ mod tests {
         assert_eq!(estimator.tuning(), settings.tuning);
         // 2 m over 0.25 m cells: 8 x 8 field cells a coarse one.
         assert_eq!(estimator.coarse_level().map(|l| l.xy), Some(8));
+    }
+    /// The header stamp of a recorded map, grid or marker message.
+    fn stamp_of(msg: &Recorded) -> Time {
+        match msg {
+            Recorded::Grid(g) => g.header.stamp,
+            Recorded::Markers(m) => m.markers[0].header.stamp,
+            Recorded::Statuses(s) => s.header.stamp,
+            Recorded::Array(_) => panic!("a raw array has no header"),
+        }
+    }
+
+    /// Test idea: the sink sees what the node publishes, in order. A pose then a scan give the
+    /// scan's association status, stamped with the scan, then Map_T and the markers, stamped
+    /// with the beliefs' time; all published at ROS time now.
+    #[test]
+    fn a_pose_then_a_scan_publish_a_status_then_the_maps_with_their_stamps() {
+        let mut node = detached_probmap();
+        let mut waiting = Waiting::default();
+        node.on_pose(pose(49.9));
+        node.on_clock(clock(50.0), &mut waiting);
+        assert_eq!(node.sink.topics(), [Topic::Map, Topic::Markers]);
+        node.sink.published.clear();
+
+        node.on_scan(scan(50.0));
+        assert_eq!(
+            node.sink.topics(),
+            [Topic::Association, Topic::Map, Topic::Markers]
+        );
+        let at = Time::from_secs_f64(50.0);
+        let (statuses, _) = node.sink.statuses(Topic::Association)[0];
+        assert_eq!(statuses.status.len(), 1);
+        assert_eq!(statuses.status[0].level, DiagnosticStatus::OK);
+        assert_eq!(node.estimator.tracks().len(), 1);
+        for (topic, msg, now) in &node.sink.published {
+            assert_eq!(stamp_of(msg), at, "{topic:?}");
+            assert_eq!(*now, at, "{topic:?}");
+        }
+    }
+
+    /// Test idea: a scan with no vehicle pose at its stamp is refused whole, every detection
+    /// with a WARN status saying why, and no map follows; before the first `/clock` the status
+    /// says ROS time has not started.
+    #[test]
+    fn a_scan_without_a_pose_is_refused_with_the_reason_in_its_status() {
+        let mut node = detached_probmap();
+        let mut waiting = Waiting::default();
+        node.on_scan(scan(49.0));
+        let (statuses, _) = node.sink.statuses(Topic::Association)[0];
+        assert_eq!(
+            statuses.status[0].message,
+            "rejected: Scan refused: ROS time has not started (no /clock yet)"
+        );
+
+        node.on_clock(clock(50.0), &mut waiting);
+        node.sink.published.clear();
+        node.on_scan(scan(50.0));
+        assert_eq!(node.sink.topics(), [Topic::Association]);
+        let (statuses, _) = node.sink.statuses(Topic::Association)[0];
+        let status = &statuses.status[0];
+        assert_eq!(status.level, DiagnosticStatus::WARN);
+        assert_eq!(
+            status.message,
+            "rejected: Scan refused: No vehicle pose received yet"
+        );
+        assert_eq!(statuses.header.stamp, Time::from_secs_f64(50.0));
+        assert_eq!(node.counters.scans_rejected, 2);
+        assert_eq!(node.counters.detections_rejected, 2);
+        assert!(node
+            .sink
+            .rosout
+            .iter()
+            .any(|(level, text)| *level == LogLevel::Warn && text.starts_with("Scan refused")));
     }
 }

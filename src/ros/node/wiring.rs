@@ -3,25 +3,28 @@
 
 use std::net::Ipv4Addr;
 use std::sync::Arc;
+use std::time::Duration;
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::log::LogLevel;
 use ros2_client::qos::QosProfile;
+use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
 use ros2_client::{Context, Name, Node, NodeName, NodeOptions, Publisher, Subscription};
 use serde::{Serialize, Serializer};
-use tokio::signal::unix::{signal, SignalKind};
+use tokio::signal::unix::{signal, Signal, SignalKind};
 
 use super::inputs::ReadyInputs;
 use super::log::Logger;
 use super::qos::{clock_qos, input_qos, latched_qos, reliable_qos};
+use super::sink::{Message, PublishError, Sink, Topic};
 use super::state::{new_estimator, Probmap};
 use super::{dds, NodeError, DIAGNOSTICS_PERIOD, SHUTDOWN_GRACE};
 use crate::ros::msg::{
     Clock, DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, PoseArray, PoseStamped,
-    RosMessage,
+    RosMessage, Time,
 };
 use crate::ros::params::services::{ParameterServices, ParameterTable};
-use crate::ros::params::{InputQos, NodeParams};
+use crate::ros::params::{InputQos, LogLevel as ParamsLogLevel, NodeParams};
 
 /// The DDS domain from `ROS_DOMAIN_ID` (unset or empty: 0). RustDDS maps domains to UDP ports
 /// 7400 + 250 * domain + ..., which fit in 16 bits up to domain 232.
@@ -68,6 +71,199 @@ pub fn context_from_env() -> Result<Context, NodeError> {
     Context::from_domain_participant(participant).map_err(dds)
 }
 
+// Publishing from kept buffers
+
+/// A message published from a buffer the node keeps: serialising reads it in place, and the
+/// writer drops its handle once the bytes are made, so the next fill reuses the buffer.
+pub(super) struct Shared<T>(Arc<T>);
+
+impl<T: Serialize> Serialize for Shared<T> {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        self.0.serialize(serializer)
+    }
+}
+
+/// A publisher of messages the node keeps in its buffers.
+type SharedPublisher<T> = Publisher<Shared<T>>;
+
+/// Writes `msg` from the node's buffer.
+fn send<T: Serialize>(publisher: &SharedPublisher<T>, msg: &Arc<T>) -> Result<(), PublishError> {
+    publisher
+        .publish(Shared(Arc::clone(msg)))
+        .map_err(|e| PublishError(e.to_string()))
+}
+
+/// The [`Sink`] of the live node: a DDS publisher per output topic, and rosout.
+struct DdsSink {
+    map: SharedPublisher<OccupancyGrid>,
+    map_raw: Option<SharedPublisher<Float32MultiArray>>,
+    /// By id - 1.
+    beliefs: Vec<SharedPublisher<OccupancyGrid>>,
+    beliefs_raw: Option<SharedPublisher<Float32MultiArray>>,
+    association: SharedPublisher<DiagnosticArray>,
+    markers: SharedPublisher<MarkerArray>,
+    diagnostics: SharedPublisher<DiagnosticArray>,
+    rosout: NodeLoggingHandle,
+}
+
+impl DdsSink {
+    /// The output topics docs/INTERFACE.md lists, those `settings` enable, with their QoS.
+    fn new(node: &mut Node, settings: &NodeParams) -> Result<Self, NodeError> {
+        let s = settings;
+        let l = s.estimator.obstacle_count;
+        Ok(DdsSink {
+            map: publisher(node, s, "probability_map", &latched_qos())?,
+            map_raw: s
+                .publish_raw
+                .then(|| publisher(node, s, "probability_map_raw", &latched_qos()))
+                .transpose()?,
+            beliefs: if s.publish_belief_grids {
+                (1..=l)
+                    .map(|i| publisher(node, s, &format!("beliefs/obstacle_{i}"), &latched_qos()))
+                    .collect::<Result<_, _>>()?
+            } else {
+                Vec::new()
+            },
+            beliefs_raw: s
+                .publish_raw
+                .then(|| publisher(node, s, "beliefs_raw", &latched_qos()))
+                .transpose()?,
+            association: publisher(node, s, "association", &reliable_qos(50))?,
+            markers: publisher(node, s, "obstacles", &reliable_qos(10))?,
+            diagnostics: publisher(node, s, "/diagnostics", &reliable_qos(10))?,
+            rosout: node.logging_handle(),
+        })
+    }
+}
+
+/// A publisher on topic `name` (resolved by `settings`) of `T`, with `qos`.
+fn publisher<T: RosMessage>(
+    node: &mut Node,
+    settings: &NodeParams,
+    name: &str,
+    qos: &QosProfile,
+) -> Result<SharedPublisher<T>, NodeError> {
+    let topic = node
+        .create_topic(&topic_name(settings, name)?, T::type_name(), qos)
+        .map_err(dds)?;
+    node.create_publisher(&topic, Some(qos.clone()))
+        .map_err(dds)
+}
+
+impl Sink for DdsSink {
+    fn publish(&mut self, topic: Topic, msg: Message<'_>, _now: Time) -> Result<(), PublishError> {
+        let missing = || PublishError(format!("No publisher for {topic:?} with that message"));
+        match (topic, msg) {
+            (Topic::Map, Message::Grid(m)) => send(&self.map, m),
+            (Topic::MapRaw, Message::Array(m)) => {
+                send(self.map_raw.as_ref().ok_or_else(missing)?, m)
+            }
+            (Topic::Belief(id), Message::Grid(m)) => {
+                send(self.beliefs.get(id.wrapping_sub(1)).ok_or_else(missing)?, m)
+            }
+            (Topic::BeliefsRaw, Message::Array(m)) => {
+                send(self.beliefs_raw.as_ref().ok_or_else(missing)?, m)
+            }
+            (Topic::Association, Message::Statuses(m)) => send(&self.association, m),
+            (Topic::Markers, Message::Markers(m)) => send(&self.markers, m),
+            (Topic::Diagnostics, Message::Statuses(m)) => send(&self.diagnostics, m),
+            _ => Err(missing()),
+        }
+    }
+
+    fn rosout(&mut self, level: ParamsLogLevel, stamp: Time, name: &str, text: &str) {
+        let level = match level {
+            ParamsLogLevel::Debug => LogLevel::Debug,
+            ParamsLogLevel::Info => LogLevel::Info,
+            ParamsLogLevel::Warn => LogLevel::Warn,
+            ParamsLogLevel::Error => LogLevel::Error,
+            ParamsLogLevel::Fatal => LogLevel::Fatal,
+        };
+        self.rosout
+            .rosout_raw(stamp.into(), level, name, text, file!(), "", line!());
+    }
+}
+
+/// The node's input subscriptions.
+struct Inputs {
+    pose: Subscription<PoseStamped>,
+    scan: Subscription<PoseArray>,
+    /// With `use_sim_time` only.
+    clock: Option<Subscription<Clock>>,
+}
+
+impl Inputs {
+    fn new(node: &mut Node, settings: &NodeParams) -> Result<Self, NodeError> {
+        let s = settings;
+        let in_qos = input_qos(s.input_qos == InputQos::Reliable);
+        Ok(Inputs {
+            pose: subscription(node, s, "pose", &in_qos)?,
+            scan: subscription(node, s, "detections", &in_qos)?,
+            clock: s
+                .use_sim_time
+                .then(|| subscription(node, s, "/clock", &clock_qos()))
+                .transpose()?,
+        })
+    }
+
+    /// The pose and detection readers, read without waiting.
+    fn ready(&self) -> Subscriptions<'_> {
+        Subscriptions {
+            pose: &self.pose,
+            scan: &self.scan,
+        }
+    }
+}
+
+/// A subscription to topic `name` (resolved by `settings`) of `T`, with `qos`.
+fn subscription<T: RosMessage + 'static>(
+    node: &mut Node,
+    settings: &NodeParams,
+    name: &str,
+    qos: &QosProfile,
+) -> Result<Subscription<T>, NodeError> {
+    let topic = node
+        .create_topic(&topic_name(settings, name)?, T::type_name(), qos)
+        .map_err(dds)?;
+    node.create_subscription(&topic, Some(qos.clone()))
+        .map_err(dds)
+}
+
+/// The node's input subscriptions, read without waiting.
+struct Subscriptions<'a> {
+    pose: &'a Subscription<PoseStamped>,
+    scan: &'a Subscription<PoseArray>,
+}
+
+impl ReadyInputs for Subscriptions<'_> {
+    fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>> {
+        ready(self.pose.take())
+    }
+
+    fn ready_scan(&mut self) -> Option<Result<PoseArray, String>> {
+        ready(self.scan.take())
+    }
+}
+
+/// A non-blocking take as "a message, an unreadable one, or nothing waiting".
+fn ready<M, I, E: std::fmt::Display>(
+    taken: Result<Option<(M, I)>, E>,
+) -> Option<Result<M, String>> {
+    match taken {
+        Ok(Some((msg, _))) => Some(Ok(msg)),
+        Ok(None) => None,
+        Err(e) => Some(Err(e.to_string())),
+    }
+}
+
+fn topic_name(settings: &NodeParams, name: &str) -> Result<Name, NodeError> {
+    let resolved = settings.resolve_name(name);
+    Name::parse(&resolved).map_err(|e| NodeError::Name {
+        name: resolved.clone(),
+        reason: e.to_string(),
+    })
+}
+
 /// The ROS node `namespace`/`name` on `context`, for the probmap node and the example planner.
 ///
 /// ros2-client's own parameter services are replaced by ours (`params::services`), and its
@@ -89,104 +285,68 @@ pub fn create_node(
     context.new_node(node_name, options).map_err(dds)
 }
 
-// Publishing from kept buffers
-
-/// A message published from a buffer the node keeps: serialising reads it in place, and the
-/// writer drops its handle once the bytes are made, so the next fill reuses the buffer.
-pub(super) struct Shared<T>(Arc<T>);
-
-impl<T: Serialize> Serialize for Shared<T> {
-    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        self.0.serialize(serializer)
-    }
+/// The startup line: the field, the obstacles, dt and the time source.
+fn startup_line(fqn: &str, settings: &NodeParams) -> String {
+    let (e, grid) = (&settings.estimator, &settings.estimator.grid);
+    format!(
+        "{fqn} started: {} x {} cells of {} m, {} heading bins, {} obstacles, dt {} s, {} time",
+        grid.nx,
+        grid.ny,
+        grid.resolution,
+        grid.heading_bins,
+        e.obstacle_count,
+        e.dt,
+        if settings.use_sim_time {
+            "simulated (/clock)"
+        } else {
+            "system"
+        },
+    )
 }
 
-/// A publisher with its message buffer.
-pub(super) struct Output<T: Serialize> {
-    /// `None` in the unit tests, which run without DDS: the buffer is filled, nothing is sent.
-    pub(super) publisher: Option<Publisher<Shared<T>>>,
-    pub(super) msg: Arc<T>,
+/// When the system-clock timer is due, as a tokio instant.
+fn next_tick_instant(probmap: &Probmap<DdsSink>) -> Option<tokio::time::Instant> {
+    let next = probmap.next_system_tick()?;
+    let wait = (next - crate::ros::clock::system_now()).max(0) as u64;
+    Some(tokio::time::Instant::now() + Duration::from_nanos(wait))
 }
 
-impl<T: RosMessage + Clone + Default> Output<T> {
-    pub(super) fn new(node: &mut Node, topic: &Name, qos: &QosProfile) -> Result<Self, NodeError> {
-        let topic = node.create_topic(topic, T::type_name(), qos).map_err(dds)?;
-        let publisher = node
-            .create_publisher(&topic, Some(qos.clone()))
-            .map_err(dds)?;
-        Ok(Output {
-            publisher: Some(publisher),
-            msg: Arc::new(T::default()),
-        })
-    }
-
-    /// The buffer to fill (cloned only if a write still held it, which RustDDS does not do).
-    pub(super) fn msg_mut(&mut self) -> &mut T {
-        Arc::make_mut(&mut self.msg)
-    }
-
-    pub(super) fn publish(&self) -> Result<(), String> {
-        match &self.publisher {
-            Some(publisher) => publisher
-                .publish(Shared(Arc::clone(&self.msg)))
-                .map_err(|e| e.to_string()),
-            None => Ok(()),
+/// Feeds `probmap` from the subscriptions, the timer and the diagnostics period until SIGINT or
+/// SIGTERM; returns the signal's name.
+async fn select_loop(
+    probmap: &mut Probmap<DdsSink>,
+    inputs: &Inputs,
+    (sigint, sigterm): (&mut Signal, &mut Signal),
+) -> &'static str {
+    let mut diagnostics = tokio::time::interval(DIAGNOSTICS_PERIOD);
+    diagnostics.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        let next_tick = next_tick_instant(probmap);
+        tokio::select! {
+            biased;
+            _ = sigint.recv() => break "SIGINT",
+            _ = sigterm.recv() => break "SIGTERM",
+            r = async { inputs.clock.as_ref().expect("guarded").async_take().await },
+                if inputs.clock.is_some() => match r {
+                Ok((msg, _)) => probmap.on_clock(msg, &mut inputs.ready()),
+                Err(e) => probmap.on_malformed("/clock", e),
+            },
+            r = inputs.pose.async_take() => probmap.on_pose_taken(r.map(|(msg, _)| msg)),
+            r = inputs.scan.async_take() => probmap.on_scan_taken(r.map(|(msg, _)| msg)),
+            _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
+                if next_tick.is_some() => probmap.maybe_tick(&mut inputs.ready()),
+            _ = diagnostics.tick() => probmap.publish_diagnostics(),
         }
     }
 }
 
-/// Every output topic.
-pub(super) struct Outputs {
-    pub(super) map: Output<OccupancyGrid>,
-    pub(super) map_raw: Option<Output<Float32MultiArray>>,
-    pub(super) beliefs: Vec<Output<OccupancyGrid>>,
-    pub(super) beliefs_raw: Option<Output<Float32MultiArray>>,
-    pub(super) association: Output<DiagnosticArray>,
-    pub(super) markers: Output<MarkerArray>,
-    pub(super) diagnostics: Output<DiagnosticArray>,
-}
-
-/// The node's input subscriptions, read without waiting.
-pub(super) struct Subscriptions<'a> {
-    pub(super) pose: &'a Subscription<PoseStamped>,
-    pub(super) scan: &'a Subscription<PoseArray>,
-}
-
-impl ReadyInputs for Subscriptions<'_> {
-    fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>> {
-        ready(self.pose.take())
-    }
-
-    fn ready_scan(&mut self) -> Option<Result<PoseArray, String>> {
-        ready(self.scan.take())
-    }
-}
-
-/// A non-blocking take as "a message, an unreadable one, or nothing waiting".
-pub(super) fn ready<M, I, E: std::fmt::Display>(
-    taken: Result<Option<(M, I)>, E>,
-) -> Option<Result<M, String>> {
-    match taken {
-        Ok(Some((msg, _))) => Some(Ok(msg)),
-        Ok(None) => None,
-        Err(e) => Some(Err(e.to_string())),
-    }
-}
-
-pub(super) fn topic_name(settings: &NodeParams, name: &str) -> Result<Name, NodeError> {
-    let resolved = settings.resolve_name(name);
-    Name::parse(&resolved).map_err(|e| NodeError::Name {
-        name: resolved.clone(),
-        reason: e.to_string(),
-    })
-}
-
+/// Runs the node: its configuration checked, the DDS entities made, the loop run until a
+/// signal, then every DDS entity dropped before the participant, so that peers see it leave.
 pub(super) async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
     // Refuse a bad configuration before touching the network.
     let estimator = new_estimator(&settings)?;
     let mut sigint = signal(SignalKind::interrupt())?;
     let mut sigterm = signal(SignalKind::terminate())?;
-
     let context = context_from_env()?;
     let mut node = create_node(
         &context,
@@ -195,158 +355,29 @@ pub(super) async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
         settings.log.rosout,
     )?;
     let fqn = node.fully_qualified_name();
-
-    let s = &settings;
-    let l = s.estimator.obstacle_count;
-    let outputs = Outputs {
-        map: Output::new(
-            &mut node,
-            &topic_name(s, "probability_map")?,
-            &latched_qos(),
-        )?,
-        map_raw: if s.publish_raw {
-            Some(Output::new(
-                &mut node,
-                &topic_name(s, "probability_map_raw")?,
-                &latched_qos(),
-            )?)
-        } else {
-            None
-        },
-        beliefs: if s.publish_belief_grids {
-            (1..=l)
-                .map(|i| {
-                    Output::new(
-                        &mut node,
-                        &topic_name(s, &format!("beliefs/obstacle_{i}"))?,
-                        &latched_qos(),
-                    )
-                })
-                .collect::<Result<_, _>>()?
-        } else {
-            Vec::new()
-        },
-        beliefs_raw: if s.publish_raw {
-            Some(Output::new(
-                &mut node,
-                &topic_name(s, "beliefs_raw")?,
-                &latched_qos(),
-            )?)
-        } else {
-            None
-        },
-        association: Output::new(&mut node, &topic_name(s, "association")?, &reliable_qos(50))?,
-        markers: Output::new(&mut node, &topic_name(s, "obstacles")?, &reliable_qos(10))?,
-        diagnostics: Output::new(
-            &mut node,
-            &topic_name(s, "/diagnostics")?,
-            &reliable_qos(10),
-        )?,
-    };
-
-    let in_qos = input_qos(s.input_qos == InputQos::Reliable);
-    let pose_topic = node
-        .create_topic(&topic_name(s, "pose")?, PoseStamped::type_name(), &in_qos)
-        .map_err(dds)?;
-    let pose_sub: Subscription<PoseStamped> = node
-        .create_subscription(&pose_topic, Some(in_qos.clone()))
-        .map_err(dds)?;
-    let scan_topic = node
-        .create_topic(
-            &topic_name(s, "detections")?,
-            PoseArray::type_name(),
-            &in_qos,
-        )
-        .map_err(dds)?;
-    let scan_sub: Subscription<PoseArray> = node
-        .create_subscription(&scan_topic, Some(in_qos.clone()))
-        .map_err(dds)?;
-    let clock_sub: Option<Subscription<Clock>> = if s.use_sim_time {
-        let topic = node
-            .create_topic(&topic_name(s, "/clock")?, Clock::type_name(), &clock_qos())
-            .map_err(dds)?;
-        Some(
-            node.create_subscription(&topic, Some(clock_qos()))
-                .map_err(dds)?,
-        )
-    } else {
-        None
-    };
-
-    let log = Logger {
-        handle: Some(node.logging_handle()),
-        name: fqn.trim_start_matches('/').replace('/', "."),
-        settings: settings.log.clone(),
-        last: Vec::new(),
-    };
+    let sink = DdsSink::new(&mut node, &settings)?;
+    let inputs = Inputs::new(&mut node, &settings)?;
     let services = ParameterServices::new(&mut node).map_err(dds)?;
     let service_task = tokio::task::spawn(services.serve(Arc::new(ParameterTable::new(&settings))));
 
+    let startup = startup_line(&fqn, &settings);
+    let log = Logger::new(
+        fqn.trim_start_matches('/').replace('/', "."),
+        settings.log.clone(),
+    );
     let health_name = format!("{}: health", fqn.trim_start_matches('/'));
-    let mut probmap = Probmap::new(settings, estimator, outputs, log, health_name);
-    let startup = format!(
-        "{fqn} started: {} x {} cells of {} m, {} heading bins, {} obstacles, dt {} s, {} time",
-        probmap.settings.estimator.grid.nx,
-        probmap.settings.estimator.grid.ny,
-        probmap.settings.estimator.grid.resolution,
-        probmap.settings.estimator.grid.heading_bins,
-        probmap.settings.estimator.obstacle_count,
-        probmap.settings.estimator.dt,
-        if probmap.clock.is_sim() {
-            "simulated (/clock)"
-        } else {
-            "system"
-        },
-    );
-    if let Some(now) = probmap.clock.now() {
-        probmap.start_at(now)?;
-    }
-    probmap
-        .log
-        .log(LogLevel::Info, probmap.now_stamp(), &startup);
-    for warning in probmap.settings.warnings.clone() {
-        probmap
-            .log
-            .log(LogLevel::Warn, probmap.now_stamp(), &warning);
-    }
-    let inputs = || Subscriptions {
-        pose: &pose_sub,
-        scan: &scan_sub,
-    };
-    probmap.maybe_tick(&mut inputs());
-
-    let mut diagnostics = tokio::time::interval(DIAGNOSTICS_PERIOD);
-    diagnostics.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let stop = loop {
-        let next_tick = probmap.next_tick_instant();
-        tokio::select! {
-            biased;
-            _ = sigint.recv() => break "SIGINT",
-            _ = sigterm.recv() => break "SIGTERM",
-            r = async { clock_sub.as_ref().expect("guarded").async_take().await },
-                if clock_sub.is_some() => match r {
-                Ok((msg, _)) => probmap.on_clock(msg, &mut inputs()),
-                Err(e) => probmap.on_malformed("/clock", e),
-            },
-            r = pose_sub.async_take() => probmap.on_pose_taken(r.map(|(msg, _)| msg)),
-            r = scan_sub.async_take() => probmap.on_scan_taken(r.map(|(msg, _)| msg)),
-            _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
-                if next_tick.is_some() => probmap.maybe_tick(&mut inputs()),
-            _ = diagnostics.tick() => probmap.publish_diagnostics(),
-        }
-    };
-    probmap.log.log(
-        LogLevel::Info,
-        probmap.now_stamp(),
-        &format!("{stop}: shutting down"),
-    );
+    let mut probmap = Probmap::new(settings, estimator, sink, log, health_name);
+    probmap.start(&startup)?;
+    probmap.maybe_tick(&mut inputs.ready());
+    let stop = select_loop(&mut probmap, &inputs, (&mut sigint, &mut sigterm)).await;
+    probmap.log_info(&format!("{stop}: shutting down"));
 
     // Drop every DDS entity, then the node, then the context: the participant's drop tells the
     // peers it left.
     service_task.abort();
     let _ = service_task.await;
     drop(probmap);
-    drop((pose_sub, scan_sub, clock_sub));
+    drop(inputs);
     drop(node);
     // Dropping the node writes "no nodes here" on ros_discovery_info; give the DDS event loop a
     // moment to send it (and the endpoint disposals) before the participant stops.

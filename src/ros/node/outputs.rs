@@ -1,0 +1,227 @@
+//! The node's outputs: the message buffers kept from one publication to the next, filled from
+//! the estimator (through `convert`) and written through the [`Sink`].
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use super::health::Counters;
+use super::sink::{Message, PublishError, Sink, Topic};
+use super::state::Probmap;
+use super::REFUSAL_WARN_WINDOW;
+use crate::estimator::Decision;
+use crate::ros::convert::{self, Condition, HealthReport, ObstacleView};
+use crate::ros::msg::{DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, Time};
+use crate::ros::params::NodeParams;
+
+/// The node's output messages, each in a buffer kept from one publication to the next; the
+/// optional ones exist when `settings` enable them.
+pub(super) struct Outputs {
+    pub(super) map: Arc<OccupancyGrid>,
+    pub(super) map_raw: Option<Arc<Float32MultiArray>>,
+    /// By id - 1.
+    pub(super) beliefs: Vec<Arc<OccupancyGrid>>,
+    pub(super) beliefs_raw: Option<Arc<Float32MultiArray>>,
+    pub(super) association: Arc<DiagnosticArray>,
+    pub(super) markers: Arc<MarkerArray>,
+    pub(super) diagnostics: Arc<DiagnosticArray>,
+}
+
+impl Outputs {
+    /// Empty buffers for the topics `settings` enable (docs/INTERFACE.md).
+    pub(super) fn new(settings: &NodeParams) -> Self {
+        let l = settings.estimator.obstacle_count;
+        let raw = settings.publish_raw;
+        Outputs {
+            map: Arc::default(),
+            map_raw: raw.then(Arc::default),
+            beliefs: if settings.publish_belief_grids {
+                (0..l).map(|_| Arc::default()).collect()
+            } else {
+                Vec::new()
+            },
+            beliefs_raw: raw.then(Arc::default),
+            association: Arc::default(),
+            markers: Arc::default(),
+            diagnostics: Arc::default(),
+        }
+    }
+
+    /// Whether any per-obstacle output is published.
+    fn per_obstacle(&self) -> bool {
+        !self.beliefs.is_empty() || self.beliefs_raw.is_some()
+    }
+}
+
+/// The buffer to fill (cloned only if a sink still held it, which the DDS writer does not).
+pub(super) fn buffer<T: Clone>(msg: &mut Arc<T>) -> &mut T {
+    Arc::make_mut(msg)
+}
+
+/// Publishes through `sink`, counting a failed write.
+pub(super) fn send(
+    sink: &mut impl Sink,
+    counters: &mut Counters,
+    topic: Topic,
+    msg: Message<'_>,
+    now: Time,
+) -> Result<(), PublishError> {
+    sink.publish(topic, msg, now)
+        .inspect_err(|_| counters.publish_failures += 1)
+}
+
+impl<S: Sink> Probmap<S> {
+    pub(super) fn publish_association(&mut self, stamp: Time, decisions: &[Decision]) {
+        if decisions.is_empty() {
+            return;
+        }
+        let msg = buffer(&mut self.outputs.association);
+        convert::set_header(&mut msg.header, stamp, &self.settings.frame_id);
+        msg.status.clear();
+        msg.status.extend(
+            decisions
+                .iter()
+                .map(|d| convert::association_status(d, stamp)),
+        );
+        let now = self.now_stamp();
+        let msg = Message::Statuses(&self.outputs.association);
+        if let Err(e) = send(
+            &mut self.sink,
+            &mut self.counters,
+            Topic::Association,
+            msg,
+            now,
+        ) {
+            self.note_refusal("publish", &format!("Publishing association failed: {e}"));
+        }
+    }
+
+    /// Map_T, the per-obstacle beliefs and the markers, stamped with the beliefs' time.
+    pub(super) fn publish_maps(&mut self) {
+        let stamp = self.timebase.to_stamp(self.estimator.time());
+        let per_obstacle = self.outputs.per_obstacle();
+        if per_obstacle {
+            // Map_T and every P_i(c) in one pass over the beliefs.
+            self.estimator.fused_map_and_occupancy(
+                &mut self.map_work,
+                &mut self.map_buf,
+                &mut self.occupancy_buf,
+            );
+        } else {
+            self.estimator
+                .fused_map(&mut self.map_work, &mut self.map_buf);
+        }
+        let mut failed = self.publish_map(stamp).err();
+        if per_obstacle {
+            failed = failed.or(self.publish_beliefs(stamp).err());
+        }
+        failed = failed.or(self.publish_markers(stamp).err());
+        if let Some(e) = failed {
+            self.note_refusal("publish", &format!("Publishing maps failed: {e}"));
+        }
+    }
+
+    /// Map_T as `probability_map` and, when enabled, `probability_map_raw`; the first failed
+    /// write's error, every write tried.
+    fn publish_map(&mut self, stamp: Time) -> Result<(), PublishError> {
+        let (grid, frame) = (&self.settings.estimator.grid, &self.settings.frame_id);
+        let now = self.now_stamp();
+        let out = &mut self.outputs;
+        convert::fill_occupancy_grid(grid, &self.map_buf, stamp, frame, buffer(&mut out.map));
+        let (sink, counters) = (&mut self.sink, &mut self.counters);
+        let mut failed = send(sink, counters, Topic::Map, Message::Grid(&out.map), now).err();
+        if let Some(raw) = &mut out.map_raw {
+            convert::fill_map_raw(grid, &self.map_buf, buffer(raw));
+            let msg = Message::Array(raw);
+            failed = failed.or(send(sink, counters, Topic::MapRaw, msg, now).err());
+        }
+        failed.map_or(Ok(()), Err)
+    }
+
+    /// Every P_i(c) as `beliefs/obstacle_<id>` and `beliefs_raw`, those enabled: every fill
+    /// first (across the cores when large), then the writes in id order.
+    fn publish_beliefs(&mut self, stamp: Time) -> Result<(), PublishError> {
+        let (grid, frame) = (&self.settings.estimator.grid, &self.settings.frame_id);
+        let now = self.now_stamp();
+        let min_cells = convert::PARALLEL_FILL_MIN_CELLS;
+        let out = &mut self.outputs;
+        if !out.beliefs.is_empty() {
+            let occupancy = &self.occupancy_buf;
+            let holds = &mut self.grid_holds_undetected;
+            holds.resize(out.beliefs.len(), false);
+            let (mut changed, mut grids) = (Vec::new(), Vec::new());
+            for (id, (msg, holds)) in (1..).zip(out.beliefs.iter_mut().zip(holds)) {
+                let undetected = occupancy.is_undetected(id);
+                if undetected && *holds {
+                    convert::restamp_occupancy_grid(buffer(msg), stamp, frame);
+                } else {
+                    changed.push(occupancy.of(id));
+                    grids.push(buffer(msg));
+                }
+                *holds = undetected;
+            }
+            convert::fill_belief_grids(grid, &changed, stamp, frame, &mut grids, min_cells);
+        }
+        let (sink, counters) = (&mut self.sink, &mut self.counters);
+        let mut failed = None;
+        for (id, msg) in (1..).zip(&out.beliefs) {
+            let msg = Message::Grid(msg);
+            failed = failed.or(send(sink, counters, Topic::Belief(id), msg, now).err());
+        }
+        if let Some(raw) = &mut out.beliefs_raw {
+            let fields: Vec<&[f64]> = self.occupancy_buf.iter().collect();
+            convert::fill_beliefs_raw(grid, &fields, buffer(raw), min_cells);
+            let msg = Message::Array(raw);
+            failed = failed.or(send(sink, counters, Topic::BeliefsRaw, msg, now).err());
+        }
+        failed.map_or(Ok(()), Err)
+    }
+
+    /// The detected obstacles' markers on `obstacles`.
+    fn publish_markers(&mut self, stamp: Time) -> Result<(), PublishError> {
+        let now = self.now_stamp();
+        convert::fill_obstacle_markers(
+            &self.settings.estimator.grid,
+            self.estimator.tracks().iter().map(ObstacleView::from),
+            stamp,
+            &self.settings.frame_id,
+            buffer(&mut self.outputs.markers),
+        );
+        let msg = Message::Markers(&self.outputs.markers);
+        send(&mut self.sink, &mut self.counters, Topic::Markers, msg, now)
+    }
+
+    /// Node health on `/diagnostics`: WARN while waiting for `/clock` or when input was refused
+    /// within [`REFUSAL_WARN_WINDOW`]. Step times are per report: they start over after it.
+    pub(super) fn publish_diagnostics(&mut self) {
+        let stamp = self.now_stamp();
+        let condition = if self.ticker.is_none() {
+            Condition::WaitingForClock
+        } else if let Some(reason) = self.health.recent_refusal(REFUSAL_WARN_WINDOW) {
+            Condition::RefusedRecently(reason)
+        } else {
+            Condition::Running
+        };
+        let report = HealthReport {
+            name: &self.health_name,
+            condition,
+            belief_time: self.timebase.to_stamp(self.estimator.time()),
+            obstacles_detected: self.estimator.tracks().len(),
+            obstacle_count: self.settings.estimator.obstacle_count,
+            counters: &self.counters,
+            health: &self.health,
+            now: self.clock.now(),
+            wall_now: Instant::now(),
+        };
+        let msg = buffer(&mut self.outputs.diagnostics);
+        convert::fill_health_diagnostics(&report, stamp, &self.settings.frame_id, msg);
+        self.health.reset_step_times();
+        let msg = Message::Statuses(&self.outputs.diagnostics);
+        let _ = send(
+            &mut self.sink,
+            &mut self.counters,
+            Topic::Diagnostics,
+            msg,
+            stamp,
+        );
+    }
+}
