@@ -33,6 +33,7 @@
       switch_rate: 1.6         # 1/s, lambda: retargeting rate of the Poisson process
       position_noise: 0.0      # m/sqrt(s), extra position diffusion (std after 1 s)
       heading_noise: 0.0       # rad/sqrt(s), extra heading diffusion (std after 1 s)
+      shift: parabolic         # parabolic (PPM) | linear_limited | bilinear (the baseline)
 
     # The sensor cone and its noise (the paper leaves them open; these are our choice).
     sensor:

@@ -28,7 +28,8 @@ impl ConstantVelocityModel {
         })
     }
 
-    /// The same model with another shift scheme (default [`ShiftScheme::Parabolic`]).
+    /// The same model with another shift scheme than `params.shift` (default
+    /// [`ShiftScheme::Parabolic`]).
     pub fn with_shift(mut self, scheme: ShiftScheme) -> Self {
         self.kin.scheme = scheme;
         self

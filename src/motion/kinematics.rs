@@ -49,7 +49,7 @@ impl Kinematics {
             resolution: grid.resolution,
             dt,
             speed: params.speed,
-            scheme: ShiftScheme::Parabolic,
+            scheme: params.shift,
             blur: Blur::new(grid, params),
             directions: (0..grid.heading_bins)
                 .map(|k| {

@@ -88,6 +88,9 @@ pub struct MotionParams {
     /// Extra heading diffusion: standard deviation after one second (rad/sqrt(s), default 0).
     /// For the constant-velocity model this is its random walk.
     pub heading_noise: f64,
+    /// How a leg's shift splits each cell's mass (`motion.shift`, default PPM): the bilinear
+    /// split is the baseline the evaluation compares PPM against (docs/EVALUATION.md).
+    pub shift: ShiftScheme,
 }
 
 impl Default for MotionParams {
@@ -98,6 +101,7 @@ impl Default for MotionParams {
             switch_rate: 1.6,
             position_noise: 0.0,
             heading_noise: 0.0,
+            shift: ShiftScheme::Parabolic,
         }
     }
 }
@@ -164,5 +168,59 @@ mod tests {
             Err(ConfigError::NotPositive { name: "dt", .. })
         ));
         assert!(build(&grid, &MotionParams::default(), 0.5).is_ok());
+    }
+
+    /// `motion.shift` reaches the built model: bilinear from the parameters predicts exactly
+    /// what the model given the bilinear scheme by hand does, and not what PPM does (bilinear
+    /// spreads a one-cell belief over the cells its fractional shift touches).
+    #[test]
+    fn the_shift_parameter_chooses_the_models_scheme() {
+        use crate::belief::Belief;
+        use crate::grid::Window;
+        let grid = Grid::paper();
+        let start = || {
+            let window = Window {
+                x0: 20,
+                y0: 15,
+                nx: 1,
+                ny: 1,
+            };
+            let mut mass = vec![0.0; grid.heading_bins];
+            mass[3] = 1.0;
+            Belief::from_mass(window, grid.heading_bins, mass, 0.0).unwrap()
+        };
+        let after = |model: &dyn MotionModel| {
+            let mut belief = start();
+            let mut work = Workspace::new();
+            for _ in 0..3 {
+                model.predict(&grid, &mut belief, 0.5, &mut work);
+            }
+            belief
+        };
+        for kind in [MotionKind::RoboFlag, MotionKind::ConstantVelocity] {
+            let params = |shift| MotionParams {
+                model: kind,
+                shift,
+                ..MotionParams::default()
+            };
+            let bilinear = after(&*build(&grid, &params(ShiftScheme::Bilinear), 0.5).unwrap());
+            let ppm = after(&*build(&grid, &params(ShiftScheme::Parabolic), 0.5).unwrap());
+            let by_hand: Box<dyn MotionModel> = match kind {
+                MotionKind::RoboFlag => Box::new(
+                    RoboFlagModel::new(&grid, &MotionParams::default(), 0.5)
+                        .unwrap()
+                        .with_shift(ShiftScheme::Bilinear),
+                ),
+                MotionKind::ConstantVelocity => Box::new(
+                    ConstantVelocityModel::new(&grid, &params(ShiftScheme::Parabolic), 0.5)
+                        .unwrap()
+                        .with_shift(ShiftScheme::Bilinear),
+                ),
+            };
+            let reference = after(&*by_hand);
+            assert_eq!(bilinear.window(), reference.window(), "{kind:?}");
+            assert_eq!(bilinear.mass(), reference.mass(), "{kind:?}");
+            assert_ne!(bilinear.mass(), ppm.mass(), "{kind:?}");
+        }
     }
 }

@@ -55,7 +55,8 @@ impl RoboFlagModel {
         })
     }
 
-    /// The same model with another shift scheme (default [`ShiftScheme::Parabolic`]).
+    /// The same model with another shift scheme than `params.shift` (default
+    /// [`ShiftScheme::Parabolic`]).
     pub fn with_shift(mut self, scheme: ShiftScheme) -> Self {
         self.kin.scheme = scheme;
         self

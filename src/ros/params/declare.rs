@@ -357,6 +357,8 @@ const fn beyond_interface(declaration: Declaration) -> Declaration {
 
 /// Values of `motion.model`.
 pub const MOTION_MODELS: &[&str] = &["roboflag", "constant_velocity"];
+/// Values of `motion.shift`.
+pub const SHIFT_SCHEMES: &[&str] = &["parabolic", "linear_limited", "bilinear"];
 /// Values of `association.space`.
 pub const ASSOCIATION_SPACES: &[&str] = &["xyt", "xy"];
 /// Values of `input_qos`.
@@ -433,6 +435,13 @@ pub const PARAMETERS: &[Declaration] = &[
         MOTION_MODELS,
         "A-priori obstacle motion: the paper's RoboFlag model or constant velocity",
     ),
+    beyond_interface(text(
+        "motion.shift",
+        "parabolic",
+        SHIFT_SCHEMES,
+        "How a leg's shift splits a cell's mass: PPM, limited linear, or the bilinear split \
+         (the baseline of docs/EVALUATION.md)",
+    )),
     double(
         "motion.speed",
         5.0,

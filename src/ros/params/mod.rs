@@ -57,7 +57,7 @@ pub use ros2_client::parameters::ParameterValue;
 use crate::association::AssociationSpace;
 use crate::estimator::{EstimatorConfig, EstimatorTuning};
 use crate::grid::Grid;
-use crate::motion::{MotionKind, MotionParams};
+use crate::motion::{MotionKind, MotionParams, ShiftScheme};
 use crate::sensor::SensorParams;
 
 mod args;
@@ -404,6 +404,11 @@ impl Values {
             switch_rate: self.f64("motion.switch_rate"),
             position_noise: self.f64("motion.position_noise"),
             heading_noise: self.f64("motion.heading_noise"),
+            shift: match self.str("motion.shift") {
+                "bilinear" => ShiftScheme::Bilinear,
+                "linear_limited" => ShiftScheme::LinearLimited,
+                _ => ShiftScheme::Parabolic,
+            },
         }
     }
 
@@ -477,6 +482,21 @@ mod tests {
         assert!(!p.use_sim_time && p.publish_raw && p.publish_belief_grids);
         assert_eq!(p.ros_parameters().len(), PARAMETERS.len());
         assert_eq!(p.tuning, EstimatorTuning::default());
+    }
+
+    #[test]
+    fn the_shift_scheme_reaches_the_motion_model_and_an_unknown_one_is_refused() {
+        for (value, scheme) in [
+            ("bilinear", ShiftScheme::Bilinear),
+            ("linear_limited", ShiftScheme::LinearLimited),
+            ("parabolic", ShiftScheme::Parabolic),
+        ] {
+            let arg = format!("motion.shift:={value}");
+            let p = run(&["--ros-args", "-p", &arg]).unwrap();
+            assert_eq!(p.estimator.motion.shift, scheme);
+        }
+        let e = err(&["--ros-args", "-p", "motion.shift:=cubic"]);
+        assert!(e.contains("motion.shift") && e.contains("bilinear"), "{e}");
     }
 
     #[test]
