@@ -8,7 +8,7 @@ use super::inputs::ReadyInputs;
 use super::log::Logger;
 use super::outputs::Outputs;
 use super::sink::Sink;
-use super::{INPUT_DEPTH, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN, POSE_HOLD};
+use super::{pose_hold, INPUT_DEPTH, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN};
 use crate::error::ConfigError;
 use crate::estimator::Estimator;
 use crate::map::{self, Occupancies};
@@ -65,7 +65,11 @@ impl<S: Sink> Probmap<S> {
             timebase: TimeBase { epoch: 0 },
             clock: RosClock::new(settings.use_sim_time),
             ticker: None,
-            poses: PoseHistory::new(history_span, POSE_HOLD, POSE_HISTORY_CAPACITY),
+            poses: PoseHistory::new(
+                history_span,
+                pose_hold(settings.pose_timeout),
+                POSE_HISTORY_CAPACITY,
+            ),
             outputs: Outputs::new(&settings),
             sink,
             log,
