@@ -58,7 +58,7 @@ use crate::association::AssociationSpace;
 use crate::error::ConfigError;
 use crate::estimator::{EstimatorConfig, EstimatorTuning};
 use crate::grid::Grid;
-use crate::motion::{MotionKind, MotionParams};
+use crate::motion::{MotionKind, MotionParams, ShiftScheme};
 use crate::sensor::SensorParams;
 
 mod args;
@@ -449,6 +449,11 @@ impl Values {
             switch_rate: self.f64("motion.switch_rate"),
             position_noise: self.f64("motion.position_noise"),
             heading_noise: self.f64("motion.heading_noise"),
+            shift: match self.str("motion.shift") {
+                "bilinear" => ShiftScheme::Bilinear,
+                "linear_limited" => ShiftScheme::LinearLimited,
+                _ => ShiftScheme::Parabolic,
+            },
         }
     }
 
@@ -553,6 +558,21 @@ mod tests {
         }
         let e = err(&["--ros-args", "-p", "prediction.horizons:=[1.0, 1.0004]"]);
         assert!(e.contains("predicted/map_1000ms"), "{e}");
+    }
+
+    #[test]
+    fn the_shift_scheme_reaches_the_motion_model_and_an_unknown_one_is_refused() {
+        for (value, scheme) in [
+            ("bilinear", ShiftScheme::Bilinear),
+            ("linear_limited", ShiftScheme::LinearLimited),
+            ("parabolic", ShiftScheme::Parabolic),
+        ] {
+            let arg = format!("motion.shift:={value}");
+            let p = run(&["--ros-args", "-p", &arg]).unwrap();
+            assert_eq!(p.estimator.motion.shift, scheme);
+        }
+        let e = err(&["--ros-args", "-p", "motion.shift:=cubic"]);
+        assert!(e.contains("motion.shift") && e.contains("bilinear"), "{e}");
     }
 
     #[test]
