@@ -24,6 +24,10 @@
 //!   `tick_all` / `tick_all_cores`: the node's default tick (`publish.raw` and
 //!   `publish.belief_grids` true): predict all + `fuse_and_occupancy` + encode_map +
 //!   encode_beliefs, every phase on this thread / each across the cores as the node splits it;
+//! - `forecast` / `forecast_cores`: `Estimator::forecast`, the predicted maps of horizons
+//!   [0.5, 1, 1.5, 2, 3] s (issue 13: six prediction steps of a copy of the beliefs and five
+//!   maps), in its steady state (the `Forecast` reused), on this thread / across the cores; the
+//!   node adds it to every tick with `prediction.horizons` set so;
 //! - `mission_step` (paper only): one scan of the seeded RoboFlag mission through
 //!   `Estimator::apply_scan` (prediction to its stamp included) and `fused_map`, in steady state.
 //!
@@ -42,9 +46,13 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, SamplingMode};
+use probmap::estimator::Forecast;
 use probmap::map::{self, Occupancies};
 use probmap::{Belief, Estimator};
 use scene::{Cores, Scale, Scene};
+
+/// The horizons of the forecast benchmarks (s): issue 13's.
+const FORECAST_HORIZONS: [f64; 5] = [0.5, 1.0, 1.5, 2.0, 3.0];
 
 /// Per-iteration times (s) of every timed call, by benchmark id, for the closing summary.
 static SAMPLES: Mutex<BTreeMap<String, Vec<f64>>> = Mutex::new(BTreeMap::new());
@@ -236,6 +244,14 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
                 )
             });
         }
+    }
+    // The estimator is not changed by a forecast: no clone, the Forecast's buffers reused.
+    for (what, from) in [("forecast", &serial), ("forecast_cores", &cores)] {
+        let mut forecast = Forecast::new(&FORECAST_HORIZONS).expect("valid horizons");
+        from.forecast(&mut forecast);
+        group.bench_function(what, |b| {
+            timed(b, &id(what), || (), |_| from.forecast(&mut forecast))
+        });
     }
     if name == "paper" {
         bench_mission(&mut group);

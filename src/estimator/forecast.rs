@@ -14,7 +14,7 @@
 //! ([`Estimator::start_forecast_at`], then [`Forecast::advance`]), so that a caller with other
 //! work waiting (a node's scans) can do it between the stops.
 
-use super::{Estimator, Track};
+use super::{Estimator, Track, MIN_STEP};
 use crate::error::ConfigError;
 use crate::map;
 
@@ -132,6 +132,11 @@ impl Forecast {
         self.next < self.stops.len()
     }
 
+    /// Drops the stops left: the forecast is no longer pending (its maps so far stay).
+    pub fn cancel(&mut self) {
+        self.next = self.stops.len();
+    }
+
     /// Predicts the copy to the next stop (one tick's `predict_to`) and, at a horizon, fuses its
     /// map (eq. 3).
     pub fn advance(&mut self) -> Advance {
@@ -149,26 +154,34 @@ impl Forecast {
         }
     }
 
-    /// The stops from T for `dt`, on the clock `at` (see [`Estimator::forecast_at`]).
+    /// The stops from T for `dt`, on the clock `at` (see [`Estimator::forecast_at`]): the ticks
+    /// T + k dt below each horizon, then the horizon itself; a tick within 1 ns of a horizon
+    /// (the step `predict_to` would not take) is that horizon's stop. A horizon between two
+    /// ticks splits the copy's next step in two there, so the maps of the horizons after it are
+    /// those of an estimator that also ticked at it.
     fn plan_stops(&mut self, dt: f64, at: impl Fn(f64) -> f64) {
         self.stops.clear();
         self.next = 0;
         // The next tick of the copy: T + ticks dt.
         let mut ticks = 1u64;
+        let tick = |ticks: u64| at(ticks as f64 * dt);
         for (i, &h) in self.horizons.iter().enumerate() {
-            while (ticks as f64) * dt < h {
-                let time = at(ticks as f64 * dt);
+            let end = at(h);
+            while tick(ticks) < end - MIN_STEP {
                 self.stops.push(Stop {
-                    time,
+                    time: tick(ticks),
                     horizon: None,
                 });
                 ticks += 1;
             }
-            self.times[i] = at(h);
+            self.times[i] = end;
             self.stops.push(Stop {
-                time: self.times[i],
+                time: end,
                 horizon: Some(i),
             });
+            if tick(ticks) <= end + MIN_STEP {
+                ticks += 1;
+            }
         }
     }
 }

@@ -42,6 +42,7 @@ mod health;
 mod inputs;
 mod log;
 mod outputs;
+mod prediction;
 mod qos;
 mod sink;
 mod state;

@@ -21,6 +21,10 @@ pub(super) struct Outputs {
     /// By id - 1.
     pub(super) beliefs: Vec<Arc<OccupancyGrid>>,
     pub(super) beliefs_raw: Option<Arc<Float32MultiArray>>,
+    /// By horizon, ascending.
+    pub(super) predicted: Vec<Arc<OccupancyGrid>>,
+    /// By horizon, ascending; empty without `publish.raw`.
+    pub(super) predicted_raw: Vec<Arc<Float32MultiArray>>,
     pub(super) association: Arc<DiagnosticArray>,
     pub(super) markers: Arc<MarkerArray>,
     pub(super) diagnostics: Arc<DiagnosticArray>,
@@ -31,6 +35,7 @@ impl Outputs {
     pub(super) fn new(settings: &NodeParams) -> Self {
         let l = settings.estimator.obstacle_count;
         let raw = settings.publish_raw;
+        let horizons = &settings.prediction_horizons;
         Outputs {
             map: Arc::default(),
             map_raw: raw.then(Arc::default),
@@ -40,6 +45,12 @@ impl Outputs {
                 Vec::new()
             },
             beliefs_raw: raw.then(Arc::default),
+            predicted: horizons.iter().map(|_| Arc::default()).collect(),
+            predicted_raw: horizons
+                .iter()
+                .filter(|_| raw)
+                .map(|_| Arc::default())
+                .collect(),
             association: Arc::default(),
             markers: Arc::default(),
             diagnostics: Arc::default(),

@@ -20,6 +20,11 @@ pub enum Topic {
     Belief(usize),
     /// `beliefs_raw`: every P_i(c) at f32 precision.
     BeliefsRaw,
+    /// `predicted/map_<ms>ms`: the map predicted for horizon `i` of `prediction.horizons`
+    /// (by position, ascending).
+    Predicted(usize),
+    /// `predicted/map_<ms>ms_raw`: the same at f32 precision.
+    PredictedRaw(usize),
     /// `association`: one status per detection of a scan.
     Association,
     /// `obstacles`: the RViz markers of the detected obstacles.

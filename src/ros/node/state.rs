@@ -10,7 +10,7 @@ use super::outputs::Outputs;
 use super::sink::Sink;
 use super::{pose_hold, INPUT_DEPTH, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN};
 use crate::error::ConfigError;
-use crate::estimator::Estimator;
+use crate::estimator::{Estimator, Forecast};
 use crate::map::{self, Occupancies};
 use crate::ros::clock::{secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase};
 use crate::ros::msg::{Clock, PoseArray, PoseStamped, Time};
@@ -40,6 +40,8 @@ pub(super) struct Probmap<S: Sink> {
     pub(super) grid_holds_undetected: Vec<bool>,
     pub(super) threshold: f64,
     pub(super) health_name: String,
+    /// The predicted maps of the last tick and their buffers (`prediction.rs`).
+    pub(super) forecast: Forecast,
 }
 
 impl<S: Sink> Probmap<S> {
@@ -76,6 +78,8 @@ impl<S: Sink> Probmap<S> {
             counters: Counters::default(),
             health: Health::default(),
             health_name,
+            forecast: Forecast::new(&settings.prediction_horizons)
+                .expect("prediction.horizons are checked positive and distinct, and sorted"),
             settings,
         }
     }
@@ -112,6 +116,8 @@ impl<S: Sink> Probmap<S> {
     /// which are the vehicle's. Only a jump back clears it ([`Self::on_clock`]).
     pub(super) fn start_at(&mut self, t: Nanos) -> Result<(), ConfigError> {
         self.estimator = new_estimator(&self.settings)?;
+        // A forecast of the old beliefs is no forecast of the new ones.
+        self.forecast.cancel();
         self.timebase = TimeBase { epoch: t };
         self.ticker = Some(Ticker::new(t, period_of_dt(self.settings.estimator.dt)));
         Ok(())
@@ -215,7 +221,8 @@ impl<S: Sink> Probmap<S> {
         }
     }
 
-    /// Predicts to `now` and publishes the maps.
+    /// Predicts to `now` and publishes the maps, then starts the forecast of the predicted
+    /// maps, which the loop advances when idle ([`Self::advance_forecast`]).
     pub(super) fn tick(&mut self, now: Nanos) {
         let started = Instant::now();
         self.estimator.predict_to(self.timebase.to_secs(now));
@@ -223,6 +230,7 @@ impl<S: Sink> Probmap<S> {
         let h = &mut self.health;
         h.record_step(step);
         self.publish_maps();
+        self.start_forecast(now);
     }
 
     /// When the system-clock timer is due (ns of system time); `None` on simulated time, where
@@ -253,7 +261,7 @@ pub(super) fn new_estimator(settings: &NodeParams) -> Result<Estimator, ConfigEr
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use std::collections::VecDeque;
 
     use super::*;
@@ -268,7 +276,7 @@ mod tests {
 
     /// One message a [`Recorder`] received.
     #[derive(Debug, Clone)]
-    enum Recorded {
+    pub(in crate::ros::node) enum Recorded {
         Grid(OccupancyGrid),
         Array(Float32MultiArray),
         Statuses(DiagnosticArray),
@@ -277,8 +285,8 @@ mod tests {
 
     /// A sink that keeps every message, with its topic and ROS time, and every rosout line.
     #[derive(Default)]
-    struct Recorder {
-        published: Vec<(Topic, Recorded, Time)>,
+    pub(in crate::ros::node) struct Recorder {
+        pub(in crate::ros::node) published: Vec<(Topic, Recorded, Time)>,
         rosout: Vec<(LogLevel, String)>,
     }
 
@@ -306,7 +314,7 @@ mod tests {
 
     impl Recorder {
         /// The topics published, in order.
-        fn topics(&self) -> Vec<Topic> {
+        pub(in crate::ros::node) fn topics(&self) -> Vec<Topic> {
             self.published.iter().map(|(t, _, _)| *t).collect()
         }
 
@@ -328,10 +336,17 @@ mod tests {
     /// unless `per_obstacle`.
     fn recording_probmap(per_obstacle: bool) -> Probmap<Recorder> {
         let mut settings = NodeParams::defaults();
-        settings.use_sim_time = true;
-        settings.log.stdout = false;
         settings.publish_raw = per_obstacle;
         settings.publish_belief_grids = per_obstacle;
+        recording_probmap_with(settings)
+    }
+
+    /// [`recording_probmap`] with `settings`, on simulated time and logging to the recorder.
+    pub(in crate::ros::node) fn recording_probmap_with(
+        mut settings: NodeParams,
+    ) -> Probmap<Recorder> {
+        settings.use_sim_time = true;
+        settings.log.stdout = false;
         let estimator = new_estimator(&settings).unwrap();
         let log = Logger::new("probmap".into(), settings.log.clone());
         Probmap::new(
@@ -349,7 +364,7 @@ mod tests {
 
     /// Messages received but not handled yet, as the DDS readers hold them.
     #[derive(Default)]
-    struct Waiting {
+    pub(in crate::ros::node) struct Waiting {
         poses: VecDeque<PoseStamped>,
         scans: VecDeque<PoseArray>,
     }
@@ -372,7 +387,7 @@ mod tests {
     }
 
     /// The vehicle at (-10, 0) facing +x.
-    fn pose(secs: f64) -> PoseStamped {
+    pub(in crate::ros::node) fn pose(secs: f64) -> PoseStamped {
         PoseStamped {
             header: header(secs),
             pose: Pose {
@@ -387,7 +402,7 @@ mod tests {
     }
 
     /// One obstacle seen 3 m ahead of the vehicle.
-    fn scan(secs: f64) -> PoseArray {
+    pub(in crate::ros::node) fn scan(secs: f64) -> PoseArray {
         PoseArray {
             header: header(secs),
             poses: vec![Pose {
@@ -401,7 +416,7 @@ mod tests {
         }
     }
 
-    fn clock(secs: f64) -> Clock {
+    pub(in crate::ros::node) fn clock(secs: f64) -> Clock {
         Clock {
             clock: Time::from_secs_f64(secs),
         }
@@ -568,7 +583,7 @@ mod tests {
         assert_eq!(estimator.coarse_level().map(|l| l.xy), Some(8));
     }
     /// The header stamp of a recorded map, grid or marker message.
-    fn stamp_of(msg: &Recorded) -> Time {
+    pub(in crate::ros::node) fn stamp_of(msg: &Recorded) -> Time {
         match msg {
             Recorded::Grid(g) => g.header.stamp,
             Recorded::Markers(m) => m.markers[0].header.stamp,

@@ -24,7 +24,7 @@ use crate::ros::msg::{
     RosMessage, Time,
 };
 use crate::ros::params::services::{ParameterServices, ParameterTable};
-use crate::ros::params::{InputQos, LogLevel as ParamsLogLevel, NodeParams};
+use crate::ros::params::{predicted_map_topic, InputQos, LogLevel as ParamsLogLevel, NodeParams};
 
 /// The DDS domain from `ROS_DOMAIN_ID` (unset or empty: 0). RustDDS maps domains to UDP ports
 /// 7400 + 250 * domain + ..., which fit in 16 bits up to domain 232.
@@ -100,6 +100,10 @@ struct DdsSink {
     /// By id - 1.
     beliefs: Vec<SharedPublisher<OccupancyGrid>>,
     beliefs_raw: Option<SharedPublisher<Float32MultiArray>>,
+    /// By horizon, ascending.
+    predicted: Vec<SharedPublisher<OccupancyGrid>>,
+    /// By horizon, ascending; empty without `publish.raw`.
+    predicted_raw: Vec<SharedPublisher<Float32MultiArray>>,
     association: SharedPublisher<DiagnosticArray>,
     markers: SharedPublisher<MarkerArray>,
     diagnostics: SharedPublisher<DiagnosticArray>,
@@ -128,6 +132,20 @@ impl DdsSink {
                 .publish_raw
                 .then(|| publisher(node, s, "beliefs_raw", &latched_qos()))
                 .transpose()?,
+            predicted: s
+                .prediction_horizons
+                .iter()
+                .map(|&h| publisher(node, s, &predicted_map_topic(h), &latched_qos()))
+                .collect::<Result<_, _>>()?,
+            predicted_raw: s
+                .prediction_horizons
+                .iter()
+                .filter(|_| s.publish_raw)
+                .map(|&h| {
+                    let name = format!("{}_raw", predicted_map_topic(h));
+                    publisher(node, s, &name, &latched_qos())
+                })
+                .collect::<Result<_, _>>()?,
             association: publisher(node, s, "association", &reliable_qos(50))?,
             markers: publisher(node, s, "obstacles", &reliable_qos(10))?,
             diagnostics: publisher(node, s, "/diagnostics", &reliable_qos(10))?,
@@ -163,6 +181,12 @@ impl Sink for DdsSink {
             }
             (Topic::BeliefsRaw, Message::Array(m)) => {
                 send(self.beliefs_raw.as_ref().ok_or_else(missing)?, m)
+            }
+            (Topic::Predicted(i), Message::Grid(m)) => {
+                send(self.predicted.get(i).ok_or_else(missing)?, m)
+            }
+            (Topic::PredictedRaw(i), Message::Array(m)) => {
+                send(self.predicted_raw.get(i).ok_or_else(missing)?, m)
             }
             (Topic::Association, Message::Statuses(m)) => send(&self.association, m),
             (Topic::Markers, Message::Markers(m)) => send(&self.markers, m),
@@ -336,6 +360,10 @@ async fn select_loop(
             _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
                 if next_tick.is_some() => probmap.maybe_tick(&mut inputs.ready()),
             _ = diagnostics.tick() => probmap.publish_diagnostics(),
+            // Last: a stop of the forecast only when nothing above is ready.
+            _ = std::future::ready(()), if probmap.forecast_pending() => {
+                probmap.advance_forecast()
+            }
         }
     }
 }
