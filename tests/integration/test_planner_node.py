@@ -1,7 +1,7 @@
 """probmap_planner over real DDS: it plans around what a map makes certain, and survives bad input.
 
 Test idea: run the real `probmap_planner` binary (horizons [], so it plans on the present map
-alone, as it must while the node publishes no predicted maps) and feed it from rclpy a
+alone; test_predicted_maps.py has the node's predicted maps) and feed it from rclpy a
 hand-built OccupancyGrid on `probability_map` (reliable, transient local, as the node offers
 it), the vehicle's `pose` and a `goal`, then read `plan` (nav_msgs/Path):
 - an empty map: the plan runs from the vehicle to the goal, in the map frame, stamped with the
