@@ -1,0 +1,599 @@
+//! The estimator: the detected set D and its beliefs, their time, prediction to a stamp, and
+//! scans applied through association and the measurement update.
+//!
+//! One scan, in order (docs/MODEL.md "Association", "Time"):
+//! 1. the scan is refused whole, the state untouched, when its stamp or the vehicle pose is not
+//!    finite, or when it is older than the beliefs by more than `max_scan_age`;
+//! 2. the beliefs are predicted to the stamp when the scan is newer than they are. A late scan
+//!    (older, within `max_scan_age`) is applied to the current beliefs as they stand: the grid
+//!    filter keeps no history to rewind, and an obstacle moves at most `speed * max_scan_age`
+//!    in the meantime;
+//! 3. each detection is checked on its own: one with a non-finite number, outside the field or
+//!    outside the sensor cone (its likelihood is zero on every cell the cone covers) is rejected,
+//!    and the others are still applied;
+//! 4. every remaining detection is scored against every obstacle in D, on the PREDICTED beliefs
+//!    (eq. 7, before any detection of the scan is applied), and the scan is associated jointly
+//!    ([`associate`]): one detection gives exactly Algorithm 1;
+//! 5. matched and forced detections update their obstacle (eq. 1); a new one starts from the
+//!    posterior of a uniform prior (eq. 4) under the lowest free id;
+//! 6. with `negative_information`, every obstacle in D not detected in the scan has its mass in
+//!    the cone lowered by the factor (1 - P_d * coverage).
+//!
+//! Prediction, one step of at most dt (docs/MODEL.md "Time"), for every belief of D: the motion
+//! model's step (eq. 2), then the belief's support is trimmed: edge rows and columns of its
+//! window are dropped, lightest first, while the mass dropped in the step stays at most
+//! [`EstimatorTuning::support_epsilon`] (1e-12 by default); the belief is renormalised and the
+//! mass dropped is added to [`ScanStats::trimmed_mass`] and to the obstacle's
+//! [`Estimator::trimmed_mass`], so none is lost silently. The motion model grows a window by
+//! the step's whole margin (reach rounded up, plus a cell per leg); trimming takes back what the
+//! mass did not fill, so a window follows the support rather than its bounding growth.
+//!
+//! A jump longer than [`EstimatorTuning::max_prediction_horizon`] (60 s by default) is not
+//! predicted step by step: every belief of D becomes the model's long-run belief
+//! ([`Estimator::long_run_belief`]). Prediction is a Markov kernel P and the long-run belief pi
+//! is its fixed point, pi P = pi, so total variation to pi never grows under P:
+//! ||b P - pi|| = ||(b - pi) P|| <= ||b - pi||. After the horizon H, every belief is therefore at
+//! most TV(b P^(H/dt), pi) from pi for the rest of the jump. On the paper's field the slowest of
+//! the starts we tried (corners, wall middles and the centre, headings in and out) is a point
+//! mass in a corner heading out of the field: 0.45 from pi after 10 s, 1.2e-2 after 30 s,
+//! 6.7e-5 after 60 s, 3.9e-7 after 90 s, 2.3e-9 after 120 s (an e-folding time of about 5.8 s;
+//! `tests/estimator_tick.rs` holds it below 2e-4 at 60 s), far below the motion model's own
+//! distance from the true dynamics (0.04 in total variation at 3 s and beyond, see
+//! [`crate::motion`]). A jump thus costs at most H/dt steps of every belief, or, beyond H, the
+//! one-off steps of one belief that compute pi; an absurd stamp (hours ahead) cannot hang the
+//! caller, though a jump just under H costs H/dt whole steps (with 8 beliefs on the paper's
+//! field about 6 s here, 12 s for H = 120 s). A smaller H bounds that stall more tightly at the
+//! price of a looser TV(b P^(H/dt), pi). pi is not the uniform belief the paper gives D^c: the
+//! RoboFlag obstacle heads for uniform targets, so pi holds up to 8.7 times the uniform density
+//! near the field's centre and 0.003 times it in the corners (0.62 from uniform in total
+//! variation on the paper's field).
+//!
+//! The coarse level. A belief that has spread over metres is massively oversampled on a fine
+//! grid (the large benchmark, 32 beliefs at 0.25 m and 72 bins, held 919 MB of mass). Once a
+//! fine belief's position deviation along its narrower principal axis reaches
+//! [`EstimatorTuning::coarsen_spread`] coarse cells after a prediction step, it is held at the
+//! coarse level instead ([`Grid::coarse_level`]: cells of about [`EstimatorTuning::coarse_cell`],
+//! 1 m by default, and [`EstimatorTuning::coarse_heading_bins`], 36), block-summed
+//! ([`Belief::coarsened`]), and from then on predicted on the coarse grid by a second motion
+//! model (the same parameters and dt), trimmed there, and scored and negatively updated there.
+//! Everything is exact for the piecewise-constant density a coarse belief stands for:
+//! - p_i (eq. 7) uses the likelihood summed into the coarse cells
+//!   ([`crate::sensor::Likelihood::coarsened`]), which is eq. 7 against the refined belief, and a
+//!   uniform prior still scores the threshold ([`crate::association::score`]);
+//! - negative information reads the fine coverage averaged over each block
+//!   ([`crate::sensor::Coverage::coarsened`]): the fine update of the refined belief, coarsened
+//!   (the cone measured on the coarse cells would resolve its edge f times worse);
+//! - a matched or forced detection refines the belief over the likelihood's window first
+//!   ([`measurement_update`]); the posterior is a fine belief again;
+//! - the map shares each coarse cell's mass evenly among its field cells
+//!   ([`crate::map`]), and every belief method taking the field's grid reads it at the belief's
+//!   own level ([`Belief::level`]), so callers never pick a grid.
+//!
+//! The long-run belief is computed at the coarse level when there is one. At the paper's 1 m
+//! cells there is no coarse level (f < 2), so nothing changes there. What it costs, against the
+//! level off on the paper's field at 0.25 m (`tests/coarse_level.rs`, a detection with sigma_xy
+//! 0.5 m coarsened between 1 and 2 s): total variation of the (x, y) marginal on 1 m cells
+//! 0.021 at 2 s, 0.016 at 3 s, 0.003 at 5 s, 0.0006 at 10 s (the motion model is 0.04 from the
+//! true dynamics there); p_i of a later detection within 12 % just after coarsening, 3 % at
+//! 4-5 s, 1 % at 10 s; a seeded RoboFlag run at 0.5 m makes the same matched/new decisions. A
+//! spread of 3 cells halves the p_i difference (7 %, TV 0.014 at most) but keeps the beliefs
+//! of 2-3 s fine: at the large benchmark scale prediction of all beliefs then costs 2.5 times as
+//! much; 2 is the default for that.
+//!
+//! The phases that touch every belief (prediction, negative information) and the p_i of every
+//! obstacle for one detection run across the cores with rayon when the state cells they touch
+//! reach [`EstimatorTuning::parallel_min_cells`]; below that the thread hand-off costs more than
+//! it saves, and they run on the caller's thread. Each belief is computed the same way on any
+//! thread, so the results are bit for bit those of the serial path (`tests/estimator_tick.rs`).
+//!
+//! Deferred confirmation (`confirm_new_after` = N > 1, the paper's remedy for false alarms,
+//! section 4.2), as we read it: a detection declared new starts a *tentative* obstacle (decision
+//! [`DecisionKind::Tentative`]). A tentative obstacle is in D like any other (it is scored, can be
+//! matched, counts in m and in the map) and becomes confirmed on its N-th detection. If N scans in
+//! a row pass without a detection of it, whatever the cone looked at, it is dropped back to D^c:
+//! its id is freed and its belief forgotten. Every applied scan counts, so that a false alarm is
+//! dropped after N scans however the vehicle moves. N = 1 is the paper: new obstacles are
+//! confirmed at once and the decision is [`DecisionKind::New`].
+
+mod config;
+mod outcome;
+mod predict;
+mod scan;
+mod workspace;
+
+use std::sync::{Arc, Mutex, OnceLock};
+
+use crate::belief::Belief;
+use crate::error::ConfigError;
+use crate::grid::{Grid, Level};
+use crate::map::{self, Footprint, MapScratch, Occupancies};
+use crate::motion::{self, MotionModel};
+
+pub use config::{EstimatorConfig, EstimatorTuning};
+pub use outcome::{Decision, DecisionKind, ScanStats};
+pub use scan::Scan;
+use workspace::Work;
+
+/// A cell of a p_i or of negative information (a product, a sum, the renormalisation) costs
+/// about a fifteenth to a twentieth of a cell of prediction (2.7 ns against 40 to 60 ns with
+/// main's motion model, on this machine), so those phases go parallel at this many times
+/// `parallel_min_cells`.
+const CHEAP_PHASE_FACTOR: usize = 20;
+
+/// A detected obstacle: its id and belief.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    /// Obstacle id, 1..=l.
+    pub id: usize,
+    /// Its belief over X.
+    pub belief: Belief,
+    /// False while a new obstacle awaits `confirm_new_after` detections.
+    pub confirmed: bool,
+}
+
+/// How often an obstacle of D has been seen, for deferred confirmation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Sightings {
+    /// Scans that detected it since it entered D.
+    pub detections: usize,
+    /// Applied scans in a row, up to now, that did not detect it.
+    pub missed: usize,
+}
+
+/// The estimator state: D with its beliefs, D^c implicit and uniform.
+///
+/// Cloning copies every belief (the motion model is shared): a snapshot to replay from.
+#[derive(Clone)]
+pub struct Estimator {
+    config: EstimatorConfig,
+    motion: Arc<dyn MotionModel>,
+    /// The coarse level, when the tuning and the grid give one.
+    coarse: Option<CoarseLevel>,
+    footprint: Option<Footprint>,
+    time: f64,
+    /// D, sorted by id.
+    tracks: Vec<Track>,
+    /// Sightings of obstacle id at index id - 1 (meaningful while id is in D).
+    sightings: Vec<Sightings>,
+    /// Mass trimmed from obstacle id's support since it entered D, at index id - 1.
+    trimmed: Vec<f64>,
+    stats: ScanStats,
+    tuning: EstimatorTuning,
+    /// The model's long-run belief, computed on first need.
+    long_run: Option<Arc<Belief>>,
+    /// Buffers reused from tick to tick, so that a tick allocates as little as it can.
+    work: Work,
+    /// The map's buffers, behind a lock so that the map can be read through `&self`.
+    map_scratch: MapBuffers,
+    /// P_u(c) of an undetected obstacle (it depends only on the grid and the footprint),
+    /// computed on first need and shared by every undetected id's field.
+    undetected_occupancy: OnceLock<Arc<[f64]>>,
+}
+
+/// The coarse level of the field's grid and the motion model built for it (same parameters and
+/// dt as the field's).
+#[derive(Clone)]
+struct CoarseLevel {
+    level: Level,
+    grid: Grid,
+    motion: Arc<dyn MotionModel>,
+}
+
+/// [`MapScratch`], reused by the map calls; a clone starts empty. Never waited on: a call that
+/// finds it taken uses fresh buffers.
+#[derive(Debug, Default)]
+struct MapBuffers(Mutex<MapScratch>);
+
+impl Clone for MapBuffers {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl MapBuffers {
+    /// Runs `f` with the kept buffers, or with fresh ones while another call holds them.
+    fn with<R>(&self, f: impl FnOnce(&mut MapScratch) -> R) -> R {
+        match self.0.try_lock() {
+            Ok(mut kept) => f(&mut kept),
+            Err(_) => f(&mut MapScratch::new()),
+        }
+    }
+}
+
+impl std::fmt::Debug for Estimator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Estimator")
+            .field("time", &self.time)
+            .field(
+                "detected",
+                &self.tracks.iter().map(|t| t.id).collect::<Vec<_>>(),
+            )
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Estimator {
+    /// An estimator with every obstacle undetected at time `start` (s). Every number of `config`
+    /// is checked first ([`EstimatorConfig::validate`]); the motion model and the footprint are
+    /// built once, here.
+    pub fn new(config: EstimatorConfig, start: f64) -> Result<Self, ConfigError> {
+        config.validate()?;
+        if !start.is_finite() {
+            return Err(ConfigError::NotFinite {
+                name: "start",
+                value: start,
+            });
+        }
+        let motion = Arc::from(motion::build(&config.grid, &config.motion, config.dt)?);
+        let footprint = Footprint::disc(&config.grid, config.obstacle_radius);
+        let tuning = EstimatorTuning::default();
+        let coarse = coarse_level(&config, &tuning)?;
+        let l = config.obstacle_count;
+        Ok(Self {
+            sightings: vec![Sightings::default(); l],
+            trimmed: vec![0.0; l],
+            config,
+            motion,
+            coarse,
+            footprint,
+            time: start,
+            tracks: Vec::with_capacity(l),
+            stats: ScanStats::default(),
+            tuning,
+            long_run: None,
+            work: Work {
+                trimmed: Vec::with_capacity(l),
+                detected: Vec::with_capacity(l),
+                new_tracks: Vec::with_capacity(l),
+                ..Work::default()
+            },
+            map_scratch: MapBuffers::default(),
+            undetected_occupancy: OnceLock::new(),
+        })
+    }
+
+    /// An estimator whose detected set D is `tracks` at time `time` (s), every other obstacle
+    /// undetected: a state saved or built elsewhere (benchmarks, replays), loaded as it is.
+    ///
+    /// Each track counts as detected (a confirmed one as often as confirmation needs, a
+    /// tentative one once) and missed in no scan since; every belief is taken to hold for
+    /// `time`. Refused (`Invalid`, naming `tracks`) when an id is outside 1..=l or held
+    /// twice, or a belief does not fit the grid (heading bins, window) or has no mass.
+    pub fn with_tracks(
+        config: EstimatorConfig,
+        time: f64,
+        mut tracks: Vec<Track>,
+    ) -> Result<Self, ConfigError> {
+        let mut estimator = Self::new(config, time)?;
+        let grid = &estimator.config.grid;
+        let invalid = |reason: String| ConfigError::Invalid {
+            name: "tracks",
+            reason,
+        };
+        tracks.sort_unstable_by_key(|t| t.id);
+        for (i, track) in tracks.iter().enumerate() {
+            let (id, b) = (track.id, &track.belief);
+            if !(1..=estimator.config.obstacle_count).contains(&id) {
+                return Err(invalid(format!(
+                    "Obstacle id {id} is not in 1..={}",
+                    estimator.config.obstacle_count
+                )));
+            }
+            if i > 0 && tracks[i - 1].id == id {
+                return Err(invalid(format!("Obstacle id {id} is given twice")));
+            }
+            let w = b.window();
+            let level_known = b.level().is_fine() || Some(b.level()) == estimator.coarse_level();
+            let own = if level_known {
+                b.own_grid(grid)
+            } else {
+                grid.clone()
+            };
+            if !level_known
+                || b.heading_bins() != own.heading_bins
+                || w.nx == 0
+                || w.ny == 0
+                || w.x1() > own.nx
+                || w.y1() > own.ny
+            {
+                return Err(invalid(format!(
+                    "Obstacle {id}'s belief ({w:?}, {} heading bins, {:?}) does not fit the grid",
+                    b.heading_bins(),
+                    b.level()
+                )));
+            }
+            let total = b.total();
+            if !(total.is_finite() && total > 0.0) {
+                return Err(invalid(format!(
+                    "Obstacle {id}'s belief has no mass (total {total})"
+                )));
+            }
+        }
+        let confirm_after = estimator.config.confirm_new_after;
+        for track in &mut tracks {
+            track.belief.time = time;
+            estimator.sightings[track.id - 1] = Sightings {
+                detections: if track.confirmed { confirm_after } else { 1 },
+                missed: 0,
+            };
+        }
+        estimator.tracks.extend(tracks);
+        Ok(estimator)
+    }
+
+    /// The configuration it was built from.
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.config
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &Grid {
+        &self.config().grid
+    }
+
+    /// The time the beliefs hold for (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The detected obstacles D (confirmed and tentative), by id.
+    pub fn tracks(&self) -> &[Track] {
+        &self.tracks
+    }
+
+    /// The detected obstacle `id`, if it is in D.
+    pub fn track(&self, id: usize) -> Option<&Track> {
+        self.tracks.iter().find(|t| t.id == id)
+    }
+
+    /// How often obstacle `id` has been seen, while it is in D.
+    pub fn sightings(&self, id: usize) -> Option<Sightings> {
+        self.track(id).map(|t| self.sightings[t.id - 1])
+    }
+
+    /// |D^c|, the obstacles never detected (or dropped back): l - |D|.
+    pub fn undetected(&self) -> usize {
+        self.config.obstacle_count - self.tracks.len()
+    }
+
+    /// Counts of what the estimator has done (scans, prediction, support trimming).
+    pub fn stats(&self) -> ScanStats {
+        self.stats
+    }
+
+    /// Mass trimmed from obstacle `id`'s support since it entered D (see the module docs),
+    /// while it is in D.
+    pub fn trimmed_mass(&self, id: usize) -> Option<f64> {
+        self.track(id).map(|t| self.trimmed[t.id - 1])
+    }
+
+    /// How the work is spent.
+    pub fn tuning(&self) -> EstimatorTuning {
+        self.tuning
+    }
+
+    /// Sets how the work is spent, checked first ([`EstimatorTuning::validate`]); a cached
+    /// long-run belief is kept (it does not depend on the tuning but for its step count) unless
+    /// the coarse level changes. Then every coarse belief is refined to the field's level over
+    /// its whole support (mass conserved to rounding; the next prediction steps coarsen it again
+    /// at the new level if it is spread enough), and the long-run belief is computed afresh.
+    pub fn set_tuning(&mut self, tuning: EstimatorTuning) -> Result<(), ConfigError> {
+        tuning.validate()?;
+        let coarse = coarse_level(&self.config, &tuning)?;
+        let level = |c: &Option<CoarseLevel>| c.as_ref().map(|c| c.level);
+        if level(&coarse) != level(&self.coarse) {
+            for track in &mut self.tracks {
+                let b = &track.belief;
+                if !b.level().is_fine() {
+                    track.belief = b
+                        .refined(b.window().refined(b.level()))
+                        .expect("a belief's support overlaps itself");
+                }
+            }
+            self.long_run = None;
+            self.coarse = coarse;
+        }
+        self.tuning = tuning;
+        Ok(())
+    }
+
+    /// The coarse level beliefs are moved to once spread (see the module docs), or `None` when
+    /// the tuning or the grid gives none. Each belief says which level it is held at
+    /// ([`Belief::level`]) and reads the field's grid at it, so a caller passes
+    /// [`Estimator::grid`] to every belief method whatever its level.
+    pub fn coarse_level(&self) -> Option<Level> {
+        self.coarse.as_ref().map(|c| c.level)
+    }
+
+    /// The grid of the coarse level, when there is one ([`Grid::coarsened`]).
+    pub fn coarse_grid(&self) -> Option<&Grid> {
+        self.coarse.as_ref().map(|c| &c.grid)
+    }
+
+    /// The motion model in use.
+    pub fn motion(&self) -> &dyn MotionModel {
+        self.motion.as_ref()
+    }
+
+    /// Map_T (eq. 3) over the field, `[iy][ix]`, into `out`, with buffers the estimator keeps
+    /// ([`map::fused_map_with`]): no allocation once they have grown.
+    pub fn fused_map(&self, out: &mut Vec<f64>) {
+        let beliefs = self.tracks.iter().map(|t| &t.belief);
+        let (grid, undetected, footprint) = (
+            &self.config.grid,
+            self.undetected(),
+            self.footprint.as_ref(),
+        );
+        self.map_scratch
+            .with(|scratch| map::fused_map_with(grid, beliefs, undetected, footprint, scratch, out))
+    }
+
+    /// Map_T into `out` (as [`Estimator::fused_map`]) and, in the same pass over the beliefs,
+    /// P_i(c) of every obstacle id into `occupancy` (as [`Estimator::occupancy`] gives them; the
+    /// undetected ids share one P_u(c)): what a node that publishes the map and every
+    /// obstacle's occupancy needs, reading each belief once. Split across the cores (the same
+    /// values) when the detected obstacles' fields hold at least 20 times
+    /// [`EstimatorTuning::parallel_min_cells`] cells, a cheap phase's threshold.
+    pub fn fused_map_and_occupancy(&self, out: &mut Vec<f64>, occupancy: &mut Occupancies) {
+        let grid = &self.config.grid;
+        // A fused cell costs about what a cheap phase's does: a sum over its heading layers and
+        // a write of each obstacle's field.
+        let parallel = worth_splitting(
+            self.tracks.len() * grid.cells_xy(),
+            self.tuning
+                .parallel_min_cells
+                .saturating_mul(CHEAP_PHASE_FACTOR),
+        );
+        self.map_scratch.with(|scratch| {
+            map::fused_map_and_occupancy(
+                grid,
+                self.tracks.iter().map(|t| &t.belief),
+                self.undetected(),
+                self.footprint.as_ref(),
+                scratch,
+                out,
+                &mut occupancy.by_track,
+                parallel,
+            )
+        });
+        let slot = &mut occupancy.slot;
+        slot.clear();
+        slot.resize(self.config.obstacle_count, None);
+        for (j, track) in self.tracks.iter().enumerate() {
+            slot[track.id - 1] = Some(j);
+        }
+        occupancy.undetected = Arc::clone(self.undetected_occupancy());
+    }
+
+    /// P_u(c) of an undetected obstacle, computed on first need.
+    fn undetected_occupancy(&self) -> &Arc<[f64]> {
+        self.undetected_occupancy.get_or_init(|| {
+            map::undetected_occupancy(&self.config.grid, self.footprint.as_ref()).into()
+        })
+    }
+
+    /// P_i(c) of obstacle `id` (1..=l) over the field; uniform for an undetected id.
+    ///
+    /// Panics when `id` is not in 1..=l.
+    pub fn occupancy(&self, id: usize) -> Vec<f64> {
+        assert!(
+            (1..=self.config.obstacle_count).contains(&id),
+            "Obstacle id {id} is not in 1..={}",
+            self.config.obstacle_count
+        );
+        match self.track(id) {
+            Some(track) => {
+                map::occupancy(&self.config.grid, &track.belief, self.footprint.as_ref())
+            }
+            None => self.undetected_occupancy().to_vec(),
+        }
+    }
+}
+
+/// Whether a phase touching `cells` cells is worth splitting across the cores, at `threshold`
+/// (and there is more than one).
+pub fn worth_splitting(cells: usize, threshold: usize) -> bool {
+    cells >= threshold && rayon::current_num_threads() > 1
+}
+
+/// The coarse level `tuning` gives `config`'s grid, with its motion model, or `None`.
+fn coarse_level(
+    config: &EstimatorConfig,
+    tuning: &EstimatorTuning,
+) -> Result<Option<CoarseLevel>, ConfigError> {
+    let level = config
+        .grid
+        .coarse_level(tuning.coarse_cell, tuning.coarse_heading_bins);
+    if level.is_fine() {
+        return Ok(None);
+    }
+    let grid = config.grid.coarsened(level);
+    let motion = Arc::from(motion::build(&grid, &config.motion, config.dt)?);
+    Ok(Some(CoarseLevel {
+        level,
+        grid,
+        motion,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The map pass gives each detected id its own field and every undetected id the one
+    /// shared P_u(c), each equal to `occupancy(id)`; a buffer reused from a call with other
+    /// tracks holds nothing stale.
+    #[test]
+    fn occupancies_hold_every_id_and_share_the_undetected_field() {
+        // A belief uniform over a 4 x 4 corner of the field: P_i(c) unlike P_u(c).
+        let corner = Grid::new(4.0, 4.0, 0.0, 0.0, 1.0, 36).unwrap();
+        let fresh = |id| Track {
+            id,
+            belief: Belief::uniform(&corner, 2.0),
+            confirmed: true,
+        };
+        let mut occupancy = Occupancies::new();
+        let mut map = Vec::new();
+        for ids in [vec![2, 5], vec![1, 5, 8], vec![]] {
+            let tracks = ids.iter().map(|&id| fresh(id)).collect();
+            let est = Estimator::with_tracks(EstimatorConfig::paper(), 2.0, tracks).unwrap();
+            est.fused_map_and_occupancy(&mut map, &mut occupancy);
+            assert_eq!(occupancy.len(), 8);
+            for id in 1..=8 {
+                assert_eq!(
+                    occupancy.of(id),
+                    est.occupancy(id),
+                    "obstacle {id} of {ids:?}"
+                );
+                assert_eq!(occupancy.is_undetected(id), !ids.contains(&id));
+            }
+            let shared: Vec<*const f64> = (1..=8)
+                .filter(|&id| occupancy.is_undetected(id))
+                .map(|id| occupancy.of(id).as_ptr())
+                .collect();
+            assert!(
+                shared.windows(2).all(|w| w[0] == w[1]),
+                "one P_u(c) for all"
+            );
+            assert_eq!(occupancy.iter().count(), 8);
+        }
+    }
+
+    #[test]
+    fn tracks_that_do_not_fit_are_refused() {
+        let g = Grid::paper();
+        let track = |id| Track {
+            id,
+            belief: Belief::uniform(&g, 0.0),
+            confirmed: true,
+        };
+        let load = |tracks| Estimator::with_tracks(EstimatorConfig::paper(), 2.0, tracks);
+        let est = load(vec![track(3), track(1)]).unwrap();
+        assert_eq!(
+            est.tracks().iter().map(|t| t.id).collect::<Vec<_>>(),
+            [1, 3]
+        );
+        assert_eq!((est.undetected(), est.tracks()[0].belief.time), (6, 2.0));
+        assert!(load(vec![track(2), track(2)]).is_err());
+        assert!(load(vec![track(9)]).is_err());
+        let small = Grid::new(4.0, 4.0, 0.0, 0.0, 1.0, 36).unwrap();
+        let foreign = Track {
+            id: 1,
+            belief: Belief::uniform(&small, 0.0),
+            confirmed: true,
+        };
+        // A 4 x 4 window fits the paper's grid; 8 heading bins do not.
+        assert!(load(vec![foreign]).is_ok());
+        let coarse = Grid::new(4.0, 4.0, 0.0, 0.0, 1.0, 8).unwrap();
+        let foreign = Track {
+            id: 1,
+            belief: Belief::uniform(&coarse, 0.0),
+            confirmed: true,
+        };
+        assert!(matches!(
+            load(vec![foreign]),
+            Err(ConfigError::Invalid { name: "tracks", .. })
+        ));
+    }
+}
