@@ -34,7 +34,7 @@ mod scene;
 use std::time::Instant;
 
 use probmap::estimator::EstimatorTuning;
-use probmap::{Estimator, Scan};
+use probmap::{Estimator, EstimatorConfig, Scan};
 use scene::{Scale, Scene};
 
 /// CPU time (ns) of every thread of the process so far, from the kernel's scheduler
@@ -171,9 +171,13 @@ fn main() {
             .map(|m| {
                 let built = built_with(m);
                 let scene = &states.iter().find(|(t, _)| *t == built).expect("built").1;
-                let mut base = scene.estimator.clone();
-                base.set_tuning(mode(m)).expect("valid tuning");
-                base
+                // The scene's state in an estimator of the mode's tuning.
+                let e = &scene.estimator;
+                let config = EstimatorConfig {
+                    tuning: mode(m),
+                    ..e.config().clone()
+                };
+                Estimator::with_tracks(config, e.time(), e.tracks().to_vec()).expect("valid tracks")
             })
             .collect();
         // Interleaved, so that a change in the machine's load hits every mode alike.

@@ -222,9 +222,11 @@ fn detected(config: &EstimatorConfig, coarse: Option<f64>) -> Estimator {
         belief: posterior_from_uniform(grid, &wide.likelihood(grid, &cov, &m).unwrap(), 0.0),
         confirmed: true,
     };
-    let mut est = Estimator::with_tracks(config.clone(), 0.0, vec![track]).unwrap();
-    est.set_tuning(tuning(coarse)).unwrap();
-    est
+    let config = EstimatorConfig {
+        tuning: tuning(coarse),
+        ..config.clone()
+    };
+    Estimator::with_tracks(config, 0.0, vec![track]).unwrap()
 }
 
 /// The default tuning with the level at `spread` coarse cells, or off.
@@ -349,13 +351,10 @@ fn roboflag_decisions(seed: u64, coarse: bool) -> Vec<(DecisionKind, Option<usiz
     });
     let config = EstimatorConfig {
         grid,
+        tuning: tuning(coarse.then_some(EstimatorTuning::default().coarsen_spread)),
         ..EstimatorConfig::paper()
     };
     let mut est = Estimator::new(config, 0.0).unwrap();
-    est.set_tuning(tuning(
-        coarse.then_some(EstimatorTuning::default().coarsen_spread),
-    ))
-    .unwrap();
     let mut out = Vec::new();
     while sim.time() < 60.0 - 1e-9 {
         let s = sim.step();
@@ -467,14 +466,17 @@ fn the_map_of_coarse_beliefs_is_a_probability_and_one_pass_gives_every_occupancy
 fn the_papers_field_has_no_coarse_level_and_a_switch_turns_it_off() {
     let paper = Estimator::new(EstimatorConfig::paper(), 0.0).unwrap();
     assert_eq!(paper.coarse_level(), None);
-    let mut fine = Estimator::new(fine_paper(), 0.0).unwrap();
+    let fine = Estimator::new(fine_paper(), 0.0).unwrap();
     assert_eq!(fine.coarse_level(), Some(Level { xy: 4, heading: 2 }));
     assert_eq!(
         fine.coarse_grid().map(|g| (g.nx, g.ny, g.heading_bins)),
         Some((60, 40, 36))
     );
-    fine.set_tuning(tuning(None)).unwrap();
-    assert_eq!(fine.coarse_level(), None);
+    let off = EstimatorConfig {
+        tuning: tuning(None),
+        ..fine_paper()
+    };
+    assert_eq!(Estimator::new(off, 0.0).unwrap().coarse_level(), None);
     // 0.3 m cells: 3 x 3 blocks (0.9 m) where the counts allow; 40 / 0.3 does not divide.
     let odd = Grid::new(60.0, 39.0, 0.0, 0.0, 0.3, 72).unwrap();
     assert_eq!(odd.coarse_level(1.0, 36), Level { xy: 2, heading: 2 });
@@ -506,7 +508,13 @@ fn changing_the_level_refines_coarse_beliefs_with_their_mass() {
     est.predict_to(5.0);
     let before = est.tracks()[0].belief.clone();
     assert!(!before.level().is_fine());
-    est.set_tuning(tuning(None)).unwrap();
+    // The same state in an estimator built without the level.
+    let off = EstimatorConfig {
+        tuning: tuning(None),
+        ..fine_paper()
+    };
+    let est = Estimator::with_tracks(off, est.time(), est.tracks().to_vec()).unwrap();
+    assert_eq!(est.coarse_level(), None);
     let after = &est.tracks()[0].belief;
     assert!(after.level().is_fine());
     assert!((after.total() - 1.0).abs() < 1e-13);

@@ -64,9 +64,10 @@ fn allocations<R>(f: impl FnOnce() -> R) -> (usize, R) {
     (ALLOCATIONS.load(Ordering::SeqCst) - before, out)
 }
 
-/// Eight obstacles detected 30 s ago: every window is the field and stays it.
-fn steady_state() -> Estimator {
-    let est = detected_ago(30.0);
+/// Eight obstacles detected 30 s ago, by an estimator of `tuning`: every window is the field and
+/// stays it.
+fn steady_state(tuning: EstimatorTuning) -> Estimator {
+    let est = detected_ago(30.0, tuning);
     let grid = est.grid();
     assert!(est
         .tracks()
@@ -75,9 +76,13 @@ fn steady_state() -> Estimator {
     est
 }
 
-/// Eight obstacles detected `age` s ago (spread over the paper's field), predicted to `age`.
-fn detected_ago(age: f64) -> Estimator {
-    let config = EstimatorConfig::paper();
+/// Eight obstacles detected `age` s ago (spread over the paper's field), predicted to `age` by
+/// an estimator of `tuning`.
+fn detected_ago(age: f64, tuning: EstimatorTuning) -> Estimator {
+    let config = EstimatorConfig {
+        tuning,
+        ..EstimatorConfig::paper()
+    };
     let grid = config.grid.clone();
     let everywhere = SensorParams {
         range: 200.0,
@@ -154,7 +159,7 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
 
 #[test]
 fn a_steady_tick_allocates_nothing_of_its_own() {
-    let steady = steady_state();
+    let steady = steady_state(EstimatorTuning::default());
     let dt = steady.config().dt;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
@@ -170,12 +175,11 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     let mut sim = Sim::new(SimConfig::paper(3));
     let vehicles: Vec<Pose2> = (0..30).map(|_| sim.step().scan.vehicle).collect();
     for threshold in [usize::MAX, 0] {
-        let mut est = steady.clone();
-        est.set_tuning(EstimatorTuning {
+        let tuning = EstimatorTuning {
             parallel_min_cells: threshold,
             ..EstimatorTuning::default()
-        })
-        .unwrap();
+        };
+        let mut est = steady_state(tuning);
         for _ in 0..4 {
             let t = est.time() + dt;
             let (n, ()) = pool.install(|| allocations(|| est.predict_to(t)));
@@ -187,8 +191,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         // Beliefs still spreading: each step grows every window by its margin and trims it
         // back to its support. The cut is laid out in the scratch, which held the grown
         // window: it allocates nothing, only the growth may need a belief's two buffers anew.
-        let mut young = detected_ago(2.0);
-        young.set_tuning(est.tuning()).unwrap();
+        let mut young = detected_ago(2.0, est.tuning());
         let trimmed = |e: &Estimator| -> Vec<f64> {
             let ids = e.tracks().iter().map(|t| t.id);
             ids.map(|id| e.trimmed_mass(id).expect("in D")).collect()

@@ -22,10 +22,11 @@ use probmap::sim::{Sim, SimConfig};
 use probmap::sum::compensated_sum;
 use probmap::{Belief, Cell, Detection, Estimator, EstimatorConfig, Pose2, Scan, Window};
 
-fn tuned(estimator: &mut Estimator, change: impl FnOnce(&mut EstimatorTuning)) {
-    let mut tuning = estimator.tuning();
-    change(&mut tuning);
-    estimator.set_tuning(tuning).expect("valid tuning");
+/// The paper's configuration with its tuning changed by `change`.
+fn tuned(change: impl FnOnce(&mut EstimatorTuning)) -> EstimatorConfig {
+    let mut config = EstimatorConfig::paper();
+    change(&mut config.tuning);
+    config
 }
 
 /// The bits of every number the estimator holds about D.
@@ -55,10 +56,8 @@ fn parallel_ticks_are_bit_for_bit_the_serial_ones() {
         ..SimConfig::paper(11)
     };
     let mut sim = Sim::new(config);
-    let mut serial = Estimator::new(EstimatorConfig::paper(), 0.0).unwrap();
-    tuned(&mut serial, |t| t.parallel_min_cells = usize::MAX);
-    let mut parallel = Estimator::new(EstimatorConfig::paper(), 0.0).unwrap();
-    tuned(&mut parallel, |t| t.parallel_min_cells = 0);
+    let mut serial = Estimator::new(tuned(|t| t.parallel_min_cells = usize::MAX), 0.0).unwrap();
+    let mut parallel = Estimator::new(tuned(|t| t.parallel_min_cells = 0), 0.0).unwrap();
     let (mut several, mut negative) = (0, 0);
     for step in 0..60 {
         let scan = sim.step().scan;
@@ -111,10 +110,11 @@ fn fresh(est: &mut Estimator, stamp: f64, x: f64, y: f64, yaw: f64) {
     assert!(decisions[0].obstacle.is_some(), "{:?}", decisions[0]);
 }
 
-/// Steps `est` 40 times by dt and checks every step's trimming against the motion model's
-/// untrimmed step of a copy. Returns the mass dropped in all.
+/// Steps `est` (built with `support_epsilon` = `epsilon`) 40 times by dt and checks every step's
+/// trimming against the motion model's untrimmed step of a copy. Returns the mass dropped in
+/// all.
 fn check_trimming(est: &mut Estimator, epsilon: f64) -> f64 {
-    tuned(est, |t| t.support_epsilon = epsilon);
+    assert_eq!(est.tuning().support_epsilon, epsilon);
     let grid = est.grid().clone();
     let dt = est.config().dt;
     let ids: Vec<usize> = est.tracks().iter().map(|t| t.id).collect();
@@ -206,8 +206,10 @@ fn check_trimming(est: &mut Estimator, epsilon: f64) -> f64 {
     dropped_in_all
 }
 
-fn two_fresh_obstacles() -> Estimator {
-    let mut est = Estimator::new(EstimatorConfig::paper(), 0.0).unwrap();
+/// Two obstacles just detected, by an estimator trimming at `epsilon`.
+fn two_fresh_obstacles(epsilon: f64) -> Estimator {
+    let config = tuned(|t| t.support_epsilon = epsilon);
+    let mut est = Estimator::new(config, 0.0).unwrap();
     fresh(&mut est, 0.0, -15.0, 0.0, 0.0);
     fresh(&mut est, 0.0, 20.0, 12.0, 2.5);
     assert_eq!(est.tracks().len(), 2);
@@ -216,10 +218,10 @@ fn two_fresh_obstacles() -> Estimator {
 
 #[test]
 fn support_trimming_accounts_for_every_bit_it_drops() {
-    let mut est = two_fresh_obstacles();
+    let mut est = two_fresh_obstacles(1e-12);
     let dropped = check_trimming(&mut est, 1e-12);
     assert!(dropped <= 80.0 * 1e-12);
-    let mut coarse = two_fresh_obstacles();
+    let mut coarse = two_fresh_obstacles(1e-7);
     let dropped = check_trimming(&mut coarse, 1e-7);
     assert!(
         dropped > 1e-9,
@@ -230,7 +232,7 @@ fn support_trimming_accounts_for_every_bit_it_drops() {
 
 #[test]
 fn a_stamp_far_ahead_is_the_long_run_belief_in_bounded_work() {
-    let mut est = two_fresh_obstacles();
+    let mut est = two_fresh_obstacles(EstimatorTuning::default().support_epsilon);
     let horizon = est.tuning().max_prediction_horizon;
     let dt = est.config().dt;
     // Within the horizon: predicted step by step.

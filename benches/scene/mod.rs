@@ -101,6 +101,7 @@ impl Scene {
         let config = EstimatorConfig {
             grid: grid.clone(),
             obstacle_count: l,
+            tuning,
             ..EstimatorConfig::paper()
         };
         let dt = config.dt;
@@ -153,16 +154,14 @@ impl Scene {
                     belief: posterior_from_uniform(&grid, &likelihood, now - age),
                     confirmed: true,
                 };
-                let mut alone = Estimator::with_tracks(config.clone(), now - age, vec![track])
-                    .expect("a valid track");
-                alone.set_tuning(tuning).expect("a valid tuning");
-                set_cores(&mut alone, Cores::One);
+                let one = on_cores(&config, Cores::One);
+                let mut alone =
+                    Estimator::with_tracks(one, now - age, vec![track]).expect("a valid track");
                 alone.predict_to(now);
                 alone.tracks()[0].clone()
             })
             .collect();
-        let mut estimator = Estimator::with_tracks(config, now, tracks).expect("valid tracks");
-        estimator.set_tuning(tuning).expect("a valid tuning");
+        let estimator = Estimator::with_tracks(config, now, tracks).expect("valid tracks");
         Scene {
             name: scale.name(),
             estimator,
@@ -185,9 +184,9 @@ impl Scene {
 
     /// A copy of the estimator that uses the cores as `cores` says.
     pub fn estimator_on(&self, cores: Cores) -> Estimator {
-        let mut e = self.estimator.clone();
-        set_cores(&mut e, cores);
-        e
+        let config = on_cores(self.estimator.config(), cores);
+        let tracks = self.estimator.tracks().to_vec();
+        Estimator::with_tracks(config, self.now, tracks).expect("the scene's valid tracks")
     }
 
     /// An estimator holding only the belief with the largest support (the oldest detection),
@@ -200,10 +199,8 @@ impl Scene {
             .max_by_key(|t| (t.belief.mass().len(), usize::MAX - t.id))
             .expect("at least one track")
             .clone();
-        let mut e = Estimator::with_tracks(self.estimator.config().clone(), self.now, vec![track])
-            .expect("a valid track");
-        set_cores(&mut e, Cores::One);
-        e
+        let config = on_cores(self.estimator.config(), Cores::One);
+        Estimator::with_tracks(config, self.now, vec![track]).expect("a valid track")
     }
 
     /// Bytes of probability mass over all beliefs (f64 each, without the scratch buffers).
@@ -293,18 +290,19 @@ impl Scene {
     }
 }
 
-/// Sets how `estimator` may use the cores; the rest of its tuning stays the default.
-fn set_cores(estimator: &mut Estimator, cores: Cores) {
+/// `config` with its tuning using the cores as `cores` says, the rest of the tuning the same.
+fn on_cores(config: &EstimatorConfig, cores: Cores) -> EstimatorConfig {
     let parallel_min_cells = match cores {
         Cores::One => usize::MAX,
         Cores::All => 0,
     };
-    estimator
-        .set_tuning(EstimatorTuning {
+    EstimatorConfig {
+        tuning: EstimatorTuning {
             parallel_min_cells,
-            ..estimator.tuning()
-        })
-        .expect("a valid tuning");
+            ..config.tuning
+        },
+        ..config.clone()
+    }
 }
 
 /// The messages the node publishes after a step, kept between ticks as the node keeps them.

@@ -1,4 +1,5 @@
-//! What the estimator is built from: its configuration and how it spends its work.
+//! What the estimator is built from ([`EstimatorConfig`]) and how it spends its work
+//! ([`EstimatorTuning`], a field of the configuration), both checked before anything is built.
 
 use crate::association::AssociationSpace;
 use crate::error::ConfigError;
@@ -7,36 +8,37 @@ use crate::motion::MotionParams;
 use crate::sensor::SensorParams;
 
 /// How the estimator spends its work. None of it changes the paper's math beyond the stated
-/// epsilon; the defaults suit both the paper's field and a 400 x 400 one.
+/// epsilon; the defaults suit both the paper's field and a 400 x 400 one (the measurements
+/// behind them: docs/PERFORMANCE.md, "src/estimator.rs").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorTuning {
     /// Beliefs' cells a prediction step must touch before it is split across the cores
     /// (default 50 000; `usize::MAX`: never, 0: always, for every phase). The p_i of a detection
     /// (likelihood cells times obstacles), negative information (beliefs' cells) and the fusion
     /// of Map_T with every P_i(c) (field cells times obstacles) go parallel at 20 times as many
-    /// cells, for a cell of them costs a twentieth of a predicted one.
-    /// 50 000 cells are 2 to 3 ms of prediction with main's motion model, against a hand-off
-    /// of some microseconds and the pool's spinning afterwards (up to a millisecond of CPU);
-    /// with the second core free, 8 beliefs of 1 000 cells each predict 1.9 times faster on two
-    /// threads (`examples/estimator_scale.rs`).
+    /// cells, for a cell of them costs a twentieth of a predicted one. Below the threshold the
+    /// hand-off to the other threads costs more than it saves. Either way the results are the
+    /// same bits.
     pub parallel_min_cells: usize,
     /// Most probability mass a belief's support trimming may drop per prediction step
-    /// (default 1e-12; 0 disables trimming). At most 1e-6.
+    /// (default 1e-12; 0 disables trimming). At most 1e-6. See docs/MODEL.md "Support
+    /// trimming".
     pub support_epsilon: f64,
     /// Longest jump (s) predicted step by step (default 60 s); a longer one makes every belief
-    /// the model's long-run belief. See the module docs for why that is sound.
+    /// the model's long-run belief. Why that is sound: docs/MODEL.md "The long-run belief for
+    /// long jumps".
     pub max_prediction_horizon: f64,
     /// Side (m) of the coarse level's cells (default 1.0, the paper's cell; 0 turns the level
     /// off). The cells are f x f of the field's, f the largest integer up to
     /// `coarse_cell / resolution` dividing both cell counts; with f < 2 there is no coarse level,
-    /// so a field of 1 m cells (the paper's) is untouched. See the module docs.
+    /// so a field of 1 m cells (the paper's) is untouched. See docs/MODEL.md "The coarse level".
     pub coarse_cell: f64,
     /// Fewest heading bins of the coarse level (default 36, at least 4): the field's bins are
     /// pooled h at a time, h the largest divisor of `heading_bins` leaving at least this many.
     pub coarse_heading_bins: usize,
     /// Position spread (in coarse cells) from which a belief is held at the coarse level: the
-    /// standard deviation along its narrower principal axis (default 2, chosen by measurement,
-    /// see the module docs; at least 0.5).
+    /// standard deviation along its narrower principal axis (default 2, at least 0.5; why 2:
+    /// docs/MODEL.md "The coarse level").
     pub coarsen_spread: f64,
 }
 
@@ -100,7 +102,8 @@ pub struct EstimatorConfig {
     /// Where p_i is integrated (`association.space`, default xyt).
     pub association_space: AssociationSpace,
     /// Detections a new obstacle needs before it is confirmed (`association.confirm_new_after`,
-    /// default 1 = the paper: at once). See the module docs for how N > 1 is read.
+    /// default 1 = the paper: at once). How N > 1 is read: docs/MODEL.md "Deferred
+    /// confirmation".
     pub confirm_new_after: usize,
     /// Whether scans that miss an obstacle lower its mass in the cone (`negative_information`).
     pub negative_information: bool,
@@ -108,6 +111,9 @@ pub struct EstimatorConfig {
     pub obstacle_radius: f64,
     /// How much older than the beliefs a scan may be and still be applied (s, `max_scan_age`).
     pub max_scan_age: f64,
+    /// How the estimator spends its work (default [`EstimatorTuning::default`]; the coarse
+    /// level's numbers are the node's `coarse.*`, the rest library settings).
+    pub tuning: EstimatorTuning,
 }
 
 impl EstimatorConfig {
@@ -124,12 +130,14 @@ impl EstimatorConfig {
             negative_information: true,
             obstacle_radius: 0.0,
             max_scan_age: 1.0,
+            tuning: EstimatorTuning::default(),
         }
     }
 
-    /// Checks every number, naming the parameter of docs/INTERFACE.md that is wrong. The grid is
-    /// checked again here because its fields are public and may not have come from
-    /// [`Grid::new`]; the motion parameters are checked by [`crate::motion::build`].
+    /// Checks every number, naming the parameter of docs/INTERFACE.md that is wrong, and the
+    /// tuning ([`EstimatorTuning::validate`]). The grid is checked again here because its fields
+    /// are public and may not have come from [`Grid::new`]; the motion parameters are checked by
+    /// [`crate::motion::build`].
     pub fn validate(&self) -> Result<(), ConfigError> {
         let g = &self.grid;
         // The extents below derive from the resolution: blame it first when it is the culprit.
@@ -187,7 +195,8 @@ impl EstimatorConfig {
         ] {
             ConfigError::require_in(name, value, 0.0, f64::INFINITY)?;
         }
-        self.sensor.validate()
+        self.sensor.validate()?;
+        self.tuning.validate()
     }
 }
 
@@ -258,7 +267,6 @@ mod tests {
 
     #[test]
     fn bad_tuning_is_refused_naming_the_number() {
-        let mut est = Estimator::new(EstimatorConfig::paper(), 0.0).unwrap();
         let bad = |change: fn(&mut EstimatorTuning)| {
             let mut t = EstimatorTuning::default();
             change(&mut t);
@@ -282,11 +290,22 @@ mod tests {
                 ..
             }
         ));
+        // A config holding a bad tuning is refused with it, and no estimator is built.
         let wrong = EstimatorTuning {
             max_prediction_horizon: f64::INFINITY,
             ..EstimatorTuning::default()
         };
-        assert!(est.set_tuning(wrong).is_err());
-        assert_eq!(est.tuning(), EstimatorTuning::default());
+        let config = EstimatorConfig {
+            tuning: wrong,
+            ..EstimatorConfig::paper()
+        };
+        assert_eq!(config.validate(), Err(wrong.validate().unwrap_err()));
+        assert!(matches!(
+            Estimator::new(config, 0.0),
+            Err(ConfigError::NotFinite {
+                name: "max_prediction_horizon",
+                ..
+            })
+        ));
     }
 }

@@ -145,6 +145,7 @@ pub struct Sightings {
 /// Cloning copies every belief (the motion model is shared): a snapshot to replay from.
 #[derive(Clone)]
 pub struct Estimator {
+    /// What it was built from, the tuning included.
     config: EstimatorConfig,
     motion: Arc<dyn MotionModel>,
     /// The coarse level, when the tuning and the grid give one.
@@ -158,7 +159,6 @@ pub struct Estimator {
     /// Mass trimmed from obstacle id's support since it entered D, at index id - 1.
     trimmed: Vec<f64>,
     stats: ScanStats,
-    tuning: EstimatorTuning,
     /// The model's long-run belief, computed on first need.
     long_run: Option<Arc<Belief>>,
     /// Buffers reused from tick to tick, so that a tick allocates as little as it can.
@@ -215,8 +215,8 @@ impl std::fmt::Debug for Estimator {
 
 impl Estimator {
     /// An estimator with every obstacle undetected at time `start` (s). Every number of `config`
-    /// is checked first ([`EstimatorConfig::validate`]); the motion model and the footprint are
-    /// built once, here.
+    /// is checked first ([`EstimatorConfig::validate`]); the motion models (of the field and of
+    /// the coarse level its tuning gives) and the footprint are built once, here.
     pub fn new(config: EstimatorConfig, start: f64) -> Result<Self, ConfigError> {
         config.validate()?;
         if !start.is_finite() {
@@ -227,8 +227,7 @@ impl Estimator {
         }
         let motion = Arc::from(motion::build(&config.grid, &config.motion, config.dt)?);
         let footprint = Footprint::disc(&config.grid, config.obstacle_radius);
-        let tuning = EstimatorTuning::default();
-        let coarse = coarse_level(&config, &tuning)?;
+        let coarse = coarse_level(&config)?;
         let l = config.obstacle_count;
         Ok(Self {
             sightings: vec![Sightings::default(); l],
@@ -240,7 +239,6 @@ impl Estimator {
             time: start,
             tracks: Vec::with_capacity(l),
             stats: ScanStats::default(),
-            tuning,
             long_run: None,
             work: Work {
                 trimmed: Vec::with_capacity(l),
@@ -258,60 +256,40 @@ impl Estimator {
     ///
     /// Each track counts as detected (a confirmed one as often as confirmation needs, a
     /// tentative one once) and missed in no scan since; every belief is taken to hold for
-    /// `time`. Refused (`Invalid`, naming `tracks`) when an id is outside 1..=l or held
-    /// twice, or a belief does not fit the grid (heading bins, window) or has no mass.
+    /// `time`. A belief held at a coarse level other than this estimator's (one built with
+    /// another tuning) is refined to the field's level over its whole support, its mass
+    /// conserved to rounding; the next prediction steps coarsen it again at this estimator's
+    /// level if it is spread enough. Refused (`Invalid`, naming `tracks`) when an id is outside
+    /// 1..=l or held twice, or a belief does not fit the grid (level, heading bins, window) or
+    /// has no mass.
     pub fn with_tracks(
         config: EstimatorConfig,
         time: f64,
         mut tracks: Vec<Track>,
     ) -> Result<Self, ConfigError> {
         let mut estimator = Self::new(config, time)?;
-        let grid = &estimator.config.grid;
-        let invalid = |reason: String| ConfigError::Invalid {
-            name: "tracks",
-            reason,
-        };
+        let l = estimator.config.obstacle_count;
         tracks.sort_unstable_by_key(|t| t.id);
         for (i, track) in tracks.iter().enumerate() {
-            let (id, b) = (track.id, &track.belief);
-            if !(1..=estimator.config.obstacle_count).contains(&id) {
-                return Err(invalid(format!(
-                    "Obstacle id {id} is not in 1..={}",
-                    estimator.config.obstacle_count
+            let id = track.id;
+            if !(1..=l).contains(&id) {
+                return Err(invalid_tracks(format!(
+                    "Obstacle id {id} is not in 1..={l}"
                 )));
             }
             if i > 0 && tracks[i - 1].id == id {
-                return Err(invalid(format!("Obstacle id {id} is given twice")));
+                return Err(invalid_tracks(format!("Obstacle id {id} is given twice")));
             }
-            let w = b.window();
-            let level_known = b.level().is_fine() || Some(b.level()) == estimator.coarse_level();
-            let own = if level_known {
-                b.own_grid(grid)
-            } else {
-                grid.clone()
-            };
-            if !level_known
-                || b.heading_bins() != own.heading_bins
-                || w.nx == 0
-                || w.ny == 0
-                || w.x1() > own.nx
-                || w.y1() > own.ny
-            {
-                return Err(invalid(format!(
-                    "Obstacle {id}'s belief ({w:?}, {} heading bins, {:?}) does not fit the grid",
-                    b.heading_bins(),
-                    b.level()
-                )));
-            }
-            let total = b.total();
-            if !(total.is_finite() && total > 0.0) {
-                return Err(invalid(format!(
-                    "Obstacle {id}'s belief has no mass (total {total})"
-                )));
-            }
+            estimator.check_fits(track)?;
         }
         let confirm_after = estimator.config.confirm_new_after;
         for track in &mut tracks {
+            let b = &track.belief;
+            if !b.level().is_fine() && Some(b.level()) != estimator.coarse_level() {
+                track.belief = b
+                    .refined(b.window().refined(b.level()))
+                    .expect("a belief's support overlaps itself");
+            }
             track.belief.time = time;
             estimator.sightings[track.id - 1] = Sightings {
                 detections: if track.confirmed { confirm_after } else { 1 },
@@ -320,6 +298,41 @@ impl Estimator {
         }
         estimator.tracks.extend(tracks);
         Ok(estimator)
+    }
+
+    /// Refuses a track whose belief does not fit the grid at its own level (a level dividing the
+    /// grid, its heading bins, a window inside the field) or has no mass.
+    fn check_fits(&self, track: &Track) -> Result<(), ConfigError> {
+        let (id, b, grid) = (track.id, &track.belief, &self.config.grid);
+        let Level { xy, heading } = b.level();
+        let divides = xy >= 1
+            && heading >= 1
+            && grid.nx.is_multiple_of(xy)
+            && grid.ny.is_multiple_of(xy)
+            && grid.heading_bins.is_multiple_of(heading);
+        let w = b.window();
+        let fits = divides && {
+            let own = grid.coarsened(b.level());
+            b.heading_bins() == own.heading_bins
+                && w.nx > 0
+                && w.ny > 0
+                && w.x1() <= own.nx
+                && w.y1() <= own.ny
+        };
+        if !fits {
+            return Err(invalid_tracks(format!(
+                "Obstacle {id}'s belief ({w:?}, {} heading bins, {:?}) does not fit the grid",
+                b.heading_bins(),
+                b.level()
+            )));
+        }
+        let total = b.total();
+        if !(total.is_finite() && total > 0.0) {
+            return Err(invalid_tracks(format!(
+                "Obstacle {id}'s belief has no mass (total {total})"
+            )));
+        }
+        Ok(())
     }
 
     /// The configuration it was built from.
@@ -368,34 +381,9 @@ impl Estimator {
         self.track(id).map(|t| self.trimmed[t.id - 1])
     }
 
-    /// How the work is spent.
+    /// How the work is spent (the configuration's tuning).
     pub fn tuning(&self) -> EstimatorTuning {
-        self.tuning
-    }
-
-    /// Sets how the work is spent, checked first ([`EstimatorTuning::validate`]); a cached
-    /// long-run belief is kept (it does not depend on the tuning but for its step count) unless
-    /// the coarse level changes. Then every coarse belief is refined to the field's level over
-    /// its whole support (mass conserved to rounding; the next prediction steps coarsen it again
-    /// at the new level if it is spread enough), and the long-run belief is computed afresh.
-    pub fn set_tuning(&mut self, tuning: EstimatorTuning) -> Result<(), ConfigError> {
-        tuning.validate()?;
-        let coarse = coarse_level(&self.config, &tuning)?;
-        let level = |c: &Option<CoarseLevel>| c.as_ref().map(|c| c.level);
-        if level(&coarse) != level(&self.coarse) {
-            for track in &mut self.tracks {
-                let b = &track.belief;
-                if !b.level().is_fine() {
-                    track.belief = b
-                        .refined(b.window().refined(b.level()))
-                        .expect("a belief's support overlaps itself");
-                }
-            }
-            self.long_run = None;
-            self.coarse = coarse;
-        }
-        self.tuning = tuning;
-        Ok(())
+        self.config.tuning
     }
 
     /// The coarse level beliefs are moved to once spread (see the module docs), or `None` when
@@ -441,7 +429,8 @@ impl Estimator {
         // a write of each obstacle's field.
         let parallel = worth_splitting(
             self.tracks.len() * grid.cells_xy(),
-            self.tuning
+            self.config
+                .tuning
                 .parallel_min_cells
                 .saturating_mul(CHEAP_PHASE_FACTOR),
         );
@@ -497,11 +486,17 @@ pub fn worth_splitting(cells: usize, threshold: usize) -> bool {
     cells >= threshold && rayon::current_num_threads() > 1
 }
 
-/// The coarse level `tuning` gives `config`'s grid, with its motion model, or `None`.
-fn coarse_level(
-    config: &EstimatorConfig,
-    tuning: &EstimatorTuning,
-) -> Result<Option<CoarseLevel>, ConfigError> {
+/// The refusal of `with_tracks`' tracks, saying why.
+fn invalid_tracks(reason: String) -> ConfigError {
+    ConfigError::Invalid {
+        name: "tracks",
+        reason,
+    }
+}
+
+/// The coarse level the tuning of `config` gives its grid, with its motion model, or `None`.
+fn coarse_level(config: &EstimatorConfig) -> Result<Option<CoarseLevel>, ConfigError> {
+    let tuning = &config.tuning;
     let level = config
         .grid
         .coarse_level(tuning.coarse_cell, tuning.coarse_heading_bins);

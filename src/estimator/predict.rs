@@ -35,7 +35,7 @@ impl Estimator {
                 None => (&self.config.grid, &self.motion, Level::FINE),
             };
             let dt = self.config.dt;
-            let max_steps = (2.0 * self.tuning.max_prediction_horizon / dt)
+            let max_steps = (2.0 * self.config.tuning.max_prediction_horizon / dt)
                 .ceil()
                 .max(1.0) as usize;
             let mut belief = Belief::uniform_at(&self.config.grid, level, 0.0);
@@ -72,7 +72,7 @@ impl Estimator {
             return;
         }
         let jump = t - self.time;
-        if jump > self.tuning.max_prediction_horizon {
+        if jump > self.config.tuning.max_prediction_horizon {
             if !self.tracks.is_empty() {
                 self.long_run_belief();
                 let long_run = self.long_run.clone().expect("computed above");
@@ -102,14 +102,14 @@ impl Estimator {
     /// model of its own level.
     fn predict_step(&mut self, tau: f64) {
         let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
-        let parallel = worth_splitting(cells, self.tuning.parallel_min_cells);
+        let parallel = worth_splitting(cells, self.config.tuning.parallel_min_cells);
         let (grid, motion, epsilon) = (
             &self.config.grid,
             self.motion.as_ref(),
-            self.tuning.support_epsilon,
+            self.config.tuning.support_epsilon,
         );
         let coarse = self.coarse.as_ref();
-        let spread = coarse.map(|c| self.tuning.coarsen_spread * c.grid.resolution);
+        let spread = coarse.map(|c| self.config.tuning.coarsen_spread * c.grid.resolution);
         let trimmed = &mut self.work.trimmed;
         trimmed.clear();
         trimmed.resize(self.tracks.len(), None);

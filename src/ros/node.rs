@@ -1060,9 +1060,7 @@ fn topic_name(settings: &NodeParams, name: &str) -> Result<Name, NodeError> {
 
 /// The estimator `settings` describe, every obstacle undetected at time 0.
 fn new_estimator(settings: &NodeParams) -> Result<Estimator, ConfigError> {
-    let mut estimator = Estimator::new(settings.estimator.clone(), 0.0)?;
-    estimator.set_tuning(settings.tuning)?;
-    Ok(estimator)
+    Estimator::new(settings.estimator.clone(), 0.0)
 }
 
 async fn run_node(settings: NodeParams) -> Result<(), NodeError> {

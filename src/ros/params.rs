@@ -901,6 +901,13 @@ impl NodeParams {
             sigma_theta: get.f64("sensor.sigma_theta"),
             detection_probability: get.f64("sensor.detection_probability"),
         };
+        let tuning = EstimatorTuning {
+            coarse_cell: get.f64("coarse.cell"),
+            coarse_heading_bins: get.i64("coarse.heading_bins") as usize,
+            coarsen_spread: get.f64("coarse.spread"),
+            ..EstimatorTuning::default()
+        };
+        tuning.validate()?;
         let estimator = EstimatorConfig {
             grid,
             obstacle_count: get.i64("obstacle_count") as usize,
@@ -915,14 +922,8 @@ impl NodeParams {
             negative_information: get.bool("negative_information"),
             obstacle_radius: get.f64("obstacle_radius"),
             max_scan_age: get.f64("max_scan_age"),
+            tuning,
         };
-        let tuning = EstimatorTuning {
-            coarse_cell: get.f64("coarse.cell"),
-            coarse_heading_bins: get.i64("coarse.heading_bins") as usize,
-            coarsen_spread: get.f64("coarse.spread"),
-            ..EstimatorTuning::default()
-        };
-        tuning.validate()?;
         Ok(NodeParams {
             estimator,
             tuning,

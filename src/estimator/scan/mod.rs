@@ -61,6 +61,7 @@ impl Estimator {
 
         // Scoring and negative information cost a twentieth of prediction per cell.
         let parallel_cheap = self
+            .config
             .tuning
             .parallel_min_cells
             .saturating_mul(CHEAP_PHASE_FACTOR);
