@@ -6,7 +6,7 @@
 //! - while the beliefs still spread (detected 2 s ago), a step of `predict_to` allocates at most
 //!   a belief's two buffers anew for its grown window, and the support trimming that cuts it
 //!   back nothing (it cuts within the buffers); a cut that allocated would exceed that bound;
-//! - `apply_scan_into` with a reused decision vector allocates exactly what the library calls
+//! - `apply_scan_into` with a reused outcome allocates exactly what the library calls
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
 //!   negative information), each counted here on a copy of the state: any allocation the
 //!   estimator adds of its own fails the test. Scans with 0, 1 and 3 detections along a
@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::f64::consts::TAU;
 
 use probmap::association::{associate, score, AssociationSpace};
-use probmap::estimator::{EstimatorTuning, Track};
+use probmap::estimator::{EstimatorTuning, Reason, ScanOutcome, Track};
 use probmap::map::Occupancies;
 use probmap::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -135,10 +135,7 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
         let likelihood = sensor.likelihood(grid, &cone, d).unwrap();
         let id = decision.obstacle.expect("applied");
         // A forced match whose belief missed the detection starts afresh (eq. 4).
-        let reinitialised = decision
-            .reason
-            .as_deref()
-            .is_some_and(|r| r.contains("reinitialised"));
+        let reinitialised = matches!(decision.reason, Some(Reason::Reinitialised { .. }));
         n += match est.track(id) {
             Some(track) if !reinitialised => {
                 let mut belief = track.belief.clone();
@@ -216,7 +213,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         // Scans along the simulated vehicle's mission: empty, one detection half way along the
         // cone's axis, three along it (at 0.3, 0.5 and 0.7 of the range).
         // The first pass sizes the buffers (decisions, score rows); the second is steady.
-        let mut decisions: Vec<Decision> = Vec::new();
+        let mut outcome = ScanOutcome::default();
         let (mut seen, mut several) = (0, 0);
         for (i, &vehicle) in vehicles.iter().chain(&vehicles).enumerate() {
             let steady = i >= vehicles.len();
@@ -244,8 +241,8 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             };
             let decided = est.clone().apply_scan(&scan).unwrap();
             let expected = library_allocations(&est, &scan, &decided);
-            let (n, ()) = pool
-                .install(|| allocations(|| est.apply_scan_into(&scan, &mut decisions).unwrap()));
+            let (n, ()) =
+                pool.install(|| allocations(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
             assert!(
                 n == expected || !steady,
                 "scan {i} ({} detections, parallel_min_cells {}): the estimator \
@@ -254,7 +251,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
                 threshold,
                 n as i64 - expected as i64
             );
-            assert_eq!(format!("{decisions:?}"), format!("{decided:?}"));
+            assert_eq!(format!("{:?}", outcome.decisions), format!("{decided:?}"));
             if steady {
                 seen += scan.detections.len();
                 several += usize::from(scan.detections.len() > 1);

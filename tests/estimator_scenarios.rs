@@ -10,7 +10,7 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use probmap::estimator::Track;
+use probmap::estimator::{Reason, Track};
 use probmap::sim::{Sim, SimConfig};
 use probmap::{
     Decision, DecisionKind, Detection, Estimator, EstimatorConfig, Pose2, Scan, ScanError,
@@ -333,12 +333,8 @@ fn bad_detections_are_rejected_and_the_others_applied() {
     for d in d.iter().filter(|d| d.kind == Rejected) {
         assert!(d.reason.is_some() && d.obstacle.is_none() && d.p_error.is_nan());
     }
-    assert!(d[3].reason.as_ref().unwrap().contains("outside the field"));
-    assert!(d[4]
-        .reason
-        .as_ref()
-        .unwrap()
-        .contains("outside the sensor cone"));
+    assert!(matches!(d[3].reason, Some(Reason::OutsideField { .. })));
+    assert!(matches!(d[4].reason, Some(Reason::OutsideCone { .. })));
     assert_eq!((d[2].obstacle, d[5].obstacle), (Some(1), Some(2)));
     assert_eq!(est.tracks().len(), 2);
     assert_eq!(est.stats().detections_rejected, 4);
@@ -559,12 +555,7 @@ fn a_flood_of_detections_applies_at_most_l_of_them() {
     );
     let no_obstacle = d
         .iter()
-        .filter(|d| {
-            d.kind == DecisionKind::Rejected
-                && d.reason
-                    .as_deref()
-                    .is_some_and(|r| r.contains("No obstacle left"))
-        })
+        .filter(|d| d.kind == DecisionKind::Rejected && d.reason == Some(Reason::NoObstacleLeft))
         .count();
     assert_eq!(no_obstacle, 2992);
     assert_eq!(est.tracks().len(), 8);

@@ -1,99 +1,22 @@
 //! The estimator: the detected set D and its beliefs, their time, prediction to a stamp, and
-//! scans applied through association and the measurement update.
+//! scans applied through association and the measurement update. The math it computes is
+//! docs/MODEL.md; its sections are cited by name.
 //!
-//! One scan, in order (docs/MODEL.md "Association", "Time"):
-//! 1. the scan is refused whole, the state untouched, when its stamp or the vehicle pose is not
-//!    finite, or when it is older than the beliefs by more than `max_scan_age`;
-//! 2. the beliefs are predicted to the stamp when the scan is newer than they are. A late scan
-//!    (older, within `max_scan_age`) is applied to the current beliefs as they stand: the grid
-//!    filter keeps no history to rewind, and an obstacle moves at most `speed * max_scan_age`
-//!    in the meantime;
-//! 3. each detection is checked on its own: one with a non-finite number, outside the field or
-//!    outside the sensor cone (its likelihood is zero on every cell the cone covers) is rejected,
-//!    and the others are still applied;
-//! 4. every remaining detection is scored against every obstacle in D, on the PREDICTED beliefs
-//!    (eq. 7, before any detection of the scan is applied), and the scan is associated jointly
-//!    ([`associate`]): one detection gives exactly Algorithm 1;
-//! 5. matched and forced detections update their obstacle (eq. 1); a new one starts from the
-//!    posterior of a uniform prior (eq. 4) under the lowest free id;
-//! 6. with `negative_information`, every obstacle in D not detected in the scan has its mass in
-//!    the cone lowered by the factor (1 - P_d * coverage).
+//! An [`Estimator`] holds D (a [`Track`] per detected obstacle: id and belief, sorted by id),
+//! D^c implicitly (its l - |D| obstacles have the uniform density and are not stored), the time
+//! the beliefs hold for, and its counts ([`ScanStats`]). Two calls change it:
+//! - [`Estimator::predict_to`] (`predict.rs`): eq. 2 in steps of at most dt, each followed by the
+//!   belief's support trimming and, once it has spread, its move to the coarse level; a jump
+//!   beyond the horizon makes every belief the long-run belief (docs/MODEL.md "Time");
+//! - [`Estimator::apply_scan_into`] (`scan/`): the scan predicted to its stamp (or applied late),
+//!   then check, score (eq. 7), associate (Algorithm 1, jointly), update (eq. 1, eq. 4),
+//!   negative information and bookkeeping, each detection's [`Decision`] in a [`ScanOutcome`].
 //!
-//! Prediction, one step of at most dt (docs/MODEL.md "Time"), for every belief of D: the motion
-//! model's step (eq. 2), then the belief's support is trimmed: edge rows and columns of its
-//! window are dropped, lightest first, while the mass dropped in the step stays at most
-//! [`EstimatorTuning::support_epsilon`] (1e-12 by default); the belief is renormalised and the
-//! mass dropped is added to [`ScanStats::trimmed_mass`] and to the obstacle's
-//! [`Estimator::trimmed_mass`], so none is lost silently. The motion model grows a window by
-//! the step's whole margin (reach rounded up, plus a cell per leg); trimming takes back what the
-//! mass did not fill, so a window follows the support rather than its bounding growth.
-//!
-//! A jump longer than [`EstimatorTuning::max_prediction_horizon`] (60 s by default) is not
-//! predicted step by step: every belief of D becomes the model's long-run belief
-//! ([`Estimator::long_run_belief`]). Prediction is a Markov kernel P and the long-run belief pi
-//! is its fixed point, pi P = pi, so total variation to pi never grows under P:
-//! ||b P - pi|| = ||(b - pi) P|| <= ||b - pi||. After the horizon H, every belief is therefore at
-//! most TV(b P^(H/dt), pi) from pi for the rest of the jump. On the paper's field the slowest of
-//! the starts we tried (corners, wall middles and the centre, headings in and out) is a point
-//! mass in a corner heading out of the field: 0.45 from pi after 10 s, 1.2e-2 after 30 s,
-//! 6.7e-5 after 60 s, 3.9e-7 after 90 s, 2.3e-9 after 120 s (an e-folding time of about 5.8 s;
-//! `tests/estimator_tick.rs` holds it below 2e-4 at 60 s), far below the motion model's own
-//! distance from the true dynamics (0.04 in total variation at 3 s and beyond, see
-//! [`crate::motion`]). A jump thus costs at most H/dt steps of every belief, or, beyond H, the
-//! one-off steps of one belief that compute pi; an absurd stamp (hours ahead) cannot hang the
-//! caller, though a jump just under H costs H/dt whole steps (with 8 beliefs on the paper's
-//! field about 6 s here, 12 s for H = 120 s). A smaller H bounds that stall more tightly at the
-//! price of a looser TV(b P^(H/dt), pi). pi is not the uniform belief the paper gives D^c: the
-//! RoboFlag obstacle heads for uniform targets, so pi holds up to 8.7 times the uniform density
-//! near the field's centre and 0.003 times it in the corners (0.62 from uniform in total
-//! variation on the paper's field).
-//!
-//! The coarse level. A belief that has spread over metres is massively oversampled on a fine
-//! grid (the large benchmark, 32 beliefs at 0.25 m and 72 bins, held 919 MB of mass). Once a
-//! fine belief's position deviation along its narrower principal axis reaches
-//! [`EstimatorTuning::coarsen_spread`] coarse cells after a prediction step, it is held at the
-//! coarse level instead ([`Grid::coarse_level`]: cells of about [`EstimatorTuning::coarse_cell`],
-//! 1 m by default, and [`EstimatorTuning::coarse_heading_bins`], 36), block-summed
-//! ([`Belief::coarsened`]), and from then on predicted on the coarse grid by a second motion
-//! model (the same parameters and dt), trimmed there, and scored and negatively updated there.
-//! Everything is exact for the piecewise-constant density a coarse belief stands for:
-//! - p_i (eq. 7) uses the likelihood summed into the coarse cells
-//!   ([`crate::sensor::Likelihood::coarsened`]), which is eq. 7 against the refined belief, and a
-//!   uniform prior still scores the threshold ([`crate::association::score`]);
-//! - negative information reads the fine coverage averaged over each block
-//!   ([`crate::sensor::Coverage::coarsened`]): the fine update of the refined belief, coarsened
-//!   (the cone measured on the coarse cells would resolve its edge f times worse);
-//! - a matched or forced detection refines the belief over the likelihood's window first
-//!   ([`measurement_update`]); the posterior is a fine belief again;
-//! - the map shares each coarse cell's mass evenly among its field cells
-//!   ([`crate::map`]), and every belief method taking the field's grid reads it at the belief's
-//!   own level ([`Belief::level`]), so callers never pick a grid.
-//!
-//! The long-run belief is computed at the coarse level when there is one. At the paper's 1 m
-//! cells there is no coarse level (f < 2), so nothing changes there. What it costs, against the
-//! level off on the paper's field at 0.25 m (`tests/coarse_level.rs`, a detection with sigma_xy
-//! 0.5 m coarsened between 1 and 2 s): total variation of the (x, y) marginal on 1 m cells
-//! 0.021 at 2 s, 0.016 at 3 s, 0.003 at 5 s, 0.0006 at 10 s (the motion model is 0.04 from the
-//! true dynamics there); p_i of a later detection within 12 % just after coarsening, 3 % at
-//! 4-5 s, 1 % at 10 s; a seeded RoboFlag run at 0.5 m makes the same matched/new decisions. A
-//! spread of 3 cells halves the p_i difference (7 %, TV 0.014 at most) but keeps the beliefs
-//! of 2-3 s fine: at the large benchmark scale prediction of all beliefs then costs 2.5 times as
-//! much; 2 is the default for that.
-//!
-//! The phases that touch every belief (prediction, negative information) and the p_i of every
-//! obstacle for one detection run across the cores with rayon when the state cells they touch
-//! reach [`EstimatorTuning::parallel_min_cells`]; below that the thread hand-off costs more than
-//! it saves, and they run on the caller's thread. Each belief is computed the same way on any
-//! thread, so the results are bit for bit those of the serial path (`tests/estimator_tick.rs`).
-//!
-//! Deferred confirmation (`confirm_new_after` = N > 1, the paper's remedy for false alarms,
-//! section 4.2), as we read it: a detection declared new starts a *tentative* obstacle (decision
-//! [`DecisionKind::Tentative`]). A tentative obstacle is in D like any other (it is scored, can be
-//! matched, counts in m and in the map) and becomes confirmed on its N-th detection. If N scans in
-//! a row pass without a detection of it, whatever the cone looked at, it is dropped back to D^c:
-//! its id is freed and its belief forgotten. Every applied scan counts, so that a false alarm is
-//! dropped after N scans however the vehicle moves. N = 1 is the paper: new obstacles are
-//! confirmed at once and the decision is [`DecisionKind::New`].
+//! The map of D and D^c (eq. 3) is read through `&self` ([`Estimator::fused_map`]). The buffers
+//! the calls reuse are one field, the estimator's `Workspace`. The phases that touch every
+//! belief run across the cores above [`EstimatorTuning::parallel_min_cells`]; each belief is
+//! computed the same way on any thread, so the results are bit for bit those of the serial path
+//! (docs/MODEL.md "What does not change the math").
 
 mod config;
 mod outcome;
@@ -110,14 +33,13 @@ use crate::map::{self, Footprint, MapScratch, Occupancies};
 use crate::motion::{self, MotionModel};
 
 pub use config::{EstimatorConfig, EstimatorTuning};
-pub use outcome::{Decision, DecisionKind, ScanStats};
+pub use outcome::{Decision, DecisionKind, Reason, ScanOutcome, ScanStats};
 pub use scan::Scan;
-use workspace::Work;
+pub(crate) use workspace::Workspace;
 
-/// A cell of a p_i or of negative information (a product, a sum, the renormalisation) costs
-/// about a fifteenth to a twentieth of a cell of prediction (2.7 ns against 40 to 60 ns with
-/// main's motion model, on this machine), so those phases go parallel at this many times
-/// `parallel_min_cells`.
+/// A cell of a p_i, of negative information or of the map's fusion (a product, a sum, the
+/// renormalisation) costs about a twentieth of a cell of prediction (docs/PERFORMANCE.md), so
+/// those phases go parallel at this many times `parallel_min_cells`.
 const CHEAP_PHASE_FACTOR: usize = 20;
 
 /// A detected obstacle: its id and belief.
@@ -161,8 +83,8 @@ pub struct Estimator {
     stats: ScanStats,
     /// The model's long-run belief, computed on first need.
     long_run: Option<Arc<Belief>>,
-    /// Buffers reused from tick to tick, so that a tick allocates as little as it can.
-    work: Work,
+    /// Buffers reused from call to call, so that a steady tick allocates nothing.
+    work: Workspace,
     /// The map's buffers, behind a lock so that the map can be read through `&self`.
     map_scratch: MapBuffers,
     /// P_u(c) of an undetected obstacle (it depends only on the grid and the footprint),
@@ -240,12 +162,7 @@ impl Estimator {
             tracks: Vec::with_capacity(l),
             stats: ScanStats::default(),
             long_run: None,
-            work: Work {
-                trimmed: Vec::with_capacity(l),
-                detected: Vec::with_capacity(l),
-                new_tracks: Vec::with_capacity(l),
-                ..Work::default()
-            },
+            work: Workspace::new(l),
             map_scratch: MapBuffers::default(),
             undetected_occupancy: OnceLock::new(),
         })
@@ -375,8 +292,8 @@ impl Estimator {
         self.stats
     }
 
-    /// Mass trimmed from obstacle `id`'s support since it entered D (see the module docs),
-    /// while it is in D.
+    /// Mass trimmed from obstacle `id`'s support since it entered D (docs/MODEL.md "Support
+    /// trimming"), while it is in D.
     pub fn trimmed_mass(&self, id: usize) -> Option<f64> {
         self.track(id).map(|t| self.trimmed[t.id - 1])
     }
@@ -386,8 +303,8 @@ impl Estimator {
         self.config.tuning
     }
 
-    /// The coarse level beliefs are moved to once spread (see the module docs), or `None` when
-    /// the tuning or the grid gives none. Each belief says which level it is held at
+    /// The coarse level beliefs are moved to once spread (docs/MODEL.md "The coarse level"), or
+    /// `None` when the tuning or the grid gives none. Each belief says which level it is held at
     /// ([`Belief::level`]) and reads the field's grid at it, so a caller passes
     /// [`Estimator::grid`] to every belief method whatever its level.
     pub fn coarse_level(&self) -> Option<Level> {

@@ -1,4 +1,5 @@
-//! What a scan did: a decision per detection, and the estimator's running counts.
+//! What a scan did ([`ScanOutcome`]: a [`Decision`] per detection and the counts of what was
+//! unusual), and what the estimator has done in all ([`ScanStats`]).
 
 use crate::sensor::Detection;
 
@@ -28,6 +29,40 @@ impl DecisionKind {
             DecisionKind::Rejected => "rejected",
         }
     }
+}
+
+/// Why a detection was rejected, or what was unusual about an applied one. The node's
+/// `ros::convert` writes each as the sentence of the association status (docs/INTERFACE.md).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reason {
+    /// Rejected: a number of the detection is NaN or infinite.
+    NotFinite,
+    /// Rejected: the detection at (x, y) (m, map frame) lies outside the field R.
+    OutsideField {
+        /// x (m).
+        x: f64,
+        /// y (m).
+        y: f64,
+    },
+    /// Rejected: the likelihood of the detection at (x, y) has no mass on any cell the cone
+    /// covers (docs/MODEL.md "Detections near the cone's edge").
+    OutsideCone {
+        /// x (m).
+        x: f64,
+        /// y (m).
+        y: f64,
+    },
+    /// Rejected: the scan has more detections than the joint assignment has slots, and this
+    /// one got none (docs/MODEL.md "The joint assignment").
+    NoObstacleLeft,
+    /// Forced: no score beat the threshold and no undetected obstacle was left.
+    Forced,
+    /// Applied to `obstacle`, whose belief did not overlap the detection (eq. 1 had nothing
+    /// left), so it was started afresh from eq. 4: the posterior of a uniform prior.
+    Reinitialised {
+        /// The obstacle's id.
+        obstacle: usize,
+    },
 }
 
 /// The association decision for one detection, with the paper's quantities.
@@ -62,14 +97,108 @@ pub struct Decision {
     pub p_error: f64,
     /// Eq. 9's bounds (l-1)/(a p + l - 1) and (l-1)/l, for matched and forced, with the p of
     /// eq. 10. They are the paper's formulas, published as such; they bound eq. 10 only under
-    /// premises the paper leaves implicit. The lower bound needs a * (sum_p - p) >= m - 1, e.g.
-    /// every other obstacle of D scoring at least the threshold (the paper's proof takes m = 1
-    /// as the minimum): an obstacle of D far from the detection (p_i ~ 0) puts eq. 10 below it.
-    /// The upper bound needs p to be the largest score and above the threshold (or m = l).
+    /// premises the paper leaves implicit (docs/MODEL.md "When eq. 9's bounds really bound"):
+    /// the lower bound needs a * (sum_p - p) >= m - 1, the upper bound p to be the largest score
+    /// and above the threshold (or m = l).
     pub p_error_bounds: Option<(f64, f64)>,
-    /// Why a detection was rejected, or what was unusual about an applied one (a forced match
-    /// whose belief had to be reinitialised).
-    pub reason: Option<String>,
+    /// Why a detection was rejected, or what was unusual about an applied one (a forced match,
+    /// a belief that had to be reinitialised).
+    pub reason: Option<Reason>,
+}
+
+/// What one scan did: a decision per detection, in the scan's order, and counts of what was
+/// unusual. [`crate::Estimator::apply_scan_into`] writes it; a caller that keeps one from scan
+/// to scan lets every decision's buffer be reused, so that a steady scan allocates none.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ScanOutcome {
+    /// One decision per detection, in the scan's order; empty when the scan was refused.
+    pub decisions: Vec<Decision>,
+    /// Whether the scan was older than the beliefs, and so applied to them as they stood.
+    pub late: bool,
+    /// Forced matches whose belief did not overlap the detection and was reinitialised.
+    pub reinitialised: u64,
+    /// Coarse beliefs refined to the field's level by a detection.
+    pub refined: u64,
+    /// Negative updates refused (the cone held all of a belief's mass at P_d = 1).
+    pub negative_updates_refused: u64,
+    /// Tentative obstacles dropped back to D^c unconfirmed.
+    pub tentative_dropped: u64,
+}
+
+impl ScanOutcome {
+    /// Detections rejected.
+    pub fn rejected(&self) -> usize {
+        self.decisions
+            .iter()
+            .filter(|d| d.kind == DecisionKind::Rejected)
+            .count()
+    }
+
+    /// Detections applied (matched, forced, new, tentative).
+    pub fn applied(&self) -> usize {
+        self.decisions.len() - self.rejected()
+    }
+
+    /// Empties it (a refused scan): no decisions, every score buffer into `spare`.
+    pub(super) fn clear(&mut self, spare: &mut Vec<Vec<(usize, f64)>>) {
+        self.truncate(0, spare);
+        self.start(false);
+    }
+
+    /// Zeroes the counts for a new scan, `late` or not; the decisions are rewritten in place.
+    pub(super) fn start(&mut self, late: bool) {
+        self.late = late;
+        self.reinitialised = 0;
+        self.refined = 0;
+        self.negative_updates_refused = 0;
+        self.tentative_dropped = 0;
+    }
+
+    /// Keeps the first `n` decisions; the score buffers of the others go into `spare`.
+    pub(super) fn truncate(&mut self, n: usize, spare: &mut Vec<Vec<(usize, f64)>>) {
+        for mut d in self.decisions.drain(n.min(self.decisions.len())..) {
+            d.scores.clear();
+            spare.push(d.scores);
+        }
+    }
+
+    /// Writes the decision of detection `index` (the next one: `index` is at most the number
+    /// of decisions held) as not applied, with `reason`: its state before association, which
+    /// the later phases complete for a usable detection. Its score buffer is the old decision's,
+    /// or one from `spare`, emptied.
+    pub(super) fn unapplied(
+        &mut self,
+        index: usize,
+        detection: &Detection,
+        threshold: f64,
+        detected_before: usize,
+        reason: Option<Reason>,
+        spare: &mut Vec<Vec<(usize, f64)>>,
+    ) {
+        let mut scores = match self.decisions.get_mut(index) {
+            Some(old) => std::mem::take(&mut old.scores),
+            None => spare.pop().unwrap_or_default(),
+        };
+        scores.clear();
+        let decision = Decision {
+            detection_index: index,
+            detection: *detection,
+            kind: DecisionKind::Rejected,
+            obstacle: None,
+            threshold,
+            best: None,
+            p_best: f64::NAN,
+            scores,
+            detected_before,
+            p_error: f64::NAN,
+            p_error_bounds: None,
+            reason,
+        };
+        match self.decisions.get_mut(index) {
+            Some(old) => *old = decision,
+            None => self.decisions.push(decision),
+        }
+    }
 }
 
 /// What the estimator has done: the scans it applied (refused scans are the caller's to count:
@@ -105,4 +234,19 @@ pub struct ScanStats {
     pub coarsened: u64,
     /// Coarse beliefs refined to the field's level by a detection (matched or forced).
     pub refined: u64,
+}
+
+impl ScanStats {
+    /// Counts one applied scan.
+    pub(super) fn record(&mut self, scan: &ScanOutcome) {
+        let rejected = scan.rejected() as u64;
+        self.scans_applied += 1;
+        self.late_scans += u64::from(scan.late);
+        self.detections_rejected += rejected;
+        self.detections_applied += scan.decisions.len() as u64 - rejected;
+        self.reinitialised += scan.reinitialised;
+        self.refined += scan.refined;
+        self.negative_updates_refused += scan.negative_updates_refused;
+        self.tentative_dropped += scan.tentative_dropped;
+    }
 }

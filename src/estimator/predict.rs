@@ -1,13 +1,16 @@
-//! Prediction to a stamp (eq. 2), the support trimming and coarsening after each step, and the
-//! long-run belief for long jumps.
+//! Prediction to a stamp (eq. 2; docs/MODEL.md "Step splitting"): every belief of D in steps of
+//! at most dt, each step followed by the belief's support trimming (docs/MODEL.md "Support
+//! trimming") and, for a fine belief spread enough, its move to the coarse level (docs/MODEL.md
+//! "The coarse level"); a jump beyond the horizon makes every belief the long-run belief.
 
 use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use super::{worth_splitting, Estimator, Track};
+use super::{worth_splitting, CoarseLevel, Estimator, Track};
 use crate::belief::Belief;
 use crate::grid::{Grid, Level, Window};
+use crate::motion::MotionModel;
 
 /// Prediction steps shorter than this (s) only advance the clock: they would move no mass.
 const MIN_STEP: f64 = 1e-9;
@@ -19,15 +22,13 @@ const LONG_RUN_TOLERANCE: f64 = 1e-12;
 
 impl Estimator {
     /// The model's long-run belief pi over the whole field: where an obstacle of D is believed
-    /// to be after a jump longer than `max_prediction_horizon` (see the module docs).
+    /// to be after a jump longer than `max_prediction_horizon` (docs/MODEL.md "The long-run
+    /// belief for long jumps").
     ///
     /// Computed once, on first need, by predicting the uniform belief in steps of dt until one
     /// step changes it by less than 1e-12 in total variation, or for at most twice
-    /// `max_prediction_horizon`: at the paper's scale 134 steps, 0.6 s on this machine. It is
-    /// held at the coarse level when there is one: on a 400 x 400 field of 0.25 m, 72 bins, the
-    /// 240 steps of the default cap (120 s) on 1 m cells and 36 bins take 0.9 s here (160 s at
-    /// the field's level, the last step changing it by 2.8e-11). Call it at start to take that
-    /// cost before the first tick.
+    /// `max_prediction_horizon`; held at the coarse level when there is one. Call it at start
+    /// to take that cost before the first tick (docs/PERFORMANCE.md gives it).
     pub fn long_run_belief(&mut self) -> &Belief {
         if self.long_run.is_none() {
             let (grid, motion, level) = match &self.coarse {
@@ -61,12 +62,20 @@ impl Estimator {
         self.long_run.as_deref().expect("computed above")
     }
 
-    /// Predicts every belief to `t` in steps of at most dt; earlier `t` does nothing.
+    /// Predicts every belief to `t` in steps of at most dt (the last one what remains; a step
+    /// under 1 ns only moves the clock), each followed by support trimming and coarsening
+    /// ([`Estimator::predict_step`]); earlier or non-finite `t` does nothing. D^c needs no
+    /// prediction: its obstacles stay uniform. The clock is then `t` exactly.
     ///
-    /// The steps are dt long but the last, which is what remains (a step under 1 ns only moves
-    /// the clock); each is followed by the support trimming of the module docs. A jump longer
-    /// than `max_prediction_horizon` makes every belief the long-run belief instead. D^c needs
-    /// no prediction: its obstacles stay uniform. A non-finite `t` does nothing.
+    /// A jump longer than H = `max_prediction_horizon` makes every belief the long-run belief pi
+    /// instead. Why that is sound: prediction is a Markov kernel P and pi its fixed point,
+    /// pi P = pi, and total variation never grows under a Markov kernel,
+    ///   ||b P - pi|| = ||(b - pi) P|| <= ||b - pi||,
+    /// so after H seconds of step-by-step prediction a belief would be within
+    /// TV(b P^(H/dt), pi) of pi for the rest of the jump, and pi errs by at most that. A jump
+    /// thus costs at most H/dt steps of every belief, or the one-off steps that compute pi: an
+    /// absurd stamp cannot hang the caller (docs/MODEL.md "The long-run belief for long
+    /// jumps").
     pub fn predict_to(&mut self, t: f64) {
         if !t.is_finite() || t <= self.time {
             return;
@@ -97,56 +106,43 @@ impl Estimator {
         }
     }
 
-    /// One prediction step of `tau` (s) of every belief, each followed by its support trimming
-    /// and, for a fine belief spread enough, its coarsening. Each belief is predicted by the
-    /// model of its own level.
+    /// One prediction step of `tau` (s) of every belief ([`Step::run`]), across the cores when
+    /// the beliefs hold at least `parallel_min_cells` cells; then the mass trimmed is added to
+    /// the counts in track order, whatever thread trimmed what, so that the sums are the serial
+    /// ones.
     fn predict_step(&mut self, tau: f64) {
         let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
-        let parallel = worth_splitting(cells, self.config.tuning.parallel_min_cells);
-        let (grid, motion, epsilon) = (
-            &self.config.grid,
-            self.motion.as_ref(),
-            self.config.tuning.support_epsilon,
-        );
+        let tuning = &self.config.tuning;
+        let parallel = worth_splitting(cells, tuning.parallel_min_cells);
         let coarse = self.coarse.as_ref();
-        let spread = coarse.map(|c| self.config.tuning.coarsen_spread * c.grid.resolution);
-        let trimmed = &mut self.work.trimmed;
+        let step = Step {
+            grid: &self.config.grid,
+            motion: self.motion.as_ref(),
+            coarse,
+            spread: coarse.map(|c| tuning.coarsen_spread * c.grid.resolution),
+            epsilon: tuning.support_epsilon,
+            tau,
+        };
+        let trimmed = &mut self.work.predict.trimmed;
         trimmed.clear();
         trimmed.resize(self.tracks.len(), None);
-        let step = |(track, trimmed): (&mut Track, &mut Option<f64>)| -> bool {
-            let belief = &mut track.belief;
-            let fine = belief.level().is_fine();
-            let (own_grid, own_motion) = match coarse {
-                Some(c) if !fine => (&c.grid, c.motion.as_ref()),
-                _ => (grid, motion),
-            };
-            own_motion.predict(own_grid, belief, tau);
-            *trimmed = trim_support(belief, epsilon);
-            match (coarse, spread) {
-                (Some(c), Some(spread)) if fine && spread_at_least(belief, grid, spread) => {
-                    *belief = belief.coarsened(c.level);
-                    true
-                }
-                _ => false,
-            }
-        };
+        let run = |(track, trimmed): (&mut Track, &mut Option<f64>)| step.run(track, trimmed);
         let coarsened = if parallel {
             self.tracks
                 .par_iter_mut()
                 .zip(trimmed.par_iter_mut())
-                .map(step)
+                .map(run)
                 .filter(|&c| c)
                 .count()
         } else {
             self.tracks
                 .iter_mut()
                 .zip(trimmed.iter_mut())
-                .map(step)
+                .map(run)
                 .filter(|&c| c)
                 .count()
         };
         self.stats.coarsened += coarsened as u64;
-        // In track order, whatever thread trimmed what: the sums are the serial ones.
         for (track, &mass) in self.tracks.iter().zip(trimmed.iter()) {
             if let Some(mass) = mass {
                 self.trimmed[track.id - 1] += mass;
@@ -155,6 +151,44 @@ impl Estimator {
             }
         }
         self.stats.prediction_steps += self.tracks.len() as u64;
+    }
+}
+
+/// What one prediction step of every belief reads.
+struct Step<'a> {
+    /// The field's grid and its motion model.
+    grid: &'a Grid,
+    motion: &'a dyn MotionModel,
+    /// The coarse level, if any, with its own grid and model.
+    coarse: Option<&'a CoarseLevel>,
+    /// Position deviation (m) from which a fine belief moves to the coarse level.
+    spread: Option<f64>,
+    /// The support trimming's budget per step.
+    epsilon: f64,
+    /// The step (s).
+    tau: f64,
+}
+
+impl Step<'_> {
+    /// One belief's step: predicted by the model of its own level, its support trimmed (the mass
+    /// dropped into `trimmed`), and, when fine and spread enough, moved to the coarse level.
+    /// Returns whether it was moved. The same on any thread.
+    fn run(&self, track: &mut Track, trimmed: &mut Option<f64>) -> bool {
+        let belief = &mut track.belief;
+        let fine = belief.level().is_fine();
+        let (own_grid, own_motion) = match self.coarse {
+            Some(c) if !fine => (&c.grid, c.motion.as_ref()),
+            _ => (self.grid, self.motion),
+        };
+        own_motion.predict(own_grid, belief, self.tau);
+        *trimmed = trim_support(belief, self.epsilon);
+        match (self.coarse, self.spread) {
+            (Some(c), Some(spread)) if fine && spread_at_least(belief, self.grid, spread) => {
+                *belief = belief.coarsened(c.level);
+                true
+            }
+            _ => false,
+        }
     }
 }
 
@@ -167,9 +201,10 @@ enum Edge {
     Right,
 }
 
-/// Support trimming (see the module docs): drops edge rows and columns of `belief`'s window,
-/// lightest first, while the mass dropped stays at most `budget`, and renormalises. Returns the
-/// mass dropped (a share of the belief's mass before), or `None` when the window is kept.
+/// Support trimming (docs/MODEL.md "Support trimming"): drops edge rows and columns of
+/// `belief`'s window, lightest first, while the mass dropped stays at most `budget`, and
+/// renormalises. Returns the mass dropped (a share of the belief's mass before), or `None` when
+/// the window is kept.
 ///
 /// Each candidate line's mass is summed only until it exceeds what is left of the budget, so a
 /// belief with mass on its edges (every belief that has spread to the walls) costs a few reads

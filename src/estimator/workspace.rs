@@ -1,52 +1,78 @@
-//! The estimator's buffers, reused from call to call.
+//! [`Workspace`]: every buffer the estimator reuses from call to call, in plain sight.
 
 use super::Track;
 
-/// The estimator's reusable buffers; their contents never outlive a call.
+/// The buffers of prediction and of the scan update, owned by the estimator; their contents
+/// never outlive a call, so that a steady tick allocates nothing.
 #[derive(Debug, Default)]
-pub(super) struct Work {
+pub(crate) struct Workspace {
+    /// What a prediction step reuses.
+    pub(super) predict: PredictBuffers,
+    /// What a scan update reuses.
+    pub(super) scan: ScanBuffers,
+}
+
+/// The buffers of a prediction step.
+///
+/// The motion model's own buffers (`motion::Workspace`) belong here too, one per rayon worker:
+/// the tracks are split into as many chunks as workers, each chunk predicted with its own.
+#[derive(Debug, Default)]
+pub(super) struct PredictBuffers {
     /// Mass trimmed from each track in the current step (`None`: window kept), by position in
     /// `tracks`.
     pub(super) trimmed: Vec<Option<f64>>,
+}
+
+/// The buffers of a scan update.
+#[derive(Debug, Default)]
+pub(super) struct ScanBuffers {
     /// The scan's usable detections, by index in the scan.
     pub(super) usable: Vec<usize>,
     /// p_i rows, one per usable detection (only the first `usable.len()` are meaningful).
     pub(super) rows: Vec<Vec<f64>>,
-    /// Score vectors of decisions no longer in use, for the next scan's decisions.
+    /// Score buffers of decisions no longer in use, for the next scans' decisions.
     pub(super) spare_scores: Vec<Vec<(usize, f64)>>,
-    /// Reason strings of decisions no longer in use, likewise.
-    pub(super) spare_reasons: Vec<String>,
     /// Whether each track was detected in the scan, by position in `tracks`.
     pub(super) detected: Vec<bool>,
     /// New obstacles of the scan.
     pub(super) new_tracks: Vec<Track>,
 }
 
-impl Clone for Work {
+impl Workspace {
+    /// Room for `l` obstacles.
+    pub(super) fn new(l: usize) -> Self {
+        Self {
+            predict: PredictBuffers {
+                trimmed: Vec::with_capacity(l),
+            },
+            scan: ScanBuffers {
+                detected: Vec::with_capacity(l),
+                new_tracks: Vec::with_capacity(l),
+                ..ScanBuffers::default()
+            },
+        }
+    }
+}
+
+impl Clone for Workspace {
     /// Empty buffers of the same capacities: a clone allocates its buffers once, here, not in
     /// its first ticks.
     fn clone(&self) -> Self {
-        let rows = |rows: &[Vec<f64>]| {
-            rows.iter()
-                .map(|r| Vec::with_capacity(r.capacity()))
-                .collect()
-        };
+        fn empty<T>(v: &[Vec<T>]) -> Vec<Vec<T>> {
+            v.iter().map(|r| Vec::with_capacity(r.capacity())).collect()
+        }
+        let scan = &self.scan;
         Self {
-            trimmed: Vec::with_capacity(self.trimmed.capacity()),
-            usable: Vec::with_capacity(self.usable.capacity()),
-            rows: rows(&self.rows),
-            spare_scores: self
-                .spare_scores
-                .iter()
-                .map(|s| Vec::with_capacity(s.capacity()))
-                .collect(),
-            spare_reasons: self
-                .spare_reasons
-                .iter()
-                .map(|s| String::with_capacity(s.capacity()))
-                .collect(),
-            detected: Vec::with_capacity(self.detected.capacity()),
-            new_tracks: Vec::with_capacity(self.new_tracks.capacity()),
+            predict: PredictBuffers {
+                trimmed: Vec::with_capacity(self.predict.trimmed.capacity()),
+            },
+            scan: ScanBuffers {
+                usable: Vec::with_capacity(scan.usable.capacity()),
+                rows: empty(&scan.rows),
+                spare_scores: empty(&scan.spare_scores),
+                detected: Vec::with_capacity(scan.detected.capacity()),
+                new_tracks: Vec::with_capacity(scan.new_tracks.capacity()),
+            },
         }
     }
 }

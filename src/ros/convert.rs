@@ -4,7 +4,8 @@
 //! Inputs: a `geometry_msgs/Pose` becomes a planar [`Pose2`] (x, y, yaw; z, roll and pitch are
 //! ignored) after its numbers are checked. Outputs: Map_T and P_i(c) become `OccupancyGrid`s and
 //! `Float32MultiArray`s, decisions become association `DiagnosticStatus`es, tracks become RViz
-//! markers. The `fill_*` functions write into a message kept by the caller, so that publishing
+//! markers, and the node's refusals ([`ScanRefusal`], [`Rejection`]) become the same statuses
+//! through the same key writer. The `fill_*` functions write into a message kept by the caller, so that publishing
 //! every tick reuses its buffers instead of allocating new ones.
 
 use std::fmt::Write as _;
@@ -13,12 +14,14 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use crate::belief::Belief;
-use crate::estimator::{worth_splitting, Decision, DecisionKind, Track};
+use crate::error::ScanError;
+use crate::estimator::{worth_splitting, Decision, DecisionKind, Reason, Track};
 use crate::grid::{wrap_angle, Grid, Pose2};
 use crate::ros::msg::{
     ColorRGBA, DiagnosticStatus, Float32MultiArray, Header, KeyValue, Marker, MarkerArray,
     MultiArrayDimension, OccupancyGrid, Point, Pose, Quaternion, Time, Vector3,
 };
+use crate::ros::pose_history::PoseLookupError;
 use crate::sensor::Detection;
 
 /// How far the norm of an orientation quaternion may be from 1 and still be used (after
@@ -371,6 +374,123 @@ pub fn write_stamp(out: &mut String, stamp: Time) {
 /// `name` of every association status.
 pub const ASSOCIATION_STATUS_NAME: &str = "probmap/association";
 
+/// Why the node refused a scan whole, every detection of it rejected with it (docs/INTERFACE.md
+/// "Bad input"). A stale scan (older than the pose history or than `max_scan_age`) is dropped
+/// rather than refused.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScanRefusal {
+    /// ROS time has not started: no `/clock` yet.
+    NoClock,
+    /// The scan's frame is neither the map frame nor the vehicle frame.
+    Frame {
+        /// The scan's frame.
+        frame: String,
+        /// The map frame (`frame_id`).
+        map: String,
+        /// The vehicle frame (`base_frame`).
+        vehicle: String,
+    },
+    /// Stamped too far ahead of ROS time.
+    Future {
+        /// How far ahead (s).
+        ahead: f64,
+    },
+    /// No vehicle pose at the stamp.
+    NoPose(PoseLookupError),
+    /// The estimator refused it.
+    Estimator(ScanError),
+}
+
+impl ScanRefusal {
+    /// Whether the scan came too late (dropped as stale) rather than being refused.
+    pub fn is_stale(&self) -> bool {
+        matches!(
+            self,
+            ScanRefusal::NoPose(PoseLookupError::OlderThanHistory { .. })
+                | ScanRefusal::Estimator(ScanError::TooOld { .. })
+        )
+    }
+}
+
+impl std::fmt::Display for ScanRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let verb = if self.is_stale() {
+            "dropped"
+        } else {
+            "refused"
+        };
+        write!(f, "Scan {verb}: ")?;
+        match self {
+            ScanRefusal::NoClock => write!(f, "ROS time has not started (no /clock yet)"),
+            ScanRefusal::Frame {
+                frame,
+                map,
+                vehicle,
+            } => write!(
+                f,
+                "frame {frame:?} is neither the map frame {map:?} nor the vehicle frame \
+                 {vehicle:?}"
+            ),
+            ScanRefusal::Future { ahead } => {
+                write!(f, "stamped {ahead:.3} s ahead of ROS time")
+            }
+            ScanRefusal::NoPose(e) => write!(f, "{e}"),
+            ScanRefusal::Estimator(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// Why a detection was rejected, as its association status says after `rejected: `.
+#[derive(Debug, Clone, Copy)]
+pub enum Rejection<'a> {
+    /// By the estimator ([`Decision::reason`]; `None`: no reason given).
+    Estimator(Option<Reason>),
+    /// By the node alone: a pose it could not use.
+    Input(&'a InputError),
+    /// With its whole scan.
+    Scan(&'a ScanRefusal),
+}
+
+impl std::fmt::Display for Rejection<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Rejection::Estimator(Some(reason)) => write_reason(f, *reason),
+            Rejection::Estimator(None) => write!(f, "no reason given"),
+            Rejection::Input(e) => write!(f, "{e}"),
+            Rejection::Scan(r) => write!(f, "{r}"),
+        }
+    }
+}
+
+/// Writes an estimator's [`Reason`] as its sentence.
+pub fn write_reason(out: &mut impl std::fmt::Write, reason: Reason) -> std::fmt::Result {
+    match reason {
+        Reason::NotFinite => write!(out, "Detection has a non-finite number"),
+        Reason::OutsideField { x, y } => {
+            write!(out, "Detection at ({x:.3}, {y:.3}) is outside the field")
+        }
+        Reason::OutsideCone { x, y } => {
+            write!(
+                out,
+                "Detection at ({x:.3}, {y:.3}) is outside the sensor cone"
+            )
+        }
+        Reason::NoObstacleLeft => write!(
+            out,
+            "No obstacle left for it: the scan has more detections than l"
+        ),
+        Reason::Forced => write!(
+            out,
+            "Forced: no score beat the threshold and no undetected obstacle was left"
+        ),
+        Reason::Reinitialised { obstacle } => write!(
+            out,
+            "Obstacle {obstacle}'s belief did not overlap the detection; reinitialised from a \
+             uniform prior"
+        ),
+    }
+}
+
 /// Writes one association decision as a `diagnostic_msgs/DiagnosticStatus` (docs/INTERFACE.md):
 /// `name` `probmap/association`, `level` OK, WARN for forced and rejected; `message` a short
 /// sentence; `values` in this order: `scan_stamp`, `detection_index`, `x`, `y`, `yaw`,
@@ -379,6 +499,88 @@ pub const ASSOCIATION_STATUS_NAME: &str = "probmap/association";
 /// (matched; forced too). Floats are `%.9e` ([`write_e9`]), the stamp exact ([`write_stamp`]),
 /// integers plain; `obstacle` and `best` are `none` when there is no such obstacle.
 pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
+    let obstacle = d
+        .obstacle
+        .map_or_else(|| "none".to_string(), |i| i.to_string());
+    let (level, message) = match d.kind {
+        DecisionKind::Matched => (DiagnosticStatus::OK, format!("matched obstacle {obstacle}")),
+        DecisionKind::New => (DiagnosticStatus::OK, format!("new obstacle {obstacle}")),
+        DecisionKind::Tentative => (
+            DiagnosticStatus::OK,
+            format!("tentative new obstacle {obstacle}"),
+        ),
+        DecisionKind::Forced => (
+            DiagnosticStatus::WARN,
+            format!("forced onto obstacle {obstacle}: every obstacle is already detected"),
+        ),
+        DecisionKind::Rejected => (
+            DiagnosticStatus::WARN,
+            format!("rejected: {}", Rejection::Estimator(d.reason)),
+        ),
+    };
+    let fields = StatusFields {
+        index: d.detection_index,
+        detection: d.detection,
+        kind: d.kind,
+        obstacle: d.obstacle,
+        threshold: d.threshold,
+        best: d.best,
+        p_best: d.p_best,
+        scores: &d.scores,
+        detected_before: d.detected_before,
+        p_error: d.p_error,
+        p_error_bounds: d.p_error_bounds,
+    };
+    status(level, message, &fields, scan_stamp)
+}
+
+/// The association status of a detection the node rejected before the estimator saw it, alone
+/// or with its scan: what [`association_status`] writes of a rejected decision, against D as it
+/// stands (`threshold`, m = `detected_before`), with `detection` as received.
+pub fn rejection_status(
+    index: usize,
+    detection: Detection,
+    why: Rejection<'_>,
+    threshold: f64,
+    detected_before: usize,
+    scan_stamp: Time,
+) -> DiagnosticStatus {
+    let fields = StatusFields {
+        index,
+        detection,
+        kind: DecisionKind::Rejected,
+        obstacle: None,
+        threshold,
+        best: None,
+        p_best: f64::NAN,
+        scores: &[],
+        detected_before,
+        p_error: f64::NAN,
+        p_error_bounds: None,
+    };
+    let message = format!("rejected: {why}");
+    status(DiagnosticStatus::WARN, message, &fields, scan_stamp)
+}
+
+/// What an association status says of one detection, whoever decided it: the fields of
+/// [`Decision`] that it publishes.
+struct StatusFields<'a> {
+    index: usize,
+    detection: Detection,
+    kind: DecisionKind,
+    obstacle: Option<usize>,
+    threshold: f64,
+    best: Option<usize>,
+    p_best: f64,
+    scores: &'a [(usize, f64)],
+    detected_before: usize,
+    p_error: f64,
+    p_error_bounds: Option<(f64, f64)>,
+}
+
+/// The key writer of every association status: `values` in the order of
+/// [`association_status`].
+fn status(level: u8, message: String, d: &StatusFields, scan_stamp: Time) -> DiagnosticStatus {
     let mut values = Vec::with_capacity(14 + d.scores.len());
     let mut kv = |key: &str, write: &dyn Fn(&mut String)| {
         let mut value = String::new();
@@ -397,7 +599,7 @@ pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
     };
     kv("scan_stamp", &|s| write_stamp(s, scan_stamp));
     kv("detection_index", &|s| {
-        write!(s, "{}", d.detection_index).expect("writing to a String cannot fail")
+        write!(s, "{}", d.index).expect("writing to a String cannot fail")
     });
     kv("x", &e9(d.detection.x));
     kv("y", &e9(d.detection.y));
@@ -407,7 +609,7 @@ pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
     kv("threshold", &e9(d.threshold));
     kv("best", &id(d.best));
     kv("p_best", &e9(d.p_best));
-    for &(i, p) in &d.scores {
+    for &(i, p) in d.scores {
         kv(&format!("p_{i}"), &e9(p));
     }
     kv("detected_before", &|s| {
@@ -418,29 +620,6 @@ pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
         kv("p_error_lower", &e9(lower));
         kv("p_error_upper", &e9(upper));
     }
-
-    let obstacle = d
-        .obstacle
-        .map_or_else(|| "none".to_string(), |i| i.to_string());
-    let (level, message) = match d.kind {
-        DecisionKind::Matched => (DiagnosticStatus::OK, format!("matched obstacle {obstacle}")),
-        DecisionKind::New => (DiagnosticStatus::OK, format!("new obstacle {obstacle}")),
-        DecisionKind::Tentative => (
-            DiagnosticStatus::OK,
-            format!("tentative new obstacle {obstacle}"),
-        ),
-        DecisionKind::Forced => (
-            DiagnosticStatus::WARN,
-            format!("forced onto obstacle {obstacle}: every obstacle is already detected"),
-        ),
-        DecisionKind::Rejected => (
-            DiagnosticStatus::WARN,
-            format!(
-                "rejected: {}",
-                d.reason.as_deref().unwrap_or("no reason given")
-            ),
-        ),
-    };
     DiagnosticStatus {
         level,
         name: ASSOCIATION_STATUS_NAME.to_string(),
@@ -965,14 +1144,10 @@ mod tests {
 
     #[test]
     fn rejected_and_forced_statuses_warn_and_say_why() {
-        let mut d = decision(DecisionKind::Rejected);
-        d.obstacle = None;
-        d.best = None;
-        d.scores.clear();
-        d.p_error = f64::NAN;
-        d.p_error_bounds = None;
-        d.reason = Some("Detection at (99.000, 0.000) lies outside the field".into());
-        let s = association_status(&d, Time::ZERO);
+        let d = decision(DecisionKind::Rejected);
+        let outside = InputError::OutsideField { x: 99.0, y: 0.0 };
+        let why = Rejection::Input(&outside);
+        let s = rejection_status(2, d.detection, why, d.threshold, 2, Time::ZERO);
         assert_eq!(s.level, DiagnosticStatus::WARN);
         assert_eq!(
             s.message,
@@ -985,6 +1160,112 @@ mod tests {
         let s = association_status(&decision(DecisionKind::Forced), Time::ZERO);
         assert_eq!(s.level, DiagnosticStatus::WARN);
         assert_eq!(value(&s, "decision"), "forced");
+    }
+
+    /// The estimator's reasons and the node's refusals, each as the sentence its status says.
+    #[test]
+    fn every_reason_and_refusal_has_its_sentence() {
+        let text = |why: Rejection| why.to_string();
+        let reason = |r| text(Rejection::Estimator(Some(r)));
+        assert_eq!(
+            reason(Reason::NotFinite),
+            "Detection has a non-finite number"
+        );
+        assert_eq!(
+            reason(Reason::OutsideField { x: 31.0, y: -0.5 }),
+            "Detection at (31.000, -0.500) is outside the field"
+        );
+        assert_eq!(
+            reason(Reason::OutsideCone { x: -5.0, y: 0.0 }),
+            "Detection at (-5.000, 0.000) is outside the sensor cone"
+        );
+        assert_eq!(
+            reason(Reason::NoObstacleLeft),
+            "No obstacle left for it: the scan has more detections than l"
+        );
+        assert_eq!(
+            reason(Reason::Forced),
+            "Forced: no score beat the threshold and no undetected obstacle was left"
+        );
+        assert_eq!(
+            reason(Reason::Reinitialised { obstacle: 3 }),
+            "Obstacle 3's belief did not overlap the detection; reinitialised from a uniform prior"
+        );
+        assert_eq!(text(Rejection::Estimator(None)), "no reason given");
+        let refusal = |r: ScanRefusal| text(Rejection::Scan(&r));
+        assert_eq!(
+            refusal(ScanRefusal::NoClock),
+            "Scan refused: ROS time has not started (no /clock yet)"
+        );
+        assert_eq!(
+            refusal(ScanRefusal::Frame {
+                frame: "camera".into(),
+                map: "map".into(),
+                vehicle: "base_link".into()
+            }),
+            "Scan refused: frame \"camera\" is neither the map frame \"map\" nor the vehicle frame \
+             \"base_link\""
+        );
+        assert_eq!(
+            refusal(ScanRefusal::Future { ahead: 2.5 }),
+            "Scan refused: stamped 2.500 s ahead of ROS time"
+        );
+        assert_eq!(
+            refusal(ScanRefusal::NoPose(PoseLookupError::Empty)),
+            "Scan refused: No vehicle pose received yet"
+        );
+        let old = ScanRefusal::NoPose(PoseLookupError::OlderThanHistory { age: 3.0 });
+        assert!(old.is_stale());
+        assert_eq!(
+            refusal(old),
+            "Scan dropped: Stamp is 3.000 s older than the pose history (oldest pose kept)"
+        );
+        let too_old = ScanError::TooOld {
+            stamp: 1.0,
+            age: 2.0,
+            max_age: 1.0,
+        };
+        assert!(ScanRefusal::Estimator(too_old.clone()).is_stale());
+        assert_eq!(
+            refusal(ScanRefusal::Estimator(too_old)),
+            "Scan dropped: Scan stamped 1.000 s is 2.000 s older than the beliefs, beyond \
+             max_scan_age 1.000 s"
+        );
+        let not_finite = ScanRefusal::Estimator(ScanError::NotFinite { what: "stamp" });
+        assert!(!not_finite.is_stale());
+        assert_eq!(
+            refusal(not_finite),
+            "Scan refused: Scan has a non-finite stamp"
+        );
+    }
+
+    /// A detection rejected by the node has the status of one the estimator rejected, but for
+    /// its sentence: the same keys in the same order, the same values.
+    #[test]
+    fn a_node_rejection_is_written_as_a_rejected_decision() {
+        let mut d = decision(DecisionKind::Rejected);
+        (d.obstacle, d.best, d.p_best) = (None, None, f64::NAN);
+        d.scores.clear();
+        (d.p_error, d.p_error_bounds) = (f64::NAN, None);
+        d.reason = Some(Reason::NotFinite);
+        let stamp = Time {
+            sec: 3,
+            nanosec: 25,
+        };
+        let decided = association_status(&d, stamp);
+        let refused = ScanRefusal::NoClock;
+        let why = Rejection::Scan(&refused);
+        let node = rejection_status(2, d.detection, why, d.threshold, 2, stamp);
+        assert_eq!(node.values, decided.values);
+        assert_eq!((node.level, &node.name), (decided.level, &decided.name));
+        assert_eq!(
+            decided.message,
+            "rejected: Detection has a non-finite number"
+        );
+        assert_eq!(
+            node.message,
+            "rejected: Scan refused: ROS time has not started (no /clock yet)"
+        );
     }
 
     #[test]

@@ -46,20 +46,20 @@ use serde::{Serialize, Serializer};
 use thiserror::Error;
 use tokio::signal::unix::{signal, SignalKind};
 
-use crate::error::{ConfigError, ScanError};
-use crate::estimator::{Decision, DecisionKind, Estimator, Scan};
+use crate::error::ConfigError;
+use crate::estimator::{DecisionKind, Estimator, Scan, ScanOutcome};
 use crate::map::Occupancies;
 use crate::ros::clock::{
     secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase, NANOS_PER_SEC,
 };
-use crate::ros::convert::{self, ObstacleView};
+use crate::ros::convert::{self, InputError, ObstacleView, Rejection, ScanRefusal};
 use crate::ros::msg::{
     Clock, DiagnosticArray, DiagnosticStatus, Float32MultiArray, KeyValue, MarkerArray,
     OccupancyGrid, PoseArray, PoseStamped, RosMessage, Time,
 };
 use crate::ros::param_services::{ParameterServices, ParameterTable};
 use crate::ros::params::{InputQos, LogLevel as ParamsLogLevel, LogSettings, NodeParams};
-use crate::ros::pose_history::{PoseHistory, PoseLookupError};
+use crate::ros::pose_history::PoseHistory;
 use crate::sensor::Detection;
 
 /// Most detections one scan may hold. More than l detections happen (false alarms), hundreds
@@ -373,16 +373,30 @@ struct PreparedScan {
     scan: Scan,
     /// The message index of each detection of `scan`.
     index: Vec<usize>,
-    /// Decisions for the detections the node rejected alone (message indices).
-    rejected: Vec<Decision>,
+    /// The detections the node rejected alone, in the message's order.
+    rejected: Vec<RejectedAlone>,
 }
 
-/// How a scan was refused.
-enum Refusal {
-    /// Counted as rejected.
-    Rejected(&'static str, String),
-    /// Counted as dropped stale.
-    Stale(&'static str, String),
+/// A detection the node rejected before the estimator saw it.
+struct RejectedAlone {
+    /// Its index in the message.
+    index: usize,
+    /// As received (in the message's frame).
+    detection: Detection,
+    /// Why.
+    error: InputError,
+}
+
+/// The kind under which a scan refusal is logged (throttled per kind).
+fn refusal_kind(refusal: &ScanRefusal) -> &'static str {
+    match refusal {
+        ScanRefusal::NoClock => "scan",
+        ScanRefusal::Frame { .. } => "scan_frame",
+        ScanRefusal::Future { .. } => "scan_future",
+        stale if stale.is_stale() => "scan_stale",
+        ScanRefusal::NoPose(_) => "scan_pose",
+        ScanRefusal::Estimator(_) => "scan",
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -440,6 +454,8 @@ struct Probmap {
     counters: Counters,
     health: Health,
     map_buf: Vec<f64>,
+    /// The last applied scan's decisions, their buffers reused from scan to scan.
+    outcome: ScanOutcome,
     /// P_i(c) of every obstacle id, at id - 1, reused from step to step.
     occupancy_buf: Occupancies,
     /// By id - 1: whether the obstacle's belief grid already holds the undetected obstacles'
@@ -464,6 +480,7 @@ impl Probmap {
                 + POSE_HISTORY_MARGIN;
         Probmap {
             map_buf: Vec::with_capacity(grid.cells_xy()),
+            outcome: ScanOutcome::default(),
             occupancy_buf: Occupancies::new(),
             grid_holds_undetected: Vec::new(),
             threshold: settings.estimator.association_space.threshold(grid),
@@ -584,53 +601,50 @@ impl Probmap {
             Ok(prepared) => prepared,
             Err(refusal) => return self.refuse_scan(&msg, refusal),
         };
-        let mut decisions = match self.estimator.apply_scan(&prepared.scan) {
-            Ok(decisions) => decisions,
-            Err(e @ ScanError::TooOld { .. }) => {
-                let reason = format!("Scan dropped: {e}");
-                return self.refuse_scan(&msg, Refusal::Stale("scan_stale", reason));
-            }
-            Err(e) => {
-                let reason = format!("Scan refused: {e}");
-                return self.refuse_scan(&msg, Refusal::Rejected("scan", reason));
-            }
-        };
-        // Back to the message's indices, with the detections the node rejected alone.
-        for d in &mut decisions {
+        let detected_before = self.estimator.tracks().len();
+        if let Err(e) = self
+            .estimator
+            .apply_scan_into(&prepared.scan, &mut self.outcome)
+        {
+            return self.refuse_scan(&msg, ScanRefusal::Estimator(e));
+        }
+        // Back to the message's indices.
+        for d in &mut self.outcome.decisions {
             d.detection_index = prepared.index[d.detection_index];
         }
-        decisions.extend(prepared.rejected);
-        decisions.sort_by_key(|d| d.detection_index);
 
         self.counters.scans_applied += 1;
-        let rejected: Vec<&Decision> = decisions
+        let rejected = self.outcome.rejected() + prepared.rejected.len();
+        self.counters.detections_rejected += rejected as u64;
+        self.counters.detections_applied += self.outcome.applied() as u64;
+        // The first rejected detection in the message's order says why.
+        let by_estimator = self
+            .outcome
+            .decisions
             .iter()
-            .filter(|d| d.kind == DecisionKind::Rejected)
-            .collect();
-        self.counters.detections_rejected += rejected.len() as u64;
-        self.counters.detections_applied += (decisions.len() - rejected.len()) as u64;
-        if let Some(first) = rejected.first() {
-            let reason = format!(
-                "{} detection(s) of a scan rejected: {}",
-                rejected.len(),
-                first.reason.as_deref().unwrap_or("no reason given")
-            );
+            .find(|d| d.kind == DecisionKind::Rejected);
+        let first = match (prepared.rejected.first(), by_estimator) {
+            (Some(alone), Some(d)) if d.detection_index < alone.index => {
+                Some(Rejection::Estimator(d.reason))
+            }
+            (Some(alone), _) => Some(Rejection::Input(&alone.error)),
+            (None, d) => d.map(|d| Rejection::Estimator(d.reason)),
+        };
+        if let Some(first) = first {
+            let reason = format!("{rejected} detection(s) of a scan rejected: {first}");
             self.note_refusal("detection", &reason);
         }
         self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
         self.health.scan_update_last = started.elapsed().as_secs_f64();
-        self.publish_association(msg.header.stamp, &decisions);
+        self.publish_applied(msg.header.stamp, &prepared.rejected, detected_before);
         self.publish_maps();
     }
 
     /// The scan in the map frame with the detections the node rejected alone, or why the whole
     /// scan is refused.
-    fn prepare_scan(&self, msg: &PoseArray) -> Result<PreparedScan, Refusal> {
+    fn prepare_scan(&self, msg: &PoseArray) -> Result<PreparedScan, ScanRefusal> {
         let Some(now) = self.clock.now().filter(|_| self.ticker.is_some()) else {
-            return Err(Refusal::Rejected(
-                "scan",
-                "Scan refused: ROS time has not started (no /clock yet)".into(),
-            ));
+            return Err(ScanRefusal::NoClock);
         };
         let frame = &msg.header.frame_id;
         let in_vehicle_frame = if *frame == self.settings.frame_id {
@@ -638,30 +652,19 @@ impl Probmap {
         } else if *frame == self.settings.base_frame {
             true
         } else {
-            return Err(Refusal::Rejected(
-                "scan_frame",
-                format!(
-                    "Scan refused: frame {frame:?} is neither the map frame {:?} nor the vehicle frame {:?}",
-                    self.settings.frame_id, self.settings.base_frame
-                ),
-            ));
+            return Err(ScanRefusal::Frame {
+                frame: frame.clone(),
+                map: self.settings.frame_id.clone(),
+                vehicle: self.settings.base_frame.clone(),
+            });
         };
         let stamp = msg.header.stamp.to_nanos();
         if stamp - now > FUTURE_TOLERANCE {
-            return Err(Refusal::Rejected(
-                "scan_future",
-                format!(
-                    "Scan refused: stamped {:.3} s ahead of ROS time",
-                    secs_from_nanos(stamp - now)
-                ),
-            ));
+            return Err(ScanRefusal::Future {
+                ahead: secs_from_nanos(stamp - now),
+            });
         }
-        let vehicle = self.poses.at(stamp).map_err(|e| match e {
-            PoseLookupError::OlderThanHistory { .. } => {
-                Refusal::Stale("scan_stale", format!("Scan dropped: {e}"))
-            }
-            _ => Refusal::Rejected("scan_pose", format!("Scan refused: {e}")),
-        })?;
+        let vehicle = self.poses.at(stamp).map_err(ScanRefusal::NoPose)?;
 
         let grid = &self.settings.estimator.grid;
         let mut detections = Vec::with_capacity(msg.poses.len());
@@ -681,11 +684,11 @@ impl Probmap {
                     detections.push(d);
                     index.push(i);
                 }
-                Err(e) => rejected.push(self.rejected(
-                    i,
-                    convert::detection_as_received(p),
-                    e.to_string(),
-                )),
+                Err(error) => rejected.push(RejectedAlone {
+                    index: i,
+                    detection: convert::detection_as_received(p),
+                    error,
+                }),
             }
         }
         let scan = Scan {
@@ -700,43 +703,76 @@ impl Probmap {
         })
     }
 
-    fn refuse_scan(&mut self, msg: &PoseArray, refusal: Refusal) {
-        let (kind, reason) = match refusal {
-            Refusal::Rejected(kind, reason) => {
-                self.counters.scans_rejected += 1;
-                (kind, reason)
-            }
-            Refusal::Stale(kind, reason) => {
-                self.counters.scans_dropped_stale += 1;
-                (kind, reason)
-            }
-        };
+    /// Counts a scan refused whole (stale scans as dropped), notes why, and publishes a rejected
+    /// status for each of its detections, as received.
+    fn refuse_scan(&mut self, msg: &PoseArray, refusal: ScanRefusal) {
+        if refusal.is_stale() {
+            self.counters.scans_dropped_stale += 1;
+        } else {
+            self.counters.scans_rejected += 1;
+        }
         self.counters.detections_rejected += msg.poses.len() as u64;
-        let decisions: Vec<Decision> = msg
-            .poses
-            .iter()
-            .enumerate()
-            .map(|(i, p)| self.rejected(i, convert::detection_as_received(p), reason.clone()))
-            .collect();
-        self.note_refusal(kind, &reason);
-        self.publish_association(msg.header.stamp, &decisions);
+        let reason = refusal.to_string();
+        self.note_refusal(refusal_kind(&refusal), &reason);
+        if msg.poses.is_empty() {
+            return;
+        }
+        let (threshold, detected_before) = (self.threshold, self.estimator.tracks().len());
+        let stamp = msg.header.stamp;
+        let out = self.outputs.association.msg_mut();
+        convert::set_header(&mut out.header, stamp, &self.settings.frame_id);
+        out.status.clear();
+        out.status
+            .extend(msg.poses.iter().enumerate().map(|(i, p)| {
+                let detection = convert::detection_as_received(p);
+                let why = Rejection::Scan(&refusal);
+                convert::rejection_status(i, detection, why, threshold, detected_before, stamp)
+            }));
+        self.send_association();
     }
 
-    /// A detection the node rejected before the estimator saw it.
-    fn rejected(&self, index: usize, detection: Detection, reason: String) -> Decision {
-        Decision {
-            detection_index: index,
-            detection,
-            kind: DecisionKind::Rejected,
-            obstacle: None,
-            threshold: self.threshold,
-            best: None,
-            p_best: f64::NAN,
-            scores: Vec::new(),
-            detected_before: self.estimator.tracks().len(),
-            p_error: f64::NAN,
-            p_error_bounds: None,
-            reason: Some(reason),
+    /// Publishes the association statuses of an applied scan, in the message's order: the
+    /// estimator's decisions (at message indices) and the detections the node `rejected` alone,
+    /// the latter against D as it was before the scan (`detected_before`). Nothing for an empty
+    /// scan.
+    fn publish_applied(&mut self, stamp: Time, rejected: &[RejectedAlone], detected_before: usize) {
+        let decisions = &self.outcome.decisions;
+        if decisions.is_empty() && rejected.is_empty() {
+            return;
+        }
+        let threshold = self.threshold;
+        let out = self.outputs.association.msg_mut();
+        convert::set_header(&mut out.header, stamp, &self.settings.frame_id);
+        out.status.clear();
+        let (mut alone, mut decided) = (rejected.iter().peekable(), decisions.iter().peekable());
+        loop {
+            let alone_first = match (alone.peek(), decided.peek()) {
+                (None, None) => break,
+                (Some(r), Some(d)) => r.index < d.detection_index,
+                (r, _) => r.is_some(),
+            };
+            out.status.push(if alone_first {
+                let r = alone.next().expect("peeked");
+                let why = Rejection::Input(&r.error);
+                convert::rejection_status(
+                    r.index,
+                    r.detection,
+                    why,
+                    threshold,
+                    detected_before,
+                    stamp,
+                )
+            } else {
+                convert::association_status(decided.next().expect("peeked"), stamp)
+            });
+        }
+        self.send_association();
+    }
+
+    /// Publishes the association message as written.
+    fn send_association(&mut self) {
+        if let Err(e) = Self::publish(&mut self.counters, &self.outputs.association) {
+            self.note_refusal("publish", &format!("Publishing association failed: {e}"));
         }
     }
 
@@ -824,24 +860,6 @@ impl Probmap {
     ) -> Result<(), String> {
         out.publish()
             .inspect_err(|_| counters.publish_failures += 1)
-    }
-
-    fn publish_association(&mut self, stamp: Time, decisions: &[Decision]) {
-        if decisions.is_empty() {
-            return;
-        }
-        let frame = self.settings.frame_id.clone();
-        let msg = self.outputs.association.msg_mut();
-        convert::set_header(&mut msg.header, stamp, &frame);
-        msg.status.clear();
-        msg.status.extend(
-            decisions
-                .iter()
-                .map(|d| convert::association_status(d, stamp)),
-        );
-        if let Err(e) = Self::publish(&mut self.counters, &self.outputs.association) {
-            self.note_refusal("publish", &format!("Publishing association failed: {e}"));
-        }
     }
 
     /// Map_T, the per-obstacle beliefs and the markers, stamped with the beliefs' time.
