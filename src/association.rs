@@ -145,7 +145,8 @@ pub enum Choice {
     Matched(usize),
     /// A new obstacle from D^c.
     New,
-    /// An already detected obstacle taken although no score beat the threshold, since D^c was empty.
+    /// An already detected obstacle taken although no score beat the threshold, since no obstacle
+    /// of D^c was left for it: D^c was empty, or the scan's other detections took its obstacles.
     Forced(usize),
     /// No obstacle left for it (more detections than obstacles).
     Unassigned,

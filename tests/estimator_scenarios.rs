@@ -450,6 +450,47 @@ fn with_every_obstacle_detected_a_far_detection_is_forced() {
     assert!((est.track(id).unwrap().belief.total() - 1.0).abs() < 1e-12);
 }
 
+/// Regression: a forced decision was described as "every obstacle already detected" even when
+/// D^c was not empty and the joint assignment had given its obstacles to other detections of
+/// the same scan. Its reason now carries |D^c| before the scan.
+#[test]
+fn a_forced_detection_says_whether_d_c_was_empty_or_taken_by_the_scan() {
+    let config = EstimatorConfig {
+        obstacle_count: 3,
+        ..EstimatorConfig::paper()
+    };
+    let mut est = Estimator::new(config, 0.0).unwrap();
+    let (a, b) = (detection(-20.0, 0.0, 0.0), detection(-20.0, 5.0, 0.0));
+    apply(&mut est, &scan(0.0, (-26.0, 2.5, 0.0), &[a, b]));
+    // Two far detections, one undetected obstacle left: one is new, the other forced.
+    let (c, e) = (detection(20.0, 0.0, 0.0), detection(20.0, 5.0, 0.0));
+    let d = apply(&mut est, &scan(1.0, (14.0, 2.5, 0.0), &[c, e]));
+    let mut kinds: Vec<_> = d.iter().map(|d| d.kind).collect();
+    kinds.sort_by_key(|k| k.as_str());
+    assert_eq!(kinds, [DecisionKind::Forced, DecisionKind::New]);
+    let forced = d.iter().find(|d| d.kind == DecisionKind::Forced).unwrap();
+    assert!(
+        matches!(
+            forced.reason,
+            Some(Reason::Forced { undetected: 1 } | Reason::Reinitialised { undetected: 1, .. })
+        ),
+        "{:?}",
+        forced.reason
+    );
+    // With every obstacle detected, the forced one says so.
+    let far = detection(0.0, -15.0, 0.0);
+    let d = apply(&mut est, &scan(2.0, behind(&far), &[far]));
+    assert_eq!(d[0].kind, DecisionKind::Forced);
+    assert!(
+        matches!(
+            d[0].reason,
+            Some(Reason::Forced { undetected: 0 } | Reason::Reinitialised { undetected: 0, .. })
+        ),
+        "{:?}",
+        d[0].reason
+    );
+}
+
 /// Every decision of a seeded RoboFlag run: P(error) recomputed by hand from the decision's own
 /// scores, threshold and m with eq. 10 (matched, forced; with eq. 9's bounds) or eq. 11 (new).
 #[test]

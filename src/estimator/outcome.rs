@@ -55,13 +55,21 @@ pub enum Reason {
     /// Rejected: the scan has more detections than the joint assignment has slots, and this
     /// one got none (docs/MODEL.md "The joint assignment").
     NoObstacleLeft,
-    /// Forced: no score beat the threshold and no undetected obstacle was left.
-    Forced,
-    /// Applied to `obstacle`, whose belief did not overlap the detection (eq. 1 had nothing
-    /// left), so it was started afresh from eq. 4: the posterior of a uniform prior.
+    /// Forced: no score beat the threshold and no undetected obstacle was left for it, either
+    /// because D^c was empty (every obstacle already detected, `undetected` 0) or because the
+    /// joint assignment gave all `undetected` obstacles of D^c to other detections of the scan.
+    Forced {
+        /// |D^c| = l - m before the scan.
+        undetected: usize,
+    },
+    /// Forced onto `obstacle` (only a forced match can get here: a match overlaps its belief),
+    /// whose belief did not overlap the detection (eq. 1 had nothing left), so it was started
+    /// afresh from eq. 4: the posterior of a uniform prior.
     Reinitialised {
         /// The obstacle's id.
         obstacle: usize,
+        /// |D^c| = l - m before the scan, as in [`Reason::Forced`].
+        undetected: usize,
     },
 }
 

@@ -479,14 +479,35 @@ pub fn write_reason(out: &mut impl std::fmt::Write, reason: Reason) -> std::fmt:
             out,
             "No obstacle left for it: the scan has more detections than l"
         ),
-        Reason::Forced => write!(
+        Reason::Forced { undetected: 0 } => write!(
             out,
             "Forced: no score beat the threshold and no undetected obstacle was left"
         ),
-        Reason::Reinitialised { obstacle } => write!(
+        Reason::Forced { undetected } => {
+            write!(out, "Forced: no score beat the threshold and ")?;
+            write_forced_case(out, undetected)
+        }
+        Reason::Reinitialised { obstacle, .. } => write!(
             out,
             "Obstacle {obstacle}'s belief did not overlap the detection; reinitialised from a \
              uniform prior"
+        ),
+    }
+}
+
+/// Writes why no undetected obstacle was left for a forced detection, given |D^c| before the
+/// scan: none was undetected, or the joint assignment gave them all to other detections of the
+/// scan.
+fn write_forced_case(out: &mut impl std::fmt::Write, undetected: usize) -> std::fmt::Result {
+    match undetected {
+        0 => write!(out, "every obstacle is already detected"),
+        1 => write!(
+            out,
+            "the one undetected obstacle went to another detection of the scan"
+        ),
+        n => write!(
+            out,
+            "all {n} undetected obstacles went to other detections of the scan"
         ),
     }
 }
@@ -509,10 +530,17 @@ pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
             DiagnosticStatus::OK,
             format!("tentative new obstacle {obstacle}"),
         ),
-        DecisionKind::Forced => (
-            DiagnosticStatus::WARN,
-            format!("forced onto obstacle {obstacle}: every obstacle is already detected"),
-        ),
+        DecisionKind::Forced => {
+            let undetected = match d.reason {
+                Some(Reason::Forced { undetected } | Reason::Reinitialised { undetected, .. }) => {
+                    undetected
+                }
+                _ => 0,
+            };
+            let mut message = format!("forced onto obstacle {obstacle}: ");
+            write_forced_case(&mut message, undetected).expect("writing to a String cannot fail");
+            (DiagnosticStatus::WARN, message)
+        }
         DecisionKind::Rejected => (
             DiagnosticStatus::WARN,
             format!("rejected: {}", Rejection::Estimator(d.reason)),
@@ -1157,9 +1185,47 @@ mod tests {
         assert_eq!(value(&s, "p_error"), "nan");
         assert!(s.values.iter().all(|kv| kv.key != "p_error_lower"));
 
-        let s = association_status(&decision(DecisionKind::Forced), Time::ZERO);
+        let mut d = decision(DecisionKind::Forced);
+        d.reason = Some(Reason::Forced { undetected: 0 });
+        let s = association_status(&d, Time::ZERO);
         assert_eq!(s.level, DiagnosticStatus::WARN);
         assert_eq!(value(&s, "decision"), "forced");
+        assert_eq!(
+            s.message,
+            "forced onto obstacle 3: every obstacle is already detected"
+        );
+    }
+
+    /// Regression: a forced status said "every obstacle is already detected" also when D^c was
+    /// not empty and the joint assignment had given its obstacles to other detections of the
+    /// scan. It now says which case forced it, reinitialised or not.
+    #[test]
+    fn a_forced_status_says_whether_undetected_obstacles_went_to_other_detections() {
+        let forced = |reason| {
+            let mut d = decision(DecisionKind::Forced);
+            d.reason = Some(reason);
+            association_status(&d, Time::ZERO).message
+        };
+        assert_eq!(
+            forced(Reason::Forced { undetected: 1 }),
+            "forced onto obstacle 3: the one undetected obstacle went to another detection of the \
+             scan"
+        );
+        assert_eq!(
+            forced(Reason::Reinitialised {
+                obstacle: 3,
+                undetected: 2
+            }),
+            "forced onto obstacle 3: all 2 undetected obstacles went to other detections of the \
+             scan"
+        );
+        assert_eq!(
+            forced(Reason::Reinitialised {
+                obstacle: 3,
+                undetected: 0
+            }),
+            "forced onto obstacle 3: every obstacle is already detected"
+        );
     }
 
     /// The estimator's reasons and the node's refusals, each as the sentence its status says.
@@ -1184,11 +1250,24 @@ mod tests {
             "No obstacle left for it: the scan has more detections than l"
         );
         assert_eq!(
-            reason(Reason::Forced),
+            reason(Reason::Forced { undetected: 0 }),
             "Forced: no score beat the threshold and no undetected obstacle was left"
         );
         assert_eq!(
-            reason(Reason::Reinitialised { obstacle: 3 }),
+            reason(Reason::Forced { undetected: 1 }),
+            "Forced: no score beat the threshold and the one undetected obstacle went to another \
+             detection of the scan"
+        );
+        assert_eq!(
+            reason(Reason::Forced { undetected: 2 }),
+            "Forced: no score beat the threshold and all 2 undetected obstacles went to other \
+             detections of the scan"
+        );
+        assert_eq!(
+            reason(Reason::Reinitialised {
+                obstacle: 3,
+                undetected: 0
+            }),
             "Obstacle 3's belief did not overlap the detection; reinitialised from a uniform prior"
         );
         assert_eq!(text(Rejection::Estimator(None)), "no reason given");

@@ -6,7 +6,7 @@ use super::{associate, bookkeeping, check, Scan, ScanContext};
 use crate::association::Choice;
 use crate::estimator::workspace::ScanBuffers;
 use crate::estimator::{DecisionKind, Reason, ScanOutcome, Track};
-use crate::sensor::{measurement_update, posterior_from_uniform, Likelihood};
+use crate::sensor::{measurement_update, posterior_from_uniform, Detection, Likelihood};
 
 /// Applies every usable detection by its choice and completes its decision (kind, obstacle,
 /// scores, P(error), reason): a matched or forced one updates its obstacle (marked detected in
@@ -25,49 +25,75 @@ pub(super) fn apply(
     work.new_tracks.clear();
     let used = work.usable.iter().zip(&work.rows).zip(choices);
     for ((&index, row), &choice) in used {
-        let decision = &mut outcome.decisions[index];
-        associate::record_scores(decision, tracks, row);
-        let likelihood = || check::likelihood_again(ctx, &scan.detections[index]);
-        let (kind, obstacle, reason) = match choice {
+        associate::record_scores(&mut outcome.decisions[index], tracks, row);
+        let detection = &scan.detections[index];
+        let applied = match choice {
             Choice::Matched(j) | Choice::Forced(j) => {
                 work.detected[j] = true;
-                let track = &mut tracks[j];
-                let reason = match update(ctx, track, &likelihood()) {
-                    Updated::Fine => None,
-                    Updated::Refined => {
-                        outcome.refined += 1;
-                        None
-                    }
-                    Updated::Reinitialised => {
-                        outcome.reinitialised += 1;
-                        Some(Reason::Reinitialised { obstacle: track.id })
-                    }
-                };
                 let forced = matches!(choice, Choice::Forced(_));
-                let kind = if forced {
-                    DecisionKind::Forced
-                } else {
-                    DecisionKind::Matched
-                };
-                (
-                    kind,
-                    Some(track.id),
-                    reason.or(forced.then_some(Reason::Forced)),
-                )
+                onto_obstacle(ctx, detection, &mut tracks[j], forced, outcome)
             }
-            Choice::New => {
-                let (kind, id) = start_new(ctx, &likelihood(), tracks, &mut work.new_tracks);
-                (kind, Some(id), None)
-            }
-            Choice::Unassigned => (DecisionKind::Rejected, None, Some(Reason::NoObstacleLeft)),
+            Choice::New => start_new(ctx, detection, tracks, &mut work.new_tracks),
+            Choice::Unassigned => Applied {
+                kind: DecisionKind::Rejected,
+                obstacle: None,
+                reason: Some(Reason::NoObstacleLeft),
+            },
         };
         let error = associate::error_probability(ctx, choice, row);
         let decision = &mut outcome.decisions[index];
-        decision.kind = kind;
-        decision.obstacle = obstacle;
-        decision.reason = reason;
+        decision.kind = applied.kind;
+        decision.obstacle = applied.obstacle;
+        decision.reason = applied.reason;
         decision.p_error = error.p_error;
         decision.p_error_bounds = error.bounds;
+    }
+}
+
+/// What applying one detection decided.
+struct Applied {
+    kind: DecisionKind,
+    obstacle: Option<usize>,
+    reason: Option<Reason>,
+}
+
+/// A matched or `forced` detection applied to its obstacle by eq. 1 ([`update`]), the scan's
+/// refinements and reinitialisations counted in `outcome`. A forced one says which case
+/// forced it: the l - m obstacles of D^c before the scan, none (every obstacle already
+/// detected) or all taken by other detections of the scan.
+fn onto_obstacle(
+    ctx: &ScanContext,
+    detection: &Detection,
+    track: &mut Track,
+    forced: bool,
+    outcome: &mut ScanOutcome,
+) -> Applied {
+    let undetected = ctx.l - ctx.m;
+    let reason = match update(ctx, track, &check::likelihood_again(ctx, detection)) {
+        Updated::Fine => None,
+        Updated::Refined => {
+            outcome.refined += 1;
+            None
+        }
+        Updated::Reinitialised => {
+            outcome.reinitialised += 1;
+            let obstacle = track.id;
+            Some(Reason::Reinitialised {
+                obstacle,
+                undetected,
+            })
+        }
+    };
+    let (kind, reason) = if forced {
+        let forced = Reason::Forced { undetected };
+        (DecisionKind::Forced, reason.or(Some(forced)))
+    } else {
+        (DecisionKind::Matched, reason)
+    };
+    Applied {
+        kind,
+        obstacle: Some(track.id),
+        reason,
     }
 }
 
@@ -103,16 +129,17 @@ fn update(ctx: &ScanContext, track: &mut Track, likelihood: &Likelihood) -> Upda
 /// `confirm_new_after` is 1 (`New`), tentative otherwise.
 fn start_new(
     ctx: &ScanContext,
-    likelihood: &Likelihood,
+    detection: &Detection,
     tracks: &[Track],
     new_tracks: &mut Vec<Track>,
-) -> (DecisionKind, usize) {
+) -> Applied {
     let id = bookkeeping::lowest_free_id(ctx.l, tracks, new_tracks)
         .expect("associate keeps new obstacles within |D^c|");
     let confirmed = ctx.confirm_after <= 1;
+    let likelihood = check::likelihood_again(ctx, detection);
     new_tracks.push(Track {
         id,
-        belief: posterior_from_uniform(ctx.grid, likelihood, ctx.time),
+        belief: posterior_from_uniform(ctx.grid, &likelihood, ctx.time),
         confirmed,
     });
     let kind = if confirmed {
@@ -120,5 +147,9 @@ fn start_new(
     } else {
         DecisionKind::Tentative
     };
-    (kind, id)
+    Applied {
+        kind,
+        obstacle: Some(id),
+        reason: None,
+    }
 }
