@@ -2,17 +2,20 @@
 //! estimator allocates nothing of its own. A counting global allocator counts every allocation
 //! of the process (this file holds one test, so nothing else runs beside it):
 //! - `predict_to` one dt ahead allocates nothing, serially and split across a pool of two
-//!   threads, once each thread has taken one step (the motion model's per-thread buffers);
+//!   threads, once the estimator's per-worker motion workspaces have served the beliefs (the
+//!   steps that made the state steady sized them);
 //! - while the beliefs still spread (detected 2 s ago), a step of `predict_to` allocates at most
-//!   a belief's two buffers anew for its grown window, and the support trimming that cuts it
-//!   back nothing (it cuts within the buffers); a cut that allocated would exceed that bound;
+//!   two buffers per belief anew for the grown windows (its mass, its worker's workspace), and
+//!   the support trimming that cuts them back nothing (it cuts in place); a cut that allocated
+//!   would exceed that bound;
 //! - `apply_scan_into` with a reused outcome allocates exactly what the library calls
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
 //!   negative information), each counted here on a copy of the state: any allocation the
 //!   estimator adds of its own fails the test. Scans with 0, 1 and 3 detections along a
 //!   simulated mission, matched and forced, after a first pass that sizes the buffers;
 //! - the map pass with every obstacle's P_i(c) (`fused_map_and_occupancy`) allocates nothing
-//!   once its buffers have grown, whichever ids are detected.
+//!   once its buffers have grown, whichever ids are detected, serially and split across a pool
+//!   of two threads (once each worker's buffers have grown).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -21,7 +24,7 @@ use std::f64::consts::TAU;
 
 use probmap::association::{associate, score, AssociationSpace};
 use probmap::estimator::{EstimatorTuning, Reason, ScanOutcome, Track};
-use probmap::map::Occupancies;
+use probmap::map::{Occupancies, Workspace};
 use probmap::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
 };
@@ -162,13 +165,11 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         .num_threads(2)
         .build()
         .unwrap();
-    // Each thread's first step sizes its motion buffers: take it on every thread first.
-    let warm = || {
-        let mut belief = steady.tracks()[0].belief.clone();
-        steady.motion().predict(steady.grid(), &mut belief, dt);
-    };
-    warm();
-    pool.broadcast(|_| warm());
+    // The pool's threads start (and allocate their own state) before anything is counted:
+    // built just above, they may still be starting when the first step is measured.
+    pool.broadcast(|_| ());
+    // The steps that brought `steady` here sized its motion workspaces, one per worker, each
+    // serving the same chunk of beliefs in the serial and the split path; a clone has them too.
     let mut sim = Sim::new(SimConfig::paper(3));
     let vehicles: Vec<Pose2> = (0..30).map(|_| sim.step().scan.vehicle).collect();
     for threshold in [usize::MAX, 0] {
@@ -186,8 +187,8 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             );
         }
         // Beliefs still spreading: each step grows every window by its margin and trims it
-        // back to its support. The cut is laid out in the scratch, which held the grown
-        // window: it allocates nothing, only the growth may need a belief's two buffers anew.
+        // back to its support. The cut is made in place: it allocates nothing, only the growth
+        // may need a belief's buffer or its worker's workspace anew.
         let mut young = detected_ago(2.0, est.tuning());
         let trimmed = |e: &Estimator| -> Vec<f64> {
             let ids = e.tracks().iter().map(|t| t.id);
@@ -263,9 +264,8 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         );
     }
     // The map pass with every obstacle's P_i(c), as the node asks for it, with ids that are
-    // not 1..n (2, 5 and 7 detected): nothing once its buffers have grown. (Serial, as at the
-    // paper's scale; the split across the cores, from a million cells of the detected
-    // obstacles' fields by default, allocates its per-worker buffers each call.)
+    // not 1..n (2, 5 and 7 detected): nothing once its buffers have grown. Serial first, as at
+    // the paper's scale.
     let some: Vec<Track> = steady
         .tracks()
         .iter()
@@ -273,8 +273,29 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         .cloned()
         .collect();
     let est = Estimator::with_tracks(steady.config().clone(), steady.time(), some).unwrap();
-    let (mut map, mut occupancy) = (Vec::new(), Occupancies::new());
-    est.fused_map_and_occupancy(&mut map, &mut occupancy);
-    let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut map, &mut occupancy));
+    let (mut work, mut map, mut occupancy) = (Workspace::new(), Vec::new(), Occupancies::new());
+    est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy);
+    let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     assert_eq!(n, 0, "fused_map_and_occupancy allocated");
+    // Split across the cores (by default from a million cells of the detected obstacles'
+    // fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing either,
+    // once the first call has sized every worker's buffers.
+    let config = EstimatorConfig {
+        tuning: EstimatorTuning {
+            parallel_min_cells: 0,
+            ..EstimatorTuning::default()
+        },
+        ..est.config().clone()
+    };
+    let split = Estimator::with_tracks(config, est.time(), est.tracks().to_vec()).unwrap();
+    pool.install(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
+    for call in 0..3 {
+        let (n, ()) = pool.install(|| {
+            allocations(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy))
+        });
+        assert_eq!(
+            n, 0,
+            "call {call}: fused_map_and_occupancy split across the cores allocated"
+        );
+    }
 }

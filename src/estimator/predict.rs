@@ -7,10 +7,11 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
+use super::workspace::PredictBuffers;
 use super::{worth_splitting, CoarseLevel, Estimator, Track};
 use crate::belief::Belief;
 use crate::grid::{Grid, Level, Window};
-use crate::motion::MotionModel;
+use crate::motion::{self, MotionModel};
 
 /// Prediction steps shorter than this (s) only advance the clock: they would move no mass.
 const MIN_STEP: f64 = 1e-9;
@@ -41,10 +42,11 @@ impl Estimator {
                 .max(1.0) as usize;
             let mut belief = Belief::uniform_at(&self.config.grid, level, 0.0);
             let mut previous = Vec::with_capacity(belief.mass().len());
+            let mut work = motion::Workspace::new();
             for _ in 0..max_steps {
                 previous.clear();
                 previous.extend_from_slice(belief.mass());
-                motion.predict(grid, &mut belief, dt);
+                motion.predict(grid, &mut belief, dt, &mut work);
                 self.stats.prediction_steps += 1;
                 // The uniform belief's window is the field, and stays it: cell by cell.
                 let change: f64 = belief
@@ -110,6 +112,10 @@ impl Estimator {
     /// the beliefs hold at least `parallel_min_cells` cells; then the mass trimmed is added to
     /// the counts in track order, whatever thread trimmed what, so that the sums are the serial
     /// ones.
+    ///
+    /// The tracks are split into one chunk per worker, each chunk predicted with a motion
+    /// workspace of its own (serially too, so that each workspace serves the same beliefs
+    /// either way and a steady step allocates nothing on either path).
     fn predict_step(&mut self, tau: f64) {
         let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
         let tuning = &self.config.tuning;
@@ -123,24 +129,35 @@ impl Estimator {
             epsilon: tuning.support_epsilon,
             tau,
         };
-        let trimmed = &mut self.work.predict.trimmed;
+        let PredictBuffers { trimmed, motion } = &mut self.work.predict;
         trimmed.clear();
         trimmed.resize(self.tracks.len(), None);
-        let run = |(track, trimmed): (&mut Track, &mut Option<f64>)| step.run(track, trimmed);
-        let coarsened = if parallel {
-            self.tracks
-                .par_iter_mut()
-                .zip(trimmed.par_iter_mut())
-                .map(run)
+        let workers = rayon::current_num_threads().max(1);
+        if motion.len() < workers {
+            motion.resize_with(workers, motion::Workspace::new);
+        }
+        let chunk = self.tracks.len().div_ceil(workers).max(1);
+        let run = |((tracks, trimmed), work): Chunk<'_>| -> usize {
+            let each = tracks.iter_mut().zip(trimmed.iter_mut());
+            each.map(|(t, m)| step.run(t, m, work))
                 .filter(|&c| c)
                 .count()
+        };
+        let work = &mut motion[..workers];
+        let coarsened: usize = if parallel {
+            self.tracks
+                .par_chunks_mut(chunk)
+                .zip(trimmed.par_chunks_mut(chunk))
+                .zip(work.par_iter_mut())
+                .map(run)
+                .sum()
         } else {
             self.tracks
-                .iter_mut()
-                .zip(trimmed.iter_mut())
+                .chunks_mut(chunk)
+                .zip(trimmed.chunks_mut(chunk))
+                .zip(work.iter_mut())
                 .map(run)
-                .filter(|&c| c)
-                .count()
+                .sum()
         };
         self.stats.coarsened += coarsened as u64;
         for (track, &mass) in self.tracks.iter().zip(trimmed.iter()) {
@@ -153,6 +170,12 @@ impl Estimator {
         self.stats.prediction_steps += self.tracks.len() as u64;
     }
 }
+
+/// A chunk of tracks with their trimmed masses, and the motion workspace that predicts them.
+type Chunk<'a> = (
+    (&'a mut [Track], &'a mut [Option<f64>]),
+    &'a mut motion::Workspace,
+);
 
 /// What one prediction step of every belief reads.
 struct Step<'a> {
@@ -172,15 +195,20 @@ struct Step<'a> {
 impl Step<'_> {
     /// One belief's step: predicted by the model of its own level, its support trimmed (the mass
     /// dropped into `trimmed`), and, when fine and spread enough, moved to the coarse level.
-    /// Returns whether it was moved. The same on any thread.
-    fn run(&self, track: &mut Track, trimmed: &mut Option<f64>) -> bool {
+    /// Returns whether it was moved. The same on any thread and with any workspace `work`.
+    fn run(
+        &self,
+        track: &mut Track,
+        trimmed: &mut Option<f64>,
+        work: &mut motion::Workspace,
+    ) -> bool {
         let belief = &mut track.belief;
         let fine = belief.level().is_fine();
         let (own_grid, own_motion) = match self.coarse {
             Some(c) if !fine => (&c.grid, c.motion.as_ref()),
             _ => (self.grid, self.motion),
         };
-        own_motion.predict(own_grid, belief, self.tau);
+        own_motion.predict(own_grid, belief, self.tau, work);
         *trimmed = trim_support(belief, self.epsilon);
         match (self.coarse, self.spread) {
             (Some(c), Some(spread)) if fine && spread_at_least(belief, self.grid, spread) => {

@@ -1,6 +1,7 @@
 //! [`Workspace`]: every buffer the estimator reuses from call to call, in plain sight.
 
 use super::Track;
+use crate::motion;
 
 /// The buffers of prediction and of the scan update, owned by the estimator; their contents
 /// never outlive a call, so that a steady tick allocates nothing.
@@ -13,14 +14,15 @@ pub(crate) struct Workspace {
 }
 
 /// The buffers of a prediction step.
-///
-/// The motion model's own buffers (`motion::Workspace`) belong here too, one per rayon worker:
-/// the tracks are split into as many chunks as workers, each chunk predicted with its own.
 #[derive(Debug, Default)]
 pub(super) struct PredictBuffers {
     /// Mass trimmed from each track in the current step (`None`: window kept), by position in
     /// `tracks`.
     pub(super) trimmed: Vec<Option<f64>>,
+    /// One motion workspace per worker of the prediction step: the tracks are split into as
+    /// many chunks, each predicted with its own (serially too, so each serves the same beliefs
+    /// either way).
+    pub(super) motion: Vec<motion::Workspace>,
 }
 
 /// The buffers of a scan update.
@@ -44,6 +46,7 @@ impl Workspace {
         Self {
             predict: PredictBuffers {
                 trimmed: Vec::with_capacity(l),
+                motion: Vec::new(),
             },
             scan: ScanBuffers {
                 detected: Vec::with_capacity(l),
@@ -56,7 +59,7 @@ impl Workspace {
 
 impl Clone for Workspace {
     /// Empty buffers of the same capacities: a clone allocates its buffers once, here, not in
-    /// its first ticks.
+    /// its first ticks. The motion workspaces are copied, as warm as the original's.
     fn clone(&self) -> Self {
         fn empty<T>(v: &[Vec<T>]) -> Vec<Vec<T>> {
             v.iter().map(|r| Vec::with_capacity(r.capacity())).collect()
@@ -65,6 +68,7 @@ impl Clone for Workspace {
         Self {
             predict: PredictBuffers {
                 trimmed: Vec::with_capacity(self.predict.trimmed.capacity()),
+                motion: self.predict.motion.clone(),
             },
             scan: ScanBuffers {
                 usable: Vec::with_capacity(scan.usable.capacity()),

@@ -1,0 +1,215 @@
+//! Turning poses and scans into estimator inputs: frame checks, the pose at the stamp, the
+//! vehicle-frame transform, per-detection checks, and the node's refusals.
+
+use std::time::Instant;
+
+use super::state::Probmap;
+use super::{FUTURE_TOLERANCE, MAX_DETECTIONS_PER_SCAN};
+use crate::estimator::{DecisionKind, Scan};
+use crate::ros::clock::secs_from_nanos;
+use crate::ros::convert::{self, InputError, Rejection, ScanRefusal};
+use crate::ros::msg::{PoseArray, PoseStamped};
+use crate::sensor::Detection;
+
+/// A scan ready for the estimator.
+pub(super) struct PreparedScan {
+    /// The valid detections, in the map frame, with the vehicle pose at the stamp.
+    pub(super) scan: Scan,
+    /// The message index of each detection of `scan`.
+    pub(super) index: Vec<usize>,
+    /// The detections the node rejected alone, in the message's order.
+    pub(super) rejected: Vec<RejectedAlone>,
+}
+
+/// A detection the node rejected before the estimator saw it.
+pub(super) struct RejectedAlone {
+    /// Its index in the message.
+    pub(super) index: usize,
+    /// As received (in the message's frame).
+    pub(super) detection: Detection,
+    /// Why.
+    pub(super) error: InputError,
+}
+
+/// The kind under which a scan refusal is logged (throttled per kind).
+fn refusal_kind(refusal: &ScanRefusal) -> &'static str {
+    match refusal {
+        ScanRefusal::NoClock => "scan",
+        ScanRefusal::Frame { .. } => "scan_frame",
+        ScanRefusal::Future { .. } => "scan_future",
+        stale if stale.is_stale() => "scan_stale",
+        ScanRefusal::NoPose(_) => "scan_pose",
+        ScanRefusal::Estimator(_) => "scan",
+    }
+}
+
+/// Poses and scans received but not handled yet: the DDS readers in the node, queues in the
+/// unit tests. A tick takes them before it predicts.
+pub(super) trait ReadyInputs {
+    /// The next pose waiting, if any; `Err` is an unreadable message.
+    fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>>;
+    /// The next scan waiting, if any; `Err` is an unreadable message.
+    fn ready_scan(&mut self) -> Option<Result<PoseArray, String>>;
+}
+
+impl Probmap {
+    pub(super) fn on_pose(&mut self, msg: PoseStamped) {
+        self.counters.poses_received += 1;
+        let result = if msg.header.frame_id != self.settings.frame_id {
+            Err(format!(
+                "Pose refused: frame {:?} is not the map frame {:?}",
+                msg.header.frame_id, self.settings.frame_id
+            ))
+        } else {
+            convert::pose2_of(&msg.pose)
+                .map_err(|e| format!("Pose refused: {e}"))
+                .and_then(|pose| {
+                    let stamp = msg.header.stamp.to_nanos();
+                    self.poses
+                        .push(stamp, pose)
+                        .map(|()| stamp)
+                        .map_err(|e| format!("Pose refused: {e}"))
+                })
+        };
+        match result {
+            Ok(stamp) => self.health.last_pose_stamp = Some(stamp),
+            Err(reason) => {
+                self.counters.poses_rejected += 1;
+                self.note_refusal("pose", &reason);
+            }
+        }
+    }
+
+    pub(super) fn on_scan(&mut self, msg: PoseArray) {
+        self.counters.scans_received += 1;
+        let started = Instant::now();
+        if msg.poses.len() > MAX_DETECTIONS_PER_SCAN {
+            self.counters.scans_rejected += 1;
+            self.counters.detections_rejected += msg.poses.len() as u64;
+            let reason = format!(
+                "Scan refused: {} detections, more than the {MAX_DETECTIONS_PER_SCAN} a scan may hold",
+                msg.poses.len()
+            );
+            self.note_refusal("scan_flood", &reason);
+            return;
+        }
+        let prepared = match self.prepare_scan(&msg) {
+            Ok(prepared) => prepared,
+            Err(refusal) => return self.refuse_scan(&msg, refusal),
+        };
+        let detected_before = self.estimator.tracks().len();
+        if let Err(e) = self
+            .estimator
+            .apply_scan_into(&prepared.scan, &mut self.outcome)
+        {
+            return self.refuse_scan(&msg, ScanRefusal::Estimator(e));
+        }
+        // Back to the message's indices.
+        for d in &mut self.outcome.decisions {
+            d.detection_index = prepared.index[d.detection_index];
+        }
+
+        self.counters.scans_applied += 1;
+        let rejected = self.outcome.rejected() + prepared.rejected.len();
+        self.counters.detections_rejected += rejected as u64;
+        self.counters.detections_applied += self.outcome.applied() as u64;
+        // The first rejected detection in the message's order says why.
+        let by_estimator = self
+            .outcome
+            .decisions
+            .iter()
+            .find(|d| d.kind == DecisionKind::Rejected);
+        let first = match (prepared.rejected.first(), by_estimator) {
+            (Some(alone), Some(d)) if d.detection_index < alone.index => {
+                Some(Rejection::Estimator(d.reason))
+            }
+            (Some(alone), _) => Some(Rejection::Input(&alone.error)),
+            (None, d) => d.map(|d| Rejection::Estimator(d.reason)),
+        };
+        if let Some(first) = first {
+            let reason = format!("{rejected} detection(s) of a scan rejected: {first}");
+            self.note_refusal("detection", &reason);
+        }
+        self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
+        self.health.scan_update_last = started.elapsed().as_secs_f64();
+        self.publish_applied(msg.header.stamp, &prepared.rejected, detected_before);
+        self.publish_maps();
+    }
+
+    /// The scan in the map frame with the detections the node rejected alone, or why the whole
+    /// scan is refused.
+    pub(super) fn prepare_scan(&self, msg: &PoseArray) -> Result<PreparedScan, ScanRefusal> {
+        let Some(now) = self.clock.now().filter(|_| self.ticker.is_some()) else {
+            return Err(ScanRefusal::NoClock);
+        };
+        let frame = &msg.header.frame_id;
+        let in_vehicle_frame = if *frame == self.settings.frame_id {
+            false
+        } else if *frame == self.settings.base_frame {
+            true
+        } else {
+            return Err(ScanRefusal::Frame {
+                frame: frame.clone(),
+                map: self.settings.frame_id.clone(),
+                vehicle: self.settings.base_frame.clone(),
+            });
+        };
+        let stamp = msg.header.stamp.to_nanos();
+        if stamp - now > FUTURE_TOLERANCE {
+            return Err(ScanRefusal::Future {
+                ahead: secs_from_nanos(stamp - now),
+            });
+        }
+        let vehicle = self.poses.at(stamp).map_err(ScanRefusal::NoPose)?;
+
+        let grid = &self.settings.estimator.grid;
+        let mut detections = Vec::with_capacity(msg.poses.len());
+        let mut index = Vec::with_capacity(msg.poses.len());
+        let mut rejected = Vec::new();
+        for (i, p) in msg.poses.iter().enumerate() {
+            let in_map = convert::pose2_of(p).and_then(|local| {
+                let pose = if in_vehicle_frame {
+                    vehicle.transform(local)
+                } else {
+                    local
+                };
+                convert::detection_in_field(grid, pose)
+            });
+            match in_map {
+                Ok(d) => {
+                    detections.push(d);
+                    index.push(i);
+                }
+                Err(error) => rejected.push(RejectedAlone {
+                    index: i,
+                    detection: convert::detection_as_received(p),
+                    error,
+                }),
+            }
+        }
+        let scan = Scan {
+            stamp: self.timebase.to_secs(stamp),
+            vehicle,
+            detections,
+        };
+        Ok(PreparedScan {
+            scan,
+            index,
+            rejected,
+        })
+    }
+
+    /// Counts a scan refused whole (stale scans as dropped), notes why, and publishes a rejected
+    /// status for each of its detections, as received.
+    pub(super) fn refuse_scan(&mut self, msg: &PoseArray, refusal: ScanRefusal) {
+        if refusal.is_stale() {
+            self.counters.scans_dropped_stale += 1;
+        } else {
+            self.counters.scans_rejected += 1;
+        }
+        self.counters.detections_rejected += msg.poses.len() as u64;
+        let reason = refusal.to_string();
+        self.note_refusal(refusal_kind(&refusal), &reason);
+        self.publish_refused(msg, &refusal);
+    }
+}
