@@ -12,6 +12,7 @@
     # Time.
     dt: 0.5                    # s, prediction step; the maps are published after each
     max_scan_age: 1.0          # s, a scan this much older than the beliefs is still applied
+    pose_timeout: 0.5          # s, how much newer than the newest pose a scan may be (0 = held forever)
     use_sim_time: false        # true: take time from /clock (rosgraph_msgs/Clock)
 
     # The field R (60 x 40 m, centred on the map origin) and its cells.
@@ -32,6 +33,7 @@
       switch_rate: 1.6         # 1/s, lambda: retargeting rate of the Poisson process
       position_noise: 0.0      # m/sqrt(s), extra position diffusion (std after 1 s)
       heading_noise: 0.0       # rad/sqrt(s), extra heading diffusion (std after 1 s)
+      shift: parabolic         # parabolic (PPM) | linear_limited | bilinear (the baseline)
 
     # The sensor cone and its noise (the paper leaves them open; these are our choice).
     sensor:

@@ -13,7 +13,8 @@
 //!   negative information and bookkeeping, each detection's [`Decision`] in a [`ScanOutcome`].
 //!
 //! The map of D and D^c (eq. 3) is read through `&self` ([`Estimator::fused_map`]), in a
-//! `map::Workspace` the caller owns. The buffers prediction and the scan update reuse are one
+//! `map::Workspace` the caller owns; the maps at T + h predicted with no further scan through a
+//! [`Forecast`] (`forecast.rs`). The buffers prediction and the scan update reuse are one
 //! field, the estimator's `Workspace` (the motion model's among them, one per worker). The
 //! phases that touch every belief run across the cores above
 //! [`EstimatorTuning::parallel_min_cells`]; each belief is computed the same way on any thread,
@@ -21,6 +22,7 @@
 //! the math").
 
 mod config;
+mod forecast;
 mod outcome;
 mod predict;
 mod scan;
@@ -35,6 +37,7 @@ use crate::map::{self, Footprint, Occupancies};
 use crate::motion::{self, MotionModel};
 
 pub use config::{EstimatorConfig, EstimatorTuning};
+pub use forecast::{Advance, Forecast};
 pub use outcome::{Decision, DecisionKind, Reason, ScanOutcome, ScanStats};
 pub use scan::Scan;
 pub(crate) use workspace::Workspace;
