@@ -21,7 +21,8 @@ Modules:
 - `sweep`: the decay map's tau and hit swept over recorded runs;
 - `evaluate`: seeded missions through the live node, scored next to the baselines, mean and
   95 % interval;
-- `demo`: node + simulator + recorder on the RoboFlag mission, writing out/;
+- `demo`: node + simulator + recorder on the RoboFlag mission, writing out/ (with `--planner`,
+  probmap_planner too, the vehicle flying its plan);
 - `standin_node`: a toy Python node on the same topics, to test the harness without the binary;
 - `rosutil`: QoS profiles, stamps, a background executor;
 - `testing`: helpers for the pytest files (synthetic bags, scripted scans, recorded missions).
@@ -29,6 +30,7 @@ Modules:
 Each command has --help; run them inside `./run.sh netns` (loopback-only, PYTHONPATH=tests):
 
     python -m harness.demo --out out/ [--duration 120] [--seed 0] [--false-alarms 0.2]
+    python -m harness.demo --out out/ --planner [--horizons 0.5 1 1.5 2 3]
     python -m harness.sim_node --duration 60 --rate 10 [--frame base_link] [--vehicles 2] [--follow-plan]
     python -m harness.recorder BAG_DIR [--storage sqlite3] [--use-sim-time]
     python -m harness.pictures BAG_DIR OUT_DIR

@@ -10,6 +10,14 @@ waiting for the node's answer, with one line of progress. Then it writes
     OUT/scorecard.json     the scorecard (harness.scorecard), also printed
     OUT/probmap_node.log   the node's output
 
+With `--planner` the example planner ($PROBMAP_PLANNER, probmap_planner) runs beside the node,
+fed the node's `probability_map` (and its `predicted/map_<ms>ms` for `--horizons`, by default
+PREDICTION_HORIZONS when the node declares `prediction.horizons`, none otherwise), the pose and
+the simulator's `goal`; the simulator flies its `plan` by pure pursuit on one mission home ->
+target -> home (`--follow-plan --sync-plan --until-done`: each scan also waits for the plan
+made on its map, and the run ends once the vehicle is home), and the pictures draw the plan
+followed over the map. Its output goes to OUT/probmap_planner.log.
+
 With `--vehicles N` (N > 1) the simulator flies v1..vN and the bag holds them all, but the node
 takes one vehicle today: it is fed v1 only (its `pose` and `detections` remapped to v1's, its
 `base_frame` v1/base_link), and the map and the scorecard's association are v1's.
@@ -38,6 +46,9 @@ from .sim_node import SimOptions, add_world_arguments, options_from_arguments
 
 ROOT = Path(__file__).resolve().parents[2]
 
+PREDICTION_HORIZONS = (0.5, 1.0, 1.5, 2.0, 3.0)
+"""The horizons (s) `--planner` asks of a node that declares `prediction.horizons` (issue 13's)."""
+
 
 def node_parameters(world: WorldConfig, use_sim_time: bool = True) -> dict[str, object]:
     """The node's parameters (docs/INTERFACE.md names) that must agree with the simulator's world."""
@@ -65,15 +76,19 @@ def ros_arguments(params: dict[str, object], params_file: Path | None = None) ->
     if params_file is not None:
         args += ["--params-file", str(params_file)]
     for name, value in params.items():
-        text = (
-            ("true" if value else "false")
-            if isinstance(value, bool)
-            else repr(value)
-            if isinstance(value, float)
-            else str(value)
-        )
-        args += ["-p", f"{name}:={text}"]
+        args += ["-p", f"{name}:={_parameter_text(value)}"]
     return args
+
+
+def _parameter_text(value: object) -> str:
+    """A parameter value as `-p` takes it (YAML): true/false, repr of floats, [a, b] lists."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_parameter_text(v) for v in value) + "]"
+    return str(value)
 
 
 def feed_first_vehicle(options: SimOptions, params: dict[str, object]):
@@ -142,6 +157,34 @@ def node_command(node: str | None) -> list[str]:
     return [str(path)]
 
 
+def planner_command(planner: str | None) -> list[str]:
+    """The command that runs probmap_planner: a binary path (default $PROBMAP_PLANNER)."""
+    path = Path(planner or os.environ.get("PROBMAP_PLANNER") or ROOT / "target/release/probmap_planner")
+    if not path.exists():
+        raise SystemExit(
+            f"The planner binary {path} is not there: build it (cargo build --release) or set PROBMAP_PLANNER"
+        )
+    return [str(path)]
+
+
+def declares_parameter(command: list[str], name: str) -> bool:
+    """Whether `command --help` lists the parameter `name` (False if it cannot say)."""
+    try:
+        done = subprocess.run([*command, "--help"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return done.returncode == 0 and name in done.stdout
+
+
+def planner_parameters(options: SimOptions, horizons) -> dict[str, object]:
+    """probmap_planner's parameters (docs/INTERFACE.md) agreeing with the simulated vehicle."""
+    return {
+        "horizons": [float(h) for h in horizons],
+        "vehicle_speed": float(options.world.vehicle_speed),
+        "vehicle_radius": float(options.vehicle_radius),
+    }
+
+
 class Progress:
     """One line of progress, rewritten in place on a terminal, a line every 10 sim s otherwise."""
 
@@ -161,6 +204,9 @@ class Progress:
             f"sim t {t:6.1f}/{self.duration:.0f} s | scans {sim.scans:4d} | detections {sim.detections:4d} | "
             f"decisions {sum(dec.values()):4d} ({kinds or '-'}) | {time.monotonic() - self.wall0:5.1f} s wall"
         )
+        v = sim.vehicles[0]
+        if v.follow:
+            line += f" | {v.mission.phase}, plans {v.plans}"
         if self.tty:
             self.stream.write("\r" + line + "\033[K")
             self.stream.flush()
@@ -200,8 +246,14 @@ def run_demo(args: argparse.Namespace) -> int:
     params_file = params_file if params_file.exists() else None
     world = options.world
     options, params, remaps = feed_first_vehicle(options, node_parameters(world))
-    command = node_command(args.node) + ["--ros-args", *ros_arguments(params, params_file), *remaps]
+    node_cmd = node_command(args.node)
+    planner_cmd = None
+    if args.planner:
+        options, params, planner_cmd = closed_loop_setup(args, options, params, node_cmd)
+    command = node_cmd + ["--ros-args", *ros_arguments(params, params_file), *remaps]
     print(f"[demo] node: {' '.join(command)}", file=sys.stderr)
+    if planner_cmd:
+        print(f"[demo] planner: {' '.join(planner_cmd)}", file=sys.stderr)
     print(
         f"[demo] world: seed {world.seed}, {world.obstacle_count} obstacles, {options.duration:.0f} s, "
         f"rate x{options.rate:g}, detections in '{options.frame}', "
@@ -218,6 +270,8 @@ def run_demo(args: argparse.Namespace) -> int:
     stop = threading.Event()
     node = NodeProcess(command, out / "probmap_node.log")
     print(f"[demo] node pid {node.proc.pid}, log {out / 'probmap_node.log'}", file=sys.stderr)
+    planner = None if planner_cmd is None else NodeProcess(planner_cmd, out / "probmap_planner.log")
+    children = [("probmap_node", node)] + ([("probmap_planner", planner)] if planner else [])
     rclpy.init(args=["demo"], signal_handler_options=SignalHandlerOptions.NO)
     sim = SimNode(options)
     rec_node = rclpy.create_node(
@@ -229,6 +283,8 @@ def run_demo(args: argparse.Namespace) -> int:
         "harness.duration": str(options.duration),
         "harness.node_command": json.dumps(command),
     }
+    if planner_cmd:
+        custom["harness.planner_command"] = json.dumps(planner_cmd)
     recorder = Recorder(
         rec_node,
         bag_path,
@@ -241,9 +297,10 @@ def run_demo(args: argparse.Namespace) -> int:
 
     def on_progress(s):
         progress(s)
-        if not node.alive():
-            time.sleep(0.5)  # a Ctrl-C that stopped the node too arrives here as KeyboardInterrupt
-            raise RuntimeError(f"probmap_node exited with code {node.proc.returncode}:\n{node.tail()}")
+        for name, child in children:
+            if not child.alive():
+                time.sleep(0.5)  # a Ctrl-C that stopped it too arrives here as KeyboardInterrupt
+                raise RuntimeError(f"{name} exited with code {child.proc.returncode}:\n{child.tail()}")
 
     try:
         with spinning(sim, rec_node):
@@ -256,6 +313,8 @@ def run_demo(args: argparse.Namespace) -> int:
                 raise RuntimeError(
                     f"probmap_node did not answer on its topics within {args.wait} s:\n{node.tail()}"
                 )
+            if planner is not None and not wait_for_planner(sim, args.wait):
+                raise RuntimeError(f"probmap_planner did not come up within {args.wait} s:\n{planner.tail()}")
             sim.run(stop, on_progress)
             progress.done()
             # The node's answer to the last scan and the timer step after it.
@@ -274,6 +333,8 @@ def run_demo(args: argparse.Namespace) -> int:
     finally:
         stop.set()
         recorder.close()
+        if planner is not None:
+            planner.stop()
         code = node.stop()
         sim.destroy_node()
         rec_node.destroy_node()
@@ -301,7 +362,49 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"  {name:<16s} {path}")
     print(f"  {'scorecard':<16s} {out / 'scorecard.json'}")
     print(f"  {'node log':<16s} {out / 'probmap_node.log'}")
+    if planner is not None:
+        print(f"  {'planner log':<16s} {out / 'probmap_planner.log'}")
+        print(format_mission(sim))
     return 0
+
+
+def closed_loop_setup(args: argparse.Namespace, options: SimOptions, params: dict, node_cmd: list[str]):
+    """`--planner`: the simulator's options for one mission flown by the plan, the node's
+    parameters with `prediction.horizons` when predicted maps are asked for, and the planner's
+    command (module doc)."""
+    if options.world.vehicle_names:
+        raise RuntimeError("--planner flies one vehicle: drop --vehicles and --vehicle-names")
+    offers = declares_parameter(node_cmd, "prediction.horizons")
+    horizons = tuple(args.horizons) if args.horizons is not None else PREDICTION_HORIZONS if offers else ()
+    if horizons and not offers:
+        raise RuntimeError(f"--horizons {list(horizons)}: the node does not declare prediction.horizons")
+    if horizons:
+        params = {**params, "prediction.horizons": [float(h) for h in horizons]}
+    options = dataclasses.replace(options, follow_plan=True, sync_plan=True, until_done=True)
+    planner = planner_command(args.planner_binary)
+    return options, params, planner + ["--ros-args", *ros_arguments(planner_parameters(options, horizons))]
+
+
+def wait_for_planner(sim, timeout: float) -> bool:
+    """Waits (wall s) until a planner publishes `plan` to the simulator and subscribes `goal`."""
+    v = sim.vehicles[0]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if v.plan_sub.get_publisher_count() > 0 and v.goal_pub.get_subscription_count() > 0:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def format_mission(sim) -> str:
+    """The mission's outcome in one line: phase, time, collisions, closest approach, plans."""
+    v = sim.vehicles[0]
+    m, log = v.mission, v.log
+    return (
+        f"mission: {m.phase}, {m.mission_time(sim.sim_time):.2f} s, {log.mission_collisions} "
+        f"collision(s) within {log.distance:g} m, closest approach {log.mission_closest:.2f} m, "
+        f"{v.plans} plan(s) followed, {sim.plan_timeouts} scan(s) without a plan in time"
+    )
 
 
 def main(argv=None) -> int:
@@ -323,6 +426,22 @@ def main(argv=None) -> int:
     )
     parser.add_argument(
         "--wait", type=float, default=30.0, help="wall s to wait for the node to come up (%(default)s)"
+    )
+    parser.add_argument(
+        "--planner",
+        action="store_true",
+        help="run probmap_planner beside the node and fly its plan on one mission home -> target -> home",
+    )
+    parser.add_argument(
+        "--planner-binary", help="with --planner: the planner binary (default $PROBMAP_PLANNER)"
+    )
+    parser.add_argument(
+        "--horizons",
+        type=float,
+        nargs="*",
+        help="with --planner: prediction horizons (s) for the node and the planner (default "
+        f"{' '.join(f'{h:g}' for h in PREDICTION_HORIZONS)} if the node declares prediction.horizons, "
+        "else none: the present map only)",
     )
     add_world_arguments(parser)
     parser.set_defaults(rate=20.0, sync=True)

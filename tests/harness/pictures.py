@@ -8,7 +8,10 @@
   the detection pointed at, and the scores p_i of the tracked obstacles against the threshold
   (log scale): a `new` decision with one and with two obstacles tracked, and a `matched` one.
 - `mission_strip.png`: Map_T after the scans at evenly spaced times of the mission, with the vehicle,
-  its sensor cone, the detections and the true obstacles.
+  its sensor cone, the detections and the true obstacles; in a closed-loop run (a planner's
+  `plan` in the bag) also the plan the vehicle follows at that time (the newest stamped at or
+  before it, in PLAN_COLOUR, its planned positions every second marked), the track flown so far
+  and the current goal.
 
 Run `python -m harness.pictures BAG OUT_DIR`.
 """
@@ -33,6 +36,8 @@ from .roboflag import in_cone  # noqa: E402
 
 CMAP = "viridis"
 DPI = 110
+PLAN_COLOUR = "#ff00ff"
+"""The plan's colour: magenta, in no colour map used here nor any other mark."""
 
 
 def _mission_time(run: Run, stamp: float) -> float:
@@ -131,6 +136,30 @@ def _image(ax, run: Run, values: np.ndarray, norm=None, vmin=None, vmax=None):
         vmax=None if norm else vmax,
         interpolation="nearest",
     )
+
+
+def _draw_plan(ax, run: Run, stamp: float) -> None:
+    """The first vehicle's plan followed at `stamp`, its track flown to then and its goal (a
+    closed-loop run; nothing without plans)."""
+    vehicle = run.vehicles[0]
+    plan = run.plan_before(vehicle, stamp)
+    if plan is None:
+        return
+    flown = run.poses[run.pose_t <= stamp + 1e-6]
+    if len(flown) > 1:
+        ax.plot(flown[:, 0], flown[:, 1], color="orange", linewidth=1.0, linestyle=":", label="flown")
+    ax.plot(plan.points[:, 0], plan.points[:, 1], color=PLAN_COLOUR, linewidth=1.8, label="plan")
+    if len(plan.times):
+        # Where the plan puts the vehicle every whole second after the plan's stamp.
+        marks = np.arange(plan.stamp + 1.0, plan.times[-1], 1.0)
+        if len(marks):
+            xs = np.interp(marks, plan.times, plan.points[:, 0])
+            ys = np.interp(marks, plan.times, plan.points[:, 1])
+            ax.plot(xs, ys, marker=".", color=PLAN_COLOUR, markersize=5, linestyle="none")
+    goals = [g for g in run.goals.get(vehicle, []) if g[0] <= stamp + 1e-6]
+    if goals:
+        ax.plot([goals[-1][1]], [goals[-1][2]], marker="*", markersize=12, color=PLAN_COLOUR,
+                markeredgecolor="black", linestyle="none", label="goal")
 
 
 # --- Figure 1 --------------------------------------------------------------------------------
@@ -325,6 +354,7 @@ def mission_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
     im = None
     for ax, t, m in zip(axes.ravel(), picks, maps):
         im = _image(ax, run, m.value, norm=norm)
+        _draw_plan(ax, run, t)
         _draw_vehicle(ax, run, t)
         _draw_truth(ax, run, t)
         s = scans.get(round(t, 3))
@@ -342,7 +372,8 @@ def mission_strip(run: Run, out: Path, panels: int = 6) -> Path | None:
         _axes(ax, run, f"t = {_mission_time(run, t):.1f} s")
     axes[0, 0].legend(loc="lower left", fontsize=7, framealpha=0.7)
     fig.colorbar(im, cax=fig.add_axes((0.925, 0.15, 0.015, 0.7)), label="Map_T(c)")
-    fig.suptitle("Map_T over the mission (vehicle, sensor cone, true obstacles as red circles)")
+    planned = " and the plan followed (magenta)" if run.plans.get(run.vehicles[0]) else ""
+    fig.suptitle(f"Map_T over the mission (vehicle, sensor cone, true obstacles as red circles{planned})")
     path = out / "mission_strip.png"
     fig.savefig(path, dpi=DPI)
     plt.close(fig)

@@ -5,7 +5,8 @@ answers the simulator over real DDS while the recorder writes the bag; with the 
 waiting for each answer, the run is deterministic, so its scorecard must equal, number for
 number, the scorecard of the same seed written offline by `write_toy_run` (nothing lost or
 altered between the node's publishers and the bag). Every picture must then render from the
-recorded bag: real PNGs of the expected size, showing the situations asked for.
+recorded bag: real PNGs of the expected size, showing the situations asked for (and no plan:
+the bag holds none).
 """
 
 import matplotlib.image
@@ -59,6 +60,9 @@ def test_pictures_render_from_the_recorded_bag(standin_bag, tmp_path):
         image = matplotlib.image.imread(path)
         assert image.shape[0] > 300 and image.shape[1] > 800, name
         assert image.std() > 0.05, f"{name} is not blank"
+    from integration.test_harness_demo_planner import magenta_pixels
+
+    assert magenta_pixels(made["mission_strip"]) == 0, "no plan in the bag, none drawn"
     cases = figure3_cases(run)
     assert cases["new_1"].decision == "new" and cases["new_1"].detected_before == 1
     assert cases["new_2"].decision == "new" and cases["new_2"].detected_before == 2
