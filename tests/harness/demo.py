@@ -14,8 +14,9 @@ With `--planner` the example planner ($PROBMAP_PLANNER, probmap_planner) runs be
 fed the node's `probability_map` (and its `predicted/map_<ms>ms` for `--horizons`, by default
 PREDICTION_HORIZONS when the node declares `prediction.horizons`, none otherwise), the pose and
 the simulator's `goal`; the simulator flies its `plan` by pure pursuit on one mission home ->
-target -> home (`--follow-plan --sync-plan --until-done`: each scan also waits for the plan
-made on its map, and the run ends once the vehicle is home), and the pictures draw the plan
+target -> home (`--follow-plan --sync-plan --until-done --scan-before-clock`: each scan is
+answered before /clock reaches it, so the maps of its time hold it, each scan waits for the
+plan made on them, and the run ends once the vehicle is home), and the pictures draw the plan
 followed over the map. Its output goes to OUT/probmap_planner.log.
 
 With `--vehicles N` (N > 1) the simulator flies v1..vN and the bag holds them all, but the node
@@ -380,19 +381,32 @@ def closed_loop_setup(args: argparse.Namespace, options: SimOptions, params: dic
         raise RuntimeError(f"--horizons {list(horizons)}: the node does not declare prediction.horizons")
     if horizons:
         params = {**params, "prediction.horizons": [float(h) for h in horizons]}
-    options = dataclasses.replace(options, follow_plan=True, sync_plan=True, until_done=True)
+    options = dataclasses.replace(
+        options, follow_plan=True, sync_plan=True, until_done=True, scan_before_clock=True
+    )
     planner = planner_command(args.planner_binary)
     return options, params, planner + ["--ros-args", *ros_arguments(planner_parameters(options, horizons))]
 
 
 def wait_for_planner(sim, timeout: float) -> bool:
-    """Waits (wall s) until a planner publishes `plan` to the simulator and subscribes `goal`."""
+    """Waits (wall s) until the planner has made a plan for the first vehicle's first goal from
+    its pose at home: publishes that goal (run() publishes it again at the start) and the pose,
+    stamped with the hand-shake's last /clock, over and over until a plan comes, so that the
+    planner's readers of both have matched (best-effort poses sent before they match are lost)
+    and the first scan's map finds it ready."""
     v = sim.vehicles[0]
+    t0 = max(sim.options.start_time - sim.options.world.dt, sim.options.clock_step)
     deadline = time.monotonic() + timeout
+    k = 0
     while time.monotonic() < deadline:
         if v.plan_sub.get_publisher_count() > 0 and v.goal_pub.get_subscription_count() > 0:
-            return True
+            sim.publish_pose(t0, v.pose, v.index)
+            if k % 10 == 0:
+                v.publish_goal(sim.options.start_time)
+            k += 1
         time.sleep(0.05)
+        if v.newest_plan_stamp() > -math.inf:
+            return True
     return False
 
 

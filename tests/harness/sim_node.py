@@ -38,6 +38,11 @@ node has answered it (an association status per detection and a map stamped at o
 scan), so a slow or loaded machine changes the speed of a run, not its content; with
 `sync_plan` it waits likewise for a plan stamped at or after each scan for every vehicle
 following one (a planner that stamps its plans with the map's time answers that).
+By default /clock reaches a scan's stamp before the scan is published, so the node's timer step
+at that time usually publishes the maps stamped with it before the scan is applied, and a
+planner that plans on the first maps of each time plans without the scan; with
+`scan_before_clock` the scan goes first (and, with `sync`, is answered) and /clock follows, so
+every map stamped with the scan's time holds it.
 
 Run `python -m harness.sim_node --help` for the command line.
 """
@@ -123,6 +128,13 @@ class SimOptions:
     """End the run at the first scan after every vehicle's mission is done."""
     sync_plan: bool = False
     """With `follow_plan`: wait (at most `sync_timeout`) for a plan stamped at or after each scan."""
+    scan_before_clock: bool = False
+    """Publish each scan (and, with `sync`, wait for its answer) before /clock reaches its stamp:
+    the node applies a scan up to 1 s ahead of ROS time, so every map stamped with the scan's
+    time, the timer step's too, holds the scan (module doc, "Pacing")."""
+    sync_association: bool = True
+    """With `sync`: the answer includes an association status per detection (False: a map maker
+    without them, as the decay map; then only the map stamped at or after the scan)."""
     node_vehicles: int = 0
     """How many vehicles, the first ones, the probmap node is fed (0 = all): `handshake` waits
     for the node on their topics only and `sync` for its answers to their scans only."""
@@ -412,16 +424,17 @@ class SimNode(Node):
             time.sleep(0.05)
         return False
 
-    def handshake(self, timeout: float) -> bool:
+    def handshake(self, timeout: float, association: bool = True) -> bool:
         """Waits (wall s) until the node is wired both ways before the first scan: it subscribes
         to the `detections` and `pose` of every vehicle it is fed and to /clock, publishes
-        `association` to us, and (with /clock) answers sim time running up to `start_time` with a
-        map. Without this the first scans can reach a best-effort subscriber that has not matched
-        yet."""
+        `association` to us (unless `association` is False: a map maker without it, as the decay
+        map), and (with /clock) answers sim time running up to `start_time` with a map. Without
+        this the first scans can reach a best-effort subscriber that has not matched yet."""
         deadline = time.monotonic() + timeout
         topics = ("detections", "pose", "/clock") if self.options.clock else ("detections", "pose")
         while not (
-            self.wait_for_subscribers(0.05, topics, self.node_fed) and self.assoc_sub.get_publisher_count() > 0
+            self.wait_for_subscribers(0.05, topics, self.node_fed)
+            and (not association or self.assoc_sub.get_publisher_count() > 0)
         ):
             if time.monotonic() > deadline:
                 return False
@@ -451,7 +464,7 @@ class SimNode(Node):
     def _scan_instant(self, stamp: float, stop: threading.Event) -> None:
         """Every vehicle scans at `stamp`; publishes it all, then waits for answers if asked."""
         o = self.options
-        if o.clock:
+        if o.clock and not o.scan_before_clock:
             self.publish_clock(stamp)
         for v in self.vehicles:
             if not v.follow:
@@ -461,9 +474,11 @@ class SimNode(Node):
         self.publish_mission(stamp)
         self.scans += 1
         self.detections += sum(len(s.truth) for s in scans)
-        count = sum(len(s.truth) for s in scans[: len(self.node_fed)])
+        count = sum(len(s.truth) for s in scans[: len(self.node_fed)]) if o.sync_association else 0
         if o.sync and not self._wait(lambda: self.answered(stamp, count), stop):
             self.sync_timeouts += 1
+        if o.clock and o.scan_before_clock:
+            self.publish_clock(stamp)
         following = [v for v in self.vehicles if v.follow and not v.mission.done]
         if o.sync_plan and following:
             if not self._wait(lambda: all(v.newest_plan_stamp() >= stamp - 1e-6 for v in following), stop):
@@ -597,6 +612,12 @@ def add_world_arguments(parser: argparse.ArgumentParser) -> None:
         "--until-done", action="store_true", help="end the run once every vehicle's mission is done"
     )
     v.add_argument(
+        "--scan-before-clock",
+        action="store_true",
+        help="publish each scan (and with --sync wait for its answer) before /clock reaches its "
+        "stamp, so every map stamped with it holds it",
+    )
+    v.add_argument(
         "--sync-plan",
         action="store_true",
         help="with --follow-plan: wait for a plan stamped at or after each scan (at most --sync-timeout)",
@@ -642,6 +663,7 @@ def options_from_arguments(args: argparse.Namespace) -> SimOptions:
         obstacle_radius=args.obstacle_radius,
         until_done=args.until_done,
         sync_plan=args.sync_plan,
+        scan_before_clock=args.scan_before_clock,
     )
 
 
