@@ -26,7 +26,8 @@ col]), after every scan and every `dt` of ROS time, stamped with the time the va
 docs/INTERFACE.md's encodings, so a planner can take it instead of probmap's map. Parameters
 (`--ros-args -p NAME:=VALUE`): probmap's `frame_id`, `base_frame`, `dt`, `field.*`, `resolution`,
 `obstacle_count`, `sensor.range`, `sensor.angle` (same defaults), and `decay.tau` (s),
-`decay.hit`, `decay.free`, `decay.prior` (negative = the uniform prior), `publish.raw`.
+`decay.hit`, `decay.free`, `decay.prior` (negative = the uniform prior), `publish.raw`,
+`publish.after_scans_only` (true: no timer maps once a scan has come).
 """
 
 from __future__ import annotations

@@ -5,8 +5,10 @@ effort, volatile, keep last 10; publishes `probability_map` (nav_msgs/OccupancyG
 `publish.raw`, `probability_map_raw` (std_msgs/Float32MultiArray), reliable, transient local,
 keep last 1 (docs/INTERFACE.md "Outputs" and "Encodings"). A scan in `base_frame` is
 transformed by the pose at its stamp; a scan in another frame, or with no pose at its stamp, is
-skipped with a warning. Run it with `python -m harness.decay_map` (its module doc lists the
-parameters).
+skipped with a warning. With `publish.after_scans_only` the timer publishes only until the
+first scan, then the maps come after scans only: a planner that plans on each new map plans
+once per scan, on the scan's map (the closed loop's setting, `harness.closed_loop`). Run it
+with `python -m harness.decay_map` (its module doc lists the parameters).
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ PARAMETERS = {
     "decay.free": 0.0,
     "decay.prior": -1.0,
     "publish.raw": True,
+    "publish.after_scans_only": False,
 }
 """Declared parameters and defaults (probmap_node's names and defaults where it has them)."""
 
@@ -82,6 +85,7 @@ class DecayNode(Node):
             float(p["decay.free"]),
         )
         self.frame_id, self.base_frame = str(p["frame_id"]), str(p["base_frame"])
+        self.after_scans_only = bool(p["publish.after_scans_only"])
         self.poses = PoseHistory()
         self.map_pub = self.create_publisher(OccupancyGrid, "probability_map", MAP_QOS_PUB)
         self.raw_pub = (
@@ -127,6 +131,8 @@ class DecayNode(Node):
     def _on_tick(self) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
         if now <= 0.0:  # sim time before the first /clock
+            return
+        if self.after_scans_only and self.map.time is not None:
             return
         self._publish(now if self.map.time is None else max(now, self.map.time))
 
