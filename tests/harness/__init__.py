@@ -21,6 +21,10 @@ Modules:
 - `sweep`: the decay map's tau and hit swept over recorded runs;
 - `evaluate`: seeded missions through the live node, scored next to the baselines, mean and
   95 % interval;
+- `outcomes`: closed-loop mission outcomes (collisions, closest approach, mission time) and
+  their mean, interval and paired differences over seeded missions, no ROS;
+- `closed_loop`: seeded missions flown blind, by probmap_planner on the present map, on the
+  predicted maps and on the decay costmap, compared on the same seeds;
 - `demo`: node + simulator + recorder on the RoboFlag mission, writing out/ (with `--planner`,
   probmap_planner too, the vehicle flying its plan);
 - `standin_node`: a toy Python node on the same topics, to test the harness without the binary;
@@ -39,4 +43,5 @@ Each command has --help; run them inside `./run.sh netns` (loopback-only, PYTHON
     python -m harness.decay_map --ros-args -p use_sim_time:=true -p decay.tau:=2.0
     python -m harness.sweep BAG_DIR [BAG_DIR ...] [--tau 0.1 1 10] [--hit 1 0.5]
     python -m harness.evaluate OUT --seeds 1-10 [--run] [--duration 120]
+    python -m harness.closed_loop --missions 30 --out OUT [--jobs 2] [--configs blind present ...]
 """
