@@ -16,6 +16,7 @@ Student-t interval (t quantiles for 2 degrees of freedom from the table, 4.303),
 differences on the seeds shared with the blind route only, and the issue's three goals.
 """
 
+import json
 import math
 
 import numpy as np
@@ -137,3 +138,15 @@ def test_the_goals_are_judged_on_the_shared_seeds():
     assert g["collisions_at_most_half_blind"]["met"] is None, "no blind collisions: a ratio says nothing"
     assert g["fewer_collisions_than_decay"]["met"] is False, "0 is not fewer than 0"
     assert verdict([outcome("blind", 1, 1)])["fewer_collisions_than_decay"] == {"met": None, "seeds": 0}
+
+
+def test_an_outcome_with_numpy_numbers_in_the_log_goes_to_json_and_back():
+    # The simulator's stamps are numpy floats: an encounter's in_mission is then a numpy bool and
+    # the collision count a numpy integer, which JSON refuses unless the outcome converts them.
+    mission, log = Mission(HOME, TARGET, 0.0), CollisionLog("", 1.0)
+    log.mission_end = np.float64(20.0)
+    log.observe(there_and_back(20.0), [still(0.0, 0.5)])
+    o = Outcome.from_record("present", np.int64(3), mission, log, np.float64(20.0))
+    assert o.collisions == 2
+    back = Outcome.from_dict(json.loads(json.dumps(o.as_dict())))
+    assert back == o and type(back.collisions) is int and type(back.encounters[0]["start"]) is float

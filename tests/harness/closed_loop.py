@@ -22,7 +22,8 @@ own, `--jobs` of them at a time (default: the machine's cores), as fast as the p
 under sim time: the simulator publishes each scan, waits for the map made of it (the
 association statuses too with probmap_node), then for the plan made on that map, then moves on
 (`sim_node`: `--scan-before-clock --sync --sync-plan`), so the run's content does not depend on
-the machine's speed unless a wait times out (`--sync-timeout`, counted per mission). The run
+the machine's speed unless a wait times out (`--sync-timeout`, counted per mission). A mission
+whose processes never answer the hand-shake before it begins is run again (ATTEMPTS). The run
 ends when the vehicle is home, or at `--max-time` sim s (then the mission is "not done" and its
 time is the time flown, a lower bound).
 
@@ -62,6 +63,9 @@ from .evaluate import parse_seeds
 from .outcomes import CONFIGS, Outcome, format_summary, summarise, verdict
 from .roboflag import WorldConfig
 from .sim_node import SimOptions
+
+HANDSHAKE_FAILED = "no answer to the hand-shake"
+"""What a mission's error says when its processes never answered before the mission began."""
 
 DOMAIN_BASE = 101
 """Job k's missions run on ROS_DOMAIN_ID DOMAIN_BASE + k (inside the loopback-only namespace)."""
@@ -144,9 +148,9 @@ def run_mission(config: str, seed: int, args: argparse.Namespace, logs: Path) ->
         with spinning(sim):
             if children:
                 if not sim.handshake(args.wait, association=options.sync_association):
-                    raise RuntimeError(f"the map maker did not answer within {args.wait} s: {_tails(children)}")
+                    raise RuntimeError(f"{HANDSHAKE_FAILED}: the map maker, {args.wait} s: {_tails(children)}")
                 if not wait_for_planner(sim, args.wait):
-                    raise RuntimeError(f"probmap_planner did not come up within {args.wait} s: {_tails(children)}")
+                    raise RuntimeError(f"{HANDSHAKE_FAILED}: probmap_planner, {args.wait} s: {_tails(children)}")
             sim.run(threading.Event())
         dead = [n for n, c in children.items() if not c.alive()]
         if dead:
@@ -184,6 +188,7 @@ def run_all(jobs: list[tuple[str, int]], args: argparse.Namespace) -> list[str]:
     process of its own (`--one`) on the domain of its slot; returns the failures' messages."""
     pending = [(c, s) for c, s in jobs if not mission_path(args.out, c, s).exists()]
     failures: list[str] = []
+    retried: list[str] = []
     lock = threading.Lock()
     done = [0]
 
@@ -194,17 +199,14 @@ def run_all(jobs: list[tuple[str, int]], args: argparse.Namespace) -> list[str]:
                 if not pending:
                     return
                 config, seed = pending.pop(0)
-            cmd = [sys.executable, "-m", "harness.closed_loop", "--one", config, "--seed", str(seed)]
-            cmd += _passed_on(args)
-            try:
-                run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.mission_timeout)
-                ok, err = run.returncode == 0, run.stderr[-2000:]
-            except subprocess.TimeoutExpired:
-                ok, err = False, f"no result within {args.mission_timeout} s"
+            ok, err, attempts = _attempts(config, seed, env, args)
             with lock:
                 done[0] += 1
                 line = f"[closed_loop] {done[0]}/{len(jobs)} {config} seed {seed}: "
                 line += _result_line(args.out, config, seed) if ok else "FAILED"
+                if attempts > 1:
+                    line += f" (attempt {attempts})"
+                    retried.append(f"{config} seed {seed}: {attempts} attempts")
                 print(line, file=sys.stderr, flush=True)
                 if not ok:
                     failures.append(f"{config} seed {seed}: {err}")
@@ -215,7 +217,30 @@ def run_all(jobs: list[tuple[str, int]], args: argparse.Namespace) -> list[str]:
         t.start()
     for t in threads:
         t.join()
-    return failures
+    return failures, retried
+
+
+ATTEMPTS = 3
+"""A mission whose processes never answered the hand-shake (a DDS discovery that did not
+complete, seen in about 6 % of the missions on the loaded machine) is run again, this many times
+at most: nothing of the mission has happened before the hand-shake, so a new attempt is the same
+mission."""
+
+
+def _attempts(config: str, seed: int, env: dict, args: argparse.Namespace) -> tuple[bool, str, int]:
+    """Runs one mission's `--one` process until it succeeds, a failure other than the
+    hand-shake's, or ATTEMPTS: (succeeded, the last error, attempts made)."""
+    cmd = [sys.executable, "-m", "harness.closed_loop", "--one", config, "--seed", str(seed), *_passed_on(args)]
+    for attempt in range(1, ATTEMPTS + 1):
+        try:
+            run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.mission_timeout)
+        except subprocess.TimeoutExpired:
+            return False, f"no result within {args.mission_timeout} s", attempt
+        if run.returncode == 0:
+            return True, "", attempt
+        if HANDSHAKE_FAILED not in run.stderr:
+            return False, run.stderr[-2000:], attempt
+    return False, run.stderr[-2000:], ATTEMPTS
 
 
 def _passed_on(args: argparse.Namespace) -> list[str]:
@@ -334,13 +359,14 @@ def main(argv=None) -> int:
     for note in notes:
         print(f"[closed_loop] {note}", file=sys.stderr)
     jobs = [(c, s) for s in seeds for c in configs]
-    failures = run_all(jobs, args)
+    failures, retried = run_all(jobs, args)
     for f in failures:
         print(f"[closed_loop] failed: {f}", file=sys.stderr)
     outcomes = load_outcomes(args.out, configs, seeds)
     summary = summarise(outcomes)
     goals = verdict(outcomes)
-    write_outputs(args.out, outcomes, summary, goals, notes + [f"failed: {f}" for f in failures])
+    notes += [f"failed: {f}" for f in failures] + [f"hand-shake retried: {r}" for r in retried]
+    write_outputs(args.out, outcomes, summary, goals, notes)
     print(format_summary(summary, goals))
     print(f"\nwritten {args.out / 'missions.csv'}, {args.out / 'closed_loop.json'}")
     return 1 if failures else 0

@@ -59,18 +59,24 @@ class Outcome:
         cls, config: str, seed: int, mission: Mission, log: CollisionLog, now: float, **extra
     ) -> Outcome:
         """From a vehicle's mission and collision log at sim time `now` (the run's end)."""
+        # Plain Python numbers: the log's arithmetic leaves numpy scalars, which JSON refuses.
         encounters = [
-            {"obstacle": e.obstacle, "start": e.start, "end": e.end, "closest": e.closest}
+            {
+                "obstacle": int(e.obstacle),
+                "start": float(e.start),
+                "end": None if e.end is None else float(e.end),
+                "closest": float(e.closest),
+            }
             for e in log.encounters
             if e.in_mission
         ]
         return cls(
             config=config,
-            seed=seed,
-            done=mission.done,
-            mission_time=mission.mission_time(now),
-            collisions=log.mission_collisions,
-            closest_approach=log.mission_closest,
+            seed=int(seed),
+            done=bool(mission.done),
+            mission_time=float(mission.mission_time(now)),
+            collisions=int(log.mission_collisions),
+            closest_approach=float(log.mission_closest),
             encounters=encounters,
             **extra,
         )
