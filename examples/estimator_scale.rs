@@ -9,7 +9,10 @@
 //! - `scan_1` / `scan_10`: `apply_scan` at the beliefs' time with 1 and 10 detections drawn
 //!   uniformly in the cone of a vehicle at the field's centre (association, eq. 1, negative
 //!   information);
-//! - `tick_10`: `apply_scan` stamped dt ahead with 10 detections (prediction + scan).
+//! - `tick_10`: `apply_scan` stamped dt ahead with 10 detections (prediction + scan);
+//! - `forecast`: `Estimator::forecast`, the predicted maps for horizons [0.5, 1, 1.5, 2, 3] s
+//!   (issue 13), into a fresh `Forecast` (so the beliefs' copy is a clone, where the node's
+//!   steady tick copies them into the buffers it kept: a little more than the node pays).
 //!
 //! Each in four modes, interleaved; printed: min and median wall time over the repetitions, and
 //! the mean CPU time of all the process's threads (what the call cost, whatever else ran):
@@ -33,8 +36,8 @@ mod scene;
 
 use std::time::Instant;
 
-use probmap::estimator::EstimatorTuning;
-use probmap::{Estimator, Scan};
+use probmap::estimator::{EstimatorTuning, Forecast};
+use probmap::{Estimator, EstimatorConfig, Scan};
 use scene::{Scale, Scene};
 
 /// CPU time (ns) of every thread of the process so far, from the kernel's scheduler
@@ -142,7 +145,7 @@ fn main() {
             stamp: now + dt,
             ..scan_10.clone()
         };
-        let calls: [(&str, Call); 4] = [
+        let calls: [(&str, Call); 5] = [
             (
                 "predict",
                 Box::new(move |e: &mut Estimator| e.predict_to(now + dt)),
@@ -165,15 +168,26 @@ fn main() {
                     e.apply_scan(&ahead_10).expect("a valid scan");
                 }),
             ),
+            (
+                "forecast",
+                Box::new(|e: &mut Estimator| {
+                    let mut forecast = Forecast::new(&[0.5, 1.0, 1.5, 2.0, 3.0]).expect("valid");
+                    e.forecast(&mut forecast);
+                }),
+            ),
         ];
         let bases: Vec<Estimator> = modes
             .iter()
             .map(|m| {
                 let built = built_with(m);
                 let scene = &states.iter().find(|(t, _)| *t == built).expect("built").1;
-                let mut base = scene.estimator.clone();
-                base.set_tuning(mode(m)).expect("valid tuning");
-                base
+                // The scene's state in an estimator of the mode's tuning.
+                let e = &scene.estimator;
+                let config = EstimatorConfig {
+                    tuning: mode(m),
+                    ..e.config().clone()
+                };
+                Estimator::with_tracks(config, e.time(), e.tracks().to_vec()).expect("valid tracks")
             })
             .collect();
         // Interleaved, so that a change in the machine's load hits every mode alike.

@@ -8,7 +8,7 @@
 //!   two buffers per belief anew for the grown windows (its mass, its worker's workspace), and
 //!   the support trimming that cuts them back nothing (it cuts in place); a cut that allocated
 //!   would exceed that bound;
-//! - `apply_scan_into` with a reused decision vector allocates exactly what the library calls
+//! - `apply_scan_into` with a reused outcome allocates exactly what the library calls
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
 //!   negative information), each counted here on a copy of the state: any allocation the
 //!   estimator adds of its own fails the test. Scans with 0, 1 and 3 detections along a
@@ -25,7 +25,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::f64::consts::TAU;
 
 use probmap::association::{associate, score, AssociationSpace};
-use probmap::estimator::{EstimatorTuning, Forecast, Track};
+use probmap::estimator::{EstimatorTuning, Forecast, Reason, ScanOutcome, Track};
 use probmap::map::{Occupancies, Workspace};
 use probmap::sensor::{
     coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
@@ -69,9 +69,10 @@ fn allocations<R>(f: impl FnOnce() -> R) -> (usize, R) {
     (ALLOCATIONS.load(Ordering::SeqCst) - before, out)
 }
 
-/// Eight obstacles detected 30 s ago: every window is the field and stays it.
-fn steady_state() -> Estimator {
-    let est = detected_ago(30.0);
+/// Eight obstacles detected 30 s ago, by an estimator of `tuning`: every window is the field and
+/// stays it.
+fn steady_state(tuning: EstimatorTuning) -> Estimator {
+    let est = detected_ago(30.0, tuning);
     let grid = est.grid();
     assert!(est
         .tracks()
@@ -80,9 +81,13 @@ fn steady_state() -> Estimator {
     est
 }
 
-/// Eight obstacles detected `age` s ago (spread over the paper's field), predicted to `age`.
-fn detected_ago(age: f64) -> Estimator {
-    let config = EstimatorConfig::paper();
+/// Eight obstacles detected `age` s ago (spread over the paper's field), predicted to `age` by
+/// an estimator of `tuning`.
+fn detected_ago(age: f64, tuning: EstimatorTuning) -> Estimator {
+    let config = EstimatorConfig {
+        tuning,
+        ..EstimatorConfig::paper()
+    };
     let grid = config.grid.clone();
     let everywhere = SensorParams {
         range: 200.0,
@@ -135,10 +140,7 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
         let likelihood = sensor.likelihood(grid, &cone, d).unwrap();
         let id = decision.obstacle.expect("applied");
         // A forced match whose belief missed the detection starts afresh (eq. 4).
-        let reinitialised = decision
-            .reason
-            .as_deref()
-            .is_some_and(|r| r.contains("reinitialised"));
+        let reinitialised = matches!(decision.reason, Some(Reason::Reinitialised { .. }));
         n += match est.track(id) {
             Some(track) if !reinitialised => {
                 let mut belief = track.belief.clone();
@@ -159,7 +161,7 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
 
 #[test]
 fn a_steady_tick_allocates_nothing_of_its_own() {
-    let steady = steady_state();
+    let steady = steady_state(EstimatorTuning::default());
     let dt = steady.config().dt;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
@@ -173,12 +175,11 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     let mut sim = Sim::new(SimConfig::paper(3));
     let vehicles: Vec<Pose2> = (0..30).map(|_| sim.step().scan.vehicle).collect();
     for threshold in [usize::MAX, 0] {
-        let mut est = steady.clone();
-        est.set_tuning(EstimatorTuning {
+        let tuning = EstimatorTuning {
             parallel_min_cells: threshold,
             ..EstimatorTuning::default()
-        })
-        .unwrap();
+        };
+        let mut est = steady_state(tuning);
         for _ in 0..4 {
             let t = est.time() + dt;
             let (n, ()) = pool.install(|| allocations(|| est.predict_to(t)));
@@ -190,8 +191,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         // Beliefs still spreading: each step grows every window by its margin and trims it
         // back to its support. The cut is made in place: it allocates nothing, only the growth
         // may need a belief's buffer or its worker's workspace anew.
-        let mut young = detected_ago(2.0);
-        young.set_tuning(est.tuning()).unwrap();
+        let mut young = detected_ago(2.0, est.tuning());
         let trimmed = |e: &Estimator| -> Vec<f64> {
             let ids = e.tracks().iter().map(|t| t.id);
             ids.map(|id| e.trimmed_mass(id).expect("in D")).collect()
@@ -216,7 +216,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         // Scans along the simulated vehicle's mission: empty, one detection half way along the
         // cone's axis, three along it (at 0.3, 0.5 and 0.7 of the range).
         // The first pass sizes the buffers (decisions, score rows); the second is steady.
-        let mut decisions: Vec<Decision> = Vec::new();
+        let mut outcome = ScanOutcome::default();
         let (mut seen, mut several) = (0, 0);
         for (i, &vehicle) in vehicles.iter().chain(&vehicles).enumerate() {
             let steady = i >= vehicles.len();
@@ -244,8 +244,8 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             };
             let decided = est.clone().apply_scan(&scan).unwrap();
             let expected = library_allocations(&est, &scan, &decided);
-            let (n, ()) = pool
-                .install(|| allocations(|| est.apply_scan_into(&scan, &mut decisions).unwrap()));
+            let (n, ()) =
+                pool.install(|| allocations(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
             assert!(
                 n == expected || !steady,
                 "scan {i} ({} detections, parallel_min_cells {}): the estimator \
@@ -254,7 +254,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
                 threshold,
                 n as i64 - expected as i64
             );
-            assert_eq!(format!("{decisions:?}"), format!("{decided:?}"));
+            assert_eq!(format!("{:?}", outcome.decisions), format!("{decided:?}"));
             if steady {
                 seen += scan.detections.len();
                 several += usize::from(scan.detections.len() > 1);
@@ -282,13 +282,14 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     // Split across the cores (by default from a million cells of the detected obstacles'
     // fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing either,
     // once the first call has sized every worker's buffers.
-    let mut split = est.clone();
-    split
-        .set_tuning(EstimatorTuning {
+    let config = EstimatorConfig {
+        tuning: EstimatorTuning {
             parallel_min_cells: 0,
             ..EstimatorTuning::default()
-        })
-        .unwrap();
+        },
+        ..est.config().clone()
+    };
+    let split = Estimator::with_tracks(config, est.time(), est.tracks().to_vec()).unwrap();
     pool.install(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     for call in 0..3 {
         let (n, ()) = pool.install(|| {
@@ -303,12 +304,15 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     // the stops; from then on the beliefs are copied into the copy's buffers, predicted by the
     // copy's own per-worker workspaces and fused in its workspace.
     for threshold in [usize::MAX, 0] {
-        let mut est = steady.clone();
-        est.set_tuning(EstimatorTuning {
-            parallel_min_cells: threshold,
-            ..EstimatorTuning::default()
-        })
-        .unwrap();
+        let config = EstimatorConfig {
+            tuning: EstimatorTuning {
+                parallel_min_cells: threshold,
+                ..EstimatorTuning::default()
+            },
+            ..steady.config().clone()
+        };
+        let tracks = steady.tracks().to_vec();
+        let mut est = Estimator::with_tracks(config, steady.time(), tracks).unwrap();
         let mut forecast = Forecast::new(&[0.5, 1.0, 1.5, 2.0, 3.0]).unwrap();
         pool.install(|| est.forecast(&mut forecast));
         for call in 0..3 {

@@ -14,7 +14,8 @@
 //! ([`Estimator::start_forecast_at`], then [`Forecast::advance`]), so that a caller with other
 //! work waiting (a node's scans) can do it between the stops.
 
-use super::{Estimator, Track, MIN_STEP};
+use super::predict::MIN_STEP;
+use super::{Estimator, Track};
 use crate::error::ConfigError;
 use crate::map;
 
@@ -239,7 +240,7 @@ impl Estimator {
             copy.tracks.push(taken);
         }
         copy.time = self.time;
-        copy.tuning = self.tuning;
+        copy.config.tuning = self.config.tuning;
     }
 }
 

@@ -1,10 +1,13 @@
 //! Association decisions as `diagnostic_msgs/DiagnosticStatus`es, every float in C's `%.9e`
-//! and every stamp exact.
+//! and every stamp exact: the estimator's decisions and the detections the node rejected itself,
+//! through one key writer.
 
 use std::fmt::Write as _;
 
-use crate::estimator::{Decision, DecisionKind};
+use super::outcome::{write_forced_case, Rejection};
+use crate::estimator::{Decision, DecisionKind, Reason};
 use crate::ros::msg::{DiagnosticStatus, KeyValue, Time};
+use crate::sensor::Detection;
 
 /// Writes `x` as C's `printf("%.9e")` does: `-1.234567890e+03`, `0.000000000e+00`, `nan`,
 /// `inf`, `-inf`. The association status carries every float so.
@@ -68,6 +71,95 @@ pub const ASSOCIATION_STATUS_NAME: &str = "probmap/association";
 /// (matched; forced too). Floats are `%.9e` ([`write_e9`]), the stamp exact ([`write_stamp`]),
 /// integers plain; `obstacle` and `best` are `none` when there is no such obstacle.
 pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
+    let obstacle = d
+        .obstacle
+        .map_or_else(|| "none".to_string(), |i| i.to_string());
+    let (level, message) = match d.kind {
+        DecisionKind::Matched => (DiagnosticStatus::OK, format!("matched obstacle {obstacle}")),
+        DecisionKind::New => (DiagnosticStatus::OK, format!("new obstacle {obstacle}")),
+        DecisionKind::Tentative => (
+            DiagnosticStatus::OK,
+            format!("tentative new obstacle {obstacle}"),
+        ),
+        DecisionKind::Forced => {
+            let undetected = match d.reason {
+                Some(Reason::Forced { undetected } | Reason::Reinitialised { undetected, .. }) => {
+                    undetected
+                }
+                _ => 0,
+            };
+            let mut message = format!("forced onto obstacle {obstacle}: ");
+            write_forced_case(&mut message, undetected).expect("writing to a String cannot fail");
+            (DiagnosticStatus::WARN, message)
+        }
+        DecisionKind::Rejected => (
+            DiagnosticStatus::WARN,
+            format!("rejected: {}", Rejection::Estimator(d.reason)),
+        ),
+    };
+    let fields = StatusFields {
+        index: d.detection_index,
+        detection: d.detection,
+        kind: d.kind,
+        obstacle: d.obstacle,
+        threshold: d.threshold,
+        best: d.best,
+        p_best: d.p_best,
+        scores: &d.scores,
+        detected_before: d.detected_before,
+        p_error: d.p_error,
+        p_error_bounds: d.p_error_bounds,
+    };
+    status(level, message, &fields, scan_stamp)
+}
+
+/// The association status of a detection the node rejected before the estimator saw it, alone
+/// or with its scan: what [`association_status`] writes of a rejected decision, against D as it
+/// stands (`threshold`, m = `detected_before`), with `detection` as received.
+pub fn rejection_status(
+    index: usize,
+    detection: Detection,
+    why: Rejection<'_>,
+    threshold: f64,
+    detected_before: usize,
+    scan_stamp: Time,
+) -> DiagnosticStatus {
+    let fields = StatusFields {
+        index,
+        detection,
+        kind: DecisionKind::Rejected,
+        obstacle: None,
+        threshold,
+        best: None,
+        p_best: f64::NAN,
+        scores: &[],
+        detected_before,
+        p_error: f64::NAN,
+        p_error_bounds: None,
+    };
+    let message = format!("rejected: {why}");
+    status(DiagnosticStatus::WARN, message, &fields, scan_stamp)
+}
+
+/// What an association status says of one detection, whoever decided it: the fields of
+/// [`Decision`] that it publishes.
+struct StatusFields<'a> {
+    index: usize,
+    detection: Detection,
+    kind: DecisionKind,
+    obstacle: Option<usize>,
+    threshold: f64,
+    best: Option<usize>,
+    p_best: f64,
+    scores: &'a [(usize, f64)],
+    detected_before: usize,
+    p_error: f64,
+    p_error_bounds: Option<(f64, f64)>,
+}
+
+/// The key writer of every association status: `values` in the order of
+/// [`association_status`].
+fn status(level: u8, message: String, d: &StatusFields, scan_stamp: Time) -> DiagnosticStatus {
     let mut values = Vec::with_capacity(14 + d.scores.len());
     let mut kv = |key: &str, write: &dyn Fn(&mut String)| {
         let mut value = String::new();
@@ -86,7 +178,7 @@ pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
     };
     kv("scan_stamp", &|s| write_stamp(s, scan_stamp));
     kv("detection_index", &|s| {
-        write!(s, "{}", d.detection_index).expect("writing to a String cannot fail")
+        write!(s, "{}", d.index).expect("writing to a String cannot fail")
     });
     kv("x", &e9(d.detection.x));
     kv("y", &e9(d.detection.y));
@@ -96,7 +188,7 @@ pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
     kv("threshold", &e9(d.threshold));
     kv("best", &id(d.best));
     kv("p_best", &e9(d.p_best));
-    for &(i, p) in &d.scores {
+    for &(i, p) in d.scores {
         kv(&format!("p_{i}"), &e9(p));
     }
     kv("detected_before", &|s| {
@@ -107,29 +199,6 @@ pub fn association_status(d: &Decision, scan_stamp: Time) -> DiagnosticStatus {
         kv("p_error_lower", &e9(lower));
         kv("p_error_upper", &e9(upper));
     }
-
-    let obstacle = d
-        .obstacle
-        .map_or_else(|| "none".to_string(), |i| i.to_string());
-    let (level, message) = match d.kind {
-        DecisionKind::Matched => (DiagnosticStatus::OK, format!("matched obstacle {obstacle}")),
-        DecisionKind::New => (DiagnosticStatus::OK, format!("new obstacle {obstacle}")),
-        DecisionKind::Tentative => (
-            DiagnosticStatus::OK,
-            format!("tentative new obstacle {obstacle}"),
-        ),
-        DecisionKind::Forced => (
-            DiagnosticStatus::WARN,
-            format!("forced onto obstacle {obstacle}: every obstacle is already detected"),
-        ),
-        DecisionKind::Rejected => (
-            DiagnosticStatus::WARN,
-            format!(
-                "rejected: {}",
-                d.reason.as_deref().unwrap_or("no reason given")
-            ),
-        ),
-    };
     DiagnosticStatus {
         level,
         name: ASSOCIATION_STATUS_NAME.to_string(),
@@ -144,7 +213,7 @@ mod tests {
     use std::f64::consts::PI;
 
     use super::*;
-    use crate::sensor::Detection;
+    use crate::ros::convert::{InputError, ScanRefusal};
 
     #[test]
     fn e9_matches_c_printf() {
@@ -247,14 +316,10 @@ mod tests {
 
     #[test]
     fn rejected_and_forced_statuses_warn_and_say_why() {
-        let mut d = decision(DecisionKind::Rejected);
-        d.obstacle = None;
-        d.best = None;
-        d.scores.clear();
-        d.p_error = f64::NAN;
-        d.p_error_bounds = None;
-        d.reason = Some("Detection at (99.000, 0.000) lies outside the field".into());
-        let s = association_status(&d, Time::ZERO);
+        let d = decision(DecisionKind::Rejected);
+        let outside = InputError::OutsideField { x: 99.0, y: 0.0 };
+        let why = Rejection::Input(&outside);
+        let s = rejection_status(2, d.detection, why, d.threshold, 2, Time::ZERO);
         assert_eq!(s.level, DiagnosticStatus::WARN);
         assert_eq!(
             s.message,
@@ -264,8 +329,75 @@ mod tests {
         assert_eq!(value(&s, "p_error"), "nan");
         assert!(s.values.iter().all(|kv| kv.key != "p_error_lower"));
 
-        let s = association_status(&decision(DecisionKind::Forced), Time::ZERO);
+        let mut d = decision(DecisionKind::Forced);
+        d.reason = Some(Reason::Forced { undetected: 0 });
+        let s = association_status(&d, Time::ZERO);
         assert_eq!(s.level, DiagnosticStatus::WARN);
         assert_eq!(value(&s, "decision"), "forced");
+        assert_eq!(
+            s.message,
+            "forced onto obstacle 3: every obstacle is already detected"
+        );
+    }
+
+    /// Regression: a forced status said "every obstacle is already detected" also when D^c was
+    /// not empty and the joint assignment had given its obstacles to other detections of the
+    /// scan. It now says which case forced it, reinitialised or not.
+    #[test]
+    fn a_forced_status_says_whether_undetected_obstacles_went_to_other_detections() {
+        let forced = |reason| {
+            let mut d = decision(DecisionKind::Forced);
+            d.reason = Some(reason);
+            association_status(&d, Time::ZERO).message
+        };
+        assert_eq!(
+            forced(Reason::Forced { undetected: 1 }),
+            "forced onto obstacle 3: the one undetected obstacle went to another detection of the \
+             scan"
+        );
+        assert_eq!(
+            forced(Reason::Reinitialised {
+                obstacle: 3,
+                undetected: 2
+            }),
+            "forced onto obstacle 3: all 2 undetected obstacles went to other detections of the \
+             scan"
+        );
+        assert_eq!(
+            forced(Reason::Reinitialised {
+                obstacle: 3,
+                undetected: 0
+            }),
+            "forced onto obstacle 3: every obstacle is already detected"
+        );
+    }
+
+    /// A detection rejected by the node has the status of one the estimator rejected, but for
+    /// its sentence: the same keys in the same order, the same values.
+    #[test]
+    fn a_node_rejection_is_written_as_a_rejected_decision() {
+        let mut d = decision(DecisionKind::Rejected);
+        (d.obstacle, d.best, d.p_best) = (None, None, f64::NAN);
+        d.scores.clear();
+        (d.p_error, d.p_error_bounds) = (f64::NAN, None);
+        d.reason = Some(Reason::NotFinite);
+        let stamp = Time {
+            sec: 3,
+            nanosec: 25,
+        };
+        let decided = association_status(&d, stamp);
+        let refused = ScanRefusal::NoClock;
+        let why = Rejection::Scan(&refused);
+        let node = rejection_status(2, d.detection, why, d.threshold, 2, stamp);
+        assert_eq!(node.values, decided.values);
+        assert_eq!((node.level, &node.name), (decided.level, &decided.name));
+        assert_eq!(
+            decided.message,
+            "rejected: Detection has a non-finite number"
+        );
+        assert_eq!(
+            node.message,
+            "rejected: Scan refused: ROS time has not started (no /clock yet)"
+        );
     }
 }

@@ -4,17 +4,19 @@
 //! Inputs: a `geometry_msgs/Pose` becomes a planar [`Pose2`] (x, y, yaw; z, roll and pitch are
 //! ignored) after its numbers are checked. Outputs: Map_T and P_i(c) become `OccupancyGrid`s and
 //! `Float32MultiArray`s, decisions become association `DiagnosticStatus`es, tracks become RViz
-//! markers. The `fill_*` functions write into a message kept by the caller, so that publishing
-//! every tick reuses its buffers instead of allocating new ones.
+//! markers, and the node's refusals ([`ScanRefusal`], [`Rejection`]) become the same statuses
+//! through the same key writer. The `fill_*` functions write into a message kept by the caller,
+//! so that publishing every tick reuses its buffers instead of allocating new ones.
 
 mod association;
 mod diagnostics;
 mod grid;
 mod markers;
+mod outcome;
 mod pose;
 
 pub use self::association::{
-    association_status, fmt_e9, write_e9, write_stamp, ASSOCIATION_STATUS_NAME,
+    association_status, fmt_e9, rejection_status, write_e9, write_stamp, ASSOCIATION_STATUS_NAME,
 };
 pub use self::diagnostics::{fill_health_diagnostics, Condition, HealthReport};
 pub use self::grid::{
@@ -24,6 +26,7 @@ pub use self::grid::{
 pub use self::markers::{
     fill_obstacle_markers, obstacle_color, two_sigma_ellipse, ObstacleView, MARKER_NAMESPACES,
 };
+pub use self::outcome::{write_reason, Rejection, ScanRefusal};
 pub use self::pose::{
     detection_as_received, detection_in_field, pose2_of, yaw_of, InputError,
     QUATERNION_NORM_TOLERANCE,

@@ -5,12 +5,14 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::health::Counters;
+use super::inputs::RejectedAlone;
 use super::sink::{Message, PublishError, Sink, Topic};
 use super::state::Probmap;
 use super::REFUSAL_WARN_WINDOW;
-use crate::estimator::Decision;
-use crate::ros::convert::{self, Condition, HealthReport, ObstacleView};
-use crate::ros::msg::{DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, Time};
+use crate::ros::convert::{self, Condition, HealthReport, ObstacleView, Rejection, ScanRefusal};
+use crate::ros::msg::{
+    DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, PoseArray, Time,
+};
 use crate::ros::params::NodeParams;
 
 /// The node's output messages, each in a buffer kept from one publication to the next; the
@@ -81,18 +83,71 @@ pub(super) fn send(
 }
 
 impl<S: Sink> Probmap<S> {
-    pub(super) fn publish_association(&mut self, stamp: Time, decisions: &[Decision]) {
-        if decisions.is_empty() {
+    /// Publishes the association statuses of an applied scan, in the message's order: the
+    /// estimator's decisions (at message indices) and the detections the node `rejected` alone,
+    /// the latter against D as it was before the scan (`detected_before`). Nothing for an empty
+    /// scan.
+    pub(super) fn publish_applied(
+        &mut self,
+        stamp: Time,
+        rejected: &[RejectedAlone],
+        detected_before: usize,
+    ) {
+        let decisions = &self.outcome.decisions;
+        if decisions.is_empty() && rejected.is_empty() {
             return;
         }
-        let msg = buffer(&mut self.outputs.association);
-        convert::set_header(&mut msg.header, stamp, &self.settings.frame_id);
-        msg.status.clear();
-        msg.status.extend(
-            decisions
-                .iter()
-                .map(|d| convert::association_status(d, stamp)),
-        );
+        let threshold = self.threshold;
+        let out = buffer(&mut self.outputs.association);
+        convert::set_header(&mut out.header, stamp, &self.settings.frame_id);
+        out.status.clear();
+        let (mut alone, mut decided) = (rejected.iter().peekable(), decisions.iter().peekable());
+        loop {
+            let alone_first = match (alone.peek(), decided.peek()) {
+                (None, None) => break,
+                (Some(r), Some(d)) => r.index < d.detection_index,
+                (r, _) => r.is_some(),
+            };
+            out.status.push(if alone_first {
+                let r = alone.next().expect("peeked");
+                let why = Rejection::Input(&r.error);
+                convert::rejection_status(
+                    r.index,
+                    r.detection,
+                    why,
+                    threshold,
+                    detected_before,
+                    stamp,
+                )
+            } else {
+                convert::association_status(decided.next().expect("peeked"), stamp)
+            });
+        }
+        self.send_association();
+    }
+
+    /// Publishes a rejected status for each detection of a scan `msg` refused whole, as
+    /// received, against D as it stands. Nothing for an empty scan.
+    pub(super) fn publish_refused(&mut self, msg: &PoseArray, refusal: &ScanRefusal) {
+        if msg.poses.is_empty() {
+            return;
+        }
+        let (threshold, detected_before) = (self.threshold, self.estimator.tracks().len());
+        let stamp = msg.header.stamp;
+        let out = buffer(&mut self.outputs.association);
+        convert::set_header(&mut out.header, stamp, &self.settings.frame_id);
+        out.status.clear();
+        out.status
+            .extend(msg.poses.iter().enumerate().map(|(i, p)| {
+                let detection = convert::detection_as_received(p);
+                let why = Rejection::Scan(refusal);
+                convert::rejection_status(i, detection, why, threshold, detected_before, stamp)
+            }));
+        self.send_association();
+    }
+
+    /// Publishes the association message as written.
+    fn send_association(&mut self) {
         let now = self.now_stamp();
         let msg = Message::Statuses(&self.outputs.association);
         if let Err(e) = send(

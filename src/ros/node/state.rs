@@ -10,7 +10,7 @@ use super::outputs::Outputs;
 use super::sink::Sink;
 use super::{pose_hold, INPUT_DEPTH, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN};
 use crate::error::ConfigError;
-use crate::estimator::{Estimator, Forecast};
+use crate::estimator::{Estimator, Forecast, ScanOutcome};
 use crate::map::{self, Occupancies};
 use crate::ros::clock::{secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase};
 use crate::ros::msg::{Clock, PoseArray, PoseStamped, Time};
@@ -31,6 +31,8 @@ pub(super) struct Probmap<S: Sink> {
     pub(super) counters: Counters,
     pub(super) health: Health,
     pub(super) map_buf: Vec<f64>,
+    /// The last applied scan's decisions, their buffers reused from scan to scan.
+    pub(super) outcome: ScanOutcome,
     /// The map pass's workspace, reused from step to step.
     pub(super) map_work: map::Workspace,
     /// P_i(c) of every obstacle id, at id - 1, reused from step to step.
@@ -59,6 +61,7 @@ impl<S: Sink> Probmap<S> {
                 + POSE_HISTORY_MARGIN;
         Probmap {
             map_buf: Vec::with_capacity(grid.cells_xy()),
+            outcome: ScanOutcome::default(),
             map_work: map::Workspace::new(),
             occupancy_buf: Occupancies::new(),
             grid_holds_undetected: Vec::new(),
@@ -255,9 +258,7 @@ pub(super) fn period_of_dt(dt: f64) -> Nanos {
 
 /// The estimator `settings` describe, every obstacle undetected at time 0.
 pub(super) fn new_estimator(settings: &NodeParams) -> Result<Estimator, ConfigError> {
-    let mut estimator = Estimator::new(settings.estimator.clone(), 0.0)?;
-    estimator.set_tuning(settings.tuning)?;
-    Ok(estimator)
+    Estimator::new(settings.estimator.clone(), 0.0)
 }
 
 #[cfg(test)]

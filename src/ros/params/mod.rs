@@ -484,6 +484,7 @@ impl Values {
             negative_information: self.bool("negative_information"),
             obstacle_radius: self.f64("obstacle_radius"),
             max_scan_age: self.f64("max_scan_age"),
+            tuning: self.tuning()?,
         })
     }
 
