@@ -7,6 +7,7 @@ from the same files, name, type and value per line. Both must list the same name
 types and values, and the Rust side must accept every value (its own unit tests check that).
 """
 
+import json
 import math
 from pathlib import Path
 
@@ -22,6 +23,15 @@ TYPE_NAMES = {
     ParameterType.PARAMETER_INTEGER: "integer",
     ParameterType.PARAMETER_DOUBLE: "double",
     ParameterType.PARAMETER_STRING: "string",
+    ParameterType.PARAMETER_DOUBLE_ARRAY: "double array",
+}
+# YAML gives an empty list no element type: rclpy types it a bool array, our parser takes the
+# declared one (`Spec::empty_array` in src/ros/params/declare.rs).
+ARRAY_TYPES = {
+    ParameterType.PARAMETER_BOOL_ARRAY,
+    ParameterType.PARAMETER_INTEGER_ARRAY,
+    ParameterType.PARAMETER_DOUBLE_ARRAY,
+    ParameterType.PARAMETER_STRING_ARRAY,
 }
 
 
@@ -44,12 +54,17 @@ def test_rclpy_and_our_parser_agree(ours, file):
     assert sorted(theirs) == sorted(mine)
     for name, param in theirs.items():
         kind, text = mine[name]
-        assert TYPE_NAMES[param.value.type] == kind, f"{file} {name}: rclpy {param.value.type}, ours {kind}"
         value = parameter_value_to_python(param.value)
+        if param.value.type in ARRAY_TYPES and len(value) == 0:
+            assert kind.endswith("array") and text == "[]", f"{file} {name}: [] vs {kind} {text}"
+            continue
+        assert TYPE_NAMES[param.value.type] == kind, f"{file} {name}: rclpy {param.value.type}, ours {kind}"
         if kind == "double":
             assert float(text) == value and not math.isnan(value), f"{file} {name}: {text} vs {value}"
         elif kind == "bool":
             assert text == str(value).lower(), f"{file} {name}"
+        elif kind == "double array":
+            assert json.loads(text) == list(value), f"{file} {name}: {text} vs {value}"
         elif kind == "integer":
             assert int(text) == value, f"{file} {name}"
         else:

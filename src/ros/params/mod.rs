@@ -696,6 +696,7 @@ mod tests {
                         ParameterValue::Integer(i) => ("integer", i.to_string()),
                         ParameterValue::Double(d) => ("double", format!("{d:?}")),
                         ParameterValue::String(s) => ("string", s),
+                        ParameterValue::DoubleArray(v) => ("double array", format!("{v:?}")),
                         other => panic!("{name}: unexpected {other:?} in a config file"),
                     };
                     text.push_str(&format!("{name}\t{kind}\t{shown}\n"));
