@@ -20,6 +20,10 @@
 //!
 //! `scale` (`paper` or `large`) limits `steps` and `ticks` to one scale.
 
+// The starting beliefs are the prediction tests' own (tests/prediction_answers).
+#[path = "../tests/support/mod.rs"]
+mod support;
+
 use std::f64::consts::TAU;
 use std::hint::black_box;
 use std::time::Instant;
@@ -27,40 +31,10 @@ use std::time::Instant;
 use probmap::motion::{
     ConstantVelocityModel, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, Workspace,
 };
-use probmap::{Belief, Cell, Grid, Window};
+use probmap::{Belief, Grid};
+use support::sampled_detection;
 
 const DT: f64 = 0.5;
-
-/// A detection's belief: position Gaussian (sigma 0.5 m) and wrapped-normal heading (0.2 rad)
-/// at (x, y, yaw), on the cells within 4 sigma.
-fn detection(grid: &Grid, x: f64, y: f64, yaw: f64) -> Belief {
-    let (sigma_xy, sigma_theta) = (0.5, 0.2);
-    let res = grid.resolution;
-    let Cell { ix: cx, iy: cy } = grid.cell_of(x, y).unwrap();
-    let r = (4.0 * sigma_xy / res).ceil() as usize;
-    let x0 = cx.saturating_sub(r);
-    let y0 = cy.saturating_sub(r);
-    let window = Window {
-        x0,
-        y0,
-        nx: (cx + r + 1).min(grid.nx) - x0,
-        ny: (cy + r + 1).min(grid.ny) - y0,
-    };
-    let mut mass = Vec::with_capacity(window.cells() * grid.heading_bins);
-    for k in 0..grid.heading_bins {
-        let d = probmap::grid::angle_diff(grid.bin_heading(k), yaw);
-        let pk = (-0.5 * (d / sigma_theta).powi(2)).exp()
-            + (-0.5 * ((d.abs() - TAU) / sigma_theta).powi(2)).exp();
-        for iy in window.y0..window.y1() {
-            for ix in window.x0..window.x1() {
-                let (px, py) = grid.cell_centre(Cell::new(ix, iy));
-                let q = ((px - x).powi(2) + (py - y).powi(2)) / (sigma_xy * sigma_xy);
-                mass.push(pk * (-0.5 * q).exp());
-            }
-        }
-    }
-    Belief::from_mass(window, grid.heading_bins, mass, 0.0).unwrap()
-}
 
 /// The large scale of issue 5: a 100 x 100 m field of 0.25 m cells, 72 bins.
 fn large_grid() -> Grid {
@@ -143,7 +117,7 @@ fn counted_step(
 fn count(case: &str) {
     let paper = Grid::paper();
     let model = RoboFlagModel::new(&paper, &MotionParams::default(), DT).unwrap();
-    let fresh = detection(&paper, -15.0, 0.0, 0.0);
+    let fresh = sampled_detection(&paper, -15.0, 0.0, 0.0);
     let mut beliefs = match case {
         "-tick" => staggered(&model, &paper, 8, (4, 6)),
         "-young" => vec![spread(&model, &paper, fresh.clone(), 5)],
@@ -162,7 +136,7 @@ fn steps(only: &str) {
     let params = MotionParams::default();
     let paper = Grid::paper();
     let model = RoboFlagModel::new(&paper, &params, DT).unwrap();
-    let fresh = detection(&paper, -15.0, 0.0, 0.0);
+    let fresh = sampled_detection(&paper, -15.0, 0.0, 0.0);
     if only == "fresh" {
         report("paper fresh detection", &model, &paper, &fresh, 20000);
         return;
@@ -188,7 +162,7 @@ fn steps(only: &str) {
     if only.is_empty() || only == "large" {
         let grid = large_grid();
         let model = RoboFlagModel::new(&grid, &params, DT).unwrap();
-        let fresh = detection(&grid, 0.0, 0.0, 0.3);
+        let fresh = sampled_detection(&grid, 0.0, 0.0, 0.3);
         let mid = spread(&model, &grid, fresh.clone(), 10);
         let full = spread(&model, &grid, mid.clone(), 10);
         assert_eq!(full.window(), grid.full_window());
@@ -219,7 +193,12 @@ fn staggered(
             let y = grid.origin_y + grid.width() * (0.1 + 0.8 * uniform());
             let span = (steps.1 - steps.0) as f64;
             let steps = steps.0 + (span * i as f64 / (count - 1) as f64).round() as usize;
-            spread(model, grid, detection(grid, x, y, TAU * uniform()), steps)
+            spread(
+                model,
+                grid,
+                sampled_detection(grid, x, y, TAU * uniform()),
+                steps,
+            )
         })
         .collect()
 }

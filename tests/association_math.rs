@@ -6,39 +6,23 @@
 //! of one-detection matrices, and on a scene where deciding detections one by one would give two
 //! detections the same obstacle.
 
+mod support;
+
 use probmap::association::{
     algorithm1, associate, p_error_matched, p_error_new, score, AssociationSpace, Choice,
 };
-use probmap::sensor::{coverage, posterior_from_uniform, Likelihood};
-use probmap::{Belief, Cell, Detection, Grid, Pose2};
+use probmap::sensor::SensorParams;
+use probmap::{Belief, Cell, Grid, Pose2};
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::Rng;
+use support::{detection, fresh_belief, likelihood, seeded};
 
-fn sensor() -> probmap::sensor::SensorParams {
-    probmap::sensor::SensorParams::default()
-}
-
-/// The likelihood of `m` seen from `vehicle`, with position noise `sigma_xy`.
-fn likelihood(grid: &Grid, vehicle: Pose2, m: Detection, sigma_xy: f64) -> Likelihood {
-    let p = probmap::sensor::SensorParams {
+/// The default sensor (`SensorParams::default()`) with position noise `sigma_xy`.
+fn sensor(sigma_xy: f64) -> SensorParams {
+    SensorParams {
         sigma_xy,
-        ..sensor()
-    };
-    let cov = coverage(grid, &p.cone(vehicle));
-    p.likelihood(grid, &cov, &m)
-        .expect("the detection is in the cone")
-}
-
-/// A belief around `m` as a sensor with no blind spot and noise `sigma_xy` would leave it.
-fn blob(grid: &Grid, m: Detection, sigma_xy: f64) -> Belief {
-    let p = probmap::sensor::SensorParams {
-        sigma_xy,
-        range: 1e3,
-        angle: std::f64::consts::TAU,
-        ..sensor()
-    };
-    let cov = coverage(grid, &p.cone(Pose2::default()));
-    posterior_from_uniform(grid, &p.likelihood(grid, &cov, &m).unwrap(), 0.0)
+        ..SensorParams::default()
+    }
 }
 
 /// The uniform belief with every cell exactly 1/N. (`Belief::uniform` renormalises after filling,
@@ -77,7 +61,7 @@ fn a_uniform_prior_scores_exactly_the_threshold_in_both_spaces() {
             (Pose2::new(cx - 5.0, cy, 0.0), (cx - 1.0, cy + 2.3)),
         ];
         for (vehicle, (x, y)) in cases {
-            let lik = likelihood(grid, vehicle, Detection { x, y, yaw: 2.0 }, 0.5);
+            let lik = likelihood(grid, &sensor(0.5), vehicle, detection(x, y, 2.0));
             for space in [AssociationSpace::Xyt, AssociationSpace::Xy] {
                 let p = score(grid, space, &lik, &uniform);
                 let t = space.threshold(grid);
@@ -88,16 +72,7 @@ fn a_uniform_prior_scores_exactly_the_threshold_in_both_spaces() {
             }
         }
         // Belief::uniform itself, renormalised by a plain sum, is within its 1e-11.
-        let lik = likelihood(
-            grid,
-            cases[0].0,
-            Detection {
-                x: cx - 1.1,
-                y: cy,
-                yaw: 0.0,
-            },
-            0.5,
-        );
+        let lik = likelihood(grid, &sensor(0.5), cases[0].0, detection(cx - 1.1, cy, 0.0));
         let p = score(
             grid,
             AssociationSpace::Xyt,
@@ -123,25 +98,8 @@ fn a_uniform_prior_scores_exactly_the_threshold_in_both_spaces() {
 fn score_is_the_integral_of_posterior_times_prior_density() {
     let grid = Grid::paper();
     let vehicle = Pose2::new(-8.0, 0.0, 0.0);
-    let prior = blob(
-        &grid,
-        Detection {
-            x: 0.0,
-            y: 0.0,
-            yaw: 0.0,
-        },
-        1.5,
-    );
-    let lik = likelihood(
-        &grid,
-        vehicle,
-        Detection {
-            x: 1.0,
-            y: 0.5,
-            yaw: 0.3,
-        },
-        0.5,
-    );
+    let prior = fresh_belief(&grid, &sensor(1.5), detection(0.0, 0.0, 0.0));
+    let lik = likelihood(&grid, &sensor(0.5), vehicle, detection(1.0, 0.5, 0.3));
     // Independently, over the whole field with densities: g = L / (V sum L), f = b / V,
     // p = sum g f V (xyt); g_xy and h marginals over theta with the cell area (xy).
     let (v, a) = (grid.cell_volume(), grid.cell_area());
@@ -174,15 +132,7 @@ fn score_is_the_integral_of_posterior_times_prior_density() {
     assert!(((got - xy) / xy).abs() < 1e-12, "{got:e} vs {xy:e}");
     // The obstacle was just there: far above the threshold. A belief elsewhere scores 0.
     assert!(xyt > 100.0 * AssociationSpace::Xyt.threshold(&grid));
-    let elsewhere = blob(
-        &grid,
-        Detection {
-            x: 15.0,
-            y: 10.0,
-            yaw: 0.0,
-        },
-        0.5,
-    );
+    let elsewhere = fresh_belief(&grid, &sensor(0.5), detection(15.0, 10.0, 0.0));
     assert_eq!(score(&grid, AssociationSpace::Xyt, &lik, &elsewhere), 0.0);
 }
 
@@ -238,36 +188,15 @@ fn two_detections_beside_two_tracked_obstacles_get_different_obstacles() {
     // Two tracked obstacles, 3 m apart, each known to about 1.5 m.
     let tracked: Vec<Belief> = [0.0, 3.0]
         .iter()
-        .map(|&x| {
-            blob(
-                &grid,
-                Detection {
-                    x,
-                    y: 0.0,
-                    yaw: 0.0,
-                },
-                1.5,
-            )
-        })
+        .map(|&x| fresh_belief(&grid, &sensor(1.5), detection(x, 0.0, 0.0)))
         .collect();
     // Both detections are nearer obstacle 0 than obstacle 1.
-    let detections = [
-        Detection {
-            x: 1.0,
-            y: 0.0,
-            yaw: 0.0,
-        },
-        Detection {
-            x: 1.4,
-            y: 0.0,
-            yaw: 0.0,
-        },
-    ];
+    let detections = [detection(1.0, 0.0, 0.0), detection(1.4, 0.0, 0.0)];
     let t = AssociationSpace::Xyt.threshold(&grid);
     let scores: Vec<Vec<f64>> = detections
         .iter()
         .map(|&m| {
-            let lik = likelihood(&grid, vehicle, m, 0.5);
+            let lik = likelihood(&grid, &sensor(0.5), vehicle, m);
             tracked
                 .iter()
                 .map(|b| score(&grid, AssociationSpace::Xyt, &lik, b))
@@ -377,7 +306,7 @@ fn brute_force(scores: &[Vec<f64>], t: f64, undetected: usize) -> (usize, usize,
 
 #[test]
 fn joint_assignment_equals_brute_force_on_random_matrices() {
-    let mut rng = StdRng::seed_from_u64(20240607);
+    let mut rng = seeded(20240607);
     let t = 1e-4;
     for case in 0..1500 {
         let n = rng.gen_range(1..=5);
@@ -424,7 +353,7 @@ fn joint_assignment_equals_brute_force_on_random_matrices() {
 
 #[test]
 fn one_detection_is_algorithm1_exactly() {
-    let mut rng = StdRng::seed_from_u64(7);
+    let mut rng = seeded(7);
     let t = 1.0 / (4800.0 * std::f64::consts::PI);
     let mut seen = [0usize; 4];
     for _ in 0..5000 {
@@ -465,7 +394,7 @@ fn one_detection_is_algorithm1_exactly() {
 fn a_flood_of_detections_assigns_at_most_the_obstacles() {
     // l = 8: six tracked, two undetected; 20000 detections of which six sit on the tracked
     // obstacles.
-    let mut rng = StdRng::seed_from_u64(99);
+    let mut rng = seeded(99);
     let t = 1e-4;
     let n = 20_000;
     let mut scores: Vec<Vec<f64>> = (0..n)

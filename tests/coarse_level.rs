@@ -6,18 +6,18 @@
 //! detection for 10 s, the p_i of a later detection, and the matched/new decisions of a seeded
 //! RoboFlag run stay as measured (see the constants for the figures).
 
-use std::f64::consts::TAU;
+mod support;
 
 use probmap::association::{score, AssociationSpace};
 use probmap::belief::coarsen_mass;
-use probmap::estimator::{EstimatorTuning, Track};
+use probmap::estimator::EstimatorTuning;
 use probmap::grid::{Level, Window};
 use probmap::map::{Occupancies, Workspace};
-use probmap::sensor::{coverage, negative_update, posterior_from_uniform, Detection, SensorParams};
+use probmap::sensor::{coverage, negative_update, SensorParams};
 use probmap::sim::{Sim, SimConfig};
 use probmap::{Belief, Cell, DecisionKind, Estimator, EstimatorConfig, Grid, Pose2, Scan};
-use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::Rng;
+use support::{detection, fresh_tracks, likelihood, seeded};
 
 /// A small field at 0.25 m with `bins` heading bins.
 fn small(bins: usize) -> Grid {
@@ -26,7 +26,7 @@ fn small(bins: usize) -> Grid {
 
 /// A fine belief with random mass over a window that does not align with 4 x 4 blocks.
 fn random_belief(grid: &Grid, seed: u64) -> Belief {
-    let mut rng = StdRng::seed_from_u64(seed);
+    let mut rng = seeded(seed);
     let w = Window {
         x0: 5,
         y0: 3,
@@ -47,12 +47,6 @@ fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
         .zip(b)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max)
-}
-
-fn likelihood(grid: &Grid, vehicle: Pose2, m: Detection) -> probmap::sensor::Likelihood {
-    let sensor = SensorParams::default();
-    let cov = coverage(grid, &sensor.cone(vehicle));
-    sensor.likelihood(grid, &cov, &m).unwrap()
 }
 
 #[test]
@@ -104,7 +98,12 @@ fn a_coarse_score_is_the_score_of_the_refined_belief() {
         .expect("overlaps");
     let vehicle = Pose2::new(-4.0, 0.0, 0.0);
     for (x, y, yaw) in [(0.3, 0.1, 1.0), (-1.9, -0.7, 5.0), (1.2, 2.4, 3.1)] {
-        let lik = likelihood(&grid, vehicle, Detection { x, y, yaw });
+        let lik = likelihood(
+            &grid,
+            &SensorParams::default(),
+            vehicle,
+            detection(x, y, yaw),
+        );
         let coarse_lik = lik.coarsened(level);
         let (sc, sf) = (
             coarse_lik.values.iter().sum::<f64>(),
@@ -137,7 +136,13 @@ fn a_uniform_coarse_prior_scores_exactly_the_threshold() {
                 (grid.origin_x + 0.4, 0.0),
             ),
         ] {
-            let lik = likelihood(&grid, vehicle, Detection { x, y, yaw: 2.0 }).coarsened(level);
+            let lik = likelihood(
+                &grid,
+                &SensorParams::default(),
+                vehicle,
+                detection(x, y, 2.0),
+            )
+            .coarsened(level);
             for space in [AssociationSpace::Xyt, AssociationSpace::Xy] {
                 let p = score(&coarse_grid, space, &lik, &uniform);
                 let t = space.threshold(&grid);
@@ -175,12 +180,9 @@ fn likelihood_coarsening_is_block_sums() {
     let grid = small(8);
     let lik = likelihood(
         &grid,
+        &SensorParams::default(),
         Pose2::new(-3.0, 0.0, 0.0),
-        Detection {
-            x: 0.2,
-            y: 0.1,
-            yaw: 0.0,
-        },
+        detection(0.2, 0.1, 0.0),
     );
     let level = Level { xy: 2, heading: 1 };
     let (w, values) = coarsen_mass(lik.window, 8, &lik.values, level);
@@ -205,28 +207,12 @@ fn fine_paper() -> EstimatorConfig {
 
 /// An estimator holding one fresh detection at docs/MODEL.md's point, the level on or off.
 fn detected(config: &EstimatorConfig, coarse: Option<f64>) -> Estimator {
-    let grid = &config.grid;
-    let wide = SensorParams {
-        range: 1e3,
-        angle: TAU,
-        ..config.sensor.clone()
-    };
-    let cov = coverage(grid, &wide.cone(Pose2::default()));
-    let m = Detection {
-        x: -15.0,
-        y: 0.0,
-        yaw: 0.0,
-    };
-    let track = Track {
-        id: 1,
-        belief: posterior_from_uniform(grid, &wide.likelihood(grid, &cov, &m).unwrap(), 0.0),
-        confirmed: true,
-    };
+    let tracks = fresh_tracks(&config.grid, &config.sensor, &[detection(-15.0, 0.0, 0.0)]);
     let config = EstimatorConfig {
         tuning: tuning(coarse),
         ..config.clone()
     };
-    Estimator::with_tracks(config, 0.0, vec![track]).unwrap()
+    Estimator::with_tracks(config, 0.0, tracks).unwrap()
 }
 
 /// The default tuning with the level at `spread` coarse cells, or off.
@@ -323,7 +309,7 @@ fn prediction_and_scores_with_the_coarse_level_stay_near_the_fine_reference() {
             let scan = Scan {
                 stamp: t,
                 vehicle: Pose2::new(x - 5.0, y, 0.0),
-                detections: vec![Detection { x, y, yaw }],
+                detections: vec![detection(x, y, yaw)],
             };
             let p = |est: &Estimator| est.clone().apply_scan(&scan).unwrap()[0].scores[0].1;
             let (p_on, p_off) = (p(on), p(off));
@@ -423,11 +409,7 @@ fn the_map_of_coarse_beliefs_is_a_probability_and_one_pass_gives_every_occupancy
     let scan = Scan {
         stamp: 4.0,
         vehicle: Pose2::new(10.0, 5.0, 0.0),
-        detections: vec![Detection {
-            x: 14.0,
-            y: 5.5,
-            yaw: 1.0,
-        }],
+        detections: vec![detection(14.0, 5.5, 1.0)],
     };
     assert_eq!(est.apply_scan(&scan).unwrap()[0].kind, DecisionKind::New);
     let levels: Vec<bool> = est

@@ -19,19 +19,20 @@
 //! - a forecast (the maps at T + h for horizons [0.5, 1, 1.5, 2, 3] s) allocates nothing once
 //!   its first one has sized its copy of the beliefs, serially and split across the pool.
 
+mod support;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
-
-use std::f64::consts::TAU;
 
 use probmap::association::{associate, score, AssociationSpace};
 use probmap::estimator::{EstimatorTuning, Forecast, Reason, ScanOutcome, Track};
 use probmap::map::{Occupancies, Workspace};
 use probmap::sensor::{
-    coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
+    coverage, measurement_update, negative_update, posterior_from_uniform, Detection,
 };
 use probmap::sim::{Sim, SimConfig};
 use probmap::{Decision, Estimator, EstimatorConfig, Pose2, Scan};
+use support::{detection, fresh_tracks};
 
 struct Counting;
 
@@ -88,28 +89,10 @@ fn detected_ago(age: f64, tuning: EstimatorTuning) -> Estimator {
         tuning,
         ..EstimatorConfig::paper()
     };
-    let grid = config.grid.clone();
-    let everywhere = SensorParams {
-        range: 200.0,
-        angle: TAU,
-        ..SensorParams::default()
-    };
-    let seen = coverage(&grid, &everywhere.cone(Pose2::default()));
-    let tracks: Vec<Track> = (0..8)
-        .map(|i| {
-            let d = Detection {
-                x: -25.0 + 7.0 * i as f64,
-                y: -15.0 + 4.0 * i as f64,
-                yaw: i as f64,
-            };
-            let likelihood = everywhere.likelihood(&grid, &seen, &d).unwrap();
-            Track {
-                id: i + 1,
-                belief: posterior_from_uniform(&grid, &likelihood, 0.0),
-                confirmed: true,
-            }
-        })
+    let detections: Vec<Detection> = (0..8)
+        .map(|i| detection(-25.0 + 7.0 * i as f64, -15.0 + 4.0 * i as f64, i as f64))
         .collect();
+    let tracks = fresh_tracks(&config.grid, &config.sensor, &detections);
     let mut est = Estimator::with_tracks(config, 0.0, tracks).unwrap();
     est.predict_to(age);
     est

@@ -8,31 +8,15 @@
 //! The sensor is `SensorParams::default()` (range 10 m, 60 deg aperture, sigma_xy 0.5 m,
 //! sigma_theta 0.2 rad, P_d 0.9); the motion is the paper's (v_m 5 m/s, lambda 1.6 /s, dt 0.5 s).
 
+mod support;
+
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use probmap::estimator::{Reason, Track};
+use probmap::estimator::Reason;
 use probmap::map::Workspace;
 use probmap::sim::{Sim, SimConfig};
-use probmap::{
-    Decision, DecisionKind, Detection, Estimator, EstimatorConfig, Pose2, Scan, ScanError,
-};
-
-fn estimator() -> Estimator {
-    Estimator::new(EstimatorConfig::paper(), 0.0).expect("the paper's config is valid")
-}
-
-fn detection(x: f64, y: f64, yaw: f64) -> Detection {
-    Detection { x, y, yaw }
-}
-
-/// A scan from a vehicle at `vehicle`.
-fn scan(stamp: f64, vehicle: (f64, f64, f64), detections: &[Detection]) -> Scan {
-    Scan {
-        stamp,
-        vehicle: Pose2::new(vehicle.0, vehicle.1, vehicle.2),
-        detections: detections.to_vec(),
-    }
-}
+use probmap::{Decision, DecisionKind, Detection, Estimator, EstimatorConfig, Scan, ScanError};
+use support::{detection, fingerprint, paper_estimator, scan};
 
 /// A vehicle 5 m behind `d` along +x, facing it: `d` is well inside its cone.
 fn behind(d: &Detection) -> (f64, f64, f64) {
@@ -53,25 +37,9 @@ fn p_of(decision: &Decision, id: usize) -> f64 {
         .unwrap_or_else(|| panic!("no score for obstacle {id} in {decision:?}"))
 }
 
-/// Every belief bit for bit, with its window and time, to compare states exactly.
-fn fingerprint(tracks: &[Track]) -> Vec<(usize, bool, String, u64, Vec<u64>)> {
-    tracks
-        .iter()
-        .map(|t| {
-            (
-                t.id,
-                t.confirmed,
-                format!("{:?}", t.belief.window()),
-                t.belief.time.to_bits(),
-                t.belief.mass().iter().map(|m| m.to_bits()).collect(),
-            )
-        })
-        .collect()
-}
-
 #[test]
 fn mass_stays_one_over_1000_steps_against_a_wall_and_in_a_corner() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     // Against the east wall (x = 30), heading into it; in the south-west corner, heading into it.
     let wall = detection(29.5, 0.0, 0.0);
     let corner = detection(-29.5, -19.5, 1.25 * PI);
@@ -103,7 +71,7 @@ fn mass_stays_one_over_1000_steps_against_a_wall_and_in_a_corner() {
 
 #[test]
 fn predict_to_takes_steps_of_at_most_dt_and_lands_on_the_time() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let d = detection(0.0, 0.0, 0.0);
     apply(&mut est, &scan(0.0, behind(&d), &[d]));
     est.predict_to(1.3);
@@ -116,7 +84,7 @@ fn predict_to_takes_steps_of_at_most_dt_and_lands_on_the_time() {
     assert_eq!(est.time(), 1.3);
     assert_eq!(fingerprint(est.tracks()), before);
     // 1.3 s = 0.5 + 0.5 + 0.3: the same as stepping by hand.
-    let mut by_hand = estimator();
+    let mut by_hand = paper_estimator();
     apply(&mut by_hand, &scan(0.0, behind(&d), &[d]));
     by_hand.predict_to(0.5);
     by_hand.predict_to(1.0);
@@ -130,7 +98,7 @@ fn predict_to_takes_steps_of_at_most_dt_and_lands_on_the_time() {
 /// a p_1 / (a p_1 + l - m), is ~0. Asserted: p_1 < 1e-6 * threshold and P(error) < 1e-6.
 #[test]
 fn figure_3a_a_far_detection_is_a_new_obstacle() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let first = detection(-20.0, 0.0, 0.0);
     let d = apply(&mut est, &scan(0.0, behind(&first), &[first]));
     assert_eq!((d[0].kind, d[0].obstacle), (DecisionKind::New, Some(1)));
@@ -163,7 +131,7 @@ fn figure_3a_a_far_detection_is_a_new_obstacle() {
 /// prediction adds), so p_2 is positive but far below the threshold (measured: 3 % of it).
 #[test]
 fn figure_3b_a_detection_between_two_tracks_is_new_with_ordered_scores() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let o1 = detection(-20.0, 10.0, 0.0);
     let o2 = detection(4.0, -10.0, 0.0);
     apply(&mut est, &scan(0.0, behind(&o1), &[o1]));
@@ -197,7 +165,7 @@ fn figure_3c_a_detection_at_a_prediction_is_matched_within_the_bounds() {
     let o1 = detection(0.0, 0.0, 0.0);
     let a = 1.0 / (1.0 / (4800.0 * PI));
 
-    let mut alone = estimator();
+    let mut alone = paper_estimator();
     apply(&mut alone, &scan(0.0, behind(&o1), &[o1]));
     let d = apply(&mut alone, &scan(0.5, behind(&again), &[again]));
     let d = &d[0];
@@ -225,7 +193,7 @@ fn figure_3c_a_detection_at_a_prediction_is_matched_within_the_bounds() {
         .position_moments(alone.grid());
     assert!((x - 2.5).hypot(y) < 0.5, "mean ({x}, {y})");
 
-    let mut two = estimator();
+    let mut two = paper_estimator();
     let o2 = detection(1.0, 1.0, 1.5 * PI);
     apply(&mut two, &scan(0.0, (-5.0, 0.5, 0.0), &[o1, o2]));
     let d = apply(&mut two, &scan(0.5, behind(&again), &[again]));
@@ -251,7 +219,7 @@ fn figure_3c_a_detection_at_a_prediction_is_matched_within_the_bounds() {
 /// the nearer to 1 and the other to 2 (1.0^2 + 1.6^2 < 1.4^2 + 2.0^2).
 #[test]
 fn two_detections_in_one_scan_get_different_obstacles() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let (a, b) = (detection(0.0, 0.0, 0.0), detection(0.0, 3.0, 0.0));
     let d = apply(&mut est, &scan(0.0, (-6.0, 1.5, 0.0), &[a, b]));
     assert_eq!(
@@ -275,7 +243,7 @@ fn two_detections_in_one_scan_get_different_obstacles() {
 
 #[test]
 fn a_scan_too_old_is_refused_and_the_state_is_untouched() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let d = detection(0.0, 0.0, 0.0);
     apply(&mut est, &scan(0.0, behind(&d), &[d]));
     est.predict_to(3.0);
@@ -316,7 +284,7 @@ fn a_scan_too_old_is_refused_and_the_state_is_untouched() {
 
 #[test]
 fn bad_detections_are_rejected_and_the_others_applied() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let vehicle = (0.0, 0.0, 0.0);
     let detections = [
         detection(f64::NAN, 1.0, 0.0),
@@ -346,7 +314,7 @@ fn bad_detections_are_rejected_and_the_others_applied() {
 
 #[test]
 fn with_nothing_detected_the_map_is_the_uniform_prior_everywhere() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let expected = 1.0 - (1.0 - 1.0 / 2400.0f64).powi(8);
     let (mut work, mut map) = (Workspace::new(), Vec::new());
     est.fused_map(&mut work, &mut map);
@@ -370,7 +338,7 @@ fn with_nothing_detected_the_map_is_the_uniform_prior_everywhere() {
 
 #[test]
 fn the_map_is_eq_3_of_the_beliefs() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let d = detection(0.0, 0.0, 0.0);
     apply(&mut est, &scan(0.0, behind(&d), &[d]));
     est.predict_to(1.0);
@@ -500,7 +468,7 @@ fn every_p_error_is_eq_10_or_11_of_its_own_scores() {
         false_alarm_rate: 0.3,
         ..SimConfig::paper(21)
     });
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let l = 8.0;
     let mut checked = [0usize; 3];
     let mut below_lower = 0;
@@ -564,7 +532,7 @@ fn every_p_error_is_eq_10_or_11_of_its_own_scores() {
 /// rejected as having no obstacle left, and every belief still sums to 1.
 #[test]
 fn a_flood_of_detections_applies_at_most_l_of_them() {
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let (a, b) = (detection(3.0, -1.0, 0.0), detection(3.0, 1.0, 0.0));
     apply(&mut est, &scan(0.0, (0.0, 0.0, 0.0), &[a, b]));
     // A 60 x 50 lattice, 0.1 m apart, 2-8 m ahead of the vehicle: the points off the cone lie

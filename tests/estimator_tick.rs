@@ -17,33 +17,20 @@
 //!   (60 s), is within 2e-4 of it in total variation (measured 6.7e-5); after 10 s it is not
 //!   (0.45).
 
+mod support;
+
 use probmap::estimator::{EstimatorTuning, Track};
 use probmap::motion::Workspace;
 use probmap::sim::{Sim, SimConfig};
 use probmap::sum::compensated_sum;
 use probmap::{Belief, Cell, Detection, Estimator, EstimatorConfig, Pose2, Scan, Window};
+use support::fingerprint;
 
 /// The paper's configuration with its tuning changed by `change`.
 fn tuned(change: impl FnOnce(&mut EstimatorTuning)) -> EstimatorConfig {
     let mut config = EstimatorConfig::paper();
     change(&mut config.tuning);
     config
-}
-
-/// The bits of every number the estimator holds about D.
-fn fingerprint(est: &Estimator) -> Vec<(usize, bool, Window, f64, Vec<u64>)> {
-    est.tracks()
-        .iter()
-        .map(|t| {
-            (
-                t.id,
-                t.confirmed,
-                t.belief.window(),
-                t.belief.time,
-                t.belief.mass().iter().map(|m| m.to_bits()).collect(),
-            )
-        })
-        .collect()
 }
 
 #[test]
@@ -72,7 +59,7 @@ fn parallel_ticks_are_bit_for_bit_the_serial_ones() {
             "decisions of scan {step}"
         );
         assert!(
-            fingerprint(&serial) == fingerprint(&parallel),
+            fingerprint(serial.tracks()) == fingerprint(parallel.tracks()),
             "beliefs after scan {step}"
         );
         negative += serial.tracks().len().saturating_sub(a.len());
@@ -81,7 +68,7 @@ fn parallel_ticks_are_bit_for_bit_the_serial_ones() {
         serial.predict_to(tick);
         pool.install(|| parallel.predict_to(tick));
         assert!(
-            fingerprint(&serial) == fingerprint(&parallel),
+            fingerprint(serial.tracks()) == fingerprint(parallel.tracks()),
             "beliefs after tick {step}"
         );
     }

@@ -4,21 +4,21 @@
 //! 1 - (1 - cell_area/|R|)^l. Footprints are checked against a brute-force disc over cell
 //! centres in metres, at the walls too.
 
-use probmap::map::{fused_map, occupancy, undetected_occupancy, Footprint};
-use probmap::sensor::{coverage, posterior_from_uniform, SensorParams};
-use probmap::{Belief, Cell, Detection, Grid, Pose2, Window};
+mod support;
 
-/// A belief around (x, y) as a sensor with no blind spot and noise `sigma_xy` would leave it.
+use probmap::map::{fused_map, occupancy, undetected_occupancy, Footprint};
+use probmap::sensor::SensorParams;
+use probmap::{Belief, Cell, Grid, Window};
+use support::{detection, fresh_belief};
+
+/// An obstacle just detected at (x, y) (heading 0.7) by the default sensor with position noise
+/// `sigma_xy`, seen whole (eq. 4).
 fn blob(grid: &Grid, x: f64, y: f64, sigma_xy: f64) -> Belief {
-    let p = SensorParams {
+    let sensor = SensorParams {
         sigma_xy,
-        range: 1e3,
-        angle: std::f64::consts::TAU,
         ..SensorParams::default()
     };
-    let cov = coverage(grid, &p.cone(Pose2::default()));
-    let m = Detection { x, y, yaw: 0.7 };
-    posterior_from_uniform(grid, &p.likelihood(grid, &cov, &m).unwrap(), 0.0)
+    fresh_belief(grid, &sensor, detection(x, y, 0.7))
 }
 
 /// P_i(c) by hand: the mass of cell (ix, iy) summed over heading.

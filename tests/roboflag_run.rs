@@ -20,16 +20,15 @@
 //! Measured on this code (share of agreeing detections, 120 s, 240 scans), per seed: see
 //! `MEASURED` below for the figures and `MARGIN` for what the test allows.
 
+mod support;
+
 use probmap::association::{algorithm1, associate, Choice};
 use std::f64::consts::FRAC_PI_2;
 
 use probmap::sensor::SensorParams;
 use probmap::sim::{Sim, SimConfig};
 use probmap::{DecisionKind, Estimator, EstimatorConfig, Scan};
-
-fn estimator() -> Estimator {
-    Estimator::new(EstimatorConfig::paper(), 0.0).expect("the paper's config is valid")
-}
+use support::paper_estimator;
 
 #[test]
 fn with_one_detection_per_scan_the_joint_assignment_is_algorithm_1() {
@@ -144,7 +143,7 @@ impl Agreement {
 /// A 120 s RoboFlag run with the paper's parameters, scored as the module docs define.
 fn roboflag_run(seed: u64) -> Agreement {
     let mut sim = Sim::new(SimConfig::paper(seed));
-    let mut est = estimator();
+    let mut est = paper_estimator();
     let l = est.config().obstacle_count;
     // The track each true obstacle's last applied detection went to, and when (index = true id).
     let mut last: Vec<Option<(usize, f64)>> = vec![None; l + 1];

@@ -31,8 +31,9 @@
 //!     PROBMAP_REGENERATE=1 cargo test --release --no-default-features --test prediction_answers
 
 mod straightforward;
+#[path = "../support/mod.rs"]
+mod support;
 
-use std::f64::consts::TAU;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::sync::OnceLock;
@@ -41,8 +42,9 @@ use probmap::motion::{
     ConstantVelocityModel, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming,
     Workspace,
 };
-use probmap::{Belief, Cell, Grid, Window};
+use probmap::{Belief, Grid, Window};
 use straightforward::{Kind, Straightforward};
+use support::sampled_detection;
 
 const DT: f64 = 0.5;
 /// The twelve steps of every case (s).
@@ -139,35 +141,6 @@ fn starts(grid: &Grid) -> [(&'static str, f64, f64, f64); 3] {
         ("wall", x1 - 0.6, grid.origin_y + 0.5 * grid.width(), 0.1),
         ("corner", grid.origin_x + 0.3, y1 - 0.2, 2.0),
     ]
-}
-
-/// A detection's belief: position Gaussian (sigma 0.5 m) and wrapped-normal heading (0.2 rad)
-/// at (x, y, yaw), on the cells within 4 sigma.
-fn detection(grid: &Grid, x: f64, y: f64, yaw: f64) -> Belief {
-    let (sigma_xy, sigma_theta) = (0.5, 0.2);
-    let Cell { ix: cx, iy: cy } = grid.cell_of(x, y).unwrap();
-    let r = (4.0 * sigma_xy / grid.resolution).ceil() as usize;
-    let (x0, y0) = (cx.saturating_sub(r), cy.saturating_sub(r));
-    let window = Window {
-        x0,
-        y0,
-        nx: (cx + r + 1).min(grid.nx) - x0,
-        ny: (cy + r + 1).min(grid.ny) - y0,
-    };
-    let mut mass = Vec::with_capacity(window.cells() * grid.heading_bins);
-    for k in 0..grid.heading_bins {
-        let d = probmap::grid::angle_diff(grid.bin_heading(k), yaw);
-        let pk = (-0.5 * (d / sigma_theta).powi(2)).exp()
-            + (-0.5 * ((d.abs() - TAU) / sigma_theta).powi(2)).exp();
-        for iy in window.y0..window.y1() {
-            for ix in window.x0..window.x1() {
-                let (px, py) = grid.cell_centre(Cell::new(ix, iy));
-                let q = ((px - x).powi(2) + (py - y).powi(2)) / (sigma_xy * sigma_xy);
-                mass.push(pk * (-0.5 * q).exp());
-            }
-        }
-    }
-    Belief::from_mass(window, grid.heading_bins, mass, 0.0).unwrap()
 }
 
 /// The twelve steps of `model` from `belief`; the windows after steps 4, 8 and 12.
@@ -332,7 +305,7 @@ fn for_each_case(
                     &grid,
                     &*model,
                     &reference,
-                    &detection(&grid, x, y, yaw),
+                    &sampled_detection(&grid, x, y, yaw),
                 );
             }
         }
