@@ -32,13 +32,18 @@
 //! about sum_c sqrt(p_c / (2 pi N)) in TV (printed as the sampling floor): 10^6 particles keep
 //! that near 0.02 once the mass covers the field, where 10^5 would leave it at 0.06.
 
+mod support;
+
 use std::f64::consts::{PI, TAU};
 
 use probmap::motion::{
     self, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming, Workspace,
 };
-use probmap::sensor::{self, SensorParams};
-use probmap::{Belief, Cell, Detection, Grid, Pose2, Window};
+use probmap::sensor::SensorParams;
+use probmap::{Belief, Cell, Detection, Grid, Window};
+use rand::Rng;
+use rand_distr::{Exp, StandardNormal};
+use support::{fresh_belief, seeded};
 
 const SPEED: f64 = 5.0;
 const RATE: f64 = 1.6;
@@ -56,39 +61,6 @@ const HORIZONS: [(usize, f64); 6] = [
     (10, 0.07),
     (20, 0.07),
 ];
-
-/// SplitMix64 (Steele, Lea and Flood 2014): a small seeded generator, fast in debug builds too.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform on [0, 1).
-    fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-
-    /// Standard normal (Box-Muller; the second draw is dropped).
-    fn normal(&mut self) -> f64 {
-        let u = 1.0 - self.uniform();
-        (-2.0 * u.ln()).sqrt() * (TAU * self.uniform()).cos()
-    }
-
-    /// Exponential of `rate`.
-    fn exponential(&mut self, rate: f64) -> f64 {
-        -(1.0 - self.uniform()).ln() / rate
-    }
-}
 
 /// Wrapped-normal density (unnormalised) of the heading error `d`.
 fn wrapped_normal(d: f64, sigma: f64) -> f64 {
@@ -113,7 +85,8 @@ fn angle_diff(a: f64, b: f64) -> f64 {
 /// Histograms (fraction of particles per cell, `[iy][ix]`) of the true dynamics at each of
 /// `times` (ascending, s).
 fn simulate_truth(grid: &Grid, particles: usize, seed: u64, times: &[f64]) -> Vec<Vec<f64>> {
-    let mut rng = SplitMix(seed);
+    let mut rng = seeded(seed);
+    let switches = Exp::new(RATE).unwrap();
     let (x0, y0) = (grid.origin_x, grid.origin_y);
     let (x1, y1) = (x0 + grid.length(), y0 + grid.width());
     let peak = wrapped_normal(0.0, SIGMA_THETA);
@@ -122,21 +95,21 @@ fn simulate_truth(grid: &Grid, particles: usize, seed: u64, times: &[f64]) -> Ve
     for _ in 0..particles {
         // Rejection draw from p(x, T | m), see the opening comment.
         let (mut x, mut y, mut tx, mut ty) = loop {
-            let x = DETECTION.0 + SIGMA_XY * rng.normal();
-            let y = DETECTION.1 + SIGMA_XY * rng.normal();
+            let x = DETECTION.0 + SIGMA_XY * rng.sample::<f64, _>(StandardNormal);
+            let y = DETECTION.1 + SIGMA_XY * rng.sample::<f64, _>(StandardNormal);
             if !(x0..=x1).contains(&x) || !(y0..=y1).contains(&y) {
                 continue;
             }
-            let tx = rng.range(x0, x1);
-            let ty = rng.range(y0, y1);
+            let tx = rng.gen_range(x0..x1);
+            let ty = rng.gen_range(y0..y1);
             let heading = (ty - y).atan2(tx - x);
             let accept = wrapped_normal(angle_diff(DETECTION.2, heading), SIGMA_THETA) / peak;
-            if rng.uniform() < accept {
+            if rng.gen::<f64>() < accept {
                 break (x, y, tx, ty);
             }
         };
         let mut t = 0.0;
-        let mut next_switch = rng.exponential(RATE);
+        let mut next_switch = rng.sample(switches);
         for (h, &until) in hist.iter_mut().zip(times) {
             loop {
                 let stop = next_switch.min(until);
@@ -154,9 +127,9 @@ fn simulate_truth(grid: &Grid, particles: usize, seed: u64, times: &[f64]) -> Ve
                 if next_switch > until {
                     break;
                 }
-                tx = rng.range(x0, x1);
-                ty = rng.range(y0, y1);
-                next_switch += rng.exponential(RATE);
+                tx = rng.gen_range(x0..x1);
+                ty = rng.gen_range(y0..y1);
+                next_switch += rng.sample(switches);
             }
             let Cell { ix, iy } = grid.cell_of(x, y).expect("particles stay in R");
             h[iy * grid.nx + ix] += weight;
@@ -313,21 +286,13 @@ fn roboflag_prediction_is_close_to_the_true_dynamics() {
 #[test]
 fn the_initial_belief_is_the_estimators_eq4_posterior() {
     let grid = Grid::paper();
-    let params = SensorParams {
-        range: 30.0,
-        angle: std::f64::consts::FRAC_PI_2,
+    let sensor = SensorParams {
         sigma_xy: SIGMA_XY,
         sigma_theta: SIGMA_THETA,
         ..SensorParams::default()
     };
-    let coverage = sensor::coverage(&grid, &params.cone(Pose2::new(-28.0, 0.0, 0.0)));
-    let detection = Detection {
-        x: DETECTION.0,
-        y: DETECTION.1,
-        yaw: DETECTION.2,
-    };
-    let likelihood = params.likelihood(&grid, &coverage, &detection).unwrap();
-    let estimator = sensor::posterior_from_uniform(&grid, &likelihood, 0.0);
+    let (x, y, yaw) = DETECTION;
+    let estimator = fresh_belief(&grid, &sensor, Detection { x, y, yaw });
     let ours = detection_posterior(&grid);
     let mut worst: f64 = 0.0;
     for k in 0..grid.heading_bins {
