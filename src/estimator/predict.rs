@@ -229,6 +229,16 @@ enum Edge {
     Right,
 }
 
+/// Lines [x0, x1) x [y0, y1) of a belief's window, window-local: what support trimming keeps
+/// so far.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Extent {
+    x0: usize,
+    x1: usize,
+    y0: usize,
+    y1: usize,
+}
+
 /// Support trimming (docs/MODEL.md "Support trimming"): drops edge rows and columns of
 /// `belief`'s window, lightest first, while the mass dropped stays at most `budget`, and
 /// renormalises. Returns the mass dropped (a share of the belief's mass before), or `None` when
@@ -242,78 +252,85 @@ fn trim_support(belief: &mut Belief, budget: f64) -> Option<f64> {
         return None;
     }
     let window = belief.window();
-    let (nx, layer) = (window.nx, window.cells());
-    let bins = belief.heading_bins();
-    let mass = belief.mass();
-    // Mass of the line at `edge` of the extent [x0, x1) x [y0, y1) (window-local), or `None`
-    // once it exceeds `limit`.
-    let line = |edge: Edge, (x0, x1, y0, y1): (usize, usize, usize, usize), limit: f64| {
-        let mut sum = 0.0;
-        for k in 0..bins {
-            let layer = &mass[k * layer..(k + 1) * layer];
-            sum += match edge {
-                Edge::Bottom | Edge::Top => {
-                    let iy = if edge == Edge::Bottom { y0 } else { y1 - 1 };
-                    layer[iy * nx + x0..iy * nx + x1].iter().sum::<f64>()
-                }
-                Edge::Left | Edge::Right => {
-                    let ix = if edge == Edge::Left { x0 } else { x1 - 1 };
-                    (y0..y1).map(|iy| layer[iy * nx + ix]).sum::<f64>()
-                }
-            };
-            if sum > limit {
-                return None;
-            }
-        }
-        Some(sum)
+    let whole = Extent {
+        x0: 0,
+        x1: window.nx,
+        y0: 0,
+        y1: window.ny,
     };
-    let mut extent = (0, nx, 0, window.ny);
+    let mut extent = whole;
     let mut dropped = 0.0;
-    loop {
-        let left = budget - dropped;
-        let (x0, x1, y0, y1) = extent;
-        let mut edges = [None; 4];
-        if y1 - y0 > 1 {
-            edges[0] = line(Edge::Bottom, extent, left).map(|m| (Edge::Bottom, m));
-            edges[1] = line(Edge::Top, extent, left).map(|m| (Edge::Top, m));
-        }
-        if x1 - x0 > 1 {
-            edges[2] = line(Edge::Left, extent, left).map(|m| (Edge::Left, m));
-            edges[3] = line(Edge::Right, extent, left).map(|m| (Edge::Right, m));
-        }
-        // The lightest; the first in the order above on a tie.
-        let Some((edge, m)) =
-            edges
-                .into_iter()
-                .flatten()
-                .fold(None, |best: Option<(Edge, f64)>, e| match best {
-                    Some(b) if b.1 <= e.1 => Some(b),
-                    _ => Some(e),
-                })
-        else {
-            break;
-        };
+    while let Some((edge, m)) = lightest_edge(belief, extent, budget - dropped) {
         dropped += m;
         match edge {
-            Edge::Bottom => extent.2 += 1,
-            Edge::Top => extent.3 -= 1,
-            Edge::Left => extent.0 += 1,
-            Edge::Right => extent.1 -= 1,
+            Edge::Bottom => extent.y0 += 1,
+            Edge::Top => extent.y1 -= 1,
+            Edge::Left => extent.x0 += 1,
+            Edge::Right => extent.x1 -= 1,
         }
     }
-    let (x0, x1, y0, y1) = extent;
-    if (x0, x1, y0, y1) == (0, nx, 0, window.ny) {
+    if extent == whole {
         return None;
     }
     let kept = Window {
-        x0: window.x0 + x0,
-        y0: window.y0 + y0,
-        nx: x1 - x0,
-        ny: y1 - y0,
+        x0: window.x0 + extent.x0,
+        y0: window.y0 + extent.y0,
+        nx: extent.x1 - extent.x0,
+        ny: extent.y1 - extent.y0,
     };
     // Refused (belief untouched) only if nothing would be left, which a budget below the
     // belief's mass rules out; then nothing was dropped.
     belief.restrict_to(kept).ok().map(|()| dropped)
+}
+
+/// The lightest edge line of `extent` whose mass is at most `limit`, with its mass: the first
+/// of bottom, top, left, right on a tie; rows only while more than one is left, columns
+/// likewise. `None` when no line fits.
+fn lightest_edge(belief: &Belief, extent: Extent, limit: f64) -> Option<(Edge, f64)> {
+    let mut edges = [None; 4];
+    let line = |edge| line_mass(belief, edge, extent, limit).map(|m| (edge, m));
+    if extent.y1 - extent.y0 > 1 {
+        edges[0] = line(Edge::Bottom);
+        edges[1] = line(Edge::Top);
+    }
+    if extent.x1 - extent.x0 > 1 {
+        edges[2] = line(Edge::Left);
+        edges[3] = line(Edge::Right);
+    }
+    edges
+        .into_iter()
+        .flatten()
+        .fold(None, |best: Option<(Edge, f64)>, e| match best {
+            Some(b) if b.1 <= e.1 => Some(b),
+            _ => Some(e),
+        })
+}
+
+/// Mass of `belief`'s line at `edge` of `extent`, summed heading layer by heading layer, or
+/// `None` as soon as it exceeds `limit`.
+fn line_mass(belief: &Belief, edge: Edge, extent: Extent, limit: f64) -> Option<f64> {
+    let window = belief.window();
+    let (nx, cells) = (window.nx, window.cells());
+    let Extent { x0, x1, y0, y1 } = extent;
+    let mass = belief.mass();
+    let mut sum = 0.0;
+    for k in 0..belief.heading_bins() {
+        let layer = &mass[k * cells..(k + 1) * cells];
+        sum += match edge {
+            Edge::Bottom | Edge::Top => {
+                let iy = if edge == Edge::Bottom { y0 } else { y1 - 1 };
+                layer[iy * nx + x0..iy * nx + x1].iter().sum::<f64>()
+            }
+            Edge::Left | Edge::Right => {
+                let ix = if edge == Edge::Left { x0 } else { x1 - 1 };
+                (y0..y1).map(|iy| layer[iy * nx + ix]).sum::<f64>()
+            }
+        };
+        if sum > limit {
+            return None;
+        }
+    }
+    Some(sum)
 }
 
 /// Whether `belief`'s position spreads at least `spread` (m, a standard deviation) along its
