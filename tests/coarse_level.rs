@@ -15,9 +15,9 @@ use probmap::grid::{Level, Window};
 use probmap::map::{Occupancies, Workspace};
 use probmap::sensor::{coverage, negative_update, SensorParams};
 use probmap::sim::{Sim, SimConfig};
-use probmap::{Belief, Cell, DecisionKind, Estimator, EstimatorConfig, Grid, Pose2, Scan};
+use probmap::{Belief, Cell, DecisionKind, Estimator, EstimatorConfig, Grid, Pose2};
 use rand::Rng;
-use support::{detection, fresh_tracks, likelihood, seeded};
+use support::{detection, fresh_tracks, likelihood, scan, seeded, sighting};
 
 /// A small field at 0.25 m with `bins` heading bins.
 fn small(bins: usize) -> Grid {
@@ -306,11 +306,7 @@ fn prediction_and_scores_with_the_coarse_level_stay_near_the_fine_reference() {
         let ((mx, my), _) = b.position_moments(off.grid());
         for (dx, dy, yaw) in [(0.0, 0.0, 0.3), (3.0, -1.0, 2.0), (-2.0, 6.0, 4.5)] {
             let (x, y) = (mx + dx, my + dy);
-            let scan = Scan {
-                stamp: t,
-                vehicle: Pose2::new(x - 5.0, y, 0.0),
-                detections: vec![detection(x, y, yaw)],
-            };
+            let scan = sighting(t, detection(x, y, yaw));
             let p = |est: &Estimator| est.clone().apply_scan(&scan).unwrap()[0].scores[0].1;
             let (p_on, p_off) = (p(on), p(off));
             let relative = (p_on - p_off).abs() / p_off;
@@ -406,12 +402,8 @@ fn the_map_of_coarse_beliefs_is_a_probability_and_one_pass_gives_every_occupancy
     est.predict_to(4.0);
     assert!(!est.tracks()[0].belief.level().is_fine());
     // A second, fresh obstacle (fine) from a scan that sees it.
-    let scan = Scan {
-        stamp: 4.0,
-        vehicle: Pose2::new(10.0, 5.0, 0.0),
-        detections: vec![detection(14.0, 5.5, 1.0)],
-    };
-    assert_eq!(est.apply_scan(&scan).unwrap()[0].kind, DecisionKind::New);
+    let seen = scan(4.0, (10.0, 5.0, 0.0), &[detection(14.0, 5.5, 1.0)]);
+    assert_eq!(est.apply_scan(&seen).unwrap()[0].kind, DecisionKind::New);
     let levels: Vec<bool> = est
         .tracks()
         .iter()

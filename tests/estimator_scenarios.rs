@@ -16,12 +16,7 @@ use probmap::estimator::Reason;
 use probmap::map::Workspace;
 use probmap::sim::{Sim, SimConfig};
 use probmap::{Decision, DecisionKind, Detection, Estimator, EstimatorConfig, Scan, ScanError};
-use support::{detection, fingerprint, paper_estimator, scan};
-
-/// A vehicle 5 m behind `d` along +x, facing it: `d` is well inside its cone.
-fn behind(d: &Detection) -> (f64, f64, f64) {
-    (d.x - 5.0, d.y, 0.0)
-}
+use support::{behind, detection, fingerprint, paper_estimator, scan, sighting};
 
 /// Applies a scan that must be accepted.
 fn apply(est: &mut Estimator, s: &Scan) -> Vec<Decision> {
@@ -73,7 +68,7 @@ fn mass_stays_one_over_1000_steps_against_a_wall_and_in_a_corner() {
 fn predict_to_takes_steps_of_at_most_dt_and_lands_on_the_time() {
     let mut est = paper_estimator();
     let d = detection(0.0, 0.0, 0.0);
-    apply(&mut est, &scan(0.0, behind(&d), &[d]));
+    apply(&mut est, &sighting(0.0, d));
     est.predict_to(1.3);
     assert_eq!(est.time(), 1.3);
     assert_eq!(est.tracks()[0].belief.time, 1.3);
@@ -85,7 +80,7 @@ fn predict_to_takes_steps_of_at_most_dt_and_lands_on_the_time() {
     assert_eq!(fingerprint(est.tracks()), before);
     // 1.3 s = 0.5 + 0.5 + 0.3: the same as stepping by hand.
     let mut by_hand = paper_estimator();
-    apply(&mut by_hand, &scan(0.0, behind(&d), &[d]));
+    apply(&mut by_hand, &sighting(0.0, d));
     by_hand.predict_to(0.5);
     by_hand.predict_to(1.0);
     by_hand.predict_to(1.3);
@@ -100,14 +95,14 @@ fn predict_to_takes_steps_of_at_most_dt_and_lands_on_the_time() {
 fn figure_3a_a_far_detection_is_a_new_obstacle() {
     let mut est = paper_estimator();
     let first = detection(-20.0, 0.0, 0.0);
-    let d = apply(&mut est, &scan(0.0, behind(&first), &[first]));
+    let d = apply(&mut est, &sighting(0.0, first));
     assert_eq!((d[0].kind, d[0].obstacle), (DecisionKind::New, Some(1)));
     // Lost: the vehicle looks away for 3 s.
     for k in 1..=6 {
         apply(&mut est, &scan(0.5 * k as f64, (0.0, 15.0, FRAC_PI_2), &[]));
     }
     let far = detection(20.0, 0.0, PI);
-    let d = apply(&mut est, &scan(3.0, behind(&far), &[far]));
+    let d = apply(&mut est, &sighting(3.0, far));
     let d = &d[0];
     let threshold = 1.0 / (4800.0 * PI);
     assert!((d.threshold - threshold).abs() < 1e-18);
@@ -134,8 +129,8 @@ fn figure_3b_a_detection_between_two_tracks_is_new_with_ordered_scores() {
     let mut est = paper_estimator();
     let o1 = detection(-20.0, 10.0, 0.0);
     let o2 = detection(4.0, -10.0, 0.0);
-    apply(&mut est, &scan(0.0, behind(&o1), &[o1]));
-    apply(&mut est, &scan(0.0, behind(&o2), &[o2]));
+    apply(&mut est, &sighting(0.0, o1));
+    apply(&mut est, &sighting(0.0, o2));
     let new = detection(13.0, -10.0, 0.0);
     let d = apply(&mut est, &scan(1.0, (13.0, -2.0, 1.5 * PI), &[new]));
     let d = &d[0];
@@ -166,8 +161,8 @@ fn figure_3c_a_detection_at_a_prediction_is_matched_within_the_bounds() {
     let a = 1.0 / (1.0 / (4800.0 * PI));
 
     let mut alone = paper_estimator();
-    apply(&mut alone, &scan(0.0, behind(&o1), &[o1]));
-    let d = apply(&mut alone, &scan(0.5, behind(&again), &[again]));
+    apply(&mut alone, &sighting(0.0, o1));
+    let d = apply(&mut alone, &sighting(0.5, again));
     let d = &d[0];
     assert_eq!(
         (d.kind, d.obstacle, d.best),
@@ -196,7 +191,7 @@ fn figure_3c_a_detection_at_a_prediction_is_matched_within_the_bounds() {
     let mut two = paper_estimator();
     let o2 = detection(1.0, 1.0, 1.5 * PI);
     apply(&mut two, &scan(0.0, (-5.0, 0.5, 0.0), &[o1, o2]));
-    let d = apply(&mut two, &scan(0.5, behind(&again), &[again]));
+    let d = apply(&mut two, &sighting(0.5, again));
     let d = &d[0];
     assert_eq!(
         (d.kind, d.obstacle, d.best),
@@ -245,12 +240,12 @@ fn two_detections_in_one_scan_get_different_obstacles() {
 fn a_scan_too_old_is_refused_and_the_state_is_untouched() {
     let mut est = paper_estimator();
     let d = detection(0.0, 0.0, 0.0);
-    apply(&mut est, &scan(0.0, behind(&d), &[d]));
+    apply(&mut est, &sighting(0.0, d));
     est.predict_to(3.0);
     let (before, time, stats) = (fingerprint(est.tracks()), est.time(), est.stats());
     let seen = detection(5.0, 0.0, 0.0);
     // max_scan_age is 1 s: 1.5 s old is too old.
-    match est.apply_scan(&scan(1.5, behind(&seen), &[seen])) {
+    match est.apply_scan(&sighting(1.5, seen)) {
         Err(ScanError::TooOld {
             stamp,
             age,
@@ -259,8 +254,8 @@ fn a_scan_too_old_is_refused_and_the_state_is_untouched() {
         other => panic!("expected TooOld, got {other:?}"),
     }
     for bad in [
-        scan(f64::NAN, behind(&seen), &[seen]),
-        scan(f64::INFINITY, behind(&seen), &[seen]),
+        sighting(f64::NAN, seen),
+        sighting(f64::INFINITY, seen),
         scan(3.0, (f64::NAN, 0.0, 0.0), &[seen]),
     ] {
         assert!(matches!(
@@ -340,7 +335,7 @@ fn with_nothing_detected_the_map_is_the_uniform_prior_everywhere() {
 fn the_map_is_eq_3_of_the_beliefs() {
     let mut est = paper_estimator();
     let d = detection(0.0, 0.0, 0.0);
-    apply(&mut est, &scan(0.0, behind(&d), &[d]));
+    apply(&mut est, &sighting(0.0, d));
     est.predict_to(1.0);
     let (mut work, mut map) = (Workspace::new(), Vec::new());
     est.fused_map(&mut work, &mut map);
@@ -390,7 +385,7 @@ fn tentative_obstacles_are_confirmed_or_dropped() {
     assert_eq!((est.undetected(), est.stats().tentative_dropped), (7, 1));
     // The freed id is the lowest free one for the next new obstacle.
     let other = detection(-20.0, 15.0, 0.0);
-    let d = apply(&mut est, &scan(1.5, behind(&other), &[other]));
+    let d = apply(&mut est, &sighting(1.5, other));
     assert_eq!(
         (d[0].kind, d[0].obstacle),
         (DecisionKind::Tentative, Some(2))
@@ -408,7 +403,7 @@ fn with_every_obstacle_detected_a_far_detection_is_forced() {
     let (a, b) = (detection(-20.0, 0.0, 0.0), detection(-20.0, 5.0, 0.0));
     apply(&mut est, &scan(0.0, (-26.0, 2.5, 0.0), &[a, b]));
     let far = detection(20.0, 0.0, 0.0);
-    let d = apply(&mut est, &scan(1.0, behind(&far), &[far]));
+    let d = apply(&mut est, &sighting(1.0, far));
     assert_eq!(d[0].kind, DecisionKind::Forced);
     assert!(d[0].obstacle.is_some() && d[0].reason.is_some());
     assert!(d[0].p_error_bounds.is_some());
@@ -448,7 +443,7 @@ fn a_forced_detection_says_whether_d_c_was_empty_or_taken_by_the_scan() {
     );
     // With every obstacle detected, the forced one says so.
     let far = detection(0.0, -15.0, 0.0);
-    let d = apply(&mut est, &scan(2.0, behind(&far), &[far]));
+    let d = apply(&mut est, &sighting(2.0, far));
     assert_eq!(d[0].kind, DecisionKind::Forced);
     assert!(
         matches!(

@@ -116,6 +116,17 @@ pub fn scan(stamp: f64, vehicle: (f64, f64, f64), detections: &[Detection]) -> S
     }
 }
 
+/// A vehicle 5 m behind `m` along +x, facing +x: `m` is well inside the default cone (10 m,
+/// 60 deg).
+pub fn behind(m: &Detection) -> (f64, f64, f64) {
+    (m.x - 5.0, m.y, 0.0)
+}
+
+/// A scan at `stamp` that sees `m` alone, from [`behind`] it.
+pub fn sighting(stamp: f64, m: Detection) -> Scan {
+    scan(stamp, behind(&m), &[m])
+}
+
 /// Every number held about D, bit for bit (id, confirmed, window, time, mass), to compare two
 /// states exactly.
 pub fn fingerprint(tracks: &[Track]) -> Vec<(usize, bool, Window, u64, Vec<u64>)> {
