@@ -19,11 +19,11 @@
 //! - a forecast (the maps at T + h for horizons [0.5, 1, 1.5, 2, 3] s) allocates nothing once
 //!   its first one has sized its copy of the beliefs, serially and split across the pool.
 
+#[path = "support/counting.rs"]
+mod counting;
 mod support;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
+use counting::in_process;
 use probmap::association::{associate, score, AssociationSpace};
 use probmap::estimator::{EstimatorTuning, Forecast, Reason, ScanOutcome, Track};
 use probmap::map::{Occupancies, Workspace};
@@ -33,42 +33,6 @@ use probmap::sensor::{
 use probmap::sim::{Sim, SimConfig};
 use probmap::{Decision, Estimator, EstimatorConfig, Pose2, Scan};
 use support::{detection, fresh_tracks};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: every call is forwarded unchanged to the system allocator; the counter is an atomic.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged; `ptr` came from this allocator, i.e. from System.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged; `ptr` came from this allocator, i.e. from System.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations<R>(f: impl FnOnce() -> R) -> (usize, R) {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    let out = f();
-    (ALLOCATIONS.load(Ordering::SeqCst) - before, out)
-}
 
 /// Eight obstacles detected 30 s ago, by an estimator of `tuning`: every window is the field and
 /// stays it.
@@ -105,10 +69,10 @@ fn detected_ago(age: f64, tuning: EstimatorTuning) -> Estimator {
 fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> usize {
     let (grid, sensor) = (est.grid(), &est.config().sensor);
     let threshold = est.config().association_space.threshold(grid);
-    let (mut n, cone) = allocations(|| coverage(grid, &sensor.cone(scan.vehicle)));
+    let (mut n, cone) = in_process(|| coverage(grid, &sensor.cone(scan.vehicle)));
     let mut rows = Vec::new();
     for d in &scan.detections {
-        let (k, likelihood) = allocations(|| sensor.likelihood(grid, &cone, d).unwrap());
+        let (k, likelihood) = in_process(|| sensor.likelihood(grid, &cone, d).unwrap());
         n += 2 * k;
         rows.push(
             est.tracks()
@@ -118,7 +82,7 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
         );
     }
     let undetected = est.config().obstacle_count - est.tracks().len();
-    n += allocations(|| associate(&rows, threshold, undetected)).0;
+    n += in_process(|| associate(&rows, threshold, undetected)).0;
     for (d, decision) in scan.detections.iter().zip(decided) {
         let likelihood = sensor.likelihood(grid, &cone, d).unwrap();
         let id = decision.obstacle.expect("applied");
@@ -127,16 +91,16 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
         n += match est.track(id) {
             Some(track) if !reinitialised => {
                 let mut belief = track.belief.clone();
-                allocations(|| measurement_update(&mut belief, &likelihood).unwrap()).0
+                in_process(|| measurement_update(&mut belief, &likelihood).unwrap()).0
             }
-            _ => allocations(|| posterior_from_uniform(grid, &likelihood, 0.0)).0,
+            _ => in_process(|| posterior_from_uniform(grid, &likelihood, 0.0)).0,
         };
     }
     for track in est.tracks() {
         if decided.iter().all(|d| d.obstacle != Some(track.id)) {
             let mut belief = track.belief.clone();
             let p_d = sensor.detection_probability;
-            n += allocations(|| negative_update(&mut belief, &cone, p_d)).0;
+            n += in_process(|| negative_update(&mut belief, &cone, p_d)).0;
         }
     }
     n
@@ -165,7 +129,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         let mut est = steady_state(tuning);
         for _ in 0..4 {
             let t = est.time() + dt;
-            let (n, ()) = pool.install(|| allocations(|| est.predict_to(t)));
+            let (n, ()) = pool.install(|| in_process(|| est.predict_to(t)));
             assert_eq!(
                 n, 0,
                 "predict_to allocated (parallel_min_cells {threshold})"
@@ -182,7 +146,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         for step in 0..6 {
             let t = young.time() + dt;
             let before = trimmed(&young);
-            let (n, ()) = pool.install(|| allocations(|| young.predict_to(t)));
+            let (n, ()) = pool.install(|| in_process(|| young.predict_to(t)));
             let cut = before
                 .iter()
                 .zip(trimmed(&young))
@@ -228,7 +192,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             let decided = est.clone().apply_scan(&scan).unwrap();
             let expected = library_allocations(&est, &scan, &decided);
             let (n, ()) =
-                pool.install(|| allocations(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
+                pool.install(|| in_process(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
             assert!(
                 n == expected || !steady,
                 "scan {i} ({} detections, parallel_min_cells {}): the estimator \
@@ -260,7 +224,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     let est = Estimator::with_tracks(steady.config().clone(), steady.time(), some).unwrap();
     let (mut work, mut map, mut occupancy) = (Workspace::new(), Vec::new(), Occupancies::new());
     est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy);
-    let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
+    let (n, ()) = in_process(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     assert_eq!(n, 0, "fused_map_and_occupancy allocated");
     // Split across the cores (by default from a million cells of the detected obstacles'
     // fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing either,
@@ -276,7 +240,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     pool.install(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     for call in 0..3 {
         let (n, ()) = pool.install(|| {
-            allocations(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy))
+            in_process(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy))
         });
         assert_eq!(
             n, 0,
@@ -300,7 +264,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         pool.install(|| est.forecast(&mut forecast));
         for call in 0..3 {
             est.predict_to(est.time() + dt);
-            let (n, ()) = pool.install(|| allocations(|| est.forecast(&mut forecast)));
+            let (n, ()) = pool.install(|| in_process(|| est.forecast(&mut forecast)));
             assert_eq!(
                 n, 0,
                 "call {call}: the forecast allocated (parallel_min_cells {threshold})"

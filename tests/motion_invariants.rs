@@ -16,47 +16,17 @@
 //! - a step allocates nothing once the window has stopped growing (a counting allocator), nor
 //!   when beliefs of different sizes and models are predicted in turn with one workspace.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+#[path = "support/counting.rs"]
+mod counting;
+
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
+use counting::on_this_thread;
 use probmap::motion::{
     ConstantVelocityModel, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming,
     Workspace,
 };
 use probmap::{Belief, Grid, Window};
-
-/// Counts this thread's allocations (tests run on several threads at once).
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 const DT: f64 = 0.5;
 
@@ -358,11 +328,11 @@ fn a_step_allocates_nothing_once_the_window_stops_growing() {
         let mut work = Workspace::new();
         model.predict(&grid, &mut belief, DT, &mut work);
         model.predict(&grid, &mut belief, 0.3, &mut work);
-        let before = ALLOCATIONS.with(|c| c.get());
-        for tau in [DT, 0.3, 0.45, DT] {
-            model.predict(&grid, &mut belief, tau, &mut work);
-        }
-        let allocations = ALLOCATIONS.with(|c| c.get()) - before;
+        let (allocations, ()) = on_this_thread(|| {
+            for tau in [DT, 0.3, 0.45, DT] {
+                model.predict(&grid, &mut belief, tau, &mut work);
+            }
+        });
         assert_eq!(
             allocations, 0,
             "{name}: {allocations} allocations in four steps"
@@ -401,11 +371,11 @@ fn beliefs_of_different_sizes_share_a_workspace_without_allocating() {
     };
     // The first tick sizes the workspace.
     tick(&mut runs);
-    let before = ALLOCATIONS.with(|c| c.get());
-    for _ in 0..3 {
-        tick(&mut runs);
-    }
-    let allocations = ALLOCATIONS.with(|c| c.get()) - before;
+    let (allocations, ()) = on_this_thread(|| {
+        for _ in 0..3 {
+            tick(&mut runs);
+        }
+    });
     assert_eq!(allocations, 0, "{allocations} allocations in three ticks");
     assert!(runs.iter().all(|(_, _, b)| (b.total() - 1.0).abs() < 1e-12));
 }
