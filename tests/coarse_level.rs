@@ -96,14 +96,9 @@ fn a_coarse_score_is_the_score_of_the_refined_belief() {
     let fine = coarse
         .refined(coarse.window().refined(level))
         .expect("overlaps");
-    let vehicle = Pose2::new(-4.0, 0.0, 0.0);
+    let (sensor, vehicle) = (SensorParams::default(), Pose2::new(-4.0, 0.0, 0.0));
     for (x, y, yaw) in [(0.3, 0.1, 1.0), (-1.9, -0.7, 5.0), (1.2, 2.4, 3.1)] {
-        let lik = likelihood(
-            &grid,
-            &SensorParams::default(),
-            vehicle,
-            detection(x, y, yaw),
-        );
+        let lik = likelihood(&grid, &sensor, vehicle, detection(x, y, yaw));
         let coarse_lik = lik.coarsened(level);
         let (sc, sf) = (
             coarse_lik.values.iter().sum::<f64>(),
@@ -125,6 +120,7 @@ fn a_coarse_score_is_the_score_of_the_refined_belief() {
 #[test]
 fn a_uniform_coarse_prior_scores_exactly_the_threshold() {
     let paper_fine = Grid::new(60.0, 40.0, -30.0, -20.0, 0.25, 72).unwrap();
+    let sensor = SensorParams::default();
     for grid in [small(72), paper_fine] {
         let level = grid.coarse_level(1.0, 36);
         let coarse_grid = grid.coarsened(level);
@@ -136,13 +132,7 @@ fn a_uniform_coarse_prior_scores_exactly_the_threshold() {
                 (grid.origin_x + 0.4, 0.0),
             ),
         ] {
-            let lik = likelihood(
-                &grid,
-                &SensorParams::default(),
-                vehicle,
-                detection(x, y, 2.0),
-            )
-            .coarsened(level);
+            let lik = likelihood(&grid, &sensor, vehicle, detection(x, y, 2.0)).coarsened(level);
             for space in [AssociationSpace::Xyt, AssociationSpace::Xy] {
                 let p = score(&coarse_grid, space, &lik, &uniform);
                 let t = space.threshold(&grid);

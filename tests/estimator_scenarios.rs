@@ -392,16 +392,23 @@ fn tentative_obstacles_are_confirmed_or_dropped() {
     );
 }
 
-/// When D^c is empty a detection that beats no threshold is forced to the best obstacle.
-#[test]
-fn with_every_obstacle_detected_a_far_detection_is_forced() {
+/// The paper's estimator for `l` obstacles, with two of them detected at time 0 in one scan,
+/// at (-20, 0) and (-20, 5).
+fn two_detected(l: usize) -> Estimator {
     let config = EstimatorConfig {
-        obstacle_count: 2,
+        obstacle_count: l,
         ..EstimatorConfig::paper()
     };
     let mut est = Estimator::new(config, 0.0).unwrap();
     let (a, b) = (detection(-20.0, 0.0, 0.0), detection(-20.0, 5.0, 0.0));
     apply(&mut est, &scan(0.0, (-26.0, 2.5, 0.0), &[a, b]));
+    est
+}
+
+/// When D^c is empty a detection that beats no threshold is forced to the best obstacle.
+#[test]
+fn with_every_obstacle_detected_a_far_detection_is_forced() {
+    let mut est = two_detected(2);
     let far = detection(20.0, 0.0, 0.0);
     let d = apply(&mut est, &sighting(1.0, far));
     assert_eq!(d[0].kind, DecisionKind::Forced);
@@ -419,13 +426,7 @@ fn with_every_obstacle_detected_a_far_detection_is_forced() {
 /// the same scan. Its reason now carries |D^c| before the scan.
 #[test]
 fn a_forced_detection_says_whether_d_c_was_empty_or_taken_by_the_scan() {
-    let config = EstimatorConfig {
-        obstacle_count: 3,
-        ..EstimatorConfig::paper()
-    };
-    let mut est = Estimator::new(config, 0.0).unwrap();
-    let (a, b) = (detection(-20.0, 0.0, 0.0), detection(-20.0, 5.0, 0.0));
-    apply(&mut est, &scan(0.0, (-26.0, 2.5, 0.0), &[a, b]));
+    let mut est = two_detected(3);
     // Two far detections, one undetected obstacle left: one is new, the other forced.
     let (c, e) = (detection(20.0, 0.0, 0.0), detection(20.0, 5.0, 0.0));
     let d = apply(&mut est, &scan(1.0, (14.0, 2.5, 0.0), &[c, e]));
