@@ -19,55 +19,20 @@
 //! - a forecast (the maps at T + h for horizons [0.5, 1, 1.5, 2, 3] s) allocates nothing once
 //!   its first one has sized its copy of the beliefs, serially and split across the pool.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+#[path = "support/counting.rs"]
+mod counting;
+mod support;
 
-use std::f64::consts::TAU;
-
+use counting::in_process;
 use probmap::association::{associate, score, AssociationSpace};
 use probmap::estimator::{EstimatorTuning, Forecast, Reason, ScanOutcome, Track};
 use probmap::map::{Occupancies, Workspace};
 use probmap::sensor::{
-    coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
+    coverage, measurement_update, negative_update, posterior_from_uniform, Detection,
 };
 use probmap::sim::{Sim, SimConfig};
 use probmap::{Decision, Estimator, EstimatorConfig, Pose2, Scan};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: every call is forwarded unchanged to the system allocator; the counter is an atomic.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged; `ptr` came from this allocator, i.e. from System.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged; `ptr` came from this allocator, i.e. from System.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations<R>(f: impl FnOnce() -> R) -> (usize, R) {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    let out = f();
-    (ALLOCATIONS.load(Ordering::SeqCst) - before, out)
-}
+use support::{detection, fresh_tracks};
 
 /// Eight obstacles detected 30 s ago, by an estimator of `tuning`: every window is the field and
 /// stays it.
@@ -88,28 +53,10 @@ fn detected_ago(age: f64, tuning: EstimatorTuning) -> Estimator {
         tuning,
         ..EstimatorConfig::paper()
     };
-    let grid = config.grid.clone();
-    let everywhere = SensorParams {
-        range: 200.0,
-        angle: TAU,
-        ..SensorParams::default()
-    };
-    let seen = coverage(&grid, &everywhere.cone(Pose2::default()));
-    let tracks: Vec<Track> = (0..8)
-        .map(|i| {
-            let d = Detection {
-                x: -25.0 + 7.0 * i as f64,
-                y: -15.0 + 4.0 * i as f64,
-                yaw: i as f64,
-            };
-            let likelihood = everywhere.likelihood(&grid, &seen, &d).unwrap();
-            Track {
-                id: i + 1,
-                belief: posterior_from_uniform(&grid, &likelihood, 0.0),
-                confirmed: true,
-            }
-        })
+    let detections: Vec<Detection> = (0..8)
+        .map(|i| detection(-25.0 + 7.0 * i as f64, -15.0 + 4.0 * i as f64, i as f64))
         .collect();
+    let tracks = fresh_tracks(&config.grid, &config.sensor, &detections);
     let mut est = Estimator::with_tracks(config, 0.0, tracks).unwrap();
     est.predict_to(age);
     est
@@ -122,10 +69,10 @@ fn detected_ago(age: f64, tuning: EstimatorTuning) -> Estimator {
 fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> usize {
     let (grid, sensor) = (est.grid(), &est.config().sensor);
     let threshold = est.config().association_space.threshold(grid);
-    let (mut n, cone) = allocations(|| coverage(grid, &sensor.cone(scan.vehicle)));
+    let (mut n, cone) = in_process(|| coverage(grid, &sensor.cone(scan.vehicle)));
     let mut rows = Vec::new();
     for d in &scan.detections {
-        let (k, likelihood) = allocations(|| sensor.likelihood(grid, &cone, d).unwrap());
+        let (k, likelihood) = in_process(|| sensor.likelihood(grid, &cone, d).unwrap());
         n += 2 * k;
         rows.push(
             est.tracks()
@@ -135,7 +82,7 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
         );
     }
     let undetected = est.config().obstacle_count - est.tracks().len();
-    n += allocations(|| associate(&rows, threshold, undetected)).0;
+    n += in_process(|| associate(&rows, threshold, undetected)).0;
     for (d, decision) in scan.detections.iter().zip(decided) {
         let likelihood = sensor.likelihood(grid, &cone, d).unwrap();
         let id = decision.obstacle.expect("applied");
@@ -144,16 +91,16 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
         n += match est.track(id) {
             Some(track) if !reinitialised => {
                 let mut belief = track.belief.clone();
-                allocations(|| measurement_update(&mut belief, &likelihood).unwrap()).0
+                in_process(|| measurement_update(&mut belief, &likelihood).unwrap()).0
             }
-            _ => allocations(|| posterior_from_uniform(grid, &likelihood, 0.0)).0,
+            _ => in_process(|| posterior_from_uniform(grid, &likelihood, 0.0)).0,
         };
     }
     for track in est.tracks() {
         if decided.iter().all(|d| d.obstacle != Some(track.id)) {
             let mut belief = track.belief.clone();
             let p_d = sensor.detection_probability;
-            n += allocations(|| negative_update(&mut belief, &cone, p_d)).0;
+            n += in_process(|| negative_update(&mut belief, &cone, p_d)).0;
         }
     }
     n
@@ -182,7 +129,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         let mut est = steady_state(tuning);
         for _ in 0..4 {
             let t = est.time() + dt;
-            let (n, ()) = pool.install(|| allocations(|| est.predict_to(t)));
+            let (n, ()) = pool.install(|| in_process(|| est.predict_to(t)));
             assert_eq!(
                 n, 0,
                 "predict_to allocated (parallel_min_cells {threshold})"
@@ -199,7 +146,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         for step in 0..6 {
             let t = young.time() + dt;
             let before = trimmed(&young);
-            let (n, ()) = pool.install(|| allocations(|| young.predict_to(t)));
+            let (n, ()) = pool.install(|| in_process(|| young.predict_to(t)));
             let cut = before
                 .iter()
                 .zip(trimmed(&young))
@@ -245,7 +192,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             let decided = est.clone().apply_scan(&scan).unwrap();
             let expected = library_allocations(&est, &scan, &decided);
             let (n, ()) =
-                pool.install(|| allocations(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
+                pool.install(|| in_process(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
             assert!(
                 n == expected || !steady,
                 "scan {i} ({} detections, parallel_min_cells {}): the estimator \
@@ -277,7 +224,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     let est = Estimator::with_tracks(steady.config().clone(), steady.time(), some).unwrap();
     let (mut work, mut map, mut occupancy) = (Workspace::new(), Vec::new(), Occupancies::new());
     est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy);
-    let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
+    let (n, ()) = in_process(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     assert_eq!(n, 0, "fused_map_and_occupancy allocated");
     // Split across the cores (by default from a million cells of the detected obstacles'
     // fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing either,
@@ -293,7 +240,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     pool.install(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     for call in 0..3 {
         let (n, ()) = pool.install(|| {
-            allocations(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy))
+            in_process(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy))
         });
         assert_eq!(
             n, 0,
@@ -317,7 +264,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         pool.install(|| est.forecast(&mut forecast));
         for call in 0..3 {
             est.predict_to(est.time() + dt);
-            let (n, ()) = pool.install(|| allocations(|| est.forecast(&mut forecast)));
+            let (n, ()) = pool.install(|| in_process(|| est.forecast(&mut forecast)));
             assert_eq!(
                 n, 0,
                 "call {call}: the forecast allocated (parallel_min_cells {threshold})"
