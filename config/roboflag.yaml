@@ -46,6 +46,7 @@
     # Data association (Algorithm 1).
     association:
       space: xyt               # xyt: threshold 1/(2*pi*|R|); xy: 1/|R|
+      method: joint            # joint (eq. 7 + Algorithm 1, the paper) | nearest (the baseline)
       confirm_new_after: 1     # detections before a new obstacle is confirmed (1 = the paper)
     negative_information: true # a scan that misses an obstacle lowers its mass in the cone
 

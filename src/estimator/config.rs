@@ -1,7 +1,7 @@
 //! What the estimator is built from ([`EstimatorConfig`]) and how it spends its work
 //! ([`EstimatorTuning`], a field of the configuration), both checked before anything is built.
 
-use crate::association::AssociationSpace;
+use crate::association::{AssociationMethod, AssociationSpace};
 use crate::error::ConfigError;
 use crate::grid::Grid;
 use crate::motion::MotionParams;
@@ -101,6 +101,9 @@ pub struct EstimatorConfig {
     pub sensor: SensorParams,
     /// Where p_i is integrated (`association.space`, default xyt).
     pub association_space: AssociationSpace,
+    /// Joint assignment on eq. 7 (the paper, default) or the nearest-neighbour baseline
+    /// (`association.method`).
+    pub association_method: AssociationMethod,
     /// Detections a new obstacle needs before it is confirmed (`association.confirm_new_after`,
     /// default 1 = the paper: at once). How N > 1 is read: docs/MODEL.md "Deferred
     /// confirmation".
@@ -126,6 +129,7 @@ impl EstimatorConfig {
             motion: MotionParams::default(),
             sensor: SensorParams::default(),
             association_space: AssociationSpace::Xyt,
+            association_method: AssociationMethod::Joint,
             confirm_new_after: 1,
             negative_information: true,
             obstacle_radius: 0.0,

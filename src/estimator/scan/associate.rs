@@ -4,19 +4,52 @@
 
 use std::cmp::Ordering;
 
-use super::ScanContext;
-use crate::association::{associate, p_error_matched, p_error_new, Choice, ErrorProbability};
+use super::{Scan, ScanContext};
+use crate::association::nearest::{mahalanobis2, nearest_neighbour};
+use crate::association::{
+    associate, p_error_matched, p_error_new, AssociationMethod, Choice, ErrorProbability,
+};
 use crate::estimator::workspace::ScanBuffers;
 use crate::estimator::{Decision, Track};
 
-/// The choice for each usable detection, in order: the joint assignment over the p_i rows, with
-/// a "new" slot for each of the l - m undetected obstacles. One detection is Algorithm 1
-/// exactly (strict `>`, ties to new, the lowest index on a tie between obstacles).
-pub(super) fn choices(ctx: &ScanContext, work: &ScanBuffers) -> Vec<Choice> {
+/// The choice for each usable detection, in order. The paper's way: the joint assignment over
+/// the p_i rows, with a "new" slot for each of the l - m undetected obstacles; one detection is
+/// Algorithm 1 exactly (strict `>`, ties to new, the lowest index on a tie between obstacles).
+/// The baseline's way (`association.method: nearest`): gated nearest neighbour on the beliefs'
+/// position moments.
+pub(super) fn choices(
+    ctx: &ScanContext,
+    scan: &Scan,
+    tracks: &[Track],
+    work: &ScanBuffers,
+) -> Vec<Choice> {
     let rows = &work.rows[..work.usable.len()];
-    let choices = associate(rows, ctx.threshold, ctx.l - ctx.m);
+    let choices = match ctx.method {
+        AssociationMethod::Joint => associate(rows, ctx.threshold, ctx.l - ctx.m),
+        AssociationMethod::Nearest => nearest(ctx, scan, tracks, &work.usable),
+    };
     debug_assert_eq!(choices.len(), rows.len());
     choices
+}
+
+/// Gated nearest neighbour ([`nearest_neighbour`]) of the usable detections against the
+/// position mean and covariance of each obstacle's predicted belief.
+fn nearest(ctx: &ScanContext, scan: &Scan, tracks: &[Track], usable: &[usize]) -> Vec<Choice> {
+    let moments: Vec<_> = tracks
+        .iter()
+        .map(|t| t.belief.position_moments(ctx.grid))
+        .collect();
+    let d2: Vec<Vec<f64>> = usable
+        .iter()
+        .map(|&i| {
+            let z = (scan.detections[i].x, scan.detections[i].y);
+            moments
+                .iter()
+                .map(|m| mahalanobis2(z, m, ctx.sensor.sigma_xy))
+                .collect()
+        })
+        .collect();
+    nearest_neighbour(&d2, ctx.l - ctx.m)
 }
 
 /// Writes a usable detection's scores into its decision: (id, p_i) for every obstacle of D, and

@@ -29,7 +29,7 @@ use super::{
     CoarseLevel, Decision, Estimator, EstimatorConfig, ScanOutcome, Sightings, Track,
     CHEAP_PHASE_FACTOR,
 };
-use crate::association::AssociationSpace;
+use crate::association::{AssociationMethod, AssociationSpace};
 use crate::error::ScanError;
 use crate::grid::{Grid, Pose2};
 use crate::sensor::{coverage, Coverage, Detection, SensorParams};
@@ -86,7 +86,7 @@ impl Estimator {
             trimmed: &mut self.trimmed,
         };
         score::check_and_score(&ctx, scan, d.tracks, work, outcome);
-        let choices = associate::choices(&ctx, work);
+        let choices = associate::choices(&ctx, scan, d.tracks, work);
         update::apply(&ctx, scan, &choices, d.tracks, work, outcome);
         if self.config.negative_information {
             outcome.negative_updates_refused = negative::apply(&ctx, d.tracks, &work.detected);
@@ -102,6 +102,8 @@ struct ScanContext<'a> {
     grid: &'a Grid,
     sensor: &'a SensorParams,
     space: AssociationSpace,
+    /// Joint (the paper's) or nearest neighbour (the baseline).
+    method: AssociationMethod,
     /// The value p_k is held against (eq. 7's uniform score).
     threshold: f64,
     /// l, the number of obstacles.
@@ -141,6 +143,7 @@ impl<'a> ScanContext<'a> {
             grid,
             sensor: &config.sensor,
             space: config.association_space,
+            method: config.association_method,
             threshold: config.association_space.threshold(grid),
             l: config.obstacle_count,
             m: tracks.len(),
@@ -162,4 +165,61 @@ struct Detected<'a> {
     tracks: &'a mut Vec<Track>,
     sightings: &'a mut [Sightings],
     trimmed: &'a mut [f64],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::association::AssociationMethod;
+    use crate::estimator::DecisionKind;
+    use std::f64::consts::PI;
+
+    /// The nearest-neighbour baseline looks at positions only: a detection where obstacle 1 is
+    /// predicted to be, but heading the other way, is obstacle 1 to it, while eq. 7 over
+    /// (x, y, theta) finds it unlike obstacle 1 (sigma_theta 0.2 rad against a turn of pi; no
+    /// retargeting, so the belief keeps its heading) and the paper's association calls it new.
+    /// Both take a detection that agrees in heading too.
+    #[test]
+    fn nearest_neighbour_matches_on_position_where_eq7_sees_the_heading() {
+        let decide = |method, yaw| {
+            let config = EstimatorConfig {
+                obstacle_count: 2,
+                association_method: method,
+                motion: crate::motion::MotionParams {
+                    switch_rate: 0.0,
+                    ..Default::default()
+                },
+                ..EstimatorConfig::paper()
+            };
+            let mut est = Estimator::new(config, 0.0).unwrap();
+            let vehicle = Pose2::new(-18.0, 0.0, 0.0);
+            let first = Detection {
+                x: -10.0,
+                y: 0.0,
+                yaw: 0.0,
+            };
+            let seen = est
+                .apply_scan(&Scan {
+                    stamp: 0.0,
+                    vehicle,
+                    detections: vec![first],
+                })
+                .unwrap();
+            assert_eq!(seen[0].kind, DecisionKind::New);
+            est.predict_to(0.5);
+            let ((x, y), _) = est.tracks()[0].belief.position_moments(est.grid());
+            let again = Detection { x, y, yaw };
+            let scan = Scan {
+                stamp: 0.5,
+                vehicle,
+                detections: vec![again],
+            };
+            est.apply_scan(&scan).unwrap()[0].kind
+        };
+        use AssociationMethod::{Joint, Nearest};
+        assert_eq!(decide(Nearest, PI), DecisionKind::Matched);
+        assert_eq!(decide(Joint, PI), DecisionKind::New);
+        assert_eq!(decide(Nearest, 0.0), DecisionKind::Matched);
+        assert_eq!(decide(Joint, 0.0), DecisionKind::Matched);
+    }
 }

@@ -361,6 +361,8 @@ pub const MOTION_MODELS: &[&str] = &["roboflag", "constant_velocity"];
 pub const SHIFT_SCHEMES: &[&str] = &["parabolic", "linear_limited", "bilinear"];
 /// Values of `association.space`.
 pub const ASSOCIATION_SPACES: &[&str] = &["xyt", "xy"];
+/// Values of `association.method`.
+pub const ASSOCIATION_METHODS: &[&str] = &["joint", "nearest"];
 /// Values of `input_qos`.
 pub const INPUT_QOS: &[&str] = &["best_effort", "reliable"];
 
@@ -511,6 +513,13 @@ pub const PARAMETERS: &[Declaration] = &[
         ASSOCIATION_SPACES,
         "Where p_i is integrated: full state (threshold 1/(2*pi*|R|)) or x, y (1/|R|)",
     ),
+    beyond_interface(text(
+        "association.method",
+        "joint",
+        ASSOCIATION_METHODS,
+        "Joint assignment on eq. 7 (the paper) or gated nearest neighbour on the beliefs' \
+         means (the baseline of docs/EVALUATION.md)",
+    )),
     integer(
         "association.confirm_new_after",
         1,

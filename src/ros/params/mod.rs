@@ -54,7 +54,7 @@ use std::path::Path;
 use ros2_client::parameters::Parameter;
 pub use ros2_client::parameters::ParameterValue;
 
-use crate::association::AssociationSpace;
+use crate::association::{AssociationMethod, AssociationSpace};
 use crate::estimator::{EstimatorConfig, EstimatorTuning};
 use crate::grid::Grid;
 use crate::motion::{MotionKind, MotionParams, ShiftScheme};
@@ -435,6 +435,10 @@ impl Values {
                 "xy" => AssociationSpace::Xy,
                 _ => AssociationSpace::Xyt,
             },
+            association_method: match self.str("association.method") {
+                "nearest" => AssociationMethod::Nearest,
+                _ => AssociationMethod::Joint,
+            },
             confirm_new_after: self.count("association.confirm_new_after"),
             negative_information: self.bool("negative_information"),
             obstacle_radius: self.f64("obstacle_radius"),
@@ -498,6 +502,19 @@ mod tests {
         }
         let e = err(&["--ros-args", "-p", "motion.shift:=cubic"]);
         assert!(e.contains("motion.shift") && e.contains("bilinear"), "{e}");
+    }
+
+    #[test]
+    fn the_association_method_reaches_the_estimator() {
+        let p = run(&["--ros-args", "-p", "association.method:=nearest"]).unwrap();
+        assert_eq!(p.estimator.association_method, AssociationMethod::Nearest);
+        let p = NodeParams::defaults();
+        assert_eq!(p.estimator.association_method, AssociationMethod::Joint);
+        let e = err(&["--ros-args", "-p", "association.method:=hungarian"]);
+        assert!(
+            e.contains("association.method") && e.contains("nearest"),
+            "{e}"
+        );
     }
 
     #[test]

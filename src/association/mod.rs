@@ -1,5 +1,6 @@
 //! Association of detections with indistinguishable obstacles (section 4): the scores p_i
-//! (eq. 7), Algorithm 1, the joint assignment of a scan, and the error probabilities (eq. 8-11).
+//! (eq. 7), Algorithm 1, the joint assignment of a scan, and the error probabilities (eq. 8-11);
+//! beside them the gated nearest neighbour the evaluation compares them with ([`nearest`]).
 
 use std::cmp::Ordering;
 use std::ops::{Add, Sub};
@@ -7,6 +8,20 @@ use std::ops::{Add, Sub};
 use crate::belief::Belief;
 use crate::grid::{Cell, Grid};
 use crate::sensor::Likelihood;
+
+pub mod nearest;
+
+/// How a scan's detections are associated with D (`association.method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AssociationMethod {
+    /// The paper's: eq. 7's scores, Algorithm 1 for one detection, the joint assignment of a
+    /// scan ([`associate`]).
+    #[default]
+    Joint,
+    /// The baseline a plain tracker would use: gated nearest neighbour on the beliefs' means and
+    /// covariances ([`nearest::nearest_neighbour`]); the scores are still computed and reported.
+    Nearest,
+}
 
 /// Where p_i is integrated (`association.space`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
