@@ -5,7 +5,9 @@ freedom); the leave-one-out choice of a two-row sweep over three runs is worked 
 row best on the other two runs differs from the row best on all three); and the whole
 evaluation over two copies of `harness.testing.write_hand_bag` must reproduce the scorecard's
 numbers with intervals of zero width (two identical missions), count the decisions and cells
-of both, and write its table and files. No ROS, no DDS.
+of both, and write its table and files. A probmap variant whose run is the mission itself
+must score exactly as probmap, with differences of zero; a variant's params file must be the
+node's with only the variant's values changed. No ROS, no DDS.
 """
 
 import json
@@ -14,7 +16,18 @@ import math
 import pytest
 
 from harness.bag import load_run
-from harness.evaluate import evaluate, format_evaluation, interval, leave_one_out, parse_seeds, write_outputs
+import yaml
+
+from harness.evaluate import (
+    DEFAULT_PARAMS,
+    evaluate,
+    format_evaluation,
+    interval,
+    leave_one_out,
+    parse_seeds,
+    variant_params_file,
+    write_outputs,
+)
 from harness.scorecard import Baselines, score
 from harness.testing import write_hand_bag
 
@@ -66,3 +79,28 @@ def test_evaluation_of_two_identical_missions(tmp_path):
     assert names == {"missions.csv", "evaluation.json"}
     assert json.loads((tmp_path / "evaluation.json").read_text())["missions"] == 2
     assert len((tmp_path / "missions.csv").read_text().splitlines()) == 3
+
+
+def test_a_variant_that_is_the_mission_itself_scores_as_probmap(tmp_path):
+    write_hand_bag(tmp_path / "bag")
+    run = load_run(tmp_path / "bag")
+    ev = evaluate([(1, run), (2, run)], hit=1.0, tau=1.0, taus=[1.0], hits=[1.0], variants=[{"nearest": run}] * 2)
+    s = ev["summary"]
+    for k in ("brier", "brier_near", "log", "log_near"):
+        assert s[f"nearest_{k}"]["mean"] == s[f"probmap_{k}"]["mean"], k
+        assert s[f"probmap_minus_nearest_{k}"]["mean"] == 0.0, k
+    for k in ("decisions", "error_rate", "identity_switches", "gospa"):
+        assert s[f"nearest_{k}"]["mean"] == s[k]["mean"], k
+    table = format_evaluation(ev)
+    assert "| probmap, nearest-neighbour association |" in table
+    assert ev["reliability"]["nearest"] == ev["reliability"]["probmap"]
+
+
+def test_a_variants_params_file_changes_only_its_values(tmp_path):
+    base = yaml.safe_load(DEFAULT_PARAMS.read_text())
+    for name, group, key, value in [("nearest", "association", "method", "nearest"), ("bilinear", "motion", "shift", "bilinear")]:
+        doc = yaml.safe_load(variant_params_file(tmp_path, name).read_text())
+        params, ref = doc["/**"]["ros__parameters"], base["/**"]["ros__parameters"]
+        assert params[group][key] == value and ref[group][key] != value
+        params[group][key] = ref[group][key]
+        assert doc == base, name

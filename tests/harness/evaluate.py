@@ -6,6 +6,12 @@ OUT/seed<N>/bag; with `--run` it first records every missing one with `harness.d
 There is no offline replay yet (`probmap_replay`, issue 12 item 2): every mission goes through the
 live node, one after another, a couple of minutes each on a loaded two-core machine.
 
+With `--variants nearest bilinear`, each seed is also flown with probmap's own baselines (the
+node's `association.method: nearest`, `motion.shift: bilinear`; [`VARIANTS`], params files
+written to OUT/<variant>.yaml), bags OUT/seed<N>/<variant>/bag: the same seeded world, route and
+scans, so each variant's maps are scored on the mission's frames beside the others, and its
+association columns from its own decisions.
+
 Per mission, the scorecard (`harness.scorecard.score`) gives probmap's Map_T, the uniform prior
 and the decay map at a fixed setting (`--decay-hit`, `--decay-tau`), all on the same frames
 against the same truth; the decay map is also swept (`harness.sweep.decay_sweep`, `--tau`,
@@ -32,6 +38,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from .bag import Run, load_run
 from .decay_map import DEFAULT_HIT, DEFAULT_TAU_S
@@ -40,6 +47,13 @@ from .scorecard import Baselines, fmt, score
 from .sweep import HITS, TAUS, decay_sweep
 
 MAP_KEYS = ("brier", "brier_near", "log", "log_near")
+VARIANTS = {
+    "nearest": {"association.method": "nearest"},
+    "bilinear": {"motion.shift": "bilinear"},
+}
+"""probmap's own baselines: the node's parameters that make each (docs/EVALUATION.md)."""
+VARIANT_LABELS = {"nearest": "probmap, nearest-neighbour association", "bilinear": "probmap, bilinear shift"}
+DEFAULT_PARAMS = Path(__file__).resolve().parents[2] / "config" / "roboflag.yaml"
 SERIES = ("probmap", "uniform", "decay", "decay_loo")
 """Map series of the table: `decay` at the fixed setting, `decay_loo` tuned on the other missions."""
 OTHER_KEYS = ("decisions", "error_rate", "mean_p_error", "ece", "identity_switches", "mota", "gospa")
@@ -71,18 +85,44 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def record_missions(out: Path, seeds: list[int], duration: float) -> None:
-    """Runs `harness.demo` for every seed whose bag is missing (inside ./run.sh netns)."""
+def variant_params_file(out: Path, name: str, base: Path = DEFAULT_PARAMS) -> Path:
+    """OUT/<name>.yaml: the node's params file `base` with the variant's overrides
+    ([`VARIANTS`]), the rest unchanged."""
+    doc = yaml.safe_load(base.read_text())
+    params = next(iter(doc.values()))["ros__parameters"]
+    for dotted, value in VARIANTS[name].items():
+        *path, key = dotted.split(".")
+        node = params
+        for part in path:
+            node = node.setdefault(part, {})
+        node[key] = value
+    path = out / f"{name}.yaml"
+    path.write_text(f"# {base.name} with the {name} baseline's overrides (harness.evaluate)\n" + yaml.safe_dump(doc))
+    return path
+
+
+def mission_dir(out: Path, seed: int, variant: str | None = None) -> Path:
+    """Where a mission's bag is: OUT/seed<N>/bag, a variant's OUT/seed<N>/<variant>/bag."""
+    return out / f"seed{seed}" / (variant or "") / "bag"
+
+
+def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -> None:
+    """Runs `harness.demo` for every seed (and every variant of it, the same seeded world and
+    route with the variant's node parameters) whose bag is missing (inside ./run.sh netns)."""
     for seed in seeds:
-        target = out / f"seed{seed}"
-        if (target / "bag").exists():
-            continue
-        cmd = [sys.executable, "-m", "harness.demo", "--out", str(target), "--seed", str(seed)]
-        cmd += ["--duration", str(duration)]
-        print(f"[evaluate] recording seed {seed}: {' '.join(cmd)}", file=sys.stderr)
-        with open(out / f"seed{seed}.log", "w") as log:
-            if subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT) != 0:
-                raise RuntimeError(f"The mission of seed {seed} failed: see {out / f'seed{seed}.log'}")
+        for variant in (None, *variants):
+            bag = mission_dir(out, seed, variant)
+            if bag.exists():
+                continue
+            cmd = [sys.executable, "-m", "harness.demo", "--out", str(bag.parent), "--seed", str(seed)]
+            cmd += ["--duration", str(duration)]
+            if variant:
+                cmd += ["--params-file", str(variant_params_file(out, variant))]
+            label = f"seed{seed}" + (f"_{variant}" if variant else "")
+            print(f"[evaluate] recording {label}: {' '.join(cmd)}", file=sys.stderr)
+            with open(out / f"{label}.log", "w") as log:
+                if subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT) != 0:
+                    raise RuntimeError(f"The mission {label} failed: see {out / f'{label}.log'}")
 
 
 def leave_one_out(sweep: dict, n: int) -> list[dict]:
@@ -100,28 +140,38 @@ def leave_one_out(sweep: dict, n: int) -> list[dict]:
     return out
 
 
-def mission_row(seed: int, card: dict, loo: dict) -> dict:
-    """One mission's flat row of the table (module doc)."""
+def association_columns(card: dict) -> dict:
+    """One run's association and tracking columns (OTHER_KEYS) from its scorecard."""
+    cal = card["p_error_calibration"]
+    bins = [b for b in cal["bins"] if b["count"]]
+    errors = sum(b["errors"] for b in bins)
+    n = cal["decisions"]
+    return {
+        "decisions": n,
+        "error_rate": errors / n if n else None,
+        "mean_p_error": sum(b["mean_p_error"] * b["count"] for b in bins) / n if n else None,
+        "ece": cal["ece"],
+        "identity_switches": card["clear_mot"]["all"]["identity_switches"],
+        "mota": card["clear_mot"]["all"]["mota"],
+        "gospa": card["gospa"]["mean"],
+    }
+
+
+def mission_row(seed: int, card: dict, loo: dict, variant_cards: dict | None = None) -> dict:
+    """One mission's flat row of the table (module doc); each variant's map scores (on the
+    mission's frames, in `card`) and its own association columns (from its own run's card)."""
+    variant_cards = variant_cards or {}
     series = card["maps"]["series"]
     row: dict = {"seed": seed, "frames": card["maps"]["frames"], "scans": card["counts"]["scans"]}
-    for name in ("probmap", "uniform", "decay"):
+    for name in ("probmap", "uniform", "decay", *variant_cards):
         for k in MAP_KEYS:
             row[f"{name}_{k}"] = series[name][k]
     for k in MAP_KEYS:
         row[f"decay_loo_{k}"] = loo[k]
     row["decay_loo_hit"], row["decay_loo_tau_s"] = loo["hit"], loo["tau_s"]
-    cal = card["p_error_calibration"]
-    bins = [b for b in cal["bins"] if b["count"]]
-    errors = sum(b["errors"] for b in bins)
-    row["decisions"] = cal["decisions"]
-    row["error_rate"] = errors / cal["decisions"] if cal["decisions"] else None
-    row["mean_p_error"] = (
-        sum(b["mean_p_error"] * b["count"] for b in bins) / cal["decisions"] if cal["decisions"] else None
-    )
-    row["ece"] = cal["ece"]
-    row["identity_switches"] = card["clear_mot"]["all"]["identity_switches"]
-    row["mota"] = card["clear_mot"]["all"]["mota"]
-    row["gospa"] = card["gospa"]["mean"]
+    row.update(association_columns(card))
+    for name, vcard in variant_cards.items():
+        row.update({f"{name}_{k}": v for k, v in association_columns(vcard).items()})
     return row
 
 
@@ -152,19 +202,26 @@ def pooled_reliability(cards: list[dict], name: str) -> dict:
     return {"bins": out}
 
 
-def evaluate(runs: list[tuple[int, Run]], hit: float, tau: float, taus=TAUS, hits=HITS) -> dict:
-    """Rows, summaries, the sweep's in-sample best and the pooled diagrams (module doc)."""
+def evaluate(
+    runs: list[tuple[int, Run]], hit: float, tau: float, taus=TAUS, hits=HITS, variants=None
+) -> dict:
+    """Rows, summaries, the sweep's in-sample best and the pooled diagrams (module doc).
+    `variants`: per mission (in `runs` order) name -> the run of that probmap variant on the
+    same seed, scored on the mission's frames beside the baselines."""
+    variants = variants or [{} for _ in runs]
+    names = list(variants[0]) if variants else []
+    series_names = (*SERIES, *names)
     sweep = decay_sweep([r for _, r in runs], taus, hits)
     loo = leave_one_out(sweep, len(runs))
     cards, rows, pairs = [], [], []
-    for (seed, run), tuned in zip(runs, loo):
-        card = score(run, Baselines(decay_tau=tau, decay_hit=hit))
+    for (seed, run), tuned, others in zip(runs, loo, variants):
+        card = score(run, Baselines(decay_tau=tau, decay_hit=hit, variants=others))
         cards.append(card)
-        rows.append(mission_row(seed, card, tuned))
+        rows.append(mission_row(seed, card, tuned, {n: score(v, Baselines()) for n, v in others.items()}))
         decisions = sorted(run.decisions, key=lambda d: (d.stamp, d.index))
         pairs.extend(association_outcomes(decisions).calibration)
     summary = {}
-    for name in SERIES:
+    for name in series_names:
         for k in MAP_KEYS:
             summary[f"{name}_{k}"] = interval(r[f"{name}_{k}"] for r in rows)
             if name != "probmap":
@@ -173,18 +230,20 @@ def evaluate(runs: list[tuple[int, Run]], hit: float, tau: float, taus=TAUS, hit
                     for r in rows
                 ]
                 summary[f"probmap_minus_{name}_{k}"] = interval(diffs)
-    for k in OTHER_KEYS:
-        summary[k] = interval(r[k] for r in rows)
+    for prefix in ("", *(f"{n}_" for n in names)):
+        for k in OTHER_KEYS:
+            summary[prefix + k] = interval(r[prefix + k] for r in rows)
     best = sweep["best"]
     return {
         "missions": len(rows),
         "seeds": [s for s, _ in runs],
+        "variants": names,
         "decay_fixed": {"hit": hit, "tau_s": tau},
         "decay_in_sample_best": best,
         "decay_sweep": [{k: r[k] for k in ("hit", "tau_s", *MAP_KEYS)} for r in sweep["rows"]],
         "rows": rows,
         "summary": summary,
-        "reliability": {name: pooled_reliability(cards, name) for name in ("probmap", "uniform", "decay")},
+        "reliability": {name: pooled_reliability(cards, name) for name in ("probmap", "uniform", "decay", *names)},
         "p_error_calibration": p_error_calibration(pairs),
     }
 
@@ -206,22 +265,26 @@ def format_evaluation(ev: dict) -> str:
         "uniform": "uniform prior",
         "decay": f"decay, hit {fixed['hit']:g}, tau {fixed['tau_s']:g} s",
         "decay_loo": "decay, tuned on the other missions",
+        **{name: VARIANT_LABELS.get(name, f"probmap, {name}") for name in ev.get("variants", [])},
     }
+    series_names = (*SERIES, *ev.get("variants", []))
     lines = [
         f"{ev['missions']} missions (seeds {', '.join(map(str, ev['seeds']))}); mean [95 % interval]",
         "",
         "| map | Brier | Brier within 15 m | log | log within 15 m |",
         "|---|---|---|---|---|",
     ]
-    for name in SERIES:
+    for name in series_names:
         lines.append(f"| {labels[name]} | " + " | ".join(_cell(s[f"{name}_{k}"]) for k in MAP_KEYS) + " |")
     lines += ["", "| probmap minus | Brier | Brier within 15 m | log | log within 15 m |", "|---|---|---|---|---|"]
-    for name in SERIES[1:]:
+    for name in series_names[1:]:
         lines.append(
             f"| {labels[name]} | " + " | ".join(_cell(s[f"probmap_minus_{name}_{k}"], 3) for k in MAP_KEYS) + " |"
         )
-    lines += ["", "| " + " | ".join(OTHER_KEYS) + " |", "|" + "---|" * len(OTHER_KEYS)]
-    lines.append("| " + " | ".join(_cell(s[k]) for k in OTHER_KEYS) + " |")
+    lines += ["", "| association | " + " | ".join(OTHER_KEYS) + " |", "|---|" + "---|" * len(OTHER_KEYS)]
+    for name in ("probmap", *ev.get("variants", [])):
+        prefix = "" if name == "probmap" else f"{name}_"
+        lines.append(f"| {labels[name]} | " + " | ".join(_cell(s[prefix + k]) for k in OTHER_KEYS) + " |")
     best = ev["decay_in_sample_best"]
     tuned = sorted({(r["decay_loo_hit"], r["decay_loo_tau_s"]) for r in ev["rows"]})
     lines += [
@@ -270,6 +333,13 @@ def main(argv=None) -> int:
     parser.add_argument("--decay-tau", type=float, default=DEFAULT_TAU_S, help="fixed decay tau, s (%(default)s)")
     parser.add_argument("--tau", type=float, nargs="+", default=list(TAUS), help="taus swept (%(default)s)")
     parser.add_argument("--hit", type=float, nargs="+", default=list(HITS), help="hits swept (%(default)s)")
+    parser.add_argument(
+        "--variants",
+        nargs="*",
+        choices=sorted(VARIANTS),
+        default=[],
+        help="probmap baselines run on the same seeds (OUT/seed<N>/<variant>/bag): " + ", ".join(sorted(VARIANTS)),
+    )
     args = parser.parse_args(argv)
     try:
         seeds = parse_seeds(args.seeds)
@@ -280,16 +350,22 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     if args.run:
         try:
-            record_missions(args.out, seeds, args.duration)
+            record_missions(args.out, seeds, args.duration, args.variants)
         except RuntimeError as err:
             print(f"[evaluate] {err}", file=sys.stderr)
             return 1
-    missing = [s for s in seeds if not (args.out / f"seed{s}" / "bag").exists()]
+    missing = [
+        f"seed{s}" + (f"/{v}" if v else "")
+        for s in seeds
+        for v in (None, *args.variants)
+        if not mission_dir(args.out, s, v).exists()
+    ]
     if missing:
-        print(f"[evaluate] No bag for seeds {missing} under {args.out} (record them with --run)", file=sys.stderr)
+        print(f"[evaluate] No bag for {', '.join(missing)} under {args.out} (record them with --run)", file=sys.stderr)
         return 2
-    runs = [(s, load_run(args.out / f"seed{s}" / "bag")) for s in seeds]
-    ev = evaluate(runs, args.decay_hit, args.decay_tau, args.tau, args.hit)
+    runs = [(s, load_run(mission_dir(args.out, s))) for s in seeds]
+    variants = [{v: load_run(mission_dir(args.out, s, v)) for v in args.variants} for s in seeds]
+    ev = evaluate(runs, args.decay_hit, args.decay_tau, args.tau, args.hit, variants)
     print(format_evaluation(ev))
     for path in write_outputs(ev, args.out):
         print(f"written {path}")
