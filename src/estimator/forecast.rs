@@ -226,7 +226,7 @@ impl Estimator {
             copy.tracks.push(taken);
         }
         copy.time = self.time;
-        copy.tuning = self.tuning;
+        copy.config.tuning = self.config.tuning;
     }
 }
 

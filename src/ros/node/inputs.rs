@@ -6,12 +6,10 @@ use std::time::Instant;
 use super::sink::Sink;
 use super::state::Probmap;
 use super::{FUTURE_TOLERANCE, MAX_DETECTIONS_PER_SCAN};
-use crate::error::ScanError;
-use crate::estimator::{Decision, DecisionKind, Scan};
+use crate::estimator::{DecisionKind, Scan};
 use crate::ros::clock::secs_from_nanos;
-use crate::ros::convert;
+use crate::ros::convert::{self, InputError, Rejection, ScanRefusal};
 use crate::ros::msg::{PoseArray, PoseStamped};
-use crate::ros::pose_history::PoseLookupError;
 use crate::sensor::Detection;
 
 /// A scan ready for the estimator.
@@ -20,16 +18,30 @@ pub(super) struct PreparedScan {
     pub(super) scan: Scan,
     /// The message index of each detection of `scan`.
     pub(super) index: Vec<usize>,
-    /// Decisions for the detections the node rejected alone (message indices).
-    pub(super) rejected: Vec<Decision>,
+    /// The detections the node rejected alone, in the message's order.
+    pub(super) rejected: Vec<RejectedAlone>,
 }
 
-/// How a scan was refused.
-pub(super) enum Refusal {
-    /// Counted as rejected.
-    Rejected(&'static str, String),
-    /// Counted as dropped stale.
-    Stale(&'static str, String),
+/// A detection the node rejected before the estimator saw it.
+pub(super) struct RejectedAlone {
+    /// Its index in the message.
+    pub(super) index: usize,
+    /// As received (in the message's frame).
+    pub(super) detection: Detection,
+    /// Why.
+    pub(super) error: InputError,
+}
+
+/// The kind under which a scan refusal is logged (throttled per kind).
+fn refusal_kind(refusal: &ScanRefusal) -> &'static str {
+    match refusal {
+        ScanRefusal::NoClock => "scan",
+        ScanRefusal::Frame { .. } => "scan_frame",
+        ScanRefusal::Future { .. } => "scan_future",
+        stale if stale.is_stale() => "scan_stale",
+        ScanRefusal::NoPose(_) => "scan_pose",
+        ScanRefusal::Estimator(_) => "scan",
+    }
 }
 
 /// Poses and scans received but not handled yet: the DDS readers in the node, queues in the
@@ -86,53 +98,50 @@ impl<S: Sink> Probmap<S> {
             Ok(prepared) => prepared,
             Err(refusal) => return self.refuse_scan(&msg, refusal),
         };
-        let mut decisions = match self.estimator.apply_scan(&prepared.scan) {
-            Ok(decisions) => decisions,
-            Err(e @ ScanError::TooOld { .. }) => {
-                let reason = format!("Scan dropped: {e}");
-                return self.refuse_scan(&msg, Refusal::Stale("scan_stale", reason));
-            }
-            Err(e) => {
-                let reason = format!("Scan refused: {e}");
-                return self.refuse_scan(&msg, Refusal::Rejected("scan", reason));
-            }
-        };
-        // Back to the message's indices, with the detections the node rejected alone.
-        for d in &mut decisions {
+        let detected_before = self.estimator.tracks().len();
+        if let Err(e) = self
+            .estimator
+            .apply_scan_into(&prepared.scan, &mut self.outcome)
+        {
+            return self.refuse_scan(&msg, ScanRefusal::Estimator(e));
+        }
+        // Back to the message's indices.
+        for d in &mut self.outcome.decisions {
             d.detection_index = prepared.index[d.detection_index];
         }
-        decisions.extend(prepared.rejected);
-        decisions.sort_by_key(|d| d.detection_index);
 
         self.counters.scans_applied += 1;
-        let rejected: Vec<&Decision> = decisions
+        let rejected = self.outcome.rejected() + prepared.rejected.len();
+        self.counters.detections_rejected += rejected as u64;
+        self.counters.detections_applied += self.outcome.applied() as u64;
+        // The first rejected detection in the message's order says why.
+        let by_estimator = self
+            .outcome
+            .decisions
             .iter()
-            .filter(|d| d.kind == DecisionKind::Rejected)
-            .collect();
-        self.counters.detections_rejected += rejected.len() as u64;
-        self.counters.detections_applied += (decisions.len() - rejected.len()) as u64;
-        if let Some(first) = rejected.first() {
-            let reason = format!(
-                "{} detection(s) of a scan rejected: {}",
-                rejected.len(),
-                first.reason.as_deref().unwrap_or("no reason given")
-            );
+            .find(|d| d.kind == DecisionKind::Rejected);
+        let first = match (prepared.rejected.first(), by_estimator) {
+            (Some(alone), Some(d)) if d.detection_index < alone.index => {
+                Some(Rejection::Estimator(d.reason))
+            }
+            (Some(alone), _) => Some(Rejection::Input(&alone.error)),
+            (None, d) => d.map(|d| Rejection::Estimator(d.reason)),
+        };
+        if let Some(first) = first {
+            let reason = format!("{rejected} detection(s) of a scan rejected: {first}");
             self.note_refusal("detection", &reason);
         }
         self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
         self.health.scan_update_last = started.elapsed().as_secs_f64();
-        self.publish_association(msg.header.stamp, &decisions);
+        self.publish_applied(msg.header.stamp, &prepared.rejected, detected_before);
         self.publish_maps();
     }
 
     /// The scan in the map frame with the detections the node rejected alone, or why the whole
     /// scan is refused.
-    pub(super) fn prepare_scan(&self, msg: &PoseArray) -> Result<PreparedScan, Refusal> {
+    pub(super) fn prepare_scan(&self, msg: &PoseArray) -> Result<PreparedScan, ScanRefusal> {
         let Some(now) = self.clock.now().filter(|_| self.ticker.is_some()) else {
-            return Err(Refusal::Rejected(
-                "scan",
-                "Scan refused: ROS time has not started (no /clock yet)".into(),
-            ));
+            return Err(ScanRefusal::NoClock);
         };
         let frame = &msg.header.frame_id;
         let in_vehicle_frame = if *frame == self.settings.frame_id {
@@ -140,30 +149,19 @@ impl<S: Sink> Probmap<S> {
         } else if *frame == self.settings.base_frame {
             true
         } else {
-            return Err(Refusal::Rejected(
-                "scan_frame",
-                format!(
-                    "Scan refused: frame {frame:?} is neither the map frame {:?} nor the vehicle frame {:?}",
-                    self.settings.frame_id, self.settings.base_frame
-                ),
-            ));
+            return Err(ScanRefusal::Frame {
+                frame: frame.clone(),
+                map: self.settings.frame_id.clone(),
+                vehicle: self.settings.base_frame.clone(),
+            });
         };
         let stamp = msg.header.stamp.to_nanos();
         if stamp - now > FUTURE_TOLERANCE {
-            return Err(Refusal::Rejected(
-                "scan_future",
-                format!(
-                    "Scan refused: stamped {:.3} s ahead of ROS time",
-                    secs_from_nanos(stamp - now)
-                ),
-            ));
+            return Err(ScanRefusal::Future {
+                ahead: secs_from_nanos(stamp - now),
+            });
         }
-        let vehicle = self.poses.at(stamp).map_err(|e| match e {
-            PoseLookupError::OlderThanHistory { .. } => {
-                Refusal::Stale("scan_stale", format!("Scan dropped: {e}"))
-            }
-            _ => Refusal::Rejected("scan_pose", format!("Scan refused: {e}")),
-        })?;
+        let vehicle = self.poses.at(stamp).map_err(ScanRefusal::NoPose)?;
 
         let grid = &self.settings.estimator.grid;
         let mut detections = Vec::with_capacity(msg.poses.len());
@@ -183,11 +181,11 @@ impl<S: Sink> Probmap<S> {
                     detections.push(d);
                     index.push(i);
                 }
-                Err(e) => rejected.push(self.rejected(
-                    i,
-                    convert::detection_as_received(p),
-                    e.to_string(),
-                )),
+                Err(error) => rejected.push(RejectedAlone {
+                    index: i,
+                    detection: convert::detection_as_received(p),
+                    error,
+                }),
             }
         }
         let scan = Scan {
@@ -202,43 +200,17 @@ impl<S: Sink> Probmap<S> {
         })
     }
 
-    pub(super) fn refuse_scan(&mut self, msg: &PoseArray, refusal: Refusal) {
-        let (kind, reason) = match refusal {
-            Refusal::Rejected(kind, reason) => {
-                self.counters.scans_rejected += 1;
-                (kind, reason)
-            }
-            Refusal::Stale(kind, reason) => {
-                self.counters.scans_dropped_stale += 1;
-                (kind, reason)
-            }
-        };
-        self.counters.detections_rejected += msg.poses.len() as u64;
-        let decisions: Vec<Decision> = msg
-            .poses
-            .iter()
-            .enumerate()
-            .map(|(i, p)| self.rejected(i, convert::detection_as_received(p), reason.clone()))
-            .collect();
-        self.note_refusal(kind, &reason);
-        self.publish_association(msg.header.stamp, &decisions);
-    }
-
-    /// A detection the node rejected before the estimator saw it.
-    pub(super) fn rejected(&self, index: usize, detection: Detection, reason: String) -> Decision {
-        Decision {
-            detection_index: index,
-            detection,
-            kind: DecisionKind::Rejected,
-            obstacle: None,
-            threshold: self.threshold,
-            best: None,
-            p_best: f64::NAN,
-            scores: Vec::new(),
-            detected_before: self.estimator.tracks().len(),
-            p_error: f64::NAN,
-            p_error_bounds: None,
-            reason: Some(reason),
+    /// Counts a scan refused whole (stale scans as dropped), notes why, and publishes a rejected
+    /// status for each of its detections, as received.
+    pub(super) fn refuse_scan(&mut self, msg: &PoseArray, refusal: ScanRefusal) {
+        if refusal.is_stale() {
+            self.counters.scans_dropped_stale += 1;
+        } else {
+            self.counters.scans_rejected += 1;
         }
+        self.counters.detections_rejected += msg.poses.len() as u64;
+        let reason = refusal.to_string();
+        self.note_refusal(refusal_kind(&refusal), &reason);
+        self.publish_refused(msg, &refusal);
     }
 }
