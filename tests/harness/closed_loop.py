@@ -137,10 +137,15 @@ def run_mission(config: str, seed: int, args: argparse.Namespace, logs: Path) ->
 
     options = mission_options(config, seed, args.max_time, args.sync_timeout)
     logs.mkdir(parents=True, exist_ok=True)
-    children = {
-        name: NodeProcess(cmd, logs / f"{config}_seed{seed}_{name}.log")
-        for name, cmd in mission_commands(config, options, args).items()
-    }
+    commands = mission_commands(config, options, args)
+
+    def start(name: str) -> None:
+        children[name] = NodeProcess(commands.pop(name), logs / f"{config}_seed{seed}_{name}.log")
+
+    # The map maker first, the planner once it has answered (as demo.run_demo, which says why).
+    children: dict[str, NodeProcess] = {}
+    for name in [n for n in commands if n != "probmap_planner"]:
+        start(name)
     wall0 = time.monotonic()
     rclpy.init(args=["closed_loop"])
     sim = SimNode(options, name="closed_loop_sim")
@@ -149,6 +154,7 @@ def run_mission(config: str, seed: int, args: argparse.Namespace, logs: Path) ->
             if children:
                 if not sim.handshake(args.wait, association=options.sync_association):
                     raise RuntimeError(f"{HANDSHAKE_FAILED}: the map maker, {args.wait} s: {_tails(children)}")
+                start("probmap_planner")
                 if not wait_for_planner(sim, args.wait):
                     raise RuntimeError(f"{HANDSHAKE_FAILED}: probmap_planner, {args.wait} s: {_tails(children)}")
             sim.run(threading.Event())

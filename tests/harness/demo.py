@@ -271,8 +271,12 @@ def run_demo(args: argparse.Namespace) -> int:
     stop = threading.Event()
     node = NodeProcess(command, out / "probmap_node.log")
     print(f"[demo] node pid {node.proc.pid}, log {out / 'probmap_node.log'}", file=sys.stderr)
-    planner = None if planner_cmd is None else NodeProcess(planner_cmd, out / "probmap_planner.log")
-    children = [("probmap_node", node)] + ([("probmap_planner", planner)] if planner else [])
+    # The planner starts once the node has answered. Started together, the node sometimes never
+    # answered the hand-shake: 6 of 100 closed-loop missions on the present map, none of 100 on
+    # the decay map (a Python map maker beside the RustDDS planner); suspected: two RustDDS
+    # participants coming up at the same instant.
+    planner = None
+    children = [("probmap_node", node)]
     rclpy.init(args=["demo"], signal_handler_options=SignalHandlerOptions.NO)
     sim = SimNode(options)
     rec_node = rclpy.create_node(
@@ -314,8 +318,11 @@ def run_demo(args: argparse.Namespace) -> int:
                 raise RuntimeError(
                     f"probmap_node did not answer on its topics within {args.wait} s:\n{node.tail()}"
                 )
-            if planner is not None and not wait_for_planner(sim, args.wait):
-                raise RuntimeError(f"probmap_planner did not come up within {args.wait} s:\n{planner.tail()}")
+            if planner_cmd is not None:
+                planner = NodeProcess(planner_cmd, out / "probmap_planner.log")
+                children.append(("probmap_planner", planner))
+                if not wait_for_planner(sim, args.wait):
+                    raise RuntimeError(f"probmap_planner did not come up within {args.wait} s:\n{planner.tail()}")
             sim.run(stop, on_progress)
             progress.done()
             # The node's answer to the last scan and the timer step after it.

@@ -37,7 +37,9 @@ Pacing: the world runs `rate` sim seconds per wall second (0 = as fast as possib
 node has answered it (an association status per detection and a map stamped at or after the
 scan), so a slow or loaded machine changes the speed of a run, not its content; with
 `sync_plan` it waits likewise for a plan stamped at or after each scan for every vehicle
-following one (a planner that stamps its plans with the map's time answers that).
+following one (a planner that stamps its plans with the map's time answers that), and, when a
+vehicle's goal switches between scans, for a plan for its new leg before the next step (else
+how long it holds at the target would hang on how fast the planner answers).
 By default /clock reaches a scan's stamp before the scan is published, so the node's timer step
 at that time usually publishes the maps stamped with it before the scan is applied, and a
 planner that plans on the first maps of each time plans without the scan; with
@@ -206,6 +208,12 @@ class SimVehicle:
         goal, tolerance = self.mission.goal, self.mission.tolerance
         ends_at_goal = len(plan.points) > 0 and math.dist(plan.points[-1], goal) <= tolerance
         return plan.stamp >= self.goal_stamp - 1e-9 or ends_at_goal
+
+    def has_plan_for_leg(self) -> bool:
+        """Whether the newest plan received is for the current leg (or the mission is done)."""
+        with self._lock:
+            plan = self._newest
+        return self.mission.done or (plan is not None and self._for_this_leg(plan))
 
     def _take_plan(self) -> None:
         with self._lock:
@@ -484,6 +492,15 @@ class SimNode(Node):
             if not self._wait(lambda: all(v.newest_plan_stamp() >= stamp - 1e-6 for v in following), stop):
                 self.plan_timeouts += 1
 
+    def _wait_for_legs(self, stop: threading.Event) -> None:
+        """With `sync_plan`: waits (at most sync_timeout) until every vehicle following plans has
+        one for its current leg; a wait only right after a goal switched."""
+        following = [v for v in self.vehicles if v.follow]
+        if all(v.has_plan_for_leg() for v in following):
+            return
+        if not self._wait(lambda: all(v.has_plan_for_leg() for v in following), stop):
+            self.plan_timeouts += 1
+
     # The scan loop with its /clock sub-steps, pacing and stopping rules in one place: split, it
     # would hand half a dozen locals between the pieces.
     def run(self, stop: threading.Event | None = None, progress=None) -> None:
@@ -521,6 +538,8 @@ class SimNode(Node):
                     pace(self.world.time + k * h)
                 for v in self.vehicles:
                     v.move(stamp + k * h, self.world.time + k * h, h)
+                if o.sync_plan:
+                    self._wait_for_legs(stop)
                 if o.clock and k < substeps:
                     # Odometry between scans, at the clock's rate.
                     self.publish_clock(stamp + k * h)
