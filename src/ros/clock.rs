@@ -131,8 +131,11 @@ impl TimeBase {
 
 /// The prediction timer: fires at `start + k * period` of ROS time, k = 0, 1, 2, ...
 ///
-/// Ticks missed while the clock jumped ahead (a slow step, a fast `/clock`) are not replayed:
-/// one tick predicts to "now" whatever the gap, in steps of at most dt inside the estimator.
+/// Two ways to fire (docs/INTERFACE.md "Time"): [`Ticker::fire`] for the system clock, where
+/// the ticks missed while a slow step held the loop are not replayed (one tick predicts to
+/// "now", in steps of at most dt inside the estimator); [`Ticker::next_due`] for simulated
+/// time, where every tick of the grid runs in turn, each at its own instant, so that the ticks
+/// do not depend on how finely `/clock` arrives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Ticker {
     period: Nanos,
@@ -149,6 +152,14 @@ impl Ticker {
         }
     }
 
+    /// A timer on the grid of ROS time itself, t_k = k * `period`: its first tick is due at the
+    /// last grid instant at or before `t`, so that any ROS time in [t_k, t_k+1) starts the
+    /// same ticks.
+    pub fn on_grid(t: Nanos, period: Nanos) -> Self {
+        assert!(period > 0, "Ticker period must be positive");
+        Ticker::new(t.div_euclid(period) * period, period)
+    }
+
     /// When the next tick is due.
     pub fn next(&self) -> Nanos {
         self.next
@@ -159,8 +170,17 @@ impl Ticker {
         now >= self.next
     }
 
+    /// How many ticks are due at `now`: those of the grid in [next, now].
+    pub fn due_count(&self, now: Nanos) -> i64 {
+        if self.is_due(now) {
+            (now - self.next) / self.period + 1
+        } else {
+            0
+        }
+    }
+
     /// Whether a tick is due at `now`; if so, schedules the next one on the grid
-    /// `start + k * period` strictly after `now`.
+    /// `start + k * period` strictly after `now` (the missed ones are skipped).
     pub fn fire(&mut self, now: Nanos) -> bool {
         if !self.is_due(now) {
             return false;
@@ -168,6 +188,25 @@ impl Ticker {
         let behind = (now - self.next) / self.period;
         self.next += (behind + 1) * self.period;
         true
+    }
+
+    /// The instant of the next tick if it is due by `until`, the next one then scheduled one
+    /// period later: called until `None`, every due tick in turn.
+    pub fn next_due(&mut self, until: Nanos) -> Option<Nanos> {
+        let due = self.next;
+        if until < due {
+            return None;
+        }
+        self.next += self.period;
+        Some(due)
+    }
+
+    /// Skips the due ticks but the last: the next tick is the last grid instant at or before
+    /// `now` (no change when none is due).
+    pub fn skip_to(&mut self, now: Nanos) {
+        if self.is_due(now) {
+            self.next += (now - self.next) / self.period * self.period;
+        }
     }
 }
 
@@ -230,5 +269,44 @@ mod tests {
         assert!(t.fire(33));
         assert_eq!(t.next(), 35);
         assert!(!t.fire(34));
+    }
+
+    /// The grid is ROS time's own, k * period: any start in [t_k, t_k+1) gives the same ticks,
+    /// negative times included (floor, not truncation toward 0).
+    #[test]
+    fn a_ticker_on_the_grid_starts_at_the_last_grid_instant() {
+        assert_eq!(Ticker::on_grid(100, 10).next(), 100);
+        assert_eq!(Ticker::on_grid(109, 10).next(), 100);
+        assert_eq!(Ticker::on_grid(110, 10).next(), 110);
+        assert_eq!(Ticker::on_grid(-1, 10).next(), -10);
+        assert_eq!(Ticker::on_grid(-10, 10), Ticker::on_grid(-3, 10));
+    }
+
+    /// A clock that jumps three periods gets the three ticks in turn, each at its instant,
+    /// and `until` stops them short (a scan stamped between them).
+    #[test]
+    fn next_due_gives_every_missed_tick_in_turn() {
+        let mut t = Ticker::on_grid(0, 10);
+        assert_eq!(t.due_count(35), 4);
+        assert_eq!(t.next_due(12), Some(0));
+        assert_eq!(t.next_due(12), Some(10));
+        assert_eq!(t.next_due(12), None);
+        assert_eq!(t.due_count(35), 2);
+        assert_eq!(t.next_due(35), Some(20));
+        assert_eq!(t.next_due(35), Some(30));
+        assert_eq!(t.next_due(35), None);
+        assert_eq!((t.next(), t.due_count(35)), (40, 0));
+    }
+
+    #[test]
+    fn skip_to_keeps_only_the_last_due_tick() {
+        let mut t = Ticker::on_grid(0, 10);
+        t.skip_to(1234);
+        assert_eq!((t.next(), t.due_count(1234)), (1230, 1));
+        t.skip_to(1234);
+        assert_eq!(t.next(), 1230);
+        assert_eq!(t.next_due(1234), Some(1230));
+        t.skip_to(1235);
+        assert_eq!(t.next(), 1240);
     }
 }

@@ -45,6 +45,8 @@ mod outputs;
 mod qos;
 mod sink;
 mod state;
+#[cfg(test)]
+mod tests;
 mod wiring;
 
 use std::time::Duration;
@@ -84,6 +86,13 @@ const POSE_HISTORY_CAPACITY: usize = 4096;
 /// History depth of the pose and detection subscriptions; also the most messages of each a
 /// tick takes from them before predicting (see [`Probmap::take_ready`]).
 const INPUT_DEPTH: usize = 10;
+
+/// Most ticks one `/clock` may run in turn on simulated time (docs/INTERFACE.md "Time"): 1000,
+/// 500 s of ROS time at the default dt of 0.5 s. A `/clock` further ahead than that (a simulator
+/// skipping ahead, a bag started late) is logged at WARN and predicted to in one tick, as one
+/// long prediction (the long-run belief beyond `max_prediction_horizon`); catching up tick by
+/// tick would hold the loop, signals included, for seconds.
+pub const MAX_CATCH_UP_TICKS: i64 = 1000;
 
 /// A refusal makes `/diagnostics` WARN for this long (wall time).
 pub const REFUSAL_WARN_WINDOW: Duration = Duration::from_secs(5);
