@@ -8,7 +8,7 @@
 //!   two buffers per belief anew for the grown windows (its mass, its worker's workspace), and
 //!   the support trimming that cuts them back nothing (it cuts in place); a cut that allocated
 //!   would exceed that bound;
-//! - `apply_scan_into` with a reused decision vector allocates exactly what the library calls
+//! - `apply_scan_into` with a reused outcome allocates exactly what the library calls
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
 //!   negative information), each counted here on a copy of the state: any allocation the
 //!   estimator adds of its own fails the test. Scans with 0, 1 and 3 detections along a
@@ -19,59 +19,25 @@
 //! - a forecast (the maps at T + h for horizons [0.5, 1, 1.5, 2, 3] s) allocates nothing once
 //!   its first one has sized its copy of the beliefs, serially and split across the pool.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+#[path = "support/counting.rs"]
+mod counting;
+mod support;
 
-use std::f64::consts::TAU;
-
+use counting::in_process;
 use probmap::association::{associate, score, AssociationSpace};
-use probmap::estimator::{EstimatorTuning, Forecast, Track};
+use probmap::estimator::{EstimatorTuning, Forecast, Reason, ScanOutcome, Track};
 use probmap::map::{Occupancies, Workspace};
 use probmap::sensor::{
-    coverage, measurement_update, negative_update, posterior_from_uniform, Detection, SensorParams,
+    coverage, measurement_update, negative_update, posterior_from_uniform, Detection,
 };
 use probmap::sim::{Sim, SimConfig};
 use probmap::{Decision, Estimator, EstimatorConfig, Pose2, Scan};
+use support::{detection, fresh_tracks};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: every call is forwarded unchanged to the system allocator; the counter is an atomic.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged; `ptr` came from this allocator, i.e. from System.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged; `ptr` came from this allocator, i.e. from System.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations<R>(f: impl FnOnce() -> R) -> (usize, R) {
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    let out = f();
-    (ALLOCATIONS.load(Ordering::SeqCst) - before, out)
-}
-
-/// Eight obstacles detected 30 s ago: every window is the field and stays it.
-fn steady_state() -> Estimator {
-    let est = detected_ago(30.0);
+/// Eight obstacles detected 30 s ago, by an estimator of `tuning`: every window is the field and
+/// stays it.
+fn steady_state(tuning: EstimatorTuning) -> Estimator {
+    let est = detected_ago(30.0, tuning);
     let grid = est.grid();
     assert!(est
         .tracks()
@@ -80,31 +46,17 @@ fn steady_state() -> Estimator {
     est
 }
 
-/// Eight obstacles detected `age` s ago (spread over the paper's field), predicted to `age`.
-fn detected_ago(age: f64) -> Estimator {
-    let config = EstimatorConfig::paper();
-    let grid = config.grid.clone();
-    let everywhere = SensorParams {
-        range: 200.0,
-        angle: TAU,
-        ..SensorParams::default()
+/// Eight obstacles detected `age` s ago (spread over the paper's field), predicted to `age` by
+/// an estimator of `tuning`.
+fn detected_ago(age: f64, tuning: EstimatorTuning) -> Estimator {
+    let config = EstimatorConfig {
+        tuning,
+        ..EstimatorConfig::paper()
     };
-    let seen = coverage(&grid, &everywhere.cone(Pose2::default()));
-    let tracks: Vec<Track> = (0..8)
-        .map(|i| {
-            let d = Detection {
-                x: -25.0 + 7.0 * i as f64,
-                y: -15.0 + 4.0 * i as f64,
-                yaw: i as f64,
-            };
-            let likelihood = everywhere.likelihood(&grid, &seen, &d).unwrap();
-            Track {
-                id: i + 1,
-                belief: posterior_from_uniform(&grid, &likelihood, 0.0),
-                confirmed: true,
-            }
-        })
+    let detections: Vec<Detection> = (0..8)
+        .map(|i| detection(-25.0 + 7.0 * i as f64, -15.0 + 4.0 * i as f64, i as f64))
         .collect();
+    let tracks = fresh_tracks(&config.grid, &config.sensor, &detections);
     let mut est = Estimator::with_tracks(config, 0.0, tracks).unwrap();
     est.predict_to(age);
     est
@@ -117,10 +69,10 @@ fn detected_ago(age: f64) -> Estimator {
 fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> usize {
     let (grid, sensor) = (est.grid(), &est.config().sensor);
     let threshold = est.config().association_space.threshold(grid);
-    let (mut n, cone) = allocations(|| coverage(grid, &sensor.cone(scan.vehicle)));
+    let (mut n, cone) = in_process(|| coverage(grid, &sensor.cone(scan.vehicle)));
     let mut rows = Vec::new();
     for d in &scan.detections {
-        let (k, likelihood) = allocations(|| sensor.likelihood(grid, &cone, d).unwrap());
+        let (k, likelihood) = in_process(|| sensor.likelihood(grid, &cone, d).unwrap());
         n += 2 * k;
         rows.push(
             est.tracks()
@@ -130,28 +82,25 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
         );
     }
     let undetected = est.config().obstacle_count - est.tracks().len();
-    n += allocations(|| associate(&rows, threshold, undetected)).0;
+    n += in_process(|| associate(&rows, threshold, undetected)).0;
     for (d, decision) in scan.detections.iter().zip(decided) {
         let likelihood = sensor.likelihood(grid, &cone, d).unwrap();
         let id = decision.obstacle.expect("applied");
         // A forced match whose belief missed the detection starts afresh (eq. 4).
-        let reinitialised = decision
-            .reason
-            .as_deref()
-            .is_some_and(|r| r.contains("reinitialised"));
+        let reinitialised = matches!(decision.reason, Some(Reason::Reinitialised { .. }));
         n += match est.track(id) {
             Some(track) if !reinitialised => {
                 let mut belief = track.belief.clone();
-                allocations(|| measurement_update(&mut belief, &likelihood).unwrap()).0
+                in_process(|| measurement_update(&mut belief, &likelihood).unwrap()).0
             }
-            _ => allocations(|| posterior_from_uniform(grid, &likelihood, 0.0)).0,
+            _ => in_process(|| posterior_from_uniform(grid, &likelihood, 0.0)).0,
         };
     }
     for track in est.tracks() {
         if decided.iter().all(|d| d.obstacle != Some(track.id)) {
             let mut belief = track.belief.clone();
             let p_d = sensor.detection_probability;
-            n += allocations(|| negative_update(&mut belief, &cone, p_d)).0;
+            n += in_process(|| negative_update(&mut belief, &cone, p_d)).0;
         }
     }
     n
@@ -159,7 +108,7 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
 
 #[test]
 fn a_steady_tick_allocates_nothing_of_its_own() {
-    let steady = steady_state();
+    let steady = steady_state(EstimatorTuning::default());
     let dt = steady.config().dt;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
@@ -173,15 +122,14 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     let mut sim = Sim::new(SimConfig::paper(3));
     let vehicles: Vec<Pose2> = (0..30).map(|_| sim.step().scan.vehicle).collect();
     for threshold in [usize::MAX, 0] {
-        let mut est = steady.clone();
-        est.set_tuning(EstimatorTuning {
+        let tuning = EstimatorTuning {
             parallel_min_cells: threshold,
             ..EstimatorTuning::default()
-        })
-        .unwrap();
+        };
+        let mut est = steady_state(tuning);
         for _ in 0..4 {
             let t = est.time() + dt;
-            let (n, ()) = pool.install(|| allocations(|| est.predict_to(t)));
+            let (n, ()) = pool.install(|| in_process(|| est.predict_to(t)));
             assert_eq!(
                 n, 0,
                 "predict_to allocated (parallel_min_cells {threshold})"
@@ -190,8 +138,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         // Beliefs still spreading: each step grows every window by its margin and trims it
         // back to its support. The cut is made in place: it allocates nothing, only the growth
         // may need a belief's buffer or its worker's workspace anew.
-        let mut young = detected_ago(2.0);
-        young.set_tuning(est.tuning()).unwrap();
+        let mut young = detected_ago(2.0, est.tuning());
         let trimmed = |e: &Estimator| -> Vec<f64> {
             let ids = e.tracks().iter().map(|t| t.id);
             ids.map(|id| e.trimmed_mass(id).expect("in D")).collect()
@@ -199,7 +146,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         for step in 0..6 {
             let t = young.time() + dt;
             let before = trimmed(&young);
-            let (n, ()) = pool.install(|| allocations(|| young.predict_to(t)));
+            let (n, ()) = pool.install(|| in_process(|| young.predict_to(t)));
             let cut = before
                 .iter()
                 .zip(trimmed(&young))
@@ -216,7 +163,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         // Scans along the simulated vehicle's mission: empty, one detection half way along the
         // cone's axis, three along it (at 0.3, 0.5 and 0.7 of the range).
         // The first pass sizes the buffers (decisions, score rows); the second is steady.
-        let mut decisions: Vec<Decision> = Vec::new();
+        let mut outcome = ScanOutcome::default();
         let (mut seen, mut several) = (0, 0);
         for (i, &vehicle) in vehicles.iter().chain(&vehicles).enumerate() {
             let steady = i >= vehicles.len();
@@ -244,8 +191,8 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             };
             let decided = est.clone().apply_scan(&scan).unwrap();
             let expected = library_allocations(&est, &scan, &decided);
-            let (n, ()) = pool
-                .install(|| allocations(|| est.apply_scan_into(&scan, &mut decisions).unwrap()));
+            let (n, ()) =
+                pool.install(|| in_process(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
             assert!(
                 n == expected || !steady,
                 "scan {i} ({} detections, parallel_min_cells {}): the estimator \
@@ -254,7 +201,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
                 threshold,
                 n as i64 - expected as i64
             );
-            assert_eq!(format!("{decisions:?}"), format!("{decided:?}"));
+            assert_eq!(format!("{:?}", outcome.decisions), format!("{decided:?}"));
             if steady {
                 seen += scan.detections.len();
                 several += usize::from(scan.detections.len() > 1);
@@ -277,22 +224,23 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     let est = Estimator::with_tracks(steady.config().clone(), steady.time(), some).unwrap();
     let (mut work, mut map, mut occupancy) = (Workspace::new(), Vec::new(), Occupancies::new());
     est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy);
-    let (n, ()) = allocations(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
+    let (n, ()) = in_process(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     assert_eq!(n, 0, "fused_map_and_occupancy allocated");
     // Split across the cores (by default from a million cells of the detected obstacles'
     // fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing either,
     // once the first call has sized every worker's buffers.
-    let mut split = est.clone();
-    split
-        .set_tuning(EstimatorTuning {
+    let config = EstimatorConfig {
+        tuning: EstimatorTuning {
             parallel_min_cells: 0,
             ..EstimatorTuning::default()
-        })
-        .unwrap();
+        },
+        ..est.config().clone()
+    };
+    let split = Estimator::with_tracks(config, est.time(), est.tracks().to_vec()).unwrap();
     pool.install(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     for call in 0..3 {
         let (n, ()) = pool.install(|| {
-            allocations(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy))
+            in_process(|| split.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy))
         });
         assert_eq!(
             n, 0,
@@ -303,17 +251,20 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     // the stops; from then on the beliefs are copied into the copy's buffers, predicted by the
     // copy's own per-worker workspaces and fused in its workspace.
     for threshold in [usize::MAX, 0] {
-        let mut est = steady.clone();
-        est.set_tuning(EstimatorTuning {
-            parallel_min_cells: threshold,
-            ..EstimatorTuning::default()
-        })
-        .unwrap();
+        let config = EstimatorConfig {
+            tuning: EstimatorTuning {
+                parallel_min_cells: threshold,
+                ..EstimatorTuning::default()
+            },
+            ..steady.config().clone()
+        };
+        let tracks = steady.tracks().to_vec();
+        let mut est = Estimator::with_tracks(config, steady.time(), tracks).unwrap();
         let mut forecast = Forecast::new(&[0.5, 1.0, 1.5, 2.0, 3.0]).unwrap();
         pool.install(|| est.forecast(&mut forecast));
         for call in 0..3 {
             est.predict_to(est.time() + dt);
-            let (n, ()) = pool.install(|| allocations(|| est.forecast(&mut forecast)));
+            let (n, ()) = pool.install(|| in_process(|| est.forecast(&mut forecast)));
             assert_eq!(
                 n, 0,
                 "call {call}: the forecast allocated (parallel_min_cells {threshold})"

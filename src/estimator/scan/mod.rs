@@ -1,0 +1,165 @@
+//! A scan applied to the estimator, in named phases over typed data (docs/MODEL.md "Time",
+//! "Detections near the cone's edge", "Association", "Negative information", "Deferred
+//! confirmation"):
+//! 1. [`check`]: the scan is refused whole, the state untouched, when its stamp or the vehicle
+//!    pose is not finite or it is older than the beliefs by more than `max_scan_age`; otherwise
+//!    the beliefs are predicted to its stamp (a late scan is applied to them as they stand: the
+//!    grid filter keeps no history to rewind). Then each detection on its own: one with a
+//!    non-finite number, outside the field or outside the sensor cone (its likelihood has no
+//!    mass on a cell the cone covers) is rejected, and the others are still applied;
+//! 2. [`score`]: every usable detection against every obstacle of D, on the PREDICTED beliefs
+//!    (eq. 7), all before any update of the scan;
+//! 3. [`associate`]: the detections assigned jointly ([`crate::association::associate`]); one
+//!    detection is exactly Algorithm 1;
+//! 4. [`update`]: a matched or forced detection updates its obstacle (eq. 1), a new one starts
+//!    from the posterior of a uniform prior (eq. 4) under the lowest free id;
+//! 5. [`negative`]: with `negative_information`, every obstacle of D the scan did not detect has
+//!    its mass in the cone lowered by the factor (1 - P_d coverage);
+//! 6. [`bookkeeping`]: sightings counted, unconfirmed obstacles missed too often dropped, the
+//!    new ones added to D.
+
+mod associate;
+mod bookkeeping;
+mod check;
+mod negative;
+mod score;
+mod update;
+
+use super::{
+    CoarseLevel, Decision, Estimator, EstimatorConfig, ScanOutcome, Sightings, Track,
+    CHEAP_PHASE_FACTOR,
+};
+use crate::association::AssociationSpace;
+use crate::error::ScanError;
+use crate::grid::{Grid, Pose2};
+use crate::sensor::{coverage, Coverage, Detection, SensorParams};
+
+/// One sensor scan in the map frame: every obstacle seen; empty means "looked, saw nothing".
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scan {
+    /// Time of the scan (s, on the estimator's clock).
+    pub stamp: f64,
+    /// Vehicle pose at the stamp (for the cone).
+    pub vehicle: Pose2,
+    /// The detections, in the map frame.
+    pub detections: Vec<Detection>,
+}
+
+impl Estimator {
+    /// Predicts to the scan's stamp, associates its detections and applies them, then the
+    /// negative information (the phases of `scan/`): one decision per detection, in the scan's
+    /// order. Refused whole (state untouched) when not finite or too old.
+    ///
+    /// A scan older than the beliefs by at most `max_scan_age` is applied to the current beliefs
+    /// (no retrodiction: docs/MODEL.md "Time"); one stamped more than `max_prediction_horizon`
+    /// ahead finds every belief the long-run belief ([`Estimator::predict_to`]).
+    pub fn apply_scan(&mut self, scan: &Scan) -> Result<Vec<Decision>, ScanError> {
+        let mut outcome = ScanOutcome {
+            decisions: Vec::with_capacity(scan.detections.len()),
+            ..ScanOutcome::default()
+        };
+        self.apply_scan_into(scan, &mut outcome)?;
+        Ok(outcome.decisions)
+    }
+
+    /// [`Estimator::apply_scan`], written into `outcome` with what the scan did: its decisions
+    /// and each decision's `scores` are reused from scan to scan, so a caller that keeps one
+    /// allocates no decisions in steady state. Emptied when the scan is refused.
+    pub fn apply_scan_into(
+        &mut self,
+        scan: &Scan,
+        outcome: &mut ScanOutcome,
+    ) -> Result<(), ScanError> {
+        if let Err(e) = self.check_scan(scan) {
+            outcome.clear(&mut self.work.scan.spare_scores);
+            return Err(e);
+        }
+        outcome.start(scan.stamp < self.time);
+        self.predict_to(scan.stamp);
+
+        let (config, coarse) = (&self.config, self.coarse.as_ref());
+        let ctx = ScanContext::new(config, coarse, &self.tracks, scan, self.time);
+        let work = &mut self.work.scan;
+        let mut d = Detected {
+            tracks: &mut self.tracks,
+            sightings: &mut self.sightings,
+            trimmed: &mut self.trimmed,
+        };
+        score::check_and_score(&ctx, scan, d.tracks, work, outcome);
+        let choices = associate::choices(&ctx, work);
+        update::apply(&ctx, scan, &choices, d.tracks, work, outcome);
+        if self.config.negative_information {
+            outcome.negative_updates_refused = negative::apply(&ctx, d.tracks, &work.detected);
+        }
+        outcome.tentative_dropped = bookkeeping::finish(&ctx, &mut d, work);
+        self.stats.record(outcome);
+        Ok(())
+    }
+}
+
+/// What every phase of one scan reads, fixed once its beliefs are predicted to its stamp.
+struct ScanContext<'a> {
+    grid: &'a Grid,
+    sensor: &'a SensorParams,
+    space: AssociationSpace,
+    /// The value p_k is held against (eq. 7's uniform score).
+    threshold: f64,
+    /// l, the number of obstacles.
+    l: usize,
+    /// m = |D| before the scan.
+    m: usize,
+    /// Detections a new obstacle needs before it is confirmed.
+    confirm_after: usize,
+    /// The beliefs' time (s): a new obstacle's belief holds for it.
+    time: f64,
+    /// The cone's coverage of every cell.
+    coverage: Coverage,
+    /// The coarse level, only when a belief is held there.
+    coarse: Option<&'a CoarseLevel>,
+    /// The coverage averaged over each coarse block, when negative information needs it.
+    coarse_coverage: Option<Coverage>,
+    /// Cells from which scoring and negative information go parallel: they cost a twentieth of
+    /// prediction per cell.
+    parallel_cheap: usize,
+}
+
+impl<'a> ScanContext<'a> {
+    fn new(
+        config: &'a EstimatorConfig,
+        coarse: Option<&'a CoarseLevel>,
+        tracks: &[Track],
+        scan: &Scan,
+        time: f64,
+    ) -> Self {
+        let grid = &config.grid;
+        let coverage = coverage(grid, &config.sensor.cone(scan.vehicle));
+        let coarse = coarse.filter(|_| tracks.iter().any(|t| !t.belief.level().is_fine()));
+        let coarse_coverage = coarse
+            .filter(|_| config.negative_information)
+            .map(|c| coverage.coarsened(c.level));
+        Self {
+            grid,
+            sensor: &config.sensor,
+            space: config.association_space,
+            threshold: config.association_space.threshold(grid),
+            l: config.obstacle_count,
+            m: tracks.len(),
+            confirm_after: config.confirm_new_after,
+            time,
+            coverage,
+            coarse,
+            coarse_coverage,
+            parallel_cheap: config
+                .tuning
+                .parallel_min_cells
+                .saturating_mul(CHEAP_PHASE_FACTOR),
+        }
+    }
+}
+
+/// D as a scan changes it: the tracks with their sightings and trimmed mass by id.
+struct Detected<'a> {
+    tracks: &'a mut Vec<Track>,
+    sightings: &'a mut [Sightings],
+    trimmed: &'a mut [f64],
+}

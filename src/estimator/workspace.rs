@@ -1,0 +1,82 @@
+//! [`Workspace`]: every buffer the estimator reuses from call to call, in plain sight.
+
+use super::Track;
+use crate::motion;
+
+/// The buffers of prediction and of the scan update, owned by the estimator; their contents
+/// never outlive a call, so that a steady tick allocates nothing.
+#[derive(Debug, Default)]
+pub(crate) struct Workspace {
+    /// What a prediction step reuses.
+    pub(super) predict: PredictBuffers,
+    /// What a scan update reuses.
+    pub(super) scan: ScanBuffers,
+}
+
+/// The buffers of a prediction step.
+#[derive(Debug, Default)]
+pub(super) struct PredictBuffers {
+    /// Mass trimmed from each track in the current step (`None`: window kept), by position in
+    /// `tracks`.
+    pub(super) trimmed: Vec<Option<f64>>,
+    /// One motion workspace per worker of the prediction step: the tracks are split into as
+    /// many chunks, each predicted with its own (serially too, so each serves the same beliefs
+    /// either way).
+    pub(super) motion: Vec<motion::Workspace>,
+}
+
+/// The buffers of a scan update.
+#[derive(Debug, Default)]
+pub(super) struct ScanBuffers {
+    /// The scan's usable detections, by index in the scan.
+    pub(super) usable: Vec<usize>,
+    /// p_i rows, one per usable detection (only the first `usable.len()` are meaningful).
+    pub(super) rows: Vec<Vec<f64>>,
+    /// Score buffers of decisions no longer in use, for the next scans' decisions.
+    pub(super) spare_scores: Vec<Vec<(usize, f64)>>,
+    /// Whether each track was detected in the scan, by position in `tracks`.
+    pub(super) detected: Vec<bool>,
+    /// New obstacles of the scan.
+    pub(super) new_tracks: Vec<Track>,
+}
+
+impl Workspace {
+    /// Room for `l` obstacles.
+    pub(super) fn new(l: usize) -> Self {
+        Self {
+            predict: PredictBuffers {
+                trimmed: Vec::with_capacity(l),
+                motion: Vec::new(),
+            },
+            scan: ScanBuffers {
+                detected: Vec::with_capacity(l),
+                new_tracks: Vec::with_capacity(l),
+                ..ScanBuffers::default()
+            },
+        }
+    }
+}
+
+impl Clone for Workspace {
+    /// Empty buffers of the same capacities: a clone allocates its buffers once, here, not in
+    /// its first ticks. The motion workspaces are copied, as warm as the original's.
+    fn clone(&self) -> Self {
+        fn empty<T>(v: &[Vec<T>]) -> Vec<Vec<T>> {
+            v.iter().map(|r| Vec::with_capacity(r.capacity())).collect()
+        }
+        let scan = &self.scan;
+        Self {
+            predict: PredictBuffers {
+                trimmed: Vec::with_capacity(self.predict.trimmed.capacity()),
+                motion: self.predict.motion.clone(),
+            },
+            scan: ScanBuffers {
+                usable: Vec::with_capacity(scan.usable.capacity()),
+                rows: empty(&scan.rows),
+                spare_scores: empty(&scan.spare_scores),
+                detected: Vec::with_capacity(scan.detected.capacity()),
+                new_tracks: Vec::with_capacity(scan.new_tracks.capacity()),
+            },
+        }
+    }
+}
