@@ -133,6 +133,11 @@ impl Forecast {
         self.next < self.stops.len()
     }
 
+    /// The stops of the current forecast already taken (0 right after it starts).
+    pub fn progress(&self) -> usize {
+        self.next
+    }
+
     /// Drops the stops left: the forecast is no longer pending (its maps so far stay).
     pub fn cancel(&mut self) {
         self.next = self.stops.len();

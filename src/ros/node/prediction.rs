@@ -8,9 +8,10 @@
 //! report is waiting, and each horizon's map is published as soon as the copy reaches it. So
 //! neither the present map nor a scan's association status waits for the forecast: a scan that
 //! comes meanwhile waits at most one stop, and is applied to the estimator, not to the copy,
-//! whose maps stay those of T. A tick that finds a forecast still pending (one longer than dt)
-//! lets it finish, so every T whose forecast starts gets all its horizons; the next starts at the
-//! first tick after it.
+//! whose maps stay those of T. A tick that finds a forecast under way (one longer than dt) lets
+//! it finish, so every T whose forecast starts gets all its horizons; the next starts at the
+//! first tick after it. Ticks run in turn (simulated time catching up) leave the forecast to the
+//! last of them.
 //!
 //! The stops are the times at which the timer would tick, on the node's clock: T + k dt in whole
 //! nanoseconds of ROS time, so that with no scan between, the map predicted at T for a multiple
@@ -25,9 +26,11 @@ use crate::ros::convert;
 
 impl<S: Sink> Probmap<S> {
     /// Starts the forecast from the beliefs at the tick at ROS time `now`, unless there are no
-    /// horizons or the last one is still pending.
+    /// horizons or the last one is pending and under way. One pending but not begun (ticks
+    /// run in turn, catching up with `/clock`) gives way: the newest tick's is the one to make.
     pub(super) fn start_forecast(&mut self, now: Nanos) {
-        if self.forecast.horizons().is_empty() || self.forecast.is_pending() {
+        let f = &self.forecast;
+        if f.horizons().is_empty() || (f.is_pending() && f.progress() > 0) {
             return;
         }
         let timebase = self.timebase;
@@ -76,8 +79,8 @@ impl<S: Sink> Probmap<S> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::state::tests::{
-        clock, pose, recording_probmap_with, scan, stamp_of, Recorded, Waiting,
+    use super::super::tests::{
+        clock, pose, recording_probmap_with, scan, stamp_of, Recorded, Recorder, Waiting,
     };
     use super::*;
     use crate::ros::msg::{Clock, Time};
@@ -180,6 +183,34 @@ mod tests {
             assert_eq!(p.data, m.data, "grid at {stamp:?}");
             assert_eq!((&p.info, &p.header.frame_id), (&m.info, &m.header.frame_id));
         }
+    }
+
+    /// Ticks run in turn to catch up with a `/clock` three periods ahead: the forecast is the
+    /// last tick's, its maps stamped from it; one under way is not replaced by the next tick.
+    #[test]
+    fn catching_up_forecasts_from_the_last_tick_and_a_forecast_under_way_finishes() {
+        let mut settings = NodeParams::defaults();
+        settings.prediction_horizons = vec![1.0];
+        settings.publish_belief_grids = false;
+        let mut node = recording_probmap_with(settings);
+        let mut waiting = Waiting::default();
+        node.on_clock(clock(100.0), &mut waiting);
+        node.on_clock(clock(101.5), &mut waiting);
+        let maps = |node: &Probmap<Recorder>| -> Vec<Time> {
+            node.sink
+                .published
+                .iter()
+                .filter(|(t, _, _)| *t == Topic::Predicted(0))
+                .map(|(_, m, _)| stamp_of(m))
+                .collect()
+        };
+        node.advance_forecast();
+        // Under way: the tick at 102 s lets it finish.
+        node.on_clock(clock(102.0), &mut waiting);
+        while node.forecast_pending() {
+            node.advance_forecast();
+        }
+        assert_eq!(maps(&node), [Time::from_secs_f64(102.5)]);
     }
 
     /// The raw array published on `topic` in `published`.
