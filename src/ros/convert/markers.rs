@@ -89,75 +89,102 @@ pub fn fill_obstacle_markers<'a>(
     let n = 1 + MARKER_NAMESPACES.len() * obstacles.len();
     out.markers.resize_with(n, Marker::default);
     out.markers.truncate(n);
-    let cell = grid.resolution;
     let (clear, shapes) = out.markers.split_at_mut(1);
-    let clear = &mut clear[0];
+    fill_delete_all(&mut clear[0], stamp, frame_id);
+    for (track, group) in obstacles.zip(shapes.chunks_exact_mut(4)) {
+        fill_track_markers(grid, &track, stamp, frame_id, group);
+    }
+}
+
+/// The DELETEALL that opens the array: no namespace, id 0.
+fn fill_delete_all(clear: &mut Marker, stamp: Time, frame_id: &str) {
     set_header(&mut clear.header, stamp, frame_id);
     clear.action = Marker::DELETEALL;
     clear.ns.clear();
     clear.id = 0;
+}
 
-    for (track, group) in obstacles.zip(shapes.chunks_exact_mut(4)) {
-        let ((mx, my), cov) = track.belief.position_moments(grid);
-        let (heading, resultant) = track.belief.mean_heading(grid);
-        let (major, minor, angle) = two_sigma_ellipse(cov);
-        let alpha = if track.confirmed { 1.0 } else { 0.5 };
-        let at = |z: f64, yaw: f64| Pose {
-            position: Point { x: mx, y: my, z },
-            orientation: Quaternion::from_yaw(yaw),
-        };
-        for (k, m) in group.iter_mut().enumerate() {
-            set_header(&mut m.header, stamp, frame_id);
-            if m.ns != MARKER_NAMESPACES[k] {
-                m.ns.clear();
-                m.ns.push_str(MARKER_NAMESPACES[k]);
-            }
-            m.id = track.id as i32;
-            m.action = Marker::ADD;
-            m.color = obstacle_color(track.id, alpha);
-            m.text.clear();
-        }
-        let [mean, ellipse, arrow, label] = group else {
-            unreachable!("chunks of four")
-        };
-        mean.type_ = Marker::SPHERE;
-        mean.pose = at(0.0, 0.0);
-        mean.scale = Vector3 {
-            x: cell,
-            y: cell,
-            z: cell,
-        };
+/// The four markers of one obstacle (mean, ellipse, arrow, label), from its belief's position
+/// moments and circular-mean heading.
+fn fill_track_markers(
+    grid: &Grid,
+    track: &ObstacleView<'_>,
+    stamp: Time,
+    frame_id: &str,
+    group: &mut [Marker],
+) {
+    let cell = grid.resolution;
+    let ((mx, my), cov) = track.belief.position_moments(grid);
+    let (heading, resultant) = track.belief.mean_heading(grid);
+    let (major, minor, angle) = two_sigma_ellipse(cov);
+    let alpha = if track.confirmed { 1.0 } else { 0.5 };
+    let at = |z: f64, yaw: f64| Pose {
+        position: Point { x: mx, y: my, z },
+        orientation: Quaternion::from_yaw(yaw),
+    };
+    for (m, ns) in group.iter_mut().zip(MARKER_NAMESPACES) {
+        fill_common(m, ns, track.id, alpha, stamp, frame_id);
+    }
+    let [mean, ellipse, arrow, label] = group else {
+        unreachable!("chunks of four")
+    };
 
-        ellipse.type_ = Marker::CYLINDER;
-        ellipse.pose = at(0.0, angle);
-        // RViz refuses zero scales; a belief on one cell has zero spread between cell centres.
-        let min_diameter = 1e-3 * cell;
-        ellipse.scale = Vector3 {
-            x: (2.0 * major).max(min_diameter),
-            y: (2.0 * minor).max(min_diameter),
-            z: 0.05 * cell,
-        };
-        ellipse.color.a = 0.35 * alpha;
+    mean.type_ = Marker::SPHERE;
+    mean.pose = at(0.0, 0.0);
+    mean.scale = Vector3 {
+        x: cell,
+        y: cell,
+        z: cell,
+    };
 
-        arrow.type_ = Marker::ARROW;
-        arrow.pose = at(0.0, heading);
-        arrow.scale = Vector3 {
-            x: 3.0 * cell * resultant.max(0.1),
-            y: 0.3 * cell,
-            z: 0.3 * cell,
-        };
+    ellipse.type_ = Marker::CYLINDER;
+    ellipse.pose = at(0.0, angle);
+    // RViz refuses zero scales; a belief on one cell has zero spread between cell centres.
+    let min_diameter = 1e-3 * cell;
+    ellipse.scale = Vector3 {
+        x: (2.0 * major).max(min_diameter),
+        y: (2.0 * minor).max(min_diameter),
+        z: 0.05 * cell,
+    };
+    ellipse.color.a = 0.35 * alpha;
 
-        label.type_ = Marker::TEXT_VIEW_FACING;
-        label.pose = at(1.5 * cell, 0.0);
-        label.scale = Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: cell,
-        };
-        write!(label.text, "obstacle {}", track.id).expect("writing to a String cannot fail");
-        if !track.confirmed {
-            label.text.push_str(" (tentative)");
-        }
+    arrow.type_ = Marker::ARROW;
+    arrow.pose = at(0.0, heading);
+    arrow.scale = Vector3 {
+        x: 3.0 * cell * resultant.max(0.1),
+        y: 0.3 * cell,
+        z: 0.3 * cell,
+    };
+
+    fill_label(label, track, at(1.5 * cell, 0.0), cell);
+}
+
+/// What the four markers of an obstacle share: header, namespace (rewritten only when it
+/// differs, so a reused array keeps its strings), the obstacle id, ADD, the colour, no text.
+fn fill_common(m: &mut Marker, ns: &str, id: usize, alpha: f32, stamp: Time, frame_id: &str) {
+    set_header(&mut m.header, stamp, frame_id);
+    if m.ns != ns {
+        m.ns.clear();
+        m.ns.push_str(ns);
+    }
+    m.id = id as i32;
+    m.action = Marker::ADD;
+    m.color = obstacle_color(id, alpha);
+    m.text.clear();
+}
+
+/// The text `obstacle <id>`, ` (tentative)` until confirmed, one cell high at `pose`.
+fn fill_label(label: &mut Marker, track: &ObstacleView<'_>, pose: Pose, cell: f64) {
+    label.type_ = Marker::TEXT_VIEW_FACING;
+    label.pose = pose;
+    label.scale = Vector3 {
+        x: 0.0,
+        y: 0.0,
+        z: cell,
+    };
+    write!(label.text, "obstacle {}", track.id).expect("writing to a String cannot fail");
+    if !track.confirmed {
+        label.text.push_str(" (tentative)");
     }
 }
 

@@ -151,10 +151,13 @@ pub(super) fn write_forced_case(
 mod tests {
     use super::*;
 
-    /// The estimator's reasons and the node's refusals, each as the sentence its status says.
+    fn text(why: Rejection) -> String {
+        why.to_string()
+    }
+
+    /// The estimator's reasons, each as the sentence its status says.
     #[test]
-    fn every_reason_and_refusal_has_its_sentence() {
-        let text = |why: Rejection| why.to_string();
+    fn every_reason_has_its_sentence() {
         let reason = |r| text(Rejection::Estimator(Some(r)));
         assert_eq!(
             reason(Reason::NotFinite),
@@ -194,6 +197,12 @@ mod tests {
             "Obstacle 3's belief did not overlap the detection; reinitialised from a uniform prior"
         );
         assert_eq!(text(Rejection::Estimator(None)), "no reason given");
+    }
+
+    /// The node's refusals of a whole scan, each as the sentence its status says, and which of
+    /// them count as stale.
+    #[test]
+    fn every_refusal_has_its_sentence() {
         let refusal = |r: ScanRefusal| text(Rejection::Scan(&r));
         assert_eq!(
             refusal(ScanRefusal::NoClock),

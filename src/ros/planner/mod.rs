@@ -29,6 +29,7 @@ use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
 use ros2_client::{Name, Publisher, Subscription};
 use tokio::signal::unix::{signal, SignalKind};
 use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
 
 use crate::ros::clock::{system_now, Nanos};
 use crate::ros::msg::{OccupancyGrid, Path, PoseStamped, RosMessage, Time};
@@ -97,6 +98,13 @@ impl Logger {
 /// map of horizon i - 1).
 type MapEvent = (usize, Result<OccupancyGrid, String>);
 
+/// The node's inputs and output, created in this order after the map subscriptions.
+struct Endpoints {
+    pose: Subscription<PoseStamped>,
+    goal: Subscription<PoseStamped>,
+    plan: Publisher<Path>,
+}
+
 async fn run_planner(settings: PlannerParams) -> Result<(), NodeError> {
     let mut sigint = signal(SignalKind::interrupt())?;
     let mut sigterm = signal(SignalKind::terminate())?;
@@ -110,12 +118,61 @@ async fn run_planner(settings: PlannerParams) -> Result<(), NodeError> {
     let fqn = node.fully_qualified_name();
     let s = &settings;
 
+    let (mut map_rx, map_tasks) = subscribe_maps(&mut node, s)?;
+    let io = open_endpoints(&mut node, s)?;
+    let log = Logger {
+        handle: node.logging_handle(),
+        name: fqn.trim_start_matches('/').replace('/', "."),
+        settings: s.log.clone(),
+    };
+    let services = ParameterServices::new(&mut node).map_err(dds)?;
+    let table = ParameterTable::of(&PROBMAP_PLANNER, s.ros_parameters());
+    let service_task = tokio::task::spawn(services.serve(Arc::new(table)));
+    announce(&log, &fqn, s);
+
+    let mut state = PlannerState::new(settings.clone());
+    let stop = loop {
+        let deadline = state.deadline().map(wall_instant);
+        let outcome = tokio::select! {
+            biased;
+            _ = sigint.recv() => break "SIGINT",
+            _ = sigterm.recv() => break "SIGTERM",
+            Some((slot, taken)) = map_rx.recv() => match taken {
+                Ok(grid) => state.on_map(slot, &grid, system_now()),
+                Err(e) => Outcome::Refused(format!("Malformed map: {e}")),
+            },
+            r = io.pose.async_take() => match r {
+                Ok((msg, _)) => state.on_pose(&msg),
+                Err(e) => Outcome::Refused(format!("Malformed pose: {e}")),
+            },
+            r = io.goal.async_take() => match r {
+                Ok((msg, _)) => state.on_goal(&msg),
+                Err(e) => Outcome::Refused(format!("Malformed goal: {e}")),
+            },
+            _ = async { tokio::time::sleep_until(deadline.expect("guarded")).await },
+                if deadline.is_some() => state.on_deadline(),
+        };
+        deliver(outcome, &io.plan, &log);
+    };
+    shut_down(stop, log, service_task, map_tasks, io).await;
+    drop(node);
+    tokio::time::sleep(SHUTDOWN_GRACE).await;
+    drop(context);
+    Ok(())
+}
+
+/// One subscription per map (`probability_map`, then `predicted/map_<ms>ms` for each horizon,
+/// slot 0, 1, ...), each drained by a task of its own into the one channel returned.
+fn subscribe_maps(
+    node: &mut ros2_client::Node,
+    s: &PlannerParams,
+) -> Result<(mpsc::Receiver<MapEvent>, Vec<JoinHandle<()>>), NodeError> {
     let map_names = std::iter::once("probability_map".to_string()).chain(
         s.horizons
             .iter()
             .map(|&h| format!("predicted/map_{}ms", horizon_ms(h))),
     );
-    let (map_tx, mut map_rx) = mpsc::channel::<MapEvent>(16);
+    let (map_tx, map_rx) = mpsc::channel::<MapEvent>(16);
     let mut map_tasks = Vec::new();
     for (slot, name) in map_names.enumerate() {
         let qos = latched_qos();
@@ -135,6 +192,11 @@ async fn run_planner(settings: PlannerParams) -> Result<(), NodeError> {
             }
         }));
     }
+    Ok((map_rx, map_tasks))
+}
+
+/// `pose` (best-effort), `goal` (reliable) and `plan` (reliable, depth 10).
+fn open_endpoints(node: &mut ros2_client::Node, s: &PlannerParams) -> Result<Endpoints, NodeError> {
     let subscribe = |node: &mut ros2_client::Node, name: &str, reliable: bool| {
         let qos = input_qos(reliable);
         let topic = node
@@ -143,24 +205,20 @@ async fn run_planner(settings: PlannerParams) -> Result<(), NodeError> {
         node.create_subscription::<PoseStamped>(&topic, Some(qos))
             .map_err(dds)
     };
-    let pose_sub = subscribe(&mut node, "pose", false)?;
-    let goal_sub = subscribe(&mut node, "goal", true)?;
+    let pose = subscribe(node, "pose", false)?;
+    let goal = subscribe(node, "goal", true)?;
     let plan_qos = reliable_qos(10);
     let plan_topic = node
         .create_topic(&topic_name(s, "plan")?, Path::type_name(), &plan_qos)
         .map_err(dds)?;
-    let plan_pub: Publisher<Path> = node
+    let plan = node
         .create_publisher(&plan_topic, Some(plan_qos))
         .map_err(dds)?;
+    Ok(Endpoints { pose, goal, plan })
+}
 
-    let log = Logger {
-        handle: node.logging_handle(),
-        name: fqn.trim_start_matches('/').replace('/', "."),
-        settings: s.log.clone(),
-    };
-    let services = ParameterServices::new(&mut node).map_err(dds)?;
-    let table = ParameterTable::of(&PROBMAP_PLANNER, s.ros_parameters());
-    let service_task = tokio::task::spawn(services.serve(Arc::new(table)));
+/// The startup line, then each warning the parameters gave.
+fn announce(log: &Logger, fqn: &str, s: &PlannerParams) {
     log.log(
         LogLevel::Info,
         &format!(
@@ -171,41 +229,32 @@ async fn run_planner(settings: PlannerParams) -> Result<(), NodeError> {
     for warning in &s.warnings {
         log.log(LogLevel::Warn, warning);
     }
+}
 
-    let mut state = PlannerState::new(settings.clone());
-    let stop = loop {
-        let deadline = state.deadline().map(wall_instant);
-        let outcome = tokio::select! {
-            biased;
-            _ = sigint.recv() => break "SIGINT",
-            _ = sigterm.recv() => break "SIGTERM",
-            Some((slot, taken)) = map_rx.recv() => match taken {
-                Ok(grid) => state.on_map(slot, &grid, system_now()),
-                Err(e) => Outcome::Refused(format!("Malformed map: {e}")),
-            },
-            r = pose_sub.async_take() => match r {
-                Ok((msg, _)) => state.on_pose(&msg),
-                Err(e) => Outcome::Refused(format!("Malformed pose: {e}")),
-            },
-            r = goal_sub.async_take() => match r {
-                Ok((msg, _)) => state.on_goal(&msg),
-                Err(e) => Outcome::Refused(format!("Malformed goal: {e}")),
-            },
-            _ = async { tokio::time::sleep_until(deadline.expect("guarded")).await },
-                if deadline.is_some() => state.on_deadline(),
-        };
-        match outcome {
-            Outcome::Waiting => {}
-            Outcome::Plan(path) => {
-                let poses = path.poses.len();
-                match plan_pub.publish(path) {
-                    Ok(()) => log.log(LogLevel::Debug, &format!("Plan of {poses} poses")),
-                    Err(e) => log.log(LogLevel::Warn, &format!("Plan not published: {e:?}")),
-                }
+/// A plan is published (DEBUG its length, WARN if it could not be), a refusal logged at WARN.
+fn deliver(outcome: Outcome, plan_pub: &Publisher<Path>, log: &Logger) {
+    match outcome {
+        Outcome::Waiting => {}
+        Outcome::Plan(path) => {
+            let poses = path.poses.len();
+            match plan_pub.publish(path) {
+                Ok(()) => log.log(LogLevel::Debug, &format!("Plan of {poses} poses")),
+                Err(e) => log.log(LogLevel::Warn, &format!("Plan not published: {e:?}")),
             }
-            Outcome::Refused(why) => log.log(LogLevel::Warn, &why),
         }
-    };
+        Outcome::Refused(why) => log.log(LogLevel::Warn, &why),
+    }
+}
+
+/// Logs why the loop stopped, ends the service and map tasks, and drops the endpoints and the
+/// logger before the node.
+async fn shut_down(
+    stop: &str,
+    log: Logger,
+    service_task: JoinHandle<()>,
+    map_tasks: Vec<JoinHandle<()>>,
+    io: Endpoints,
+) {
     log.log(LogLevel::Info, &format!("{stop}: shutting down"));
     service_task.abort();
     let _ = service_task.await;
@@ -213,11 +262,7 @@ async fn run_planner(settings: PlannerParams) -> Result<(), NodeError> {
         task.abort();
         let _ = task.await;
     }
-    drop((pose_sub, goal_sub, plan_pub, log));
-    drop(node);
-    tokio::time::sleep(SHUTDOWN_GRACE).await;
-    drop(context);
-    Ok(())
+    drop((io, log));
 }
 
 /// The tokio instant of wall time `t` (ns of the system clock).
