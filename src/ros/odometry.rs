@@ -1,6 +1,6 @@
 //! A `nav_msgs/Odometry` as the vehicle's pose in the map frame (`pose_source: odometry`).
 //!
-//! The contract (docs/INTERFACE.md, planned): the odometry's `header.frame_id` is the map frame
+//! The contract (docs/INTERFACE.md, "Inputs"): the odometry's `header.frame_id` is the map frame
 //! `frame_id`, its `child_frame_id` the vehicle frame `base_frame` or empty (a sender that does
 //! not name it); anything else is refused, since the pose would be some other frame's pose in
 //! some other frame. (A robot whose odometry is in `odom` gives its map pose through TF:

@@ -144,10 +144,11 @@ class Probe:
 
     # --- readiness ---
 
-    def wait_ready(self, sim: bool = False, timeout: float = READY_TIMEOUT):
-        """Until the node reports its health and every input and volatile output is matched."""
+    def wait_ready(self, sim: bool = False, timeout: float = READY_TIMEOUT, pose_pub=None):
+        """Until the node reports its health and every input and volatile output is matched;
+        `pose_pub` is the vehicle pose's publisher when it is not `pose` (another pose_source)."""
         self.wait_health(lambda h: True, timeout, "the node's first /diagnostics")
-        pubs = [self.pose_pub, self.scan_pub] + ([self.clock_pub] if sim else [])
+        pubs = [pose_pub or self.pose_pub, self.scan_pub] + ([self.clock_pub] if sim else [])
         for pub in pubs:
             wait_for(
                 lambda pub=pub: pub.get_subscription_count() >= 1,

@@ -7,9 +7,11 @@ use super::sink::Sink;
 use super::state::Probmap;
 use super::{FUTURE_TOLERANCE, MAX_DETECTIONS_PER_SCAN};
 use crate::estimator::{DecisionKind, Scan};
-use crate::ros::clock::secs_from_nanos;
+use crate::grid::Pose2;
+use crate::ros::clock::{secs_from_nanos, Nanos};
 use crate::ros::convert::{self, InputError, Rejection, ScanRefusal};
-use crate::ros::msg::{PoseArray, PoseStamped};
+use crate::ros::msg::{Odometry, PoseArray, PoseStamped};
+use crate::ros::odometry;
 use crate::sensor::Detection;
 
 /// A scan ready for the estimator.
@@ -49,29 +51,51 @@ fn refusal_kind(refusal: &ScanRefusal) -> &'static str {
 pub(super) trait ReadyInputs {
     /// The next pose waiting, if any; `Err` is an unreadable message.
     fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>>;
+    /// The next odometry waiting, if any; `Err` is an unreadable message. Only the node with
+    /// `pose_source: odometry` reads any.
+    fn ready_odometry(&mut self) -> Option<Result<Odometry, String>> {
+        None
+    }
     /// The next scan waiting, if any; `Err` is an unreadable message.
     fn ready_scan(&mut self) -> Option<Result<PoseArray, String>>;
 }
 
 impl<S: Sink> Probmap<S> {
+    /// A pose on `pose` (`pose_source: pose`): in the map frame, else refused.
     pub(super) fn on_pose(&mut self, msg: PoseStamped) {
-        self.counters.poses_received += 1;
-        let result = if msg.header.frame_id != self.settings.frame_id {
+        let pose = if msg.header.frame_id != self.settings.frame_id {
             Err(format!(
                 "Pose refused: frame {:?} is not the map frame {:?}",
                 msg.header.frame_id, self.settings.frame_id
             ))
         } else {
             convert::pose2_of(&msg.pose)
+                .map(|pose| (msg.header.stamp.to_nanos(), pose))
                 .map_err(|e| format!("Pose refused: {e}"))
-                .and_then(|pose| {
-                    let stamp = msg.header.stamp.to_nanos();
-                    self.poses
-                        .push(stamp, pose)
-                        .map(|()| stamp)
-                        .map_err(|e| format!("Pose refused: {e}"))
-                })
         };
+        self.record_pose(pose);
+    }
+
+    /// An odometry on `odom` (`pose_source: odometry`): from the map frame to the vehicle frame
+    /// (or an unnamed child frame), else refused as a bad pose is ([`odometry::vehicle_pose`]).
+    pub(super) fn on_odometry(&mut self, msg: Odometry) {
+        let s = &self.settings;
+        let pose = odometry::vehicle_pose(&msg, &s.frame_id, &s.base_frame)
+            .map_err(|e| format!("Pose refused: {e}"));
+        self.record_pose(pose);
+    }
+
+    /// Counts a received vehicle pose and puts it in the history at its stamp, or counts and
+    /// notes why it is refused (its own checks' reason, or the history's: older than the
+    /// newest). A refused pose touches nothing else.
+    fn record_pose(&mut self, pose: Result<(Nanos, Pose2), String>) {
+        self.counters.poses_received += 1;
+        let result = pose.and_then(|(stamp, pose)| {
+            self.poses
+                .push(stamp, pose)
+                .map(|()| stamp)
+                .map_err(|e| format!("Pose refused: {e}"))
+        });
         match result {
             Ok(stamp) => self.health.last_pose_stamp = Some(stamp),
             Err(reason) => {

@@ -2,7 +2,7 @@
 //! estimator.
 //!
 //! One task on a current-thread tokio runtime (`wiring.rs`) selects over the signals, `/clock`,
-//! the pose and detection subscriptions, the prediction timer and the diagnostics timer, and
+//! the pose (or odometry) and detection subscriptions, the prediction timer and the diagnostics timer, and
 //! hands each event to `Probmap` (`state.rs`), which owns the estimator and every output buffer
 //! and knows nothing of DDS: it publishes through a [`Sink`]. No locks around the math, no copies
 //! of the state. The parameter services ([`ParameterServices`](crate::ros::params::services::ParameterServices)) run beside it as a
@@ -10,7 +10,9 @@
 //!
 //! Input handling, as documented in docs/INTERFACE.md and counted in `/diagnostics`:
 //! - a pose with a non-finite position, a bad quaternion ([`convert::yaw_of`](crate::ros::convert::yaw_of)), a frame other
-//!   than `frame_id`, or a stamp older than the newest pose is refused;
+//!   than `frame_id`, or a stamp older than the newest pose is refused; with `pose_source:
+//!   odometry` the pose is an Odometry's on `odom`, refused as well when its frames are not
+//!   `frame_id` and `base_frame` (or an empty child) ([`odometry::vehicle_pose`](crate::ros::odometry::vehicle_pose));
 //! - a scan is refused whole (every detection gets a `rejected` status) when ROS time has not
 //!   started (no `/clock` yet), when its frame is neither `frame_id` nor `base_frame`, when it is
 //!   stamped more than [`FUTURE_TOLERANCE`] ahead of ROS time, when there is no vehicle pose at its

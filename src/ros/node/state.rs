@@ -13,7 +13,7 @@ use crate::error::ConfigError;
 use crate::estimator::{Estimator, ScanOutcome};
 use crate::map::{self, Occupancies};
 use crate::ros::clock::{secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase};
-use crate::ros::msg::{Clock, PoseArray, PoseStamped, Time};
+use crate::ros::msg::{Clock, Odometry, PoseArray, PoseStamped, Time};
 use crate::ros::params::{LogLevel, NodeParams};
 use crate::ros::pose_history::PoseHistory;
 
@@ -195,6 +195,12 @@ impl<S: Sink> Probmap<S> {
             self.on_pose_taken(taken);
         }
         for _ in 0..INPUT_DEPTH {
+            let Some(taken) = inputs.ready_odometry() else {
+                break;
+            };
+            self.on_odometry_taken(taken);
+        }
+        for _ in 0..INPUT_DEPTH {
             let Some(taken) = inputs.ready_scan() else {
                 break;
             };
@@ -207,6 +213,14 @@ impl<S: Sink> Probmap<S> {
         match taken {
             Ok(msg) => self.on_pose(msg),
             Err(e) => self.on_malformed("pose", e),
+        }
+    }
+
+    /// An odometry as its reader gave it: handled, or counted as unreadable.
+    pub(super) fn on_odometry_taken(&mut self, taken: Result<Odometry, impl std::fmt::Display>) {
+        match taken {
+            Ok(msg) => self.on_odometry(msg),
+            Err(e) => self.on_malformed("odom", e),
         }
     }
 

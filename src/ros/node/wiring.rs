@@ -20,11 +20,11 @@ use super::sink::{Message, PublishError, Sink, Topic};
 use super::state::{new_estimator, Probmap};
 use super::{dds, NodeError, DIAGNOSTICS_PERIOD, SHUTDOWN_GRACE};
 use crate::ros::msg::{
-    Clock, DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, PoseArray, PoseStamped,
-    RosMessage, Time,
+    Clock, DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, Odometry, PoseArray,
+    PoseStamped, RosMessage, Time,
 };
 use crate::ros::params::services::{ParameterServices, ParameterTable};
-use crate::ros::params::{InputQos, LogLevel as ParamsLogLevel, NodeParams};
+use crate::ros::params::{InputQos, LogLevel as ParamsLogLevel, NodeParams, PoseSource};
 
 /// The DDS domain from `ROS_DOMAIN_ID` (unset or empty: 0). RustDDS maps domains to UDP ports
 /// 7400 + 250 * domain + ..., which fit in 16 bits up to domain 232.
@@ -186,7 +186,10 @@ impl Sink for DdsSink {
 
 /// The node's input subscriptions.
 struct Inputs {
-    pose: Subscription<PoseStamped>,
+    /// With `pose_source: pose` only.
+    pose: Option<Subscription<PoseStamped>>,
+    /// With `pose_source: odometry` only.
+    odom: Option<Subscription<Odometry>>,
     scan: Subscription<PoseArray>,
     /// With `use_sim_time` only.
     clock: Option<Subscription<Clock>>,
@@ -196,8 +199,14 @@ impl Inputs {
     fn new(node: &mut Node, settings: &NodeParams) -> Result<Self, NodeError> {
         let s = settings;
         let in_qos = input_qos(s.input_qos == InputQos::Reliable);
+        let source = s.pose_source;
         Ok(Inputs {
-            pose: subscription(node, s, "pose", &in_qos)?,
+            pose: (source == PoseSource::Pose)
+                .then(|| subscription(node, s, "pose", &in_qos))
+                .transpose()?,
+            odom: (source == PoseSource::Odometry)
+                .then(|| subscription(node, s, "odom", &in_qos))
+                .transpose()?,
             scan: subscription(node, s, "detections", &in_qos)?,
             clock: s
                 .use_sim_time
@@ -209,7 +218,8 @@ impl Inputs {
     /// The pose and detection readers, read without waiting.
     fn ready(&self) -> Subscriptions<'_> {
         Subscriptions {
-            pose: &self.pose,
+            pose: self.pose.as_ref(),
+            odom: self.odom.as_ref(),
             scan: &self.scan,
         }
     }
@@ -231,13 +241,18 @@ fn subscription<T: RosMessage + 'static>(
 
 /// The node's input subscriptions, read without waiting.
 struct Subscriptions<'a> {
-    pose: &'a Subscription<PoseStamped>,
+    pose: Option<&'a Subscription<PoseStamped>>,
+    odom: Option<&'a Subscription<Odometry>>,
     scan: &'a Subscription<PoseArray>,
 }
 
 impl ReadyInputs for Subscriptions<'_> {
     fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>> {
-        ready(self.pose.take())
+        ready(self.pose?.take())
+    }
+
+    fn ready_odometry(&mut self) -> Option<Result<Odometry, String>> {
+        ready(self.odom?.take())
     }
 
     fn ready_scan(&mut self) -> Option<Result<PoseArray, String>> {
@@ -331,7 +346,10 @@ async fn select_loop(
                 Ok((msg, _)) => probmap.on_clock(msg, &mut inputs.ready()),
                 Err(e) => probmap.on_malformed("/clock", e),
             },
-            r = inputs.pose.async_take() => probmap.on_pose_taken(r.map(|(msg, _)| msg)),
+            r = async { inputs.pose.as_ref().expect("guarded").async_take().await },
+                if inputs.pose.is_some() => probmap.on_pose_taken(r.map(|(msg, _)| msg)),
+            r = async { inputs.odom.as_ref().expect("guarded").async_take().await },
+                if inputs.odom.is_some() => probmap.on_odometry_taken(r.map(|(msg, _)| msg)),
             r = inputs.scan.async_take() => probmap.on_scan_taken(r.map(|(msg, _)| msg)),
             _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
                 if next_tick.is_some() => probmap.maybe_tick(&mut inputs.ready()),

@@ -363,6 +363,8 @@ pub const SHIFT_SCHEMES: &[&str] = &["parabolic", "linear_limited", "bilinear"];
 pub const ASSOCIATION_SPACES: &[&str] = &["xyt", "xy"];
 /// Values of `association.method`.
 pub const ASSOCIATION_METHODS: &[&str] = &["joint", "nearest"];
+/// Values of `pose_source`.
+pub const POSE_SOURCES: &[&str] = &["pose", "odometry"];
 /// Values of `input_qos`.
 pub const INPUT_QOS: &[&str] = &["best_effort", "reliable"];
 
@@ -551,6 +553,12 @@ pub const PARAMETERS: &[Declaration] = &[
         Range::NON_NEGATIVE,
         "s",
         "How much newer than the newest pose a scan may be and still take it (0 = held forever)",
+    ),
+    text(
+        "pose_source",
+        "pose",
+        POSE_SOURCES,
+        "Vehicle pose from: pose (PoseStamped on pose) or odometry (nav_msgs/Odometry on odom)",
     ),
     text(
         "input_qos",

@@ -87,6 +87,15 @@ pub use yaml::yaml_scalar;
 /// The node name when no `-r __node:=NAME` is given.
 pub const DEFAULT_NODE_NAME: &str = "probmap";
 
+/// Where the vehicle pose comes from (`pose_source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseSource {
+    /// geometry_msgs/PoseStamped on `pose`, in `frame_id`.
+    Pose,
+    /// nav_msgs/Odometry on `odom`, `frame_id` to `base_frame` (or an empty child frame).
+    Odometry,
+}
+
 /// Reliability of the input subscriptions (`input_qos`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InputQos {
@@ -116,6 +125,8 @@ pub struct NodeParams {
     pub base_frame: String,
     /// How much newer than the newest pose a scan may be (s, `pose_timeout`; 0 = no limit).
     pub pose_timeout: f64,
+    /// Where the vehicle pose comes from (`pose_source`).
+    pub pose_source: PoseSource,
     /// Input subscriptions' reliability (`input_qos`).
     pub input_qos: InputQos,
     /// Time from `/clock` (`use_sim_time`).
@@ -211,6 +222,10 @@ impl NodeParams {
             frame_id: values.str("frame_id").to_string(),
             base_frame: values.str("base_frame").to_string(),
             pose_timeout: values.f64("pose_timeout"),
+            pose_source: match values.str("pose_source") {
+                "odometry" => PoseSource::Odometry,
+                _ => PoseSource::Pose,
+            },
             input_qos: match values.str("input_qos") {
                 "reliable" => InputQos::Reliable,
                 _ => InputQos::BestEffort,
@@ -484,6 +499,7 @@ mod tests {
             ("map", "base_link")
         );
         assert_eq!(p.input_qos, InputQos::BestEffort);
+        assert_eq!(p.pose_source, PoseSource::Pose);
         assert!(!p.use_sim_time && p.publish_raw && p.publish_belief_grids);
         assert_eq!(p.ros_parameters().len(), PARAMETERS.len());
         assert_eq!(p.tuning, EstimatorTuning::default());
@@ -502,6 +518,14 @@ mod tests {
         }
         let e = err(&["--ros-args", "-p", "motion.shift:=cubic"]);
         assert!(e.contains("motion.shift") && e.contains("bilinear"), "{e}");
+    }
+
+    #[test]
+    fn the_pose_source_is_pose_or_odometry() {
+        let p = run(&["--ros-args", "-p", "pose_source:=odometry"]).unwrap();
+        assert_eq!(p.pose_source, PoseSource::Odometry);
+        let e = err(&["--ros-args", "-p", "pose_source:=gps"]);
+        assert!(e.contains("pose_source") && e.contains("odometry"), "{e}");
     }
 
     #[test]
