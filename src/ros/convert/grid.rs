@@ -154,13 +154,11 @@ pub fn restamp_occupancy_grid(out: &mut OccupancyGrid, stamp: Time, frame_id: &s
 }
 
 /// Cells of all obstacles' fields together (l x nx x ny) from which [`fill_belief_grids`] and
-/// [`fill_beliefs_raw`] split the obstacles across the cores. A cell costs about a nanosecond
-/// to fill, a hand-off to the pool 10-40 us. Measured on the shared 2-core machine
-/// (`cargo run --release --example fill_scale`, best of three runs): 8 x 14 400 cells fill
-/// about as fast on two threads as on one, 32 x 10 000 1.3-1.75 times faster, 32 x 160 000
-/// (the 400 x 400 field) up to 2 times when the second core is free and no slower when it is
-/// busy; the paper's 8 x 2 400 cells are 3 times slower split. 250 000 keeps the paper's field
-/// on one thread and splits from about 32 obstacles on a 90 x 90 field.
+/// [`fill_beliefs_raw`] split the obstacles across the cores. A cell is cheap to fill against a
+/// hand-off to the pool, so the split pays only on large fields: 250 000 keeps the paper's field
+/// (8 x 2 400 cells) on one thread and splits from about 32 obstacles on a 90 x 90 field. The
+/// measurements behind the figure are in docs/PERFORMANCE.md ("Figures from the code's
+/// comments", src/ros/convert/).
 pub const PARALLEL_FILL_MIN_CELLS: usize = 250_000;
 
 /// Every obstacle's P_i(c) (`occupancy[id - 1]`, `[iy][ix]`) as its `beliefs/obstacle_<id>`
