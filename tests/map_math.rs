@@ -21,11 +21,9 @@ fn blob(grid: &Grid, x: f64, y: f64, sigma_xy: f64) -> Belief {
     fresh_belief(grid, &sensor, detection(x, y, 0.7))
 }
 
-/// P_i(c) by hand: the mass of cell (ix, iy) summed over heading.
-fn cell_mass(grid: &Grid, b: &Belief, ix: usize, iy: usize) -> f64 {
-    (0..grid.heading_bins)
-        .map(|k| b.get(k, Cell::new(ix, iy)))
-        .sum()
+/// P_i(c) by hand: the mass of `cell` summed over heading.
+fn cell_mass(grid: &Grid, b: &Belief, cell: Cell) -> f64 {
+    (0..grid.heading_bins).map(|k| b.get(k, cell)).sum()
 }
 
 #[test]
@@ -48,7 +46,7 @@ fn map_is_one_minus_the_product_cell_by_cell() {
         for ix in 0..grid.nx {
             let mut free = (1.0 - uniform).powi(undetected as i32);
             for b in &beliefs {
-                free *= 1.0 - cell_mass(&grid, b, ix, iy);
+                free *= 1.0 - cell_mass(&grid, b, Cell::new(ix, iy));
             }
             let want = 1.0 - free;
             let got = map[iy * grid.nx + ix];
@@ -66,7 +64,9 @@ fn map_is_one_minus_the_product_cell_by_cell() {
         let p = occupancy(&grid, b, None);
         for iy in 0..grid.ny {
             for ix in 0..grid.nx {
-                assert!((p[iy * grid.nx + ix] - cell_mass(&grid, b, ix, iy)).abs() < 1e-16);
+                assert!(
+                    (p[iy * grid.nx + ix] - cell_mass(&grid, b, Cell::new(ix, iy))).abs() < 1e-16
+                );
             }
         }
     }
@@ -146,7 +146,7 @@ fn footprint_occupancy_is_the_mass_within_the_radius() {
                     for jx in 0..grid.nx {
                         let (ox, oy) = grid.cell_centre(Cell::new(jx, jy));
                         if (ox - cx).hypot(oy - cy) <= radius {
-                            want += cell_mass(&grid, &b, jx, jy);
+                            want += cell_mass(&grid, &b, Cell::new(jx, jy));
                         }
                     }
                 }

@@ -26,15 +26,15 @@ use probmap::motion::{
     ConstantVelocityModel, MotionModel, MotionParams, RoboFlagModel, ShiftScheme, SwitchTiming,
     Workspace,
 };
-use probmap::{Belief, Grid, Window};
+use probmap::{Belief, Cell, Grid, Window};
 
 const DT: f64 = 0.5;
 
 /// All of a belief's mass in one cell and one heading bin (all bins if `bin` is None).
-fn point_belief(grid: &Grid, ix: usize, iy: usize, bin: Option<usize>) -> Belief {
+fn point_belief(grid: &Grid, cell: Cell, bin: Option<usize>) -> Belief {
     let window = Window {
-        x0: ix,
-        y0: iy,
+        x0: cell.ix,
+        y0: cell.iy,
         nx: 1,
         ny: 1,
     };
@@ -109,7 +109,7 @@ fn mass_stays_one_over_1000_steps_mid_field_at_a_wall_and_in_a_corner() {
             // Mid-field; against the left wall heading into it (pi); in the lower-left corner
             // heading into it (5 pi / 4).
             for (ix, iy, bin) in [(6, 4, 1), (0, 4, 4), (0, 0, 5)] {
-                let mut belief = point_belief(&grid, ix, iy, Some(bin));
+                let mut belief = point_belief(&grid, Cell::new(ix, iy), Some(bin));
                 let mut work = Workspace::new();
                 let mut worst: f64 = 0.0;
                 for _ in 0..1000 {
@@ -147,7 +147,7 @@ fn without_switching_the_mean_moves_speed_tau_along_the_heading() {
                 let mut belief = if sigma > 0.0 {
                     blob(&grid, cx, cy, sigma, bin)
                 } else {
-                    point_belief(&grid, cx, cy, Some(bin))
+                    point_belief(&grid, Cell::new(cx, cy), Some(bin))
                 };
                 let ((x0, y0), _) = belief.position_moments(&grid);
                 let mut work = Workspace::new();
@@ -226,7 +226,7 @@ fn with_switching_mass_stays_in_the_reachable_disc() {
             (5, 20, Some(0)),
             (0, 0, None),
         ] {
-            let mut belief = point_belief(&grid, cx, cy, bin);
+            let mut belief = point_belief(&grid, Cell::new(cx, cy), bin);
             let mut work = Workspace::new();
             let (mut near, mut far): (f64, f64) = (0.0, 0.0);
             for step in 1..=12 {
@@ -282,7 +282,7 @@ fn the_window_grows_no_faster_than_the_reach() {
         for (name, model) in models(&grid, &params) {
             let extra = if name == "roboflag refined" { 2 } else { 1 };
             for tau in [DT, 0.2] {
-                let mut belief = point_belief(&grid, 8, 13, None);
+                let mut belief = point_belief(&grid, Cell::new(8, 13), None);
                 let mut work = Workspace::new();
                 for _ in 0..30 {
                     if belief.window() == grid.full_window() {
@@ -385,7 +385,7 @@ fn long_and_empty_predictions() {
     let grid = Grid::paper();
     let model = RoboFlagModel::new(&grid, &MotionParams::default(), DT).unwrap();
     // tau > dt is taken in equal steps of at most dt: 1.2 s is three steps of 0.4 s.
-    let mut once = point_belief(&grid, 30, 20, Some(5));
+    let mut once = point_belief(&grid, Cell::new(30, 20), Some(5));
     let mut thrice = once.clone();
     let mut work = Workspace::new();
     model.predict(&grid, &mut once, 1.2, &mut work);

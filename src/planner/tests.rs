@@ -39,9 +39,9 @@ fn empty(geometry: MapGeometry, times: &[f64]) -> MapSeries {
     }
 }
 
-/// Sets cell (ix, iy) of map `map` to `p`.
-fn set(series: &mut MapSeries, map: usize, ix: usize, iy: usize, p: f64) {
-    let i = series.geometry.index(Cell::new(ix, iy));
+/// Sets `cell` of map `map` to `p`.
+fn set(series: &mut MapSeries, map: usize, cell: Cell, p: f64) {
+    let i = series.geometry.index(cell);
     series.maps[map].occupancy[i] = p;
 }
 
@@ -177,7 +177,7 @@ fn a_wall_is_passed_through_its_gap() {
         let mut s = empty(geometry(30, 20), &[0.0, 1.0]);
         for iy in (0..20).filter(|iy| !gap.contains(iy)) {
             for map in 0..2 {
-                set(&mut s, map, 15, iy, 1.0);
+                set(&mut s, map, Cell::new(15, iy), 1.0);
             }
         }
         s
@@ -215,7 +215,7 @@ fn a_wall_is_passed_through_its_gap() {
 fn a_likely_wall_is_avoided_by_its_risk() {
     let mut series = empty(geometry(30, 20), &[0.0]);
     for iy in (0..20).filter(|&iy| iy != 3) {
-        set(&mut series, 0, 15, iy, 0.99);
+        set(&mut series, 0, Cell::new(15, iy), 0.99);
     }
     let (start, goal) = ((5.5, 10.5), (25.5, 10.5));
     let plan = plan_of(&series, start, goal, &point_vehicle());
@@ -233,7 +233,7 @@ fn a_predicted_obstacle_is_avoided_only_when_it_would_be_met() {
         let mut s = empty(geometry(20, 3), &[0.0, 1.0, 2.0]);
         for ix in band {
             for iy in 0..3 {
-                set(&mut s, 1, ix, iy, 0.9);
+                set(&mut s, 1, Cell::new(ix, iy), 0.9);
             }
         }
         s
@@ -278,7 +278,7 @@ fn a_predicted_obstacle_is_avoided_only_when_it_would_be_met() {
     // The band known in the present map only (gone by 0.5 s) is met at no time of the plan.
     let mut present = empty(geometry(20, 3), &[0.0, 1.0]);
     for iy in 0..3 {
-        set(&mut present, 0, 8, iy, 0.9);
+        set(&mut present, 0, Cell::new(8, iy), 0.9);
     }
     let plan = plan_of(&present, start, goal, &config);
     assert!((plan.travel_time - straight).abs() < 1e-9);
@@ -293,7 +293,7 @@ fn risk_weight_zero_gives_the_shortest_path() {
     let mut series = empty(geometry(20, 5), &[0.0, 1.0]);
     for iy in 0..4 {
         for map in 0..2 {
-            set(&mut series, map, 10, iy, 0.9);
+            set(&mut series, map, Cell::new(10, iy), 0.9);
         }
     }
     let (start, goal) = ((0.5, 1.5), (19.5, 1.5));
@@ -420,7 +420,7 @@ fn a_walled_in_goal_is_unreachable() {
     let ring = |series: &mut MapSeries, map: usize| {
         for (ix, iy) in (6..=10).flat_map(|ix| (6..=10).map(move |iy| (ix, iy))) {
             if ix == 6 || ix == 10 || iy == 6 || iy == 10 {
-                set(series, map, ix, iy, 1.0);
+                set(series, map, Cell::new(ix, iy), 1.0);
             }
         }
     };
@@ -487,7 +487,7 @@ fn random_series(rng: &mut StdRng, nx: usize, ny: usize, times: &[f64]) -> MapSe
                         1.0 - 0.9 * (-d2 / (2.0 * (1.0 + t))).exp()
                     })
                     .product();
-                set(&mut series, map, ix, iy, 1.0 - free);
+                set(&mut series, map, Cell::new(ix, iy), 1.0 - free);
             }
         }
     }

@@ -304,13 +304,13 @@ mod tests {
         assert!(same.contains(1.0 - 5.0, 2.0 - 0.5));
     }
 
-    /// The fraction of cell (ix, iy) inside the cone by brute force, 100 x 100 midpoints.
-    fn fine_fraction(grid: &Grid, cone: &Cone, ix: usize, iy: usize) -> f64 {
+    /// The fraction of `cell` inside the cone by brute force, 100 x 100 midpoints.
+    fn fine_fraction(grid: &Grid, cone: &Cone, cell: Cell) -> f64 {
         let n = 100;
         let h = grid.resolution / n as f64;
         let (x0, y0) = (
-            grid.origin_x + ix as f64 * grid.resolution,
-            grid.origin_y + iy as f64 * grid.resolution,
+            grid.origin_x + cell.ix as f64 * grid.resolution,
+            grid.origin_y + cell.iy as f64 * grid.resolution,
         );
         let inside = (0..n * n)
             .filter(|i| {
@@ -359,7 +359,7 @@ mod tests {
                     if corners.iter().all(|&(x, y)| cone.contains(x, y)) {
                         assert_eq!(f, 1.0, "cell ({ix}, {iy}) is wholly inside");
                     }
-                    let truth = fine_fraction(&g, &cone, ix, iy);
+                    let truth = fine_fraction(&g, &cone, Cell::new(ix, iy));
                     if !w.contains(Cell::new(ix, iy)) {
                         assert_eq!(f, 0.0);
                         assert_eq!(truth, 0.0, "cell ({ix}, {iy}) outside the window is cut");

@@ -168,8 +168,7 @@ mod tests {
         p: &SensorParams,
         m: &Detection,
         k: usize,
-        ix: usize,
-        iy: usize,
+        cell: Cell,
     ) -> f64 {
         let normal = |z: f64, s: f64| (-0.5 * (z / s).powi(2)).exp() / (s * TAU.sqrt());
         let axis = |lo: f64, mean: f64| {
@@ -179,8 +178,8 @@ mod tests {
                 .map(|i| normal(lo + (i as f64 + 0.5) * h - mean, p.sigma_xy) * h)
                 .sum::<f64>()
         };
-        let qx = axis(grid.origin_x + ix as f64 * grid.resolution, m.x);
-        let qy = axis(grid.origin_y + iy as f64 * grid.resolution, m.y);
+        let qx = axis(grid.origin_x + cell.ix as f64 * grid.resolution, m.x);
+        let qy = axis(grid.origin_y + cell.iy as f64 * grid.resolution, m.y);
         let d = grid.d_theta();
         let n = 400;
         let qt: f64 = (0..n)
@@ -214,7 +213,7 @@ mod tests {
         let w = lik.window;
         for (k, ix, iy) in [(0, 10, 8), (11, 10, 8), (5, 10, 8), (0, 12, 9), (1, 7, 5)] {
             let got = lik.values[k * w.cells() + w.offset(Cell::new(ix, iy))];
-            let want = fine_cell_likelihood(&g, &p, &m, k, ix, iy);
+            let want = fine_cell_likelihood(&g, &p, &m, k, Cell::new(ix, iy));
             assert!(
                 ((got - want) / want).abs() < 1e-5,
                 "cell ({k}, {ix}, {iy}): {got:e} vs {want:e}"
