@@ -4,7 +4,7 @@
 #   ./run.sh test    every test (cargo and pytest); .ci/run calls exactly this
 # and, for a ROS 2 install:
 #   ./run.sh install PREFIX   lay out the ament prefix `ros2 run probmap probmap_node` (and
-#                             probmap_planner) needs
+#                             probmap_planner, probmap_replay) needs
 # Each installs what it needs (a venv from tests/requirements.txt, a cargo build) by itself.
 # DDS traffic of `demo` and `test` stays inside a fresh network namespace holding only loopback.
 set -euo pipefail
@@ -30,7 +30,7 @@ setup_python() {
 }
 
 build() {
-    log "building probmap_node and probmap_planner (cargo build --release)"
+    log "building probmap_node, probmap_planner and probmap_replay (cargo build --release)"
     cargo build --release --locked --quiet
 }
 
@@ -51,6 +51,7 @@ ros_env() {
     export FASTDDS_DEFAULT_PROFILES_FILE=$ROOT/config/fastdds_large_messages.xml
     export PROBMAP_NODE=${PROBMAP_NODE:-$ROOT/target/release/probmap_node}
     export PROBMAP_PLANNER=${PROBMAP_PLANNER:-$ROOT/target/release/probmap_planner}
+    export PROBMAP_REPLAY=${PROBMAP_REPLAY:-$ROOT/target/release/probmap_replay}
     export PYTHONPATH=$ROOT/tests${PYTHONPATH:+:$PYTHONPATH}
 }
 
@@ -84,6 +85,7 @@ cmd_install() {
         "$prefix/share/ament_index/resource_index/packages"
     install -m 755 target/release/probmap_node "$prefix/lib/probmap/probmap_node"
     install -m 755 target/release/probmap_planner "$prefix/lib/probmap/probmap_planner"
+    install -m 755 target/release/probmap_replay "$prefix/lib/probmap/probmap_replay"
     install -m 644 package.xml "$prefix/share/probmap/package.xml"
     install -m 644 config/* "$prefix/share/probmap/config/"
     : >"$prefix/share/ament_index/resource_index/packages/probmap"

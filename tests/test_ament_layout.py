@@ -61,6 +61,15 @@ def test_the_planner_is_installed_beside_the_node(on_ament_path):
         assert name in proc.stdout
 
 
+def test_the_replay_is_installed_beside_the_node(on_ament_path):
+    exe = on_ament_path / "lib/probmap/probmap_replay"
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    proc = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("usage: probmap_replay IN OUT", "--params-file", "dt", "field.length"):
+        assert name in proc.stdout
+
+
 def test_installed_manifest_and_config(on_ament_path):
     share = on_ament_path / "share/probmap"
     root = ET.parse(share / "package.xml").getroot()

@@ -10,4 +10,6 @@ pub mod odometry;
 pub mod params;
 pub mod planner;
 pub mod pose_history;
+#[cfg(feature = "replay")]
+pub mod replay;
 pub mod tf;

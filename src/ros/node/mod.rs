@@ -41,6 +41,7 @@
 mod health;
 mod inputs;
 mod log;
+mod offline;
 mod outputs;
 mod qos;
 mod sink;
@@ -58,9 +59,10 @@ use crate::ros::clock::{Nanos, NANOS_PER_SEC};
 use crate::ros::params::NodeParams;
 
 pub use self::health::{Counters, Health};
+pub use self::offline::OfflineNode;
 pub use self::qos::{clock_qos, input_qos, latched_qos, reliable_qos};
 pub use self::sink::{Message, PublishError, Sink, Topic};
-pub use self::wiring::{context_from_env, create_node, domain_id, localhost_only};
+pub use self::wiring::{context_from_env, create_node, describe, domain_id, localhost_only};
 
 /// Most detections one scan may hold. More than l detections happen (false alarms), hundreds
 /// mean a broken sensor; the joint association's cost grows with the cube of the count.

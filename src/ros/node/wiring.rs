@@ -287,20 +287,21 @@ pub fn create_node(
 
 /// The startup line: the field, the obstacles, dt and the time source.
 fn startup_line(fqn: &str, settings: &NodeParams) -> String {
+    let time = if settings.use_sim_time {
+        "simulated (/clock)"
+    } else {
+        "system"
+    };
+    format!("{fqn} started: {}, {time} time", describe(settings))
+}
+
+/// The estimator `settings` describe, for a startup line: "60 x 40 cells of 1 m, 36 heading
+/// bins, 8 obstacles, dt 0.5 s".
+pub fn describe(settings: &NodeParams) -> String {
     let (e, grid) = (&settings.estimator, &settings.estimator.grid);
     format!(
-        "{fqn} started: {} x {} cells of {} m, {} heading bins, {} obstacles, dt {} s, {} time",
-        grid.nx,
-        grid.ny,
-        grid.resolution,
-        grid.heading_bins,
-        e.obstacle_count,
-        e.dt,
-        if settings.use_sim_time {
-            "simulated (/clock)"
-        } else {
-            "system"
-        },
+        "{} x {} cells of {} m, {} heading bins, {} obstacles, dt {} s",
+        grid.nx, grid.ny, grid.resolution, grid.heading_bins, e.obstacle_count, e.dt,
     )
 }
 

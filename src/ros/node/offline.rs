@@ -1,0 +1,96 @@
+//! The node's state machine driven by a caller that owns time and the inputs, without DDS:
+//! `probmap_replay` feeds it a bag's messages in order and writes what it publishes.
+
+use super::health::Counters;
+use super::inputs::ReadyInputs;
+use super::log::Logger;
+use super::sink::Sink;
+use super::state::{new_estimator, Probmap};
+use super::NodeError;
+use crate::ros::clock::Nanos;
+use crate::ros::msg::{Clock, PoseArray, PoseStamped, Time};
+use crate::ros::params::NodeParams;
+
+/// The probmap node on simulated time, every output through `S`: the same `Probmap` the live
+/// node runs, its `/clock`, poses and scans handed over one at a time, each as the live node
+/// handles it when it arrives.
+pub struct OfflineNode<S: Sink> {
+    probmap: Probmap<S>,
+}
+
+/// Nothing waits in a reader: the caller hands every message over in turn.
+struct NoneWaiting;
+
+impl ReadyInputs for NoneWaiting {
+    fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>> {
+        None
+    }
+
+    fn ready_scan(&mut self) -> Option<Result<PoseArray, String>> {
+        None
+    }
+}
+
+impl<S: Sink> OfflineNode<S> {
+    /// The node `settings` describe, on simulated time whatever `use_sim_time` says (ROS time
+    /// is the caller's `/clock`), publishing through `sink`. Logs its startup line as the
+    /// node does; a bad configuration is refused here.
+    pub fn new(mut settings: NodeParams, sink: S, startup: &str) -> Result<Self, NodeError> {
+        settings.use_sim_time = true;
+        let estimator = new_estimator(&settings)?;
+        let fqn = settings.fully_qualified_name();
+        let log = Logger::new(
+            fqn.trim_start_matches('/').replace('/', "."),
+            settings.log.clone(),
+        );
+        let health_name = format!("{}: health", fqn.trim_start_matches('/'));
+        let mut probmap = Probmap::new(settings, estimator, sink, log, health_name);
+        probmap.start(startup)?;
+        Ok(OfflineNode { probmap })
+    }
+
+    /// A `/clock` at `t`: time starts, advances (every tick it passes runs) or jumps back.
+    pub fn on_clock(&mut self, t: Time) {
+        self.probmap.on_clock(Clock { clock: t }, &mut NoneWaiting);
+    }
+
+    /// A pose on the node's `pose` input.
+    pub fn on_pose(&mut self, msg: PoseStamped) {
+        self.probmap.on_pose(msg);
+    }
+
+    /// A scan on the node's `detections` input.
+    pub fn on_scan(&mut self, msg: PoseArray) {
+        self.probmap.on_scan(msg);
+    }
+
+    /// A message on `topic` that could not be decoded: counted and logged, as the node does.
+    pub fn on_malformed(&mut self, topic: &'static str, e: impl std::fmt::Display) {
+        self.probmap.on_malformed(topic, e);
+    }
+
+    /// ROS time now, `None` before the first `/clock`.
+    pub fn now(&self) -> Option<Nanos> {
+        self.probmap.clock.now()
+    }
+
+    /// What the node received, applied and refused so far.
+    pub fn counters(&self) -> &Counters {
+        &self.probmap.counters
+    }
+
+    /// The sink, for the caller to read or finish.
+    pub fn sink(&mut self) -> &mut S {
+        &mut self.probmap.sink
+    }
+
+    /// Logs `msg` at INFO, as the node does, stamped with ROS time now.
+    pub fn log_info(&mut self, msg: &str) {
+        self.probmap.log_info(msg);
+    }
+
+    /// The sink, the node dropped.
+    pub fn into_sink(self) -> S {
+        self.probmap.sink
+    }
+}
