@@ -249,3 +249,24 @@ def test_a_bag_without_clock_is_timed_by_its_stamps(tmp_path):
     got = read_out(tmp_path / "out")
     ticks = list(range(START_NS, END_NS + 1, DT_NS))
     assert sorted(ns_of(m.header.stamp) for _, m in got["/probability_map"]) == sorted(ticks + SCAN_NS)
+
+
+def test_odometry_is_the_pose_with_pose_source_odometry(tmp_path):
+    def as_odometry(t, msg):
+        cov = np.zeros(36)
+        pose = T["geometry_msgs/msg/PoseWithCovariance"](pose=msg.pose, covariance=cov)
+        zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+        twist = T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=T["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=cov
+        )
+        odom = T["nav_msgs/msg/Odometry"](header=msg.header, child_frame_id="base_link", pose=pose, twist=twist)
+        return (t, "/odom", odom)
+
+    bag = write_bag(tmp_path / "in", [as_odometry(t, m) if topic == "/pose" else (t, topic, m)
+                                      for t, topic, m in inputs()])
+    refused(replay(bag, tmp_path / "out", check=False), 1, "Topic /pose is not in bag", tmp_path / "out")
+    proc = replay(bag, tmp_path / "out", *PARAMS, "-p", "pose_source:=odometry")
+    assert f"{len(SCAN_NS)} scans applied" in proc.stderr, proc.stderr
+    with_pose = tmp_path / "with_pose"
+    replay(write_bag(tmp_path / "in_pose", inputs()), with_pose)
+    assert raw_bytes(tmp_path / "out") == raw_bytes(with_pose)

@@ -8,7 +8,7 @@ use super::sink::Sink;
 use super::state::{new_estimator, Probmap};
 use super::NodeError;
 use crate::ros::clock::Nanos;
-use crate::ros::msg::{Clock, PoseArray, PoseStamped, Time};
+use crate::ros::msg::{Clock, Odometry, PoseArray, PoseStamped, Time};
 use crate::ros::params::NodeParams;
 
 /// The probmap node on simulated time, every output through `S`: the same `Probmap` the live
@@ -57,6 +57,11 @@ impl<S: Sink> OfflineNode<S> {
     /// A pose on the node's `pose` input.
     pub fn on_pose(&mut self, msg: PoseStamped) {
         self.probmap.on_pose(msg);
+    }
+
+    /// An odometry message on the node's `odom` input (`pose_source: odometry`).
+    pub fn on_odometry(&mut self, msg: Odometry) {
+        self.probmap.on_odometry(msg);
     }
 
     /// A scan on the node's `detections` input.

@@ -1,6 +1,7 @@
 //! `probmap_replay IN OUT [--ros-args ...]`: the node's run over a recorded bag, offline.
 //!
-//! The bag's inputs (`pose`, `detections` and `/clock`, resolved as the node resolves them:
+//! The bag's inputs (`pose`, or `odom` with `pose_source: odometry`, `detections` and
+//! `/clock`, resolved as the node resolves them:
 //! namespace, `-r` remaps) are handed in log-time order to the node's own state machine
 //! ([`OfflineNode`]), on simulated time, and every message it publishes is written into OUT, a
 //! rosbag2 bag (MCAP), on the node's topic names and types, in the node's CDR, with the node's
@@ -26,9 +27,9 @@ use thiserror::Error;
 use self::bag_sink::BagSink;
 use crate::ros::bag::{BagError, BagMessage, BagReader, BagWriter};
 use crate::ros::clock::Nanos;
-use crate::ros::msg::{from_cdr, CdrError, Clock, PoseArray, PoseStamped, Time};
+use crate::ros::msg::{from_cdr, CdrError, Clock, Odometry, PoseArray, PoseStamped, Time};
 use crate::ros::node::{describe, Counters, NodeError, OfflineNode};
-use crate::ros::params::{Invocation, NodeParams, ParamError};
+use crate::ros::params::{Invocation, NodeParams, ParamError, PoseSource};
 
 /// What `probmap_replay` was asked to do.
 #[derive(Debug, Clone)]
@@ -113,7 +114,9 @@ pub struct Summary {
 
 /// The input topics of the bag, as the node resolves them.
 struct InputTopics {
+    /// `pose`, or `odom` with `pose_source: odometry`.
     pose: String,
+    odometry: bool,
     scan: String,
     /// `None` when the bag has no `/clock`: ROS time follows the inputs' stamps.
     clock: Option<String>,
@@ -122,16 +125,26 @@ struct InputTopics {
 impl InputTopics {
     /// Checks that `bag` has the node's inputs with their types.
     fn of(bag: &BagReader, settings: &NodeParams) -> Result<Self, BagError> {
-        let pose = settings.resolve_name("pose");
+        let odometry = settings.pose_source == PoseSource::Odometry;
+        let pose = settings.resolve_name(if odometry { "odom" } else { "pose" });
         let scan = settings.resolve_name("detections");
         let clock = settings.resolve_name("/clock");
-        bag.require_type::<PoseStamped>(&pose)?;
+        if odometry {
+            bag.require_type::<Odometry>(&pose)?;
+        } else {
+            bag.require_type::<PoseStamped>(&pose)?;
+        }
         bag.require_type::<PoseArray>(&scan)?;
         let clock = match bag.topic(&clock) {
             Some(_) => Some(bag.require_type::<Clock>(&clock)?.name.clone()),
             None => None,
         };
-        Ok(InputTopics { pose, scan, clock })
+        Ok(InputTopics {
+            pose,
+            odometry,
+            scan,
+            clock,
+        })
     }
 
     fn names(&self) -> Vec<&str> {
@@ -183,6 +196,7 @@ const PROGRESS_EVERY: u64 = 256;
 enum Input {
     Clock(Time),
     Pose(PoseStamped),
+    Odometry(Odometry),
     Scan(PoseArray),
     /// Not decodable, on the input named.
     Malformed(&'static str, String),
@@ -196,6 +210,8 @@ impl Input {
         if topics.clock.as_deref() == Some(name) {
             from_cdr::<Clock>(&msg.data)
                 .map_or_else(|e| bad("/clock", e), |c| Input::Clock(c.clock))
+        } else if name == topics.pose && topics.odometry {
+            from_cdr(&msg.data).map_or_else(|e| bad("odom", e), Input::Odometry)
         } else if name == topics.pose {
             from_cdr(&msg.data).map_or_else(|e| bad("pose", e), Input::Pose)
         } else {
@@ -209,6 +225,7 @@ impl Input {
         match self {
             Input::Clock(t) => Some((t.to_nanos(), 0)),
             Input::Pose(p) => Some((p.header.stamp.to_nanos(), 1)),
+            Input::Odometry(o) => Some((o.header.stamp.to_nanos(), 1)),
             Input::Scan(s) => Some((s.header.stamp.to_nanos(), 2)),
             Input::Malformed(..) => None,
         }
@@ -261,6 +278,7 @@ fn handle(node: &mut OfflineNode<BagSink>, has_clock: bool, input: Input) {
     match input {
         Input::Clock(t) => node.on_clock(t),
         Input::Pose(pose) => node.on_pose(pose),
+        Input::Odometry(odometry) => node.on_odometry(odometry),
         Input::Scan(scan) => node.on_scan(scan),
         Input::Malformed(topic, e) => node.on_malformed(topic, e),
     }
