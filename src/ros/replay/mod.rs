@@ -196,7 +196,8 @@ const PROGRESS_EVERY: u64 = 256;
 enum Input {
     Clock(Time),
     Pose(PoseStamped),
-    Odometry(Odometry),
+    /// Boxed: an Odometry is six times a pose's size.
+    Odometry(Box<Odometry>),
     Scan(PoseArray),
     /// Not decodable, on the input named.
     Malformed(&'static str, String),
@@ -211,7 +212,7 @@ impl Input {
             from_cdr::<Clock>(&msg.data)
                 .map_or_else(|e| bad("/clock", e), |c| Input::Clock(c.clock))
         } else if name == topics.pose && topics.odometry {
-            from_cdr(&msg.data).map_or_else(|e| bad("odom", e), Input::Odometry)
+            from_cdr(&msg.data).map_or_else(|e| bad("odom", e), |o| Input::Odometry(Box::new(o)))
         } else if name == topics.pose {
             from_cdr(&msg.data).map_or_else(|e| bad("pose", e), Input::Pose)
         } else {
@@ -278,7 +279,7 @@ fn handle(node: &mut OfflineNode<BagSink>, has_clock: bool, input: Input) {
     match input {
         Input::Clock(t) => node.on_clock(t),
         Input::Pose(pose) => node.on_pose(pose),
-        Input::Odometry(odometry) => node.on_odometry(odometry),
+        Input::Odometry(odometry) => node.on_odometry(*odometry),
         Input::Scan(scan) => node.on_scan(scan),
         Input::Malformed(topic, e) => node.on_malformed(topic, e),
     }
