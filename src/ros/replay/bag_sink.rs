@@ -81,7 +81,8 @@ impl BagSink {
         self.writer
     }
 
-    /// The bag topic of `topic`; `None` for `/diagnostics`, which is not written.
+    /// The bag topic of `topic`; `None` for `/diagnostics` and the predicted maps, which are not
+    /// written (the replay does not advance the node's forecast).
     fn topic_id(&self, topic: Topic) -> Result<Option<TopicId>, PublishError> {
         let missing = || PublishError(format!("No bag topic for {topic:?}"));
         Ok(Some(match topic {
@@ -91,7 +92,7 @@ impl BagSink {
             Topic::BeliefsRaw => self.beliefs_raw.ok_or_else(missing)?,
             Topic::Association => self.association,
             Topic::Markers => self.markers,
-            Topic::Diagnostics => return Ok(None),
+            Topic::Diagnostics | Topic::Predicted(_) | Topic::PredictedRaw(_) => return Ok(None),
         }))
     }
 }
