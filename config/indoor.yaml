@@ -13,7 +13,8 @@ probmap:
     dt: 0.2                    # s: 0.2 m per step at walking speed (two cells)
     max_scan_age: 0.5          # s, cameras deliver within a few frames
     pose_timeout: 0.5          # s, how much newer than the newest pose a scan may be (0 = held forever)
-    pose_source: pose          # vehicle pose from: pose (PoseStamped) or odometry (nav_msgs/Odometry on odom)
+    pose_source: pose          # vehicle pose from: pose (PoseStamped), odometry (nav_msgs/Odometry on odom) or tf
+    tf_buffer_duration: 10.0   # s, /tf history kept with pose_source tf
 
     field:
       length: 40.0             # m

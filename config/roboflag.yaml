@@ -13,7 +13,8 @@
     dt: 0.5                    # s, prediction step; the maps are published after each
     max_scan_age: 1.0          # s, a scan this much older than the beliefs is still applied
     pose_timeout: 0.5          # s, how much newer than the newest pose a scan may be (0 = held forever)
-    pose_source: pose          # vehicle pose from: pose (PoseStamped) or odometry (nav_msgs/Odometry on odom)
+    pose_source: pose          # vehicle pose from: pose (PoseStamped), odometry (nav_msgs/Odometry on odom) or tf
+    tf_buffer_duration: 10.0   # s, /tf history kept with pose_source tf
     use_sim_time: false        # true: take time from /clock (rosgraph_msgs/Clock)
 
     # The field R (60 x 40 m, centred on the map origin) and its cells.

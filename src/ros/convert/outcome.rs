@@ -5,6 +5,7 @@ use crate::error::ScanError;
 use crate::estimator::Reason;
 use crate::ros::convert::InputError;
 use crate::ros::pose_history::PoseLookupError;
+use crate::ros::tf::LookupError;
 
 /// Why the node refused a scan whole, every detection of it rejected with it (docs/INTERFACE.md
 /// "Bad input"). A stale scan (older than the pose history or than `max_scan_age`) is dropped
@@ -29,6 +30,14 @@ pub enum ScanRefusal {
     },
     /// No vehicle pose at the stamp.
     NoPose(PoseLookupError),
+    /// `pose_source: tf`: no transform from the vehicle frame, or the scan's frame, to the map
+    /// frame at the stamp.
+    NoTransform {
+        /// The frame looked up from (`base_frame` or the scan's frame).
+        frame: String,
+        /// Why TF has none.
+        error: LookupError,
+    },
     /// The estimator refused it.
     Estimator(ScanError),
 }
@@ -67,6 +76,12 @@ impl std::fmt::Display for ScanRefusal {
                 write!(f, "stamped {ahead:.3} s ahead of ROS time")
             }
             ScanRefusal::NoPose(e) => write!(f, "{e}"),
+            ScanRefusal::NoTransform { frame, error } => {
+                write!(
+                    f,
+                    "no TF transform from {frame:?} to the map frame: {error}"
+                )
+            }
             ScanRefusal::Estimator(e) => write!(f, "{e}"),
         }
     }

@@ -10,8 +10,10 @@ use crate::estimator::{DecisionKind, Scan};
 use crate::grid::Pose2;
 use crate::ros::clock::{secs_from_nanos, Nanos};
 use crate::ros::convert::{self, InputError, Rejection, ScanRefusal};
-use crate::ros::msg::{Odometry, PoseArray, PoseStamped};
+use crate::ros::msg::{Odometry, PoseArray, PoseStamped, TFMessage};
 use crate::ros::odometry;
+use crate::ros::params::PoseSource;
+use crate::ros::tf::{Kind, Transform};
 use crate::sensor::Detection;
 
 /// A scan ready for the estimator.
@@ -22,6 +24,16 @@ pub(super) struct PreparedScan {
     pub(super) index: Vec<usize>,
     /// The detections the node rejected alone, in the message's order.
     pub(super) rejected: Vec<RejectedAlone>,
+}
+
+/// How a scan's detections reach the map frame.
+enum ScanFrame {
+    /// They are in it.
+    Map,
+    /// In `base_frame`: by the vehicle pose at the stamp.
+    Vehicle,
+    /// `pose_source: tf`: by this transform from the scan's frame to the map frame.
+    Tf(Transform),
 }
 
 /// A detection the node rejected before the estimator saw it.
@@ -42,6 +54,7 @@ fn refusal_kind(refusal: &ScanRefusal) -> &'static str {
         ScanRefusal::Future { .. } => "scan_future",
         stale if stale.is_stale() => "scan_stale",
         ScanRefusal::NoPose(_) => "scan_pose",
+        ScanRefusal::NoTransform { .. } => "scan_tf",
         ScanRefusal::Estimator(_) => "scan",
     }
 }
@@ -54,6 +67,11 @@ pub(super) trait ReadyInputs {
     /// The next odometry waiting, if any; `Err` is an unreadable message. Only the node with
     /// `pose_source: odometry` reads any.
     fn ready_odometry(&mut self) -> Option<Result<Odometry, String>> {
+        None
+    }
+    /// The next `/tf_static` (first) or `/tf` message waiting, if any, with its kind; `Err` is an
+    /// unreadable message. Only the node with `pose_source: tf` reads any.
+    fn ready_tf(&mut self) -> Option<(Result<TFMessage, String>, Kind)> {
         None
     }
     /// The next scan waiting, if any; `Err` is an unreadable message.
@@ -83,6 +101,21 @@ impl<S: Sink> Probmap<S> {
         let pose = odometry::vehicle_pose(&msg, &s.frame_id, &s.base_frame)
             .map_err(|e| format!("Pose refused: {e}"));
         self.record_pose(pose);
+    }
+
+    /// A `/tf` or `/tf_static` message (`pose_source: tf`): each transform is a pose input,
+    /// counted in `poses_received`, taken into the TF buffer or refused alone (a loop, a second
+    /// parent, not a rigid transform: [`TfBuffer::insert`](crate::ros::tf::TfBuffer::insert)),
+    /// counted in `poses_rejected` with the first refusal's reason noted. A refused transform
+    /// changes nothing.
+    pub(super) fn on_tf(&mut self, msg: &TFMessage, kind: Kind) {
+        self.counters.poses_received += msg.transforms.len() as u64;
+        let refused = self.tf.insert_message(msg, kind);
+        if let Some(first) = refused.first() {
+            self.counters.poses_rejected += refused.len() as u64;
+            let reason = format!("Transform on {} refused: {first}", kind.topic());
+            self.note_refusal("tf", &reason);
+        }
     }
 
     /// Counts a received vehicle pose and puts it in the history at its stamp, or counts and
@@ -167,25 +200,17 @@ impl<S: Sink> Probmap<S> {
         let Some(now) = self.clock.now().filter(|_| self.ticker.is_some()) else {
             return Err(ScanRefusal::NoClock);
         };
-        let frame = &msg.header.frame_id;
-        let in_vehicle_frame = if *frame == self.settings.frame_id {
-            false
-        } else if *frame == self.settings.base_frame {
-            true
-        } else {
-            return Err(ScanRefusal::Frame {
-                frame: frame.clone(),
-                map: self.settings.frame_id.clone(),
-                vehicle: self.settings.base_frame.clone(),
-            });
-        };
+        if self.settings.pose_source != PoseSource::Tf {
+            // A frame the node cannot place is refused before a stamp ahead of time is.
+            self.fixed_frame(&msg.header.frame_id)?;
+        }
         let stamp = msg.header.stamp.to_nanos();
         if stamp - now > FUTURE_TOLERANCE {
             return Err(ScanRefusal::Future {
                 ahead: secs_from_nanos(stamp - now),
             });
         }
-        let vehicle = self.poses.at(stamp).map_err(ScanRefusal::NoPose)?;
+        let (vehicle, frame) = self.placement(&msg.header.frame_id, stamp)?;
 
         let grid = &self.settings.estimator.grid;
         let mut detections = Vec::with_capacity(msg.poses.len());
@@ -193,10 +218,14 @@ impl<S: Sink> Probmap<S> {
         let mut rejected = Vec::new();
         for (i, p) in msg.poses.iter().enumerate() {
             let in_map = convert::pose2_of(p).and_then(|local| {
-                let pose = if in_vehicle_frame {
-                    vehicle.transform(local)
-                } else {
-                    local
+                let pose = match &frame {
+                    ScanFrame::Map => local,
+                    ScanFrame::Vehicle => vehicle.transform(local),
+                    // In 3-D, then onto the map plane (a tilted camera: Transform::to_pose2);
+                    // pose2_of took the orientation, so only a non-finite z is left to refuse.
+                    ScanFrame::Tf(map_from_frame) => Transform::from_pose(p)
+                        .map(|d| (*map_from_frame * d).to_pose2())
+                        .map_err(|_| InputError::NotFinite { what: "Position" })?,
                 };
                 convert::detection_in_field(grid, pose)
             });
@@ -222,6 +251,52 @@ impl<S: Sink> Probmap<S> {
             index,
             rejected,
         })
+    }
+
+    /// The vehicle pose at `stamp` and how a scan in `frame` reaches the map frame.
+    ///
+    /// With `pose_source` `pose` or `odometry` the pose is the history's and the frame
+    /// `frame_id` or `base_frame`; with `tf` both are TF's at the stamp: the vehicle pose is the
+    /// transform `frame_id` <- `base_frame`, and a scan in any frame TF links to `frame_id` (a
+    /// camera, a lidar) is carried by the transform `frame_id` <- that frame.
+    fn placement(&self, frame: &str, stamp: Nanos) -> Result<(Pose2, ScanFrame), ScanRefusal> {
+        let s = &self.settings;
+        if s.pose_source == PoseSource::Tf {
+            let map_from = |from: &str| {
+                self.tf
+                    .lookup(&s.frame_id, from, stamp)
+                    .map_err(|error| ScanRefusal::NoTransform {
+                        frame: from.to_string(),
+                        error,
+                    })
+            };
+            let vehicle = map_from(&s.base_frame)?.to_pose2();
+            let frame = if frame == s.frame_id {
+                ScanFrame::Map
+            } else {
+                ScanFrame::Tf(map_from(frame)?)
+            };
+            return Ok((vehicle, frame));
+        }
+        let frame = self.fixed_frame(frame)?;
+        let vehicle = self.poses.at(stamp).map_err(ScanRefusal::NoPose)?;
+        Ok((vehicle, frame))
+    }
+
+    /// Without TF: a scan in `frame_id` or `base_frame`, else refused.
+    fn fixed_frame(&self, frame: &str) -> Result<ScanFrame, ScanRefusal> {
+        let s = &self.settings;
+        if frame == s.frame_id {
+            Ok(ScanFrame::Map)
+        } else if frame == s.base_frame {
+            Ok(ScanFrame::Vehicle)
+        } else {
+            Err(ScanRefusal::Frame {
+                frame: frame.to_string(),
+                map: s.frame_id.clone(),
+                vehicle: s.base_frame.clone(),
+            })
+        }
     }
 
     /// Counts a scan refused whole (stale scans as dropped), notes why, and publishes a rejected

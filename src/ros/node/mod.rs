@@ -13,6 +13,9 @@
 //!   than `frame_id`, or a stamp older than the newest pose is refused; with `pose_source:
 //!   odometry` the pose is an Odometry's on `odom`, refused as well when its frames are not
 //!   `frame_id` and `base_frame` (or an empty child) ([`odometry::vehicle_pose`](crate::ros::odometry::vehicle_pose));
+//!   with `pose_source: tf` each `/tf` and `/tf_static` transform is a pose input, refused alone as
+//!   the [`TfBuffer`](crate::ros::tf::TfBuffer) refuses it (a loop, a second parent), and a scan in a
+//!   frame TF does not link to `frame_id` at its stamp is refused whole;
 //! - a scan is refused whole (every detection gets a `rejected` status) when ROS time has not
 //!   started (no `/clock` yet), when its frame is neither `frame_id` nor `base_frame`, when it is
 //!   stamped more than [`FUTURE_TOLERANCE`] ahead of ROS time, when there is no vehicle pose at its

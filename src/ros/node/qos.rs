@@ -3,6 +3,7 @@
 use ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
 
 use super::INPUT_DEPTH;
+use crate::ros::tf::Kind;
 
 /// Inputs: best-effort (matching reliable and sensor-data publishers alike, as Nav2 does) or,
 /// with `input_qos: reliable`, reliable; volatile, keep-last 10.
@@ -27,6 +28,18 @@ pub fn reliable_qos(depth: usize) -> QosProfile {
 /// The maps: reliable, transient local, depth 1, so a late subscriber gets the latest map.
 pub fn latched_qos() -> QosProfile {
     reliable_qos(1).durability(Durability::TransientLocal)
+}
+
+/// `/tf` and `/tf_static` as tf2's listeners take them: reliable keep-last 100, `/tf_static`
+/// transient local (the static transforms are published once, latched).
+pub fn tf_qos(kind: Kind) -> QosProfile {
+    let q = QosProfile::subscription_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .history(History::KeepLast { depth: 100 });
+    match kind {
+        Kind::Dynamic => q.durability(Durability::Volatile),
+        Kind::Static => q.durability(Durability::TransientLocal),
+    }
 }
 
 /// `/clock`: best-effort keep-last 10 matches both rclcpp's clock QoS (best-effort) and

@@ -15,9 +15,10 @@ use crate::error::ConfigError;
 use crate::estimator::{Estimator, ScanOutcome};
 use crate::map::{self, Occupancies};
 use crate::ros::clock::{secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase};
-use crate::ros::msg::{Clock, Odometry, PoseArray, PoseStamped, Time};
+use crate::ros::msg::{Clock, Odometry, PoseArray, PoseStamped, TFMessage, Time};
 use crate::ros::params::{LogLevel, NodeParams};
 use crate::ros::pose_history::PoseHistory;
+use crate::ros::tf::{Kind, TfBuffer};
 
 /// The estimator and everything around it that the loop feeds: one owner, no locks.
 pub(super) struct Probmap<S: Sink> {
@@ -27,6 +28,8 @@ pub(super) struct Probmap<S: Sink> {
     pub(super) clock: RosClock,
     pub(super) ticker: Option<Ticker>,
     pub(super) poses: PoseHistory,
+    /// `/tf` and `/tf_static` (`pose_source: tf`; empty otherwise).
+    pub(super) tf: TfBuffer,
     pub(super) outputs: Outputs,
     pub(super) sink: S,
     pub(super) log: Logger,
@@ -73,6 +76,11 @@ impl<S: Sink> Probmap<S> {
             poses: PoseHistory::new(
                 history_span,
                 pose_hold(settings.pose_timeout),
+                POSE_HISTORY_CAPACITY,
+            ),
+            tf: TfBuffer::new(
+                crate::ros::clock::nanos_from_secs(settings.tf_buffer_duration),
+                pose_hold(settings.pose_timeout).unwrap_or(Nanos::MAX),
                 POSE_HISTORY_CAPACITY,
             ),
             outputs: Outputs::new(&settings),
@@ -160,6 +168,7 @@ impl<S: Sink> Probmap<S> {
                 );
                 // The poses describe a future that did not happen.
                 self.poses.clear();
+                self.tf.clear();
                 self.restart(t);
                 // Everything the node knew is gone: a WARN, and /diagnostics WARN for
                 // REFUSAL_WARN_WINDOW, as for refused input.
@@ -250,6 +259,12 @@ impl<S: Sink> Probmap<S> {
             self.on_odometry_taken(taken);
         }
         for _ in 0..INPUT_DEPTH {
+            let Some((taken, kind)) = inputs.ready_tf() else {
+                break;
+            };
+            self.on_tf_taken(taken, kind);
+        }
+        for _ in 0..INPUT_DEPTH {
             let Some(taken) = inputs.ready_scan() else {
                 break;
             };
@@ -273,6 +288,18 @@ impl<S: Sink> Probmap<S> {
         match taken {
             Ok(msg) => self.on_odometry(msg),
             Err(e) => self.on_malformed("odom", e),
+        }
+    }
+
+    /// A `/tf` or `/tf_static` message as its reader gave it: handled, or counted as unreadable.
+    pub(super) fn on_tf_taken(
+        &mut self,
+        taken: Result<TFMessage, impl std::fmt::Display>,
+        kind: Kind,
+    ) {
+        match taken {
+            Ok(msg) => self.on_tf(&msg, kind),
+            Err(e) => self.on_malformed(kind.topic(), e),
         }
     }
 

@@ -569,3 +569,130 @@ fn the_first_clock_starts_the_estimator_on_the_grid() {
         assert_eq!(stamp_of(map), Time::from_secs_f64(100.0));
     }
 }
+
+/// `pose_source: tf`, driven without DDS.
+mod tf_source {
+    use std::f64::consts::FRAC_PI_6;
+
+    use super::*;
+    use crate::ros::msg::{TFMessage, Transform as TransformMsg, TransformStamped, Vector3};
+    use crate::ros::params::PoseSource;
+    use crate::ros::tf::Kind;
+
+    fn tf_probmap() -> Probmap<Recorder> {
+        let mut settings = NodeParams::defaults();
+        settings.use_sim_time = true;
+        settings.log.stdout = false;
+        settings.pose_source = PoseSource::Tf;
+        let estimator = new_estimator(&settings).unwrap();
+        let log = Logger::new("probmap".into(), settings.log.clone());
+        Probmap::new(settings, estimator, Recorder::default(), log, "h".into())
+    }
+
+    /// `child`'s pose (x, y, yaw) in `parent` at `secs`.
+    fn edge(secs: f64, parent: &str, child: &str, (x, y, yaw): (f64, f64, f64)) -> TFMessage {
+        TFMessage {
+            transforms: vec![TransformStamped {
+                header: Header {
+                    stamp: Time::from_secs_f64(secs),
+                    frame_id: parent.into(),
+                },
+                child_frame_id: child.into(),
+                transform: TransformMsg {
+                    translation: Vector3 { x, y, z: 0.0 },
+                    rotation: Quaternion::from_yaw(yaw),
+                },
+            }],
+        }
+    }
+
+    fn scan_in(secs: f64, frame: &str, (x, y): (f64, f64)) -> PoseArray {
+        let mut msg = scan(secs);
+        msg.header.frame_id = frame.into();
+        msg.poses[0].position = Point { x, y, z: 0.0 };
+        msg
+    }
+
+    /// The last association status's message and its map-frame x, y.
+    fn last_status(node: &Probmap<Recorder>) -> (String, f64, f64) {
+        let (arr, _) = *node.sink.statuses(Topic::Association).last().unwrap();
+        let s = &arr.status[0];
+        let v = |k: &str| {
+            s.values
+                .iter()
+                .find(|kv| kv.key == k)
+                .unwrap()
+                .value
+                .clone()
+        };
+        (
+            s.message.clone(),
+            v("x").parse().unwrap(),
+            v("y").parse().unwrap(),
+        )
+    }
+
+    /// Test idea: map -> odom (static), odom -> base_link (moving, two samples), base_link ->
+    /// camera (static, turned 30 degrees). A scan between the samples is placed by the
+    /// interpolated chain, worked by hand: at 50.5 s base_link is at odom (-11, -1), map (-9, 0),
+    /// heading 0; the camera at base_link (0.5, -0.5) turned pi/6, so a detection 3 m along its
+    /// x axis is at base_link (0.5 + 3 cos pi/6, -0.5 + 3 sin pi/6), map (-8.5 + 3 cos pi/6,
+    /// 1). A transform closing a loop is refused and counted; a scan in a frame TF does not
+    /// link, or past the newest transform by more than pose_timeout, is refused, saying why;
+    /// none of them touches a belief.
+    #[test]
+    fn scans_are_placed_through_the_tf_chain_at_their_stamp() {
+        let mut node = tf_probmap();
+        let mut waiting = Waiting::default();
+        node.on_clock(clock(50.0), &mut waiting);
+        node.on_tf(&edge(0.0, "map", "odom", (2.0, 1.0, 0.0)), Kind::Static);
+        node.on_tf(
+            &edge(50.0, "odom", "base_link", (-12.0, -1.0, 0.0)),
+            Kind::Dynamic,
+        );
+        node.on_tf(
+            &edge(51.0, "odom", "base_link", (-10.0, -1.0, 0.0)),
+            Kind::Dynamic,
+        );
+        let camera = (0.5, -0.5, FRAC_PI_6);
+        node.on_tf(&edge(0.0, "base_link", "camera", camera), Kind::Static);
+        assert_eq!(node.counters.poses_received, 4);
+
+        node.on_clock(clock(50.5), &mut waiting);
+        node.on_scan(scan_in(50.5, "camera", (3.0, 0.0)));
+        let (message, x, y) = last_status(&node);
+        assert!(message.starts_with("new"), "{message}");
+        assert!((x - (-8.5 + 3.0 * FRAC_PI_6.cos())).abs() < 1e-9, "{x}");
+        assert!((y - 1.0).abs() < 1e-9, "{y}");
+        // The vehicle frame at 50.75 s: base_link (-10.5, -1) in odom, (-8.5, 0) in the map.
+        node.on_scan(scan_in(50.75, "base_link", (2.0, 0.0)));
+        let (_, x, y) = last_status(&node);
+        assert!((x + 6.5).abs() < 1e-9 && y.abs() < 1e-9, "{x} {y}");
+        assert_eq!(node.counters.scans_applied, 2);
+        let tracks = node.estimator.tracks().len();
+
+        // map under camera would close a loop: refused, counted, noted.
+        node.on_tf(&edge(50.5, "camera", "map", (0.0, 0.0, 0.0)), Kind::Dynamic);
+        assert_eq!(node.counters.poses_rejected, 1);
+        let reason = &node.health.last_refusal.as_ref().unwrap().1;
+        assert!(reason.contains("would close a loop"), "{reason}");
+
+        node.on_scan(scan_in(50.75, "lidar", (2.0, 0.0)));
+        let (message, _, _) = last_status(&node);
+        assert!(
+            message.contains("no TF transform from \"lidar\" to the map frame")
+                && message.contains("unknown to TF"),
+            "{message}"
+        );
+        // 51.6 s is 0.6 s past the newest odom -> base_link, beyond pose_timeout (0.5 s).
+        node.on_clock(clock(51.6), &mut waiting);
+        node.on_scan(scan_in(51.6, "base_link", (2.0, 0.0)));
+        let (message, _, _) = last_status(&node);
+        assert!(
+            message.contains("newer than the newest transform"),
+            "{message}"
+        );
+        assert_eq!(node.counters.scans_rejected, 2);
+        assert_eq!(node.estimator.tracks().len(), tracks);
+    }
+}

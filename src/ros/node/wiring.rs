@@ -15,16 +15,17 @@ use tokio::signal::unix::{signal, Signal, SignalKind};
 
 use super::inputs::ReadyInputs;
 use super::log::Logger;
-use super::qos::{clock_qos, input_qos, latched_qos, reliable_qos};
+use super::qos::{clock_qos, input_qos, latched_qos, reliable_qos, tf_qos};
 use super::sink::{Message, PublishError, Sink, Topic};
 use super::state::{new_estimator, Probmap};
 use super::{dds, NodeError, DIAGNOSTICS_PERIOD, SHUTDOWN_GRACE};
 use crate::ros::msg::{
     Clock, DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, Odometry, PoseArray,
-    PoseStamped, RosMessage, Time,
+    PoseStamped, RosMessage, TFMessage, Time,
 };
 use crate::ros::params::services::{ParameterServices, ParameterTable};
 use crate::ros::params::{InputQos, LogLevel as ParamsLogLevel, NodeParams, PoseSource};
+use crate::ros::tf::Kind;
 
 /// The DDS domain from `ROS_DOMAIN_ID` (unset or empty: 0). RustDDS maps domains to UDP ports
 /// 7400 + 250 * domain + ..., which fit in 16 bits up to domain 232.
@@ -190,6 +191,8 @@ struct Inputs {
     pose: Option<Subscription<PoseStamped>>,
     /// With `pose_source: odometry` only.
     odom: Option<Subscription<Odometry>>,
+    /// `/tf_static` and `/tf`, with `pose_source: tf` only.
+    tf: Option<[(Subscription<TFMessage>, Kind); 2]>,
     scan: Subscription<PoseArray>,
     /// With `use_sim_time` only.
     clock: Option<Subscription<Clock>>,
@@ -207,6 +210,14 @@ impl Inputs {
             odom: (source == PoseSource::Odometry)
                 .then(|| subscription(node, s, "odom", &in_qos))
                 .transpose()?,
+            tf: if source == PoseSource::Tf {
+                let tf = |node: &mut Node, kind: Kind| {
+                    subscription(node, s, kind.topic(), &tf_qos(kind)).map(|sub| (sub, kind))
+                };
+                Some([tf(node, Kind::Static)?, tf(node, Kind::Dynamic)?])
+            } else {
+                None
+            },
             scan: subscription(node, s, "detections", &in_qos)?,
             clock: s
                 .use_sim_time
@@ -220,6 +231,7 @@ impl Inputs {
         Subscriptions {
             pose: self.pose.as_ref(),
             odom: self.odom.as_ref(),
+            tf: self.tf.as_ref(),
             scan: &self.scan,
         }
     }
@@ -243,6 +255,7 @@ fn subscription<T: RosMessage + 'static>(
 struct Subscriptions<'a> {
     pose: Option<&'a Subscription<PoseStamped>>,
     odom: Option<&'a Subscription<Odometry>>,
+    tf: Option<&'a [(Subscription<TFMessage>, Kind); 2]>,
     scan: &'a Subscription<PoseArray>,
 }
 
@@ -253,6 +266,12 @@ impl ReadyInputs for Subscriptions<'_> {
 
     fn ready_odometry(&mut self) -> Option<Result<Odometry, String>> {
         ready(self.odom?.take())
+    }
+
+    fn ready_tf(&mut self) -> Option<(Result<TFMessage, String>, Kind)> {
+        self.tf?
+            .iter()
+            .find_map(|(sub, kind)| ready(sub.take()).map(|taken| (taken, *kind)))
     }
 
     fn ready_scan(&mut self) -> Option<Result<PoseArray, String>> {
@@ -350,6 +369,10 @@ async fn select_loop(
                 if inputs.pose.is_some() => probmap.on_pose_taken(r.map(|(msg, _)| msg)),
             r = async { inputs.odom.as_ref().expect("guarded").async_take().await },
                 if inputs.odom.is_some() => probmap.on_odometry_taken(r.map(|(msg, _)| msg)),
+            r = async { inputs.tf.as_ref().expect("guarded")[0].0.async_take().await },
+                if inputs.tf.is_some() => probmap.on_tf_taken(r.map(|(msg, _)| msg), Kind::Static),
+            r = async { inputs.tf.as_ref().expect("guarded")[1].0.async_take().await },
+                if inputs.tf.is_some() => probmap.on_tf_taken(r.map(|(msg, _)| msg), Kind::Dynamic),
             r = inputs.scan.async_take() => probmap.on_scan_taken(r.map(|(msg, _)| msg)),
             _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
                 if next_tick.is_some() => probmap.maybe_tick(&mut inputs.ready()),

@@ -364,7 +364,7 @@ pub const ASSOCIATION_SPACES: &[&str] = &["xyt", "xy"];
 /// Values of `association.method`.
 pub const ASSOCIATION_METHODS: &[&str] = &["joint", "nearest"];
 /// Values of `pose_source`.
-pub const POSE_SOURCES: &[&str] = &["pose", "odometry"];
+pub const POSE_SOURCES: &[&str] = &["pose", "odometry", "tf"];
 /// Values of `input_qos`.
 pub const INPUT_QOS: &[&str] = &["best_effort", "reliable"];
 
@@ -558,7 +558,14 @@ pub const PARAMETERS: &[Declaration] = &[
         "pose_source",
         "pose",
         POSE_SOURCES,
-        "Vehicle pose from: pose (PoseStamped on pose) or odometry (nav_msgs/Odometry on odom)",
+        "Vehicle pose from: pose (PoseStamped on pose), odometry (nav_msgs/Odometry on odom) or tf (/tf, /tf_static)",
+    ),
+    double(
+        "tf_buffer_duration",
+        10.0,
+        Range::POSITIVE,
+        "s",
+        "With pose_source tf: how much /tf history is kept (before its newest transform)",
     ),
     text(
         "input_qos",

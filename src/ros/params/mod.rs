@@ -94,6 +94,8 @@ pub enum PoseSource {
     Pose,
     /// nav_msgs/Odometry on `odom`, `frame_id` to `base_frame` (or an empty child frame).
     Odometry,
+    /// `/tf` and `/tf_static`: `base_frame`'s transform to `frame_id` at each scan's stamp.
+    Tf,
 }
 
 /// Reliability of the input subscriptions (`input_qos`).
@@ -127,6 +129,8 @@ pub struct NodeParams {
     pub pose_timeout: f64,
     /// Where the vehicle pose comes from (`pose_source`).
     pub pose_source: PoseSource,
+    /// How much `/tf` history is kept (s, `tf_buffer_duration`).
+    pub tf_buffer_duration: f64,
     /// Input subscriptions' reliability (`input_qos`).
     pub input_qos: InputQos,
     /// Time from `/clock` (`use_sim_time`).
@@ -224,8 +228,10 @@ impl NodeParams {
             pose_timeout: values.f64("pose_timeout"),
             pose_source: match values.str("pose_source") {
                 "odometry" => PoseSource::Odometry,
+                "tf" => PoseSource::Tf,
                 _ => PoseSource::Pose,
             },
+            tf_buffer_duration: values.f64("tf_buffer_duration"),
             input_qos: match values.str("input_qos") {
                 "reliable" => InputQos::Reliable,
                 _ => InputQos::BestEffort,
@@ -521,9 +527,14 @@ mod tests {
     }
 
     #[test]
-    fn the_pose_source_is_pose_or_odometry() {
+    fn the_pose_source_is_pose_odometry_or_tf() {
         let p = run(&["--ros-args", "-p", "pose_source:=odometry"]).unwrap();
         assert_eq!(p.pose_source, PoseSource::Odometry);
+        let p = run(&["--ros-args", "-p", "pose_source:=tf"]).unwrap();
+        assert_eq!(
+            (p.pose_source, p.tf_buffer_duration),
+            (PoseSource::Tf, 10.0)
+        );
         let e = err(&["--ros-args", "-p", "pose_source:=gps"]);
         assert!(e.contains("pose_source") && e.contains("odometry"), "{e}");
     }
