@@ -9,7 +9,7 @@ point is on its own straight segment, flies 0.4 m (8 m/s x 0.05 s) a step exactl
 stops exactly on each plan's end. Its recorded poses pass within 0.25 m of points every 5 m along
 both paths and within lookahead / 2 of the corner (pure pursuit cuts corners by less,
 tests/test_pursuit.py), and it reaches both goals, so the mission record says `done`
-with a mission time no shorter than the paths flown at 8 m/s. The obstacles must be those of
+with a mission time no shorter than its track flown at 8 m/s. The obstacles must be those of
 the same seed flown blind (the streams are the vehicle's own), and the record's collision
 count must be the encounters it reports. Waits are bounded; nothing is timed in wall seconds.
 """
@@ -169,8 +169,9 @@ def test_the_vehicle_flies_the_plans_home_and_back(ros_node, tmp_path):
                 assert _distance_to_track(flown, p) < 0.25, p
     steps = np.hypot(*np.diff(flown, axis=0).T)
     assert np.all(steps <= 8.0 * 0.05 + 1e-9), "never faster than 8 m/s"
-    length = sum(np.hypot(*np.diff(c, axis=0).T).sum() for c in (out, back))
-    assert summary.mission_time >= (length - 2 * 0.05) / 8.0 - 0.05
+    # No faster than the track it flew at 8 m/s (the planned paths' length would not do: pure
+    # pursuit cuts the corner, so the track is shorter than the plan by a timing-dependent bit).
+    assert summary.mission_time >= steps.sum() / 8.0 - 0.05
     assert summary.mission_time <= options.duration
 
     # The obstacles are the seed's, whatever the vehicle did.
