@@ -90,6 +90,9 @@ fn copy_masses<'a>(beliefs: impl Iterator<Item = &'a Belief>, into: &mut [Vec<f6
     }
 }
 
+/// Every bench of one scale, registered in the order of docs/PERFORMANCE.md's tables. Long on
+/// purpose: each registration is a few lines over the same scene, estimators and buffers, and
+/// the list reads as the report does; split, every part would take all of them as arguments.
 fn bench_scale(c: &mut Criterion, scene: &Scene) {
     let name = scene.name;
     println!("{}", scene.describe());

@@ -97,6 +97,8 @@ fn built_with(name: &str) -> EstimatorTuning {
     }
 }
 
+/// Over 80 lines on purpose: a timing script read top to bottom (the arguments, one state per
+/// tuning, the calls alternated mode by mode, the table), each phase using the last's locals.
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let which = args.get(1).map_or("both", String::as_str);

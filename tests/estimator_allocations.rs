@@ -106,10 +106,11 @@ fn library_allocations(est: &Estimator, scan: &Scan, decided: &[Decision]) -> us
     n
 }
 
+/// The phases of a steady tick, each counted on its own below: prediction, support trimming,
+/// scans, the map pass and the forecast.
 #[test]
 fn a_steady_tick_allocates_nothing_of_its_own() {
     let steady = steady_state(EstimatorTuning::default());
-    let dt = steady.config().dt;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
@@ -127,94 +128,126 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             ..EstimatorTuning::default()
         };
         let mut est = steady_state(tuning);
-        for _ in 0..4 {
-            let t = est.time() + dt;
-            let (n, ()) = pool.install(|| in_process(|| est.predict_to(t)));
-            assert_eq!(
-                n, 0,
-                "predict_to allocated (parallel_min_cells {threshold})"
-            );
-        }
-        // Beliefs still spreading: each step grows every window by its margin and trims it
-        // back to its support. The cut is made in place: it allocates nothing, only the growth
-        // may need a belief's buffer or its worker's workspace anew.
-        let mut young = detected_ago(2.0, est.tuning());
-        let trimmed = |e: &Estimator| -> Vec<f64> {
-            let ids = e.tracks().iter().map(|t| t.id);
-            ids.map(|id| e.trimmed_mass(id).expect("in D")).collect()
-        };
-        for step in 0..6 {
-            let t = young.time() + dt;
-            let before = trimmed(&young);
-            let (n, ()) = pool.install(|| in_process(|| young.predict_to(t)));
-            let cut = before
-                .iter()
-                .zip(trimmed(&young))
-                .filter(|(b, a)| a > b)
-                .count();
-            assert!(cut > 0, "step {step}: no support was trimmed");
-            assert!(
-                n <= 2 * young.tracks().len(),
-                "step {step} (parallel_min_cells {threshold}): {n} allocations for {} beliefs, \
-                 {cut} of them cut",
-                young.tracks().len()
-            );
-        }
-        // Scans along the simulated vehicle's mission: empty, one detection half way along the
-        // cone's axis, three along it (at 0.3, 0.5 and 0.7 of the range).
-        // The first pass sizes the buffers (decisions, score rows); the second is steady.
-        let mut outcome = ScanOutcome::default();
-        let (mut seen, mut several) = (0, 0);
-        for (i, &vehicle) in vehicles.iter().chain(&vehicles).enumerate() {
-            let steady = i >= vehicles.len();
-            let along: &[f64] = match i % 3 {
-                0 => &[],
-                1 => &[0.5],
-                _ => &[0.3, 0.5, 0.7],
-            };
-            let range = est.config().sensor.range;
-            let detections: Vec<Detection> = along
-                .iter()
-                .map(|f| Detection {
-                    x: vehicle.x + f * range * vehicle.yaw.cos(),
-                    y: vehicle.y + f * range * vehicle.yaw.sin(),
-                    yaw: vehicle.yaw,
-                })
-                .collect();
-            if detections.iter().any(|d| !est.grid().contains(d.x, d.y)) {
-                continue;
-            }
-            let scan = Scan {
-                stamp: est.time(),
-                vehicle,
-                detections,
-            };
-            let decided = est.clone().apply_scan(&scan).unwrap();
-            let expected = library_allocations(&est, &scan, &decided);
-            let (n, ()) =
-                pool.install(|| in_process(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
-            assert!(
-                n == expected || !steady,
-                "scan {i} ({} detections, parallel_min_cells {}): the estimator \
-                 allocated {} of its own",
-                scan.detections.len(),
-                threshold,
-                n as i64 - expected as i64
-            );
-            assert_eq!(format!("{:?}", outcome.decisions), format!("{decided:?}"));
-            if steady {
-                seen += scan.detections.len();
-                several += usize::from(scan.detections.len() > 1);
-            }
-        }
-        assert!(
-            seen >= 5 && several >= 2,
-            "{seen} detections, {several} in threes"
+        predictions_allocate_nothing(&mut est, &pool, threshold);
+        trimming_allocates_at_most_the_growth(&est, &pool, threshold);
+        scans_allocate_only_what_the_library_does(&mut est, &pool, &vehicles, threshold);
+    }
+    map_pass_allocates_nothing(&steady, &pool);
+    forecast_allocates_nothing(&steady, &pool);
+}
+
+/// Four steady steps of `est` allocate nothing.
+fn predictions_allocate_nothing(est: &mut Estimator, pool: &rayon::ThreadPool, threshold: usize) {
+    let dt = est.config().dt;
+    for _ in 0..4 {
+        let t = est.time() + dt;
+        let (n, ()) = pool.install(|| in_process(|| est.predict_to(t)));
+        assert_eq!(
+            n, 0,
+            "predict_to allocated (parallel_min_cells {threshold})"
         );
     }
-    // The map pass with every obstacle's P_i(c), as the node asks for it, with ids that are
-    // not 1..n (2, 5 and 7 detected): nothing once its buffers have grown. Serial first, as at
-    // the paper's scale.
+}
+
+/// Beliefs still spreading: each step grows every window by its margin and trims it back to its
+/// support. The cut is made in place: it allocates nothing, only the growth may need a belief's
+/// buffer or its worker's workspace anew.
+fn trimming_allocates_at_most_the_growth(
+    est: &Estimator,
+    pool: &rayon::ThreadPool,
+    threshold: usize,
+) {
+    let dt = est.config().dt;
+    let mut young = detected_ago(2.0, est.tuning());
+    let trimmed = |e: &Estimator| -> Vec<f64> {
+        let ids = e.tracks().iter().map(|t| t.id);
+        ids.map(|id| e.trimmed_mass(id).expect("in D")).collect()
+    };
+    for step in 0..6 {
+        let t = young.time() + dt;
+        let before = trimmed(&young);
+        let (n, ()) = pool.install(|| in_process(|| young.predict_to(t)));
+        let cut = before
+            .iter()
+            .zip(trimmed(&young))
+            .filter(|(b, a)| a > b)
+            .count();
+        assert!(cut > 0, "step {step}: no support was trimmed");
+        assert!(
+            n <= 2 * young.tracks().len(),
+            "step {step} (parallel_min_cells {threshold}): {n} allocations for {} beliefs, \
+             {cut} of them cut",
+            young.tracks().len()
+        );
+    }
+}
+
+/// Scans along the simulated vehicle's mission: empty, one detection half way along the cone's
+/// axis, three along it (at 0.3, 0.5 and 0.7 of the range). The first pass sizes the buffers
+/// (decisions, score rows); in the second the estimator allocates only what the library calls
+/// it makes allocate (`library_allocations`).
+fn scans_allocate_only_what_the_library_does(
+    est: &mut Estimator,
+    pool: &rayon::ThreadPool,
+    vehicles: &[Pose2],
+    threshold: usize,
+) {
+    let mut outcome = ScanOutcome::default();
+    let (mut seen, mut several) = (0, 0);
+    for (i, &vehicle) in vehicles.iter().chain(vehicles).enumerate() {
+        let steady = i >= vehicles.len();
+        let along: &[f64] = match i % 3 {
+            0 => &[],
+            1 => &[0.5],
+            _ => &[0.3, 0.5, 0.7],
+        };
+        let range = est.config().sensor.range;
+        let detections: Vec<Detection> = along
+            .iter()
+            .map(|f| Detection {
+                x: vehicle.x + f * range * vehicle.yaw.cos(),
+                y: vehicle.y + f * range * vehicle.yaw.sin(),
+                yaw: vehicle.yaw,
+            })
+            .collect();
+        if detections.iter().any(|d| !est.grid().contains(d.x, d.y)) {
+            continue;
+        }
+        let scan = Scan {
+            stamp: est.time(),
+            vehicle,
+            detections,
+        };
+        let decided = est.clone().apply_scan(&scan).unwrap();
+        let expected = library_allocations(est, &scan, &decided);
+        let (n, ()) =
+            pool.install(|| in_process(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
+        assert!(
+            n == expected || !steady,
+            "scan {i} ({} detections, parallel_min_cells {}): the estimator \
+             allocated {} of its own",
+            scan.detections.len(),
+            threshold,
+            n as i64 - expected as i64
+        );
+        assert_eq!(format!("{:?}", outcome.decisions), format!("{decided:?}"));
+        if steady {
+            seen += scan.detections.len();
+            several += usize::from(scan.detections.len() > 1);
+        }
+    }
+    assert!(
+        seen >= 5 && several >= 2,
+        "{seen} detections, {several} in threes"
+    );
+}
+
+/// The map pass with every obstacle's P_i(c), as the node asks for it, with ids that are not
+/// 1..n (2, 5 and 7 detected): nothing once its buffers have grown. Serial first, as at the
+/// paper's scale; then split across the cores (by default from a million cells of the detected
+/// obstacles' fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing
+/// either, once the first call has sized every worker's buffers.
+fn map_pass_allocates_nothing(steady: &Estimator, pool: &rayon::ThreadPool) {
     let some: Vec<Track> = steady
         .tracks()
         .iter()
@@ -226,9 +259,6 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
     est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy);
     let (n, ()) = in_process(|| est.fused_map_and_occupancy(&mut work, &mut map, &mut occupancy));
     assert_eq!(n, 0, "fused_map_and_occupancy allocated");
-    // Split across the cores (by default from a million cells of the detected obstacles'
-    // fields; `parallel_min_cells` 0 forces it), on the pool of two threads: nothing either,
-    // once the first call has sized every worker's buffers.
     let config = EstimatorConfig {
         tuning: EstimatorTuning {
             parallel_min_cells: 0,
@@ -247,9 +277,13 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
             "call {call}: fused_map_and_occupancy split across the cores allocated"
         );
     }
-    // The forecast: its first call clones the estimator into its copy and sizes the maps and
-    // the stops; from then on the beliefs are copied into the copy's buffers, predicted by the
-    // copy's own per-worker workspaces and fused in its workspace.
+}
+
+/// The forecast: its first call clones the estimator into its copy and sizes the maps and the
+/// stops; from then on the beliefs are copied into the copy's buffers, predicted by the copy's
+/// own per-worker workspaces and fused in its workspace.
+fn forecast_allocates_nothing(steady: &Estimator, pool: &rayon::ThreadPool) {
+    let dt = steady.config().dt;
     for threshold in [usize::MAX, 0] {
         let config = EstimatorConfig {
             tuning: EstimatorTuning {

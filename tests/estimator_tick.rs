@@ -135,22 +135,7 @@ fn check_trimming(est: &mut Estimator, epsilon: f64) -> f64 {
         {
             let (kept_window, full) = (track.belief.window(), copy.window());
             assert_eq!(kept_window.union(&full), full, "the window only shrinks");
-            // The copy's mass inside and outside the kept window, cell by cell here (compensated
-            // sums: a plain one over 10^5 cells is off by more than the mass dropped).
-            let (mut inside, mut outside) = (Vec::new(), Vec::new());
-            for k in 0..grid.heading_bins {
-                for iy in full.y0..full.y1() {
-                    for ix in full.x0..full.x1() {
-                        let m = copy.get(k, Cell::new(ix, iy));
-                        if kept_window.contains(Cell::new(ix, iy)) {
-                            inside.push(m);
-                        } else {
-                            outside.push(m);
-                        }
-                    }
-                }
-            }
-            let (inside, outside) = (compensated_sum(&inside), compensated_sum(&outside));
+            let (inside, outside) = split_mass(copy, kept_window, grid.heading_bins);
             // The counter's increase, to the rounding of the sum it is added to.
             let counted = est.trimmed_mass(id).unwrap() - was;
             assert!(
@@ -165,20 +150,9 @@ fn check_trimming(est: &mut Estimator, epsilon: f64) -> f64 {
                 copy.total()
             );
             assert!((track.belief.total() - 1.0).abs() < 1e-12);
-            // The kept cells are the copy's, renormalised.
             if kept_window != full {
                 trimmed_steps += 1;
-                for k in 0..grid.heading_bins {
-                    for iy in kept_window.y0..kept_window.y1() {
-                        for ix in kept_window.x0..kept_window.x1() {
-                            let (got, want) = (
-                                track.belief.get(k, Cell::new(ix, iy)),
-                                copy.get(k, Cell::new(ix, iy)) / inside,
-                            );
-                            assert!((got - want).abs() <= 1e-14 * want.max(1e-300));
-                        }
-                    }
-                }
+                assert_kept_cells_are_the_copys(&track.belief, copy, inside);
             }
             dropped_step += counted;
         }
@@ -193,6 +167,40 @@ fn check_trimming(est: &mut Estimator, epsilon: f64) -> f64 {
         "trimming never happened: the test would prove nothing"
     );
     dropped_in_all
+}
+
+/// The mass of `copy` inside and outside `kept`, cell by cell (compensated sums: a plain one
+/// over 10^5 cells is off by more than the mass dropped).
+fn split_mass(copy: &Belief, kept: Window, bins: usize) -> (f64, f64) {
+    let full = copy.window();
+    let (mut inside, mut outside) = (Vec::new(), Vec::new());
+    for k in 0..bins {
+        for iy in full.y0..full.y1() {
+            for ix in full.x0..full.x1() {
+                let m = copy.get(k, Cell::new(ix, iy));
+                if kept.contains(Cell::new(ix, iy)) {
+                    inside.push(m);
+                } else {
+                    outside.push(m);
+                }
+            }
+        }
+    }
+    (compensated_sum(&inside), compensated_sum(&outside))
+}
+
+/// The kept cells of `kept` are those of the untrimmed `copy`, renormalised by the mass `inside`.
+fn assert_kept_cells_are_the_copys(kept: &Belief, copy: &Belief, inside: f64) {
+    let w = kept.window();
+    for k in 0..kept.heading_bins() {
+        for iy in w.y0..w.y1() {
+            for ix in w.x0..w.x1() {
+                let cell = Cell::new(ix, iy);
+                let (got, want) = (kept.get(k, cell), copy.get(k, cell) / inside);
+                assert!((got - want).abs() <= 1e-14 * want.max(1e-300));
+            }
+        }
+    }
 }
 
 /// Two obstacles just detected, by an estimator trimming at `epsilon`.

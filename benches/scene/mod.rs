@@ -88,7 +88,9 @@ impl Scene {
     /// Builds the scale's state with `tuning`: each belief is predicted to `now` by an
     /// estimator of that tuning on one core (the beliefs in parallel), and D holds `tuning`.
     /// Its support trimming and coarse level shape the state (`support_epsilon` 0 and
-    /// `coarse_cell` 0 leave every belief whole and fine, as before issue 5).
+    /// `coarse_cell` 0 leave every belief whole and fine, as before issue 5). One recipe in one
+    /// function: the seeded draws (ages, detections, vehicle) come in a fixed order that the
+    /// benchmark figures depend on, which a split would spread out.
     pub fn build_with(scale: Scale, tuning: EstimatorTuning) -> Scene {
         let (grid, l, seed) = match scale {
             Scale::Paper => (Grid::paper(), 8, 5),
