@@ -100,6 +100,34 @@ class ToyEstimator:
         return decisions
 
 
+def without_empty_lists(argv: list[str]) -> list[str]:
+    """`argv` with each `--params-file F` replaced by a copy of F without its empty lists: rclpy
+    cannot declare a parameter from `[]` (no element type; "Cannot declare a statically typed
+    parameter with default value of type PARAMETER_NOT_SET"), and config/roboflag.yaml lists
+    `prediction.horizons: []`, which the stand-in does not use."""
+    import tempfile
+
+    import yaml
+
+    def prune(tree):
+        """Drops every empty list, then every mapping left empty (rcl refuses `key: {}`)."""
+        if not isinstance(tree, dict):
+            return tree
+        pruned = {k: prune(v) for k, v in tree.items() if v != []}
+        return {k: v for k, v in pruned.items() if v != {}}
+
+    out = list(argv)
+    for i, arg in enumerate(out[:-1]):
+        if arg == "--params-file":
+            with open(out[i + 1]) as f:
+                doc = prune(yaml.safe_load(f))
+            copy = tempfile.NamedTemporaryFile("w", suffix=".yaml", prefix="standin_", delete=False)
+            with copy:
+                yaml.safe_dump(doc, copy)
+            out[i + 1] = copy.name
+    return out
+
+
 def main(argv=None) -> int:
     """Runs the stand-in node (rclpy parses --ros-args, --params-file, -p and remaps)."""
     import rclpy
@@ -116,7 +144,7 @@ def main(argv=None) -> int:
         time_msg,
     )
 
-    argv = sys.argv if argv is None else argv
+    argv = without_empty_lists(sys.argv if argv is None else argv)
     rclpy.init(args=argv)
     node = rclpy.create_node("probmap", automatically_declare_parameters_from_overrides=True)
 
