@@ -42,6 +42,7 @@ import yaml
 
 from .bag import Run, load_run
 from .decay_map import DEFAULT_HIT, DEFAULT_TAU_S
+from .demo import ROOT
 from .metrics import association_outcomes, p_error_calibration, write_calibration_png, write_reliability_png
 from .scorecard import Baselines, fmt, score
 from .sweep import HITS, TAUS, decay_sweep
@@ -53,7 +54,7 @@ VARIANTS = {
 }
 """probmap's own baselines: the node's parameters that make each (docs/EVALUATION.md)."""
 VARIANT_LABELS = {"nearest": "probmap, nearest-neighbour association", "bilinear": "probmap, bilinear shift"}
-DEFAULT_PARAMS = Path(__file__).resolve().parents[2] / "config" / "roboflag.yaml"
+DEFAULT_PARAMS = ROOT / "config" / "roboflag.yaml"
 SERIES = ("probmap", "uniform", "decay", "decay_loo")
 """Map series of the table: `decay` at the fixed setting, `decay_loo` tuned on the other missions."""
 OTHER_KEYS = ("decisions", "error_rate", "mean_p_error", "ece", "identity_switches", "mota", "gospa")
@@ -109,6 +110,7 @@ def mission_dir(out: Path, seed: int, variant: str | None = None) -> Path:
 def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -> None:
     """Runs `harness.demo` for every seed (and every variant of it, the same seeded world and
     route with the variant's node parameters) whose bag is missing (inside ./run.sh netns)."""
+    params_files = {variant: variant_params_file(out, variant) for variant in variants}
     for seed in seeds:
         for variant in (None, *variants):
             bag = mission_dir(out, seed, variant)
@@ -117,7 +119,7 @@ def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -
             cmd = [sys.executable, "-m", "harness.demo", "--out", str(bag.parent), "--seed", str(seed)]
             cmd += ["--duration", str(duration)]
             if variant:
-                cmd += ["--params-file", str(variant_params_file(out, variant))]
+                cmd += ["--params-file", str(params_files[variant])]
             label = f"seed{seed}" + (f"_{variant}" if variant else "")
             print(f"[evaluate] recording {label}: {' '.join(cmd)}", file=sys.stderr)
             with open(out / f"{label}.log", "w") as log:
