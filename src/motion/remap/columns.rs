@@ -6,7 +6,7 @@
 //! the result written once. What the shift sends beyond the first or last row of the window is
 //! piled there (a field wall keeps all mass).
 
-use super::pieces::{placement, restore_first_moment, row_pieces};
+use super::pieces::{placement, restore_first_moment, row_pieces_in};
 use super::{Extent, Remap, Shift, Write};
 use crate::grid::Window;
 
@@ -92,10 +92,11 @@ impl Targets<'_> {
 }
 
 impl Remap {
-    /// The body of [`Remap::columns`], compiled into its portable and its AVX2 build.
+    /// The body of [`Remap::columns`], compiled into its portable, its AVX2 and (`WIDE`) its
+    /// AVX-512 build.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn columns_body(
+    pub(super) fn columns_body<const WIDE: bool>(
         &mut self,
         src: &[f64],
         window: Window,
@@ -128,12 +129,12 @@ impl Remap {
             write
         };
         self.fit(nx);
-        self.shift_columns(src, window, extent, shift, dst, write);
+        self.shift_columns::<WIDE>(src, window, extent, shift, dst, write);
     }
 
     /// The pass proper of [`Remap::columns`], with `dst` prepared for `write`.
     #[inline(always)]
-    fn shift_columns(
+    fn shift_columns<const WIDE: bool>(
         &mut self,
         src: &[f64],
         window: Window,
@@ -183,7 +184,7 @@ impl Remap {
             }
             let pieces = &mut pieces[..count * width];
             let (mass, sums) = (&mut column_mass[..width], &mut column_pieces[..width]);
-            all_pieces(rows, shift, pieces, mass, sums);
+            all_pieces::<WIDE>(rows, shift, pieces, mass, sums);
             // Per column, the first-moment fix-up as placement coefficients: a in `mass`,
             // b in `column_b`, c in `sums`.
             let b = &mut column_b[..width];
@@ -191,7 +192,7 @@ impl Remap {
                 let (up, down) = restore_first_moment(shift.c, *m, *f);
                 (*m, *b, *f) = placement(up, down, 1.0);
             }
-            place_rows(rows, shift.n, pieces, (mass, b, sums), &mut targets);
+            place_rows::<WIDE>(rows, shift.n, pieces, (mass, b, sums), &mut targets);
         }
         targets.add_piles();
     }
@@ -236,7 +237,7 @@ fn whole_shift(rows: Rows<'_>, n: isize, targets: &mut Targets<'_>) {
 /// The right pieces of every row of `rows` into `pieces` (rows of the extent's width), and per
 /// column its mass into `mass` and the pieces' sum into `sums`.
 #[inline(always)]
-fn all_pieces(
+fn all_pieces<const WIDE: bool>(
     rows: Rows<'_>,
     shift: Shift,
     pieces: &mut [f64],
@@ -259,7 +260,7 @@ fn all_pieces(
         let stencil = around;
         let [_, m1, m, p1, p2] = around;
         around = [m1, m, p1, p2, rows.get(iy + 3)];
-        row_pieces(&shift.pieces, stencil, out, mass, sums);
+        row_pieces_in::<WIDE>(&shift.pieces, stencil, out, mass, sums);
     }
 }
 
@@ -267,7 +268,7 @@ fn all_pieces(
 /// row t - n - 1, fixed up per column by the coefficients (a, b, c) of
 /// [`placement`]; the row after the last carries only right parts.
 #[inline(always)]
-fn place_rows(
+fn place_rows<const WIDE: bool>(
     rows: Rows<'_>,
     n: isize,
     pieces: &[f64],
@@ -284,6 +285,15 @@ fn place_rows(
         let out = &mut out[..width];
         let (m_before, r_before) = (&m_before[..width], &r_before[..width]);
         let (a, b, c) = (&a[..width], &b[..width], &c[..width]);
+        #[cfg(target_arch = "x86_64")]
+        if WIDE {
+            // SAFETY: `WIDE` is set only in the AVX-512 build of the pass, which runs only on a
+            // CPU with AVX-512F and FMA (`Remap::columns`).
+            let (ms, rs, coef) = ((m, m_before), (r, r_before), (a, b, c));
+            unsafe { super::wide::place_row(out, ms, rs, coef, !set) };
+            before = (m, r);
+            continue;
+        }
         if set {
             for x in 0..width {
                 out[x] = (a[x] * m[x] + b[x] * m_before[x]) + c[x] * (r_before[x] - r[x]);

@@ -13,22 +13,36 @@
 //! A remap is an x pass ([`Remap::rows`], `rows.rs`) and a y pass ([`Remap::columns`],
 //! `columns.rs`), each over the cells that hold mass only (a zero cell gives away nothing): the
 //! rows and columns without mass are skipped, and the x pass computes every row of a layer over
-//! the same columns, rounded up to whole vectors. Each pass has two builds side by side, the
-//! portable one and one compiled for AVX2, chosen at run time: the same operations in the same
-//! order (Rust never fuses a multiply and an add on its own), so the same bits, which a test
-//! below checks. A faster path (other vector widths, fused multiply-adds, f32 mass) belongs here,
-//! as a third build tested against the portable one.
+//! the same columns, rounded up to whole vectors. Each pass has three builds side by side, chosen
+//! at run time: the portable one; one compiled for AVX2, the same operations in the same order
+//! (Rust never fuses a multiply and an add on its own), so the same bits, which a test checks;
+//! and, on a CPU with AVX-512F and FMA, one whose parabolic pieces, placement and row sums run
+//! in `wide.rs`'s loops, eight f64 a vector with fused multiply-adds. Fused, a value rounds once
+//! where the portable build rounds twice, so the AVX-512 build is the portable one within a few
+//! units in the last place (a test holds each pass within 1e-15 of it on values up to 1.7), and
+//! its placement clips at zero what rounding would leave a few units below it. A faster path
+//! still (f32 mass) belongs here too, as another build tested against the portable one.
 
 mod columns;
 mod pieces;
 mod place;
 mod rows;
+#[cfg(target_arch = "x86_64")]
+mod wide;
 
 pub(super) use place::add_shifted;
 
 use crate::grid::Window;
 use pieces::Pieces;
 use rows::LINE_GROUP;
+
+/// Whether the AVX-512 build of the passes runs: the CPU has AVX2, AVX-512F and FMA.
+#[cfg(target_arch = "x86_64")]
+fn wide() -> bool {
+    std::is_x86_feature_detected!("avx512f")
+        && std::is_x86_feature_detected!("fma")
+        && std::is_x86_feature_detected!("avx2")
+}
 
 /// How a layer's mass is split between the two cells a fractional shift overlaps.
 ///
@@ -218,8 +232,8 @@ impl Remap {
     /// that would land beyond a row's end stays in the end cell (`walls` says which ends are
     /// field walls; elsewhere the window's margin keeps every piece inside). `extents[j]` is
     /// set to where `outs[j]` may be non-zero. `weights` is a whole-field layer (rows of
-    /// `.1` cells), read over the window. The AVX2 build when the CPU has it, else the
-    /// portable one.
+    /// `.1` cells), read over the window. The AVX-512 build when the CPU has it, else the AVX2
+    /// build when it has that, else the portable one.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn rows(
         &mut self,
@@ -231,6 +245,11 @@ impl Remap {
         outs: &mut [Vec<f64>],
         extents: &mut [Extent],
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if wide() {
+            // SAFETY: the CPU has AVX2, AVX-512F and FMA, checked just above.
+            return unsafe { self.rows_avx512(src, weights, window, walls, moves, outs, extents) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
@@ -252,7 +271,7 @@ impl Remap {
         outs: &mut [Vec<f64>],
         extents: &mut [Extent],
     ) {
-        self.rows_body(src, weights, window, walls, moves, outs, extents)
+        self.rows_body::<false>(src, weights, window, walls, moves, outs, extents)
     }
 
     /// [`Remap::rows`] compiled for AVX2 (the same operations in the same order, on four
@@ -270,12 +289,32 @@ impl Remap {
         outs: &mut [Vec<f64>],
         extents: &mut [Extent],
     ) {
-        self.rows_body(src, weights, window, walls, moves, outs, extents)
+        self.rows_body::<false>(src, weights, window, walls, moves, outs, extents)
+    }
+
+    /// [`Remap::rows`] compiled for AVX-512 with fused multiply-adds: the parabolic pieces and
+    /// the placement in `wide.rs`'s loops (eight numbers at a time, within a few units in the
+    /// last place of the portable build), the rest as in the AVX2 build.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn rows_avx512(
+        &mut self,
+        src: &[f64],
+        weights: Option<(&[f64], usize)>,
+        window: Window,
+        walls: (bool, bool),
+        moves: &[Move],
+        outs: &mut [Vec<f64>],
+        extents: &mut [Extent],
+    ) {
+        self.rows_body::<true>(src, weights, window, walls, moves, outs, extents)
     }
 
     /// The y pass: `dst` (= or +=, per `write`) src (a layer over `window`, zero outside
     /// `extent`) shifted along y by `shift` (whole cells, fraction); pieces beyond the first or
-    /// last row stay there. The AVX2 build when the CPU has it, else the portable one.
+    /// last row stay there. The AVX-512 build when the CPU has it, else the AVX2 build when it
+    /// has that, else the portable one.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn columns(
         &mut self,
@@ -287,6 +326,11 @@ impl Remap {
         walls: (bool, bool),
         write: Write,
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if wide() {
+            // SAFETY: the CPU has AVX2, AVX-512F and FMA, checked just above.
+            return unsafe { self.columns_avx512(src, window, extent, shift, dst, walls, write) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
@@ -308,7 +352,7 @@ impl Remap {
         walls: (bool, bool),
         write: Write,
     ) {
-        self.columns_body(src, window, extent, shift, dst, walls, write)
+        self.columns_body::<false>(src, window, extent, shift, dst, walls, write)
     }
 
     /// [`Remap::columns`] compiled for AVX2 (same operations, same order, same results).
@@ -325,7 +369,25 @@ impl Remap {
         walls: (bool, bool),
         write: Write,
     ) {
-        self.columns_body(src, window, extent, shift, dst, walls, write)
+        self.columns_body::<false>(src, window, extent, shift, dst, walls, write)
+    }
+
+    /// [`Remap::columns`] compiled for AVX-512 with fused multiply-adds (see
+    /// [`Remap::rows_avx512`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn columns_avx512(
+        &mut self,
+        src: &[f64],
+        window: Window,
+        extent: Extent,
+        shift: Shift,
+        dst: &mut [f64],
+        walls: (bool, bool),
+        write: Write,
+    ) {
+        self.columns_body::<true>(src, window, extent, shift, dst, walls, write)
     }
 }
 

@@ -124,6 +124,43 @@ pub(super) fn line_pieces(pieces: &Pieces, cells: &[f64], out: &mut [f64]) {
     })
 }
 
+/// [`line_pieces`], the parabolic taps in the AVX-512 build's loop when `WIDE`
+/// (`wide.rs`: fused multiply-adds, so within a few units in the last place of it), which also
+/// returns the sum of all the pieces; `None` from the other loops.
+#[inline(always)]
+pub(super) fn line_pieces_in<const WIDE: bool>(
+    pieces: &Pieces,
+    cells: &[f64],
+    out: &mut [f64],
+) -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    if let (true, Pieces::Taps(w)) = (WIDE, pieces) {
+        // SAFETY: `WIDE` is set only in the AVX-512 build of the passes, which runs only on a
+        // CPU with AVX-512F and FMA (`Remap::rows`, `Remap::columns`).
+        return Some(unsafe { super::wide::tapped_line(w, cells, out) });
+    }
+    line_pieces(pieces, cells, out);
+    None
+}
+
+/// [`row_pieces`], the parabolic taps in the AVX-512 build's loop when `WIDE` (see
+/// [`line_pieces_in`]).
+#[inline(always)]
+pub(super) fn row_pieces_in<const WIDE: bool>(
+    pieces: &Pieces,
+    rows: [&[f64]; 5],
+    out: &mut [f64],
+    mass: &mut [f64],
+    sums: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if let (true, Pieces::Taps(w)) = (WIDE, pieces) {
+        // SAFETY: as in `line_pieces_in`.
+        return unsafe { super::wide::tapped_row(w, rows, out, mass, sums) };
+    }
+    row_pieces(pieces, rows, out, mass, sums)
+}
+
 /// The right pieces of one row of the y pass, across its columns: `rows` are the rows
 /// iy - 2 ..= iy + 2 (as wide as `out`), `out` gets row iy's pieces, and each column's mass and
 /// pieces are added to `mass` and `sums`.

@@ -17,11 +17,29 @@ pub(super) fn place_line(out: &mut [f64], mid: &[f64], right: &[f64], coef: (f64
     }
 }
 
+/// [`place_line`], in the AVX-512 build's loop when `WIDE` (`wide.rs`: fused multiply-adds, so
+/// within a few units in the last place of it).
+#[inline(always)]
+pub(super) fn place_line_in<const WIDE: bool>(
+    out: &mut [f64],
+    mid: &[f64],
+    right: &[f64],
+    coef: (f64, f64, f64),
+) {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        // SAFETY: `WIDE` is set only in the AVX-512 build of the passes, which runs only on a
+        // CPU with AVX-512F and FMA (`Remap::rows`).
+        return unsafe { super::wide::place_line(out, mid, right, coef) };
+    }
+    place_line(out, mid, right, coef)
+}
+
 /// out = the left parts of the cells of a line at offset + i and their right parts at
 /// offset + i + 1, fixed up and scaled by the [`placement`](super::pieces::placement)
 /// coefficients; what would land beyond an end of `out` stays in the end cell.
 #[inline(always)]
-pub(super) fn place_pieces(
+pub(super) fn place_pieces<const WIDE: bool>(
     out: &mut [f64],
     mid: &[f64],
     right: &[f64],
@@ -62,7 +80,7 @@ pub(super) fn place_pieces(
     if first <= last {
         let (i0, count) = ((first - offset) as usize, (last + 1 - first) as usize);
         let (m, r) = (&mid[i0 - 1..i0 + count], &right[i0 - 1..i0 + count]);
-        place_line(&mut out[first as usize..first as usize + count], m, r, coef);
+        place_line_in::<WIDE>(&mut out[first as usize..first as usize + count], m, r, coef);
     }
     for t in [lo, hi] {
         let i = t - offset;

@@ -7,8 +7,8 @@
 //! that the loops have no ends or remainders to mind and the y pass, which reads only those
 //! columns, gets widths of whole vectors too.
 
-use super::pieces::{line_pieces, placement, restore_first_moment};
-use super::place::{add_shifted, pile_at_walls, place_line, place_pieces};
+use super::pieces::{line_pieces_in, placement, restore_first_moment};
+use super::place::{add_shifted, pile_at_walls, place_line_in, place_pieces};
 use super::{Extent, Move, Remap, Shift};
 use crate::grid::Window;
 
@@ -81,6 +81,19 @@ fn span(values: &[f64]) -> Option<(usize, usize)> {
     Some((a, b))
 }
 
+/// [`sum`], in the AVX-512 build's loop when `WIDE` (the same eight partial sums, added at the
+/// end in another order).
+#[inline(always)]
+fn sum_in<const WIDE: bool>(values: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        // SAFETY: `WIDE` is set only in the AVX-512 build of the pass, which runs only on a
+        // CPU with AVX-512F (`Remap::rows`).
+        return unsafe { super::wide::sum(values) };
+    }
+    sum(values)
+}
+
 /// The sum of `values` in eight running partial sums (so the loop vectorises and does not wait
 /// on one chain of additions), added at the end.
 #[inline(always)]
@@ -107,10 +120,11 @@ struct Row<'a> {
 }
 
 impl Remap {
-    /// The body of [`Remap::rows`], compiled into its portable and its AVX2 build.
+    /// The body of [`Remap::rows`], compiled into its portable, its AVX2 and (`WIDE`) its
+    /// AVX-512 build.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn rows_body(
+    pub(super) fn rows_body<const WIDE: bool>(
         &mut self,
         src: &[f64],
         weights: Option<(&[f64], usize)>,
@@ -139,7 +153,7 @@ impl Remap {
         };
         for iy in lines.y0..lines.y1 {
             let row = &src[iy * nx..(iy + 1) * nx];
-            let Some(row) = read_row(row, weights, window, iy, spans[iy], padded) else {
+            let Some(row) = read_row::<WIDE>(row, weights, window, iy, spans[iy], padded) else {
                 // Between rows with mass: the y pass reads it, as zeros.
                 for out in outs[..moves.len()].iter_mut() {
                     out[iy * nx..(iy + 1) * nx].fill(0.0);
@@ -148,7 +162,7 @@ impl Remap {
             };
             for (j, mv) in moves.iter().enumerate() {
                 let out = &mut outs[j][iy * nx..(iy + 1) * nx];
-                let landed = shift_row(row, &lines, mv, walls, out, line_right, right);
+                let landed = shift_row::<WIDE>(row, &lines, mv, walls, out, line_right, right);
                 let (x0, x1) = landed;
                 extents[j].include(iy, x0, x1);
             }
@@ -160,7 +174,7 @@ impl Remap {
 /// cells, when given) and finds its mass and span, `None` when it is empty. `own_span` is the
 /// span of the row as it was before the weights.
 #[inline(always)]
-fn read_row<'a>(
+fn read_row<'a, const WIDE: bool>(
     row: &[f64],
     weights: Option<(&[f64], usize)>,
     window: Window,
@@ -183,7 +197,7 @@ fn read_row<'a>(
     // Only the cells from the first to the last with mass move anything; the two cells
     // either side of them (zero) complete the stencils.
     // (Mass is never negative, so a row whose sum is zero is empty.)
-    let mass = sum(inner);
+    let mass = sum_in::<WIDE>(inner);
     debug_assert!(inner.iter().all(|&m| m >= 0.0), "negative mass");
     // The row's span unless the weights zero one of its end cells.
     let span = match own_span {
@@ -198,7 +212,7 @@ fn read_row<'a>(
 /// `out` = `row` moved along x by `mv`, scaled; returns the columns x0..x1 of `out` that may be
 /// non-zero. `line_right` and `right` are buffers for the right pieces.
 #[inline(always)]
-fn shift_row(
+fn shift_row<const WIDE: bool>(
     row: Row<'_>,
     lines: &Lines,
     mv: &Move,
@@ -224,7 +238,7 @@ fn shift_row(
         // (Unless the row's own cells all land beyond one end.)
         offset < nx as isize && offset + len as isize > 0
     }) {
-        shift_line(row, lines, mv, (t0, t1), out, line_right);
+        shift_line::<WIDE>(row, lines, mv, (t0, t1), out, line_right);
         return (t0, t1);
     }
     let last = (b as isize - 1 + n + split).clamp(0, nx as isize - 1);
@@ -235,16 +249,16 @@ fn shift_row(
         return landed;
     }
     let right = &mut right[..len];
-    line_pieces(&pieces, q, right);
-    let (up, down) = restore_first_moment(c, mass, sum(right));
-    place_pieces(out, mid, right, offset, placement(up, down, mv.scale));
+    let total = line_pieces_in::<WIDE>(&pieces, q, right).unwrap_or_else(|| sum(right));
+    let (up, down) = restore_first_moment(c, mass, total);
+    place_pieces::<WIDE>(out, mid, right, offset, placement(up, down, mv.scale));
     landed
 }
 
 /// [`shift_row`] for a fractional shift that lands the line of `lines` on the cells t0..t1 of
 /// `out`: one loop over the line's cells, then what lands beyond the row's ends.
 #[inline(always)]
-fn shift_line(
+fn shift_line<const WIDE: bool>(
     row: Row<'_>,
     lines: &Lines,
     mv: &Move,
@@ -258,14 +272,16 @@ fn shift_line(
     let r = &mut line_right[..line + 1];
     r[0] = 0.0;
     let cells = &padded[x0..x0 + line + 4];
-    line_pieces(&pieces, cells, &mut r[1..]);
+    let total = line_pieces_in::<WIDE>(&pieces, cells, &mut r[1..]);
     let own = &r[1 + a - x0..1 + b - x0];
-    let (up, down) = restore_first_moment(c, mass, sum(own));
+    // (The cells of the line beyond the row's own are zero, and so are their pieces.)
+    let total = total.unwrap_or_else(|| sum(own));
+    let (up, down) = restore_first_moment(c, mass, total);
     let coef = placement(up, down, mv.scale);
     // Cell t of the row takes line cell t - x0 - n.
     let skip = (t0 as isize - x0 as isize - n) as usize;
     let m = &padded[x0 + 1 + skip..x0 + line + 2];
-    place_line(&mut out[t0..t1], m, &r[skip..], coef);
+    place_line_in::<WIDE>(&mut out[t0..t1], m, &r[skip..], coef);
     let mid = &padded[a + 2..b + 2];
     pile_at_walls(out, mid, own, a as isize + n, coef);
 }

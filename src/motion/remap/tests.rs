@@ -250,3 +250,92 @@ fn the_avx2_build_gives_the_portable_builds_bits() {
         }
     }
 }
+
+/// The largest difference between two layers' values.
+fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_avx512_build_is_the_portable_one_to_rounding() {
+    // The AVX-512 build fuses the multiply-adds of the parabolic pieces and the placement, so
+    // each value rounds once where the portable build rounds twice: the same passes, a few
+    // units in the last place apart (values here up to 1.7, so 1e-15 is some eight of them),
+    // and still non-negative and mass-conserving. Lines of 23 cells leave masked tails.
+    if !wide() {
+        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+        return;
+    }
+    let window = Window {
+        x0: 0,
+        y0: 0,
+        nx: 23,
+        ny: 17,
+    };
+    let mut layer: Vec<f64> = (0..window.cells())
+        .map(|i| ((i * 7919) % 101) as f64 * 0.01)
+        .collect();
+    layer[..40].iter_mut().for_each(|m| *m = 0.0);
+    layer[200..205].iter_mut().for_each(|m| *m = 0.0);
+    let h: Vec<f64> = (0..window.cells())
+        .map(|i| 0.2 + (i % 13) as f64 * 0.05)
+        .collect();
+    let full = Extent {
+        x0: 0,
+        x1: 23,
+        y0: 0,
+        y1: 17,
+    };
+    let tolerance = 1e-15;
+    for scheme in [
+        ShiftScheme::Parabolic,
+        ShiftScheme::LinearLimited,
+        ShiftScheme::Bilinear,
+    ] {
+        for (d, walls) in [((1.3, -2.6), (true, true)), ((-0.4, 0.7), (true, true))] {
+            let moves = [
+                Move::new(scheme, d, 0.7),
+                Move::new(scheme, (-2.4, 0.0), 0.3),
+            ];
+            let mut remap = Remap::default();
+            let (mut fast, mut portable) = (vec![vec![0.0; 391]; 2], vec![vec![0.0; 391]; 2]);
+            let (mut e1, mut e2) = ([Extent::EMPTY; 2], [Extent::EMPTY; 2]);
+            for weights in [None, Some((&h[..], 23))] {
+                // SAFETY: the CPU has AVX-512F, FMA and AVX2, checked above.
+                unsafe {
+                    remap.rows_avx512(&layer, weights, window, walls, &moves, &mut fast, &mut e1)
+                };
+                let out = &mut portable;
+                remap.rows_portable(&layer, weights, window, walls, &moves, out, &mut e2);
+                assert_eq!(e1, e2, "{scheme:?} x pass extents");
+                for (f, p) in fast.iter().zip(&portable) {
+                    let worst = largest_difference(f, p);
+                    assert!(worst <= tolerance, "{scheme:?} x pass: {worst:e}");
+                    assert!(f.iter().all(|&m| m >= 0.0), "{scheme:?} x pass negative");
+                }
+            }
+            let moved: f64 = fast[0].iter().sum();
+            let expected = 0.7 * layer.iter().zip(&h).map(|(m, h)| m * h).sum::<f64>();
+            assert!(
+                (moved - expected).abs() < 1e-13,
+                "{scheme:?}: {moved} {expected}"
+            );
+            for write in [Write::Set, Write::Add] {
+                let (mut a, mut b) = (layer.clone(), layer.clone());
+                let y = moves[0].y;
+                // SAFETY: as above.
+                unsafe { remap.columns_avx512(&fast[0], window, full, y, &mut a, walls, write) };
+                remap.columns_portable(&fast[0], window, full, y, &mut b, walls, write);
+                let worst = largest_difference(&a, &b);
+                assert!(worst <= tolerance, "{scheme:?} y pass: {worst:e}");
+                assert!(a.iter().all(|&m| m >= 0.0), "{scheme:?} y pass negative");
+                let (sum_a, sum_b): (f64, f64) = (a.iter().sum(), b.iter().sum());
+                assert!((sum_a - sum_b).abs() < 1e-13, "{scheme:?} y pass mass");
+            }
+        }
+    }
+}

@@ -1,0 +1,267 @@
+//! The AVX-512 build's inner loops: the parabolic right pieces and the placement of both passes
+//! on eight f64 a vector, with fused multiply-adds.
+//!
+//! Each loop computes what its portable counterpart (`pieces.rs`, `place.rs`, `columns.rs`)
+//! computes, with the multiply-adds fused: every fused operation rounds once where the
+//! portable pair rounds twice, so a value differs from the portable one by a few units in the
+//! last place (the remap's tests hold the whole passes within 1e-13 of the largest value). The
+//! operations are otherwise the same, so mass stays conserved to rounding and every piece is
+//! clipped to [0, m] as before. A line's last cells (fewer than eight) are done under a mask.
+//!
+//! Every function here needs AVX-512F and FMA: the callers are compiled into
+//! [`Remap::rows_avx512`](super::Remap) and [`Remap::columns_avx512`](super::Remap), which run
+//! only on a CPU that has them.
+
+use std::arch::x86_64::{
+    __m512d, __mmask8, _mm512_add_pd, _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_mask_storeu_pd,
+    _mm512_maskz_loadu_pd, _mm512_max_pd, _mm512_min_pd, _mm512_mul_pd, _mm512_reduce_add_pd,
+    _mm512_set1_pd, _mm512_setzero_pd, _mm512_storeu_pd, _mm512_sub_pd,
+};
+
+/// Values of a vector.
+const LANES: usize = 8;
+
+/// The lanes of the first `n` (< 8) values.
+#[inline(always)]
+fn mask(n: usize) -> __mmask8 {
+    ((1u32 << n) - 1) as __mmask8
+}
+
+/// Eight values from `p` (`n` of them under a mask when `n` < 8, zeros after).
+///
+/// # Safety
+/// `p` is valid for reading `n.min(8)` values; the CPU has AVX-512F.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn load(p: *const f64, n: usize) -> __m512d {
+    if n >= LANES {
+        _mm512_loadu_pd(p)
+    } else {
+        _mm512_maskz_loadu_pd(mask(n), p)
+    }
+}
+
+/// Stores the first `n.min(8)` values of `v` at `p`.
+///
+/// # Safety
+/// `p` is valid for writing `n.min(8)` values; the CPU has AVX-512F.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn store(p: *mut f64, v: __m512d, n: usize) {
+    if n >= LANES {
+        _mm512_storeu_pd(p, v)
+    } else {
+        _mm512_mask_storeu_pd(p, mask(n), v)
+    }
+}
+
+/// The parabolic right pieces of eight cells from their taps (see `pieces::Pieces`), clipped to
+/// [0, max(m, 0)]: the five products summed as (w0 m-2 + w1 m-1 + w2 m) + (w3 m+1 + w4 m+2),
+/// fused.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+fn tapped(w: &[__m512d; 5], cells: [__m512d; 5]) -> __m512d {
+    let [m2, m1, m, p1, p2] = cells;
+    let low = _mm512_fmadd_pd(w[2], m, _mm512_fmadd_pd(w[1], m1, _mm512_mul_pd(w[0], m2)));
+    let high = _mm512_fmadd_pd(w[4], p2, _mm512_mul_pd(w[3], p1));
+    let zero = _mm512_setzero_pd();
+    let top = _mm512_max_pd(m, zero);
+    _mm512_min_pd(_mm512_max_pd(_mm512_add_pd(low, high), zero), top)
+}
+
+/// The five taps, each in every lane.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn splat_taps(taps: &[f64; 5]) -> [__m512d; 5] {
+    [
+        _mm512_set1_pd(taps[0]),
+        _mm512_set1_pd(taps[1]),
+        _mm512_set1_pd(taps[2]),
+        _mm512_set1_pd(taps[3]),
+        _mm512_set1_pd(taps[4]),
+    ]
+}
+
+/// The sum of `values`, in eight lanes added at the end.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub(super) fn sum(values: &[f64]) -> f64 {
+    let (len, v) = (values.len(), values.as_ptr());
+    let mut lanes = _mm512_setzero_pd();
+    for i in (0..len).step_by(LANES) {
+        // SAFETY: values i..i + (len - i).min(8) are in bounds; the CPU has AVX-512F (this
+        // function's contract).
+        lanes = _mm512_add_pd(lanes, unsafe { load(v.add(i), len - i) });
+    }
+    _mm512_reduce_add_pd(lanes)
+}
+
+/// `pieces::line_pieces` for the parabolic taps: the right piece of every cell of a line into
+/// `out`, the line given with two cells before and after it (`cells[i + 2]` is cell i).
+/// Returns the pieces' sum.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+pub(super) fn tapped_line(taps: &[f64; 5], cells: &[f64], out: &mut [f64]) -> f64 {
+    let len = out.len();
+    assert!(cells.len() >= len + 4, "a line needs two cells either side");
+    let w = splat_taps(taps);
+    let (c, o) = (cells.as_ptr(), out.as_mut_ptr());
+    let mut total = _mm512_setzero_pd();
+    for i in (0..len).step_by(LANES) {
+        let n = len - i;
+        // SAFETY: cells i..i + n.min(8) + 4 and out i..i + n.min(8) are in bounds (asserted
+        // above), and the CPU has AVX-512F (this function's contract).
+        unsafe {
+            let around = [
+                load(c.add(i), n),
+                load(c.add(i + 1), n),
+                load(c.add(i + 2), n),
+                load(c.add(i + 3), n),
+                load(c.add(i + 4), n),
+            ];
+            let p = tapped(&w, around);
+            store(o.add(i), p, n);
+            // (A masked load leaves zeros beyond the line, whose pieces are zero.)
+            total = _mm512_add_pd(total, p);
+        }
+    }
+    _mm512_reduce_add_pd(total)
+}
+
+/// `pieces::row_pieces` for the parabolic taps: row iy's right pieces across its columns from
+/// the rows iy - 2 ..= iy + 2 (`rows`, at least as wide as `out`), each column's mass and
+/// piece added to `mass` and `sums`.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+pub(super) fn tapped_row(
+    taps: &[f64; 5],
+    rows: [&[f64]; 5],
+    out: &mut [f64],
+    mass: &mut [f64],
+    sums: &mut [f64],
+) {
+    let width = out.len();
+    assert!(
+        rows.iter().all(|r| r.len() >= width) && mass.len() >= width && sums.len() >= width,
+        "rows narrower than the output"
+    );
+    let w = splat_taps(taps);
+    let (o, ms, ss) = (out.as_mut_ptr(), mass.as_mut_ptr(), sums.as_mut_ptr());
+    for x in (0..width).step_by(LANES) {
+        let n = width - x;
+        // SAFETY: every slice holds at least `width` values (asserted above), so x..x + n.min(8)
+        // is in bounds; the CPU has AVX-512F (this function's contract).
+        unsafe {
+            let [m2, m1, m, p1, p2] = rows;
+            let around = [
+                load(m2.as_ptr().add(x), n),
+                load(m1.as_ptr().add(x), n),
+                load(m.as_ptr().add(x), n),
+                load(p1.as_ptr().add(x), n),
+                load(p2.as_ptr().add(x), n),
+            ];
+            let p = tapped(&w, around);
+            store(o.add(x), p, n);
+            store(ms.add(x), _mm512_add_pd(load(ms.add(x), n), around[2]), n);
+            store(ss.add(x), _mm512_add_pd(load(ss.add(x), n), p), n);
+        }
+    }
+}
+
+/// The placement of eight cells: a m + b m_before + c (r_before - r), fused as
+/// c (r_before - r) + (a m + b m_before), and clipped at zero.
+///
+/// Why the clip: a cell whose left part is exactly empty (its right piece clipped to its whole
+/// mass, a = c) gets a m - c r = 0 exactly from the portable build, both products rounded
+/// alike; fused, the difference of the exact product and the rounded one is left, a few units
+/// in the last place either side of zero. The clip keeps every cell non-negative at the cost
+/// of that much mass (within the remap's stated tolerance).
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+fn placed(
+    coef: [__m512d; 3],
+    m: __m512d,
+    m_before: __m512d,
+    r: __m512d,
+    r_before: __m512d,
+) -> __m512d {
+    let [a, b, c] = coef;
+    let parts = _mm512_fmadd_pd(a, m, _mm512_mul_pd(b, m_before));
+    let v = _mm512_fmadd_pd(c, _mm512_sub_pd(r_before, r), parts);
+    _mm512_max_pd(v, _mm512_setzero_pd())
+}
+
+/// `place::place_line`: out[i] = the left part of cell i of a line and the right part of cell
+/// i - 1, fixed up and scaled by the placement coefficients (a, b, c); `mid` and `right` start
+/// one cell before the line.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+pub(super) fn place_line(out: &mut [f64], mid: &[f64], right: &[f64], coef: (f64, f64, f64)) {
+    let len = out.len();
+    assert!(
+        mid.len() > len && right.len() > len,
+        "a line needs its cell before"
+    );
+    let coef = [
+        _mm512_set1_pd(coef.0),
+        _mm512_set1_pd(coef.1),
+        _mm512_set1_pd(coef.2),
+    ];
+    let (o, m, r) = (out.as_mut_ptr(), mid.as_ptr(), right.as_ptr());
+    for i in (0..len).step_by(LANES) {
+        let n = len - i;
+        // SAFETY: out i..i + n.min(8) and mid, right i..i + 1 + n.min(8) are in bounds
+        // (asserted above); the CPU has AVX-512F (this function's contract).
+        unsafe {
+            let (m_before, r_before) = (load(m.add(i), n), load(r.add(i), n));
+            let (mi, ri) = (load(m.add(i + 1), n), load(r.add(i + 1), n));
+            store(o.add(i), placed(coef, mi, m_before, ri, r_before), n);
+        }
+    }
+}
+
+/// One row of the y pass's placement (`columns::place_rows`): out[x] = (or +=, when `add`)
+/// a[x] m[x] + b[x] m_before[x] + c[x] (r_before[x] - r[x]), per column coefficients.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+pub(super) fn place_row(
+    out: &mut [f64],
+    (m, m_before): (&[f64], &[f64]),
+    (r, r_before): (&[f64], &[f64]),
+    (a, b, c): (&[f64], &[f64], &[f64]),
+    add: bool,
+) {
+    let width = out.len();
+    assert!(
+        [m, m_before, r, r_before, a, b, c]
+            .iter()
+            .all(|s| s.len() >= width),
+        "rows narrower than the output"
+    );
+    let o = out.as_mut_ptr();
+    for x in (0..width).step_by(LANES) {
+        let n = width - x;
+        // SAFETY: every slice holds at least `width` values (asserted above); the CPU has
+        // AVX-512F (this function's contract).
+        unsafe {
+            let coef = [
+                load(a.as_ptr().add(x), n),
+                load(b.as_ptr().add(x), n),
+                load(c.as_ptr().add(x), n),
+            ];
+            let (mi, m_before) = (
+                load(m.as_ptr().add(x), n),
+                load(m_before.as_ptr().add(x), n),
+            );
+            let (ri, r_before) = (
+                load(r.as_ptr().add(x), n),
+                load(r_before.as_ptr().add(x), n),
+            );
+            let mut v = placed(coef, mi, m_before, ri, r_before);
+            if add {
+                v = _mm512_add_pd(load(o.add(x), n), v);
+            }
+            store(o.add(x), v, n);
+        }
+    }
+}
