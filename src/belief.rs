@@ -194,16 +194,30 @@ impl Belief {
         if window == self.window {
             return;
         }
-        // In place: the buffer is lengthened (allocating only when it has never held a window
-        // this large), then every row moved to its new place, the last first (each lands at or
-        // after where it was, so none is overwritten before it has moved), and the cells
-        // around the old window zeroed.
         let old = self.window;
         let len = window.cells() * self.heading_bins;
-        self.mass.reserve_exact(len - self.mass.len());
-        self.mass.resize(len, 0.0);
         let (left, above) = (old.x0 - window.x0, old.y0 - window.y0);
         let row_start = |k: usize, r: usize| k * window.cells() + (above + r) * window.nx + left;
+        if self.mass.capacity() < len {
+            // A buffer that has never held a window this large: a fresh zeroed one, every row
+            // copied once to its place (growing the old one would copy it twice and zero the
+            // new cells by hand).
+            let mut grown = vec![0.0; len];
+            for k in 0..self.heading_bins {
+                for r in 0..old.ny {
+                    let from = k * old.cells() + r * old.nx;
+                    let to = row_start(k, r);
+                    grown[to..to + old.nx].copy_from_slice(&self.mass[from..from + old.nx]);
+                }
+            }
+            self.mass = grown;
+            self.window = window;
+            return;
+        }
+        // In place: the buffer is lengthened, then every row moved to its new place, the last
+        // first (each lands at or after where it was, so none is overwritten before it has
+        // moved), and the cells around the old window zeroed.
+        self.mass.resize(len, 0.0);
         for k in (0..self.heading_bins).rev() {
             for r in (0..old.ny).rev() {
                 let from = k * old.cells() + r * old.nx;
@@ -238,9 +252,9 @@ impl Belief {
             return Ok(());
         }
         // The kept cells' total first, in their order in the cut (refused, untouched, when it
-        // is not positive); then the cut in place, each kept row moved to its new place, the
-        // first first (each lands at or before where it was), and the buffer shortened (its
-        // capacity kept for the next growth).
+        // is not positive); then the cut in place, each kept row moved to its new place and
+        // scaled, the first first (each lands at or before where it was), and the buffer
+        // shortened (its capacity kept for the next growth).
         let (old, bins) = (self.window, self.heading_bins);
         let rows = || {
             (0..bins).flat_map(move |k| {
@@ -252,13 +266,22 @@ impl Belief {
         if !(total.is_finite() && total > 0.0) {
             return Err(EstimateError::NoMass { total });
         }
+        // Each row moved and scaled in one pass: from a row that lies wholly beyond its new
+        // place, else (the two overlap) moved first and scaled there.
+        let (nx, scale) = (window.nx, 1.0 / total);
         for (i, from) in rows().enumerate() {
-            self.mass.copy_within(from..from + window.nx, i * window.nx);
+            let to = i * nx;
+            if from >= to + nx {
+                let (kept, rest) = self.mass.split_at_mut(from);
+                let (dst, src) = (&mut kept[to..to + nx], &rest[..nx]);
+                dst.iter_mut().zip(src).for_each(|(d, m)| *d = m * scale);
+            } else {
+                self.mass.copy_within(from..from + nx, to);
+                self.mass[to..to + nx].iter_mut().for_each(|m| *m *= scale);
+            }
         }
         self.mass.truncate(window.cells() * self.heading_bins);
         self.window = window;
-        let scale = 1.0 / total;
-        self.mass.iter_mut().for_each(|m| *m *= scale);
         Ok(())
     }
 
@@ -400,10 +423,11 @@ impl Belief {
 fn sum_in_order<'a>(pieces: impl Iterator<Item = &'a [f64]>) -> f64 {
     let mut total = LaneSum::default();
     let (mut chunk, mut filled) = ([0.0; SUM_CHUNK], 0);
-    for piece in pieces {
-        for &v in piece {
-            chunk[filled] = v;
-            filled += 1;
+    for mut piece in pieces {
+        while !piece.is_empty() {
+            let n = (SUM_CHUNK - filled).min(piece.len());
+            chunk[filled..filled + n].copy_from_slice(&piece[..n]);
+            (filled, piece) = (filled + n, &piece[n..]);
             if filled == SUM_CHUNK {
                 total.add(&chunk);
                 filled = 0;
