@@ -2,6 +2,8 @@
 # probmap's one entry point. A newcomer needs only:
 #   ./run.sh demo    the node on the paper's RoboFlag scenario with synthetic detections: out/
 #   ./run.sh test    every test (cargo and pytest); .ci/run calls exactly this
+#   ./run.sh sweep OUT --seeds 1-10 --param NAME=V1,V2 ...   seeded missions x parameter sets
+#                    through probmap_replay on every core: OUT/sweep.csv, OUT/sweep.png (no DDS)
 # and, for a ROS 2 install:
 #   ./run.sh install PREFIX   lay out the ament prefix `ros2 run probmap probmap_node` (and
 #                             probmap_planner, probmap_replay) needs
@@ -78,6 +80,14 @@ cmd_demo() {
     in_netns "$VENV/bin/python" -m harness.demo --out "$ROOT/out" "$@"
 }
 
+cmd_sweep() {
+    setup_python
+    build
+    ros_env
+    log "parameter sweep through probmap_replay (python -m harness.param_sweep; --help for options)"
+    "$VENV/bin/python" -m harness.param_sweep "$@"
+}
+
 cmd_install() {
     local prefix=${1:?usage: ./run.sh install PREFIX}
     build
@@ -95,7 +105,8 @@ cmd_install() {
 case "${1:-}" in
     demo) shift; cmd_demo "$@" ;;
     test) shift; cmd_test "$@" ;;
+    sweep) shift; cmd_sweep "$@" ;;
     install) shift; cmd_install "$@" ;;
     netns) shift; ros_env; in_netns "$@" ;;
-    *) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 2 ;;
+    *) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 2 ;;
 esac

@@ -50,9 +50,13 @@ PAIR_WINDOW_S = 2.0
 _P_KEY = re.compile(r"^p_(\d+)$")
 
 
-def messages(path: Path | str, topics: list[str] | None = None) -> Iterator[tuple[str, int, object]]:
-    """(topic, log time ns, deserialised message) of every message in log-time order."""
-    with AnyReader([Path(path)], default_typestore=TYPESTORE) as reader:
+def messages(
+    path: Path | str | list[Path | str], topics: list[str] | None = None
+) -> Iterator[tuple[str, int, object]]:
+    """(topic, log time ns, deserialised message) of every message in log-time order; `path` one
+    bag or a list of bags read as one (merged in log time)."""
+    paths = [Path(p) for p in path] if isinstance(path, list) else [Path(path)]
+    with AnyReader(paths, default_typestore=TYPESTORE) as reader:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
         for conn, t, raw in reader.messages(connections=conns):
             yield conn.topic, t, reader.deserialize(raw, conn.msgtype)
@@ -391,8 +395,10 @@ def fused_map(beliefs: np.ndarray) -> np.ndarray:
     return 1.0 - np.prod(1.0 - np.asarray(beliefs, dtype=np.float64), axis=0)
 
 
-def load_run(path: Path | str) -> Run:
-    """Reads the whole bag at `path` (module doc for how raw arrays get their stamps)."""
+def load_run(path: Path | str, *more: Path | str) -> Run:
+    """Reads the whole bag at `path` (module doc for how raw arrays get their stamps), with the
+    bags `more` of the same run merged in log time (`probmap_replay`'s outputs beside the inputs'
+    bag); the custom data is `path`'s."""
     path = Path(path)
     custom = custom_data(path)
     config = (
@@ -412,7 +418,7 @@ def load_run(path: Path | str) -> Run:
         parts = topic.rsplit("/", 2)
         return parts[-2] if len(parts) == 3 and parts[-2] in config.vehicle_names else ""
 
-    for topic, log_ns, msg in messages(path):
+    for topic, log_ns, msg in messages([path, *more]):
         run.counts[topic] = run.counts.get(topic, 0) + 1
         name, vehicle = topic.rsplit("/", 1)[-1], vehicle_of(topic)
         if name == "ground_truth":
