@@ -9,7 +9,13 @@ and a map per tick stamped k dt to the nanosecond plus one after each scan stamp
 replays write the same bytes; so do inputs logged in another order (a recorder behind on a fast
 `/clock`) and, message for message, a `/clock` five times coarser. Each bad input (missing
 topic, wrong type, truncated file, OUT existing, bad command line) is refused with its reason
-and leaves nothing behind. No DDS.
+and leaves nothing behind. With `prediction.horizons`, the predicted maps are written, one per
+tick and horizon stamped T + h, and with no scan between they are the maps of the ticks at
+T + h (issue 13's rule), every other topic unchanged. With `pose_source: tf`, the same run
+published as a robot with TF does (no `/clock`; odom -> base_link on /tf between the pose
+stamps, map -> odom and base_link -> camera on a late-logged /tf_static, scans in the camera
+frame) puts each detection back where it was drawn in the map frame (hand-composed) and gives
+the pose's decisions and maps. No DDS.
 """
 
 from __future__ import annotations
@@ -270,3 +276,142 @@ def test_odometry_is_the_pose_with_pose_source_odometry(tmp_path):
     with_pose = tmp_path / "with_pose"
     replay(write_bag(tmp_path / "in_pose", inputs()), with_pose)
     assert raw_bytes(tmp_path / "out") == raw_bytes(with_pose)
+
+
+def test_predicted_maps_are_written_and_are_the_maps_of_the_later_ticks(tmp_path):
+    # Scans until 3 s only: from the tick at 3.5 s on nothing but prediction changes the beliefs,
+    # so the map predicted at T for h is the map the tick at T + h publishes (issue 13's rule).
+    last_scan = 3_000_000_000
+    bag = write_bag(tmp_path / "in", [m for m in inputs() if m[1] != "/detections" or m[0] <= last_scan])
+    replay(bag, tmp_path / "plain")
+    replay(bag, tmp_path / "out", *PARAMS, "-p", "prediction.horizons:=[0.5, 1.0]")
+    got = read_out(tmp_path / "out")
+    for name in ("/predicted/map_500ms", "/predicted/map_1000ms"):
+        assert got["types"][name] == "nav_msgs/msg/OccupancyGrid"
+        assert got["types"][name + "_raw"] == "std_msgs/msg/Float32MultiArray"
+    # Every other topic as without the horizons, byte for byte.
+    with_horizons, plain = raw_bytes(tmp_path / "out"), raw_bytes(tmp_path / "plain")
+    assert {t: m for t, m in with_horizons.items() if not t.startswith("/predicted/")} == plain
+
+    ticks = list(range(START_NS, END_NS + 1, DT_NS))
+    tick_map = {}  # the first map stamped t: the tick's (a scan's map comes after it)
+    for (_, grid), (_, raw) in zip(got["/probability_map"], got["/probability_map_raw"]):
+        tick_map.setdefault(ns_of(grid.header.stamp), (grid, np.array(raw.data)))
+    for h_ns, name in ((DT_NS, "/predicted/map_500ms"), (2 * DT_NS, "/predicted/map_1000ms")):
+        grids, raws = got[name], got[name + "_raw"]
+        # One per tick, stamped T + h, logged at T (published right after the tick's maps).
+        assert [ns_of(g.header.stamp) for _, g in grids] == [t + h_ns for t in ticks]
+        assert [t for t, _ in grids] == ticks
+        assert len(raws) == len(grids)
+        for (t, grid), (_, raw) in zip(grids, raws):
+            if t < last_scan + DT_NS or t + h_ns > END_NS:
+                continue
+            later_grid, later_raw = tick_map[t + h_ns]
+            assert np.array_equal(np.array(raw.data), later_raw), (name, t)
+            assert np.array_equal(grid.data, later_grid.data) and grid.info == later_grid.info
+    # With an obstacle tracked the horizons differ from the present map and from each other.
+    t = ticks.index(last_scan + DT_NS)
+    present = tick_map[ticks[t]][1]
+    half, one = (np.array(got[n + "_raw"][t][1].data) for n in ("/predicted/map_500ms", "/predicted/map_1000ms"))
+    assert not np.array_equal(half, present) and not np.array_equal(one, half)
+
+
+def moving_inputs():
+    """inputs() with the vehicle moving: x = -20 + 0.2 (t - 1), yaw = 0.02 (t - 1), both linear
+    in t (so that TF's interpolation between two samples is exact up to rounding)."""
+    out = []
+    for t, topic, msg in inputs():
+        if topic == "/pose":
+            msg = T["geometry_msgs/msg/PoseStamped"](header=header(t), pose=pose_msg(*vehicle_at(t)))
+        out.append((t, topic, msg))
+    return out
+
+
+def vehicle_at(t_ns: int) -> tuple[float, float, float]:
+    s = (t_ns - START_NS) / 1e9
+    return -20.0 + 0.2 * s, 0.0, 0.02 * s
+
+
+MAP_FROM_ODOM = (10.0, -5.0, 0.3)
+"""/tf_static map -> odom: x, y, yaw."""
+BASE_FROM_CAMERA = (0.5, 0.25, math.pi / 2)
+"""/tf_static base_link -> camera: the camera 0.5 m ahead, 0.25 m left, looking left."""
+
+
+def compose(a, b):
+    """The 2-D pose a * b (x, y, yaw)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]
+
+
+def inverse(a):
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return -c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2]
+
+
+def transform_msg(t_ns: int, parent: str, child: str, pose):
+    x, y, yaw = pose
+    tf = T["geometry_msgs/msg/Transform"](
+        translation=T["geometry_msgs/msg/Vector3"](x=x, y=y, z=0.0),
+        rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+    )
+    h = T["std_msgs/msg/Header"](stamp=time_msg(t_ns), frame_id=parent)
+    return T["geometry_msgs/msg/TransformStamped"](header=h, child_frame_id=child, transform=tf)
+
+
+def tf_inputs():
+    """moving_inputs() as a robot with TF publishes them, without /clock: odom -> base_link on
+    /tf every 50 ms half-way between the pose stamps (so each scan's pose is interpolated
+    between two), map -> odom and base_link -> camera on /tf_static (logged last, as by a
+    recorder that joined late), the scans in the camera frame, each logged after the /tf
+    sample following its stamp (a detector's latency)."""
+    out = []
+    for t in range(START_NS + 25_000_000, END_NS + 50_000_000, 50_000_000):
+        odom = compose(inverse(MAP_FROM_ODOM), vehicle_at(t))
+        msg = T["tf2_msgs/msg/TFMessage"](transforms=[transform_msg(t, "odom", "base_link", odom)])
+        out.append((t, "/tf", msg))
+    for t, topic, msg in inputs():
+        if topic != "/detections":
+            continue
+        p = msg.poses[0]
+        point = (p.position.x, p.position.y, 0.0)
+        camera = compose(inverse(compose(vehicle_at(t), BASE_FROM_CAMERA)), point)
+        seen = pose_msg(camera[0], camera[1], 2 * math.atan2(p.orientation.z, p.orientation.w) + camera[2])
+        h = T["std_msgs/msg/Header"](stamp=time_msg(t), frame_id="camera")
+        out.append((t + 30_000_000, "/detections", T["geometry_msgs/msg/PoseArray"](header=h, poses=[seen])))
+    static = T["tf2_msgs/msg/TFMessage"](transforms=[
+        transform_msg(0, "map", "odom", MAP_FROM_ODOM),
+        transform_msg(0, "base_link", "camera", BASE_FROM_CAMERA),
+    ])
+    out.sort(key=lambda m: m[0])
+    out.append((END_NS + 100_000_000, "/tf_static", static))
+    return out
+
+
+def test_pose_source_tf_reads_tf_and_tf_static_and_maps_as_the_pose_would(tmp_path):
+    bag = write_bag(tmp_path / "tf_in", tf_inputs())
+    refused(replay(bag, tmp_path / "out", check=False), 1, "Topic /pose is not in bag", tmp_path / "out")
+    proc = replay(bag, tmp_path / "out", *PARAMS, "-p", "pose_source:=tf")
+    assert f"{len(SCAN_NS)} scans applied, 0 rejected" in proc.stderr, proc.stderr
+    by_pose = tmp_path / "by_pose"
+    replay(write_bag(tmp_path / "pose_in", [m for m in moving_inputs() if m[1] != "/clock"]), by_pose)
+    tf_run, pose_run = read_out(tmp_path / "out"), read_out(by_pose)
+
+    # Each detection back in the map frame where inputs() put it: camera -> base_link (static)
+    # -> odom (interpolated at the scan stamp) -> map (static), by hand in inputs().
+    statuses = [dict((kv.key, kv.value) for kv in m.status[0].values) for _, m in tf_run["/association"]]
+    truth = [m.poses[0].position for t, topic, m in inputs() if topic == "/detections"]
+    assert len(statuses) == len(truth)
+    for s, p in zip(statuses, truth):
+        assert float(s["x"]) == pytest.approx(p.x, abs=1e-8) and float(s["y"]) == pytest.approx(p.y, abs=1e-8)
+    # The same decisions and maps as from the pose at the scan stamps (the vehicle's cone too),
+    # up to the rounding of the transforms' products.
+    pose_statuses = [dict((kv.key, kv.value) for kv in m.status[0].values) for _, m in pose_run["/association"]]
+    assert [s["decision"] for s in statuses] == [s["decision"] for s in pose_statuses]
+    for s, q in zip(statuses, pose_statuses):
+        assert float(s["p_error"]) == pytest.approx(float(q["p_error"]), rel=1e-6, abs=1e-12)
+    assert [ns_of(m.header.stamp) for _, m in tf_run["/probability_map"]] == [
+        ns_of(m.header.stamp) for _, m in pose_run["/probability_map"]
+    ]
+    for (_, a), (_, b) in zip(tf_run["/probability_map_raw"], pose_run["/probability_map_raw"]):
+        assert np.allclose(np.array(a.data), np.array(b.data), rtol=1e-5, atol=1e-9)

@@ -15,8 +15,9 @@ use probmap::ros::replay::{self, Progress, ReplayError};
 
 const USAGE: &str = "usage: probmap_replay IN OUT [--ros-args ...]
 
-Replays the node's inputs recorded in IN (a rosbag2 directory or .mcap file: pose, detections
-and /clock, resolved with the namespace and -r remaps) through the node's estimator, offline and
+Replays the node's inputs recorded in IN (a rosbag2 directory or .mcap file: pose, or odom, or
+/tf and /tf_static, as pose_source says; detections and /clock, resolved with the namespace and
+-r remaps) through the node's estimator, offline and
 deterministically, and writes every message the node would publish into OUT (a rosbag2
 directory, or a lone file if OUT ends in .mcap). OUT must not exist. The parameters are the
 node's:

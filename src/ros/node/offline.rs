@@ -8,8 +8,9 @@ use super::sink::Sink;
 use super::state::{new_estimator, Probmap};
 use super::NodeError;
 use crate::ros::clock::Nanos;
-use crate::ros::msg::{Clock, Odometry, PoseArray, PoseStamped, Time};
+use crate::ros::msg::{Clock, Odometry, PoseArray, PoseStamped, TFMessage, Time};
 use crate::ros::params::NodeParams;
+use crate::ros::tf::Kind;
 
 /// The probmap node on simulated time, every output through `S`: the same `Probmap` the live
 /// node runs, its `/clock`, poses and scans handed over one at a time, each as the live node
@@ -62,6 +63,20 @@ impl<S: Sink> OfflineNode<S> {
     /// An odometry message on the node's `odom` input (`pose_source: odometry`).
     pub fn on_odometry(&mut self, msg: Odometry) {
         self.probmap.on_odometry(msg);
+    }
+
+    /// A `/tf` or `/tf_static` message (`pose_source: tf`), as `kind` says.
+    pub fn on_tf(&mut self, msg: &TFMessage, kind: Kind) {
+        self.probmap.on_tf(msg, kind);
+    }
+
+    /// Runs the pending forecast (`prediction.horizons`) to its end, publishing each horizon's
+    /// map: what the live node's loop does stop by stop while no input waits. Called after
+    /// each input, it is a node whose forecast always finishes before the next input comes.
+    pub fn finish_forecast(&mut self) {
+        while self.probmap.forecast_pending() {
+            self.probmap.advance_forecast();
+        }
     }
 
     /// A scan on the node's `detections` input.

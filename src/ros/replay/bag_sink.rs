@@ -7,7 +7,7 @@ use crate::ros::msg::{
     to_cdr, DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, RosMessage, Time,
 };
 use crate::ros::node::{latched_qos, reliable_qos, Message, PublishError, Sink, Topic};
-use crate::ros::params::NodeParams;
+use crate::ros::params::{predicted_map_topic, NodeParams};
 
 /// A bag writer with one topic per output of the node that `settings` enable
 /// (docs/INTERFACE.md), added in the order the node creates its publishers. `/diagnostics` is
@@ -20,6 +20,9 @@ pub(super) struct BagSink {
     /// By id - 1.
     beliefs: Vec<TopicId>,
     beliefs_raw: Option<TopicId>,
+    /// `predicted/map_<ms>ms` by horizon, and their `_raw` twins (empty without `publish.raw`).
+    predicted: Vec<TopicId>,
+    predicted_raw: Vec<TopicId>,
     association: TopicId,
     markers: TopicId,
     /// The first write that failed: the replay stops on it.
@@ -56,6 +59,19 @@ impl BagSink {
         } else {
             None
         };
+        let mut predicted = Vec::new();
+        for &h in &s.prediction_horizons {
+            predicted.push(add(
+                &predicted_map_topic(h),
+                spec::<OccupancyGrid>,
+                latched(),
+            )?);
+        }
+        let mut predicted_raw = Vec::new();
+        for &h in s.prediction_horizons.iter().filter(|_| s.publish_raw) {
+            let name = format!("{}_raw", predicted_map_topic(h));
+            predicted_raw.push(add(&name, spec::<Float32MultiArray>, latched())?);
+        }
         let reliable = |depth| vec![Qos::from(&reliable_qos(depth))];
         let association = add("association", spec::<DiagnosticArray>, reliable(50))?;
         let markers = add("obstacles", spec::<MarkerArray>, reliable(10))?;
@@ -65,6 +81,8 @@ impl BagSink {
             map_raw,
             beliefs,
             beliefs_raw,
+            predicted,
+            predicted_raw,
             association,
             markers,
             failed: None,
@@ -81,8 +99,7 @@ impl BagSink {
         self.writer
     }
 
-    /// The bag topic of `topic`; `None` for `/diagnostics` and the predicted maps, which are not
-    /// written (the replay does not advance the node's forecast).
+    /// The bag topic of `topic`; `None` for `/diagnostics`, which is not written.
     fn topic_id(&self, topic: Topic) -> Result<Option<TopicId>, PublishError> {
         let missing = || PublishError(format!("No bag topic for {topic:?}"));
         Ok(Some(match topic {
@@ -90,9 +107,11 @@ impl BagSink {
             Topic::MapRaw => self.map_raw.ok_or_else(missing)?,
             Topic::Belief(id) => *self.beliefs.get(id.wrapping_sub(1)).ok_or_else(missing)?,
             Topic::BeliefsRaw => self.beliefs_raw.ok_or_else(missing)?,
+            Topic::Predicted(i) => *self.predicted.get(i).ok_or_else(missing)?,
+            Topic::PredictedRaw(i) => *self.predicted_raw.get(i).ok_or_else(missing)?,
             Topic::Association => self.association,
             Topic::Markers => self.markers,
-            Topic::Diagnostics | Topic::Predicted(_) | Topic::PredictedRaw(_) => return Ok(None),
+            Topic::Diagnostics => return Ok(None),
         }))
     }
 }

@@ -1,8 +1,8 @@
 //! `probmap_replay IN OUT [--ros-args ...]`: the node's run over a recorded bag, offline.
 //!
-//! The bag's inputs (`pose`, or `odom` with `pose_source: odometry`, `detections` and
-//! `/clock`, resolved as the node resolves them:
-//! namespace, `-r` remaps) are handed in log-time order to the node's own state machine
+//! The bag's inputs (`pose`, or `odom` with `pose_source: odometry`, or `/tf` and
+//! `/tf_static` with `pose_source: tf`; `detections` and `/clock`, resolved as the node resolves
+//! them: namespace, `-r` remaps) are handed in log-time order to the node's own state machine
 //! ([`OfflineNode`]), on simulated time, and every message it publishes is written into OUT, a
 //! rosbag2 bag (MCAP), on the node's topic names and types, in the node's CDR, with the node's
 //! stamps, logged at the ROS time of publication. So the ticks are those of a live node on
@@ -11,6 +11,11 @@
 //! bag without `/clock` is timed by its inputs: before each pose or scan, ROS time moves to the
 //! message's stamp (never back). Nothing depends on the wall clock or the machine: two replays of one bag
 //! with one set of parameters write the same bytes.
+//!
+//! The predicted maps (`prediction.horizons`) are written too: after each input the node's
+//! forecast runs to its end, as the live node's loop runs it stop by stop while no input
+//! waits, so the replay is a node whose forecast always finishes before the next input (a live
+//! node slower than that skips the forecasts of the ticks that find one under way).
 //!
 //! Not written: `/diagnostics` (wall-clock step times and health; see [`BagSink`]) and
 //! `/rosout` (the log goes to stderr as the node's does). An unreadable message is counted and
@@ -27,9 +32,12 @@ use thiserror::Error;
 use self::bag_sink::BagSink;
 use crate::ros::bag::{BagError, BagMessage, BagReader, BagWriter};
 use crate::ros::clock::Nanos;
-use crate::ros::msg::{from_cdr, CdrError, Clock, Odometry, PoseArray, PoseStamped, Time};
+use crate::ros::msg::{
+    from_cdr, CdrError, Clock, Odometry, PoseArray, PoseStamped, TFMessage, Time,
+};
 use crate::ros::node::{describe, Counters, NodeError, OfflineNode};
 use crate::ros::params::{Invocation, NodeParams, ParamError, PoseSource};
+use crate::ros::tf::Kind;
 
 /// What `probmap_replay` was asked to do.
 #[derive(Debug, Clone)]
@@ -114,26 +122,34 @@ pub struct Summary {
 
 /// The input topics of the bag, as the node resolves them.
 struct InputTopics {
-    /// `pose`, or `odom` with `pose_source: odometry`.
-    pose: String,
+    /// `pose`, or `odom` with `pose_source: odometry`; `None` with `pose_source: tf`.
+    pose: Option<String>,
     odometry: bool,
+    /// With `pose_source: tf`: `/tf` and `/tf_static` (resolved), those the bag has.
+    tf: Vec<(String, Kind)>,
     scan: String,
     /// `None` when the bag has no `/clock`: ROS time follows the inputs' stamps.
     clock: Option<String>,
 }
 
 impl InputTopics {
-    /// Checks that `bag` has the node's inputs with their types.
+    /// Checks that `bag` has the node's inputs with their types: with `pose_source: tf`, `/tf`
+    /// or `/tf_static` (at least one), each a TFMessage.
     fn of(bag: &BagReader, settings: &NodeParams) -> Result<Self, BagError> {
         let odometry = settings.pose_source == PoseSource::Odometry;
-        let pose = settings.resolve_name(if odometry { "odom" } else { "pose" });
         let scan = settings.resolve_name("detections");
         let clock = settings.resolve_name("/clock");
-        if odometry {
-            bag.require_type::<Odometry>(&pose)?;
+        let (pose, tf) = if settings.pose_source == PoseSource::Tf {
+            (None, Self::tf_topics(bag, settings)?)
+        } else if odometry {
+            let name = settings.resolve_name("odom");
+            bag.require_type::<Odometry>(&name)?;
+            (Some(name), Vec::new())
         } else {
-            bag.require_type::<PoseStamped>(&pose)?;
-        }
+            let name = settings.resolve_name("pose");
+            bag.require_type::<PoseStamped>(&name)?;
+            (Some(name), Vec::new())
+        };
         bag.require_type::<PoseArray>(&scan)?;
         let clock = match bag.topic(&clock) {
             Some(_) => Some(bag.require_type::<Clock>(&clock)?.name.clone()),
@@ -142,15 +158,42 @@ impl InputTopics {
         Ok(InputTopics {
             pose,
             odometry,
+            tf,
             scan,
             clock,
         })
     }
 
+    /// `/tf` and `/tf_static` as the bag has them; `/tf` is required when neither is there.
+    fn tf_topics(bag: &BagReader, settings: &NodeParams) -> Result<Vec<(String, Kind)>, BagError> {
+        let mut tf = Vec::new();
+        for kind in [Kind::Dynamic, Kind::Static] {
+            let name = settings.resolve_name(kind.topic());
+            if bag.topic(&name).is_some() {
+                bag.require_type::<TFMessage>(&name)?;
+                tf.push((name, kind));
+            }
+        }
+        if tf.is_empty() {
+            bag.require_type::<TFMessage>(&settings.resolve_name(Kind::Dynamic.topic()))?;
+        }
+        Ok(tf)
+    }
+
     fn names(&self) -> Vec<&str> {
-        let mut names = vec![self.pose.as_str(), self.scan.as_str()];
+        let mut names = vec![self.scan.as_str()];
+        names.extend(self.pose.as_deref());
+        names.extend(self.tf.iter().map(|(name, _)| name.as_str()));
         names.extend(self.clock.as_deref());
         names
+    }
+
+    /// The TF kind of topic `name`, if it is one of the TF inputs.
+    fn tf_kind(&self, name: &str) -> Option<Kind> {
+        self.tf
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|&(_, kind)| kind)
     }
 }
 
@@ -169,6 +212,7 @@ pub fn replay(
     let total = inputs.len() as u64;
     for (done, input) in (1..).zip(inputs) {
         handle(&mut node, topics.clock.is_some(), input);
+        node.finish_forecast();
         if let Some(e) = node.sink().take_error() {
             return Err(e.into());
         }
@@ -199,6 +243,8 @@ enum Input {
     /// Boxed: an Odometry is six times a pose's size.
     Odometry(Box<Odometry>),
     Scan(PoseArray),
+    /// On `/tf` or `/tf_static`.
+    Tf(TFMessage, Kind),
     /// Not decodable, on the input named.
     Malformed(&'static str, String),
 }
@@ -211,19 +257,29 @@ impl Input {
         if topics.clock.as_deref() == Some(name) {
             from_cdr::<Clock>(&msg.data)
                 .map_or_else(|e| bad("/clock", e), |c| Input::Clock(c.clock))
-        } else if name == topics.pose && topics.odometry {
+        } else if let Some(kind) = topics.tf_kind(name) {
+            from_cdr(&msg.data).map_or_else(|e| bad(kind.topic(), e), |m| Input::Tf(m, kind))
+        } else if topics.pose.as_deref() == Some(name) && topics.odometry {
             from_cdr(&msg.data).map_or_else(|e| bad("odom", e), |o| Input::Odometry(Box::new(o)))
-        } else if name == topics.pose {
+        } else if topics.pose.as_deref() == Some(name) {
             from_cdr(&msg.data).map_or_else(|e| bad("pose", e), Input::Pose)
         } else {
             from_cdr(&msg.data).map_or_else(|e| bad("detections", e), Input::Scan)
         }
     }
 
-    /// Its own time (a `/clock`'s value, a pose's or scan's stamp), and its rank among inputs
-    /// of one time as a simulator publishes them: `/clock`, then the pose, then the scan.
+    /// Its own time (a `/clock`'s value, a pose's or scan's stamp, a `/tf` message's newest
+    /// transform's), and its rank among inputs of one time as a simulator publishes them:
+    /// `/clock`, then the pose, then the scan. A `/tf_static` comes before everything: static
+    /// transforms are valid at every stamp, and their latched messages are recorded whenever
+    /// the recorder joined.
     fn time(&self) -> Option<(Nanos, u8)> {
         match self {
+            Input::Tf(_, Kind::Static) => Some((Nanos::MIN, 0)),
+            Input::Tf(m, Kind::Dynamic) => {
+                let newest = m.transforms.iter().map(|t| t.header.stamp.to_nanos()).max();
+                newest.map(|t| (t, 1))
+            }
             Input::Clock(t) => Some((t.to_nanos(), 0)),
             Input::Pose(p) => Some((p.header.stamp.to_nanos(), 1)),
             Input::Odometry(o) => Some((o.header.stamp.to_nanos(), 1)),
@@ -241,7 +297,7 @@ impl Input {
 /// times ([`Input::time`]; ties in log order), the order they were published in. A bag whose
 /// `/clock` jumps back (a looped simulator) has no such order and is replayed in log order, as
 /// is every input when the bag has no `/clock`. An unreadable message keeps its log-order place
-/// after the readable message logged before it.
+/// after the readable message logged before it. `/tf_static` messages come first either way.
 fn read_inputs(bag: &BagReader, topics: &InputTopics) -> Result<Vec<Input>, BagError> {
     let mut inputs = Vec::new();
     for msg in bag.messages_on(&topics.names())? {
@@ -265,13 +321,17 @@ fn read_inputs(bag: &BagReader, topics: &InputTopics) -> Result<Vec<Input>, BagE
         keyed.sort_by_key(|(time, i, _)| (*time, *i));
         inputs = keyed.into_iter().map(|(_, _, input)| input).collect();
     }
+    // Static transforms first in either order (see [`Input::time`]).
+    inputs.sort_by_key(|input| !matches!(input, Input::Tf(_, Kind::Static)));
     Ok(inputs)
 }
 
 /// One input handed to the node as the live node handles it on arrival.
 fn handle(node: &mut OfflineNode<BagSink>, has_clock: bool, input: Input) {
-    // Without a recorded `/clock`, ROS time moves to an input's stamp before the node takes it.
-    if let (false, Some((t, _))) = (has_clock, input.time()) {
+    // Without a recorded `/clock`, ROS time moves to an input's stamp before the node takes it
+    // (a static transform has none: it holds at every stamp).
+    let timed = !matches!(input, Input::Tf(_, Kind::Static));
+    if let (false, true, Some((t, _))) = (has_clock, timed, input.time()) {
         if node.now().is_none_or(|now| t > now) {
             node.on_clock(Time::from_nanos(t));
         }
@@ -281,6 +341,7 @@ fn handle(node: &mut OfflineNode<BagSink>, has_clock: bool, input: Input) {
         Input::Pose(pose) => node.on_pose(pose),
         Input::Odometry(odometry) => node.on_odometry(*odometry),
         Input::Scan(scan) => node.on_scan(scan),
+        Input::Tf(msg, kind) => node.on_tf(&msg, kind),
         Input::Malformed(topic, e) => node.on_malformed(topic, e),
     }
 }
