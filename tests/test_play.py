@@ -6,7 +6,9 @@ of ns), /clock first at each tick, each message at the first tick at or after it
 after the tick before it, the bag's order kept, the end where the rule puts it; seeded random
 log times for the general case, a hand list for the exact one. Then the bag side: the default
 topics, the recorded QoS, the raw bytes as written, and the clear errors (exit code 2) for a
-missing bag and a missing topic. tests/integration/test_harness_play.py plays over DDS.
+missing bag and a missing topic. `--by-stamp` on a bag logged late and out of order: the
+messages as published (by stamp, pose before scan at one stamp), their bytes unchanged.
+tests/integration/test_harness_play.py plays over DDS.
 """
 
 from fractions import Fraction
@@ -144,3 +146,32 @@ def test_clear_errors(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["--help"])
     assert "log time in (t_{k-1}, t_k]" in " ".join(capsys.readouterr().out.split())
+
+
+def test_by_stamp_plays_as_published_not_as_logged(tmp_path):
+    # A recorder behind: the scan stamped 1 s logged at 1.2 s, before its pose (logged 1.75 s),
+    # and the pose stamped 1.5 s logged at 1.3 s. By stamp: the pose of 1 s, its scan, then 1.5 s.
+    from harness.testing import T, BagBuilder, _header, _pose, hand_grid
+
+    b = BagBuilder(tmp_path / "bag", hand_grid())
+    for topic, stamp, logged in (("/detections", 1.0, 1.2), ("/pose", 1.5, 1.3), ("/pose", 1.0, 1.75)):
+        if topic == "/pose":
+            msg = T["geometry_msgs/msg/PoseStamped"](header=_header(stamp), pose=_pose(stamp, 0.0))
+        else:
+            msg = T["geometry_msgs/msg/PoseArray"](header=_header(stamp), poses=[_pose(stamp, 1.0)])
+        b.write(topic, msg, logged)
+    b.close()
+    bag = Bag(tmp_path / "bag")
+    try:
+        topics = bag.select(None)
+        assert [t.name for t in topics] == ["/pose", "/detections"], "the default order: pose, then the scan"
+        logged = [(m[0], m[1]) for m in bag.messages(topics, bag.start_ns, None)]
+        assert logged == [("/detections", 1_200_000_000), ("/pose", 1_300_000_000), ("/pose", 1_750_000_000)]
+        by_stamp = bag.by_stamp(topics, bag.start_ns, None)
+        assert [(m[0], m[1]) for m in by_stamp] == [("/pose", S), ("/detections", S), ("/pose", 1_500_000_000)]
+        raw = {m[1]: m[2] for m in bag.messages(topics, bag.start_ns, None)}
+        assert [m[2] for m in by_stamp] == [raw[1_750_000_000], raw[1_200_000_000], raw[1_300_000_000]]
+        ticks = list(schedule(by_stamp, by_stamp[0][1], Fraction(20)))
+        assert [t.clock_ns for t in ticks][:1] == [S] and [m[0] for m in ticks[0].messages] == ["/pose", "/detections"]
+    finally:
+        bag.close()

@@ -42,7 +42,7 @@ Each command has --help; run them inside `./run.sh netns` (loopback-only, PYTHON
     python -m harness.recorder BAG_DIR [--storage sqlite3] [--use-sim-time]
     python -m harness.pictures BAG_DIR OUT_DIR
     python -m harness.scorecard BAG_DIR [--json FILE] [--decay-tau T] [--decay-hit H] [--png DIR]
-    python -m harness.play BAG_DIR [--rate 1] [--clock-hz 100] [--topics ...] [--loop]
+    python -m harness.play BAG_DIR [--rate 1] [--clock-hz 100] [--topics ...] [--loop] [--by-stamp]
     python -m harness.decay_map --ros-args -p use_sim_time:=true -p decay.tau:=2.0
     python -m harness.sweep BAG_DIR [BAG_DIR ...] [--tau 0.1 1 10] [--hit 1 0.5]
     python -m harness.evaluate OUT --seeds 1-10 [--run] [--duration 120]

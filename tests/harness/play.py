@@ -28,6 +28,18 @@ bag holds no QoS is reliable, volatile (rclpy's default, what the harness's simu
 node's best-effort inputs match it). /clock is reliable, volatile, keep last `--depth`: it
 matches rclpy's and rclcpp's best-effort clock subscriptions and reliable ones alike.
 
+`--by-stamp` plays each message at its header stamp instead of its log time (messages without
+a header keep their log time): a recorder that fell behind logs its inputs late and out of their
+publication order (the harness's recorder logged a scan 0.2 s and its pose 0.75 s after their
+stamp, the scan first), and the node then gets them late, after ticks it should have followed.
+By stamp they come as they were published, the order `probmap_replay` replays them in: sorted
+by stamp, at one stamp in the order of the topics played (`--topics` as given; by default pose,
+then detections), ties in log order; and a message of a later topic at the stamp of one just
+published waits `HEAD_START_S` (2 ms, the simulator's own head start of a pose on its scan) so
+that the node takes a scan's pose before the scan, the two coming on different readers. Without
+`--start`, /clock then starts at the last tick at or before the earliest of the bag's first log
+time and the first stamp played.
+
 `--start S` skips the first S s of the bag (from its first message), `--duration D` plays D s;
 `--loop` starts over when done (the clock jumps back: the node resets, docs/INTERFACE.md "Time");
 `--wait W` waits up to W wall s for a subscriber on every topic played before starting. Progress
@@ -61,6 +73,8 @@ VOLATILE_DEPTH = 1000
 """Least history depth of a volatile topic's publisher and of /clock (module doc)."""
 SETTLE_S = 0.5
 """Wall s given to discovery after the subscribers matched (the subscriber's side completes)."""
+HEAD_START_S = 0.002
+"""With `--by-stamp`: wall s between messages of two topics at one stamp (module doc)."""
 
 
 class PlayError(Exception):
@@ -172,6 +186,7 @@ class Bag:
             return [t for n, t in self.topics.items() if n != "/clock"]
         if names is None:
             chosen = [t for n, t in self.topics.items() if n.rsplit("/", 1)[-1] in DEFAULT_TOPICS]
+            chosen.sort(key=lambda t: DEFAULT_TOPICS.index(t.name.rsplit("/", 1)[-1]))
             if not chosen:
                 raise PlayError(
                     f"The bag {self.path} has no pose or detections topic (it has: "
@@ -200,6 +215,19 @@ class Bag:
         for conn, t, raw in self.reader.messages(connections=conns, start=begin_ns, stop=stop):
             yield conn.topic, int(t), bytes(raw)
 
+    def by_stamp(self, topics: list[BagTopic], begin_ns: int, end_ns: int | None) -> list[tuple[str, int, bytes]]:
+        """`messages`, each timed by its header stamp where it has one, in the order of
+        `--by-stamp` (module doc): by time, then by the topic's place in `topics`, then log order."""
+        rank = {t.name: i for i, t in enumerate(topics)}
+        types = {t.name: t.msgtype for t in topics}
+        timed = []
+        for i, (topic, log_ns, data) in enumerate(self.messages(topics, begin_ns, end_ns)):
+            header = getattr(self.reader.deserialize(data, types[topic]), "header", None)
+            t = log_ns if header is None else header.stamp.sec * 10**9 + header.stamp.nanosec
+            timed.append((t, rank[topic], i, topic, data))
+        timed.sort(key=lambda m: m[:3])
+        return [(topic, t, data) for t, _, _, topic, data in timed]
+
     def close(self) -> None:
         """Closes the bag's files."""
         self.reader.close()
@@ -227,6 +255,8 @@ class PlayOptions:
     """Longest wall wait for subscribers before playing (s)."""
     depth: int = VOLATILE_DEPTH
     """Least history depth of the volatile publishers and /clock."""
+    by_stamp: bool = False
+    """Time each message by its header stamp (module doc)."""
 
 
 def window(bag: Bag, options: PlayOptions) -> tuple[int, int | None]:
@@ -304,8 +334,14 @@ class Player:
         """One pass over the window; False when `stop` ended it early."""
         rate = self.options.rate
         wall0, first = time.monotonic(), None
-        messages = self.bag.messages(self.topics, self.begin_ns, self.end_ns)
-        for tick in schedule(messages, self.begin_ns, self.hz, self.end_ns):
+        begin = self.begin_ns
+        if self.options.by_stamp:
+            messages = self.bag.by_stamp(self.topics, self.begin_ns, self.end_ns)
+            if messages and self.options.start == 0:
+                begin = min(begin, messages[0][1])
+        else:
+            messages = self.bag.messages(self.topics, self.begin_ns, self.end_ns)
+        for tick in schedule(messages, begin, self.hz, self.end_ns):
             if stop.is_set():
                 return False
             first = tick.clock_ns if first is None else first
@@ -314,9 +350,13 @@ class Player:
                 if delay > 0 and stop.wait(delay):
                     return False
             self._clock(tick.clock_ns)
-            for topic, _, data in tick.messages:
+            last = None
+            for topic, t, data in tick.messages:
+                if self.options.by_stamp and last is not None and last[0] != topic and last[1] == t:
+                    time.sleep(HEAD_START_S)
                 self.publishers[topic].publish(data)
                 self.counts[topic] += 1
+                last = (topic, t)
             if progress is not None:
                 progress(self, tick.clock_ns)
         return True
@@ -403,6 +443,12 @@ def parse_arguments(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument(
         "--depth", type=int, default=VOLATILE_DEPTH, help="least depth of volatile publishers (%(default)s)"
     )
+    parser.add_argument(
+        "--by-stamp",
+        action="store_true",
+        help="time each message by its header stamp, not its log time (a recorder behind logs late), "
+        "at one stamp in the order of the topics: as published, as probmap_replay replays them",
+    )
     args = parser.parse_args(argv)
     if args.rate < 0 or args.clock_hz <= 0 or args.depth < 1:
         parser.error("--rate must be >= 0, --clock-hz > 0 and --depth >= 1")
@@ -422,6 +468,7 @@ def main(argv=None) -> int:
         loop=args.loop,
         wait=args.wait,
         depth=args.depth,
+        by_stamp=args.by_stamp,
     )
     try:
         bag = Bag(args.bag)
