@@ -32,8 +32,8 @@ setup_python() {
 }
 
 build() {
-    log "building probmap_node, probmap_planner and probmap_replay (cargo build --release)"
-    cargo build --release --locked --quiet
+    log "building probmap_node, probmap_planner, probmap_replay and the tests' tf_publisher (cargo build --release)"
+    cargo build --release --locked --quiet --bins --example tf_publisher
 }
 
 # Runs "$@" in a new network namespace with only loopback up, so DDS discovery never leaves the

@@ -31,6 +31,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from harness.roboflag import to_map_frame, to_vehicle_frame
 from rust_side import ROOT
 
 TS = get_typestore(Stores.ROS2_KILTED)
@@ -338,17 +339,6 @@ BASE_FROM_CAMERA = (0.5, 0.25, math.pi / 2)
 """/tf_static base_link -> camera: the camera 0.5 m ahead, 0.25 m left, looking left."""
 
 
-def compose(a, b):
-    """The 2-D pose a * b (x, y, yaw)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]
-
-
-def inverse(a):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return -c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2]
-
-
 def transform_msg(t_ns: int, parent: str, child: str, pose):
     x, y, yaw = pose
     tf = T["geometry_msgs/msg/Transform"](
@@ -367,7 +357,7 @@ def tf_inputs():
     sample following its stamp (a detector's latency)."""
     out = []
     for t in range(START_NS + 25_000_000, END_NS + 50_000_000, 50_000_000):
-        odom = compose(inverse(MAP_FROM_ODOM), vehicle_at(t))
+        odom = to_vehicle_frame(vehicle_at(t), MAP_FROM_ODOM)[0]
         msg = T["tf2_msgs/msg/TFMessage"](transforms=[transform_msg(t, "odom", "base_link", odom)])
         out.append((t, "/tf", msg))
     for t, topic, msg in inputs():
@@ -375,7 +365,7 @@ def tf_inputs():
             continue
         p = msg.poses[0]
         point = (p.position.x, p.position.y, 0.0)
-        camera = compose(inverse(compose(vehicle_at(t), BASE_FROM_CAMERA)), point)
+        camera = to_vehicle_frame(point, to_map_frame(BASE_FROM_CAMERA, vehicle_at(t))[0])[0]
         seen = pose_msg(camera[0], camera[1], 2 * math.atan2(p.orientation.z, p.orientation.w) + camera[2])
         h = T["std_msgs/msg/Header"](stamp=time_msg(t), frame_id="camera")
         out.append((t + 30_000_000, "/detections", T["geometry_msgs/msg/PoseArray"](header=h, poses=[seen])))
