@@ -5,8 +5,6 @@
 
 use std::sync::Arc;
 
-use rayon::prelude::*;
-
 use super::workspace::PredictBuffers;
 use super::{worth_splitting, CoarseLevel, Estimator, Track};
 use crate::belief::Belief;
@@ -113,9 +111,11 @@ impl Estimator {
     /// the counts in track order, whatever thread trimmed what, so that the sums are the serial
     /// ones.
     ///
-    /// The tracks are split into one chunk per worker, each chunk predicted with a motion
-    /// workspace of its own (serially too, so that each workspace serves the same beliefs
-    /// either way and a steady step allocates nothing on either path).
+    /// The tracks are split into one run of consecutive tracks per worker, the runs as even in
+    /// cells as consecutive runs can be ([`Part::split`]: a step costs about the same per cell,
+    /// and the beliefs of one scene differ in size several times over), each run predicted with
+    /// a motion workspace of its own (serially too, so that each workspace serves the same
+    /// beliefs either way and a steady step allocates nothing on either path).
     fn predict_step(&mut self, tau: f64) {
         let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
         let tuning = &self.config.tuning;
@@ -136,29 +136,13 @@ impl Estimator {
         if motion.len() < workers {
             motion.resize_with(workers, motion::Workspace::new);
         }
-        let chunk = self.tracks.len().div_ceil(workers).max(1);
-        let run = |((tracks, trimmed), work): Chunk<'_>| -> usize {
-            let each = tracks.iter_mut().zip(trimmed.iter_mut());
-            each.map(|(t, m)| step.run(t, m, work))
-                .filter(|&c| c)
-                .count()
+        let part = Part {
+            tracks: &mut self.tracks,
+            trimmed,
+            work: &mut motion[..workers],
+            cells,
         };
-        let work = &mut motion[..workers];
-        let coarsened: usize = if parallel {
-            self.tracks
-                .par_chunks_mut(chunk)
-                .zip(trimmed.par_chunks_mut(chunk))
-                .zip(work.par_iter_mut())
-                .map(run)
-                .sum()
-        } else {
-            self.tracks
-                .chunks_mut(chunk)
-                .zip(trimmed.chunks_mut(chunk))
-                .zip(work.iter_mut())
-                .map(run)
-                .sum()
-        };
+        let coarsened = part.run(&step, parallel);
         self.stats.coarsened += coarsened as u64;
         for (track, &mass) in self.tracks.iter().zip(trimmed.iter()) {
             if let Some(mass) = mass {
@@ -171,11 +155,73 @@ impl Estimator {
     }
 }
 
-/// A chunk of tracks with their trimmed masses, and the motion workspace that predicts them.
-type Chunk<'a> = (
-    (&'a mut [Track], &'a mut [Option<f64>]),
-    &'a mut motion::Workspace,
-);
+/// Consecutive tracks with their trimmed masses, the motion workspaces of the workers that
+/// predict them, and how many cells their beliefs hold.
+struct Part<'a> {
+    tracks: &'a mut [Track],
+    trimmed: &'a mut [Option<f64>],
+    work: &'a mut [motion::Workspace],
+    cells: usize,
+}
+
+impl Part<'_> {
+    /// Predicts every track of the part by `step`, the part split between its workers
+    /// ([`Part::split`]), the two halves on two threads when `parallel` (`rayon::join`, which
+    /// allocates nothing); returns how many beliefs moved to the coarse level.
+    fn run(self, step: &Step<'_>, parallel: bool) -> usize {
+        match self.split() {
+            Ok((left, right)) if parallel => {
+                let (a, b) = rayon::join(|| left.run(step, true), || right.run(step, true));
+                a + b
+            }
+            Ok((left, right)) => left.run(step, false) + right.run(step, false),
+            Err(whole) => {
+                let work = &mut whole.work[0];
+                let each = whole.tracks.iter_mut().zip(whole.trimmed.iter_mut());
+                each.map(|(t, m)| step.run(t, m, work))
+                    .filter(|&c| c)
+                    .count()
+            }
+        }
+    }
+
+    /// The part cut in two: the first half of its workers takes the first tracks, as many as
+    /// leave the busier side the fewest cells per worker (the first such cut on a tie), the
+    /// other half the rest. Only the cells decide, so the cut is the same on either path. The
+    /// part itself back when one worker or one track is left.
+    fn split(self) -> Result<(Self, Self), Self> {
+        let (n, w) = (self.tracks.len(), self.work.len());
+        if w < 2 || n < 2 {
+            return Err(self);
+        }
+        let wl = w / 2;
+        let (mut at, mut least, mut prefix, mut at_cells) = (1, usize::MAX, 0, 0);
+        for (i, track) in self.tracks[..n - 1].iter().enumerate() {
+            prefix += track.belief.mass().len();
+            // max(prefix / wl, rest / (w - wl)), compared without dividing.
+            let busier = (prefix * (w - wl)).max((self.cells - prefix) * wl);
+            if busier < least {
+                (at, least, at_cells) = (i + 1, busier, prefix);
+            }
+        }
+        let (tracks, rest) = self.tracks.split_at_mut(at);
+        let (trimmed, rest_trimmed) = self.trimmed.split_at_mut(at);
+        let (work, rest_work) = self.work.split_at_mut(wl);
+        let left = Part {
+            tracks,
+            trimmed,
+            work,
+            cells: at_cells,
+        };
+        let right = Part {
+            tracks: rest,
+            trimmed: rest_trimmed,
+            work: rest_work,
+            cells: self.cells - at_cells,
+        };
+        Ok((left, right))
+    }
+}
 
 /// What one prediction step of every belief reads.
 struct Step<'a> {
@@ -352,6 +398,69 @@ fn spread_at_least(belief: &Belief, grid: &Grid, spread: f64) -> bool {
 mod tests {
     use super::*;
     use crate::grid::Cell;
+
+    /// Tracks whose beliefs hold `widths[j]` x 1 cells of four heading bins each.
+    fn tracks_of(widths: &[usize]) -> Vec<Track> {
+        let track = |(id, &nx)| {
+            let grid = Grid::new(nx as f64, 1.0, 0.0, 0.0, 1.0, 4).unwrap();
+            let belief = Belief::uniform(&grid, 0.0);
+            Track {
+                id,
+                belief,
+                confirmed: true,
+            }
+        };
+        (1..).zip(widths).map(track).collect()
+    }
+
+    /// The runs each worker of a split predicts, as track counts, worker by worker.
+    fn runs(widths: &[usize], workers: usize) -> Vec<usize> {
+        fn collect(part: Part<'_>, out: &mut Vec<usize>) {
+            let workers = part.work.len();
+            match part.split() {
+                Ok((left, right)) => {
+                    collect(left, out);
+                    collect(right, out);
+                }
+                Err(whole) => {
+                    out.push(whole.tracks.len());
+                    // A worker left without tracks: the split gave each worker at most one run.
+                    out.extend(std::iter::repeat_n(0, workers - 1));
+                }
+            }
+        }
+        let mut tracks = tracks_of(widths);
+        let mut trimmed = vec![None; tracks.len()];
+        let mut work: Vec<_> = (0..workers).map(|_| motion::Workspace::new()).collect();
+        let cells = tracks.iter().map(|t| t.belief.mass().len()).sum();
+        let part = Part {
+            tracks: &mut tracks,
+            trimmed: &mut trimmed,
+            work: &mut work,
+            cells,
+        };
+        let mut out = Vec::new();
+        collect(part, &mut out);
+        out
+    }
+
+    /// Two workers and cells 1 1 1 1 8 8 8 8 (36): four tracks each would leave one worker 32
+    /// cells; the first six (20 against 16) leave the busier 20, the first five (12 against
+    /// 24) 24, so six and two. Equal beliefs split in halves as by count; one track or one
+    /// worker is not split. Three workers and 6 6 6 6 6 6: one takes the first two (12), the
+    /// other two share the last four (24, 12 each: the cut after two tracks makes the busier
+    /// side 12 per worker, after one 15), then two and two.
+    #[test]
+    fn a_step_splits_the_tracks_into_runs_of_even_cells() {
+        assert_eq!(runs(&[1, 1, 1, 1, 8, 8, 8, 8], 2), [6, 2]);
+        assert_eq!(runs(&[8, 8, 8, 8, 1, 1, 1, 1], 2), [2, 6]);
+        assert_eq!(runs(&[5; 8], 2), [4, 4]);
+        assert_eq!(runs(&[5], 2), [1, 0]);
+        assert_eq!(runs(&[5, 7, 9], 1), [3]);
+        assert_eq!(runs(&[6; 6], 3), [2, 2, 2]);
+        // One huge belief: it alone on one worker, the rest on the other.
+        assert_eq!(runs(&[2, 40, 3, 3], 2), [2, 2]);
+    }
 
     /// top row 1e-13 each (4e-13 in all), left column below it 3e-13 each (6e-13), the rest
     /// shares what is left. With a budget of 1e-12 the top row goes first (4e-13), then the
