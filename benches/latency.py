@@ -18,6 +18,10 @@ each in a namespace of its own, and drives it from rclpy:
   report. (An earlier scene of still obstacles contradicted the model, which has every
   obstacle moving at v_m: the estimator found a still one less and less likely, declared it
   new now and then, and each such false track spread over the field and cost ~4 ms a scan.)
+- `crossing` (issue 15): the paper scale at its most costly, all 8 obstacles tracked and spread:
+  one detection a scan at a random place ahead of a vehicle crossing the field
+  (`CrossingScene`), `--scans` scans at `--rate` Hz counted once the node tracks all 8, timed
+  as in `latency`.
 - `paper`: the paper's RoboFlag scenario (harness.roboflag: 8 moving obstacles, the vehicle's
   there-and-back mission, the default cone sensor) run in real time and scanned at
   `--paper-rate` Hz (default `--rate`) until the node tracks all 8 obstacles, then the same
@@ -82,6 +86,8 @@ ANSWER_TIMEOUT = 5.0
 SETTLE = 2.0
 """Wall time between readiness and the first measurement (s): discovery traffic dies down."""
 TARGET_P99_MS = 10.0
+TARGET_CROSSING_P99_MS = (10.0, 15.0)
+"""Issue 15's targets in `crossing`: scan -> association status, scan -> updated map (ms)."""
 TARGET_IDLE_CPU_PERCENT = 2.0
 LATENCY_KINDS = ("callback", "received", "node_write")
 
@@ -368,6 +374,34 @@ class RingScene:
         return vehicle, dets
 
 
+class CrossingScene:
+    """Issue 15's scene: the vehicle crossing the field on the paper's route (harness.roboflag:
+    (-25, 0) -> (25, 0) and back at 8 m/s) and one detection a scan at a random place ahead of
+    it, uniform over the sensor cone's area (10 m, 60 degrees) within the field, its heading
+    uniform, seeded. The first detections start the 8 obstacles; every later one is forced or
+    matched onto one of them far from where the others were seen, so that all 8 stay in D while
+    their beliefs spread over the field: the paper scale at its most costly."""
+
+    def __init__(self, seed: int):
+        self.world = World(WorldConfig(seed=seed))
+        self.rng = np.random.default_rng(seed)
+
+    def next(self, elapsed: float):
+        self.world.advance(elapsed)
+        c = self.world.config
+        vehicle = self.world.vehicle()
+        x0, y0, yaw = vehicle
+        while True:
+            r = c.sensor_range * math.sqrt(self.rng.random())
+            bearing = yaw + c.sensor_angle * (self.rng.random() - 0.5)
+            x, y = x0 + r * math.cos(bearing), y0 + r * math.sin(bearing)
+            inside = (
+                c.origin_x < x < c.origin_x + c.length and c.origin_y < y < c.origin_y + c.width
+            )
+            if inside:
+                return vehicle, [(x, y, self.rng.uniform(0.0, 2 * math.pi))]
+
+
 class PaperScene:
     """The paper's RoboFlag world (harness.roboflag, defaults of section 5.2) in real time."""
 
@@ -590,6 +624,24 @@ def phase_paper(args, bench: Bench) -> dict:
     return out
 
 
+def phase_crossing(args, bench: Bench) -> dict:
+    """Issue 15's measurement: `--scans` scans of `CrossingScene` at `--rate` Hz, counted from
+    the first scan after all 8 obstacles are tracked."""
+    scene = CrossingScene(args.seed)
+    started, started_ns = time.monotonic(), time.time_ns()
+
+    def warming(b):
+        if time.monotonic() - started > READY_TIMEOUT:
+            raise TimeoutError("The node did not track all 8 obstacles: is it receiving scans?")
+        return tracked(b) < OBSTACLES
+
+    fed = feed(bench, scene, args.rate, warming, args.scans, None)
+    out = fed_result(bench, fed)
+    out["obstacles_tracked"] = tracked(bench)
+    out["warmup_s"] = (fed["start_ns"] - started_ns) / 1e9
+    return out
+
+
 # --- report ------------------------------------------------------------------------------------
 
 
@@ -599,7 +651,7 @@ def table(report: dict) -> str:
         f"probmap_node end to end, {m['date']}, {m['nproc']} cores {m['model_name']}, "
         f"load average {m['loadavg_at_start'][0]:.2f} at start",
     ]
-    for phase in ("latency", "paper"):
+    for phase in ("latency", "crossing", "paper"):
         r = report.get(phase)
         if not r:
             continue
@@ -648,6 +700,8 @@ def table(report: dict) -> str:
     t = report["targets"]
     lines.append(
         f"\ntargets: association and map callback p99 <= {t['p99_ms']} ms -> {t['p99_met']}; "
+        f"crossing association / map callback p99 <= {t['crossing_association_p99_ms']} / "
+        f"{t['crossing_map_p99_ms']} ms -> {t['crossing_met']}; "
         f"idle CPU <= {t['idle_cpu_percent']} % -> {t['idle_cpu_met']}"
     )
     return "\n".join(lines)
@@ -675,10 +729,12 @@ def main(argv=None) -> int:
     )
     p.add_argument(
         "--phases",
-        default="idle,latency,paper",
-        help="comma-separated phases to run, of idle, latency, paper (default all)",
+        default="idle,latency,crossing,paper",
+        help="comma-separated phases to run, of idle, latency, crossing, paper (default all)",
     )
-    p.add_argument("--scans", type=int, default=500, help="scans timed in `latency` (500)")
+    p.add_argument(
+        "--scans", type=int, default=500, help="scans timed in `latency` and `crossing` (500)"
+    )
     p.add_argument(
         "--warmup", type=int, default=20, help="scans the node must answer before timing (20)"
     )
@@ -708,7 +764,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     phases = [s.strip() for s in args.phases.split(",") if s.strip()]
-    unknown = set(phases) - {"idle", "latency", "paper"}
+    unknown = set(phases) - {"idle", "latency", "crossing", "paper"}
     if unknown:
         p.error(f"unknown phase(s): {', '.join(sorted(unknown))}")
     if not _only_loopback():
@@ -737,7 +793,12 @@ def main(argv=None) -> int:
             "percentiles": "numpy linear interpolation",
         },
     }
-    bodies = {"idle": phase_idle, "latency": phase_latency, "paper": phase_paper}
+    bodies = {
+        "idle": phase_idle,
+        "latency": phase_latency,
+        "crossing": phase_crossing,
+        "paper": phase_paper,
+    }
     rclpy.init()
     try:
         ros_node = rclpy.create_node(f"probmap_latency_{os.getpid()}")
@@ -752,6 +813,7 @@ def main(argv=None) -> int:
         rclpy.try_shutdown()
 
     lat = report.get("latency")
+    crossing = report.get("crossing")
     idle = report.get("idle")
     report["targets"] = {
         "p99_ms": TARGET_P99_MS,
@@ -761,6 +823,15 @@ def main(argv=None) -> int:
             else lat["association_callback"].get("p99_ms", math.inf) <= TARGET_P99_MS
             and lat["map_callback"].get("p99_ms", math.inf) <= TARGET_P99_MS
         ),
+        "crossing_association_p99_ms": TARGET_CROSSING_P99_MS[0],
+        "crossing_map_p99_ms": TARGET_CROSSING_P99_MS[1],
+        "crossing_met": (
+            None
+            if not crossing
+            else crossing["association_callback"].get("p99_ms", math.inf)
+            <= TARGET_CROSSING_P99_MS[0]
+            and crossing["map_callback"].get("p99_ms", math.inf) <= TARGET_CROSSING_P99_MS[1]
+        ),
         "idle_cpu_percent": TARGET_IDLE_CPU_PERCENT,
         "idle_cpu_met": (
             None if not idle else idle["cpu_percent_of_core"] <= TARGET_IDLE_CPU_PERCENT
@@ -768,7 +839,7 @@ def main(argv=None) -> int:
     }
     print(table(report))
     if not args.series:
-        for phase in ("latency", "paper"):
+        for phase in ("latency", "crossing", "paper"):
             report.get(phase, {}).pop("series_ms", None)
     if args.out:
         args.out.write_text(json.dumps(report, indent=2) + "\n")
