@@ -8,7 +8,8 @@
 //!   two buffers per belief anew for the grown windows (its mass, its worker's workspace), and
 //!   the support trimming that cuts them back nothing (it cuts in place); a cut that allocated
 //!   would exceed that bound;
-//! - `apply_scan_into` with a reused outcome allocates exactly what the library calls
+//! - `apply_scan_into` with a reused outcome, or its two halves `decide_scan_into` and
+//!   `finish_scan` (as the node calls them), allocates exactly what the library calls
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
 //!   negative information), each counted here on a copy of the state: any allocation the
 //!   estimator adds of its own fails the test. Scans with 0, 1 and 3 detections along a
@@ -220,8 +221,16 @@ fn scans_allocate_only_what_the_library_does(
         };
         let decided = est.clone().apply_scan(&scan).unwrap();
         let expected = library_allocations(est, &scan, &decided);
-        let (n, ()) =
-            pool.install(|| in_process(|| est.apply_scan_into(&scan, &mut outcome).unwrap()));
+        // Every other scan in its two halves, as the node applies it (decisions, then negative
+        // information and bookkeeping): the two together allocate what the whole does.
+        let (n, ()) = if i % 2 == 0 {
+            pool.install(|| in_process(|| est.apply_scan_into(&scan, &mut outcome).unwrap()))
+        } else {
+            let (decided, ()) =
+                pool.install(|| in_process(|| est.decide_scan_into(&scan, &mut outcome).unwrap()));
+            let (finished, ()) = pool.install(|| in_process(|| est.finish_scan(&mut outcome)));
+            (decided + finished, ())
+        };
         assert!(
             n == expected || !steady,
             "scan {i} ({} detections, parallel_min_cells {}): the estimator \

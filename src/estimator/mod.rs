@@ -10,7 +10,10 @@
 //!   beyond the horizon makes every belief the long-run belief (docs/MODEL.md "Time");
 //! - [`Estimator::apply_scan_into`] (`scan/`): the scan predicted to its stamp (or applied late),
 //!   then check, score (eq. 7), associate (Algorithm 1, jointly), update (eq. 1, eq. 4),
-//!   negative information and bookkeeping, each detection's [`Decision`] in a [`ScanOutcome`].
+//!   negative information and bookkeeping, each detection's [`Decision`] in a [`ScanOutcome`];
+//!   or in two halves, [`Estimator::decide_scan_into`] (every decision final) and
+//!   [`Estimator::finish_scan`] (negative information and bookkeeping), for a caller that
+//!   reports the decisions first.
 //!
 //! The map of D and D^c (eq. 3) is read through `&self` ([`Estimator::fused_map`]), in a
 //! `map::Workspace` the caller owns; the maps at T + h predicted with no further scan through a

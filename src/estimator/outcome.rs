@@ -245,8 +245,9 @@ pub struct ScanStats {
 }
 
 impl ScanStats {
-    /// Counts one applied scan.
-    pub(super) fn record(&mut self, scan: &ScanOutcome) {
+    /// Counts one applied scan and its decisions (the first half of a scan,
+    /// [`crate::Estimator::decide_scan_into`]).
+    pub(super) fn record_decisions(&mut self, scan: &ScanOutcome) {
         let rejected = scan.rejected() as u64;
         self.scans_applied += 1;
         self.late_scans += u64::from(scan.late);
@@ -254,6 +255,11 @@ impl ScanStats {
         self.detections_applied += scan.decisions.len() as u64 - rejected;
         self.reinitialised += scan.reinitialised;
         self.refined += scan.refined;
+    }
+
+    /// Counts what a scan's negative information and bookkeeping did (the second half of a
+    /// scan, [`crate::Estimator::finish_scan`]).
+    pub(super) fn record_finish(&mut self, scan: &ScanOutcome) {
         self.negative_updates_refused += scan.negative_updates_refused;
         self.tentative_dropped += scan.tentative_dropped;
     }

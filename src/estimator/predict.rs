@@ -77,6 +77,7 @@ impl Estimator {
     /// absurd stamp cannot hang the caller (docs/MODEL.md "The long-run belief for long
     /// jumps").
     pub fn predict_to(&mut self, t: f64) {
+        self.finish_pending_scan();
         if !t.is_finite() || t <= self.time {
             return;
         }

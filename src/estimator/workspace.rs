@@ -1,5 +1,6 @@
 //! [`Workspace`]: every buffer the estimator reuses from call to call, in plain sight.
 
+use super::scan::PendingScan;
 use super::Track;
 use crate::motion;
 
@@ -20,7 +21,7 @@ pub(super) struct PredictBuffers {
     /// `tracks`.
     pub(super) trimmed: Vec<Option<f64>>,
     /// One motion workspace per worker of the prediction step: the tracks are split into as
-    /// many chunks, each predicted with its own (serially too, so each serves the same beliefs
+    /// many runs, each predicted with its own (serially too, so each serves the same beliefs
     /// either way).
     pub(super) motion: Vec<motion::Workspace>,
 }
@@ -38,6 +39,9 @@ pub(super) struct ScanBuffers {
     pub(super) detected: Vec<bool>,
     /// New obstacles of the scan.
     pub(super) new_tracks: Vec<Track>,
+    /// The scan decided and not finished yet, if any (`Estimator::decide_scan_into`): state,
+    /// not scratch, until `Estimator::finish_scan` takes it.
+    pub(super) pending: Option<PendingScan>,
 }
 
 impl Workspace {
@@ -59,7 +63,9 @@ impl Workspace {
 
 impl Clone for Workspace {
     /// Empty buffers of the same capacities: a clone allocates its buffers once, here, not in
-    /// its first ticks. The motion workspaces are copied, as warm as the original's.
+    /// its first ticks. The motion workspaces are copied, as warm as the original's, and so is
+    /// a scan decided and not finished, with what its finish reads (the detected flags and the
+    /// new obstacles).
     fn clone(&self) -> Self {
         fn empty<T>(v: &[Vec<T>]) -> Vec<Vec<T>> {
             v.iter().map(|r| Vec::with_capacity(r.capacity())).collect()
@@ -74,9 +80,19 @@ impl Clone for Workspace {
                 usable: Vec::with_capacity(scan.usable.capacity()),
                 rows: empty(&scan.rows),
                 spare_scores: empty(&scan.spare_scores),
-                detected: Vec::with_capacity(scan.detected.capacity()),
-                new_tracks: Vec::with_capacity(scan.new_tracks.capacity()),
+                detected: copy_or_empty(&scan.detected, scan.pending.is_some()),
+                new_tracks: copy_or_empty(&scan.new_tracks, scan.pending.is_some()),
+                pending: scan.pending.clone(),
             },
         }
     }
+}
+
+/// A copy of `v` when `keep`, else an empty buffer of its capacity.
+fn copy_or_empty<T: Clone>(v: &Vec<T>, keep: bool) -> Vec<T> {
+    let mut out = Vec::with_capacity(v.capacity());
+    if keep {
+        out.extend_from_slice(v);
+    }
+    out
 }

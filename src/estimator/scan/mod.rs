@@ -65,11 +65,33 @@ impl Estimator {
     /// [`Estimator::apply_scan`], written into `outcome` with what the scan did: its decisions
     /// and each decision's `scores` are reused from scan to scan, so a caller that keeps one
     /// allocates no decisions in steady state. Emptied when the scan is refused.
+    ///
+    /// It is [`Estimator::decide_scan_into`] then [`Estimator::finish_scan`].
     pub fn apply_scan_into(
         &mut self,
         scan: &Scan,
         outcome: &mut ScanOutcome,
     ) -> Result<(), ScanError> {
+        self.decide_scan_into(scan, outcome)?;
+        self.finish_scan(outcome);
+        Ok(())
+    }
+
+    /// The first half of [`Estimator::apply_scan_into`], for a caller that reports the
+    /// decisions before the rest is done (the node's association statuses): the scan checked
+    /// and predicted to, then check, score, associate and update (phases 1 to 4), so that every
+    /// decision of `outcome` is final (kind, obstacle, scores, P(error), reason) and each
+    /// matched or forced obstacle holds its posterior (eq. 1). The negative information and the
+    /// bookkeeping (phases 5 and 6: the obstacles the scan missed, sightings, the new obstacles
+    /// into D) wait for [`Estimator::finish_scan`], which any other call that changes the
+    /// estimator makes first; until then D is as before the scan but for those posteriors.
+    /// Refused whole (state untouched, `outcome` emptied) as `apply_scan_into` is.
+    pub fn decide_scan_into(
+        &mut self,
+        scan: &Scan,
+        outcome: &mut ScanOutcome,
+    ) -> Result<(), ScanError> {
+        self.finish_pending_scan();
         if let Err(e) = self.check_scan(scan) {
             outcome.clear(&mut self.work.scan.spare_scores);
             return Err(e);
@@ -80,21 +102,57 @@ impl Estimator {
         let (config, coarse) = (&self.config, self.coarse.as_ref());
         let ctx = ScanContext::new(config, coarse, &self.tracks, scan, self.time);
         let work = &mut self.work.scan;
+        let tracks = &mut self.tracks;
+        score::check_and_score(&ctx, scan, tracks, work, outcome);
+        let choices = associate::choices(&ctx, scan, tracks, work);
+        update::apply(&ctx, scan, &choices, tracks, work, outcome);
+        self.stats.record_decisions(outcome);
+        work.pending = Some(ctx.into_pending());
+        Ok(())
+    }
+
+    /// The second half of [`Estimator::apply_scan_into`] for the scan
+    /// [`Estimator::decide_scan_into`] decided last: its negative information and bookkeeping
+    /// (phases 5 and 6), their counts into `outcome`. Nothing when no scan waits for them.
+    pub fn finish_scan(&mut self, outcome: &mut ScanOutcome) {
+        let Some(pending) = self.work.scan.pending.take() else {
+            return;
+        };
+        let coarse = self.coarse.as_ref();
+        let ctx = ScanContext::resumed(&self.config, coarse, pending, self.time);
+        let work = &mut self.work.scan;
         let mut d = Detected {
             tracks: &mut self.tracks,
             sightings: &mut self.sightings,
             trimmed: &mut self.trimmed,
         };
-        score::check_and_score(&ctx, scan, d.tracks, work, outcome);
-        let choices = associate::choices(&ctx, scan, d.tracks, work);
-        update::apply(&ctx, scan, &choices, d.tracks, work, outcome);
         if self.config.negative_information {
             outcome.negative_updates_refused = negative::apply(&ctx, d.tracks, &work.detected);
         }
         outcome.tentative_dropped = bookkeeping::finish(&ctx, &mut d, work);
-        self.stats.record(outcome);
-        Ok(())
+        self.stats.record_finish(outcome);
     }
+
+    /// Finishes a scan decided and not finished yet ([`Estimator::finish_scan`]), its counts
+    /// into the estimator's stats alone: what every call that changes the estimator does first.
+    pub(super) fn finish_pending_scan(&mut self) {
+        if self.work.scan.pending.is_some() {
+            let mut counts = ScanOutcome::default();
+            self.finish_scan(&mut counts);
+        }
+    }
+}
+
+/// What a scan decided and not finished keeps for its negative information and bookkeeping:
+/// the parts of its [`ScanContext`] that are computed, not read from the configuration.
+#[derive(Debug, Clone)]
+pub(super) struct PendingScan {
+    /// m = |D| before the scan.
+    m: usize,
+    coverage: Coverage,
+    /// Whether a belief was held at the coarse level when the scan was decided.
+    coarse_in_use: bool,
+    coarse_coverage: Option<Coverage>,
 }
 
 /// What every phase of one scan reads, fixed once its beliefs are predicted to its stamp.
@@ -133,12 +191,29 @@ impl<'a> ScanContext<'a> {
         scan: &Scan,
         time: f64,
     ) -> Self {
-        let grid = &config.grid;
-        let coverage = coverage(grid, &config.sensor.cone(scan.vehicle));
+        let coverage = coverage(&config.grid, &config.sensor.cone(scan.vehicle));
         let coarse = coarse.filter(|_| tracks.iter().any(|t| !t.belief.level().is_fine()));
         let coarse_coverage = coarse
             .filter(|_| config.negative_information)
             .map(|c| coverage.coarsened(c.level));
+        let pending = PendingScan {
+            m: tracks.len(),
+            coverage,
+            coarse_in_use: coarse.is_some(),
+            coarse_coverage,
+        };
+        Self::resumed(config, coarse, pending, time)
+    }
+
+    /// The context of a scan decided earlier, from what it kept (`pending`): the same as when
+    /// it was decided.
+    fn resumed(
+        config: &'a EstimatorConfig,
+        coarse: Option<&'a CoarseLevel>,
+        pending: PendingScan,
+        time: f64,
+    ) -> Self {
+        let grid = &config.grid;
         Self {
             grid,
             sensor: &config.sensor,
@@ -146,16 +221,26 @@ impl<'a> ScanContext<'a> {
             method: config.association_method,
             threshold: config.association_space.threshold(grid),
             l: config.obstacle_count,
-            m: tracks.len(),
+            m: pending.m,
             confirm_after: config.confirm_new_after,
             time,
-            coverage,
-            coarse,
-            coarse_coverage,
+            coverage: pending.coverage,
+            coarse: coarse.filter(|_| pending.coarse_in_use),
+            coarse_coverage: pending.coarse_coverage,
             parallel_cheap: config
                 .tuning
                 .parallel_min_cells
                 .saturating_mul(CHEAP_PHASE_FACTOR),
+        }
+    }
+
+    /// What the scan's later phases need of it once it is decided.
+    fn into_pending(self) -> PendingScan {
+        PendingScan {
+            m: self.m,
+            coverage: self.coverage,
+            coarse_in_use: self.coarse.is_some(),
+            coarse_coverage: self.coarse_coverage,
         }
     }
 }
@@ -172,7 +257,89 @@ mod tests {
     use super::*;
     use crate::association::AssociationMethod;
     use crate::estimator::DecisionKind;
+    use crate::sim::{Sim, SimConfig};
     use std::f64::consts::PI;
+
+    /// A scan decided and then finished is the scan applied, bit for bit: the same decisions,
+    /// beliefs, sightings, counts and stats, along a seeded mission (one with false alarms, so
+    /// that some scans hold several detections and some obstacles are missed) with a timer tick
+    /// between the scans; and a decided scan left unfinished is finished by the next call that
+    /// changes the estimator, here the tick. After the decision alone, every obstacle the scan
+    /// did not detect still holds its belief predicted to the stamp (no negative information
+    /// yet, which the finish then applies) and no new obstacle is in D. A clone taken while a
+    /// scan waits finishes it as the original does.
+    #[test]
+    fn a_scan_decided_then_finished_is_the_scan_applied() {
+        let mut sim = Sim::new(SimConfig {
+            false_alarm_rate: 0.5,
+            ..SimConfig::paper(7)
+        });
+        let config = EstimatorConfig::paper();
+        let mut applied = Estimator::new(config.clone(), 0.0).unwrap();
+        let mut split = Estimator::new(config.clone(), 0.0).unwrap();
+        let mut left = Estimator::new(config, 0.0).unwrap();
+        let (mut a, mut b, mut c) = Default::default();
+        let (mut waited, mut new) = (0, 0);
+        for step in 0..40 {
+            let scan = sim.step().scan;
+            let mut predicted = split.clone();
+            predicted.predict_to(scan.stamp);
+            applied.apply_scan_into(&scan, &mut a).unwrap();
+            split.decide_scan_into(&scan, &mut b).unwrap();
+            // Debug prints every f64 as its shortest round trip: equal text, equal bits.
+            let decided = |o: &ScanOutcome| {
+                let counts = (o.late, o.reinitialised, o.refined);
+                format!("{:?} {counts:?}", o.decisions)
+            };
+            assert_eq!(decided(&a), decided(&b), "decisions of scan {step}");
+            let matched: Vec<usize> = b.decisions.iter().filter_map(|d| d.obstacle).collect();
+            for (before, now) in predicted.tracks().iter().zip(split.tracks()) {
+                if !matched.contains(&now.id) {
+                    assert_eq!(
+                        before, now,
+                        "obstacle {} after scan {step}'s decision",
+                        now.id
+                    );
+                }
+            }
+            assert_eq!(split.tracks().len(), predicted.tracks().len());
+            let missed = |e: &Estimator| {
+                e.tracks()
+                    .iter()
+                    .filter(|t| !matched.contains(&t.id))
+                    .map(|t| t.belief.clone())
+                    .collect::<Vec<_>>()
+            };
+            waited += usize::from(missed(&split) != missed(&applied));
+            new += usize::from(applied.tracks().len() > split.tracks().len());
+            split.finish_scan(&mut b);
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "outcome of scan {step}");
+            assert_eq!(applied.tracks(), split.tracks(), "D after scan {step}");
+            left.decide_scan_into(&scan, &mut c).unwrap();
+            // A clone of an estimator with a scan waiting finishes that scan as the original.
+            let mut cloned = left.clone();
+            let tick = scan.stamp + 0.25;
+            for e in [&mut applied, &mut split, &mut left, &mut cloned] {
+                e.predict_to(tick);
+            }
+            assert_eq!(applied.tracks(), left.tracks(), "D after tick {step}");
+            assert_eq!(
+                left.tracks(),
+                cloned.tracks(),
+                "D of the clone after tick {step}"
+            );
+            for e in [&split, &left, &cloned] {
+                assert_eq!(format!("{:?}", applied.stats()), format!("{:?}", e.stats()));
+                for id in 1..=8 {
+                    assert_eq!(applied.sightings(id), e.sightings(id), "sightings of {id}");
+                }
+            }
+        }
+        assert!(
+            waited >= 30 && new >= 6,
+            "{waited} scans with negative information, {new} with new obstacles"
+        );
+    }
 
     /// The nearest-neighbour baseline looks at positions only: a detection where obstacle 1 is
     /// predicted to be, but heading the other way, is obstacle 1 to it, while eq. 7 over

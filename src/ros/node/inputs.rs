@@ -156,9 +156,11 @@ impl<S: Sink> Probmap<S> {
             Err(refusal) => return self.refuse_scan(&msg, refusal),
         };
         let detected_before = self.estimator.tracks().len();
+        // The decisions first: the statuses go out before the negative information and the
+        // bookkeeping (`Estimator::decide_scan_into`), which wait for them.
         if let Err(e) = self
             .estimator
-            .apply_scan_into(&prepared.scan, &mut self.outcome)
+            .decide_scan_into(&prepared.scan, &mut self.outcome)
         {
             return self.refuse_scan(&msg, ScanRefusal::Estimator(e));
         }
@@ -189,8 +191,10 @@ impl<S: Sink> Probmap<S> {
             self.note_refusal("detection", &reason);
         }
         self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
+        // From taking the scan to before publishing (docs/INTERFACE.md), its statuses first.
         self.health.scan_update_last = started.elapsed().as_secs_f64();
         self.publish_applied(msg.header.stamp, &prepared.rejected, detected_before);
+        self.estimator.finish_scan(&mut self.outcome);
         self.publish_maps();
     }
 
