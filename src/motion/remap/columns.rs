@@ -144,6 +144,32 @@ impl Remap {
         write: Write,
     ) {
         let width = extent.x1 - extent.x0;
+        #[cfg(target_arch = "x86_64")]
+        if let (true, super::pieces::Pieces::Taps(taps)) = (WIDE, shift.pieces) {
+            if shift.c > 0.0 {
+                let pass = super::wide::ColumnPass {
+                    src,
+                    nx: window.nx,
+                    x0: extent.x0,
+                    width,
+                    y0: extent.y0,
+                    y1: extent.y1,
+                    rows: window.ny,
+                    n: shift.n,
+                    c: shift.c,
+                    taps,
+                    set: write == Write::Set,
+                };
+                let scratch = &mut self.pieces;
+                let need = (extent.y1 - extent.y0) * 8;
+                if scratch.len() < need {
+                    scratch.resize(need, 0.0);
+                }
+                // SAFETY: `WIDE` is set only in the AVX-512 build of the pass, which runs only
+                // on a CPU with AVX-512F and FMA (`Remap::columns`).
+                return unsafe { super::wide::tapped_columns(&pass, dst, scratch) };
+            }
+        }
         let Remap {
             pieces,
             column_mass,

@@ -16,8 +16,9 @@
 //! the same columns, rounded up to whole vectors. Each pass has three builds side by side, chosen
 //! at run time: the portable one; one compiled for AVX2, the same operations in the same order
 //! (Rust never fuses a multiply and an add on its own), so the same bits, which a test checks;
-//! and, on a CPU with AVX-512F and FMA, one whose parabolic pieces, placement and row sums run
-//! in `wide.rs`'s loops, eight f64 a vector with fused multiply-adds. Fused, a value rounds once
+//! and, on a CPU with AVX-512F and FMA, one whose parabolic pieces, placement and row sums, and
+//! whole parabolic y pass (strip by strip of eight columns, the stencil and the column sums in
+//! registers), run in `wide.rs`'s loops, eight f64 a vector with fused multiply-adds. Fused, a value rounds once
 //! where the portable build rounds twice, so the AVX-512 build is the portable one within a few
 //! units in the last place (a test holds each pass within 1e-15 of it on values up to 1.7), and
 //! its placement clips at zero what rounding would leave a few units below it. A faster path

@@ -336,6 +336,34 @@ fn the_avx512_build_is_the_portable_one_to_rounding() {
                 let (sum_a, sum_b): (f64, f64) = (a.iter().sum(), b.iter().sum());
                 assert!((sum_a - sum_b).abs() < 1e-13, "{scheme:?} y pass mass");
             }
+            // A part of the layer (zero outside it, columns 3..18 leaving a tail of 7 and rows
+            // 2..15) written over stale values, and piled at both walls by long shifts.
+            let part = Extent {
+                x0: 3,
+                x1: 18,
+                y0: 2,
+                y1: 15,
+            };
+            let src: Vec<f64> = (0..window.cells())
+                .map(|i| {
+                    let (ix, iy) = (i % 23, i / 23);
+                    let inside = (3..18).contains(&ix) && (2..15).contains(&iy);
+                    if inside {
+                        fast[0][i]
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            for dy in [-4.3, 5.6] {
+                let y = Shift::new(scheme, dy);
+                let (mut a, mut b) = (vec![7.0; 391], vec![7.0; 391]);
+                // SAFETY: as above.
+                unsafe { remap.columns_avx512(&src, window, part, y, &mut a, walls, Write::Set) };
+                remap.columns_portable(&src, window, part, y, &mut b, walls, Write::Set);
+                let worst = largest_difference(&a, &b);
+                assert!(worst <= tolerance, "{scheme:?} part by {dy}: {worst:e}");
+            }
         }
     }
 }

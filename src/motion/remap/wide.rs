@@ -1,5 +1,6 @@
-//! The AVX-512 build's inner loops: the parabolic right pieces and the placement of both passes
-//! on eight f64 a vector, with fused multiply-adds.
+//! The AVX-512 build's inner loops: the parabolic right pieces and the placement of the x pass,
+//! and the whole parabolic y pass strip by strip of eight columns ([`tapped_columns`]), on
+//! eight f64 a vector, with fused multiply-adds.
 //!
 //! Each loop computes what its portable counterpart (`pieces.rs`, `place.rs`, `columns.rs`)
 //! computes, with the multiply-adds fused: every fused operation rounds once where the
@@ -13,9 +14,10 @@
 //! only on a CPU that has them.
 
 use std::arch::x86_64::{
-    __m512d, __mmask8, _mm512_add_pd, _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_mask_storeu_pd,
-    _mm512_maskz_loadu_pd, _mm512_max_pd, _mm512_min_pd, _mm512_mul_pd, _mm512_reduce_add_pd,
-    _mm512_set1_pd, _mm512_setzero_pd, _mm512_storeu_pd, _mm512_sub_pd,
+    __m512d, __mmask8, _mm512_add_pd, _mm512_cmp_pd_mask, _mm512_div_pd, _mm512_fmadd_pd,
+    _mm512_loadu_pd, _mm512_mask_blend_pd, _mm512_mask_storeu_pd, _mm512_maskz_loadu_pd,
+    _mm512_max_pd, _mm512_min_pd, _mm512_mul_pd, _mm512_reduce_add_pd, _mm512_set1_pd,
+    _mm512_setzero_pd, _mm512_storeu_pd, _mm512_sub_pd, _CMP_GT_OQ, _CMP_LT_OQ,
 };
 
 /// Values of a vector.
@@ -262,6 +264,146 @@ pub(super) fn place_row(
                 v = _mm512_add_pd(load(o.add(x), n), v);
             }
             store(o.add(x), v, n);
+        }
+    }
+}
+
+/// A parabolic y pass (`columns.rs`, for `Pieces::Taps`): the source layer's rows y0..y1 over
+/// columns x0..x0 + width (zero elsewhere) shifted by n + c rows into a destination of `rows`
+/// rows, both `nx` cells wide.
+#[derive(Clone, Copy)]
+pub(super) struct ColumnPass<'a> {
+    pub(super) src: &'a [f64],
+    pub(super) nx: usize,
+    pub(super) x0: usize,
+    pub(super) width: usize,
+    pub(super) y0: usize,
+    pub(super) y1: usize,
+    pub(super) rows: usize,
+    pub(super) n: isize,
+    pub(super) c: f64,
+    pub(super) taps: [f64; 5],
+    /// Whether the rows inside the destination are written (else added to).
+    pub(super) set: bool,
+}
+
+/// Row `iy` of `pass`'s source at column `col`, `k` lanes of it (zero beyond them and outside
+/// rows y0..y1).
+///
+/// # Safety
+/// Rows y0..y1 of the source hold columns col..col + k.min(8); the CPU has AVX-512F.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn source_row(pass: &ColumnPass<'_>, iy: usize, col: usize, k: usize) -> __m512d {
+    if (pass.y0..pass.y1).contains(&iy) {
+        load(pass.src.as_ptr().add(iy * pass.nx + col), k)
+    } else {
+        _mm512_setzero_pd()
+    }
+}
+
+/// The y pass of a parabolic shift (`columns.rs`'s `shift_columns` with its pieces, fix-up and
+/// placement, and `Targets`' piles), done strip by strip of eight columns: down a strip the
+/// five rows of the stencil, the column sums and the fix-up's coefficients stay in registers,
+/// so each row costs one load and one store for its pieces (into `scratch`, eight values a
+/// row) and two loads and a store for its placement. Per column the same operations as the
+/// portable pass in the same order, fused as in [`tapped`] and [`placed`]; what lands beyond
+/// the first or the last row is added to it at the end, as the piles are.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+pub(super) fn tapped_columns(pass: &ColumnPass<'_>, dst: &mut [f64], scratch: &mut [f64]) {
+    let ColumnPass {
+        nx,
+        x0,
+        width,
+        y0,
+        y1,
+        rows,
+        n,
+        c,
+        set,
+        ..
+    } = *pass;
+    let count = y1 - y0;
+    assert!(
+        y0 < y1 && y1 <= rows && x0 + width <= nx,
+        "the extent lies inside the window"
+    );
+    assert!(
+        pass.src.len() >= rows * nx && dst.len() >= rows * nx && scratch.len() >= count * LANES,
+        "layers of the window's size"
+    );
+    let (w, zero, one, cv) = (
+        splat_taps(&pass.taps),
+        _mm512_setzero_pd(),
+        _mm512_set1_pd(1.0),
+        _mm512_set1_pd(c),
+    );
+    let (d, r_out) = (dst.as_mut_ptr(), scratch.as_mut_ptr());
+    for x in (0..width).step_by(LANES) {
+        let (k, col) = (width - x, x0 + x);
+        // SAFETY: rows y0..y1 of the source and 0..rows of `dst` hold columns col..col + k.min(8)
+        // (asserted above: x0 + width <= nx, layers of rows * nx), `scratch` holds count rows
+        // of eight; the CPU has AVX-512F and FMA (this function's contract).
+        unsafe {
+            // The right pieces down the strip, and each column's mass and pieces' sum.
+            let (mut m2, mut m1) = (zero, zero);
+            let mut m = source_row(pass, y0, col, k);
+            let mut p1 = source_row(pass, y0 + 1, col, k);
+            let mut p2 = source_row(pass, y0 + 2, col, k);
+            let (mut mass, mut sums) = (zero, zero);
+            for i in 0..count {
+                let p = tapped(&w, [m2, m1, m, p1, p2]);
+                _mm512_storeu_pd(r_out.add(i * LANES), p);
+                (mass, sums) = (_mm512_add_pd(mass, m), _mm512_add_pd(sums, p));
+                (m2, m1, m, p1) = (m1, m, p1, p2);
+                p2 = source_row(pass, y0 + i + 3, col, k);
+            }
+            // The first-moment fix-up per column (`pieces::restore_first_moment`, both
+            // quotients computed and the one the deficit's sign asks for kept) as the
+            // placement coefficients (`pieces::placement` with scale 1).
+            let deficit = _mm512_sub_pd(_mm512_mul_pd(cv, mass), sums);
+            let fill = _mm512_div_pd(deficit, _mm512_sub_pd(mass, sums));
+            let take = _mm512_div_pd(deficit, sums);
+            let up =
+                _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_GT_OQ>(deficit, zero), zero, fill);
+            let down =
+                _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(deficit, zero), zero, take);
+            let keep = _mm512_sub_pd(one, up);
+            let coef = [keep, up, _mm512_add_pd(keep, down)];
+            // The placement: row t takes the left parts of row t - n and the right parts of
+            // row t - n - 1; the row after the last carries only right parts.
+            let (mut m_before, mut r_before) = (zero, zero);
+            // (A pile starts at +0, to which the first non-negative part adds exactly.)
+            let (mut below, mut above) = ((zero, false), (zero, false));
+            for i in 0..=count {
+                let (mi, ri) = if i < count {
+                    (
+                        source_row(pass, y0 + i, col, k),
+                        _mm512_loadu_pd(r_out.add(i * LANES)),
+                    )
+                } else {
+                    (zero, zero)
+                };
+                let v = placed(coef, mi, m_before, ri, r_before);
+                let t = (y0 + i) as isize + n;
+                if t < 0 {
+                    below = (_mm512_add_pd(below.0, v), true);
+                } else if t >= rows as isize {
+                    above = (_mm512_add_pd(above.0, v), true);
+                } else {
+                    let o = d.add(t as usize * nx + col);
+                    let v = if set { v } else { _mm512_add_pd(load(o, k), v) };
+                    store(o, v, k);
+                }
+                (m_before, r_before) = (mi, ri);
+            }
+            for ((pile, piled), t) in [(below, 0), (above, rows - 1)] {
+                if piled {
+                    let o = d.add(t * nx + col);
+                    store(o, _mm512_add_pd(load(o, k), pile), k);
+                }
+            }
         }
     }
 }
