@@ -194,6 +194,10 @@ impl RoboFlagModel {
                     let mv = kin.movement(k, kin.speed * leg, 1.0);
                     let weights = Some((self.heading.layer(k), self.heading.stride()));
                     let one = std::slice::from_ref(&mv);
+                    if k > 0 {
+                        // The pooled layer is read once per heading, unchanged in between.
+                        remap.same_source();
+                    }
                     remap.rows(&pooled[..n], weights, window, walls.x, one, moved, extents);
                     let dst = if last {
                         &mut next[k * n..(k + 1) * n]

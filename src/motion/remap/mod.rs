@@ -187,6 +187,10 @@ pub(super) struct Remap {
     pile_above: Vec<f64>,
     /// A row of zeros (the mass beyond the extent).
     zeros: Vec<f64>,
+    /// The lines of the layer the last x pass read, and its rows' spans in `spans`.
+    lines: Option<rows::Lines>,
+    /// Set by [`Remap::same_source`]: the next x pass reads that layer again.
+    same_source: bool,
 }
 
 impl Remap {
@@ -226,6 +230,13 @@ impl Remap {
         if self.spans.capacity() < ny {
             self.spans.reserve(ny - self.spans.len());
         }
+    }
+
+    /// Tells the next [`Remap::rows`] that its `src` (and window) is the layer the last one
+    /// read, unchanged since (its weights may differ): the rows and columns holding mass, found
+    /// from `src` alone, are then not searched again. Holds for that one pass.
+    pub(super) fn same_source(&mut self) {
+        self.same_source = true;
     }
 
     /// The x pass of every move at once: `outs[j]` = moves[j].scale * (src, times `weights`

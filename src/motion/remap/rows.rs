@@ -146,9 +146,15 @@ impl Remap {
             right,
             line_right,
             spans,
+            lines,
+            same_source,
             ..
         } = self;
-        let Some(lines) = Lines::of(src, window, spans) else {
+        if !std::mem::take(same_source) {
+            *lines = Lines::of(src, window, spans);
+        }
+        // (Else the layer the last pass read, unchanged: its lines and spans stand.)
+        let Some(lines) = *lines else {
             return;
         };
         for iy in lines.y0..lines.y1 {

@@ -367,3 +367,45 @@ fn the_avx512_build_is_the_portable_one_to_rounding() {
         }
     }
 }
+
+#[test]
+fn a_pass_over_the_same_source_gives_what_a_fresh_one_does() {
+    // The later legs read one pooled layer once per heading, each time with other weights:
+    // the lines and spans kept from the first pass must give what a fresh search does, also
+    // where the new weights zero a row's end cells.
+    let window = Window {
+        x0: 0,
+        y0: 0,
+        nx: 19,
+        ny: 11,
+    };
+    let layer: Vec<f64> = (0..window.cells())
+        .map(|i| {
+            if (i / 19) % 4 == 0 {
+                0.0
+            } else {
+                ((i * 31) % 17) as f64 * 0.1
+            }
+        })
+        .collect();
+    let first: Vec<f64> = (0..window.cells())
+        .map(|i| 0.3 + (i % 5) as f64 * 0.1)
+        .collect();
+    let mut second: Vec<f64> = (0..window.cells())
+        .map(|i| 0.9 - (i % 7) as f64 * 0.1)
+        .collect();
+    second.iter_mut().step_by(19).for_each(|h| *h = 0.0);
+    let mv = [Move::new(ShiftScheme::Parabolic, (1.6, -0.7), 0.5)];
+    let walls = (true, true);
+    let pass = |remap: &mut Remap, h: &[f64]| {
+        let (mut out, mut extent) = (vec![vec![0.0; window.cells()]], [Extent::EMPTY]);
+        let weights = Some((h, 19));
+        remap.rows(&layer, weights, window, walls, &mv, &mut out, &mut extent);
+        (out, extent)
+    };
+    let mut kept = Remap::default();
+    pass(&mut kept, &first);
+    kept.same_source();
+    let again = pass(&mut kept, &second);
+    assert_eq!(again, pass(&mut Remap::default(), &second));
+}
