@@ -22,8 +22,8 @@ Modules:
 - `sim_bag`: a seeded mission's simulator inputs written straight into a bag, no DDS;
 - `param_sweep`: seeded missions x a grid of probmap's parameters through `probmap_replay` on
   every core, a CSV row of the scorecard per run and a plot (`./run.sh sweep`);
-- `evaluate`: seeded missions through the live node, scored next to the baselines, mean and
-  95 % interval;
+- `evaluate`: seeded missions through the live node (`--run`) or offline through
+  `probmap_replay` (`--offline`), scored next to the baselines, mean and 95 % interval;
 - `outcomes`: closed-loop mission outcomes (collisions, closest approach, mission time) and
   their mean, interval and paired differences over seeded missions, no ROS;
 - `closed_loop`: seeded missions flown blind, by probmap_planner on the present map, on the
@@ -45,7 +45,7 @@ Each command has --help; run them inside `./run.sh netns` (loopback-only, PYTHON
     python -m harness.play BAG_DIR [--rate 1] [--clock-hz 100] [--topics ...] [--loop] [--by-stamp]
     python -m harness.decay_map --ros-args -p use_sim_time:=true -p decay.tau:=2.0
     python -m harness.sweep BAG_DIR [BAG_DIR ...] [--tau 0.1 1 10] [--hit 1 0.5]
-    python -m harness.evaluate OUT --seeds 1-10 [--run] [--duration 120]
+    python -m harness.evaluate OUT --seeds 1-10 [--run | --offline] [--duration 120]
     python -m harness.param_sweep OUT --seeds 1-10 --param motion.switch_rate=0.8,1.6,3.2 [--jobs 2]
     python -m harness.closed_loop --missions 30 --out OUT [--jobs 2] [--configs blind present ...]
 """

@@ -1,10 +1,14 @@
 """Seeded missions through the live node, scored next to the baselines, with mean and 95 % interval.
 
-`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run]` scores the bags
-OUT/seed<N>/bag; with `--run` it first records every missing one with `harness.demo --seed N
---duration D` (node + simulator + recorder, so run it inside `./run.sh netns`: it speaks DDS).
-There is no offline replay yet (`probmap_replay`, issue 12 item 2): every mission goes through the
-live node, one after another, a couple of minutes each on a loaded two-core machine.
+`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run | --offline]` scores the
+bags OUT/seed<N>/bag; with `--run` it first records every missing one with `harness.demo --seed N
+--duration D` (node + simulator + recorder, so run it inside `./run.sh netns`: it speaks DDS),
+one after another, a couple of minutes each on a loaded two-core machine. With `--offline` the
+missing missions are made without DDS, deterministically, on every core (`--jobs`): each seed's
+simulator inputs written once into OUT/seed<N>/inputs (`harness.sim_bag`), probmap and each
+variant replayed over them by `probmap_replay` with the demo's command line
+(`harness.param_sweep`'s replays) into OUT/seed<N>/bag and OUT/seed<N>/<variant>/bag; a
+mission with inputs is scored on its inputs and its replay read as one run.
 
 With `--variants nearest bilinear`, each seed is also flown with probmap's own baselines (the
 node's `association.method: nearest`, `motion.shift: bilinear`; [`VARIANTS`], params files
@@ -33,6 +37,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -125,6 +130,37 @@ def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -
             with open(out / f"{label}.log", "w") as log:
                 if subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT) != 0:
                     raise RuntimeError(f"The mission {label} failed: see {out / f'{label}.log'}")
+
+
+def replay_missions(out: Path, seeds: list[int], duration: float, variants=(), jobs: int = 1) -> None:
+    """`--offline` (module doc): every missing mission's inputs, then its replays, on `jobs`
+    processes."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .param_sweep import REPLAY, Job, replay_job, write_seed
+
+    todo = [
+        Job(seed, 0, tuple(VARIANTS[v].items()) if v else (), inputs_dir(out, seed), mission_dir(out, seed, v),
+            DEFAULT_PARAMS, REPLAY, keep=True)
+        for seed in seeds
+        for v in (None, *variants)
+        if not mission_dir(out, seed, v).exists()
+    ]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        list(pool.map(write_seed, [inputs_dir(out, s) for s in seeds], seeds, [duration] * len(seeds)))
+        for done, _ in enumerate(pool.map(replay_job, todo), start=1):
+            print(f"[evaluate] replayed {done}/{len(todo)}", file=sys.stderr)
+
+
+def inputs_dir(out: Path, seed: int) -> Path:
+    """Where `--offline` writes a seed's simulator inputs: OUT/seed<N>/inputs."""
+    return out / f"seed{seed}" / "inputs"
+
+
+def load_mission(out: Path, seed: int, variant: str | None = None) -> Run:
+    """A mission's run: its bag, with the seed's inputs when it was replayed offline."""
+    bag, inputs = mission_dir(out, seed, variant), inputs_dir(out, seed)
+    return load_run(inputs, bag) if inputs.exists() else load_run(bag)
 
 
 def leave_one_out(sweep: dict, n: int) -> list[dict]:
@@ -329,7 +365,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m harness.evaluate", description=__doc__.split("\n")[0])
     parser.add_argument("out", type=Path, help="directory of the missions (OUT/seed<N>/bag)")
     parser.add_argument("--seeds", default="1-10", help="seeds, e.g. 1-10 or 1,3,5 (%(default)s)")
-    parser.add_argument("--run", action="store_true", help="record missing missions first (inside netns)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--run", action="store_true", help="record missing missions first (inside netns)")
+    mode.add_argument(
+        "--offline", action="store_true", help="make missing missions offline with probmap_replay (no DDS)"
+    )
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="--offline's processes (%(default)s)")
     parser.add_argument("--duration", type=float, default=120.0, help="mission length, sim s (%(default)s)")
     parser.add_argument("--decay-hit", type=float, default=DEFAULT_HIT, help="fixed decay hit (%(default)s)")
     parser.add_argument("--decay-tau", type=float, default=DEFAULT_TAU_S, help="fixed decay tau, s (%(default)s)")
@@ -350,12 +391,14 @@ def main(argv=None) -> int:
     if any(t <= 0 for t in args.tau + [args.decay_tau]):
         parser.error("every tau must be positive")
     args.out.mkdir(parents=True, exist_ok=True)
-    if args.run:
-        try:
+    try:
+        if args.run:
             record_missions(args.out, seeds, args.duration, args.variants)
-        except RuntimeError as err:
-            print(f"[evaluate] {err}", file=sys.stderr)
-            return 1
+        elif args.offline:
+            replay_missions(args.out, seeds, args.duration, args.variants, args.jobs)
+    except RuntimeError as err:
+        print(f"[evaluate] {err}", file=sys.stderr)
+        return 1
     missing = [
         f"seed{s}" + (f"/{v}" if v else "")
         for s in seeds
@@ -363,10 +406,13 @@ def main(argv=None) -> int:
         if not mission_dir(args.out, s, v).exists()
     ]
     if missing:
-        print(f"[evaluate] No bag for {', '.join(missing)} under {args.out} (record them with --run)", file=sys.stderr)
+        print(
+            f"[evaluate] No bag for {', '.join(missing)} under {args.out} (make them with --run or --offline)",
+            file=sys.stderr,
+        )
         return 2
-    runs = [(s, load_run(mission_dir(args.out, s))) for s in seeds]
-    variants = [{v: load_run(mission_dir(args.out, s, v)) for v in args.variants} for s in seeds]
+    runs = [(s, load_mission(args.out, s)) for s in seeds]
+    variants = [{v: load_mission(args.out, s, v) for v in args.variants} for s in seeds]
     ev = evaluate(runs, args.decay_hit, args.decay_tau, args.tau, args.hit, variants)
     print(format_evaluation(ev))
     for path in write_outputs(ev, args.out):

@@ -111,13 +111,20 @@ def score_row(job: Job, card: dict) -> dict:
     return row
 
 
-def run_job(job: Job) -> dict:
-    """Replays and scores one run (in a pool worker); its row."""
+def replay_job(job: Job) -> Path:
+    """Replays one run into `job.output` (replaced if there); the output."""
     if job.output.exists():
         shutil.rmtree(job.output)
+    job.output.parent.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run(replay_command(job), capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"probmap_replay failed on seed {job.seed}, set {job.set_index}: {proc.stderr.strip()}")
+    return job.output
+
+
+def run_job(job: Job) -> dict:
+    """Replays and scores one run (in a pool worker); its row."""
+    replay_job(job)
     card = score(load_run(job.inputs, job.output), Baselines(decay_tau=None))
     if not job.keep:
         shutil.rmtree(job.output)
