@@ -15,6 +15,9 @@
     pose_timeout: 0.5          # s, how much newer than the newest pose a scan may be (0 = held forever)
     pose_source: pose          # vehicle pose from: pose (PoseStamped), odometry (nav_msgs/Odometry on odom) or tf
     tf_buffer_duration: 10.0   # s, /tf history kept with pose_source tf
+    vehicles: []               # names of several vehicles on one map ([] = one, on pose and detections);
+                               # each vehicle's own sensor as a dotted key: vehicles.a.sensor.range: 5.0
+    scan_reorder_window: 0.1   # s, with vehicles: how long a scan waits for an older one of another vehicle
     use_sim_time: false        # true: take time from /clock (rosgraph_msgs/Clock)
 
     # The field R (60 x 40 m, centred on the map origin) and its cells.

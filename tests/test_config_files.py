@@ -24,6 +24,7 @@ TYPE_NAMES = {
     ParameterType.PARAMETER_DOUBLE: "double",
     ParameterType.PARAMETER_STRING: "string",
     ParameterType.PARAMETER_DOUBLE_ARRAY: "double array",
+    ParameterType.PARAMETER_STRING_ARRAY: "string array",
 }
 # YAML gives an empty list no element type: rclpy types it a bool array, our parser takes the
 # declared one (`Spec::empty_array` in src/ros/params/declare.rs).

@@ -87,6 +87,13 @@ pub enum ParamError {
         /// The allowed values of an element.
         allowed: String,
     },
+    /// A bad `vehicles` list or per-vehicle parameter (`vehicles.<name>.sensor.*`), in words
+    /// naming it.
+    #[error("{message}")]
+    Vehicle {
+        /// The whole line.
+        message: String,
+    },
     /// The estimator refused the combination (e.g. a field not tiled by the resolution).
     #[error(transparent)]
     Estimator(#[from] ConfigError),

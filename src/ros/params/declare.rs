@@ -9,107 +9,16 @@
 //! [`NodeParams`]: super::NodeParams
 
 use std::f64::consts::{FRAC_PI_3, TAU};
-use std::fmt;
 
 use ros2_client::parameters::{NumericRange, ParameterDescriptor, ParameterType, ParameterValue};
+
+pub(super) use super::range::num;
+pub use super::range::Range;
 
 #[cfg(doc)]
 use crate::estimator::EstimatorTuning;
 #[cfg(doc)]
 use crate::sensor::SensorParams;
-
-/// An interval of allowed numbers; each end open or closed, infinite ends allowed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Range {
-    /// Lower end.
-    pub min: f64,
-    /// Whether `min` itself is allowed.
-    pub min_inclusive: bool,
-    /// Upper end.
-    pub max: f64,
-    /// Whether `max` itself is allowed.
-    pub max_inclusive: bool,
-}
-
-impl Range {
-    /// Every finite number.
-    pub const FINITE: Range = Range::closed(f64::NEG_INFINITY, f64::INFINITY);
-    /// `(0, inf)`.
-    pub const POSITIVE: Range = Range {
-        min: 0.0,
-        min_inclusive: false,
-        max: f64::INFINITY,
-        max_inclusive: false,
-    };
-    /// `[0, inf)`.
-    pub const NON_NEGATIVE: Range = Range::closed(0.0, f64::INFINITY);
-
-    /// `[min, max]` (infinite ends stay open: the value must be finite anyway).
-    pub const fn closed(min: f64, max: f64) -> Range {
-        Range {
-            min,
-            min_inclusive: true,
-            max,
-            max_inclusive: true,
-        }
-    }
-
-    /// `(min, max]`.
-    pub const fn left_open(min: f64, max: f64) -> Range {
-        Range {
-            min,
-            min_inclusive: false,
-            max,
-            max_inclusive: true,
-        }
-    }
-
-    /// Whether `v` lies in the interval (NaN never does).
-    pub fn contains(&self, v: f64) -> bool {
-        let above = if self.min_inclusive {
-            v >= self.min
-        } else {
-            v > self.min
-        };
-        let below = if self.max_inclusive {
-            v <= self.max
-        } else {
-            v < self.max
-        };
-        above && below
-    }
-}
-
-impl fmt::Display for Range {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.min == f64::NEG_INFINITY && self.max == f64::INFINITY {
-            return f.write_str("the finite numbers");
-        }
-        let lo = if self.min_inclusive && self.min.is_finite() {
-            '['
-        } else {
-            '('
-        };
-        let hi = if self.max_inclusive && self.max.is_finite() {
-            ']'
-        } else {
-            ')'
-        };
-        write!(f, "{lo}{}, {}{hi}", num(self.min), num(self.max))
-    }
-}
-
-/// A number as a user would type it: `-inf`, `inf`, `0.5`, `60`.
-pub(super) fn num(v: f64) -> String {
-    if v == f64::INFINITY {
-        "inf".into()
-    } else if v == f64::NEG_INFINITY {
-        "-inf".into()
-    } else {
-        // Debug keeps the decimal point (60.0), so a double reads as one.
-        format!("{v:?}")
-    }
-}
 
 /// The type, default and allowed values of one parameter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -375,6 +284,9 @@ const fn beyond_interface(declaration: Declaration) -> Declaration {
     }
 }
 
+/// Most vehicles `vehicles` may name.
+pub const MAX_VEHICLES: usize = 32;
+
 /// Values of `motion.model`.
 pub const MOTION_MODELS: &[&str] = &["roboflag", "constant_velocity"];
 /// Values of `motion.shift`.
@@ -586,6 +498,27 @@ pub const PARAMETERS: &[Declaration] = &[
         Range::POSITIVE,
         "s",
         "With pose_source tf: how much /tf history is kept (before its newest transform)",
+    ),
+    Declaration {
+        name: "vehicles",
+        spec: Spec::TextArray {
+            default: &[],
+            allowed: &[],
+            max_len: MAX_VEHICLES,
+        },
+        unit: "",
+        description: "Names of several vehicles on one map: for a, topics a/pose (or a/odom) and \
+             a/detections, base frame a/<base_frame>, sensor sensor.* unless vehicles.a.sensor.* \
+             says otherwise; [] = one vehicle on pose and detections",
+        beyond_interface: false,
+    },
+    double(
+        "scan_reorder_window",
+        0.1,
+        Range::NON_NEGATIVE,
+        "s",
+        "With vehicles: how long a scan waits for an older scan of another vehicle before it is \
+         applied (later ones are applied late, counted)",
     ),
     text(
         "input_qos",

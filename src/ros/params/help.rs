@@ -6,7 +6,8 @@
 //! `write_readme_parameters` rewrites the README's copy
 //! (`cargo test --release --lib -- --ignored write_readme_parameters`).
 
-use super::declare::{Declaration, Spec, PARAMETERS};
+use super::declare::{Declaration, Spec, PARAMETERS, PROBMAP_NODE};
+use super::vehicles::template_rows;
 
 /// The `--help` text: what the node does, how to call it, every parameter with its default.
 pub fn help_text() -> String {
@@ -27,6 +28,30 @@ pub fn help_text() -> String {
          parameter also accepts an integer.\n\nParameters:\n",
     );
     s.push_str(&parameters_help(PARAMETERS));
+    s.push_str(&vehicle_help());
+    s
+}
+
+/// The per-vehicle parameters in `--help`, after the table's: each `vehicles.<name>.sensor.*`
+/// once, with its `sensor.*` twin's type and allowed values.
+fn vehicle_help() -> String {
+    let mut s =
+        String::from("\nPer vehicle, for each name in vehicles (default: the sensor.* value):\n");
+    let rows = template_rows(&PROBMAP_NODE);
+    let width = rows.iter().map(|(name, _)| name.len()).max().unwrap_or(0);
+    for (name, d) in rows {
+        let unit = if d.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", d.unit)
+        };
+        s.push_str(&format!(
+            "  {name:width$}  {}{unit} = the {} value; allowed: {}\n",
+            d.spec.type_name(),
+            d.name,
+            d.spec.allowed(),
+        ));
+    }
     s
 }
 
@@ -60,7 +85,22 @@ fn help_entry(d: &Declaration, width: usize) -> String {
 /// name, type, default with unit, allowed values, meaning (an addition beyond
 /// docs/INTERFACE.md marked so).
 pub fn markdown_table() -> String {
-    markdown_rows(PARAMETERS)
+    let mut s = markdown_rows(PARAMETERS);
+    for (name, d) in template_rows(&PROBMAP_NODE) {
+        let unit = if d.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", markdown_text(d.unit))
+        };
+        s.push_str(&format!(
+            "| `{name}` | {} | as `{}` | {} | That vehicle's own {}{unit} |\n",
+            d.spec.type_name(),
+            d.name,
+            markdown_text(&d.spec.allowed()),
+            d.name,
+        ));
+    }
+    s
 }
 
 /// The table of `declarations`, header first.

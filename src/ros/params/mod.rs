@@ -67,9 +67,11 @@ mod declare;
 mod help;
 mod names;
 pub mod planner;
+mod range;
 pub mod services;
 #[cfg(test)]
 mod testing;
+pub mod vehicles;
 mod yaml;
 
 use args::{parse_args, ParsedArgs, Source};
@@ -82,6 +84,7 @@ pub use declare::{
 pub use help::{help_text, markdown_table};
 use names::{fully_qualified, node_pattern_matches, resolve_name};
 pub use planner::PlannerParams;
+pub use vehicles::VehicleParams;
 use yaml::read_params_file;
 pub use yaml::yaml_scalar;
 
@@ -132,6 +135,11 @@ pub struct NodeParams {
     pub pose_source: PoseSource,
     /// How much `/tf` history is kept (s, `tf_buffer_duration`).
     pub tf_buffer_duration: f64,
+    /// The vehicles of `vehicles`, each with its sensor; empty = the one vehicle on `pose` and
+    /// `detections`, with `sensor.*`.
+    pub vehicles: Vec<VehicleParams>,
+    /// How long a scan waits for an older one of another vehicle (s, `scan_reorder_window`).
+    pub scan_reorder_window: f64,
     /// Input subscriptions' reliability (`input_qos`).
     pub input_qos: InputQos,
     /// Time from `/clock` (`use_sim_time`).
@@ -150,6 +158,8 @@ pub struct NodeParams {
     pub warnings: Vec<String>,
     /// Every declared parameter's value, in [`PARAMETERS`] order.
     values: Values,
+    /// The per-vehicle parameters' values ([`vehicles::declared_values`]).
+    per_vehicle: Vec<(String, ParameterValue)>,
 }
 
 /// The millisecond name of horizon `h` (s): `round(1000 h)`, as in `predicted/map_<ms>ms`.
@@ -182,6 +192,8 @@ struct CommandLine {
     values: Values,
     /// A params file with no entry for this node, in words.
     warnings: Vec<String>,
+    /// The per-vehicle values given (`vehicles.<name>.sensor.*`), checked with `vehicles`.
+    per_vehicle: BTreeMap<String, ParameterValue>,
 }
 
 impl CommandLine {
@@ -197,11 +209,13 @@ impl CommandLine {
             return Ok(None);
         }
         let given = Given::merge(&parsed)?;
-        let values = Values::check(exe, &given.values)?;
+        let (declared, per_vehicle) = vehicles::split_given(exe, given.values);
+        let values = Values::check(exe, &declared)?;
         Ok(Some(CommandLine {
             parsed,
             values,
             warnings: given.warnings,
+            per_vehicle,
         }))
     }
 }
@@ -218,8 +232,7 @@ impl NodeParams {
         let Some(line) = CommandLine::read(&PROBMAP_NODE, args)? else {
             return Ok(Invocation::Help);
         };
-        Self::from_values(line.parsed, line.values, line.warnings)
-            .map(|p| Invocation::Run(Box::new(p)))
+        Self::from_values(line).map(|p| Invocation::Run(Box::new(p)))
     }
 
     /// The defaults of every parameter, node `probmap` in `/`: what an empty command line gives.
@@ -230,13 +243,17 @@ impl NodeParams {
         }
     }
 
-    fn from_values(
-        parsed: ParsedArgs,
-        values: Values,
-        warnings: Vec<String>,
-    ) -> Result<NodeParams, ParamError> {
+    fn from_values(line: CommandLine) -> Result<NodeParams, ParamError> {
+        let (parsed, values, warnings) = (line.parsed, line.values, line.warnings);
+        let estimator = values.estimator()?;
+        let vehicles = vehicles::vehicle_params(
+            &PROBMAP_NODE,
+            values.strs(vehicles::VEHICLES),
+            &estimator.sensor,
+            &line.per_vehicle,
+        )?;
         Ok(NodeParams {
-            estimator: values.estimator()?,
+            estimator,
             tuning: values.tuning()?,
             frame_id: values.str("frame_id").to_string(),
             base_frame: values.str("base_frame").to_string(),
@@ -247,6 +264,7 @@ impl NodeParams {
                 _ => PoseSource::Pose,
             },
             tf_buffer_duration: values.f64("tf_buffer_duration"),
+            scan_reorder_window: values.f64("scan_reorder_window"),
             input_qos: match values.str("input_qos") {
                 "reliable" => InputQos::Reliable,
                 _ => InputQos::BestEffort,
@@ -261,18 +279,30 @@ impl NodeParams {
             log: parsed.log,
             warnings,
             values,
+            per_vehicle: vehicles::declared_values(&vehicles),
+            vehicles,
         })
     }
 
-    /// The value of a declared parameter (`None` for an undeclared name).
+    /// The value of a declared parameter (`None` for an undeclared name), the per-vehicle
+    /// ones included.
     pub fn value(&self, name: &str) -> Option<&ParameterValue> {
-        self.values.find(name)
+        self.values.find(name).or_else(|| {
+            let per_vehicle = self.per_vehicle.iter().find(|(n, _)| n == name);
+            per_vehicle.map(|(_, v)| v)
+        })
     }
 
     /// Every declared parameter with its value, as ros2-client declares them
-    /// (`NodeOptions::declare_parameter`) and serves them.
+    /// (`NodeOptions::declare_parameter`) and serves them: the table's, then each vehicle's
+    /// `vehicles.<name>.sensor.*`.
     pub fn ros_parameters(&self) -> Vec<Parameter> {
-        self.values.ros_parameters()
+        let mut all = self.values.ros_parameters();
+        all.extend(self.per_vehicle.iter().map(|(name, value)| Parameter {
+            name: name.clone(),
+            value: value.clone(),
+        }));
+        all
     }
 
     /// The node's fully qualified name, e.g. `/probmap` or `/robot1/probmap`.
@@ -437,6 +467,13 @@ impl Values {
         match self.get(name) {
             ParameterValue::Boolean(b) => *b,
             other => panic!("{name} is declared bool, holds {other:?}"),
+        }
+    }
+
+    fn strs(&self, name: &str) -> &[String] {
+        match self.get(name) {
+            ParameterValue::StringArray(s) => s,
+            other => panic!("{name} is declared string array, holds {other:?}"),
         }
     }
 
@@ -749,6 +786,7 @@ mod tests {
                         ParameterValue::Double(d) => ("double", format!("{d:?}")),
                         ParameterValue::String(s) => ("string", s),
                         ParameterValue::DoubleArray(v) => ("double array", format!("{v:?}")),
+                        ParameterValue::StringArray(v) => ("string array", format!("{v:?}")),
                         other => panic!("{name}: unexpected {other:?} in a config file"),
                     };
                     text.push_str(&format!("{name}\t{kind}\t{shown}\n"));

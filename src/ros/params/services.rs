@@ -21,7 +21,7 @@ use ros2_client::rcl_interfaces::{
 };
 use ros2_client::{Name, Node, Server, ServiceMapping, ServiceTypeName};
 
-use crate::ros::params::{Executable, NodeParams, PROBMAP_NODE};
+use crate::ros::params::{vehicles, Executable, NodeParams, PROBMAP_NODE};
 
 /// An executable's parameters as the services report them: names in declaration order.
 #[derive(Debug, Clone)]
@@ -91,14 +91,22 @@ impl ParameterTable {
         result
     }
 
-    /// `describe_parameters`: the declared descriptors; an unknown name gets type NOT_SET.
+    /// `describe_parameters`: the declared descriptors (a per-vehicle parameter's is its
+    /// `sensor.*` twin's, renamed); an unknown name gets type NOT_SET.
     pub fn describe(&self, names: &[String]) -> Vec<raw::ParameterDescriptor> {
         let mut all = self.exe.descriptors();
         names
             .iter()
             .map(|name| match all.iter().position(|d| &d.name == name) {
                 Some(i) => all.swap_remove(i).into(),
-                None => ros2_client::parameters::ParameterDescriptor::unknown(name).into(),
+                None => self
+                    .values
+                    .iter()
+                    .any(|p| &p.name == name)
+                    .then(|| vehicles::descriptor(self.exe, name))
+                    .flatten()
+                    .unwrap_or_else(|| ros2_client::parameters::ParameterDescriptor::unknown(name))
+                    .into(),
             })
             .collect()
     }
@@ -285,6 +293,36 @@ mod tests {
         let r = t.refuse_set("use_sim_time");
         assert!(!r.successful);
         assert!(t.refuse_set("nope").reason.contains("not declared"));
+    }
+
+    /// A vehicle's own parameters are listed, got and described as its `sensor.*` twin; those
+    /// of a vehicle the node does not have are unknown.
+    #[test]
+    fn serves_the_per_vehicle_parameters_of_the_vehicles_it_has() {
+        let args = [
+            "--ros-args",
+            "-p",
+            "vehicles:=[a]",
+            "-p",
+            "vehicles.a.sensor.range:=3.0",
+        ];
+        let p = match NodeParams::from_args(args).unwrap() {
+            crate::ros::params::Invocation::Run(p) => *p,
+            other => panic!("{other:?}"),
+        };
+        let t = ParameterTable::new(&p);
+        let names = vec![
+            "vehicles.a.sensor.range".to_string(),
+            "vehicles.b.sensor.range".into(),
+        ];
+        let d = t.describe(&names);
+        assert_eq!(d[0].r#type, raw::ParameterType::DOUBLE);
+        assert!(d[0].read_only && d[0].description.contains("sensor.range"));
+        assert_eq!(d[1].r#type, raw::ParameterType::NOT_SET);
+        assert_eq!(t.get(&names)[0].double_value, 3.0);
+        let listed = t.list(&["vehicles.a".to_string()], 0).names;
+        assert_eq!(listed.len(), 5);
+        assert!(listed.contains(&"vehicles.a.sensor.angle".to_string()));
     }
 
     #[test]
