@@ -70,6 +70,18 @@ impl Estimator {
         scan: &Scan,
         outcome: &mut ScanOutcome,
     ) -> Result<(), ScanError> {
+        self.apply_scan_by(scan, None, outcome)
+    }
+
+    /// [`Estimator::apply_scan_into`] for a scan taken by `sensor` (one vehicle's of several,
+    /// each with its own cone, noise and P_d) instead of the configuration's. The sensor is
+    /// checked by the caller ([`SensorParams::validate`]).
+    pub fn apply_scan_by(
+        &mut self,
+        scan: &Scan,
+        sensor: Option<&SensorParams>,
+        outcome: &mut ScanOutcome,
+    ) -> Result<(), ScanError> {
         if let Err(e) = self.check_scan(scan) {
             outcome.clear(&mut self.work.scan.spare_scores);
             return Err(e);
@@ -78,7 +90,8 @@ impl Estimator {
         self.predict_to(scan.stamp);
 
         let (config, coarse) = (&self.config, self.coarse.as_ref());
-        let ctx = ScanContext::new(config, coarse, &self.tracks, scan, self.time);
+        let sensor = sensor.unwrap_or(&config.sensor);
+        let ctx = ScanContext::new(config, sensor, coarse, &self.tracks, scan, self.time);
         let work = &mut self.work.scan;
         let mut d = Detected {
             tracks: &mut self.tracks,
@@ -128,20 +141,21 @@ struct ScanContext<'a> {
 impl<'a> ScanContext<'a> {
     fn new(
         config: &'a EstimatorConfig,
+        sensor: &'a SensorParams,
         coarse: Option<&'a CoarseLevel>,
         tracks: &[Track],
         scan: &Scan,
         time: f64,
     ) -> Self {
         let grid = &config.grid;
-        let coverage = coverage(grid, &config.sensor.cone(scan.vehicle));
+        let coverage = coverage(grid, &sensor.cone(scan.vehicle));
         let coarse = coarse.filter(|_| tracks.iter().any(|t| !t.belief.level().is_fine()));
         let coarse_coverage = coarse
             .filter(|_| config.negative_information)
             .map(|c| coverage.coarsened(c.level));
         Self {
             grid,
-            sensor: &config.sensor,
+            sensor,
             space: config.association_space,
             method: config.association_method,
             threshold: config.association_space.threshold(grid),

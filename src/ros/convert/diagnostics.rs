@@ -7,7 +7,7 @@ use std::time::Instant;
 use super::{fmt_e9, set_header, write_stamp};
 use crate::ros::clock::{secs_from_nanos, Nanos};
 use crate::ros::msg::{DiagnosticArray, DiagnosticStatus, KeyValue, Time};
-use crate::ros::node::{Counters, Health};
+use crate::ros::node::{Counters, Health, Vehicle};
 
 /// What the health status says before its values.
 #[derive(Debug, Clone, Copy)]
@@ -37,6 +37,10 @@ pub struct HealthReport<'a> {
     pub counters: &'a Counters,
     /// Step times, input stamps, the last refusal.
     pub health: &'a Health,
+    /// The vehicles of `vehicles`, each reported on its own; empty for the one default vehicle.
+    pub vehicles: &'a [Vehicle],
+    /// Scans waiting for older ones of other vehicles.
+    pub scans_waiting: usize,
     /// ROS time now (input ages), `None` before it starts.
     pub now: Option<Nanos>,
     /// Wall time now (the last refusal's age).
@@ -74,13 +78,18 @@ pub fn fill_health_diagnostics(
     });
 }
 
+/// The age at ROS time `now` of an input stamped `t` (s, `%.9e`), `never` without one.
+fn age_at(t: Option<Nanos>, now: Option<Nanos>) -> String {
+    match (t, now) {
+        (Some(t), Some(now)) => fmt_e9(secs_from_nanos(now - t)),
+        _ => "never".to_string(),
+    }
+}
+
 /// The health status's values, in order.
 fn health_values(r: &HealthReport<'_>) -> Vec<KeyValue> {
     let (c, h) = (r.counters, r.health);
-    let age = |t: Option<Nanos>| match (t, r.now) {
-        (Some(t), Some(now)) => fmt_e9(secs_from_nanos(now - t)),
-        _ => "never".to_string(),
-    };
+    let age = |t| age_at(t, r.now);
     let mut belief_time = String::new();
     write_stamp(&mut belief_time, r.belief_time);
     let values: [(&str, String); 23] = [
@@ -119,13 +128,43 @@ fn health_values(r: &HealthReport<'_>) -> Vec<KeyValue> {
             ),
         ),
     ];
-    values
+    let mut values: Vec<KeyValue> = values
         .into_iter()
         .map(|(key, value)| KeyValue {
             key: key.to_string(),
             value,
         })
-        .collect()
+        .collect();
+    if !r.vehicles.is_empty() {
+        vehicle_values(r, &mut values);
+    }
+    values
+}
+
+/// With `vehicles`, after the node's values: `scans_waiting`, `scans_applied_late`, then for
+/// each vehicle `vehicles.<name>.<key>` of its counts and input ages.
+fn vehicle_values(r: &HealthReport<'_>, out: &mut Vec<KeyValue>) {
+    let age = |t| age_at(t, r.now);
+    let mut push = |key: String, value: String| out.push(KeyValue { key, value });
+    push("scans_waiting".into(), r.scans_waiting.to_string());
+    let late = r.counters.scans_applied_late;
+    push("scans_applied_late".into(), late.to_string());
+    for v in r.vehicles {
+        let name = v.name.as_deref().unwrap_or_default();
+        let c = &v.counts;
+        for (key, value) in [
+            ("poses_received", c.poses_received.to_string()),
+            ("poses_rejected", c.poses_rejected.to_string()),
+            ("scans_received", c.scans_received.to_string()),
+            ("scans_applied", c.scans_applied.to_string()),
+            ("scans_dropped_stale", c.scans_dropped_stale.to_string()),
+            ("scans_rejected", c.scans_rejected.to_string()),
+            ("last_pose_age_s", age(v.last_pose_stamp)),
+            ("last_scan_age_s", age(v.last_scan_stamp)),
+        ] {
+            push(format!("vehicles.{name}.{key}"), value);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -148,6 +187,8 @@ mod tests {
             obstacle_count: 4,
             counters: &counters,
             health: &health,
+            vehicles: &[],
+            scans_waiting: 0,
             now: Some(0),
             wall_now: Instant::now(),
         };

@@ -20,6 +20,8 @@ pub struct Counters {
     pub scans_dropped_stale: u64,
     /// Scans refused whole for any other reason.
     pub scans_rejected: u64,
+    /// Scans applied after a newer scan (of another vehicle) was: to the beliefs as they stood.
+    pub scans_applied_late: u64,
     /// Detections applied (matched, new, forced or tentative).
     pub detections_applied: u64,
     /// Detections rejected (alone or with their scan).

@@ -76,11 +76,38 @@ pub(super) trait ReadyInputs {
     }
     /// The next scan waiting, if any; `Err` is an unreadable message.
     fn ready_scan(&mut self) -> Option<Result<PoseArray, String>>;
+    /// [`Self::ready_pose`] of vehicle `vehicle` (index in `vehicles`; 0 is the default one).
+    fn ready_pose_of(&mut self, vehicle: usize) -> Option<Result<PoseStamped, String>> {
+        (vehicle == 0).then(|| self.ready_pose()).flatten()
+    }
+    /// [`Self::ready_odometry`] of vehicle `vehicle`.
+    fn ready_odometry_of(&mut self, vehicle: usize) -> Option<Result<Odometry, String>> {
+        (vehicle == 0).then(|| self.ready_odometry()).flatten()
+    }
+    /// [`Self::ready_scan`] of vehicle `vehicle`.
+    fn ready_scan_of(&mut self, vehicle: usize) -> Option<Result<PoseArray, String>> {
+        (vehicle == 0).then(|| self.ready_scan()).flatten()
+    }
 }
 
 impl<S: Sink> Probmap<S> {
-    /// A pose on `pose` (`pose_source: pose`): in the map frame, else refused.
+    /// A pose on `pose` (`pose_source: pose`) of the first (or only) vehicle.
     pub(super) fn on_pose(&mut self, msg: PoseStamped) {
+        self.on_vehicle_pose(0, msg);
+    }
+
+    /// An odometry on `odom` of the first (or only) vehicle.
+    pub(super) fn on_odometry(&mut self, msg: Odometry) {
+        self.on_vehicle_odometry(0, msg);
+    }
+
+    /// A scan on `detections` of the first (or only) vehicle.
+    pub(super) fn on_scan(&mut self, msg: PoseArray) {
+        self.on_vehicle_scan(0, msg);
+    }
+
+    /// A pose of `vehicle` on its `pose` (`pose_source: pose`): in the map frame, else refused.
+    pub(super) fn on_vehicle_pose(&mut self, vehicle: usize, msg: PoseStamped) {
         let pose = if msg.header.frame_id != self.settings.frame_id {
             Err(format!(
                 "Pose refused: frame {:?} is not the map frame {:?}",
@@ -91,16 +118,17 @@ impl<S: Sink> Probmap<S> {
                 .map(|pose| (msg.header.stamp.to_nanos(), pose))
                 .map_err(|e| format!("Pose refused: {e}"))
         };
-        self.record_pose(pose);
+        self.record_pose(vehicle, pose);
     }
 
-    /// An odometry on `odom` (`pose_source: odometry`): from the map frame to the vehicle frame
-    /// (or an unnamed child frame), else refused as a bad pose is ([`odometry::vehicle_pose`]).
-    pub(super) fn on_odometry(&mut self, msg: Odometry) {
-        let s = &self.settings;
-        let pose = odometry::vehicle_pose(&msg, &s.frame_id, &s.base_frame)
-            .map_err(|e| format!("Pose refused: {e}"));
-        self.record_pose(pose);
+    /// An odometry of `vehicle` on its `odom` (`pose_source: odometry`): from the map frame to
+    /// the vehicle's frame (or an unnamed child frame), else refused as a bad pose is
+    /// ([`odometry::vehicle_pose`]).
+    pub(super) fn on_vehicle_odometry(&mut self, vehicle: usize, msg: Odometry) {
+        let (map, base) = (&self.settings.frame_id, &self.vehicles[vehicle].base_frame);
+        let pose =
+            odometry::vehicle_pose(&msg, map, base).map_err(|e| format!("Pose refused: {e}"));
+        self.record_pose(vehicle, pose);
     }
 
     /// A `/tf` or `/tf_static` message (`pose_source: tf`): each transform is a pose input,
@@ -118,49 +146,68 @@ impl<S: Sink> Probmap<S> {
         }
     }
 
-    /// Counts a received vehicle pose and puts it in the history at its stamp, or counts and
-    /// notes why it is refused (its own checks' reason, or the history's: older than the
+    /// Counts a received pose of `vehicle` and puts it in its history at its stamp, or counts
+    /// and notes why it is refused (its own checks' reason, or the history's: older than the
     /// newest). A refused pose touches nothing else.
-    fn record_pose(&mut self, pose: Result<(Nanos, Pose2), String>) {
+    fn record_pose(&mut self, vehicle: usize, pose: Result<(Nanos, Pose2), String>) {
         self.counters.poses_received += 1;
+        let v = &mut self.vehicles[vehicle];
+        v.counts.poses_received += 1;
         let result = pose.and_then(|(stamp, pose)| {
-            self.poses
+            v.poses
                 .push(stamp, pose)
                 .map(|()| stamp)
                 .map_err(|e| format!("Pose refused: {e}"))
         });
         match result {
-            Ok(stamp) => self.health.last_pose_stamp = Some(stamp),
+            Ok(stamp) => {
+                v.last_pose_stamp = Some(stamp);
+                self.health.last_pose_stamp = Some(stamp);
+            }
             Err(reason) => {
+                v.counts.poses_rejected += 1;
                 self.counters.poses_rejected += 1;
+                let reason = v.tell(reason);
                 self.note_refusal("pose", &reason);
             }
         }
     }
 
-    pub(super) fn on_scan(&mut self, msg: PoseArray) {
+    /// A scan of `vehicle`: counted, refused at once as a flood, else applied now or, with
+    /// several vehicles, when its turn in stamp order comes ([`ScanQueue`](super::reorder::ScanQueue)).
+    pub(super) fn on_vehicle_scan(&mut self, vehicle: usize, msg: PoseArray) {
         self.counters.scans_received += 1;
-        let started = Instant::now();
+        self.vehicles[vehicle].counts.scans_received += 1;
         if msg.poses.len() > MAX_DETECTIONS_PER_SCAN {
             self.counters.scans_rejected += 1;
+            self.vehicles[vehicle].counts.scans_rejected += 1;
             self.counters.detections_rejected += msg.poses.len() as u64;
             let reason = format!(
                 "Scan refused: {} detections, more than the {MAX_DETECTIONS_PER_SCAN} a scan may hold",
                 msg.poses.len()
             );
+            let reason = self.vehicles[vehicle].tell(reason);
             self.note_refusal("scan_flood", &reason);
             return;
         }
-        let prepared = match self.prepare_scan(&msg) {
+        self.queue_scan(vehicle, msg);
+    }
+
+    /// Applies the scan `msg` of `vehicle` (its detections in the map frame, by its sensor),
+    /// publishes its statuses and the maps; or refuses it whole.
+    pub(super) fn apply_vehicle_scan(&mut self, vehicle: usize, msg: PoseArray) {
+        let started = Instant::now();
+        let prepared = match self.prepare_scan(vehicle, &msg) {
             Ok(prepared) => prepared,
-            Err(refusal) => return self.refuse_scan(&msg, refusal),
+            Err(refusal) => return self.refuse_scan(vehicle, &msg, refusal),
         };
         let detected_before = self.estimator.tracks().len();
+        let sensor = self.vehicles[vehicle].sensor.as_ref();
         if let Err(e) = self
             .estimator
-            .apply_scan_into(&prepared.scan, &mut self.outcome)
+            .apply_scan_by(&prepared.scan, sensor, &mut self.outcome)
         {
-            return self.refuse_scan(&msg, ScanRefusal::Estimator(e));
+            return self.refuse_scan(vehicle, &msg, ScanRefusal::Estimator(e));
         }
         // Back to the message's indices.
         for d in &mut self.outcome.decisions {
@@ -168,6 +215,7 @@ impl<S: Sink> Probmap<S> {
         }
 
         self.counters.scans_applied += 1;
+        self.count_applied(vehicle, msg.header.stamp.to_nanos());
         let rejected = self.outcome.rejected() + prepared.rejected.len();
         self.counters.detections_rejected += rejected as u64;
         self.counters.detections_applied += self.outcome.applied() as u64;
@@ -186,23 +234,33 @@ impl<S: Sink> Probmap<S> {
         };
         if let Some(first) = first {
             let reason = format!("{rejected} detection(s) of a scan rejected: {first}");
+            let reason = self.vehicles[vehicle].tell(reason);
             self.note_refusal("detection", &reason);
         }
         self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
         self.health.scan_update_last = started.elapsed().as_secs_f64();
-        self.publish_applied(msg.header.stamp, &prepared.rejected, detected_before);
+        self.publish_applied(
+            vehicle,
+            msg.header.stamp,
+            &prepared.rejected,
+            detected_before,
+        );
         self.publish_maps();
     }
 
     /// The scan in the map frame with the detections the node rejected alone, or why the whole
     /// scan is refused.
-    pub(super) fn prepare_scan(&self, msg: &PoseArray) -> Result<PreparedScan, ScanRefusal> {
+    pub(super) fn prepare_scan(
+        &self,
+        vehicle: usize,
+        msg: &PoseArray,
+    ) -> Result<PreparedScan, ScanRefusal> {
         let Some(now) = self.clock.now().filter(|_| self.ticker.is_some()) else {
             return Err(ScanRefusal::NoClock);
         };
         if self.settings.pose_source != PoseSource::Tf {
             // A frame the node cannot place is refused before a stamp ahead of time is.
-            self.fixed_frame(&msg.header.frame_id)?;
+            self.fixed_frame(vehicle, &msg.header.frame_id)?;
         }
         let stamp = msg.header.stamp.to_nanos();
         if stamp - now > FUTURE_TOLERANCE {
@@ -210,7 +268,7 @@ impl<S: Sink> Probmap<S> {
                 ahead: secs_from_nanos(stamp - now),
             });
         }
-        let (vehicle, frame) = self.placement(&msg.header.frame_id, stamp)?;
+        let (pose, frame) = self.placement(vehicle, &msg.header.frame_id, stamp)?;
 
         let grid = &self.settings.estimator.grid;
         let mut detections = Vec::with_capacity(msg.poses.len());
@@ -220,7 +278,7 @@ impl<S: Sink> Probmap<S> {
             let in_map = convert::pose2_of(p).and_then(|local| {
                 let pose = match &frame {
                     ScanFrame::Map => local,
-                    ScanFrame::Vehicle => vehicle.transform(local),
+                    ScanFrame::Vehicle => pose.transform(local),
                     // In 3-D, then onto the map plane (a tilted camera: Transform::to_pose2);
                     // pose2_of took the orientation, so only a non-finite z is left to refuse.
                     ScanFrame::Tf(map_from_frame) => Transform::from_pose(p)
@@ -243,7 +301,7 @@ impl<S: Sink> Probmap<S> {
         }
         let scan = Scan {
             stamp: self.timebase.to_secs(stamp),
-            vehicle,
+            vehicle: pose,
             detections,
         };
         Ok(PreparedScan {
@@ -253,14 +311,20 @@ impl<S: Sink> Probmap<S> {
         })
     }
 
-    /// The vehicle pose at `stamp` and how a scan in `frame` reaches the map frame.
+    /// The pose of `vehicle` at `stamp` and how its scan in `frame` reaches the map frame.
     ///
-    /// With `pose_source` `pose` or `odometry` the pose is the history's and the frame
-    /// `frame_id` or `base_frame`; with `tf` both are TF's at the stamp: the vehicle pose is the
-    /// transform `frame_id` <- `base_frame`, and a scan in any frame TF links to `frame_id` (a
-    /// camera, a lidar) is carried by the transform `frame_id` <- that frame.
-    fn placement(&self, frame: &str, stamp: Nanos) -> Result<(Pose2, ScanFrame), ScanRefusal> {
-        let s = &self.settings;
+    /// With `pose_source` `pose` or `odometry` the pose is the vehicle's history's and the frame
+    /// `frame_id` or the vehicle's frame (`base_frame`, `<name>/<base_frame>` with `vehicles`);
+    /// with `tf` both are TF's at the stamp: the vehicle pose is the transform `frame_id` <- the
+    /// vehicle's frame, and a scan in any frame TF links to `frame_id` (a camera, a lidar) is
+    /// carried by the transform `frame_id` <- that frame.
+    fn placement(
+        &self,
+        vehicle: usize,
+        frame: &str,
+        stamp: Nanos,
+    ) -> Result<(Pose2, ScanFrame), ScanRefusal> {
+        let (s, base_frame) = (&self.settings, &self.vehicles[vehicle].base_frame);
         if s.pose_source == PoseSource::Tf {
             let map_from = |from: &str| {
                 self.tf
@@ -270,46 +334,50 @@ impl<S: Sink> Probmap<S> {
                         error,
                     })
             };
-            let vehicle = map_from(&s.base_frame)?.to_pose2();
+            let pose = map_from(base_frame)?.to_pose2();
             let frame = if frame == s.frame_id {
                 ScanFrame::Map
             } else {
                 ScanFrame::Tf(map_from(frame)?)
             };
-            return Ok((vehicle, frame));
+            return Ok((pose, frame));
         }
-        let frame = self.fixed_frame(frame)?;
-        let vehicle = self.poses.at(stamp).map_err(ScanRefusal::NoPose)?;
-        Ok((vehicle, frame))
+        let frame = self.fixed_frame(vehicle, frame)?;
+        let poses = &self.vehicles[vehicle].poses;
+        let pose = poses.at(stamp).map_err(ScanRefusal::NoPose)?;
+        Ok((pose, frame))
     }
 
-    /// Without TF: a scan in `frame_id` or `base_frame`, else refused.
-    fn fixed_frame(&self, frame: &str) -> Result<ScanFrame, ScanRefusal> {
-        let s = &self.settings;
+    /// Without TF: a scan of `vehicle` in `frame_id` or the vehicle's frame, else refused.
+    fn fixed_frame(&self, vehicle: usize, frame: &str) -> Result<ScanFrame, ScanRefusal> {
+        let (s, base_frame) = (&self.settings, &self.vehicles[vehicle].base_frame);
         if frame == s.frame_id {
             Ok(ScanFrame::Map)
-        } else if frame == s.base_frame {
+        } else if frame == base_frame {
             Ok(ScanFrame::Vehicle)
         } else {
             Err(ScanRefusal::Frame {
                 frame: frame.to_string(),
                 map: s.frame_id.clone(),
-                vehicle: s.base_frame.clone(),
+                vehicle: base_frame.clone(),
             })
         }
     }
 
     /// Counts a scan refused whole (stale scans as dropped), notes why, and publishes a rejected
     /// status for each of its detections, as received.
-    pub(super) fn refuse_scan(&mut self, msg: &PoseArray, refusal: ScanRefusal) {
+    pub(super) fn refuse_scan(&mut self, vehicle: usize, msg: &PoseArray, refusal: ScanRefusal) {
+        let counts = &mut self.vehicles[vehicle].counts;
         if refusal.is_stale() {
             self.counters.scans_dropped_stale += 1;
+            counts.scans_dropped_stale += 1;
         } else {
             self.counters.scans_rejected += 1;
+            counts.scans_rejected += 1;
         }
         self.counters.detections_rejected += msg.poses.len() as u64;
-        let reason = refusal.to_string();
+        let reason = self.vehicles[vehicle].tell(refusal.to_string());
         self.note_refusal(refusal_kind(&refusal), &reason);
-        self.publish_refused(msg, &refusal);
+        self.publish_refused(vehicle, msg, &refusal);
     }
 }

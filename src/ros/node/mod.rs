@@ -31,6 +31,11 @@
 //!   applied, and the scan's negative information with them. An empty scan is negative
 //!   information only.
 //!
+//! With `vehicles` each vehicle has its own `<name>/pose` (or `odom`) and `<name>/detections`,
+//! its frame `<name>/<base_frame>`, pose history and sensor ([`Vehicle`]); their scans feed the
+//! one estimator in stamp order, each waiting at most `scan_reorder_window` for an older one of
+//! another vehicle (`reorder.rs`).
+//!
 //! Every scan needs the vehicle pose at its stamp, a map-frame one too (the sensor cone);
 //! the pose is interpolated in the history, or the newest one held for `pose_timeout`. The status
 //! of a detection rejected before the transform carries x, y, yaw as received (in its frame).
@@ -50,10 +55,14 @@ mod offline;
 mod outputs;
 mod prediction;
 mod qos;
+mod reorder;
 mod sink;
 mod state;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod vehicle_tests;
+mod vehicles;
 mod wiring;
 
 use std::time::Duration;
@@ -68,6 +77,7 @@ pub use self::health::{Counters, Health};
 pub use self::offline::OfflineNode;
 pub use self::qos::{clock_qos, input_qos, latched_qos, reliable_qos};
 pub use self::sink::{Message, PublishError, Sink, Topic};
+pub use self::vehicles::Vehicle;
 pub use self::wiring::{context_from_env, create_node, describe, domain_id, localhost_only};
 
 /// Most detections one scan may hold. More than l detections happen (false alarms), hundreds

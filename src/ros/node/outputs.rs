@@ -11,7 +11,8 @@ use super::state::Probmap;
 use super::REFUSAL_WARN_WINDOW;
 use crate::ros::convert::{self, Condition, HealthReport, ObstacleView, Rejection, ScanRefusal};
 use crate::ros::msg::{
-    DiagnosticArray, Float32MultiArray, MarkerArray, OccupancyGrid, PoseArray, Time,
+    DiagnosticArray, DiagnosticStatus, Float32MultiArray, KeyValue, MarkerArray, OccupancyGrid,
+    PoseArray, Time,
 };
 use crate::ros::params::NodeParams;
 
@@ -65,6 +66,19 @@ impl Outputs {
     }
 }
 
+/// With `vehicles`, each association status says whose scan it is: `vehicle`, the vehicle's
+/// name, right after `scan_stamp` (the two name the scan). Nothing for the one default vehicle.
+fn tag_vehicle(statuses: &mut [DiagnosticStatus], vehicle: Option<&str>) {
+    let Some(name) = vehicle else { return };
+    for status in statuses {
+        let kv = KeyValue {
+            key: "vehicle".into(),
+            value: name.to_string(),
+        };
+        status.values.insert(1.min(status.values.len()), kv);
+    }
+}
+
 /// The buffer to fill (cloned only if a sink still held it, which the DDS writer does not).
 pub(super) fn buffer<T: Clone>(msg: &mut Arc<T>) -> &mut T {
     Arc::make_mut(msg)
@@ -89,6 +103,7 @@ impl<S: Sink> Probmap<S> {
     /// scan.
     pub(super) fn publish_applied(
         &mut self,
+        vehicle: usize,
         stamp: Time,
         rejected: &[RejectedAlone],
         detected_before: usize,
@@ -123,12 +138,18 @@ impl<S: Sink> Probmap<S> {
                 convert::association_status(decided.next().expect("peeked"), stamp)
             });
         }
+        tag_vehicle(&mut out.status, self.vehicles[vehicle].name.as_deref());
         self.send_association();
     }
 
     /// Publishes a rejected status for each detection of a scan `msg` refused whole, as
     /// received, against D as it stands. Nothing for an empty scan.
-    pub(super) fn publish_refused(&mut self, msg: &PoseArray, refusal: &ScanRefusal) {
+    pub(super) fn publish_refused(
+        &mut self,
+        vehicle: usize,
+        msg: &PoseArray,
+        refusal: &ScanRefusal,
+    ) {
         if msg.poses.is_empty() {
             return;
         }
@@ -143,6 +164,7 @@ impl<S: Sink> Probmap<S> {
                 let why = Rejection::Scan(refusal);
                 convert::rejection_status(i, detection, why, threshold, detected_before, stamp)
             }));
+        tag_vehicle(&mut out.status, self.vehicles[vehicle].name.as_deref());
         self.send_association();
     }
 
@@ -275,6 +297,12 @@ impl<S: Sink> Probmap<S> {
             obstacle_count: self.settings.estimator.obstacle_count,
             counters: &self.counters,
             health: &self.health,
+            vehicles: if self.settings.vehicles.is_empty() {
+                &[]
+            } else {
+                &self.vehicles
+            },
+            scans_waiting: self.scans.len(),
             now: self.clock.now(),
             wall_now: Instant::now(),
         };

@@ -7,17 +7,16 @@ use super::health::{Counters, Health};
 use super::inputs::ReadyInputs;
 use super::log::Logger;
 use super::outputs::Outputs;
+use super::reorder::ScanQueue;
 use super::sink::Sink;
-use super::{
-    pose_hold, INPUT_DEPTH, MAX_CATCH_UP_TICKS, POSE_HISTORY_CAPACITY, POSE_HISTORY_MARGIN,
-};
+use super::vehicles::Vehicle;
+use super::{pose_hold, INPUT_DEPTH, MAX_CATCH_UP_TICKS, POSE_HISTORY_CAPACITY};
 use crate::error::ConfigError;
 use crate::estimator::{Estimator, Forecast, ScanOutcome};
 use crate::map::{self, Occupancies};
 use crate::ros::clock::{secs_from_nanos, ClockUpdate, Nanos, RosClock, Ticker, TimeBase};
 use crate::ros::msg::{Clock, Odometry, PoseArray, PoseStamped, TFMessage, Time};
 use crate::ros::params::{LogLevel, NodeParams};
-use crate::ros::pose_history::PoseHistory;
 use crate::ros::tf::{Kind, TfBuffer};
 
 /// The estimator and everything around it that the loop feeds: one owner, no locks.
@@ -27,7 +26,13 @@ pub(super) struct Probmap<S: Sink> {
     pub(super) timebase: TimeBase,
     pub(super) clock: RosClock,
     pub(super) ticker: Option<Ticker>,
-    pub(super) poses: PoseHistory,
+    /// The vehicles feeding the map, each with its pose history: the one default vehicle, or
+    /// those of `vehicles` in their order.
+    pub(super) vehicles: Vec<Vehicle>,
+    /// The scans of several vehicles waiting to be applied in stamp order (`reorder.rs`).
+    pub(super) scans: ScanQueue,
+    /// The newest stamp of a scan applied: one older is applied late.
+    pub(super) newest_applied: Option<Nanos>,
     /// `/tf` and `/tf_static` (`pose_source: tf`; empty otherwise).
     pub(super) tf: TfBuffer,
     pub(super) outputs: Outputs,
@@ -61,10 +66,12 @@ impl<S: Sink> Probmap<S> {
         health_name: String,
     ) -> Self {
         let grid = &settings.estimator.grid;
-        let history_span =
-            crate::ros::clock::nanos_from_secs(settings.estimator.max_scan_age.max(0.0))
-                + POSE_HISTORY_MARGIN;
+        let vehicles = Vehicle::all(&settings);
+        let window = crate::ros::clock::nanos_from_secs(settings.scan_reorder_window.max(0.0));
         Probmap {
+            scans: ScanQueue::new(vehicles.len(), window),
+            vehicles,
+            newest_applied: None,
             map_buf: Vec::with_capacity(grid.cells_xy()),
             outcome: ScanOutcome::default(),
             map_work: map::Workspace::new(),
@@ -75,11 +82,6 @@ impl<S: Sink> Probmap<S> {
             timebase: TimeBase { epoch: 0 },
             clock: RosClock::new(settings.use_sim_time),
             ticker: None,
-            poses: PoseHistory::new(
-                history_span,
-                pose_hold(settings.pose_timeout),
-                POSE_HISTORY_CAPACITY,
-            ),
             tf: TfBuffer::new(
                 crate::ros::clock::nanos_from_secs(settings.tf_buffer_duration),
                 pose_hold(settings.pose_timeout).unwrap_or(Nanos::MAX),
@@ -172,8 +174,8 @@ impl<S: Sink> Probmap<S> {
                     "ROS time jumped back {:.3} s: beliefs and pose history reset",
                     secs_from_nanos(from - t)
                 );
-                // The poses describe a future that did not happen.
-                self.poses.clear();
+                // The poses and the waiting scans describe a future that did not happen.
+                self.forget_inputs();
                 self.tf.clear();
                 self.restart(t);
                 // Everything the node knew is gone: a WARN, and /diagnostics WARN for
@@ -201,6 +203,7 @@ impl<S: Sink> Probmap<S> {
     /// clock one tick predicts to now.
     pub(super) fn maybe_tick(&mut self, inputs: &mut impl ReadyInputs) {
         let Some(now) = self.clock.now() else { return };
+        self.release_due_scans(now);
         if !self.ticker.is_some_and(|t| t.is_due(now)) {
             return;
         }
@@ -252,17 +255,19 @@ impl<S: Sink> Probmap<S> {
     /// time, the due ticks up to a scan's stamp run before it, as they would have had `/clock`
     /// come in finer steps.
     pub(super) fn take_ready(&mut self, inputs: &mut impl ReadyInputs, now: Nanos) {
-        for _ in 0..INPUT_DEPTH {
-            let Some(taken) = inputs.ready_pose() else {
-                break;
-            };
-            self.on_pose_taken(taken);
-        }
-        for _ in 0..INPUT_DEPTH {
-            let Some(taken) = inputs.ready_odometry() else {
-                break;
-            };
-            self.on_odometry_taken(taken);
+        for v in 0..self.vehicles.len() {
+            for _ in 0..INPUT_DEPTH {
+                let Some(taken) = inputs.ready_pose_of(v) else {
+                    break;
+                };
+                self.on_vehicle_pose_taken(v, taken);
+            }
+            for _ in 0..INPUT_DEPTH {
+                let Some(taken) = inputs.ready_odometry_of(v) else {
+                    break;
+                };
+                self.on_vehicle_odometry_taken(v, taken);
+            }
         }
         for _ in 0..INPUT_DEPTH {
             let Some((taken, kind)) = inputs.ready_tf() else {
@@ -270,29 +275,39 @@ impl<S: Sink> Probmap<S> {
             };
             self.on_tf_taken(taken, kind);
         }
-        for _ in 0..INPUT_DEPTH {
-            let Some(taken) = inputs.ready_scan() else {
-                break;
-            };
-            if let (true, Ok(scan)) = (self.clock.is_sim(), &taken) {
-                self.run_ticks(scan.header.stamp.to_nanos().min(now));
+        for v in 0..self.vehicles.len() {
+            for _ in 0..INPUT_DEPTH {
+                let Some(taken) = inputs.ready_scan_of(v) else {
+                    break;
+                };
+                if let (true, Ok(scan)) = (self.clock.is_sim(), &taken) {
+                    self.run_ticks(scan.header.stamp.to_nanos().min(now));
+                }
+                self.on_vehicle_scan_taken(v, taken);
             }
-            self.on_scan_taken(taken);
         }
     }
 
-    /// A pose as its reader gave it: handled, or counted as unreadable.
-    pub(super) fn on_pose_taken(&mut self, taken: Result<PoseStamped, impl std::fmt::Display>) {
+    /// A pose of `vehicle` as its reader gave it: handled, or counted as unreadable.
+    pub(super) fn on_vehicle_pose_taken(
+        &mut self,
+        vehicle: usize,
+        taken: Result<PoseStamped, impl std::fmt::Display>,
+    ) {
         match taken {
-            Ok(msg) => self.on_pose(msg),
+            Ok(msg) => self.on_vehicle_pose(vehicle, msg),
             Err(e) => self.on_malformed("pose", e),
         }
     }
 
-    /// An odometry as its reader gave it: handled, or counted as unreadable.
-    pub(super) fn on_odometry_taken(&mut self, taken: Result<Odometry, impl std::fmt::Display>) {
+    /// An odometry of `vehicle` as its reader gave it: handled, or counted as unreadable.
+    pub(super) fn on_vehicle_odometry_taken(
+        &mut self,
+        vehicle: usize,
+        taken: Result<Odometry, impl std::fmt::Display>,
+    ) {
         match taken {
-            Ok(msg) => self.on_odometry(msg),
+            Ok(msg) => self.on_vehicle_odometry(vehicle, msg),
             Err(e) => self.on_malformed("odom", e),
         }
     }
@@ -309,10 +324,14 @@ impl<S: Sink> Probmap<S> {
         }
     }
 
-    /// A scan as its reader gave it: handled, or counted as unreadable.
-    pub(super) fn on_scan_taken(&mut self, taken: Result<PoseArray, impl std::fmt::Display>) {
+    /// A scan of `vehicle` as its reader gave it: handled, or counted as unreadable.
+    pub(super) fn on_vehicle_scan_taken(
+        &mut self,
+        vehicle: usize,
+        taken: Result<PoseArray, impl std::fmt::Display>,
+    ) {
         match taken {
-            Ok(msg) => self.on_scan(msg),
+            Ok(msg) => self.on_vehicle_scan(vehicle, msg),
             Err(e) => self.on_malformed("detections", e),
         }
     }
@@ -320,6 +339,7 @@ impl<S: Sink> Probmap<S> {
     /// Predicts to ROS time `t` and publishes the maps, then starts the forecast of the
     /// predicted maps, which the loop advances when idle ([`Self::advance_forecast`]).
     pub(super) fn tick(&mut self, t: Nanos) {
+        self.release_scans_until(t);
         let started = Instant::now();
         self.estimator.predict_to(self.timebase.to_secs(t));
         let step = started.elapsed().as_secs_f64();

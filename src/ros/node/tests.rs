@@ -55,7 +55,7 @@ impl Recorder {
     }
 
     /// The statuses of every message on `topic`, with its ROS time.
-    fn statuses(&self, topic: Topic) -> Vec<(&DiagnosticArray, Time)> {
+    pub(super) fn statuses(&self, topic: Topic) -> Vec<(&DiagnosticArray, Time)> {
         self.published
             .iter()
             .filter(|(t, _, _)| *t == topic)
@@ -199,7 +199,7 @@ fn poses_and_a_scan_before_the_first_clock_are_kept() {
     let mut waiting = Waiting::default();
     waiting.scans.push_back(scan(50.0));
     node.on_clock(clock(50.0), &mut waiting);
-    assert_eq!(node.poses.len(), 2);
+    assert_eq!(node.vehicles[0].poses.len(), 2);
     assert_eq!(
         (node.counters.scans_applied, node.counters.scans_rejected),
         (1, 0)
@@ -215,7 +215,7 @@ fn a_jump_back_clears_the_pose_history() {
     node.on_clock(clock(50.0), &mut waiting);
     node.on_pose(pose(50.0));
     node.on_clock(clock(10.0), &mut waiting);
-    assert!(node.poses.is_empty());
+    assert!(node.vehicles[0].poses.is_empty());
     assert_eq!(node.counters.clock_jumps_back, 1);
 }
 

@@ -1,15 +1,19 @@
 //! The DDS side of the node: the participant, topics, publishers, subscriptions, the select
 //! loop and shutdown.
 
+use std::future::Future;
 use std::net::Ipv4Addr;
 use std::sync::Arc;
+use std::task::Poll;
 use std::time::Duration;
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::log::LogLevel;
 use ros2_client::qos::QosProfile;
 use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
-use ros2_client::{Context, Name, Node, NodeName, NodeOptions, Publisher, Subscription};
+use ros2_client::{
+    Context, MessageInfo, Name, Node, NodeName, NodeOptions, Publisher, ReadResult, Subscription,
+};
 use serde::{Serialize, Serializer};
 use tokio::signal::unix::{signal, Signal, SignalKind};
 
@@ -211,31 +215,55 @@ impl Sink for DdsSink {
     }
 }
 
-/// The node's input subscriptions.
+/// The node's input subscriptions; the per-vehicle ones by vehicle, in `vehicles` order (one,
+/// on the unprefixed topics, without `vehicles`).
 struct Inputs {
     /// With `pose_source: pose` only.
-    pose: Option<Subscription<PoseStamped>>,
+    pose: Vec<Subscription<PoseStamped>>,
     /// With `pose_source: odometry` only.
-    odom: Option<Subscription<Odometry>>,
+    odom: Vec<Subscription<Odometry>>,
     /// `/tf_static` and `/tf`, with `pose_source: tf` only.
     tf: Option<[(Subscription<TFMessage>, Kind); 2]>,
-    scan: Subscription<PoseArray>,
+    scan: Vec<Subscription<PoseArray>>,
     /// With `use_sim_time` only.
     clock: Option<Subscription<Clock>>,
+}
+
+/// The name of input topic `name` of each vehicle: `name` for the one default vehicle,
+/// `<vehicle>/name` for each of `vehicles`.
+fn vehicle_topics(settings: &NodeParams, name: &str) -> Vec<String> {
+    if settings.vehicles.is_empty() {
+        return vec![name.to_string()];
+    }
+    settings.vehicles.iter().map(|v| v.prefixed(name)).collect()
+}
+
+/// A subscription to input topic `name` of each vehicle, when `wanted`.
+fn vehicle_subscriptions<T: RosMessage + 'static>(
+    node: &mut Node,
+    settings: &NodeParams,
+    name: &str,
+    wanted: bool,
+) -> Result<Vec<Subscription<T>>, NodeError> {
+    let qos = input_qos(settings.input_qos == InputQos::Reliable);
+    let topics = if wanted {
+        vehicle_topics(settings, name)
+    } else {
+        Vec::new()
+    };
+    topics
+        .iter()
+        .map(|topic| subscription(node, settings, topic, &qos))
+        .collect()
 }
 
 impl Inputs {
     fn new(node: &mut Node, settings: &NodeParams) -> Result<Self, NodeError> {
         let s = settings;
-        let in_qos = input_qos(s.input_qos == InputQos::Reliable);
         let source = s.pose_source;
         Ok(Inputs {
-            pose: (source == PoseSource::Pose)
-                .then(|| subscription(node, s, "pose", &in_qos))
-                .transpose()?,
-            odom: (source == PoseSource::Odometry)
-                .then(|| subscription(node, s, "odom", &in_qos))
-                .transpose()?,
+            pose: vehicle_subscriptions(node, s, "pose", source == PoseSource::Pose)?,
+            odom: vehicle_subscriptions(node, s, "odom", source == PoseSource::Odometry)?,
             tf: if source == PoseSource::Tf {
                 let tf = |node: &mut Node, kind: Kind| {
                     subscription(node, s, kind.topic(), &tf_qos(kind)).map(|sub| (sub, kind))
@@ -244,7 +272,7 @@ impl Inputs {
             } else {
                 None
             },
-            scan: subscription(node, s, "detections", &in_qos)?,
+            scan: vehicle_subscriptions(node, s, "detections", true)?,
             clock: s
                 .use_sim_time
                 .then(|| subscription(node, s, "/clock", &clock_qos()))
@@ -255,12 +283,33 @@ impl Inputs {
     /// The pose and detection readers, read without waiting.
     fn ready(&self) -> Subscriptions<'_> {
         Subscriptions {
-            pose: self.pose.as_ref(),
-            odom: self.odom.as_ref(),
+            pose: &self.pose,
+            odom: &self.odom,
             tf: self.tf.as_ref(),
             scan: &self.scan,
         }
     }
+}
+
+/// The first message taken from any of `subs` (by vehicle), with its vehicle's index; pending
+/// for ever when there are none. One subscription is awaited directly; several are polled in
+/// turn, vehicle 0 first.
+async fn take_any<M: serde::de::DeserializeOwned + 'static>(
+    subs: &[Subscription<M>],
+) -> (usize, ReadResult<(M, MessageInfo)>) {
+    if let [one] = subs {
+        return (0, one.async_take().await);
+    }
+    let mut takes: Vec<_> = subs.iter().map(|s| Box::pin(s.async_take())).collect();
+    std::future::poll_fn(|cx| {
+        for (i, take) in takes.iter_mut().enumerate() {
+            if let Poll::Ready(r) = take.as_mut().poll(cx) {
+                return Poll::Ready((i, r));
+            }
+        }
+        Poll::Pending
+    })
+    .await
 }
 
 /// A subscription to topic `name` (resolved by `settings`) of `T`, with `qos`.
@@ -279,19 +328,31 @@ fn subscription<T: RosMessage + 'static>(
 
 /// The node's input subscriptions, read without waiting.
 struct Subscriptions<'a> {
-    pose: Option<&'a Subscription<PoseStamped>>,
-    odom: Option<&'a Subscription<Odometry>>,
+    pose: &'a [Subscription<PoseStamped>],
+    odom: &'a [Subscription<Odometry>],
     tf: Option<&'a [(Subscription<TFMessage>, Kind); 2]>,
-    scan: &'a Subscription<PoseArray>,
+    scan: &'a [Subscription<PoseArray>],
 }
 
 impl ReadyInputs for Subscriptions<'_> {
     fn ready_pose(&mut self) -> Option<Result<PoseStamped, String>> {
-        ready(self.pose?.take())
+        self.ready_pose_of(0)
     }
 
     fn ready_odometry(&mut self) -> Option<Result<Odometry, String>> {
-        ready(self.odom?.take())
+        self.ready_odometry_of(0)
+    }
+
+    fn ready_pose_of(&mut self, vehicle: usize) -> Option<Result<PoseStamped, String>> {
+        ready(self.pose.get(vehicle)?.take())
+    }
+
+    fn ready_odometry_of(&mut self, vehicle: usize) -> Option<Result<Odometry, String>> {
+        ready(self.odom.get(vehicle)?.take())
+    }
+
+    fn ready_scan_of(&mut self, vehicle: usize) -> Option<Result<PoseArray, String>> {
+        ready(self.scan.get(vehicle)?.take())
     }
 
     fn ready_tf(&mut self) -> Option<(Result<TFMessage, String>, Kind)> {
@@ -301,7 +362,7 @@ impl ReadyInputs for Subscriptions<'_> {
     }
 
     fn ready_scan(&mut self) -> Option<Result<PoseArray, String>> {
-        ready(self.scan.take())
+        self.ready_scan_of(0)
     }
 }
 
@@ -367,8 +428,19 @@ pub fn describe(settings: &NodeParams) -> String {
 
 /// When the system-clock timer is due, as a tokio instant.
 fn next_tick_instant(probmap: &Probmap<DdsSink>) -> Option<tokio::time::Instant> {
-    let next = probmap.next_system_tick()?;
-    let wait = (next - crate::ros::clock::system_now()).max(0) as u64;
+    system_instant(probmap.next_system_tick()?)
+}
+
+/// On the system clock, when the next waiting scan of several vehicles must be applied; on
+/// simulated time `/clock` releases them.
+fn next_release_instant(probmap: &Probmap<DdsSink>) -> Option<tokio::time::Instant> {
+    probmap.next_system_tick()?;
+    system_instant(probmap.next_scan_release()?)
+}
+
+/// System time `at` (ns) as a tokio instant.
+fn system_instant(at: crate::ros::clock::Nanos) -> Option<tokio::time::Instant> {
+    let wait = (at - crate::ros::clock::system_now()).max(0) as u64;
     Some(tokio::time::Instant::now() + Duration::from_nanos(wait))
 }
 
@@ -383,6 +455,7 @@ async fn select_loop(
     diagnostics.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
         let next_tick = next_tick_instant(probmap);
+        let next_release = next_release_instant(probmap);
         tokio::select! {
             biased;
             _ = sigint.recv() => break "SIGINT",
@@ -392,17 +465,23 @@ async fn select_loop(
                 Ok((msg, _)) => probmap.on_clock(msg, &mut inputs.ready()),
                 Err(e) => probmap.on_malformed("/clock", e),
             },
-            r = async { inputs.pose.as_ref().expect("guarded").async_take().await },
-                if inputs.pose.is_some() => probmap.on_pose_taken(r.map(|(msg, _)| msg)),
-            r = async { inputs.odom.as_ref().expect("guarded").async_take().await },
-                if inputs.odom.is_some() => probmap.on_odometry_taken(r.map(|(msg, _)| msg)),
+            (v, r) = take_any(&inputs.pose), if !inputs.pose.is_empty() => {
+                probmap.on_vehicle_pose_taken(v, r.map(|(msg, _)| msg))
+            }
+            (v, r) = take_any(&inputs.odom), if !inputs.odom.is_empty() => {
+                probmap.on_vehicle_odometry_taken(v, r.map(|(msg, _)| msg))
+            }
             r = async { inputs.tf.as_ref().expect("guarded")[0].0.async_take().await },
                 if inputs.tf.is_some() => probmap.on_tf_taken(r.map(|(msg, _)| msg), Kind::Static),
             r = async { inputs.tf.as_ref().expect("guarded")[1].0.async_take().await },
                 if inputs.tf.is_some() => probmap.on_tf_taken(r.map(|(msg, _)| msg), Kind::Dynamic),
-            r = inputs.scan.async_take() => probmap.on_scan_taken(r.map(|(msg, _)| msg)),
+            (v, r) = take_any(&inputs.scan) => {
+                probmap.on_vehicle_scan_taken(v, r.map(|(msg, _)| msg))
+            }
             _ = async { tokio::time::sleep_until(next_tick.expect("guarded")).await },
                 if next_tick.is_some() => probmap.maybe_tick(&mut inputs.ready()),
+            _ = async { tokio::time::sleep_until(next_release.expect("guarded")).await },
+                if next_release.is_some() => probmap.release_scans_now(),
             _ = diagnostics.tick() => probmap.publish_diagnostics(),
             // Last: a stop of the forecast only when nothing above is ready.
             _ = std::future::ready(()), if probmap.forecast_pending() => {
