@@ -202,10 +202,12 @@ impl<S: Sink> Probmap<S> {
             Err(refusal) => return self.refuse_scan(vehicle, &msg, refusal),
         };
         let detected_before = self.estimator.tracks().len();
+        // The decisions first: the statuses go out before the negative information and the
+        // bookkeeping (`Estimator::decide_scan_into`), which wait for them.
         let sensor = self.vehicles[vehicle].sensor.as_ref();
         if let Err(e) = self
             .estimator
-            .apply_scan_by(&prepared.scan, sensor, &mut self.outcome)
+            .decide_scan_by(&prepared.scan, sensor, &mut self.outcome)
         {
             return self.refuse_scan(vehicle, &msg, ScanRefusal::Estimator(e));
         }
@@ -238,6 +240,7 @@ impl<S: Sink> Probmap<S> {
             self.note_refusal("detection", &reason);
         }
         self.health.last_scan_stamp = Some(msg.header.stamp.to_nanos());
+        // From taking the scan to before publishing (docs/INTERFACE.md), its statuses first.
         self.health.scan_update_last = started.elapsed().as_secs_f64();
         self.publish_applied(
             vehicle,
@@ -245,6 +248,7 @@ impl<S: Sink> Probmap<S> {
             &prepared.rejected,
             detected_before,
         );
+        self.estimator.finish_scan(&mut self.outcome);
         self.publish_maps();
     }
 
