@@ -90,6 +90,8 @@ TARGET_CROSSING_P99_MS = (10.0, 15.0)
 """Issue 15's targets in `crossing`: scan -> association status, scan -> updated map (ms)."""
 TARGET_IDLE_CPU_PERCENT = 2.0
 LATENCY_KINDS = ("callback", "received", "node_write")
+TIMER_WINDOW_MS = 10.0
+"""A scan published this soon after a timer tick's instant counts as meeting the tick (ms)."""
 
 
 # --- small helpers ----------------------------------------------------------------------------
@@ -544,10 +546,28 @@ def latencies(bench: Bench, sent: list[Sent]) -> dict:
     out["lost_association"] = lost_association
     out["lost_map"] = lost_map
     out["map_before_association"] = map_before_association
+    out["after_timer"] = after_timer(sent, maps, by_key)
     if len(sent) > 1:
         gaps = np.diff([s.publish for s in sent]) / 1e6
         out["publish_period_ms"] = {"mean": float(gaps.mean()), "max": float(gaps.max())}
     return out
+
+
+def after_timer(sent: list[Sent], maps: list[Arrival], by_key: dict) -> dict:
+    """The association callback latency of the scans published within `TIMER_WINDOW_MS` after
+    a timer tick's instant (the stamp of a map that is no scan's) and of the others: a scan
+    that comes while the node predicts for its timer waits for that prediction."""
+    scan_stamps = {s.stamp for s in sent}
+    ticks = np.sort([m.key for m in maps if m.key not in scan_stamps])
+    near, far = [], []
+    for s in sent:
+        a = by_key.get(stamp_text(s.stamp))
+        if a is None:
+            continue
+        i = np.searchsorted(ticks, s.publish, side="right") - 1
+        close = i >= 0 and s.publish - ticks[i] <= TIMER_WINDOW_MS * 1e6
+        (near if close else far).append(a.callback - s.publish)
+    return {"window_ms": TIMER_WINDOW_MS, "near": summary(near), "others": summary(far)}
 
 
 def tracked(bench: Bench) -> int:
@@ -676,6 +696,14 @@ def table(report: dict) -> str:
                         f"  {what + ' ' + k:<24}{s['p50_ms']:8.2f}{s['p90_ms']:8.2f}"
                         f"{s['p99_ms']:8.2f}{s['max_ms']:8.2f}"
                     )
+        t = r.get("after_timer")
+        if t and t["near"]["n"] and t["others"]["n"]:
+            lines.append(
+                f"  association callback of the {t['near']['n']} scans within "
+                f"{t['window_ms']:.0f} ms after a timer tick: p50 {t['near']['p50_ms']:.2f}, "
+                f"p99 {t['near']['p99_ms']:.2f}; of the {t['others']['n']} others: "
+                f"p50 {t['others']['p50_ms']:.2f}, p99 {t['others']['p99_ms']:.2f}"
+            )
         nt = r["node_timing"].get("scan_update_last", {})
         lines.append(
             f"  node CPU while fed: {r['cpu_percent_of_core']:.1f} % of a core "
