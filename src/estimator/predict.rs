@@ -112,11 +112,12 @@ impl Estimator {
     /// the counts in track order, whatever thread trimmed what, so that the sums are the serial
     /// ones.
     ///
-    /// The tracks are split into one run of consecutive tracks per worker, the runs as even in
-    /// cells as consecutive runs can be ([`Part::split`]: a step costs about the same per cell,
-    /// and the beliefs of one scene differ in size several times over), each run predicted with
-    /// a motion workspace of its own (serially too, so that each workspace serves the same
-    /// beliefs either way and a steady step allocates nothing on either path).
+    /// The tracks are shared out between the workers by their cells ([`Assignment::share`]: a
+    /// step costs about the same per cell, and the beliefs of one scene differ in size several
+    /// times over), each worker's predicted with a motion workspace of its own (serially too,
+    /// so that each workspace serves the same beliefs either way and a steady step allocates
+    /// nothing on either path). For the step D is ordered by worker, then by id, so that each
+    /// worker's tracks are one run of it; it is sorted by id again before the step returns.
     fn predict_step(&mut self, tau: f64) {
         let cells: usize = self.tracks.iter().map(|t| t.belief.mass().len()).sum();
         let tuning = &self.config.tuning;
@@ -130,23 +131,35 @@ impl Estimator {
             epsilon: tuning.support_epsilon,
             tau,
         };
-        let PredictBuffers { trimmed, motion } = &mut self.work.predict;
-        trimmed.clear();
-        trimmed.resize(self.tracks.len(), None);
+        let PredictBuffers {
+            trimmed,
+            motion,
+            assignment,
+        } = &mut self.work.predict;
         let workers = rayon::current_num_threads().max(1);
         if motion.len() < workers {
             motion.resize_with(workers, motion::Workspace::new);
         }
+        assignment.share(&mut self.tracks, workers, self.config.obstacle_count);
+        trimmed.clear();
+        trimmed.resize(self.tracks.len(), None);
         let part = Part {
             tracks: &mut self.tracks,
             trimmed,
             work: &mut motion[..workers],
-            cells,
+            runs: &assignment.runs,
         };
         let coarsened = part.run(&step, parallel);
-        self.stats.coarsened += coarsened as u64;
+        // Back to id order, each trimmed mass with its track's id.
+        let by_id = &mut assignment.trimmed;
         for (track, &mass) in self.tracks.iter().zip(trimmed.iter()) {
-            if let Some(mass) = mass {
+            by_id[track.id - 1] = mass;
+        }
+        // Ids are distinct: an unstable sort orders them the same, without a buffer.
+        self.tracks.sort_unstable_by_key(|t| t.id);
+        self.stats.coarsened += coarsened as u64;
+        for track in &self.tracks {
+            if let Some(mass) = by_id[track.id - 1] {
                 self.trimmed[track.id - 1] += mass;
                 self.stats.trimmed_mass += mass;
                 self.stats.support_trims += 1;
@@ -156,13 +169,60 @@ impl Estimator {
     }
 }
 
+/// How a prediction step shares the tracks out between its workers, in buffers kept from step
+/// to step.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Assignment {
+    /// Positions of the tracks in D, the most cells first.
+    order: Vec<usize>,
+    /// Cells given to each worker so far.
+    loads: Vec<usize>,
+    /// The worker of obstacle id, at id - 1.
+    worker: Vec<usize>,
+    /// How many tracks each worker predicts, worker by worker.
+    runs: Vec<usize>,
+    /// The mass trimmed from obstacle id in the step, at id - 1.
+    trimmed: Vec<Option<f64>>,
+}
+
+impl Assignment {
+    /// Gives each track of `tracks` (obstacle ids 1..=`l`) to one of `workers`, the one with
+    /// the fewest cells so far, the tracks with the most cells first (longest processing time
+    /// first, within 4/3 of the best share; on a tie the lower id first and the lower worker),
+    /// then orders `tracks` by worker, then id: each worker's tracks are one run, whose lengths
+    /// are in `runs`. Only the cells decide, so the share is the same on either path.
+    fn share(&mut self, tracks: &mut [Track], workers: usize, l: usize) {
+        let cells = |t: &Track| t.belief.mass().len();
+        self.order.clear();
+        self.order.extend(0..tracks.len());
+        self.order
+            .sort_unstable_by_key(|&p| (std::cmp::Reverse(cells(&tracks[p])), tracks[p].id));
+        self.loads.clear();
+        self.loads.resize(workers, 0);
+        self.worker.resize(l, 0);
+        self.runs.clear();
+        self.runs.resize(workers, 0);
+        for &p in &self.order {
+            let (w, _) = (self.loads.iter().enumerate())
+                .min_by_key(|&(w, &load)| (load, w))
+                .expect("at least one worker");
+            self.loads[w] += cells(&tracks[p]);
+            self.worker[tracks[p].id - 1] = w;
+            self.runs[w] += 1;
+        }
+        let worker = &self.worker;
+        tracks.sort_unstable_by_key(|t| (worker[t.id - 1], t.id));
+        self.trimmed.resize(l, None);
+    }
+}
+
 /// Consecutive tracks with their trimmed masses, the motion workspaces of the workers that
-/// predict them, and how many cells their beliefs hold.
+/// predict them, and how many of the tracks each of those workers predicts.
 struct Part<'a> {
     tracks: &'a mut [Track],
     trimmed: &'a mut [Option<f64>],
     work: &'a mut [motion::Workspace],
-    cells: usize,
+    runs: &'a [usize],
 }
 
 impl Part<'_> {
@@ -186,39 +246,30 @@ impl Part<'_> {
         }
     }
 
-    /// The part cut in two: the first half of its workers takes the first tracks, as many as
-    /// leave the busier side the fewest cells per worker (the first such cut on a tie), the
-    /// other half the rest. Only the cells decide, so the cut is the same on either path. The
-    /// part itself back when one worker or one track is left.
+    /// The part cut in two, the first half of its workers with their runs of tracks and the
+    /// other half with theirs; the part itself back when one worker is left.
     fn split(self) -> Result<(Self, Self), Self> {
-        let (n, w) = (self.tracks.len(), self.work.len());
-        if w < 2 || n < 2 {
+        let w = self.work.len();
+        if w < 2 {
             return Err(self);
         }
-        let wl = w / 2;
-        let (mut at, mut least, mut prefix, mut at_cells) = (1, usize::MAX, 0, 0);
-        for (i, track) in self.tracks[..n - 1].iter().enumerate() {
-            prefix += track.belief.mass().len();
-            // max(prefix / wl, rest / (w - wl)), compared without dividing.
-            let busier = (prefix * (w - wl)).max((self.cells - prefix) * wl);
-            if busier < least {
-                (at, least, at_cells) = (i + 1, busier, prefix);
-            }
-        }
+        let half = w / 2;
+        let at = self.runs[..half].iter().sum();
         let (tracks, rest) = self.tracks.split_at_mut(at);
         let (trimmed, rest_trimmed) = self.trimmed.split_at_mut(at);
-        let (work, rest_work) = self.work.split_at_mut(wl);
+        let (work, rest_work) = self.work.split_at_mut(half);
+        let (runs, rest_runs) = self.runs.split_at(half);
         let left = Part {
             tracks,
             trimmed,
             work,
-            cells: at_cells,
+            runs,
         };
         let right = Part {
             tracks: rest,
             trimmed: rest_trimmed,
             work: rest_work,
-            cells: self.cells - at_cells,
+            runs: rest_runs,
         };
         Ok((left, right))
     }
@@ -398,6 +449,7 @@ fn spread_at_least(belief: &Belief, grid: &Grid, spread: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimator::EstimatorConfig;
     use crate::grid::Cell;
 
     /// Tracks whose beliefs hold `widths[j]` x 1 cells of four heading bins each.
@@ -414,53 +466,62 @@ mod tests {
         (1..).zip(widths).map(track).collect()
     }
 
-    /// The runs each worker of a split predicts, as track counts, worker by worker.
-    fn runs(widths: &[usize], workers: usize) -> Vec<usize> {
-        fn collect(part: Part<'_>, out: &mut Vec<usize>) {
-            let workers = part.work.len();
-            match part.split() {
-                Ok((left, right)) => {
-                    collect(left, out);
-                    collect(right, out);
-                }
-                Err(whole) => {
-                    out.push(whole.tracks.len());
-                    // A worker left without tracks: the split gave each worker at most one run.
-                    out.extend(std::iter::repeat_n(0, workers - 1));
-                }
-            }
-        }
+    /// The ids each of `workers` predicts when the tracks' beliefs are `widths` wide, worker by
+    /// worker, as the share orders them.
+    fn shared(widths: &[usize], workers: usize) -> Vec<Vec<usize>> {
         let mut tracks = tracks_of(widths);
-        let mut trimmed = vec![None; tracks.len()];
-        let mut work: Vec<_> = (0..workers).map(|_| motion::Workspace::new()).collect();
-        let cells = tracks.iter().map(|t| t.belief.mass().len()).sum();
-        let part = Part {
-            tracks: &mut tracks,
-            trimmed: &mut trimmed,
-            work: &mut work,
-            cells,
-        };
-        let mut out = Vec::new();
-        collect(part, &mut out);
-        out
+        let mut assignment = Assignment::default();
+        assignment.share(&mut tracks, workers, widths.len());
+        let mut ids = tracks.iter().map(|t| t.id);
+        let runs = assignment.runs.iter();
+        runs.map(|&n| ids.by_ref().take(n).collect()).collect()
     }
 
-    /// Two workers and cells 1 1 1 1 8 8 8 8 (36): four tracks each would leave one worker 32
-    /// cells; the first six (20 against 16) leave the busier 20, the first five (12 against
-    /// 24) 24, so six and two. Equal beliefs split in halves as by count; one track or one
-    /// worker is not split. Three workers and 6 6 6 6 6 6: one takes the first two (12), the
-    /// other two share the last four (24, 12 each: the cut after two tracks makes the busier
-    /// side 12 per worker, after one 15), then two and two.
+    /// Longest processing time first, by hand (in widths; the cells are four times as many).
+    /// Widths 1 1 1 1 8 8 8 8 on two workers: the 8s (ids 5 to 8) alternate, 5 and 7 to the
+    /// first worker, 6 and 8 to the second (16 each), then the 1s likewise: 18 and 18, where
+    /// runs of four by count would give 4 and 32. 2 40 3 3: the 40 alone, the rest together.
+    /// Equal beliefs alternate. Three workers and 6 5 4 3 2 1: 6 | 5 | 4, then the 3 to the
+    /// 4 (7), the 2 to the 5 (7), the 1 to the 6 (7).
     #[test]
-    fn a_step_splits_the_tracks_into_runs_of_even_cells() {
-        assert_eq!(runs(&[1, 1, 1, 1, 8, 8, 8, 8], 2), [6, 2]);
-        assert_eq!(runs(&[8, 8, 8, 8, 1, 1, 1, 1], 2), [2, 6]);
-        assert_eq!(runs(&[5; 8], 2), [4, 4]);
-        assert_eq!(runs(&[5], 2), [1, 0]);
-        assert_eq!(runs(&[5, 7, 9], 1), [3]);
-        assert_eq!(runs(&[6; 6], 3), [2, 2, 2]);
-        // One huge belief: it alone on one worker, the rest on the other.
-        assert_eq!(runs(&[2, 40, 3, 3], 2), [2, 2]);
+    fn a_step_shares_the_tracks_out_by_their_cells() {
+        assert_eq!(
+            shared(&[1, 1, 1, 1, 8, 8, 8, 8], 2),
+            [vec![1, 3, 5, 7], vec![2, 4, 6, 8]]
+        );
+        assert_eq!(shared(&[2, 40, 3, 3], 2), [vec![2], vec![1, 3, 4]]);
+        assert_eq!(shared(&[5; 4], 2), [vec![1, 3], vec![2, 4]]);
+        assert_eq!(shared(&[5], 2), [vec![1], vec![]]);
+        assert_eq!(shared(&[5, 7, 9], 1), [vec![1, 2, 3]]);
+        assert_eq!(
+            shared(&[6, 5, 4, 3, 2, 1], 3),
+            [vec![1, 6], vec![2, 5], vec![3, 4]]
+        );
+    }
+
+    /// A step leaves D sorted by id whatever the share did to its order for the step (on two
+    /// workers the largest belief, id 4, goes alone first).
+    #[test]
+    fn a_step_keeps_d_sorted_by_id() {
+        let config = EstimatorConfig::paper();
+        let corner = |n: f64| Grid::new(n, n, -30.0, -20.0, 1.0, 36).unwrap();
+        let tracks = [2.0, 9.0, 4.0, 12.0, 3.0]
+            .iter()
+            .zip(1..)
+            .map(|(&n, id)| Track {
+                id,
+                belief: Belief::uniform(&corner(n), 0.0),
+                confirmed: true,
+            })
+            .collect();
+        let mut est = Estimator::with_tracks(config, 0.0, tracks).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        pool.install(|| est.predict_to(0.5));
+        let ids: Vec<usize> = est.tracks().iter().map(|t| t.id).collect();
+        assert_eq!(ids, [1, 2, 3, 4, 5]);
     }
 
     /// top row 1e-13 each (4e-13 in all), left column below it 3e-13 each (6e-13), the rest

@@ -1,5 +1,6 @@
 //! [`Workspace`]: every buffer the estimator reuses from call to call, in plain sight.
 
+use super::predict::Assignment;
 use super::scan::PendingScan;
 use super::Track;
 use crate::motion;
@@ -20,10 +21,12 @@ pub(super) struct PredictBuffers {
     /// Mass trimmed from each track in the current step (`None`: window kept), by position in
     /// `tracks`.
     pub(super) trimmed: Vec<Option<f64>>,
-    /// One motion workspace per worker of the prediction step: the tracks are split into as
-    /// many runs, each predicted with its own (serially too, so each serves the same beliefs
-    /// either way).
+    /// One motion workspace per worker of the prediction step: the tracks are shared out
+    /// between as many workers, each worker's predicted with its own (serially too, so each
+    /// serves the same beliefs either way).
     pub(super) motion: Vec<motion::Workspace>,
+    /// How the step shares the tracks out between the workers.
+    pub(super) assignment: Assignment,
 }
 
 /// The buffers of a scan update.
@@ -51,6 +54,7 @@ impl Workspace {
             predict: PredictBuffers {
                 trimmed: Vec::with_capacity(l),
                 motion: Vec::new(),
+                assignment: Assignment::default(),
             },
             scan: ScanBuffers {
                 detected: Vec::with_capacity(l),
@@ -75,6 +79,7 @@ impl Clone for Workspace {
             predict: PredictBuffers {
                 trimmed: Vec::with_capacity(self.predict.trimmed.capacity()),
                 motion: self.predict.motion.clone(),
+                assignment: self.predict.assignment.clone(),
             },
             scan: ScanBuffers {
                 usable: Vec::with_capacity(scan.usable.capacity()),
