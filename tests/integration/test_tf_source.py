@@ -12,6 +12,10 @@ status must give those points back (x, y, yaw to 1e-9), and the first obstacle's
 sits on its point to 1 mm (a cell centre: the posterior's mean over the cells, up to a prior not
 quite uniform; 2.4e-5 m seen). The bytes the
 publisher sends are rosbags' TFMessage: decoded field for field and re-encoded byte for byte.
+Bad input over the same wire: a transform that would close a loop (base_link -> map) is refused
+alone, counted and named in /diagnostics; a scan in a frame TF does not know is rejected whole,
+its status naming the frame; and nothing else moves: the chain still places the next scan
+exactly.
 """
 
 from __future__ import annotations
@@ -112,7 +116,9 @@ def check_cdr(cdr: bytes, expected: list[tuple[int, str, str, tuple]]):
     assert cdr == again
 
 
-def test_a_tf_chain_places_base_link_and_camera_scans_at_their_stamps(probmap, ros_node, tf_publisher):
+def chain_node(probmap, ros_node, tf_publisher):
+    """The node on pose_source tf with the chain of the module doc published (the static camera
+    before the node starts), /clock at T1."""
     static = tf_publisher.send(f"static {ns_of(T0)} {group('base_link', 'camera', BASE_CAMERA)}")
     check_cdr(static, [(ns_of(T0), "base_link", "camera", BASE_CAMERA)])
 
@@ -135,6 +141,11 @@ def test_a_tf_chain_places_base_link_and_camera_scans_at_their_stamps(probmap, r
     node.wait_counter("poses_received", received + 4)
     assert node.counter("poses_rejected") == 0
     node.set_clock(T1)
+    return node
+
+
+def test_a_tf_chain_places_base_link_and_camera_scans_at_their_stamps(probmap, ros_node, tf_publisher):
+    node = chain_node(probmap, ros_node, tf_publisher)
 
     # The base_link scan between the samples: the point back in the map frame.
     node.send_scan(T_BASE, [to_vehicle_frame(P_BASE, map_base(T_BASE))[0]], frame="base_link")
@@ -155,6 +166,34 @@ def test_a_tf_chain_places_base_link_and_camera_scans_at_their_stamps(probmap, r
     assert s["values"]["decision"] != "rejected", s
     assert_at(s, P_CAMERA)
     assert node.counter("poses_rejected") == 0 and node.alive()
+
+
+def test_a_tf_loop_and_an_unknown_frame_are_refused_clearly_and_nothing_else_moves(
+    probmap, ros_node, tf_publisher
+):
+    node = chain_node(probmap, ros_node, tf_publisher)
+    received = node.counter("poses_received")
+
+    # base_link -> map would close the loop map -> odom -> base_link -> map: refused alone.
+    tf_publisher.send(f"tf {ns_of(T1)} {group('base_link', 'map', (1.0, 2.0, 0.5))}")
+    h = node.wait_health(lambda h: int(h["values"]["poses_rejected"]) >= 1, what="the loop refused")
+    assert int(h["values"]["poses_received"]) == received + 1
+    assert "would close a loop" in h["values"]["last_refusal"], h
+    assert '"base_link"' in h["values"]["last_refusal"] and '"map"' in h["values"]["last_refusal"], h
+
+    # A scan in a frame TF does not know: refused whole, its status naming the frame.
+    node.send_scan(T_BASE, [(1.0, 0.0, 0.0)], frame="lidar")
+    (s,) = node.wait_association(T_BASE)
+    assert s["values"]["decision"] == "rejected" and s["values"]["obstacle"] == "none", s
+    assert "lidar" in s["message"], s
+    node.wait_counter("scans_rejected", 1)
+
+    # Nothing else moved: the chain still places a base_link scan exactly, a new obstacle.
+    node.send_scan(T_CAM, [to_vehicle_frame(P_BASE, map_base(T_CAM))[0]], frame="base_link")
+    (s,) = node.wait_association(T_CAM)
+    assert s["values"]["decision"] == "new", s
+    assert_at(s, P_BASE)
+    assert node.counter("poses_rejected") == 1 and node.alive()
 
 
 def warm_up_tf(node, tf_publisher):
