@@ -91,6 +91,19 @@ impl Estimator {
         scan: &Scan,
         outcome: &mut ScanOutcome,
     ) -> Result<(), ScanError> {
+        self.decide_scan_by(scan, None, outcome)
+    }
+
+    /// [`Estimator::decide_scan_into`] for a scan taken by `sensor` (one vehicle's of several,
+    /// each with its own cone, noise and P_d) instead of the configuration's; its
+    /// [`Estimator::finish_scan`] takes the same sensor. The sensor is checked by the caller
+    /// ([`SensorParams::validate`]).
+    pub fn decide_scan_by(
+        &mut self,
+        scan: &Scan,
+        sensor: Option<&SensorParams>,
+        outcome: &mut ScanOutcome,
+    ) -> Result<(), ScanError> {
         self.finish_pending_scan();
         if let Err(e) = self.check_scan(scan) {
             outcome.clear(&mut self.work.scan.spare_scores);
@@ -100,7 +113,8 @@ impl Estimator {
         self.predict_to(scan.stamp);
 
         let (config, coarse) = (&self.config, self.coarse.as_ref());
-        let ctx = ScanContext::new(config, coarse, &self.tracks, scan, self.time);
+        let sensor = sensor.unwrap_or(&config.sensor).clone();
+        let ctx = ScanContext::new(config, sensor, coarse, &self.tracks, scan, self.time);
         let work = &mut self.work.scan;
         let tracks = &mut self.tracks;
         score::check_and_score(&ctx, scan, tracks, work, outcome);
@@ -147,6 +161,8 @@ impl Estimator {
 /// the parts of its [`ScanContext`] that are computed, not read from the configuration.
 #[derive(Debug, Clone)]
 pub(super) struct PendingScan {
+    /// The sensor that took it.
+    sensor: SensorParams,
     /// m = |D| before the scan.
     m: usize,
     coverage: Coverage,
@@ -158,7 +174,8 @@ pub(super) struct PendingScan {
 /// What every phase of one scan reads, fixed once its beliefs are predicted to its stamp.
 struct ScanContext<'a> {
     grid: &'a Grid,
-    sensor: &'a SensorParams,
+    /// The sensor that took the scan: the configuration's, or its vehicle's own.
+    sensor: SensorParams,
     space: AssociationSpace,
     /// Joint (the paper's) or nearest neighbour (the baseline).
     method: AssociationMethod,
@@ -186,17 +203,19 @@ struct ScanContext<'a> {
 impl<'a> ScanContext<'a> {
     fn new(
         config: &'a EstimatorConfig,
+        sensor: SensorParams,
         coarse: Option<&'a CoarseLevel>,
         tracks: &[Track],
         scan: &Scan,
         time: f64,
     ) -> Self {
-        let coverage = coverage(&config.grid, &config.sensor.cone(scan.vehicle));
+        let coverage = coverage(&config.grid, &sensor.cone(scan.vehicle));
         let coarse = coarse.filter(|_| tracks.iter().any(|t| !t.belief.level().is_fine()));
         let coarse_coverage = coarse
             .filter(|_| config.negative_information)
             .map(|c| coverage.coarsened(c.level));
         let pending = PendingScan {
+            sensor,
             m: tracks.len(),
             coverage,
             coarse_in_use: coarse.is_some(),
@@ -216,7 +235,7 @@ impl<'a> ScanContext<'a> {
         let grid = &config.grid;
         Self {
             grid,
-            sensor: &config.sensor,
+            sensor: pending.sensor,
             space: config.association_space,
             method: config.association_method,
             threshold: config.association_space.threshold(grid),
@@ -237,6 +256,7 @@ impl<'a> ScanContext<'a> {
     /// What the scan's later phases need of it once it is decided.
     fn into_pending(self) -> PendingScan {
         PendingScan {
+            sensor: self.sensor,
             m: self.m,
             coverage: self.coverage,
             coarse_in_use: self.coarse.is_some(),
