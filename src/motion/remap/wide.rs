@@ -319,91 +319,141 @@ pub(super) fn tapped_columns(pass: &ColumnPass<'_>, dst: &mut [f64], scratch: &m
         y0,
         y1,
         rows,
-        n,
-        c,
-        set,
         ..
     } = *pass;
-    let count = y1 - y0;
     assert!(
         y0 < y1 && y1 <= rows && x0 + width <= nx,
         "the extent lies inside the window"
     );
     assert!(
-        pass.src.len() >= rows * nx && dst.len() >= rows * nx && scratch.len() >= count * LANES,
+        pass.src.len() >= rows * nx && dst.len() >= rows * nx && scratch.len() >= (y1 - y0) * LANES,
         "layers of the window's size"
     );
-    let (w, zero, one, cv) = (
-        splat_taps(&pass.taps),
-        _mm512_setzero_pd(),
-        _mm512_set1_pd(1.0),
-        _mm512_set1_pd(c),
-    );
-    let (d, r_out) = (dst.as_mut_ptr(), scratch.as_mut_ptr());
     for x in (0..width).step_by(LANES) {
-        let (k, col) = (width - x, x0 + x);
+        let strip = Strip {
+            col: x0 + x,
+            lanes: width - x,
+        };
         // SAFETY: rows y0..y1 of the source and 0..rows of `dst` hold columns col..col + k.min(8)
-        // (asserted above: x0 + width <= nx, layers of rows * nx), `scratch` holds count rows
+        // (asserted above: x0 + width <= nx, layers of rows * nx), `scratch` holds y1 - y0 rows
         // of eight; the CPU has AVX-512F and FMA (this function's contract).
         unsafe {
-            // The right pieces down the strip, and each column's mass and pieces' sum.
-            let (mut m2, mut m1) = (zero, zero);
-            let mut m = source_row(pass, y0, col, k);
-            let mut p1 = source_row(pass, y0 + 1, col, k);
-            let mut p2 = source_row(pass, y0 + 2, col, k);
-            let (mut mass, mut sums) = (zero, zero);
-            for i in 0..count {
-                let p = tapped(&w, [m2, m1, m, p1, p2]);
-                _mm512_storeu_pd(r_out.add(i * LANES), p);
-                (mass, sums) = (_mm512_add_pd(mass, m), _mm512_add_pd(sums, p));
-                (m2, m1, m, p1) = (m1, m, p1, p2);
-                p2 = source_row(pass, y0 + i + 3, col, k);
-            }
-            // The first-moment fix-up per column (`pieces::restore_first_moment`, both
-            // quotients computed and the one the deficit's sign asks for kept) as the
-            // placement coefficients (`pieces::placement` with scale 1).
-            let deficit = _mm512_sub_pd(_mm512_mul_pd(cv, mass), sums);
-            let fill = _mm512_div_pd(deficit, _mm512_sub_pd(mass, sums));
-            let take = _mm512_div_pd(deficit, sums);
-            let up =
-                _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_GT_OQ>(deficit, zero), zero, fill);
-            let down =
-                _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(deficit, zero), zero, take);
-            let keep = _mm512_sub_pd(one, up);
-            let coef = [keep, up, _mm512_add_pd(keep, down)];
-            // The placement: row t takes the left parts of row t - n and the right parts of
-            // row t - n - 1; the row after the last carries only right parts.
-            let (mut m_before, mut r_before) = (zero, zero);
-            // (A pile starts at +0, to which the first non-negative part adds exactly.)
-            let (mut below, mut above) = ((zero, false), (zero, false));
-            for i in 0..=count {
-                let (mi, ri) = if i < count {
-                    (
-                        source_row(pass, y0 + i, col, k),
-                        _mm512_loadu_pd(r_out.add(i * LANES)),
-                    )
-                } else {
-                    (zero, zero)
-                };
-                let v = placed(coef, mi, m_before, ri, r_before);
-                let t = (y0 + i) as isize + n;
-                if t < 0 {
-                    below = (_mm512_add_pd(below.0, v), true);
-                } else if t >= rows as isize {
-                    above = (_mm512_add_pd(above.0, v), true);
-                } else {
-                    let o = d.add(t as usize * nx + col);
-                    let v = if set { v } else { _mm512_add_pd(load(o, k), v) };
-                    store(o, v, k);
-                }
-                (m_before, r_before) = (mi, ri);
-            }
-            for ((pile, piled), t) in [(below, 0), (above, rows - 1)] {
-                if piled {
-                    let o = d.add(t * nx + col);
-                    store(o, _mm512_add_pd(load(o, k), pile), k);
-                }
-            }
+            let (mass, sums) = strip_pieces(pass, strip, scratch.as_mut_ptr());
+            let coef = fix_up(pass.c, mass, sums);
+            place_strip(pass, strip, scratch.as_ptr(), coef, dst.as_mut_ptr());
+        }
+    }
+}
+
+/// A strip of [`tapped_columns`]: its first column and how many of its eight lanes are in the
+/// extent.
+#[derive(Clone, Copy)]
+struct Strip {
+    col: usize,
+    lanes: usize,
+}
+
+/// The right pieces down a strip into `pieces` (eight values a row), and each column's mass and
+/// pieces' sum.
+///
+/// # Safety
+/// As for [`tapped_columns`]'s loop: the strip's columns are in the source's rows y0..y1, and
+/// `pieces` holds y1 - y0 rows of eight; the CPU has AVX-512F and FMA.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn strip_pieces(
+    pass: &ColumnPass<'_>,
+    strip: Strip,
+    pieces: *mut f64,
+) -> (__m512d, __m512d) {
+    let (w, zero) = (splat_taps(&pass.taps), _mm512_setzero_pd());
+    let Strip { col, lanes: k } = strip;
+    let y0 = pass.y0;
+    let (mut m2, mut m1) = (zero, zero);
+    let mut m = source_row(pass, y0, col, k);
+    let mut p1 = source_row(pass, y0 + 1, col, k);
+    let mut p2 = source_row(pass, y0 + 2, col, k);
+    let (mut mass, mut sums) = (zero, zero);
+    for i in 0..pass.y1 - y0 {
+        let p = tapped(&w, [m2, m1, m, p1, p2]);
+        _mm512_storeu_pd(pieces.add(i * LANES), p);
+        (mass, sums) = (_mm512_add_pd(mass, m), _mm512_add_pd(sums, p));
+        (m2, m1, m, p1) = (m1, m, p1, p2);
+        p2 = source_row(pass, y0 + i + 3, col, k);
+    }
+    (mass, sums)
+}
+
+/// The first-moment fix-up of eight columns (`pieces::restore_first_moment` for the shift's
+/// fraction `c`, both quotients computed and the one the deficit's sign asks for kept) as the
+/// placement coefficients [a, b, c] (`pieces::placement` with scale 1).
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn fix_up(c: f64, mass: __m512d, sums: __m512d) -> [__m512d; 3] {
+    let (zero, one) = (_mm512_setzero_pd(), _mm512_set1_pd(1.0));
+    let deficit = _mm512_sub_pd(_mm512_mul_pd(_mm512_set1_pd(c), mass), sums);
+    let fill = _mm512_div_pd(deficit, _mm512_sub_pd(mass, sums));
+    let take = _mm512_div_pd(deficit, sums);
+    let up = _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_GT_OQ>(deficit, zero), zero, fill);
+    let down = _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(deficit, zero), zero, take);
+    let keep = _mm512_sub_pd(one, up);
+    [keep, up, _mm512_add_pd(keep, down)]
+}
+
+/// The placement down a strip: row t takes the left parts of row t - n and the right parts of
+/// row t - n - 1 (`pieces`, eight values a row), the row after the last only right parts; what
+/// lands beyond the first or the last row is added to it at the end.
+///
+/// # Safety
+/// As for [`strip_pieces`], and `dst` holds the window's rows; the CPU has AVX-512F and FMA.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn place_strip(
+    pass: &ColumnPass<'_>,
+    strip: Strip,
+    pieces: *const f64,
+    coef: [__m512d; 3],
+    dst: *mut f64,
+) {
+    let ColumnPass {
+        nx,
+        y0,
+        y1,
+        rows,
+        n,
+        set,
+        ..
+    } = *pass;
+    let (Strip { col, lanes: k }, zero) = (strip, _mm512_setzero_pd());
+    let (mut m_before, mut r_before) = (zero, zero);
+    // (A pile starts at +0, to which the first non-negative part adds exactly.)
+    let (mut below, mut above) = ((zero, false), (zero, false));
+    for i in 0..=y1 - y0 {
+        let (mi, ri) = if i < y1 - y0 {
+            (
+                source_row(pass, y0 + i, col, k),
+                _mm512_loadu_pd(pieces.add(i * LANES)),
+            )
+        } else {
+            (zero, zero)
+        };
+        let v = placed(coef, mi, m_before, ri, r_before);
+        let t = (y0 + i) as isize + n;
+        if t < 0 {
+            below = (_mm512_add_pd(below.0, v), true);
+        } else if t >= rows as isize {
+            above = (_mm512_add_pd(above.0, v), true);
+        } else {
+            let o = dst.add(t as usize * nx + col);
+            let v = if set { v } else { _mm512_add_pd(load(o, k), v) };
+            store(o, v, k);
+        }
+        (m_before, r_before) = (mi, ri);
+    }
+    for ((pile, piled), t) in [(below, 0), (above, rows - 1)] {
+        if piled {
+            let o = dst.add(t * nx + col);
+            store(o, _mm512_add_pd(load(o, k), pile), k);
         }
     }
 }
