@@ -19,9 +19,10 @@ answered before /clock reaches it, so the maps of its time hold it, each scan wa
 plan made on them, and the run ends once the vehicle is home), and the pictures draw the plan
 followed over the map. Its output goes to OUT/probmap_planner.log.
 
-With `--vehicles N` (N > 1) the simulator flies v1..vN and the bag holds them all, but the node
-takes one vehicle today: it is fed v1 only (its `pose` and `detections` remapped to v1's, its
-`base_frame` v1/base_link), and the map and the scorecard's association are v1's.
+With `--vehicles N` (N > 1) the simulator flies v1..vN and the node is fed them all (its
+`vehicles: [v1, ..., vN]`: each vehicle's `v<k>/pose`, `v<k>/detections` and frame
+`v<k>/base_link`); the bag holds them all, and the map and the scorecard's association are the
+team's (each decision matched to its vehicle's scan by the status's `vehicle`).
 
 Ctrl-C or an error stops the simulator, finishes the bag and stops the node (SIGINT, then SIGKILL
 after 5 s). Run `python -m harness.demo --help` for the options.
@@ -92,17 +93,15 @@ def _parameter_text(value: object) -> str:
     return str(value)
 
 
-def feed_first_vehicle(options: SimOptions, params: dict[str, object]):
-    """With named vehicles, the node (one vehicle) is fed the first: returns the options with
-    `node_vehicles` 1, the node's parameters with that vehicle's `base_frame`, and the remaps of
-    its `pose` and `detections` to that vehicle's topics; unchanged, with no remaps, otherwise."""
+def feed_vehicles(options: SimOptions, params: dict[str, object]):
+    """With named vehicles, the node is fed them all: returns the options (every vehicle fed)
+    and the node's parameters with `vehicles` naming them, so that it subscribes each one's
+    `<name>/pose` and `<name>/detections` and takes `<name>/base_link` as its frame (the
+    simulator's); unchanged otherwise."""
     names = options.world.vehicle_names
     if not names:
-        return options, params, []
-    first = names[0]
-    params = {**params, "base_frame": f"{first}/base_link"}
-    remaps = ["-r", f"pose:={first}/pose", "-r", f"detections:={first}/detections"]
-    return dataclasses.replace(options, node_vehicles=1), params, remaps
+        return options, params
+    return dataclasses.replace(options, node_vehicles=0), {**params, "vehicles": list(names)}
 
 
 def _die_with_parent() -> None:
@@ -246,12 +245,12 @@ def run_demo(args: argparse.Namespace) -> int:
     params_file = args.params_file or (ROOT / "config/roboflag.yaml")
     params_file = params_file if params_file.exists() else None
     world = options.world
-    options, params, remaps = feed_first_vehicle(options, node_parameters(world))
+    options, params = feed_vehicles(options, node_parameters(world))
     node_cmd = node_command(args.node)
     planner_cmd = None
     if args.planner:
         options, params, planner_cmd = closed_loop_setup(args, options, params, node_cmd)
-    command = node_cmd + ["--ros-args", *ros_arguments(params, params_file), *remaps]
+    command = node_cmd + ["--ros-args", *ros_arguments(params, params_file)]
     print(f"[demo] node: {' '.join(command)}", file=sys.stderr)
     if planner_cmd:
         print(f"[demo] planner: {' '.join(planner_cmd)}", file=sys.stderr)
@@ -263,8 +262,7 @@ def run_demo(args: argparse.Namespace) -> int:
     )
     if world.vehicle_names:
         print(
-            f"[demo] vehicles: {', '.join(world.vehicle_names)}; the node maps "
-            f"{world.vehicle_names[0]}'s scans only (it takes one vehicle)",
+            f"[demo] vehicles: {', '.join(world.vehicle_names)}, all fed to the node (vehicles)",
             file=sys.stderr,
         )
 

@@ -1,8 +1,9 @@
 """Seeded missions through the live node, scored next to the baselines, with mean and 95 % interval.
 
-`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run]` scores the bags
-OUT/seed<N>/bag; with `--run` it first records every missing one with `harness.demo --seed N
---duration D` (node + simulator + recorder, so run it inside `./run.sh netns`: it speaks DDS).
+`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run [--vehicles N]]` scores the
+bags OUT/seed<N>/bag; with `--run` it first records every missing one with `harness.demo --seed N
+--duration D [--vehicles N]` (node + simulator + recorder, so run it inside `./run.sh netns`: it
+speaks DDS; with N vehicles the node is fed them all and the scores are the team's map).
 There is no offline replay yet (`probmap_replay`, issue 12 item 2): every mission goes through the
 live node, one after another, a couple of minutes each on a loaded two-core machine.
 
@@ -107,9 +108,10 @@ def mission_dir(out: Path, seed: int, variant: str | None = None) -> Path:
     return out / f"seed{seed}" / (variant or "") / "bag"
 
 
-def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -> None:
+def record_missions(out: Path, seeds: list[int], duration: float, variants=(), vehicles: int = 1) -> None:
     """Runs `harness.demo` for every seed (and every variant of it, the same seeded world and
-    route with the variant's node parameters) whose bag is missing (inside ./run.sh netns)."""
+    route with the variant's node parameters) whose bag is missing (inside ./run.sh netns); with
+    `vehicles` > 1, that many vehicles fly each mission, all fed to the node."""
     params_files = {variant: variant_params_file(out, variant) for variant in variants}
     for seed in seeds:
         for variant in (None, *variants):
@@ -118,6 +120,8 @@ def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -
                 continue
             cmd = [sys.executable, "-m", "harness.demo", "--out", str(bag.parent), "--seed", str(seed)]
             cmd += ["--duration", str(duration)]
+            if vehicles > 1:
+                cmd += ["--vehicles", str(vehicles)]
             if variant:
                 cmd += ["--params-file", str(params_files[variant])]
             label = f"seed{seed}" + (f"_{variant}" if variant else "")
@@ -331,6 +335,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", default="1-10", help="seeds, e.g. 1-10 or 1,3,5 (%(default)s)")
     parser.add_argument("--run", action="store_true", help="record missing missions first (inside netns)")
     parser.add_argument("--duration", type=float, default=120.0, help="mission length, sim s (%(default)s)")
+    parser.add_argument(
+        "--vehicles", type=int, default=1, help="vehicles per mission, all fed to the node, with --run (%(default)s)"
+    )
     parser.add_argument("--decay-hit", type=float, default=DEFAULT_HIT, help="fixed decay hit (%(default)s)")
     parser.add_argument("--decay-tau", type=float, default=DEFAULT_TAU_S, help="fixed decay tau, s (%(default)s)")
     parser.add_argument("--tau", type=float, nargs="+", default=list(TAUS), help="taus swept (%(default)s)")
@@ -352,7 +359,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     if args.run:
         try:
-            record_missions(args.out, seeds, args.duration, args.variants)
+            record_missions(args.out, seeds, args.duration, args.variants, args.vehicles)
         except RuntimeError as err:
             print(f"[evaluate] {err}", file=sys.stderr)
             return 1

@@ -168,7 +168,13 @@ def main(argv=None) -> int:
         node.create_publisher(OccupancyGrid, f"beliefs/obstacle_{i}", MAP_QOS_PUB) for i in range(1, l + 1)
     ]
     pub_assoc = node.create_publisher(DiagnosticArray, "association", EVENTS_QOS)
-    poses: dict[int, tuple[float, float, float]] = {}
+    # `vehicles` as the node has it: each name on `<name>/pose`, `<name>/detections`, in frame
+    # `<name>/<base_frame>`; "" is the one vehicle on `pose` and `detections`.
+    vehicles = [str(v) for v in param("vehicles", [])] or [""]
+    poses: dict[str, dict[int, tuple[float, float, float]]] = {v: {} for v in vehicles}
+
+    def prefixed(vehicle: str, name: str) -> str:
+        return f"{vehicle}/{name}" if vehicle else name
 
     def grid_msg(a, stamp):
         msg = OccupancyGrid()
@@ -198,27 +204,29 @@ def main(argv=None) -> int:
             pub.publish(grid_msg(b[i], stamp))
         pub_braw.publish(multi(b, ["obstacle", "row", "col"]))
 
-    def on_pose(msg: PoseStamped):
+    def on_pose(vehicle: str, msg: PoseStamped):
         t = stamp_seconds(msg.header.stamp)
-        poses[int(round(t * 1000))] = (
+        poses[vehicle][int(round(t * 1000))] = (
             msg.pose.position.x,
             msg.pose.position.y,
             quaternion_yaw(msg.pose.orientation),
         )
 
-    def on_detections(msg: PoseArray):
+    def on_detections(vehicle: str, msg: PoseArray):
         stamp = stamp_seconds(msg.header.stamp)
         dets = np.array(
             [(p.position.x, p.position.y, quaternion_yaw(p.orientation)) for p in msg.poses]
         ).reshape(-1, 3)
-        if msg.header.frame_id == param("base_frame", "base_link"):
-            pose = poses.get(int(round(stamp * 1000)))
+        if msg.header.frame_id == prefixed(vehicle, param("base_frame", "base_link")):
+            pose = poses[vehicle].get(int(round(stamp * 1000)))
             if pose is None:
                 return
             dets = to_map_frame(dets, pose)
         out = DiagnosticArray()
         out.header.stamp = time_msg(stamp)
         for d in est.apply(stamp, dets):
+            if vehicle:
+                d = {"scan_stamp": d.pop("scan_stamp"), "vehicle": vehicle, **d}
             values = [
                 KeyValue(key=k, value=(f"{v:.9e}" if isinstance(v, float) else str(v))) for k, v in d.items()
             ]
@@ -234,8 +242,11 @@ def main(argv=None) -> int:
         publish_maps(stamp)
 
     best_effort = rclpy.qos.qos_profile_sensor_data
-    node.create_subscription(PoseStamped, "pose", on_pose, best_effort)
-    node.create_subscription(PoseArray, "detections", on_detections, best_effort)
+    for v in vehicles:
+        node.create_subscription(PoseStamped, prefixed(v, "pose"), lambda m, v=v: on_pose(v, m), best_effort)
+        node.create_subscription(
+            PoseArray, prefixed(v, "detections"), lambda m, v=v: on_detections(v, m), best_effort
+        )
 
     def tick():
         now = node.get_clock().now().nanoseconds * 1e-9

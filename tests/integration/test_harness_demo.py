@@ -39,9 +39,9 @@ def test_demo_with_the_standin_writes_everything(tmp_path):
         assert str(out / name) in stdout, f"where {name} is, is printed"
 
 
-def test_demo_flies_two_vehicles_and_maps_the_first(tmp_path):
-    """`--vehicles 2`: both vehicles flown and recorded; the node (one vehicle) fed v1's scans,
-    and every one of their detections decided and matched to its truth."""
+def test_demo_flies_two_vehicles_and_maps_both(tmp_path):
+    """`--vehicles 2`: both vehicles flown, recorded and fed to the node (`vehicles: [v1, v2]`),
+    and every detection of either decided, named with its vehicle and matched to its truth."""
     from harness.bag import load_run
 
     # Map-frame detections: the stand-in drops a vehicle-frame scan whose pose it has not taken
@@ -52,11 +52,14 @@ def test_demo_flies_two_vehicles_and_maps_the_first(tmp_path):
     run = load_run(tmp_path / "out" / "bag")
     assert run.vehicles == ["v1", "v2"]
     assert run.counts["/v1/pose"] == run.counts["/v2/pose"] == 101
-    v1_detections = sum(len(s.detections) for s in run.scans if s.vehicle == "v1")
-    assert v1_detections > 0 and len(run.decisions) == v1_detections, "every v1 detection decided"
-    assert all(d.vehicle == "v1" and d.truth is not None for d in run.decisions)
+    detections = {v: sum(len(s.detections) for s in run.scans if s.vehicle == v) for v in run.vehicles}
+    assert detections["v1"] > 0 and detections["v2"] > 0, detections
+    assert len(run.decisions) == sum(detections.values()), "every detection decided"
+    for v in run.vehicles:
+        assert sum(d.vehicle == v for d in run.decisions) == detections[v], v
+    assert all(d.truth is not None for d in run.decisions)
     card = json.loads((tmp_path / "out" / "scorecard.json").read_text())
-    assert card["association"]["labelled"] == v1_detections
+    assert card["association"]["labelled"] == sum(detections.values())
 
 
 def test_ctrl_c_finishes_the_bag_and_stops_the_node(tmp_path):
