@@ -84,6 +84,23 @@ impl<S: Sink> OfflineNode<S> {
         self.probmap.on_scan(msg);
     }
 
+    /// A pose on `<name>/pose` of vehicle `vehicle` (its index in `vehicles`; 0 is the one
+    /// default vehicle's `pose`).
+    pub fn on_vehicle_pose(&mut self, vehicle: usize, msg: PoseStamped) {
+        self.probmap.on_vehicle_pose(vehicle, msg);
+    }
+
+    /// An odometry message on `<name>/odom` of vehicle `vehicle`.
+    pub fn on_vehicle_odometry(&mut self, vehicle: usize, msg: Odometry) {
+        self.probmap.on_vehicle_odometry(vehicle, msg);
+    }
+
+    /// A scan on `<name>/detections` of vehicle `vehicle`: applied, or waiting for the other
+    /// vehicles' as the live node's do (`scan_reorder_window`).
+    pub fn on_vehicle_scan(&mut self, vehicle: usize, msg: PoseArray) {
+        self.probmap.on_vehicle_scan(vehicle, msg);
+    }
+
     /// A message on `topic` that could not be decoded: counted and logged, as the node does.
     pub fn on_malformed(&mut self, topic: &'static str, e: impl std::fmt::Display) {
         self.probmap.on_malformed(topic, e);

@@ -2,7 +2,8 @@
 //!
 //! The bag's inputs (`pose`, or `odom` with `pose_source: odometry`, or `/tf` and
 //! `/tf_static` with `pose_source: tf`; `detections` and `/clock`, resolved as the node resolves
-//! them: namespace, `-r` remaps) are handed in log-time order to the node's own state machine
+//! them: namespace, `-r` remaps; with `vehicles`, each vehicle's `<name>/pose` (or `odom`) and
+//! `<name>/detections`) are handed in log-time order to the node's own state machine
 //! ([`OfflineNode`]), on simulated time, and every message it publishes is written into OUT, a
 //! rosbag2 bag (MCAP), on the node's topic names and types, in the node's CDR, with the node's
 //! stamps, logged at the ROS time of publication. So the ticks are those of a live node on
@@ -120,14 +121,15 @@ pub struct Summary {
     pub counters: Counters,
 }
 
-/// The input topics of the bag, as the node resolves them.
+/// The input topics of the bag, as the node resolves them; the per-vehicle ones by vehicle
+/// (`vehicles`: `<name>/pose`, ...; one, unprefixed, without).
 struct InputTopics {
-    /// `pose`, or `odom` with `pose_source: odometry`; `None` with `pose_source: tf`.
-    pose: Option<String>,
+    /// `pose`, or `odom` with `pose_source: odometry`; none with `pose_source: tf`.
+    pose: Vec<String>,
     odometry: bool,
     /// With `pose_source: tf`: `/tf` and `/tf_static` (resolved), those the bag has.
     tf: Vec<(String, Kind)>,
-    scan: String,
+    scan: Vec<String>,
     /// `None` when the bag has no `/clock`: ROS time follows the inputs' stamps.
     clock: Option<String>,
 }
@@ -137,20 +139,26 @@ impl InputTopics {
     /// or `/tf_static` (at least one), each a TFMessage.
     fn of(bag: &BagReader, settings: &NodeParams) -> Result<Self, BagError> {
         let odometry = settings.pose_source == PoseSource::Odometry;
-        let scan = settings.resolve_name("detections");
+        let scan = vehicle_topics(settings, "detections");
         let clock = settings.resolve_name("/clock");
         let (pose, tf) = if settings.pose_source == PoseSource::Tf {
-            (None, Self::tf_topics(bag, settings)?)
+            (Vec::new(), Self::tf_topics(bag, settings)?)
         } else if odometry {
-            let name = settings.resolve_name("odom");
-            bag.require_type::<Odometry>(&name)?;
-            (Some(name), Vec::new())
+            let names = vehicle_topics(settings, "odom");
+            for name in &names {
+                bag.require_type::<Odometry>(name)?;
+            }
+            (names, Vec::new())
         } else {
-            let name = settings.resolve_name("pose");
-            bag.require_type::<PoseStamped>(&name)?;
-            (Some(name), Vec::new())
+            let names = vehicle_topics(settings, "pose");
+            for name in &names {
+                bag.require_type::<PoseStamped>(name)?;
+            }
+            (names, Vec::new())
         };
-        bag.require_type::<PoseArray>(&scan)?;
+        for name in &scan {
+            bag.require_type::<PoseArray>(name)?;
+        }
         let clock = match bag.topic(&clock) {
             Some(_) => Some(bag.require_type::<Clock>(&clock)?.name.clone()),
             None => None,
@@ -181,8 +189,8 @@ impl InputTopics {
     }
 
     fn names(&self) -> Vec<&str> {
-        let mut names = vec![self.scan.as_str()];
-        names.extend(self.pose.as_deref());
+        let mut names: Vec<&str> = self.scan.iter().map(String::as_str).collect();
+        names.extend(self.pose.iter().map(String::as_str));
         names.extend(self.tf.iter().map(|(name, _)| name.as_str()));
         names.extend(self.clock.as_deref());
         names
@@ -195,6 +203,16 @@ impl InputTopics {
             .find(|(n, _)| n == name)
             .map(|&(_, kind)| kind)
     }
+}
+
+/// Input topic `name` of each vehicle, resolved: `name` for the one default vehicle,
+/// `<vehicle>/name` for each of `vehicles`.
+fn vehicle_topics(settings: &NodeParams, name: &str) -> Vec<String> {
+    if settings.vehicles.is_empty() {
+        return vec![settings.resolve_name(name)];
+    }
+    let prefixed = settings.vehicles.iter().map(|v| v.prefixed(name));
+    prefixed.map(|n| settings.resolve_name(&n)).collect()
 }
 
 /// Replays `args.input` into `args.output`, calling `progress` now and then.
@@ -239,10 +257,11 @@ const PROGRESS_EVERY: u64 = 256;
 /// One recorded input, decoded.
 enum Input {
     Clock(Time),
-    Pose(PoseStamped),
+    /// Of the vehicle of that index (0 without `vehicles`).
+    Pose(usize, PoseStamped),
     /// Boxed: an Odometry is six times a pose's size.
-    Odometry(Box<Odometry>),
-    Scan(PoseArray),
+    Odometry(usize, Box<Odometry>),
+    Scan(usize, PoseArray),
     /// On `/tf` or `/tf_static`.
     Tf(TFMessage, Kind),
     /// Not decodable, on the input named.
@@ -259,12 +278,16 @@ impl Input {
                 .map_or_else(|e| bad("/clock", e), |c| Input::Clock(c.clock))
         } else if let Some(kind) = topics.tf_kind(name) {
             from_cdr(&msg.data).map_or_else(|e| bad(kind.topic(), e), |m| Input::Tf(m, kind))
-        } else if topics.pose.as_deref() == Some(name) && topics.odometry {
-            from_cdr(&msg.data).map_or_else(|e| bad("odom", e), |o| Input::Odometry(Box::new(o)))
-        } else if topics.pose.as_deref() == Some(name) {
-            from_cdr(&msg.data).map_or_else(|e| bad("pose", e), Input::Pose)
+        } else if let Some(v) = topics.pose.iter().position(|p| p == name) {
+            if topics.odometry {
+                let odometry = |o| Input::Odometry(v, Box::new(o));
+                from_cdr(&msg.data).map_or_else(|e| bad("odom", e), odometry)
+            } else {
+                from_cdr(&msg.data).map_or_else(|e| bad("pose", e), |p| Input::Pose(v, p))
+            }
         } else {
-            from_cdr(&msg.data).map_or_else(|e| bad("detections", e), Input::Scan)
+            let v = topics.scan.iter().position(|p| p == name).unwrap_or(0);
+            from_cdr(&msg.data).map_or_else(|e| bad("detections", e), |s| Input::Scan(v, s))
         }
     }
 
@@ -281,9 +304,9 @@ impl Input {
                 newest.map(|t| (t, 1))
             }
             Input::Clock(t) => Some((t.to_nanos(), 0)),
-            Input::Pose(p) => Some((p.header.stamp.to_nanos(), 1)),
-            Input::Odometry(o) => Some((o.header.stamp.to_nanos(), 1)),
-            Input::Scan(s) => Some((s.header.stamp.to_nanos(), 2)),
+            Input::Pose(_, p) => Some((p.header.stamp.to_nanos(), 1)),
+            Input::Odometry(_, o) => Some((o.header.stamp.to_nanos(), 1)),
+            Input::Scan(_, s) => Some((s.header.stamp.to_nanos(), 2)),
             Input::Malformed(..) => None,
         }
     }
@@ -338,9 +361,9 @@ fn handle(node: &mut OfflineNode<BagSink>, has_clock: bool, input: Input) {
     }
     match input {
         Input::Clock(t) => node.on_clock(t),
-        Input::Pose(pose) => node.on_pose(pose),
-        Input::Odometry(odometry) => node.on_odometry(*odometry),
-        Input::Scan(scan) => node.on_scan(scan),
+        Input::Pose(v, pose) => node.on_vehicle_pose(v, pose),
+        Input::Odometry(v, odometry) => node.on_vehicle_odometry(v, *odometry),
+        Input::Scan(v, scan) => node.on_vehicle_scan(v, scan),
         Input::Tf(msg, kind) => node.on_tf(&msg, kind),
         Input::Malformed(topic, e) => node.on_malformed(topic, e),
     }
