@@ -246,7 +246,12 @@ def format_summary(rows: list[dict], sets: list) -> str:
 
 def main(argv=None) -> int:
     """`python -m harness.param_sweep OUT --seeds ... --param NAME=V1,V2 ...` (module doc)."""
-    parser = argparse.ArgumentParser(prog="python -m harness.param_sweep", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m harness.param_sweep",
+        description=" ".join(__doc__.split("\n\n")[0].split()),
+        epilog="Example: --seeds 1-10 --param motion.switch_rate=0.8,1.6,3.2 --param motion.shift=parabolic,bilinear "
+        "(3 x 2 sets x 10 seeds = 60 runs). Writes OUT/sweep.csv (a row per run), OUT/sweep.png, OUT/sets.json.",
+    )
     parser.add_argument("out", type=Path, help="directory of the sweep (inputs/, runs/, sweep.csv, sweep.png)")
     parser.add_argument("--seeds", default="1-10", help="seeds, e.g. 1-10 or 1,3,5 (%(default)s)")
     parser.add_argument("--duration", type=float, default=60.0, help="mission length, sim s (%(default)s)")
