@@ -128,3 +128,15 @@ def test_two_vehicles_scans_are_applied_in_stamp_order_with_their_names(probmap)
     assert h["level"] == WARN and v["last_refusal"].startswith("Vehicle a: Scan refused"), h
     assert (v["obstacles_detected"], v["vehicles.b.scans_rejected"]) == ("2", "0"), v
     assert node.alive()
+
+
+def test_a_per_vehicle_parameter_of_no_vehicle_stops_the_node_naming_it(node_binary):
+    """`vehicles.b.sensor.range` without b in `vehicles` (a typo in a name, a vehicle left out):
+    exit code 2 and one line naming the parameter and the vehicles there are."""
+    import subprocess
+
+    r = subprocess.run([str(node_binary), "--ros-args", "-p", "vehicles:=[a]", "-p",
+                        "vehicles.b.sensor.range:=3.0"], capture_output=True, text=True, timeout=20)
+    lines = [line for line in (r.stdout + r.stderr).splitlines() if line.strip()]
+    assert r.returncode == 2 and len(lines) == 1, (r.returncode, lines)
+    assert 'vehicles.b.sensor.range: "b" is not one of vehicles [a]' in lines[0], lines[0]

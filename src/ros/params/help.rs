@@ -20,7 +20,9 @@ pub fn help_text() -> String {
          obstacle's belief every `dt`, applies each scan with data association, and publishes\n\
          `probability_map` (nav_msgs/OccupancyGrid, 100 * Map_T), `probability_map_raw`,\n\
          `beliefs/obstacle_<i>`, `beliefs_raw`, `association` and `/diagnostics`\n\
-         (diagnostic_msgs/DiagnosticArray) and `obstacles` (visualization_msgs/MarkerArray).\n\n\
+         (diagnostic_msgs/DiagnosticArray) and `obstacles` (visualization_msgs/MarkerArray).\n\
+         With `vehicles: [a, b]` each vehicle has its own `a/pose` and `a/detections` (frame\n\
+         `a/base_link`), all feeding the one map.\n\n\
          Usage:\n  probmap_node [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE]...\n\
          \x20              [-r FROM:=TO]... [-r __node:=NAME] [-r __ns:=/NS] [--log-level LEVEL]]\n\n\
          A params file is ROS 2 parameter YAML (`probmap:` or `/**:`, then `ros__parameters:`;\n\
