@@ -57,14 +57,22 @@ def tail(path: str, lines: int = 40) -> str:
         return "".join(f.readlines()[-lines:])
 
 
-def main(spec_path: str) -> int:
-    with open(spec_path, encoding="utf-8") as f:
-        spec = json.load(f)
-    out = spec["out"]
-    ip("link", "set", "lo", "up")
-    with open(out + ".node.log", "w") as node_log, open(out + ".vehicles.log", "w") as veh_log:
-        node = start_inner(NODE_END, spec["node"], node_log)
-        vehicles = start_inner(VEHICLES_END, spec["vehicles"], veh_log)
+def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 10.0) -> int:
+    """Stops `proc` (`sig`, then SIGKILL after `timeout` s) and returns its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
+def run_linked(spec: dict, node_log, vehicles_log) -> dict:
+    """Both sides started, linked and run (module doc); both always stopped, whatever fails."""
+    node = start_inner(NODE_END, spec["node"], node_log)
+    vehicles = start_inner(VEHICLES_END, spec["vehicles"], vehicles_log)
+    try:
         ip("link", "add", NODE_END, "type", "veth", "peer", "name", VEHICLES_END)
         ip("link", "set", NODE_END, "netns", str(node.pid))
         ip("link", "set", VEHICLES_END, "netns", str(vehicles.pid))
@@ -79,22 +87,21 @@ def main(spec_path: str) -> int:
             if "error" not in counted:
                 stats = {NODE_END: counted}
             time.sleep(0.5)
-        if vehicles.poll() is None:
-            vehicles.kill()
-        vehicles_code = vehicles.wait()
-        node.send_signal(signal.SIGINT)
-        try:
-            node_code = node.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            node_code = node.wait()
-    result = {
-        "vehicles_code": vehicles_code,
-        "node_code": node_code,
-        "link_bytes": stats,
-        "node_log": tail(out + ".node.log"),
-        "vehicles_log": tail(out + ".vehicles.log"),
-    }
+    finally:
+        vehicles_code = stop(vehicles, signal.SIGKILL, 5.0)
+        node_code = stop(node)
+    return {"vehicles_code": vehicles_code, "node_code": node_code, "link_bytes": stats}
+
+
+def main(spec_path: str) -> int:
+    with open(spec_path, encoding="utf-8") as f:
+        spec = json.load(f)
+    out = spec["out"]
+    ip("link", "set", "lo", "up")
+    with open(out + ".node.log", "w") as node_log, open(out + ".vehicles.log", "w") as veh_log:
+        result = run_linked(spec, node_log, veh_log)
+    result["node_log"] = tail(out + ".node.log")
+    result["vehicles_log"] = tail(out + ".vehicles.log")
     with open(out, "w", encoding="utf-8") as f:
         json.dump(result, f, indent=1)
     return 0
