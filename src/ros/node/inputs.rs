@@ -10,7 +10,7 @@ use crate::estimator::{DecisionKind, Scan};
 use crate::grid::Pose2;
 use crate::ros::clock::{secs_from_nanos, Nanos};
 use crate::ros::convert::{self, InputError, Rejection, ScanRefusal};
-use crate::ros::msg::{Odometry, PoseArray, PoseStamped, TFMessage};
+use crate::ros::msg::{Odometry, PoseArray, PoseStamped, TFMessage, TransformStamped};
 use crate::ros::odometry;
 use crate::ros::params::PoseSource;
 use crate::ros::tf::{Kind, Transform};
@@ -135,14 +135,42 @@ impl<S: Sink> Probmap<S> {
     /// counted in `poses_received`, taken into the TF buffer or refused alone (a loop, a second
     /// parent, not a rigid transform: [`TfBuffer::insert`](crate::ros::tf::TfBuffer::insert)),
     /// counted in `poses_rejected` with the first refusal's reason noted. A refused transform
-    /// changes nothing.
+    /// changes nothing. A transform whose child frame is a vehicle's frame counts as that
+    /// vehicle's pose too ([`Self::count_vehicle_transform`]).
     pub(super) fn on_tf(&mut self, msg: &TFMessage, kind: Kind) {
         self.counters.poses_received += msg.transforms.len() as u64;
-        let refused = self.tf.insert_message(msg, kind);
-        if let Some(first) = refused.first() {
-            self.counters.poses_rejected += refused.len() as u64;
+        let mut first = None;
+        for t in &msg.transforms {
+            let taken = self.tf.insert_msg(t, kind);
+            self.count_vehicle_transform(t, taken.is_ok());
+            if let Err(e) = taken {
+                self.counters.poses_rejected += 1;
+                first.get_or_insert(e);
+            }
+        }
+        if let Some(first) = first {
             let reason = format!("Transform on {} refused: {first}", kind.topic());
             self.note_refusal("tf", &reason);
+        }
+    }
+
+    /// A transform `t` whose child frame is a vehicle's frame (`<name>/<base_frame>`, as
+    /// published; not a frame below it) counts in that vehicle's `poses_received`, and in its
+    /// `poses_rejected` unless `taken`; the stamp of the last one taken is its pose's age source
+    /// (as a pose's: the buffer, unlike a pose history, may take one older than the newest).
+    fn count_vehicle_transform(&mut self, t: &TransformStamped, taken: bool) {
+        let Some(v) = self
+            .vehicles
+            .iter_mut()
+            .find(|v| v.base_frame == t.child_frame_id)
+        else {
+            return;
+        };
+        v.counts.poses_received += 1;
+        if taken {
+            v.last_pose_stamp = Some(t.header.stamp.to_nanos());
+        } else {
+            v.counts.poses_rejected += 1;
         }
     }
 

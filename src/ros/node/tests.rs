@@ -576,7 +576,7 @@ fn the_first_clock_starts_the_estimator_on_the_grid() {
 }
 
 /// `pose_source: tf`, driven without DDS.
-mod tf_source {
+pub(super) mod tf_source {
     use std::f64::consts::FRAC_PI_6;
 
     use super::*;
@@ -595,7 +595,12 @@ mod tf_source {
     }
 
     /// `child`'s pose (x, y, yaw) in `parent` at `secs`.
-    fn edge(secs: f64, parent: &str, child: &str, (x, y, yaw): (f64, f64, f64)) -> TFMessage {
+    pub(in crate::ros::node) fn edge(
+        secs: f64,
+        parent: &str,
+        child: &str,
+        (x, y, yaw): (f64, f64, f64),
+    ) -> TFMessage {
         TFMessage {
             transforms: vec![TransformStamped {
                 header: Header {

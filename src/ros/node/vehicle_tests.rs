@@ -285,6 +285,53 @@ fn diagnostics_report_each_vehicle() {
     );
 }
 
+/// Test idea: with `pose_source: tf` a transform whose child frame is `a/base_link` or
+/// `b/base_link` counts as that vehicle's pose, its stamp the pose age's source; `map -> odom`
+/// and `a/base_link -> a/camera` count only in the node's keys; a refused transform to
+/// `b/base_link` (a second parent) in b's `poses_rejected`. Then a's scan at 10.0 s is placed
+/// by TF and applied to a alone.
+#[test]
+fn with_tf_each_vehicles_transforms_are_its_poses() {
+    use super::tests::tf_source::edge;
+    use crate::ros::tf::Kind;
+    let mut node = two_vehicles(&["pose_source:=tf", "scan_reorder_window:=0.0"]);
+    node.on_clock(clock(10.0), &mut Waiting::default());
+    let at = |x| (x, 0.0, 0.0);
+    node.on_tf(&edge(0.0, "map", "odom", at(0.0)), Kind::Static);
+    node.on_tf(&edge(9.9, "map", "a/base_link", at(-10.0)), Kind::Dynamic);
+    node.on_tf(&edge(0.0, "a/base_link", "a/camera", at(0.5)), Kind::Static);
+    node.on_tf(&edge(9.8, "map", "b/base_link", at(-10.0)), Kind::Dynamic);
+    node.on_tf(&edge(10.1, "map", "b/base_link", at(-10.0)), Kind::Dynamic);
+    node.on_tf(&edge(10.2, "odom", "b/base_link", at(-10.0)), Kind::Dynamic);
+    node.on_tf(&edge(10.05, "map", "a/base_link", at(-10.0)), Kind::Dynamic);
+    node.on_clock(clock(10.4), &mut Waiting::default());
+    node.on_vehicle_scan(0, scan(10.0));
+    node.publish_diagnostics();
+    let (msg, _) = *node.sink.statuses(Topic::Diagnostics).last().unwrap();
+    let s = &msg.status[0];
+    assert_eq!(value(s, "poses_received"), Some("7"));
+    assert_eq!(value(s, "poses_rejected"), Some("1"));
+    assert_eq!(value(s, "vehicles.a.poses_received"), Some("2"));
+    assert_eq!(value(s, "vehicles.a.poses_rejected"), Some("0"));
+    assert_eq!(value(s, "vehicles.b.poses_received"), Some("3"));
+    assert_eq!(value(s, "vehicles.b.poses_rejected"), Some("1"));
+    // 10.4 - 10.05 and 10.4 - 10.1: each vehicle's last taken transform, not the other's.
+    assert_eq!(
+        value(s, "vehicles.a.last_pose_age_s"),
+        Some("3.500000000e-01")
+    );
+    assert_eq!(
+        value(s, "vehicles.b.last_pose_age_s"),
+        Some("3.000000000e-01")
+    );
+    assert_eq!(value(s, "vehicles.a.scans_applied"), Some("1"));
+    assert_eq!(value(s, "vehicles.b.scans_applied"), Some("0"));
+    assert_eq!(
+        value(s, "vehicles.a.last_scan_age_s"),
+        Some("4.000000000e-01")
+    );
+}
+
 /// A jump back forgets the waiting scans (dropped as stale) with every vehicle's poses.
 #[test]
 fn a_jump_back_drops_the_waiting_scans() {

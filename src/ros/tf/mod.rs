@@ -14,7 +14,7 @@
 //! lengths metres, angles radians. Everything stays 3-D until [`Transform::to_pose2`] projects a
 //! composed transform onto the map plane (x, y, yaw); see there for a tilted sensor.
 //!
-//! Nothing here touches DDS: the node feeds the messages in ([`TfBuffer::insert_message`]) and
+//! Nothing here touches DDS: the node feeds the transforms in ([`TfBuffer::insert_msg`]) and
 //! asks for transforms; every function is plain computation, tested beside it.
 
 mod buffer;
