@@ -556,7 +556,9 @@ def latencies(bench: Bench, sent: list[Sent]) -> dict:
 def after_timer(sent: list[Sent], maps: list[Arrival], by_key: dict) -> dict:
     """The association callback latency of the scans published within `TIMER_WINDOW_MS` after
     a timer tick's instant (the stamp of a map that is no scan's) and of the others: a scan
-    that comes while the node predicts for its timer waits for that prediction."""
+    that comes while the node predicts for its timer waits for that prediction. The timer and
+    the scans keep their phase through a run (at 20 Hz a tick every tenth scan period), so how
+    many scans meet a tick goes from none to one a tick between runs."""
     scan_stamps = {s.stamp for s in sent}
     ticks = np.sort([m.key for m in maps if m.key not in scan_stamps])
     near, far = [], []
