@@ -111,13 +111,20 @@ def score_row(job: Job, card: dict) -> dict:
     return row
 
 
-def run_job(job: Job) -> dict:
-    """Replays and scores one run (in a pool worker); its row."""
+def replay_job(job: Job) -> Path:
+    """Replays one run into `job.output` (replaced if there); the output."""
     if job.output.exists():
         shutil.rmtree(job.output)
+    job.output.parent.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run(replay_command(job), capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"probmap_replay failed on seed {job.seed}, set {job.set_index}: {proc.stderr.strip()}")
+    return job.output
+
+
+def run_job(job: Job) -> dict:
+    """Replays and scores one run (in a pool worker); its row."""
+    replay_job(job)
     card = score(load_run(job.inputs, job.output), Baselines(decay_tau=None))
     if not job.keep:
         shutil.rmtree(job.output)
@@ -239,7 +246,12 @@ def format_summary(rows: list[dict], sets: list) -> str:
 
 def main(argv=None) -> int:
     """`python -m harness.param_sweep OUT --seeds ... --param NAME=V1,V2 ...` (module doc)."""
-    parser = argparse.ArgumentParser(prog="python -m harness.param_sweep", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m harness.param_sweep",
+        description=" ".join(__doc__.split("\n\n")[0].split()),
+        epilog="Example: --seeds 1-10 --param motion.switch_rate=0.8,1.6,3.2 --param motion.shift=parabolic,bilinear "
+        "(3 x 2 sets x 10 seeds = 60 runs). Writes OUT/sweep.csv (a row per run), OUT/sweep.png, OUT/sets.json.",
+    )
     parser.add_argument("out", type=Path, help="directory of the sweep (inputs/, runs/, sweep.csv, sweep.png)")
     parser.add_argument("--seeds", default="1-10", help="seeds, e.g. 1-10 or 1,3,5 (%(default)s)")
     parser.add_argument("--duration", type=float, default=60.0, help="mission length, sim s (%(default)s)")
