@@ -7,6 +7,11 @@ from rosbags' decoding of that replay against the inputs' truth (test_param_swee
 `hand_brier`, apart from the harness's reader and scorecard), and the variant's differs from
 probmap's (its parameter took effect). A second evaluation on one worker into
 another directory writes the same missions.csv, byte for byte. No DDS.
+
+With `--vehicles 2` (seed 2, whose 8 s have detections of both vehicles): the inputs are v1's
+and v2's own topics, as the live simulator names them, and nothing on the unnamed ones; the
+replay's association statuses name both vehicles, each decision's scan its vehicle's; the
+row's Brier equals rosbags' decoding's.
 """
 
 from __future__ import annotations
@@ -20,14 +25,14 @@ from pathlib import Path
 import pytest
 
 from rust_side import ROOT
-from test_param_sweep import hand_brier
+from test_param_sweep import decoded, hand_brier, stamp
 
 REPLAY = Path(os.environ.get("PROBMAP_REPLAY", ROOT / "target/release/probmap_replay"))
 
 
-def evaluate(out: Path, jobs: int) -> list[dict]:
-    cmd = [sys.executable, "-m", "harness.evaluate", str(out), "--seeds", "1,2", "--duration", "8", "--offline"]
-    cmd += ["--variants", "bilinear", "--tau", "0.5", "--hit", "1", "--jobs", str(jobs)]
+def evaluate(out: Path, jobs: int, options=("--seeds", "1,2", "--variants", "bilinear")) -> list[dict]:
+    cmd = [sys.executable, "-m", "harness.evaluate", str(out), "--duration", "8", "--offline", *options]
+    cmd += ["--tau", "0.5", "--hit", "1", "--jobs", str(jobs)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT / "tests",
                           env={**os.environ, "PROBMAP_REPLAY": str(REPLAY)})
     assert proc.returncode == 0, proc.stderr
@@ -52,3 +57,31 @@ def test_offline_missions_are_replays_scored_against_their_inputs(tmp_path):
     again = evaluate(tmp_path / "again", jobs=1)
     assert (tmp_path / "again" / "missions.csv").read_bytes() == (out / "missions.csv").read_bytes()
     assert again == rows
+
+
+def test_offline_missions_of_two_vehicles_feed_both_to_the_node(tmp_path):
+    if not REPLAY.exists():
+        pytest.skip(f"no probmap_replay at {REPLAY} (cargo build --release)")
+    out = tmp_path / "eval"
+    [row] = evaluate(out, jobs=1, options=("--seeds", "2", "--vehicles", "2"))
+    seed = out / "seed2"
+    inputs = decoded(seed / "inputs")
+    topics = {t for t, _ in inputs}
+    assert {"/v1/pose", "/v1/detections", "/v1/detections_truth", "/v2/pose", "/v2/detections"} <= topics
+    assert not topics & {"/pose", "/detections", "/detections_truth"}
+    scans = {v: {stamp(m): m for t, m in inputs if t == f"/{v}/detections"} for v in ("v1", "v2")}
+    assert len(scans["v1"]) == len(scans["v2"]) == 17
+    assert int(row["scans"]) == 2 * 17
+    # Each status's scan is its vehicle's: one of as many detections at that stamp.
+    by_vehicle: dict[str, int] = {}
+    for topic, msg in decoded(seed / "bag"):
+        if topic != "/association":
+            continue
+        for s in msg.status:
+            v = {kv.key: kv.value for kv in s.values}
+            scan = scans[v["vehicle"]][round(float(v["scan_stamp"]) * 1e9)]
+            assert int(v["detection_index"]) < len(scan.poses)
+            by_vehicle[v["vehicle"]] = by_vehicle.get(v["vehicle"], 0) + 1
+    assert sorted(by_vehicle) == ["v1", "v2"], by_vehicle
+    assert int(row["decisions"]) == sum(by_vehicle.values())
+    assert float(row["probmap_brier"]) == pytest.approx(hand_brier(seed / "inputs", seed / "bag"), rel=1e-9)

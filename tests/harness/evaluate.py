@@ -1,6 +1,6 @@
 """Seeded missions through the live node, scored next to the baselines, with mean and 95 % interval.
 
-`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run [--vehicles N] | --offline]`
+`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run | --offline] [--vehicles N]`
 scores the bags OUT/seed<N>/bag; with `--run` it first records every missing one with
 `harness.demo --seed N --duration D [--vehicles N]` (node + simulator + recorder, so run it
 inside `./run.sh netns`: it speaks DDS; with N vehicles the node is fed them all and the scores
@@ -10,7 +10,9 @@ With `--offline` the missing missions are made without DDS, deterministically, o
 (`harness.sim_bag`), probmap and each variant replayed over them by `probmap_replay` with the
 demo's command line (`harness.param_sweep`'s replays) into OUT/seed<N>/bag and
 OUT/seed<N>/<variant>/bag; a mission with inputs is scored on its inputs and its replay read as
-one run.
+one run. With `--vehicles N` the inputs are the live simulator's v1..vN (the same seeded draws),
+all fed to the replayed node; existing inputs are reused as they are, so keep one OUT per team
+size.
 
 With `--variants nearest bilinear`, each seed is also flown with probmap's own baselines (the
 node's `association.method: nearest`, `motion.shift: bilinear`; [`VARIANTS`], params files
@@ -137,22 +139,26 @@ def record_missions(out: Path, seeds: list[int], duration: float, variants=(), v
                     raise RuntimeError(f"The mission {label} failed: see {out / f'{label}.log'}")
 
 
-def replay_missions(out: Path, seeds: list[int], duration: float, variants=(), jobs: int = 1) -> None:
-    """`--offline` (module doc): every missing mission's inputs, then its replays, on `jobs`
-    processes."""
+def replay_missions(out: Path, seeds: list[int], duration: float, variants=(), jobs: int = 1,
+                    vehicles: int = 1) -> None:
+    """`--offline` (module doc): every missing mission's inputs, flown by `vehicles` vehicles
+    (v1..vN when more than one, all fed to the node), then its replays, on `jobs` processes."""
     from concurrent.futures import ProcessPoolExecutor
 
     from .param_sweep import REPLAY, Job, replay_job, write_seed
+    from .sim_node import parse_vehicle_names
 
+    names = parse_vehicle_names(vehicles, None)
     todo = [
         Job(seed, 0, tuple(VARIANTS[v].items()) if v else (), inputs_dir(out, seed), mission_dir(out, seed, v),
-            DEFAULT_PARAMS, REPLAY, keep=True)
+            DEFAULT_PARAMS, REPLAY, keep=True, vehicles=names)
         for seed in seeds
         for v in (None, *variants)
         if not mission_dir(out, seed, v).exists()
     ]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        list(pool.map(write_seed, [inputs_dir(out, s) for s in seeds], seeds, [duration] * len(seeds)))
+        n = len(seeds)
+        list(pool.map(write_seed, [inputs_dir(out, s) for s in seeds], seeds, [duration] * n, [names] * n))
         for done, _ in enumerate(pool.map(replay_job, todo), start=1):
             print(f"[evaluate] replayed {done}/{len(todo)}", file=sys.stderr)
 
@@ -378,7 +384,7 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="--offline's processes (%(default)s)")
     parser.add_argument("--duration", type=float, default=120.0, help="mission length, sim s (%(default)s)")
     parser.add_argument(
-        "--vehicles", type=int, default=1, help="vehicles per mission, all fed to the node, with --run (%(default)s)"
+        "--vehicles", type=int, default=1, help="vehicles per mission, all fed to the node, with --run or --offline (%(default)s)"
     )
     parser.add_argument("--decay-hit", type=float, default=DEFAULT_HIT, help="fixed decay hit (%(default)s)")
     parser.add_argument("--decay-tau", type=float, default=DEFAULT_TAU_S, help="fixed decay tau, s (%(default)s)")
@@ -403,7 +409,7 @@ def main(argv=None) -> int:
         if args.run:
             record_missions(args.out, seeds, args.duration, args.variants, args.vehicles)
         elif args.offline:
-            replay_missions(args.out, seeds, args.duration, args.variants, args.jobs)
+            replay_missions(args.out, seeds, args.duration, args.variants, args.jobs, args.vehicles)
     except RuntimeError as err:
         print(f"[evaluate] {err}", file=sys.stderr)
         return 1

@@ -49,7 +49,7 @@ import numpy as np
 import yaml
 
 from .bag import load_run
-from .demo import ROOT, node_parameters, ros_arguments
+from .demo import ROOT, feed_vehicles, node_parameters, ros_arguments
 from .evaluate import OTHER_KEYS, association_columns, interval, parse_seeds
 from .roboflag import WorldConfig
 from .scorecard import Baselines, score
@@ -78,6 +78,8 @@ class Job:
     params_file: Path
     replay: Path
     keep: bool
+    vehicles: tuple[str, ...] = ()
+    """The mission's vehicles' names (`WorldConfig.vehicle_names`), all fed to the node."""
 
 
 def parse_param(text: str) -> tuple[str, list]:
@@ -96,8 +98,9 @@ def parameter_sets(params: list[tuple[str, list]]) -> list[tuple[tuple[str, obje
 
 def replay_command(job: Job) -> list[str]:
     """`probmap_replay IN OUT --ros-args ...`: the demo's command line, the set's values last."""
-    world = WorldConfig(seed=job.seed)
-    params = {**node_parameters(world), **FIXED, **dict(job.values)}
+    world = WorldConfig(seed=job.seed, vehicle_names=job.vehicles)
+    _, fed = feed_vehicles(SimOptions(world=world), node_parameters(world))
+    params = {**fed, **FIXED, **dict(job.values)}
     return [str(job.replay), str(job.inputs), str(job.output), "--ros-args", *ros_arguments(params, job.params_file)]
 
 
@@ -131,13 +134,15 @@ def run_job(job: Job) -> dict:
     return score_row(job, card)
 
 
-def write_seed(path: Path, seed: int, duration: float) -> Path:
-    """The seed's inputs bag (module doc, step 1), written unless it exists."""
+def write_seed(path: Path, seed: int, duration: float, vehicles: tuple[str, ...] = ()) -> Path:
+    """The seed's inputs bag (module doc, step 1) flown by `vehicles` (their names; () the one
+    unnamed vehicle), written unless it exists."""
     if not path.exists():
         tmp = path.with_name(path.name + ".part")
         if tmp.exists():
             shutil.rmtree(tmp)
-        write_inputs(tmp, SimOptions(world=WorldConfig(seed=seed), duration=duration))
+        world = WorldConfig(seed=seed, vehicle_names=tuple(vehicles))
+        write_inputs(tmp, SimOptions(world=world, duration=duration))
         tmp.rename(path)
     return path
 

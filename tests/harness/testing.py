@@ -67,6 +67,11 @@ def _multiarray(a: np.ndarray, labels: list[str]):
     return T["std_msgs/msg/Float32MultiArray"](layout=layout, data=a.astype(np.float32).ravel())
 
 
+def _vehicle_topic(name: str, topic: str) -> str:
+    """`/<name>/<topic>`, or `/<topic>` for the one vehicle without a name (`harness.sim_node`'s)."""
+    return f"/{name}/{topic}" if name else f"/{topic}"
+
+
 class BagBuilder:
     """A bag of the harness's topics written directly; log time = stamp (+1 ns per message)."""
 
@@ -94,16 +99,17 @@ class BagBuilder:
         )
         self.write("/ground_truth", msg, stamp)
 
-    def pose(self, stamp: float, vehicle) -> None:
-        """`pose` of the vehicle (x, y, yaw)."""
+    def pose(self, stamp: float, vehicle, name: str = "") -> None:
+        """`pose` of the vehicle (x, y, yaw); `<name>/pose` of a named one."""
         msg = T["geometry_msgs/msg/PoseStamped"](header=_header(stamp), pose=_pose(*vehicle))
-        self.write("/pose", msg, stamp)
+        self.write(_vehicle_topic(name, "pose"), msg, stamp)
 
-    def detections(self, stamp: float, dets: np.ndarray, truth) -> None:
-        """`detections` (map frame) and `detections_truth` (ids, 0 = false alarm)."""
+    def detections(self, stamp: float, dets: np.ndarray, truth, name: str = "") -> None:
+        """`detections` (map frame) and `detections_truth` (ids, 0 = false alarm); under
+        `<name>/` for a named vehicle."""
         dets = np.asarray(dets, dtype=float).reshape(-1, 3)
         msg = T["geometry_msgs/msg/PoseArray"](header=_header(stamp), poses=[_pose(*d) for d in dets])
-        self.write("/detections", msg, stamp)
+        self.write(_vehicle_topic(name, "detections"), msg, stamp)
         statuses = [
             _status(
                 "harness/detection_truth",
@@ -113,7 +119,7 @@ class BagBuilder:
             for i, oid in enumerate(truth)
         ]
         self.write(
-            "/detections_truth",
+            _vehicle_topic(name, "detections_truth"),
             T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp), status=statuses),
             stamp,
         )
