@@ -1,14 +1,18 @@
 """Seeded missions through the live node, scored next to the baselines, with mean and 95 % interval.
 
-`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run | --offline]` scores the
-bags OUT/seed<N>/bag; with `--run` it first records every missing one with `harness.demo --seed N
---duration D` (node + simulator + recorder, so run it inside `./run.sh netns`: it speaks DDS),
-one after another, a couple of minutes each on a loaded two-core machine. With `--offline` the
-missing missions are made without DDS, deterministically, on every core (`--jobs`): each seed's
-simulator inputs written once into OUT/seed<N>/inputs (`harness.sim_bag`), probmap and each
-variant replayed over them by `probmap_replay` with the demo's command line
-(`harness.param_sweep`'s replays) into OUT/seed<N>/bag and OUT/seed<N>/<variant>/bag; a
-mission with inputs is scored on its inputs and its replay read as one run.
+`python -m harness.evaluate OUT --seeds 1-10 [--duration 120] [--run | --offline] [--vehicles N]`
+scores the bags OUT/seed<N>/bag; with `--run` it first records every missing one with
+`harness.demo --seed N --duration D [--vehicles N]` (node + simulator + recorder, so run it
+inside `./run.sh netns`: it speaks DDS; with N vehicles the node is fed them all and the scores
+are the team's map), one after another, a couple of minutes each on a loaded two-core machine.
+With `--offline` the missing missions are made without DDS, deterministically, on every core
+(`--jobs`): each seed's simulator inputs written once into OUT/seed<N>/inputs
+(`harness.sim_bag`), probmap and each variant replayed over them by `probmap_replay` with the
+demo's command line (`harness.param_sweep`'s replays) into OUT/seed<N>/bag and
+OUT/seed<N>/<variant>/bag; a mission with inputs is scored on its inputs and its replay read as
+one run. With `--vehicles N` the inputs are the live simulator's v1..vN (the same seeded draws),
+all fed to the replayed node; existing inputs are reused as they are, so keep one OUT per team
+size.
 
 With `--variants nearest bilinear`, each seed is also flown with probmap's own baselines (the
 node's `association.method: nearest`, `motion.shift: bilinear`; [`VARIANTS`], params files
@@ -112,9 +116,10 @@ def mission_dir(out: Path, seed: int, variant: str | None = None) -> Path:
     return out / f"seed{seed}" / (variant or "") / "bag"
 
 
-def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -> None:
+def record_missions(out: Path, seeds: list[int], duration: float, variants=(), vehicles: int = 1) -> None:
     """Runs `harness.demo` for every seed (and every variant of it, the same seeded world and
-    route with the variant's node parameters) whose bag is missing (inside ./run.sh netns)."""
+    route with the variant's node parameters) whose bag is missing (inside ./run.sh netns); with
+    `vehicles` > 1, that many vehicles fly each mission, all fed to the node."""
     params_files = {variant: variant_params_file(out, variant) for variant in variants}
     for seed in seeds:
         for variant in (None, *variants):
@@ -123,6 +128,8 @@ def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -
                 continue
             cmd = [sys.executable, "-m", "harness.demo", "--out", str(bag.parent), "--seed", str(seed)]
             cmd += ["--duration", str(duration)]
+            if vehicles > 1:
+                cmd += ["--vehicles", str(vehicles)]
             if variant:
                 cmd += ["--params-file", str(params_files[variant])]
             label = f"seed{seed}" + (f"_{variant}" if variant else "")
@@ -132,22 +139,26 @@ def record_missions(out: Path, seeds: list[int], duration: float, variants=()) -
                     raise RuntimeError(f"The mission {label} failed: see {out / f'{label}.log'}")
 
 
-def replay_missions(out: Path, seeds: list[int], duration: float, variants=(), jobs: int = 1) -> None:
-    """`--offline` (module doc): every missing mission's inputs, then its replays, on `jobs`
-    processes."""
+def replay_missions(out: Path, seeds: list[int], duration: float, variants=(), jobs: int = 1,
+                    vehicles: int = 1) -> None:
+    """`--offline` (module doc): every missing mission's inputs, flown by `vehicles` vehicles
+    (v1..vN when more than one, all fed to the node), then its replays, on `jobs` processes."""
     from concurrent.futures import ProcessPoolExecutor
 
     from .param_sweep import REPLAY, Job, replay_job, write_seed
+    from .sim_node import parse_vehicle_names
 
+    names = parse_vehicle_names(vehicles, None)
     todo = [
         Job(seed, 0, tuple(VARIANTS[v].items()) if v else (), inputs_dir(out, seed), mission_dir(out, seed, v),
-            DEFAULT_PARAMS, REPLAY, keep=True)
+            DEFAULT_PARAMS, REPLAY, keep=True, vehicles=names)
         for seed in seeds
         for v in (None, *variants)
         if not mission_dir(out, seed, v).exists()
     ]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        list(pool.map(write_seed, [inputs_dir(out, s) for s in seeds], seeds, [duration] * len(seeds)))
+        n = len(seeds)
+        list(pool.map(write_seed, [inputs_dir(out, s) for s in seeds], seeds, [duration] * n, [names] * n))
         for done, _ in enumerate(pool.map(replay_job, todo), start=1):
             print(f"[evaluate] replayed {done}/{len(todo)}", file=sys.stderr)
 
@@ -372,6 +383,9 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="--offline's processes (%(default)s)")
     parser.add_argument("--duration", type=float, default=120.0, help="mission length, sim s (%(default)s)")
+    parser.add_argument(
+        "--vehicles", type=int, default=1, help="vehicles per mission, all fed to the node, with --run or --offline (%(default)s)"
+    )
     parser.add_argument("--decay-hit", type=float, default=DEFAULT_HIT, help="fixed decay hit (%(default)s)")
     parser.add_argument("--decay-tau", type=float, default=DEFAULT_TAU_S, help="fixed decay tau, s (%(default)s)")
     parser.add_argument("--tau", type=float, nargs="+", default=list(TAUS), help="taus swept (%(default)s)")
@@ -393,9 +407,9 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     try:
         if args.run:
-            record_missions(args.out, seeds, args.duration, args.variants)
+            record_missions(args.out, seeds, args.duration, args.variants, args.vehicles)
         elif args.offline:
-            replay_missions(args.out, seeds, args.duration, args.variants, args.jobs)
+            replay_missions(args.out, seeds, args.duration, args.variants, args.jobs, args.vehicles)
     except RuntimeError as err:
         print(f"[evaluate] {err}", file=sys.stderr)
         return 1

@@ -49,7 +49,7 @@ import numpy as np
 import yaml
 
 from .bag import load_run
-from .demo import ROOT, node_parameters, ros_arguments
+from .demo import ROOT, feed_vehicles, node_parameters, ros_arguments
 from .evaluate import OTHER_KEYS, association_columns, interval, parse_seeds
 from .roboflag import WorldConfig
 from .scorecard import Baselines, score
@@ -78,6 +78,8 @@ class Job:
     params_file: Path
     replay: Path
     keep: bool
+    vehicles: tuple[str, ...] = ()
+    """The mission's vehicles' names (`WorldConfig.vehicle_names`), all fed to the node."""
 
 
 def parse_param(text: str) -> tuple[str, list]:
@@ -96,8 +98,9 @@ def parameter_sets(params: list[tuple[str, list]]) -> list[tuple[tuple[str, obje
 
 def replay_command(job: Job) -> list[str]:
     """`probmap_replay IN OUT --ros-args ...`: the demo's command line, the set's values last."""
-    world = WorldConfig(seed=job.seed)
-    params = {**node_parameters(world), **FIXED, **dict(job.values)}
+    world = WorldConfig(seed=job.seed, vehicle_names=job.vehicles)
+    _, fed = feed_vehicles(SimOptions(world=world), node_parameters(world))
+    params = {**fed, **FIXED, **dict(job.values)}
     return [str(job.replay), str(job.inputs), str(job.output), "--ros-args", *ros_arguments(params, job.params_file)]
 
 
@@ -131,13 +134,15 @@ def run_job(job: Job) -> dict:
     return score_row(job, card)
 
 
-def write_seed(path: Path, seed: int, duration: float) -> Path:
-    """The seed's inputs bag (module doc, step 1), written unless it exists."""
+def write_seed(path: Path, seed: int, duration: float, vehicles: tuple[str, ...] = ()) -> Path:
+    """The seed's inputs bag (module doc, step 1) flown by `vehicles` (their names; () the one
+    unnamed vehicle), written unless it exists."""
     if not path.exists():
         tmp = path.with_name(path.name + ".part")
         if tmp.exists():
             shutil.rmtree(tmp)
-        write_inputs(tmp, SimOptions(world=WorldConfig(seed=seed), duration=duration))
+        world = WorldConfig(seed=seed, vehicle_names=tuple(vehicles))
+        write_inputs(tmp, SimOptions(world=world, duration=duration))
         tmp.rename(path)
     return path
 
@@ -246,7 +251,12 @@ def format_summary(rows: list[dict], sets: list) -> str:
 
 def main(argv=None) -> int:
     """`python -m harness.param_sweep OUT --seeds ... --param NAME=V1,V2 ...` (module doc)."""
-    parser = argparse.ArgumentParser(prog="python -m harness.param_sweep", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m harness.param_sweep",
+        description=" ".join(__doc__.split("\n\n")[0].split()),
+        epilog="Example: --seeds 1-10 --param motion.switch_rate=0.8,1.6,3.2 --param motion.shift=parabolic,bilinear "
+        "(3 x 2 sets x 10 seeds = 60 runs). Writes OUT/sweep.csv (a row per run), OUT/sweep.png, OUT/sets.json.",
+    )
     parser.add_argument("out", type=Path, help="directory of the sweep (inputs/, runs/, sweep.csv, sweep.png)")
     parser.add_argument("--seeds", default="1-10", help="seeds, e.g. 1-10 or 1,3,5 (%(default)s)")
     parser.add_argument("--duration", type=float, default=60.0, help="mission length, sim s (%(default)s)")
