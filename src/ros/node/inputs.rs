@@ -157,7 +157,8 @@ impl<S: Sink> Probmap<S> {
     /// A transform `t` whose child frame is a vehicle's frame (`<name>/<base_frame>`, as
     /// published; not a frame below it) counts in that vehicle's `poses_received`, and in its
     /// `poses_rejected` unless `taken`; the stamp of the last one taken is its pose's age source
-    /// (as a pose's: the buffer, unlike a pose history, may take one older than the newest).
+    /// (as a pose's: the buffer, unlike a pose history, may take one older than the newest),
+    /// and the newest stamp of any vehicle's is the node's own pose age source.
     fn count_vehicle_transform(&mut self, t: &TransformStamped, taken: bool) {
         let Some(v) = self
             .vehicles
@@ -168,7 +169,9 @@ impl<S: Sink> Probmap<S> {
         };
         v.counts.poses_received += 1;
         if taken {
-            v.last_pose_stamp = Some(t.header.stamp.to_nanos());
+            let stamp = t.header.stamp.to_nanos();
+            v.last_pose_stamp = Some(stamp);
+            self.health.last_pose_stamp = self.health.last_pose_stamp.max(Some(stamp));
         } else {
             v.counts.poses_rejected += 1;
         }

@@ -324,6 +324,8 @@ fn with_tf_each_vehicles_transforms_are_its_poses() {
         value(s, "vehicles.b.last_pose_age_s"),
         Some("3.000000000e-01")
     );
+    // The node's own: the newest of them (10.1), though a's 10.05 was taken after it.
+    assert_eq!(value(s, "last_pose_age_s"), Some("3.000000000e-01"));
     assert_eq!(value(s, "vehicles.a.scans_applied"), Some("1"));
     assert_eq!(value(s, "vehicles.b.scans_applied"), Some("0"));
     assert_eq!(
