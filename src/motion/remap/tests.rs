@@ -186,15 +186,10 @@ fn zero_rows_and_columns_are_skipped_without_changing_the_result() {
     }
 }
 
+/// The layer the builds are compared on: 23 x 17 cells (lines of 23 leave masked tails) of
+/// uneven mass, its first 40 cells empty, with uneven heading weights `h` and its full extent.
 #[cfg(target_arch = "x86_64")]
-#[test]
-fn the_avx2_build_gives_the_portable_builds_bits() {
-    // Rust never fuses a multiply and an add on its own, so the AVX2 build of the passes
-    // does the same operations in the same order as the portable one.
-    if !std::is_x86_feature_detected!("avx2") {
-        println!("no AVX2 on this CPU: only the portable build runs");
-        return;
-    }
+fn build_comparison_layer() -> (Window, Vec<f64>, Vec<f64>, Extent) {
     let window = Window {
         x0: 0,
         y0: 0,
@@ -214,6 +209,19 @@ fn the_avx2_build_gives_the_portable_builds_bits() {
         y0: 0,
         y1: 17,
     };
+    (window, layer, h, full)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_avx2_build_gives_the_portable_builds_bits() {
+    // Rust never fuses a multiply and an add on its own, so the AVX2 build of the passes
+    // does the same operations in the same order as the portable one.
+    if !std::is_x86_feature_detected!("avx2") {
+        println!("no AVX2 on this CPU: only the portable build runs");
+        return;
+    }
+    let (window, layer, h, full) = build_comparison_layer();
     for scheme in [
         ShiftScheme::Parabolic,
         ShiftScheme::LinearLimited,
@@ -270,26 +278,8 @@ fn the_avx512_build_is_the_portable_one_to_rounding() {
         println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
         return;
     }
-    let window = Window {
-        x0: 0,
-        y0: 0,
-        nx: 23,
-        ny: 17,
-    };
-    let mut layer: Vec<f64> = (0..window.cells())
-        .map(|i| ((i * 7919) % 101) as f64 * 0.01)
-        .collect();
-    layer[..40].iter_mut().for_each(|m| *m = 0.0);
+    let (window, mut layer, h, full) = build_comparison_layer();
     layer[200..205].iter_mut().for_each(|m| *m = 0.0);
-    let h: Vec<f64> = (0..window.cells())
-        .map(|i| 0.2 + (i % 13) as f64 * 0.05)
-        .collect();
-    let full = Extent {
-        x0: 0,
-        x1: 23,
-        y0: 0,
-        y1: 17,
-    };
     let tolerance = 1e-15;
     for scheme in [
         ShiftScheme::Parabolic,
