@@ -88,6 +88,20 @@ def mission_options(config: str, seed: int, max_time: float, sync_timeout: float
     )
 
 
+DECAY_WORLD_PARAMETERS = (
+    "use_sim_time",
+    "dt",
+    "field.length",
+    "field.width",
+    "field.origin_x",
+    "field.origin_y",
+    "obstacle_count",
+    "sensor.range",
+    "sensor.angle",
+)
+"""The names of `demo.node_parameters` that `harness.decay_map` takes too."""
+
+
 def mission_commands(config: str, options: SimOptions, args: argparse.Namespace) -> dict[str, list[str]]:
     """The processes one mission of `config` needs, by name: the map maker and the planner."""
     world = options.world
@@ -96,16 +110,11 @@ def mission_commands(config: str, options: SimOptions, args: argparse.Namespace)
     horizons = tuple(args.horizons) if config == "predicted" else ()
     planner = planner_command(None) + ["--ros-args", *ros_arguments(planner_parameters(options, horizons))]
     if config == "decay":
-        params = {
-            "use_sim_time": True,
-            "dt": world.dt,
-            "field.length": world.length,
-            "field.width": world.width,
-            "field.origin_x": world.origin_x,
-            "field.origin_y": world.origin_y,
-            "obstacle_count": world.obstacle_count,
-            "sensor.range": world.sensor_range,
-            "sensor.angle": world.sensor_angle,
+        # The world's parameters the decay map shares with the node (it has no motion model
+        # and no sensor noise).
+        world_params = node_parameters(world)
+        params = {name: world_params[name] for name in DECAY_WORLD_PARAMETERS}
+        params |= {
             "decay.tau": float(args.decay_tau),
             "decay.hit": float(args.decay_hit),
             "publish.raw": False,
