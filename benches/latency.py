@@ -436,8 +436,13 @@ def latencies(bench: Bench, sent: list[Sent]) -> dict:
     decisions: dict[str, int] = {}
     lost_association = lost_map = map_before_association = 0
     j = 0
+    # Each scan's stamp, publish() and its statuses' arrival (callback, node_write, received),
+    # ns of the system clock: to lay the scans beside a timeline of the node's.
+    per_scan = []
     for s in sent:
         a = by_key.get(stamp_text(s.stamp))
+        arrival = [None] * 3 if a is None else [a.callback, a.node_write, a.received]
+        per_scan.append([s.stamp, s.publish, *arrival])
         if a is None:
             if s.detections:
                 lost_association += 1
@@ -459,6 +464,7 @@ def latencies(bench: Bench, sent: list[Sent]) -> dict:
             map_before_association += 1
     out = {name: summary(v) for name, v in lat.items()}
     out["series_ms"] = {name: [x / 1e6 for x in v] for name, v in lat.items()}
+    out["per_scan_ns"] = per_scan
     out["scans"] = len(sent)
     out["detections"] = sum(s.detections for s in sent)
     out["empty_scans"] = sum(1 for s in sent if not s.detections)
@@ -708,7 +714,10 @@ def main(argv=None) -> int:
     )
     p.add_argument("--out", type=Path, help="write the report as JSON here")
     p.add_argument(
-        "--series", action="store_true", help="also write every scan's latencies (ms) to the JSON"
+        "--series",
+        action="store_true",
+        help="also write every scan's latencies (ms), and its stamp, publish() and the arrival "
+        "of its statuses (callback, node_write, received; ns), to the JSON",
     )
     p.add_argument("--log-dir", type=Path, help="where the node logs go (default a temp dir)")
     args = p.parse_args(argv)
@@ -791,6 +800,7 @@ def main(argv=None) -> int:
     if not args.series:
         for phase in ("latency", "crossing", "paper"):
             report.get(phase, {}).pop("series_ms", None)
+            report.get(phase, {}).pop("per_scan_ns", None)
     if args.out:
         args.out.write_text(json.dumps(report, indent=2) + "\n")
         print(f"\nwrote {args.out}")
