@@ -279,8 +279,10 @@ impl<S: Sink> Probmap<S> {
             &prepared.rejected,
             detected_before,
         );
-        self.estimator.finish_scan(&mut self.outcome);
-        self.publish_maps();
+        self.after_statuses(|me| {
+            me.estimator.finish_scan(&mut me.outcome);
+            me.publish_maps();
+        });
     }
 
     /// The scan in the map frame with the detections the node rejected alone, or why the whole

@@ -53,8 +53,10 @@ pub enum Message<'a> {
 #[error("{0}")]
 pub struct PublishError(pub String);
 
-/// Receives every message the node publishes and every log line it sends to rosout.
-pub trait Sink {
+/// Receives every message the node publishes and every log line it sends to rosout. `Send`:
+/// the work after a scan's statuses may run on another thread while the loop waits for it
+/// (`Probmap::after_statuses`).
+pub trait Sink: Send {
     /// Publishes `msg` on `topic` at ROS time `now`.
     fn publish(&mut self, topic: Topic, msg: Message<'_>, now: Time) -> Result<(), PublishError>;
 

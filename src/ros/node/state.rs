@@ -1,6 +1,7 @@
 //! `Probmap`: the estimator and everything around it that the loop feeds, one owner, no
 //! locks, no DDS. Every message goes out through a [`Sink`].
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use super::health::{Counters, Health};
@@ -54,6 +55,10 @@ pub(super) struct Probmap<S: Sink> {
     pub(super) health_name: String,
     /// The predicted maps of the last tick and their buffers (`prediction.rs`).
     pub(super) forecast: Forecast,
+    /// Where the work after a scan's statuses runs (its negative information and maps): the
+    /// live node's pool one core short of the machine ([`Self::leave_a_core_after_statuses`]);
+    /// `None`, on the caller's thread and the global pool.
+    pub(super) after_statuses: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl<S: Sink> Probmap<S> {
@@ -95,7 +100,36 @@ impl<S: Sink> Probmap<S> {
             health_name,
             forecast: Forecast::new(&settings.prediction_horizons)
                 .expect("prediction.horizons are checked positive and distinct, and sorted"),
+            after_statuses: None,
             settings,
+        }
+    }
+
+    /// From now on the work after a scan's statuses runs on a pool of one thread fewer than
+    /// the machine has cores (at least one), instead of on every core: the statuses have just
+    /// been written and the DDS thread that sends them, and the process that waits for them,
+    /// must find a core free, or the statuses wait behind the negative information and the maps
+    /// (docs/PERFORMANCE.md, "The work after a scan's statuses"). The same numbers come out
+    /// either way: the estimator's and the maps' splits across workers give their serial
+    /// results.
+    pub(super) fn leave_a_core_after_statuses(
+        &mut self,
+    ) -> Result<(), rayon::ThreadPoolBuildError> {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(cores.saturating_sub(1).max(1))
+            .thread_name(|i| format!("probmap after statuses {i}"))
+            .build()?;
+        self.after_statuses = Some(Arc::new(pool));
+        Ok(())
+    }
+
+    /// Runs `work`, the part of a scan that comes after its statuses, where
+    /// [`Self::after_statuses`] says.
+    pub(super) fn after_statuses(&mut self, work: impl FnOnce(&mut Self) + Send) {
+        match self.after_statuses.clone() {
+            Some(pool) => pool.install(|| work(self)),
+            None => work(self),
         }
     }
 

@@ -489,6 +489,59 @@ fn outputs_do_not_depend_on_the_clock_granularity() {
     }
 }
 
+/// Two obstacles seen from the vehicle every 0.25 s from 100.03 s for 4 s, both moving +x:
+/// everything the node publishes, without the ROS time of publication, and |D| at the end.
+fn two_obstacles_mission(mut node: Probmap<Recorder>) -> (Vec<(Topic, Recorded)>, usize) {
+    let mut idle = Waiting::default();
+    for k in 0..16 {
+        let stamp = Time::from_nanos(100 * NANOS_PER_SEC + 30_000_000 + k * 250_000_000);
+        node.on_clock(Clock { clock: stamp }, &mut idle);
+        let mut p = pose(0.0);
+        p.header.stamp = stamp;
+        node.on_pose(p);
+        let mut msg = scan(0.0);
+        msg.header.stamp = stamp;
+        let dx = 0.1 * k as f64;
+        let mut second = msg.poses[0];
+        (msg.poses[0].position.x, msg.poses[0].position.y) = (-7.0 + dx, -1.0);
+        (second.position.x, second.position.y) = (-6.0 + dx, 1.5);
+        msg.poses.push(second);
+        node.on_scan(msg);
+    }
+    assert_eq!(node.counters.scans_applied, 16);
+    let detected = node.estimator.tracks().len();
+    let published = node.sink.published.into_iter();
+    (published.map(|(t, m, _)| (t, m)).collect(), detected)
+}
+
+/// The live node runs the work after a scan's statuses (negative information, the maps) on a
+/// pool one core short of the machine (`Probmap::leave_a_core_after_statuses`). With every
+/// phase split across the workers that it may be (`parallel_min_cells` 1), the global pool
+/// splits what the smaller pool runs serially when the machine has two cores; the messages
+/// must be the same, bit for bit, and in the same order.
+#[test]
+fn the_work_after_the_statuses_publishes_the_same_a_core_short() {
+    let node = |leave_a_core: bool| {
+        let mut settings = NodeParams::defaults();
+        settings.estimator.tuning.parallel_min_cells = 1;
+        let mut node = recording_probmap_with(settings);
+        if leave_a_core {
+            node.leave_a_core_after_statuses().unwrap();
+        }
+        node
+    };
+    let (every_core, detected) = two_obstacles_mission(node(false));
+    let (a_core_short, _) = two_obstacles_mission(node(true));
+    assert_eq!(
+        detected, 2,
+        "both obstacles tracked: the phases split two beliefs"
+    );
+    assert_eq!(every_core.len(), a_core_short.len());
+    for (i, (a, b)) in every_core.iter().zip(&a_core_short).enumerate() {
+        assert!(a == b, "message {i} ({:?}) differs a core short", a.0);
+    }
+}
+
 /// The default dt (0.5 s) in ns.
 fn node_dt() -> i64 {
     (NodeParams::defaults().estimator.dt * NANOS_PER_SEC as f64).round() as i64

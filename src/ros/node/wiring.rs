@@ -518,6 +518,9 @@ pub(super) async fn run_node(settings: NodeParams) -> Result<(), NodeError> {
     );
     let health_name = format!("{}: health", fqn.trim_start_matches('/'));
     let mut probmap = Probmap::new(settings, estimator, sink, log, health_name);
+    probmap
+        .leave_a_core_after_statuses()
+        .map_err(|e| NodeError::Runtime(std::io::Error::other(e)))?;
     probmap.start(&startup)?;
     probmap.maybe_tick(&mut inputs.ready());
     let stop = select_loop(&mut probmap, &inputs, (&mut sigint, &mut sigterm)).await;
