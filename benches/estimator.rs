@@ -7,7 +7,11 @@
 //! `scene/mod.rs` for the two states), and every benchmark calls the estimator's own API:
 //! - `predict_one` / `predict_all` / `predict_all_cores`: `Estimator::predict_to` one dt ahead,
 //!   of the widest belief alone, of all of them on this thread, of all of them split across the
-//!   cores (`EstimatorTuning::parallel_min_cells` 0);
+//!   cores (`EstimatorTuning::parallel_min_cells` 0), each from a fresh clone (below);
+//! - `predict_one_steady` / `predict_all_steady`: the same step as `predict_one` /
+//!   `predict_all`, from the same state `clone_from`'d into an estimator that has predicted
+//!   it before: no buffer outgrown, no allocation, as in the node's steady tick (the fresh
+//!   variants also count allocating the grown windows and touching their memory first);
 //! - `memcpy_one` / `memcpy_all`: the floor, each belief's mass copied once into a buffer of its
 //!   size (the bytes a prediction step must at least read and write);
 //! - `scan/1` / `scan/10`: `Estimator::apply_scan` at the beliefs' time (association, eq. 1,
@@ -21,6 +25,7 @@
 //!   `encode_beliefs`: `beliefs/obstacle_<i>` and `beliefs_raw`, which the node also publishes
 //!   after every step with its default parameters (both need the `node` feature, on by default);
 //! - `tick` / `tick_cores`: predict all + fuse + encode_map, on this thread / across the cores;
+//!   `tick_steady`: `tick` from the steady state of `predict_all_steady`;
 //!   `tick_all` / `tick_all_cores`: the node's default tick (`publish.raw` and
 //!   `publish.belief_grids` true): predict all + `fuse_and_occupancy` + encode_map +
 //!   encode_beliefs, every phase on this thread / each across the cores as the node splits it;
@@ -31,10 +36,11 @@
 //! - `mission_step` (paper only): one scan of the seeded RoboFlag mission through
 //!   `Estimator::apply_scan` (prediction to its stamp included) and `fused_map`, in steady state.
 //!
-//! Every mutating benchmark starts each iteration from a fresh clone of the estimator, made
-//! outside the timed region, so each measures one step from the same state. After the criterion
-//! groups, a summary prints each prediction time as a ratio to its memcpy floor, from the same
-//! samples criterion took.
+//! Every mutating benchmark starts each iteration from the same state, made outside the timed
+//! region: a fresh clone of the estimator, or for the `_steady` ones the state `clone_from`'d
+//! into a warm estimator (checked, before they run, to predict what a fresh clone does). After
+//! the criterion groups, a summary prints each prediction time, fresh and steady, as a ratio to
+//! its memcpy floor, from the same samples criterion took.
 
 // Each benchmark binary uses its own part of the shared scene.
 #[allow(dead_code)]
@@ -73,14 +79,60 @@ fn timed<S, R>(
             total += start.elapsed();
             drop(state);
         }
-        SAMPLES
-            .lock()
-            .expect("no panic holds the lock")
-            .entry(id.to_string())
-            .or_default()
-            .push(total.as_secs_f64() / iters as f64);
-        total
+        record(id, total, iters)
     });
+}
+
+/// Times `routine` on `warm` each iteration after `warm.clone_from(from)` (not timed): the
+/// state is `from`'s, in the buffers of an estimator that has run `routine` from it before, as
+/// the node's estimator runs its steady ticks (no buffer outgrown, nothing allocated).
+fn timed_steady<R>(
+    b: &mut criterion::Bencher,
+    id: &str,
+    from: &Estimator,
+    warm: &mut Estimator,
+    mut routine: impl FnMut(&mut Estimator) -> R,
+) {
+    b.iter_custom(|iters| {
+        let mut total = Duration::ZERO;
+        for _ in 0..iters {
+            warm.clone_from(from);
+            let start = Instant::now();
+            black_box(routine(warm));
+            total += start.elapsed();
+        }
+        record(id, total, iters)
+    });
+}
+
+/// Keeps one sample (the mean time of `iters` calls taking `total`) for the summary; returns
+/// `total`.
+fn record(id: &str, total: Duration, iters: u64) -> Duration {
+    SAMPLES
+        .lock()
+        .expect("no panic holds the lock")
+        .entry(id.to_string())
+        .or_default()
+        .push(total.as_secs_f64() / iters as f64);
+    total
+}
+
+/// An estimator that has predicted `from` to `next` twice, from a clone and then in its own
+/// buffers: warm for [`timed_steady`]. Checked to hold, after the second, what a fresh clone
+/// predicted to `next` holds.
+fn warmed(from: &Estimator, next: f64) -> Estimator {
+    let mut fresh = from.clone();
+    fresh.predict_to(next);
+    let mut warm = from.clone();
+    warm.predict_to(next);
+    warm.clone_from(from);
+    warm.predict_to(next);
+    assert_eq!(
+        warm.tracks(),
+        fresh.tracks(),
+        "steady and fresh predict alike"
+    );
+    warm
 }
 
 /// The beliefs' masses copied once into `into` (preallocated, same lengths).
@@ -147,6 +199,15 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
     ] {
         group.bench_function(what, |b| {
             timed(b, &id(what), || from.clone(), |e| e.predict_to(next))
+        });
+    }
+    for (what, from) in [
+        ("predict_one_steady", &one),
+        ("predict_all_steady", &serial),
+    ] {
+        let mut warm = warmed(from, next);
+        group.bench_function(what, |b| {
+            timed_steady(b, &id(what), from, &mut warm, |e| e.predict_to(next))
         });
     }
 
@@ -225,6 +286,16 @@ fn bench_scale(c: &mut Criterion, scene: &Scene) {
             )
         });
     }
+    let mut warm = warmed(&serial, next);
+    group.bench_function("tick_steady", |b| {
+        timed_steady(b, &id("tick_steady"), &serial, &mut warm, |e| {
+            e.predict_to(next);
+            e.fused_map(&mut work, &mut map);
+            #[cfg(feature = "node")]
+            msgs.encode_map(grid, &map);
+        })
+    });
+    drop(warm);
     #[cfg(feature = "node")]
     {
         let mut occupancy = Occupancies::new();
@@ -309,6 +380,8 @@ fn summary() {
             ("predict_one", "memcpy_one"),
             ("predict_all", "memcpy_all"),
             ("predict_all_cores", "memcpy_all"),
+            ("predict_one_steady", "memcpy_one"),
+            ("predict_all_steady", "memcpy_all"),
         ] {
             let (Some(t), Some(f)) = (
                 get(&format!("{name}/{what}")),
@@ -336,10 +409,11 @@ fn main() {
     // A filter naming one scale skips building the other (the large one takes a minute).
     let args: Vec<String> = std::env::args().collect();
     let wanted = |scale: Scale| {
+        // An option's number (`--measurement-time 3`) is no filter.
         let filters: Vec<&String> = args
             .iter()
             .skip(1)
-            .filter(|a| !a.starts_with('-'))
+            .filter(|a| !a.starts_with('-') && a.parse::<f64>().is_err())
             .collect();
         // A filter that names no scale may match benchmarks of either.
         filters.is_empty()

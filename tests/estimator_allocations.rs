@@ -8,6 +8,9 @@
 //!   two buffers per belief anew for the grown windows (its mass, its worker's workspace), and
 //!   the support trimming that cuts them back nothing (it cuts in place); a cut that allocated
 //!   would exceed that bound;
+//! - a state restored by `clone_from` into an estimator that has predicted the same step from
+//!   it before predicts that step again allocating nothing, while the beliefs still spread, and
+//!   as a fresh clone does (the benchmarks' steady variants);
 //! - `apply_scan_into` with a reused outcome, or its two halves `decide_scan_into` and
 //!   `finish_scan` (as the node calls them), allocates exactly what the library calls
 //!   it makes allocate (the cone's coverage, the likelihoods, the assignment, eq. 1 or eq. 4,
@@ -131,6 +134,7 @@ fn a_steady_tick_allocates_nothing_of_its_own() {
         let mut est = steady_state(tuning);
         predictions_allocate_nothing(&mut est, &pool, threshold);
         trimming_allocates_at_most_the_growth(&est, &pool, threshold);
+        restored_state_predicts_again_allocating_nothing(&est, &pool, threshold);
         scans_allocate_only_what_the_library_does(&mut est, &pool, &vehicles, threshold);
     }
     map_pass_allocates_nothing(&steady, &pool);
@@ -180,6 +184,36 @@ fn trimming_allocates_at_most_the_growth(
              {cut} of them cut",
             young.tracks().len()
         );
+    }
+}
+
+/// A state restored by `clone_from` into an estimator that has predicted the same step from it
+/// before (the benchmarks' steady variants): the step again allocates nothing, though every
+/// belief still spreads (detected 2 s ago, each window grown by the step), nor does the
+/// restoring, and the beliefs and counts are what a fresh clone's step gives. A fresh clone's
+/// step allocates (its buffers hold their windows only), so the count tells the two apart.
+fn restored_state_predicts_again_allocating_nothing(
+    est: &Estimator,
+    pool: &rayon::ThreadPool,
+    threshold: usize,
+) {
+    let young = detected_ago(2.0, est.tuning());
+    let t = young.time() + young.config().dt;
+    let mut fresh = young.clone();
+    let (n, ()) = pool.install(|| in_process(|| fresh.predict_to(t)));
+    assert!(n > 0, "a fresh clone's growing step allocated nothing");
+    let mut warm = young.clone();
+    pool.install(|| warm.predict_to(t));
+    for round in 0..3 {
+        let (restoring, ()) = in_process(|| warm.clone_from(&young));
+        let (n, ()) = pool.install(|| in_process(|| warm.predict_to(t)));
+        assert_eq!(
+            (restoring, n),
+            (0, 0),
+            "round {round} (parallel_min_cells {threshold}): allocations restoring, predicting"
+        );
+        assert_eq!(warm.tracks(), fresh.tracks(), "round {round}");
+        assert_eq!(warm.stats(), fresh.stats(), "round {round}");
     }
 }
 

@@ -232,12 +232,12 @@ impl Estimator {
             spare.extend(copy.tracks.pop());
         }
         for (kept, track) in copy.tracks.iter_mut().zip(&self.tracks) {
-            copy_track(kept, track);
+            kept.clone_from(track);
         }
         for track in &self.tracks[copy.tracks.len()..] {
             let taken = match spare.pop() {
                 Some(mut kept) => {
-                    copy_track(&mut kept, track);
+                    kept.clone_from(track);
                     kept
                 }
                 None => track.clone(),
@@ -247,13 +247,6 @@ impl Estimator {
         copy.time = self.time;
         copy.config.tuning = self.config.tuning;
     }
-}
-
-/// `source` into `kept`, reusing `kept`'s mass buffer.
-fn copy_track(kept: &mut Track, source: &Track) {
-    kept.id = source.id;
-    kept.confirmed = source.confirmed;
-    kept.belief.clone_from(&source.belief);
 }
 
 #[cfg(test)]

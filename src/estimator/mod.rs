@@ -51,7 +51,7 @@ pub(crate) use workspace::Workspace;
 const CHEAP_PHASE_FACTOR: usize = 20;
 
 /// A detected obstacle: its id and belief.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Track {
     /// Obstacle id, 1..=l.
     pub id: usize,
@@ -59,6 +59,24 @@ pub struct Track {
     pub belief: Belief,
     /// False while a new obstacle awaits `confirm_new_after` detections.
     pub confirmed: bool,
+}
+
+impl Clone for Track {
+    fn clone(&self) -> Self {
+        Self {
+            id: self.id,
+            belief: self.belief.clone(),
+            confirmed: self.confirmed,
+        }
+    }
+
+    /// Copies `source` into this track, its belief into this belief's own mass buffer
+    /// ([`Belief::clone_from`]): no allocation while it has room.
+    fn clone_from(&mut self, source: &Self) {
+        self.id = source.id;
+        self.belief.clone_from(&source.belief);
+        self.confirmed = source.confirmed;
+    }
 }
 
 /// How often an obstacle of D has been seen, for deferred confirmation.
@@ -73,7 +91,8 @@ pub struct Sightings {
 /// The estimator state: D with its beliefs, D^c implicit and uniform.
 ///
 /// Cloning copies every belief (the motion model is shared): a snapshot to replay from.
-#[derive(Clone)]
+/// `clone_from` restores such a snapshot into an estimator's own buffers (see
+/// [`Estimator::clone_from`](#method.clone_from)).
 pub struct Estimator {
     /// What it was built from, the tuning included.
     config: EstimatorConfig,
@@ -96,6 +115,47 @@ pub struct Estimator {
     /// P_u(c) of an undetected obstacle (it depends only on the grid and the footprint),
     /// computed on first need and shared by every undetected id's field.
     undetected_occupancy: OnceLock<Arc<[f64]>>,
+}
+
+impl Clone for Estimator {
+    fn clone(&self) -> Self {
+        Self {
+            config: self.config.clone(),
+            motion: Arc::clone(&self.motion),
+            coarse: self.coarse.clone(),
+            footprint: self.footprint.clone(),
+            time: self.time,
+            tracks: self.tracks.clone(),
+            sightings: self.sightings.clone(),
+            trimmed: self.trimmed.clone(),
+            stats: self.stats,
+            long_run: self.long_run.clone(),
+            work: self.work.clone(),
+            undetected_occupancy: self.undetected_occupancy.clone(),
+        }
+    }
+
+    /// Makes this estimator `source`'s state in its own buffers: each belief copied into the
+    /// mass buffer of the track at its position in D ([`Track::clone_from`]), the workspace kept
+    /// as warm as it is (its contents never outlive a call; a scan decided and not finished is
+    /// copied). An estimator that has predicted from `source`'s state before predicts the same
+    /// step again allocating nothing: its beliefs' buffers have room for the windows the step
+    /// grows to, its workspaces for the step.
+    fn clone_from(&mut self, source: &Self) {
+        self.config.clone_from(&source.config);
+        self.motion = Arc::clone(&source.motion);
+        self.coarse.clone_from(&source.coarse);
+        self.footprint.clone_from(&source.footprint);
+        self.time = source.time;
+        self.tracks.clone_from(&source.tracks);
+        self.sightings.clone_from(&source.sightings);
+        self.trimmed.clone_from(&source.trimmed);
+        self.stats = source.stats;
+        self.long_run.clone_from(&source.long_run);
+        self.work.clone_from(&source.work);
+        self.undetected_occupancy
+            .clone_from(&source.undetected_occupancy);
+    }
 }
 
 /// The coarse level of the field's grid and the motion model built for it (same parameters and

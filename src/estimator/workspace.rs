@@ -91,6 +91,25 @@ impl Clone for Workspace {
             },
         }
     }
+
+    /// Keeps this workspace's buffers as they are, warm (their contents never outlive a call),
+    /// and copies what is state, not scratch: a scan decided and not finished, with what its
+    /// finish reads.
+    fn clone_from(&mut self, source: &Self) {
+        let (scan, from) = (&mut self.scan, &source.scan);
+        scan.pending.clone_from(&from.pending);
+        let keep = from.pending.is_some();
+        copy_or_clear(&mut scan.detected, &from.detected, keep);
+        copy_or_clear(&mut scan.new_tracks, &from.new_tracks, keep);
+    }
+}
+
+/// `v` made a copy of `from` when `keep` (in its own buffers), else emptied.
+fn copy_or_clear<T: Clone>(v: &mut Vec<T>, from: &[T], keep: bool) {
+    v.clear();
+    if keep {
+        v.extend_from_slice(from);
+    }
 }
 
 /// A copy of `v` when `keep`, else an empty buffer of its capacity.
