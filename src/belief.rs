@@ -198,25 +198,14 @@ impl Belief {
         let len = window.cells() * self.heading_bins;
         let (left, above) = (old.x0 - window.x0, old.y0 - window.y0);
         let row_start = |k: usize, r: usize| k * window.cells() + (above + r) * window.nx + left;
-        if self.mass.capacity() < len {
-            // A buffer that has never held a window this large: a fresh zeroed one, every row
-            // copied once to its place (growing the old one would copy it twice and zero the
-            // new cells by hand).
-            let mut grown = vec![0.0; len];
-            for k in 0..self.heading_bins {
-                for r in 0..old.ny {
-                    let from = k * old.cells() + r * old.nx;
-                    let to = row_start(k, r);
-                    grown[to..to + old.nx].copy_from_slice(&self.mass[from..from + old.nx]);
-                }
-            }
-            self.mass = grown;
-            self.window = window;
-            return;
-        }
-        // In place: the buffer is lengthened, then every row moved to its new place, the last
-        // first (each lands at or after where it was, so none is overwritten before it has
-        // moved), and the cells around the old window zeroed.
+        // In place: the buffer is lengthened (reallocated, to exactly the new length, only
+        // when it has never held a window this large), then every row moved to its new place,
+        // the last first (each lands at or after where it was, so none is overwritten before it
+        // has moved), and the cells around the old window zeroed. A buffer that is too small
+        // is grown by realloc, not replaced by a fresh one: realloc extends a large buffer
+        // where it lies (its pages stay mapped), where a fresh buffer beside the old one is
+        // memory touched for the first time (docs/PERFORMANCE.md, the fresh benchmarks).
+        self.mass.reserve_exact(len - self.mass.len());
         self.mass.resize(len, 0.0);
         for k in (0..self.heading_bins).rev() {
             for r in (0..old.ny).rev() {
