@@ -48,8 +48,55 @@ fn two_sum(sum: &mut f64, compensation: &mut f64, x: f64) {
 }
 
 impl LaneSum {
-    /// Adds every value of `values`.
+    /// Adds every value of `values`: on AVX2 vectors when the CPU has them (the same operations
+    /// on each lane in the same order, four lanes a vector instead of two: the same result to
+    /// the bit, in about half the time).
     pub(crate) fn add(&mut self, values: &[f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.add_avx2(values) };
+        }
+        self.add_body(values);
+    }
+
+    /// [`LaneSum::add`] on AVX2 vectors: lanes 0-3 in one, 4-7 in the other, each lane's TwoSum
+    /// as [`two_sum`] writes it (LLVM left to itself vectorises half the lanes); the remainder
+    /// as the portable build adds it.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn add_avx2(&mut self, values: &[f64]) {
+        use std::arch::x86_64::{_mm256_add_pd, _mm256_loadu_pd, _mm256_storeu_pd, _mm256_sub_pd};
+        let mut chunks = values.chunks_exact(LANES);
+        // SAFETY: every load and store is of four f64 inside an array or chunk of eight.
+        unsafe {
+            let (s, c) = (self.sum.as_mut_ptr(), self.compensation.as_mut_ptr());
+            let mut sum = [_mm256_loadu_pd(s), _mm256_loadu_pd(s.add(4))];
+            let mut comp = [_mm256_loadu_pd(c), _mm256_loadu_pd(c.add(4))];
+            for chunk in &mut chunks {
+                for half in 0..2 {
+                    let x = _mm256_loadu_pd(chunk.as_ptr().add(4 * half));
+                    let t = _mm256_add_pd(sum[half], x);
+                    let z = _mm256_sub_pd(t, sum[half]);
+                    let e = _mm256_add_pd(
+                        _mm256_sub_pd(sum[half], _mm256_sub_pd(t, z)),
+                        _mm256_sub_pd(x, z),
+                    );
+                    comp[half] = _mm256_add_pd(comp[half], e);
+                    sum[half] = t;
+                }
+            }
+            _mm256_storeu_pd(s, sum[0]);
+            _mm256_storeu_pd(s.add(4), sum[1]);
+            _mm256_storeu_pd(c, comp[0]);
+            _mm256_storeu_pd(c.add(4), comp[1]);
+        }
+        self.add_body(chunks.remainder());
+    }
+
+    /// What [`LaneSum::add`] computes, for any CPU.
+    #[inline(always)]
+    fn add_body(&mut self, values: &[f64]) {
         let (mut sum, mut comp) = (self.sum, self.compensation);
         let mut chunks = values.chunks_exact(LANES);
         for chunk in &mut chunks {
@@ -137,6 +184,40 @@ mod tests {
         assert!((neumaier_sum(&values) - want).abs() <= ulp, "neumaier");
         // The plain sum is the control: it does drift here, so the test can tell.
         assert!((plain - want).abs() > ulp, "plain sum {plain} vs {want}");
+    }
+
+    /// The AVX2 build against the portable one, bit for bit: values of a dozen magnitudes (the
+    /// TwoSum compensations all at work), added in pieces of every length 0..=20 (the lanes'
+    /// remainders) and at once. Passes trivially on a CPU without AVX2, where both are one.
+    #[test]
+    fn the_avx2_sum_is_the_portable_one_to_the_bit() {
+        let mut state = 99u64;
+        let values: Vec<f64> = (0..5000)
+            .map(|i| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                (state >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi(-(i % 12))
+            })
+            .collect();
+        let (mut portable, mut dispatched) = (LaneSum::default(), LaneSum::default());
+        let mut rest = &values[..];
+        for len in (0..=20).cycle() {
+            let (piece, tail) = rest.split_at(len.min(rest.len()));
+            portable.add_body(piece);
+            dispatched.add(piece);
+            rest = tail;
+            if rest.is_empty() {
+                break;
+            }
+        }
+        assert_eq!(portable.sum, dispatched.sum);
+        assert_eq!(portable.compensation, dispatched.compensation);
+        let mut whole = LaneSum::default();
+        whole.add_body(&values);
+        assert_eq!(whole.total().to_bits(), compensated_sum(&values).to_bits());
+        assert!(
+            portable.compensation.iter().any(|&c| c != 0.0),
+            "no rounding carried"
+        );
     }
 
     #[test]
