@@ -16,9 +16,11 @@
 //! the same columns, rounded up to whole vectors. Each pass has three builds side by side, chosen
 //! at run time: the portable one; one compiled for AVX2, the same operations in the same order
 //! (Rust never fuses a multiply and an add on its own), so the same bits, which a test checks;
-//! and, on a CPU with AVX-512F and FMA, one whose parabolic pieces, placement and row sums, and
+//! and, on a CPU with AVX-512F and FMA, one whose parabolic x pass runs eight rows at a time
+//! (`wide_rows.rs`: the rows as the lanes, their sums, fix-ups and piles as vectors), and whose
 //! whole parabolic y pass (strip by strip of eight columns, the stencil and the column sums in
-//! registers), run in `wide.rs`'s loops, eight f64 a vector with fused multiply-adds. Fused, a value rounds once
+//! registers) and the rows the x pass's blocks do not take run in `wide.rs`'s loops, eight f64
+//! a vector with fused multiply-adds. Fused, a value rounds once
 //! where the portable build rounds twice, so the AVX-512 build is the portable one within a few
 //! units in the last place (a test holds each pass within 1e-15 of it on values up to 1.7), and
 //! its placement clips at zero what rounding would leave a few units below it. A faster path
@@ -30,6 +32,8 @@ mod place;
 mod rows;
 #[cfg(target_arch = "x86_64")]
 mod wide;
+#[cfg(target_arch = "x86_64")]
+mod wide_rows;
 
 pub(super) use place::add_shifted;
 
@@ -191,6 +195,10 @@ pub(super) struct Remap {
     lines: Option<rows::Lines>,
     /// Set by [`Remap::same_source`]: the next x pass reads that layer again.
     same_source: bool,
+    /// The AVX-512 x pass's block of eight rows, column by column (`wide_rows.rs`).
+    block_cells: Vec<f64>,
+    /// That block's right pieces, column by column.
+    block_pieces: Vec<f64>,
 }
 
 impl Remap {
@@ -211,6 +219,13 @@ impl Remap {
         }
         if self.line_right.len() < nx + LINE_GROUP + 1 {
             self.line_right.resize(nx + LINE_GROUP + 1, 0.0);
+        }
+        // A block's line (at most nx + LINE_GROUP cells) with its stencil's columns, in
+        // groups of eight, eight rows each.
+        for buffer in [&mut self.block_cells, &mut self.block_pieces] {
+            if buffer.len() < (nx + 16) * 8 {
+                buffer.resize((nx + 16) * 8, 0.0);
+            }
         }
         // The cells beyond either end of a row are zero, whatever row came before: two for the
         // stencils, and past the end enough for a line of `Lines` rounded up.
@@ -304,9 +319,11 @@ impl Remap {
         self.rows_body::<false>(src, weights, window, walls, moves, outs, extents)
     }
 
-    /// [`Remap::rows`] compiled for AVX-512 with fused multiply-adds: the parabolic pieces and
-    /// the placement in `wide.rs`'s loops (eight numbers at a time, within a few units in the
-    /// last place of the portable build), the rest as in the AVX2 build.
+    /// [`Remap::rows`] compiled for AVX-512 with fused multiply-adds: a parabolic move with a
+    /// fraction eight rows at a time (`wide_rows.rs`), the rows it does not take with their
+    /// parabolic pieces and placement in `wide.rs`'s loops (eight numbers at a time; both
+    /// within a few units in the last place of the portable build), the rest as in the AVX2
+    /// build.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma,avx512f")]
     #[allow(clippy::too_many_arguments)]

@@ -7,8 +7,12 @@
 //! that the loops have no ends or remainders to mind and the y pass, which reads only those
 //! columns, gets widths of whole vectors too.
 
+#[cfg(target_arch = "x86_64")]
+use super::pieces::Pieces;
 use super::pieces::{line_pieces_in, placement, restore_first_moment};
 use super::place::{add_shifted, pile_at_walls, place_line_in, place_pieces};
+#[cfg(target_arch = "x86_64")]
+use super::wide_rows::{self, read_block, Block, BlockShift, LANES};
 use super::{Extent, Move, Remap, Shift};
 use crate::grid::Window;
 
@@ -148,6 +152,8 @@ impl Remap {
             spans,
             lines,
             same_source,
+            block_cells,
+            block_pieces,
             ..
         } = self;
         if !std::mem::take(same_source) {
@@ -157,20 +163,220 @@ impl Remap {
         let Some(lines) = *lines else {
             return;
         };
+        let pass = Pass {
+            src,
+            weights,
+            window,
+            walls,
+            moves,
+            lines,
+            spans,
+        };
+        let mut buffers = RowBuffers {
+            padded,
+            right,
+            line_right,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if WIDE
+            && moves
+                .iter()
+                .any(|mv| block_target(mv, &lines, nx).is_some())
+        {
+            for y in (lines.y0..lines.y1).step_by(LANES) {
+                let block = (&mut block_cells[..], &mut block_pieces[..]);
+                shift_block(&pass, y, &mut buffers, block, outs, extents);
+            }
+            return;
+        }
         for iy in lines.y0..lines.y1 {
-            let row = &src[iy * nx..(iy + 1) * nx];
-            let Some(row) = read_row::<WIDE>(row, weights, window, iy, spans[iy], padded) else {
-                // Between rows with mass: the y pass reads it, as zeros.
-                for out in outs[..moves.len()].iter_mut() {
-                    out[iy * nx..(iy + 1) * nx].fill(0.0);
+            shift_one_row::<WIDE>(&pass, iy, &mut buffers, outs, extents, |_| true);
+        }
+    }
+}
+
+/// What an x pass reads: the layer, its weights, window and walls, the moves, the lines of
+/// the layer and its rows' own spans.
+struct Pass<'a> {
+    src: &'a [f64],
+    weights: Option<(&'a [f64], usize)>,
+    window: Window,
+    walls: (bool, bool),
+    moves: &'a [Move],
+    lines: Lines,
+    spans: &'a [Option<(usize, usize)>],
+}
+
+/// The row buffers of the x pass done row by row.
+struct RowBuffers<'a> {
+    padded: &'a mut [f64],
+    right: &'a mut [f64],
+    line_right: &'a mut [f64],
+}
+
+/// Row `iy` of `pass` read, and shifted by each move `takes` accepts into its output (all of
+/// them zero when the row is empty).
+#[inline(always)]
+fn shift_one_row<const WIDE: bool>(
+    pass: &Pass<'_>,
+    iy: usize,
+    buffers: &mut RowBuffers<'_>,
+    outs: &mut [Vec<f64>],
+    extents: &mut [Extent],
+    takes: impl Fn(&Move) -> bool,
+) {
+    let nx = pass.window.nx;
+    let (window, moves) = (pass.window, pass.moves);
+    let row = &pass.src[iy * nx..(iy + 1) * nx];
+    let padded = &mut *buffers.padded;
+    let Some(row) = read_row::<WIDE>(row, pass.weights, window, iy, pass.spans[iy], padded) else {
+        // Between rows with mass: the y pass reads it, as zeros.
+        for out in outs[..moves.len()].iter_mut() {
+            out[iy * nx..(iy + 1) * nx].fill(0.0);
+        }
+        return;
+    };
+    for (j, mv) in moves.iter().enumerate().filter(|(_, mv)| takes(mv)) {
+        let out = &mut outs[j][iy * nx..(iy + 1) * nx];
+        let (line_right, right) = (&mut *buffers.line_right, &mut *buffers.right);
+        let (x0, x1) = shift_row::<WIDE>(row, &pass.lines, mv, pass.walls, out, line_right, right);
+        extents[j].include(iy, x0, x1);
+    }
+}
+
+/// Where the AVX-512 block pass lands the line of `lines` moved by `mv` (the cells t0..t1 of
+/// its rows), when it takes that move: a parabolic shift with a fraction landing some of the
+/// line inside (`Lines::target`).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn block_target(mv: &Move, lines: &Lines, nx: usize) -> Option<(usize, usize)> {
+    match mv.x.pieces {
+        Pieces::Taps(_) => lines.target(mv.x, nx),
+        _ => None,
+    }
+}
+
+/// Whether the block pass takes the row whose cells a..b hold its mass for `mv`: when it
+/// lands the line inside ([`block_target`]) and the row's own cells do not all land beyond one
+/// end, as [`shift_row`] would take [`shift_line`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn block_takes(mv: &Move, lines: &Lines, nx: usize, (a, b): (usize, usize)) -> bool {
+    let n = mv.x.n;
+    block_target(mv, lines, nx).is_some() && a as isize + n < nx as isize && b as isize + n > 0
+}
+
+/// The cells a..b of `row` (times the weights `h` over the same cells, when given) from the
+/// first to one past the last with mass, given its own span `own`, `None` when none has mass.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn weighted_span(
+    row: &[f64],
+    h: Option<&[f64]>,
+    own: Option<(usize, usize)>,
+) -> Option<(usize, usize)> {
+    let (a, b) = own?;
+    let Some(h) = h else {
+        return Some((a, b));
+    };
+    let with_mass = |i: &usize| row[*i] * h[*i] != 0.0;
+    if with_mass(&a) && with_mass(&(b - 1)) {
+        return Some((a, b));
+    }
+    let first = (a..b).find(with_mass)?;
+    let last = (a..b).rev().find(with_mass)?;
+    Some((first, last + 1))
+}
+
+/// Rows y..y + 8 of `pass` (fewer at the end of its lines), eight rows at a time in
+/// `wide_rows.rs`'s kernel for every move it takes ([`block_takes`]); the rest row by row as
+/// the AVX-512 build does them ([`shift_one_row`]). `block` are the kernel's scratches.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn shift_block(
+    pass: &Pass<'_>,
+    y: usize,
+    buffers: &mut RowBuffers<'_>,
+    (cells, pieces): (&mut [f64], &mut [f64]),
+    outs: &mut [Vec<f64>],
+    extents: &mut [Extent],
+) {
+    let (window, lines) = (pass.window, pass.lines);
+    let nx = window.nx;
+    let count = (lines.y1 - y).min(LANES);
+    let weights = pass.weights.map(|(h, stride)| {
+        let start = (window.y0 + y) * stride + window.x0;
+        (&h[start..], stride)
+    });
+    let block = Block {
+        rows: &pass.src[y * nx..(y + count) * nx],
+        weights,
+        nx,
+        count,
+    };
+    let (x0, width) = (lines.x0, lines.width());
+    // The line's cells with the stencil's two either side, and one more for its roll.
+    let groups = (width + 5).div_ceil(LANES);
+    // SAFETY: this build runs only on a CPU with AVX-512F and FMA (`Remap::rows`).
+    let mass = unsafe { read_block(&block, x0 as isize - 2, groups, cells) };
+    let mut masses = [0.0; LANES];
+    // SAFETY: as above; `masses` holds eight values.
+    unsafe { std::arch::x86_64::_mm512_storeu_pd(masses.as_mut_ptr(), mass) };
+    // Each row's cells with mass after the weights, none when it is empty.
+    let spans: [Option<(usize, usize)>; LANES] = std::array::from_fn(|l| {
+        let iy = y + l;
+        if l >= count || masses[l] == 0.0 {
+            return None;
+        }
+        let h = weights.map(|(h, stride)| &h[l * stride..l * stride + nx]);
+        weighted_span(&pass.src[iy * nx..(iy + 1) * nx], h, pass.spans[iy])
+    });
+    for (j, mv) in pass.moves.iter().enumerate() {
+        let Some(target) = block_target(mv, &lines, nx) else {
+            continue;
+        };
+        let mut lanes = 0u8;
+        for (l, span) in spans.iter().enumerate() {
+            if span.is_some_and(|span| block_takes(mv, &lines, nx, span)) {
+                lanes |= 1 << l;
+                extents[j].include(y + l, target.0, target.1);
+            }
+        }
+        let Pieces::Taps(taps) = mv.x.pieces else {
+            continue;
+        };
+        let shift = BlockShift {
+            taps,
+            c: mv.x.c,
+            n: mv.x.n,
+            scale: mv.scale,
+            x0,
+            width,
+            nx,
+            target,
+        };
+        let out = &mut outs[j][y * nx..(y + count) * nx];
+        if lanes != 0 {
+            // SAFETY: as above.
+            unsafe { wide_rows::shift_block(&shift, cells, mass, pieces, out, lanes) };
+        }
+    }
+    // The rows and moves the kernel did not take.
+    for (l, span) in spans.iter().enumerate().take(count) {
+        match *span {
+            Some(span)
+                if pass
+                    .moves
+                    .iter()
+                    .all(|mv| block_takes(mv, &lines, nx, span)) => {}
+            Some(span) => {
+                let takes = |mv: &Move| !block_takes(mv, &lines, nx, span);
+                shift_one_row::<true>(pass, y + l, buffers, outs, extents, takes);
+            }
+            None => {
+                for out in outs[..pass.moves.len()].iter_mut() {
+                    out[(y + l) * nx..(y + l + 1) * nx].fill(0.0);
                 }
-                continue;
-            };
-            for (j, mv) in moves.iter().enumerate() {
-                let out = &mut outs[j][iy * nx..(iy + 1) * nx];
-                let landed = shift_row::<WIDE>(row, &lines, mv, walls, out, line_right, right);
-                let (x0, x1) = landed;
-                extents[j].include(iy, x0, x1);
             }
         }
     }

@@ -399,3 +399,151 @@ fn a_pass_over_the_same_source_gives_what_a_fresh_one_does() {
     let again = pass(&mut kept, &second);
     assert_eq!(again, pass(&mut Remap::default(), &second));
 }
+
+/// The x passes of the AVX-512 and the portable build over `layer` (and `h`), from outputs of
+/// stale values: their outputs and extents.
+#[cfg(target_arch = "x86_64")]
+fn both_x_passes(
+    layer: &[f64],
+    weights: Option<(&[f64], usize)>,
+    window: Window,
+    walls: (bool, bool),
+    moves: &[Move],
+) -> [(Vec<Vec<f64>>, Vec<Extent>); 2] {
+    let mut remap = Remap::default();
+    let stale = || {
+        (
+            vec![vec![7.0; window.cells()]; moves.len()],
+            vec![Extent::EMPTY; moves.len()],
+        )
+    };
+    let ((mut fast, mut e1), (mut portable, mut e2)) = (stale(), stale());
+    // SAFETY: the callers check that the CPU has AVX-512F, FMA and AVX2.
+    unsafe { remap.rows_avx512(layer, weights, window, walls, moves, &mut fast, &mut e1) };
+    remap.rows_portable(layer, weights, window, walls, moves, &mut portable, &mut e2);
+    [(fast, e1), (portable, e2)]
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_avx512_x_pass_eight_rows_at_a_time_is_the_portable_one_to_rounding() {
+    // 21 rows (two blocks of eight and one of five) of 29 cells, rows of uneven spans: some
+    // against the left wall, some against the right, some of one cell, rows 4 and 9..12
+    // empty; the weights zero row 14 and the end cells of others. The moves: fractions either
+    // way, a whole shift among them (done row by row), and long shifts that pile at either
+    // wall, where some rows land wholly beyond it (done row by row) and others do not.
+    if !wide() {
+        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+        return;
+    }
+    let window = Window {
+        x0: 0,
+        y0: 0,
+        nx: 29,
+        ny: 21,
+    };
+    let layer: Vec<f64> = (0..window.cells())
+        .map(|i| {
+            let (ix, iy) = (i % 29, i / 29);
+            let (a, b) = match iy {
+                4 | 9..=11 => (0, 0),
+                _ if iy % 3 == 0 => (0, 5 + iy),
+                _ if iy % 3 == 1 => (20 - iy % 7, 29),
+                _ => (3 + iy % 11, 4 + iy % 11 + (iy % 2) * 9),
+            };
+            if (a..b).contains(&ix) {
+                0.05 + ((i * 7919) % 97) as f64 * 0.015
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let h: Vec<f64> = (0..window.cells())
+        .map(|i| match (i % 29, i / 29) {
+            (_, 14) => 0.0,
+            (ix, iy) if (ix + iy) % 9 == 0 => 0.0,
+            _ => 0.3 + (i % 11) as f64 * 0.06,
+        })
+        .collect();
+    let walls = (true, true);
+    let tolerance = 1e-15;
+    let scheme = ShiftScheme::Parabolic;
+    let sets: [&[(f64, f64)]; 3] = [
+        &[(1.3, 0.9), (-2.6, 0.4), (3.0, 0.2), (0.45, 1.0)],
+        &[(-21.7, 0.6), (19.4, 0.8)],
+        &[(-7.2, 1.0)],
+    ];
+    for set in sets {
+        let moves: Vec<Move> = set
+            .iter()
+            .map(|&(d, scale)| Move::new(scheme, (d, 0.0), scale))
+            .collect();
+        for weights in [None, Some((&h[..], 29))] {
+            let [(fast, e1), (portable, e2)] =
+                both_x_passes(&layer, weights, window, walls, &moves);
+            assert_eq!(e1, e2, "extents of {set:?}");
+            for (((f, p), &(d, scale)), e) in fast.iter().zip(&portable).zip(set).zip(&e1) {
+                // (Piles at a wall hold most of a row, values up to some 15: the tolerance is
+                // relative to the largest value.)
+                let worst = largest_difference(f, p);
+                let largest = p.iter().fold(1.0, |m: f64, &v| m.max(v));
+                assert!(
+                    worst <= tolerance * largest,
+                    "by {d}: {worst:e} of {largest}"
+                );
+                assert!(f.iter().all(|&m| m >= 0.0), "by {d}: negative");
+                // Every row keeps its mass, scaled, inside the extent (outside it the stale
+                // values stand): none leaves at the walls.
+                let weighted = |i: usize| layer[i] * weights.map_or(1.0, |(h, _)| h[i]);
+                for iy in e.y0..e.y1 {
+                    let moved: f64 = f[iy * 29 + e.x0..iy * 29 + e.x1].iter().sum();
+                    let had: f64 = (iy * 29..(iy + 1) * 29).map(weighted).sum();
+                    assert!((moved - scale * had).abs() < 1e-13, "row {iy} by {d}");
+                }
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_avx512_x_pass_inside_a_window_with_margins_is_the_portable_one_to_rounding() {
+    // No walls: a window whose margin keeps every piece inside, mass in a block of rows
+    // 3..14 and columns 6..17 (the line's columns from there), 11 rows with mass.
+    if !wide() {
+        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+        return;
+    }
+    let window = Window {
+        x0: 2,
+        y0: 1,
+        nx: 24,
+        ny: 16,
+    };
+    let layer: Vec<f64> = (0..window.cells())
+        .map(|i| {
+            let (ix, iy) = (i % 24, i / 24);
+            let inside = (6..17).contains(&ix) && (3..14).contains(&iy);
+            if inside {
+                ((i * 31) % 13) as f64 * 0.1
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    // Whole-field weights: rows of 30 cells, read from (2, 1).
+    let h: Vec<f64> = (0..30 * 20).map(|i| 0.1 + (i % 7) as f64 * 0.12).collect();
+    let moves = [
+        Move::new(ShiftScheme::Parabolic, (2.7, 0.0), 0.5),
+        Move::new(ShiftScheme::Parabolic, (-3.35, 0.0), 0.5),
+    ];
+    for weights in [None, Some((&h[..], 30))] {
+        let [(fast, e1), (portable, e2)] =
+            both_x_passes(&layer, weights, window, (false, false), &moves);
+        assert_eq!(e1, e2);
+        for (f, p) in fast.iter().zip(&portable) {
+            let worst = largest_difference(f, p);
+            assert!(worst <= 1e-15, "{worst:e}");
+        }
+    }
+}

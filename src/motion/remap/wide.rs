@@ -62,7 +62,7 @@ unsafe fn store(p: *mut f64, v: __m512d, n: usize) {
 /// fused.
 #[inline]
 #[target_feature(enable = "avx512f,fma")]
-fn tapped(w: &[__m512d; 5], cells: [__m512d; 5]) -> __m512d {
+pub(super) fn tapped(w: &[__m512d; 5], cells: [__m512d; 5]) -> __m512d {
     let [m2, m1, m, p1, p2] = cells;
     let low = _mm512_fmadd_pd(w[2], m, _mm512_fmadd_pd(w[1], m1, _mm512_mul_pd(w[0], m2)));
     let high = _mm512_fmadd_pd(w[4], p2, _mm512_mul_pd(w[3], p1));
@@ -74,7 +74,7 @@ fn tapped(w: &[__m512d; 5], cells: [__m512d; 5]) -> __m512d {
 /// The five taps, each in every lane.
 #[inline]
 #[target_feature(enable = "avx512f")]
-fn splat_taps(taps: &[f64; 5]) -> [__m512d; 5] {
+pub(super) fn splat_taps(taps: &[f64; 5]) -> [__m512d; 5] {
     [
         _mm512_set1_pd(taps[0]),
         _mm512_set1_pd(taps[1]),
@@ -180,7 +180,7 @@ pub(super) fn tapped_row(
 /// of that much mass (within the remap's stated tolerance).
 #[inline]
 #[target_feature(enable = "avx512f,fma")]
-fn placed(
+pub(super) fn placed(
     coef: [__m512d; 3],
     m: __m512d,
     m_before: __m512d,
@@ -389,7 +389,7 @@ unsafe fn strip_pieces(
 /// placement coefficients [a, b, c] (`pieces::placement` with scale 1).
 #[inline]
 #[target_feature(enable = "avx512f")]
-fn fix_up(c: f64, mass: __m512d, sums: __m512d) -> [__m512d; 3] {
+pub(super) fn fix_up(c: f64, mass: __m512d, sums: __m512d) -> [__m512d; 3] {
     let (zero, one) = (_mm512_setzero_pd(), _mm512_set1_pd(1.0));
     let deficit = _mm512_sub_pd(_mm512_mul_pd(_mm512_set1_pd(c), mass), sums);
     let fill = _mm512_div_pd(deficit, _mm512_sub_pd(mass, sums));
