@@ -37,12 +37,17 @@ pub(super) struct Lines {
 impl Lines {
     /// The lines of `layer` over `window`, `None` when it is all zero; each row's own span
     /// ([`span`]) into `spans`.
-    fn of(layer: &[f64], window: Window, spans: &mut Vec<Option<(usize, usize)>>) -> Option<Lines> {
+    #[inline(always)]
+    fn of<const WIDE: bool>(
+        layer: &[f64],
+        window: Window,
+        spans: &mut Vec<Option<(usize, usize)>>,
+    ) -> Option<Lines> {
         let nx = window.nx;
         let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
         spans.clear();
         for (iy, row) in layer.chunks_exact(nx).enumerate() {
-            let row_span = span(row);
+            let row_span = span_in::<WIDE>(row);
             if let Some((a, b)) = row_span {
                 (x0, x1, y0, y1) = (x0.min(a), x1.max(b), y0.min(iy), iy + 1);
             }
@@ -83,6 +88,18 @@ fn span(values: &[f64]) -> Option<(usize, usize)> {
     let a = values.iter().position(|&m| m != 0.0)?;
     let b = values.iter().rposition(|&m| m != 0.0)? + 1;
     Some((a, b))
+}
+
+/// [`span`], in the AVX-512 build's loop when `WIDE` (the same span).
+#[inline(always)]
+fn span_in<const WIDE: bool>(values: &[f64]) -> Option<(usize, usize)> {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        // SAFETY: `WIDE` is set only in the AVX-512 build of the pass, which runs only on a
+        // CPU with AVX-512F (`Remap::rows`).
+        return unsafe { super::wide::span(values) };
+    }
+    span(values)
 }
 
 /// [`sum`], in the AVX-512 build's loop when `WIDE` (the same eight partial sums, added at the
@@ -157,7 +174,7 @@ impl Remap {
             ..
         } = self;
         if !std::mem::take(same_source) {
-            *lines = Lines::of(src, window, spans);
+            *lines = Lines::of::<WIDE>(src, window, spans);
         }
         // (Else the layer the last pass read, unchanged: its lines and spans stand.)
         let Some(lines) = *lines else {

@@ -17,7 +17,7 @@ use std::arch::x86_64::{
     __m512d, __mmask8, _mm512_add_pd, _mm512_cmp_pd_mask, _mm512_div_pd, _mm512_fmadd_pd,
     _mm512_loadu_pd, _mm512_mask_blend_pd, _mm512_mask_storeu_pd, _mm512_maskz_loadu_pd,
     _mm512_max_pd, _mm512_min_pd, _mm512_mul_pd, _mm512_reduce_add_pd, _mm512_set1_pd,
-    _mm512_setzero_pd, _mm512_storeu_pd, _mm512_sub_pd, _CMP_GT_OQ, _CMP_LT_OQ,
+    _mm512_setzero_pd, _mm512_storeu_pd, _mm512_sub_pd, _CMP_GT_OQ, _CMP_LT_OQ, _CMP_NEQ_UQ,
 };
 
 /// Values of a vector.
@@ -96,6 +96,27 @@ pub(super) fn sum(values: &[f64]) -> f64 {
         lanes = _mm512_add_pd(lanes, unsafe { load(v.add(i), len - i) });
     }
     _mm512_reduce_add_pd(lanes)
+}
+
+/// `rows::span`: from the first to one past the last non-zero value of `values` (eight
+/// compared at a time), or `None` when all are zero.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub(super) fn span(values: &[f64]) -> Option<(usize, usize)> {
+    let (len, v) = (values.len(), values.as_ptr());
+    let mut found: Option<(usize, usize)> = None;
+    for i in (0..len).step_by(LANES) {
+        // SAFETY: values i..i + (len - i).min(8) are in bounds; the CPU has AVX-512F (this
+        // function's contract). (A masked load leaves zeros beyond the end.)
+        let eight = unsafe { load(v.add(i), len - i) };
+        // (`!=` as Rust's: true of a NaN too.)
+        let with_mass = _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(eight, _mm512_setzero_pd());
+        if with_mass != 0 {
+            let first = found.map_or(i + with_mass.trailing_zeros() as usize, |(a, _)| a);
+            found = Some((first, i + LANES - with_mass.leading_zeros() as usize));
+        }
+    }
+    found
 }
 
 /// `pieces::line_pieces` for the parabolic taps: the right piece of every cell of a line into
@@ -455,5 +476,32 @@ unsafe fn place_strip(
             let o = dst.add(t * nx + col);
             store(o, _mm512_add_pd(load(o, k), pile), k);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_span_runs_from_the_first_to_one_past_the_last_value_with_mass() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            println!("no AVX-512F on this CPU");
+            return;
+        }
+        let mut row = vec![0.0; 21];
+        // SAFETY (each call): the CPU has AVX-512F, checked above.
+        assert_eq!(unsafe { span(&row) }, None);
+        assert_eq!(unsafe { span(&row[..0]) }, None);
+        row[20] = 0.5;
+        assert_eq!(unsafe { span(&row) }, Some((20, 21)));
+        row[7] = 1e-300;
+        assert_eq!(unsafe { span(&row) }, Some((7, 21)));
+        row[20] = 0.0;
+        row[0] = f64::NAN;
+        assert_eq!(unsafe { span(&row) }, Some((0, 8)));
+        assert_eq!(unsafe { span(&row[1..7]) }, None);
+        row[16] = 2.0;
+        assert_eq!(unsafe { span(&row[3..]) }, Some((4, 14)));
     }
 }
