@@ -307,22 +307,28 @@ impl Belief {
         let grid = &self.own_grid(grid);
         let w = self.window;
         let res = grid.resolution;
-        // Moments about the window's corner: no cancellation against a far origin.
+        // Moments about the window's corner (no cancellation against a far origin), in cells:
+        // row r's centre is at v = r + 1/2, the c-th cell's of a row at u = c + 1/2.
         let (cx, cy) = (
             grid.origin_x + w.x0 as f64 * res,
             grid.origin_y + w.y0 as f64 * res,
         );
         let (mut s, mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for layer in self.mass.chunks_exact(w.cells()) {
-            for (r, row) in layer.chunks_exact(w.nx).enumerate() {
-                let v = (r as f64 + 0.5) * res;
-                let (mut rs, mut rx, mut rxx) = (0.0, 0.0, 0.0);
-                for (c, &p) in row.iter().enumerate() {
-                    let u = (c as f64 + 0.5) * res;
-                    rs += p;
-                    rx += p * u;
-                    rxx += p * u * u;
+        let layers = || self.mass.chunks_exact(w.cells());
+        let mut block = [0.0; COLUMNS];
+        for r in 0..w.ny {
+            // Row r in blocks of columns: each block's cells summed over the heading layers
+            // first (one addition a value, independent across columns, so it vectorises), then
+            // the block's moments from those few sums.
+            for c0 in (0..w.nx).step_by(COLUMNS) {
+                let column = &mut block[..COLUMNS.min(w.nx - c0)];
+                column.fill(0.0);
+                for layer in layers() {
+                    let cells = &layer[r * w.nx + c0..][..column.len()];
+                    column.iter_mut().zip(cells).for_each(|(a, p)| *a += p);
                 }
+                let [rs, rx, rxx] = block_moments(column, c0);
+                let v = r as f64 + 0.5;
                 s += rs;
                 sx += rx;
                 sy += rs * v;
@@ -332,11 +338,12 @@ impl Belief {
             }
         }
         let (mx, my) = (sx / s, sy / s);
+        let r2 = res * res;
         let cov = [
-            [sxx / s - mx * mx, sxy / s - mx * my],
-            [sxy / s - mx * my, syy / s - my * my],
+            [(sxx / s - mx * mx) * r2, (sxy / s - mx * my) * r2],
+            [(sxy / s - mx * my) * r2, (syy / s - my * my) * r2],
         ];
-        ((cx + mx, cy + my), cov)
+        ((cx + mx * res, cy + my * res), cov)
     }
 
     /// Circular mean heading (rad, in [0, 2*pi)) and its mean resultant length in [0, 1], from
@@ -345,7 +352,8 @@ impl Belief {
         let grid = &self.own_grid(grid);
         let (mut c, mut s) = (0.0, 0.0);
         for (k, layer) in self.mass.chunks_exact(self.window.cells()).enumerate() {
-            let p: f64 = layer.iter().sum();
+            // In lanes at the speed of memory (a plain sum waits on one chain of additions).
+            let p = compensated_sum(layer);
             let theta = grid.bin_heading(k);
             c += p * theta.cos();
             s += p * theta.sin();
@@ -530,6 +538,23 @@ pub fn coarsen_mass(
     (coarse, mass)
 }
 
+/// Columns of a row whose heading layers [`Belief::position_moments`] sums at once: a block on
+/// the stack (4 KiB), so that it allocates nothing.
+const COLUMNS: usize = 512;
+
+/// The mass, first and second x moments `[sum p, sum p u, sum p u^2]` of the cells `column` of
+/// a row, the first the row's `c0`-th: u = c + 1/2 (cells) at the c-th.
+fn block_moments(column: &[f64], c0: usize) -> [f64; 3] {
+    let (mut s, mut x, mut xx) = (0.0, 0.0, 0.0);
+    for (j, &p) in column.iter().enumerate() {
+        let u = (c0 + j) as f64 + 0.5;
+        s += p;
+        x += p * u;
+        xx += p * u * u;
+    }
+    [s, x, xx]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -633,6 +658,72 @@ mod tests {
         b.mass_mut().iter_mut().for_each(|m| *m = 0.0);
         assert!(matches!(b.normalize(), Err(EstimateError::NoMass { .. })));
         assert_eq!(b.total(), 0.0);
+    }
+
+    /// Moments against their closed forms, to 1e-12 relative (of each mean and variance; of
+    /// sqrt(var_x var_y) for the covariance). On windows of n_x x n_y cells (centres u, v in
+    /// cells, means u_bar, v_bar), 12 bins theta_k, the mass is proportional to
+    /// (1 + a (u - u_bar)(v - v_bar)) (1 + cos(theta_k - theta_0)): the odd sums about the
+    /// centre vanish, so the mean is the window's centre, var_x = (n_x^2 - 1)/12 cells^2 (the
+    /// variance of n equally weighted cells), cov_xy = a var_x var_y (in cells); the weights sum
+    /// to 12, their resultant to 6 (cos theta_0, sin theta_0) (cos theta_k, cos 2 theta_k sum
+    /// to zero over 12 bins), so the mean heading is theta_0 and the resultant length 1/2.
+    /// Windows far from the origin, narrow and wide (600 columns: two blocks of `COLUMNS`).
+    #[test]
+    fn moments_match_their_closed_forms_on_every_width() {
+        let g = Grid::new(200.0, 200.0, -1000.0, 250.0, 0.25, 12).unwrap();
+        let res = g.resolution;
+        let theta0 = 2.0;
+        for (x0, y0, nx, ny) in [
+            (5, 3, 2, 3),
+            (1, 700, 7, 5),
+            (130, 20, 61, 37),
+            (100, 9, 600, 3),
+        ] {
+            let w = Window { x0, y0, nx, ny };
+            let (ub, vb) = ((nx as f64 - 1.0) / 2.0, (ny as f64 - 1.0) / 2.0);
+            let a = 0.9 / (ub * vb);
+            let mut mass = Vec::with_capacity(w.cells() * 12);
+            for k in 0..12 {
+                let heading = 1.0 + (g.bin_heading(k) - theta0).cos();
+                for r in 0..ny {
+                    for c in 0..nx {
+                        let xy = 1.0 + a * (c as f64 - ub) * (r as f64 - vb);
+                        mass.push(xy * heading);
+                    }
+                }
+            }
+            let b = Belief::from_mass(w, 12, mass, 0.0).unwrap();
+            let ((x, y), cov) = b.position_moments(&g);
+            let var = |n: usize| (n * n - 1) as f64 / 12.0 * res * res;
+            let (vx, vy) = (var(nx), var(ny));
+            let want_x = g.origin_x + (x0 as f64 + nx as f64 / 2.0) * res;
+            let want_y = g.origin_y + (y0 as f64 + ny as f64 / 2.0) * res;
+            let want_xy = a * vx * vy / (res * res);
+            let close = |got: f64, want: f64, scale: f64| (got - want).abs() <= 1e-12 * scale;
+            let shape = format!("{nx} x {ny}");
+            assert!(close(x, want_x, want_x.abs()), "{shape}: x {x} vs {want_x}");
+            assert!(close(y, want_y, want_y.abs()), "{shape}: y {y} vs {want_y}");
+            assert!(
+                close(cov[0][0], vx, vx),
+                "{shape}: xx {} vs {vx}",
+                cov[0][0]
+            );
+            assert!(
+                close(cov[1][1], vy, vy),
+                "{shape}: yy {} vs {vy}",
+                cov[1][1]
+            );
+            for xy in [cov[0][1], cov[1][0]] {
+                assert!(
+                    close(xy, want_xy, (vx * vy).sqrt()),
+                    "{shape}: xy {xy} vs {want_xy}"
+                );
+            }
+            let (theta, r) = b.mean_heading(&g);
+            assert!(close(theta, theta0, theta0), "{shape}: heading {theta}");
+            assert!(close(r, 0.5, 0.5), "{shape}: resultant length {r}");
+        }
     }
 
     #[test]
