@@ -378,8 +378,23 @@ fn shift_block(
             unsafe { wide_rows::shift_block(&shift, cells, mass, pieces, out, lanes) };
         }
     }
-    // The rows and moves the kernel did not take.
-    for (l, span) in spans.iter().enumerate().take(count) {
+    shift_rows_left_over(pass, y, &spans[..count], buffers, outs, extents);
+}
+
+/// The rows of the block at row `y` (their `spans` after the weights) and the moves that the
+/// block kernel did not take, row by row; an empty row is zeroed in every output (the y pass
+/// reads it).
+#[inline(always)]
+fn shift_rows_left_over(
+    pass: &Pass<'_>,
+    y: usize,
+    spans: &[Option<(usize, usize)>],
+    buffers: &mut RowBuffers<'_>,
+    outs: &mut [Vec<f64>],
+    extents: &mut [Extent],
+) {
+    let (lines, nx) = (pass.lines, pass.window.nx);
+    for (l, span) in spans.iter().enumerate() {
         match *span {
             Some(span)
                 if pass
