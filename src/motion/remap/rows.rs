@@ -247,10 +247,7 @@ fn shift_one_row<const WIDE: bool>(
     let row = &pass.src[iy * nx..(iy + 1) * nx];
     let padded = &mut *buffers.padded;
     let Some(row) = read_row::<WIDE>(row, pass.weights, window, iy, pass.spans[iy], padded) else {
-        // Between rows with mass: the y pass reads it, as zeros.
-        for out in outs[..moves.len()].iter_mut() {
-            out[iy * nx..(iy + 1) * nx].fill(0.0);
-        }
+        zero_row(pass, iy, outs);
         return;
     };
     for (j, mv) in moves.iter().enumerate().filter(|(_, mv)| takes(mv)) {
@@ -258,6 +255,16 @@ fn shift_one_row<const WIDE: bool>(
         let (line_right, right) = (&mut *buffers.line_right, &mut *buffers.right);
         let (x0, x1) = shift_row::<WIDE>(row, &pass.lines, mv, pass.walls, out, line_right, right);
         extents[j].include(iy, x0, x1);
+    }
+}
+
+/// Row `iy` of every move's output zeroed: an empty row between rows with mass, which the y
+/// pass reads as zeros.
+#[inline(always)]
+fn zero_row(pass: &Pass<'_>, iy: usize, outs: &mut [Vec<f64>]) {
+    let nx = pass.window.nx;
+    for out in outs[..pass.moves.len()].iter_mut() {
+        out[iy * nx..(iy + 1) * nx].fill(0.0);
     }
 }
 
@@ -384,6 +391,7 @@ fn shift_block(
 /// The rows of the block at row `y` (their `spans` after the weights) and the moves that the
 /// block kernel did not take, row by row; an empty row is zeroed in every output (the y pass
 /// reads it).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn shift_rows_left_over(
     pass: &Pass<'_>,
@@ -405,11 +413,7 @@ fn shift_rows_left_over(
                 let takes = |mv: &Move| !block_takes(mv, &lines, nx, span);
                 shift_one_row::<true>(pass, y + l, buffers, outs, extents, takes);
             }
-            None => {
-                for out in outs[..pass.moves.len()].iter_mut() {
-                    out[(y + l) * nx..(y + l + 1) * nx].fill(0.0);
-                }
-            }
+            None => zero_row(pass, y + l, outs),
         }
     }
 }
