@@ -115,8 +115,6 @@ fn copy_or_clear<T: Clone>(v: &mut Vec<T>, from: &[T], keep: bool) {
 /// A copy of `v` when `keep`, else an empty buffer of its capacity.
 fn copy_or_empty<T: Clone>(v: &Vec<T>, keep: bool) -> Vec<T> {
     let mut out = Vec::with_capacity(v.capacity());
-    if keep {
-        out.extend_from_slice(v);
-    }
+    copy_or_clear(&mut out, v, keep);
     out
 }
