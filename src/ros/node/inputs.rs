@@ -280,6 +280,8 @@ impl<S: Sink> Probmap<S> {
             detected_before,
         );
         self.after_statuses(|me| {
+            // A tick's maps waiting for these statuses go before the scan's own.
+            me.send_tick_maps();
             me.estimator.finish_scan(&mut me.outcome);
             me.publish_maps();
         });

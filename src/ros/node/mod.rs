@@ -61,6 +61,8 @@ mod state;
 #[cfg(test)]
 mod tests;
 #[cfg(test)]
+mod tick_tests;
+#[cfg(test)]
 mod vehicle_tests;
 mod vehicles;
 mod wiring;

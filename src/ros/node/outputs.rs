@@ -185,9 +185,17 @@ impl<S: Sink> Probmap<S> {
 
     /// Map_T, the per-obstacle beliefs and the markers, stamped with the beliefs' time.
     pub(super) fn publish_maps(&mut self) {
+        let stamp = self.fuse_maps();
+        self.send_maps(stamp);
+    }
+
+    /// What the maps read of the beliefs, into the outputs' buffers: Map_T (with every P_i(c)
+    /// when per-obstacle outputs are on) and the markers. Returns the beliefs' stamp, which
+    /// [`Self::send_maps`] takes: the beliefs may change between the two (a scan's prediction),
+    /// the messages stay those of the beliefs fused here, as long as nothing fuses meanwhile.
+    pub(super) fn fuse_maps(&mut self) -> Time {
         let stamp = self.timebase.to_stamp(self.estimator.time());
-        let per_obstacle = self.outputs.per_obstacle();
-        if per_obstacle {
+        if self.outputs.per_obstacle() {
             // Map_T and every P_i(c) in one pass over the beliefs.
             self.estimator.fused_map_and_occupancy(
                 &mut self.map_work,
@@ -198,11 +206,18 @@ impl<S: Sink> Probmap<S> {
             self.estimator
                 .fused_map(&mut self.map_work, &mut self.map_buf);
         }
+        self.fill_markers(stamp);
+        stamp
+    }
+
+    /// The maps [`Self::fuse_maps`] left in the buffers, filled into their messages and
+    /// written: `probability_map` (and raw), the belief grids and `beliefs_raw`, the markers.
+    pub(super) fn send_maps(&mut self, stamp: Time) {
         let mut failed = self.publish_map(stamp).err();
-        if per_obstacle {
+        if self.outputs.per_obstacle() {
             failed = failed.or(self.publish_beliefs(stamp).err());
         }
-        failed = failed.or(self.publish_markers(stamp).err());
+        failed = failed.or(self.send_markers().err());
         if let Some(e) = failed {
             self.note_refusal("publish", &format!("Publishing maps failed: {e}"));
         }
@@ -264,9 +279,8 @@ impl<S: Sink> Probmap<S> {
         failed.map_or(Ok(()), Err)
     }
 
-    /// The detected obstacles' markers on `obstacles`.
-    fn publish_markers(&mut self, stamp: Time) -> Result<(), PublishError> {
-        let now = self.now_stamp();
+    /// The detected obstacles' markers, into their message.
+    fn fill_markers(&mut self, stamp: Time) {
         convert::fill_obstacle_markers(
             &self.settings.estimator.grid,
             self.estimator.tracks().iter().map(ObstacleView::from),
@@ -274,6 +288,11 @@ impl<S: Sink> Probmap<S> {
             &self.settings.frame_id,
             buffer(&mut self.outputs.markers),
         );
+    }
+
+    /// The markers [`Self::fill_markers`] wrote, on `obstacles`.
+    fn send_markers(&mut self) -> Result<(), PublishError> {
+        let now = self.now_stamp();
         let msg = Message::Markers(&self.outputs.markers);
         send(&mut self.sink, &mut self.counters, Topic::Markers, msg, now)
     }

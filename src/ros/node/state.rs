@@ -59,6 +59,9 @@ pub(super) struct Probmap<S: Sink> {
     /// live node's pool one core short of the machine ([`Self::leave_a_core_after_statuses`]);
     /// `None`, on the caller's thread and the global pool.
     pub(super) after_statuses: Option<Arc<rayon::ThreadPool>>,
+    /// The stamp of a tick's maps fused but not sent yet, while a scan that came during its
+    /// prediction goes first ([`Self::tick_then_a_waiting_scan`]).
+    pub(super) unsent_tick_maps: Option<Time>,
 }
 
 impl<S: Sink> Probmap<S> {
@@ -101,6 +104,7 @@ impl<S: Sink> Probmap<S> {
             forecast: Forecast::new(&settings.prediction_horizons)
                 .expect("prediction.horizons are checked positive and distinct, and sorted"),
             after_statuses: None,
+            unsent_tick_maps: None,
             settings,
         }
     }
@@ -248,7 +252,7 @@ impl<S: Sink> Probmap<S> {
         if self.clock.is_sim() {
             self.run_ticks(now);
         } else if self.ticker.as_mut().is_some_and(|t| t.fire(now)) {
-            self.tick(now);
+            self.tick_then_a_waiting_scan(now, inputs);
         }
     }
 
@@ -289,6 +293,23 @@ impl<S: Sink> Probmap<S> {
     /// time, the due ticks up to a scan's stamp run before it, as they would have had `/clock`
     /// come in finer steps.
     pub(super) fn take_ready(&mut self, inputs: &mut impl ReadyInputs, now: Nanos) {
+        self.take_ready_poses(inputs);
+        for v in 0..self.vehicles.len() {
+            for _ in 0..INPUT_DEPTH {
+                let Some(taken) = inputs.ready_scan_of(v) else {
+                    break;
+                };
+                if let (true, Ok(scan)) = (self.clock.is_sim(), &taken) {
+                    self.run_ticks(scan.header.stamp.to_nanos().min(now));
+                }
+                self.on_vehicle_scan_taken(v, taken);
+            }
+        }
+    }
+
+    /// Handles the poses (each vehicle's, then `/tf`) received so far, at most [`INPUT_DEPTH`]
+    /// of each.
+    fn take_ready_poses(&mut self, inputs: &mut impl ReadyInputs) {
         for v in 0..self.vehicles.len() {
             for _ in 0..INPUT_DEPTH {
                 let Some(taken) = inputs.ready_pose_of(v) else {
@@ -308,17 +329,6 @@ impl<S: Sink> Probmap<S> {
                 break;
             };
             self.on_tf_taken(taken, kind);
-        }
-        for v in 0..self.vehicles.len() {
-            for _ in 0..INPUT_DEPTH {
-                let Some(taken) = inputs.ready_scan_of(v) else {
-                    break;
-                };
-                if let (true, Ok(scan)) = (self.clock.is_sim(), &taken) {
-                    self.run_ticks(scan.header.stamp.to_nanos().min(now));
-                }
-                self.on_vehicle_scan_taken(v, taken);
-            }
         }
     }
 
@@ -373,14 +383,50 @@ impl<S: Sink> Probmap<S> {
     /// Predicts to ROS time `t` and publishes the maps, then starts the forecast of the
     /// predicted maps, which the loop advances when idle ([`Self::advance_forecast`]).
     pub(super) fn tick(&mut self, t: Nanos) {
+        self.predict_tick(t);
+        self.publish_maps();
+        self.start_forecast(t);
+    }
+
+    /// [`Self::tick`] on the system clock, where a scan that came during the tick's prediction
+    /// need not wait for the tick's maps to be sent: the maps are fused from the beliefs at `t`
+    /// and the forecast started, then the poses received meanwhile and one scan are taken (as
+    /// the loop would take them next, poses first), and the scan's statuses go out before the
+    /// tick's maps are sent ([`Self::send_tick_maps`]), its own maps after them. Every message
+    /// is the one [`Self::tick`] then the loop would publish, bit for bit; only the scan's
+    /// statuses come earlier, and each topic's stamps still never go back.
+    ///
+    /// On simulated time a `/clock` waiting in its reader would go before the scan, and may
+    /// run ticks before it; the ticks there publish at once ([`Self::run_ticks`]).
+    pub(super) fn tick_then_a_waiting_scan(&mut self, t: Nanos, inputs: &mut impl ReadyInputs) {
+        self.predict_tick(t);
+        self.unsent_tick_maps = Some(self.fuse_maps());
+        self.start_forecast(t);
+        self.take_ready_poses(inputs);
+        if let Some((v, taken)) =
+            (0..self.vehicles.len()).find_map(|v| Some((v, inputs.ready_scan_of(v)?)))
+        {
+            self.on_vehicle_scan_taken(v, taken);
+        }
+        self.send_tick_maps();
+    }
+
+    /// Sends the tick's maps [`Self::tick_then_a_waiting_scan`] fused, if they are not sent
+    /// yet: before anything else fuses maps (an applied scan, after its statuses).
+    pub(super) fn send_tick_maps(&mut self) {
+        if let Some(stamp) = self.unsent_tick_maps.take() {
+            self.send_maps(stamp);
+        }
+    }
+
+    /// A tick's prediction to ROS time `t` (the scans of several vehicles waiting for it
+    /// applied first), its time recorded for `/diagnostics`.
+    fn predict_tick(&mut self, t: Nanos) {
         self.release_scans_until(t);
         let started = Instant::now();
         self.estimator.predict_to(self.timebase.to_secs(t));
         let step = started.elapsed().as_secs_f64();
-        let h = &mut self.health;
-        h.record_step(step);
-        self.publish_maps();
-        self.start_forecast(t);
+        self.health.record_step(step);
     }
 
     /// When the system-clock timer is due (ns of system time); `None` on simulated time, where

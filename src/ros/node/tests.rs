@@ -99,8 +99,8 @@ fn detached_probmap() -> Probmap<Recorder> {
 /// Messages received but not handled yet, as the DDS readers hold them.
 #[derive(Default)]
 pub(super) struct Waiting {
-    poses: VecDeque<PoseStamped>,
-    scans: VecDeque<PoseArray>,
+    pub(super) poses: VecDeque<PoseStamped>,
+    pub(super) scans: VecDeque<PoseArray>,
 }
 
 impl ReadyInputs for Waiting {
