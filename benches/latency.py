@@ -339,10 +339,21 @@ class Bench:
 # --- the phases --------------------------------------------------------------------------------
 
 
-def feed(bench: Bench, scene, rate: float, warmup, counted: int | None, seconds: float | None):
+def feed(
+    bench: Bench,
+    scene,
+    rate: float,
+    warmup,
+    counted: int | None,
+    seconds: float | None,
+    tick_offset_ms: float | None = None,
+):
     """Publishes scans at `rate` Hz: first while `warmup(bench)` is true (not counted), then
-    `counted` scans or `seconds` of them. Returns the counted scans and the node's CPU time
-    over them: {"sent", "cpu_s", "wall_s", "start_ns", "end_ns"}.
+    `counted` scans or `seconds` of them. With `tick_offset_ms`, the counted scans are
+    published that long after a multiple of the scan period from the node's last timer tick
+    seen in the warm-up, so that every tick that falls in a scan period meets a scan then.
+    Returns the counted scans and the node's CPU time over them: {"sent", "cpu_s", "wall_s",
+    "start_ns", "end_ns"}.
     """
     period = 1.0 / rate
     sent: list[Sent] = []
@@ -357,6 +368,8 @@ def feed(bench: Bench, scene, rate: float, warmup, counted: int | None, seconds:
             counting = True
             cpu0, wall0, start_ns = bench.cpu(), time.monotonic(), time.time_ns()
             cpu_series.append((0.0, 0.0, 0.0))
+            if tick_offset_ms is not None:
+                next_at = at_tick_offset(bench, sent, period, tick_offset_ms)
         if counting:
             now = time.monotonic() - wall0
             if now - cpu_series[-1][0] >= 1.0:
@@ -404,6 +417,21 @@ def feed(bench: Bench, scene, rate: float, warmup, counted: int | None, seconds:
         # The health report after the last scan covers it.
         "end_ns": time.time_ns(),
     }
+
+
+def at_tick_offset(bench: Bench, sent: list, period: float, offset_ms: float) -> float:
+    """The next monotonic instant `offset_ms` after a whole number of scan periods from the
+    node's last timer tick (the stamp of a map that is no scan's), its stamps being system time;
+    now if the warm-up saw no tick."""
+    scan_stamps = {s.stamp for s in sent}
+    ticks = [m.key for m in list(bench.maps) if m.key not in scan_stamps]
+    if not ticks:
+        return time.monotonic()
+    period_ns = int(period * 1e9)
+    target = max(ticks) + int(offset_ms * 1e6)
+    now_ns = time.time_ns()
+    target += max(0, (now_ns - target) // period_ns + 1) * period_ns
+    return time.monotonic() + (target - now_ns) / 1e9
 
 
 def fed_result(bench: Bench, fed: dict) -> dict:
@@ -583,8 +611,9 @@ def phase_crossing(args, bench: Bench) -> dict:
             raise TimeoutError("The node did not track all 8 obstacles: is it receiving scans?")
         return tracked(b) < OBSTACLES
 
-    fed = feed(bench, scene, args.rate, warming, args.scans, None)
+    fed = feed(bench, scene, args.rate, warming, args.scans, None, args.tick_offset_ms)
     out = fed_result(bench, fed)
+    out["tick_offset_ms"] = args.tick_offset_ms
     out["obstacles_tracked"] = tracked(bench)
     out["warmup_s"] = (fed["start_ns"] - started_ns) / 1e9
     return out
@@ -695,6 +724,13 @@ def main(argv=None) -> int:
         "--warmup", type=int, default=20, help="scans the node must answer before timing (20)"
     )
     p.add_argument("--rate", type=float, default=20.0, help="scan and pose rate (Hz, 20)")
+    p.add_argument(
+        "--tick-offset-ms",
+        type=float,
+        default=None,
+        help="`crossing`: publish the counted scans this long after the node's timer ticks "
+        "(every tick meets a scan: the tick's effect on the scans it meets; default free phase)",
+    )
     p.add_argument("--detections", type=int, default=3, help="detections per `latency` scan (3)")
     p.add_argument("--idle-seconds", type=float, default=20.0, help="idle CPU window (s, 20)")
     p.add_argument("--paper-seconds", type=float, default=20.0, help="`paper` window (s, 20)")
