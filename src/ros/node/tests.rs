@@ -489,6 +489,20 @@ fn outputs_do_not_depend_on_the_clock_granularity() {
     }
 }
 
+/// The vehicle's pose and a scan of two obstacles, at (-7, -1) and (-6, 1.5) moved `dx` along
+/// +x, both stamped `stamp`.
+pub(super) fn two_obstacles_seen(stamp: Time, dx: f64) -> (PoseStamped, PoseArray) {
+    let mut p = pose(0.0);
+    p.header.stamp = stamp;
+    let mut msg = scan(0.0);
+    msg.header.stamp = stamp;
+    let mut second = msg.poses[0];
+    (msg.poses[0].position.x, msg.poses[0].position.y) = (-7.0 + dx, -1.0);
+    (second.position.x, second.position.y) = (-6.0 + dx, 1.5);
+    msg.poses.push(second);
+    (p, msg)
+}
+
 /// Two obstacles seen from the vehicle every 0.25 s from 100.03 s for 4 s, both moving +x:
 /// everything the node publishes, without the ROS time of publication, and |D| at the end.
 fn two_obstacles_mission(mut node: Probmap<Recorder>) -> (Vec<(Topic, Recorded)>, usize) {
@@ -496,16 +510,8 @@ fn two_obstacles_mission(mut node: Probmap<Recorder>) -> (Vec<(Topic, Recorded)>
     for k in 0..16 {
         let stamp = Time::from_nanos(100 * NANOS_PER_SEC + 30_000_000 + k * 250_000_000);
         node.on_clock(Clock { clock: stamp }, &mut idle);
-        let mut p = pose(0.0);
-        p.header.stamp = stamp;
+        let (p, msg) = two_obstacles_seen(stamp, 0.1 * k as f64);
         node.on_pose(p);
-        let mut msg = scan(0.0);
-        msg.header.stamp = stamp;
-        let dx = 0.1 * k as f64;
-        let mut second = msg.poses[0];
-        (msg.poses[0].position.x, msg.poses[0].position.y) = (-7.0 + dx, -1.0);
-        (second.position.x, second.position.y) = (-6.0 + dx, 1.5);
-        msg.poses.push(second);
         node.on_scan(msg);
     }
     assert_eq!(node.counters.scans_applied, 16);

@@ -5,10 +5,10 @@
 use super::sink::Topic;
 use super::state::Probmap;
 use super::tests::{
-    clock, pose, recording_probmap_with, scan, stamp_of, Recorded, Recorder, Waiting,
+    clock, recording_probmap_with, stamp_of, two_obstacles_seen, Recorded, Recorder, Waiting,
 };
 use crate::ros::clock::{Nanos, NANOS_PER_SEC};
-use crate::ros::msg::{PoseArray, PoseStamped, Time};
+use crate::ros::msg::Time;
 use crate::ros::params::NodeParams;
 
 /// How a tick meets the scan (and its pose) that came while it predicted.
@@ -35,22 +35,6 @@ fn node() -> Probmap<Recorder> {
     node
 }
 
-/// The vehicle's pose and a scan of two obstacles moving +x, both stamped `t` (ns); `k` moves
-/// the obstacles 0.05 m a step.
-fn pose_and_scan(t: Nanos, k: usize) -> (PoseStamped, PoseArray) {
-    let stamp = Time::from_nanos(t);
-    let mut p = pose(0.0);
-    p.header.stamp = stamp;
-    let mut msg = scan(0.0);
-    msg.header.stamp = stamp;
-    let dx = 0.05 * k as f64;
-    let mut second = msg.poses[0];
-    (msg.poses[0].position.x, msg.poses[0].position.y) = (-7.0 + dx, -1.0);
-    (second.position.x, second.position.y) = (-6.0 + dx, 1.5);
-    msg.poses.push(second);
-    (p, msg)
-}
-
 /// ROS time `t` (ns) reached and the tick due then fired, as the loop's timer fires it: a scan
 /// stamped 30 ms later (and its pose) came while it predicted, except at the ticks `quiet`;
 /// a scan in the middle of the period follows. Every stop of the forecast is run before the
@@ -67,7 +51,8 @@ fn mission(meeting: Meeting, quiet: &[usize]) -> Vec<(Topic, Recorded)> {
         let due = node.ticker.as_mut().and_then(|ticker| ticker.next_due(t));
         assert_eq!(due, Some(t), "the tick at {t} ns is due");
         if !quiet.contains(&k) {
-            let (p, msg) = pose_and_scan(t + 30_000_000, 2 * k);
+            let (p, msg) =
+                two_obstacles_seen(Time::from_nanos(t + 30_000_000), 0.05 * (2 * k) as f64);
             waiting.poses.push_back(p);
             waiting.scans.push_back(msg);
         }
@@ -81,7 +66,7 @@ fn mission(meeting: Meeting, quiet: &[usize]) -> Vec<(Topic, Recorded)> {
         assert!(waiting.poses.is_empty() && waiting.scans.is_empty());
         let half = t + dt / 2;
         node.clock.on_clock(half - 1);
-        let (p, msg) = pose_and_scan(half - 1, 2 * k + 1);
+        let (p, msg) = two_obstacles_seen(Time::from_nanos(half - 1), 0.05 * (2 * k + 1) as f64);
         node.on_pose(p);
         node.on_scan(msg);
         while node.forecast_pending() {
