@@ -7,7 +7,7 @@ use crate::grid::{Grid, Window};
 use super::blur::heading_blur;
 use super::kinematics::{Kinematics, Walls};
 use super::remap::{ShiftScheme, Write};
-use super::workspace::{DoubleBuffer, Passes, Workspace};
+use super::workspace::{DoubleBuffer, Layers, Passes, Workspace};
 use super::{MotionModel, MotionParams};
 
 /// Constant speed along a heading that random-walks: heading noise sigma_h rad/sqrt(s) as a
@@ -41,17 +41,19 @@ impl ConstantVelocityModel {
         let kin = &self.kin;
         let window = kin.grow_window(grid, belief, tau, 1);
         let walls = kin.walls(window);
-        work.fit(kin.field(), belief.mass().len(), 1, 0);
+        work.fit(kin.field(), 1, 0);
         let Workspace {
             next, passes, blur, ..
         } = work;
         let mut buffer = DoubleBuffer::new(belief.mass_mut(), next);
+        #[cfg(test)]
+        buffer.set_apart(work.moves_apart);
         let half = kin.blur.heading_kernel(0.5 * tau, &mut blur.heading_kernel);
         let (bins, kernel) = (kin.bins, &blur.heading_kernel);
         if half {
             buffer.pass(|src, dst| heading_blur(src, dst, bins, kernel));
         }
-        buffer.pass(|src, dst| self.move_layers(src, dst, window, walls, tau, passes));
+        buffer.moves(|mut layers| self.move_layers(&mut layers, window, walls, tau, passes));
         if half {
             buffer.pass(|src, dst| heading_blur(src, dst, bins, kernel));
         }
@@ -60,11 +62,11 @@ impl ConstantVelocityModel {
         work.settle(belief, in_next);
     }
 
-    /// Every heading layer of `src` moved speed*tau along its heading into `dst`.
+    /// Every heading layer of the mass `layers` reads moved speed*tau along its heading into
+    /// what it writes (in place: the x pass has read all of layer k before its y pass writes it).
     fn move_layers(
         &self,
-        src: &[f64],
-        dst: &mut [f64],
+        layers: &mut Layers<'_>,
         window: Window,
         walls: Walls,
         tau: f64,
@@ -80,10 +82,17 @@ impl ConstantVelocityModel {
         } = passes;
         for k in 0..kin.bins {
             let mv = kin.movement(k, kin.speed * tau, 1.0);
-            let src = &src[k * n..(k + 1) * n];
             let one = std::slice::from_ref(&mv);
-            remap.rows(src, None, window, walls.x, one, moved, extents);
-            let dst = &mut dst[k * n..(k + 1) * n];
+            remap.rows(
+                layers.source(k, n),
+                None,
+                window,
+                walls.x,
+                one,
+                moved,
+                extents,
+            );
+            let dst = layers.target(k, n);
             let (moved, set) = (&moved[0], Write::Set);
             remap.columns(moved, window, extents[0], mv.y, dst, walls.y, set);
         }

@@ -223,4 +223,77 @@ mod tests {
             assert_ne!(bilinear.mass(), ppm.mass(), "{kind:?}");
         }
     }
+
+    /// A step moves the mass in place (`workspace::Layers`) and gives, to the bit, what moving
+    /// it from one buffer into another gives, that other buffer filled with NaN first (so a cell
+    /// a move did not write, or a layer read after it was written, would show). Seeded random
+    /// beliefs of both models, with and without each blur, RoboFlag's three-leg paths included
+    /// (refined timing), windows in the middle of the field and at its walls, over steps that
+    /// grow them.
+    #[test]
+    fn a_step_in_place_is_the_step_into_another_buffer_to_the_bit() {
+        use crate::belief::Belief;
+        use crate::grid::Window;
+        let grid = Grid::paper();
+        let mut state = 2026u64;
+        let mut random = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let windows = [
+            (25, 15, 7, 5),
+            (0, 0, 9, 6),
+            (50, 33, 10, 7),
+            (3, 30, 12, 10),
+        ];
+        let mut beliefs = Vec::new();
+        for (x0, y0, nx, ny) in windows {
+            let window = Window { x0, y0, nx, ny };
+            let mass = (0..window.cells() * grid.heading_bins)
+                .map(|_| random())
+                .collect();
+            beliefs.push(Belief::from_mass(window, grid.heading_bins, mass, 0.0).unwrap());
+        }
+        let mut models: Vec<(String, Box<dyn MotionModel>)> = Vec::new();
+        for (position_noise, heading_noise) in [(0.0, 0.0), (0.3, 0.0), (0.0, 0.4), (0.3, 0.4)] {
+            let params = |model| MotionParams {
+                model,
+                position_noise,
+                heading_noise,
+                ..MotionParams::default()
+            };
+            let noise = format!("noise {position_noise} {heading_noise}");
+            let roboflag = RoboFlagModel::new(&grid, &params(MotionKind::RoboFlag), 0.5).unwrap();
+            let refined = roboflag
+                .clone()
+                .with_timing(SwitchTiming::Refined { nodes: 3 });
+            let cv = ConstantVelocityModel::new(&grid, &params(MotionKind::ConstantVelocity), 0.5);
+            models.push((format!("roboflag, {noise}"), Box::new(roboflag)));
+            models.push((format!("refined, {noise}"), Box::new(refined)));
+            models.push((format!("cv, {noise}"), Box::new(cv.unwrap())));
+        }
+        for (name, model) in &models {
+            let (mut in_place, mut apart) = (Workspace::new(), Workspace::new());
+            apart.moves_apart = true;
+            for start in &beliefs {
+                let (mut a, mut b) = (start.clone(), start.clone());
+                for step in 0..3 {
+                    apart.next.clear();
+                    apart.next.resize(grid.cells(), f64::NAN);
+                    model.predict(&grid, &mut a, 0.5, &mut in_place);
+                    model.predict(&grid, &mut b, 0.5, &mut apart);
+                    assert_eq!(a.window(), b.window(), "{name}, step {step}");
+                    let bits =
+                        |b: &Belief| b.mass().iter().map(|m| m.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(
+                        bits(&a),
+                        bits(&b),
+                        "{name}, {:?}, step {step}",
+                        start.window()
+                    );
+                    assert!((a.total() - 1.0).abs() < 1e-12, "{name}");
+                }
+            }
+        }
+    }
 }

@@ -17,7 +17,7 @@ use super::heading::HeadingTable;
 use super::kinematics::{Kinematics, Walls};
 use super::remap::{ShiftScheme, Write};
 use super::switching::{switch_paths, SwitchPath, SwitchTiming};
-use super::workspace::{DoubleBuffer, Passes, Workspace};
+use super::workspace::{DoubleBuffer, Layers, Passes, Workspace};
 use super::{MotionModel, MotionParams};
 
 /// The RoboFlag obstacle (paper section 5.1) without its target, as docs/MODEL.md reads it.
@@ -85,8 +85,7 @@ impl RoboFlagModel {
         switch_paths(self.switch_rate, self.timing, tau, &mut paths);
         let legs = paths.iter().map(|p| p.count).max().unwrap_or(1);
         let window = self.kin.grow_window(grid, belief, tau, legs);
-        let len = belief.mass().len();
-        work.fit(self.kin.field(), len, 1 + paths.len(), paths.len());
+        work.fit(self.kin.field(), 1 + paths.len(), paths.len());
         let step = Step {
             window,
             walls: self.kin.walls(window),
@@ -97,9 +96,11 @@ impl RoboFlagModel {
             next, passes, blur, ..
         } = work;
         let mut buffer = DoubleBuffer::new(belief.mass_mut(), next);
-        buffer.pass(|mass, next| {
-            self.kept_and_first_legs(mass, next, &step, passes);
-            self.later_legs(next, &step, passes);
+        #[cfg(test)]
+        buffer.set_apart(work.moves_apart);
+        buffer.moves(|mut layers| {
+            self.kept_and_first_legs(&mut layers, &step, passes);
+            self.later_legs(&mut layers, &step, passes);
         });
         if self.kin.blur.heading_kernel(tau, &mut blur.heading_kernel) {
             let (bins, kernel) = (self.kin.bins, &blur.heading_kernel);
@@ -111,18 +112,13 @@ impl RoboFlagModel {
         work.paths = paths;
     }
 
-    /// The first remap of every cell, from `mass` (the belief's): one x pass over each heading
+    /// The first remap of every cell, from the mass `layers` reads: one x pass over each heading
     /// layer serves every move that starts from it. The share exp(-lambda*tau) that keeps
-    /// heading k moves speed*tau along it into layer k of `next`; each path's share moves its
+    /// heading k moves speed*tau along it into layer k of what `layers` writes (in place: the
+    /// x pass has read all of layer k by then); each path's share moves its
     /// first leg along it, and where it arrives the headings are pooled into the path's layer
     /// of `passes.switched` (the switch forgets the old one).
-    fn kept_and_first_legs(
-        &self,
-        mass: &[f64],
-        next: &mut [f64],
-        step: &Step<'_>,
-        passes: &mut Passes,
-    ) {
+    fn kept_and_first_legs(&self, layers: &mut Layers<'_>, step: &Step<'_>, passes: &mut Passes) {
         let kin = &self.kin;
         let Step {
             window,
@@ -150,9 +146,9 @@ impl RoboFlagModel {
                     .iter()
                     .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
             );
-            let src = &mass[k * n..(k + 1) * n];
+            let src = layers.source(k, n);
             remap.rows(src, None, window, walls.x, moves, moved, extents);
-            let dst = &mut next[k * n..(k + 1) * n];
+            let dst = layers.target(k, n);
             let (keep, y) = (&moved[0], moves[0].y);
             remap.columns(keep, window, extents[0], y, dst, walls.y, Write::Set);
             for (j, pooled) in switched.iter_mut().enumerate() {
@@ -165,9 +161,9 @@ impl RoboFlagModel {
 
     /// Every later leg of every path: a new heading from h(theta | x, y) of the cell reached
     /// (multiplied in as the x pass reads the pooled layer), and that leg's move along it;
-    /// pooled again between two switches (three-leg paths), added into layer k of `next` after
-    /// the last.
-    fn later_legs(&self, next: &mut [f64], step: &Step<'_>, passes: &mut Passes) {
+    /// pooled again between two switches (three-leg paths), added into layer k of what `layers`
+    /// writes after the last.
+    fn later_legs(&self, layers: &mut Layers<'_>, step: &Step<'_>, passes: &mut Passes) {
         let kin = &self.kin;
         let Step {
             window,
@@ -200,7 +196,7 @@ impl RoboFlagModel {
                     }
                     remap.rows(&pooled[..n], weights, window, walls.x, one, moved, extents);
                     let dst = if last {
-                        &mut next[k * n..(k + 1) * n]
+                        layers.target(k, n)
                     } else {
                         &mut spare[..n]
                     };

@@ -13,13 +13,18 @@ use crate::belief::Belief;
 /// allocates nothing (nor does the belief, once its window has stopped growing). Its contents
 /// never outlive a step, so which beliefs it served before never changes a result.
 ///
-/// A step computes the belief's next mass in the workspace's second buffer and then makes it
-/// the belief's, swapped in or copied. Cloning copies the buffers, so a clone is as warm
-/// as the original.
+/// A step moves the belief's mass in place, heading layer by heading layer (see [`Layers`]);
+/// a pass that reads every layer to write each, the heading blur, writes into the workspace's
+/// second buffer, and the result is then made the belief's, swapped in or copied. Cloning copies
+/// the buffers, so a clone is as warm as the original.
 #[derive(Default, Clone)]
 pub struct Workspace {
     /// The second half of the step's double buffer, the belief's own mass being the first.
     pub(super) next: Vec<f64>,
+    /// Moves a step's layers from one half of its double buffer into the other, as the steps
+    /// did before they moved them in place: for the test that both give the same bits.
+    #[cfg(test)]
+    pub(super) moves_apart: bool,
     /// The remaps' layers and line buffers.
     pub(super) passes: Passes,
     /// The blurs' layer and kernels.
@@ -59,22 +64,14 @@ impl Workspace {
         Self::default()
     }
 
-    /// Sizes the buffers for a step of a belief of `len` values on a field of `field` (nx, ny)
-    /// cells, with `moves` moves per x pass and `paths` switch paths. The layer and line
-    /// buffers are sized for the whole field at once, so that they do not grow again with every
-    /// window that grows (they hold one layer each, a small part of a belief); a window uses the
-    /// first `cells()` of each. `next` is given exactly `len` values (its contents are stale: a
-    /// step writes every value before it reads one). Nothing shrinks, so beliefs of different
-    /// windows predicted one after the other do not clear the difference each time.
-    pub(super) fn fit(&mut self, field: (usize, usize), len: usize, moves: usize, paths: usize) {
-        if self.next.capacity() < len {
-            // A fresh buffer: growing the old one would copy values no one reads.
-            self.next = Vec::new();
-            self.next = vec![0.0; len];
-        } else {
-            // Within capacity: at most a longer tail is written.
-            self.next.resize(len, 0.0);
-        }
+    /// Sizes the buffers for a step on a field of `field` (nx, ny) cells, with `moves` moves per
+    /// x pass and `paths` switch paths. The layer and line buffers are sized for the whole field
+    /// at once, so that they do not grow again with every window that grows (they hold one layer
+    /// each, a small part of a belief); a window uses the first `cells()` of each. `next` is
+    /// sized by the step's double buffer, only if a pass needs it ([`DoubleBuffer::pass`]).
+    /// Nothing shrinks, so beliefs of different windows predicted one after the other do not
+    /// clear the difference each time.
+    pub(super) fn fit(&mut self, field: (usize, usize), moves: usize, paths: usize) {
         let n = field.0 * field.1;
         let passes = &mut self.passes;
         if passes.moved.len() < moves {
@@ -119,42 +116,116 @@ impl Workspace {
     }
 }
 
+/// Fits `next` to `len` values (its contents are stale: a pass writes every value before it
+/// reads one): a fresh buffer when it has too little room (growing the old one would copy
+/// values no one reads), else at most a longer tail written.
+fn fit_next(next: &mut Vec<f64>, len: usize) {
+    if next.capacity() < len {
+        *next = Vec::new();
+        *next = vec![0.0; len];
+    } else {
+        next.resize(len, 0.0);
+    }
+}
+
+/// Where a step's moves read each heading layer and write it.
+///
+/// In place (the belief's own mass, or whichever half of the double buffer holds the values):
+/// sound because every move of a step reads layer k of the mass only in the first x pass of
+/// heading k, wholly, into its own output layers, before the y pass of that move writes layer k
+/// (`Write::Set`, every cell of it), and nothing reads layer k after that but the later legs'
+/// additions into it. So no layer is read after it is written, and the result is the one a
+/// separate destination gets, to the bit (a test compares both).
+pub(super) enum Layers<'a> {
+    /// Every layer read and written in the same buffer.
+    InPlace(&'a mut [f64]),
+    /// Read from `src`, written into `dst`, of the same length.
+    #[cfg(test)]
+    Apart { src: &'a [f64], dst: &'a mut [f64] },
+}
+
+impl Layers<'_> {
+    /// Layer k of the values read, layers of `n` cells.
+    pub(super) fn source(&self, k: usize, n: usize) -> &[f64] {
+        match self {
+            Layers::InPlace(mass) => &mass[k * n..(k + 1) * n],
+            #[cfg(test)]
+            Layers::Apart { src, .. } => &src[k * n..(k + 1) * n],
+        }
+    }
+
+    /// Layer k of the values written, layers of `n` cells.
+    pub(super) fn target(&mut self, k: usize, n: usize) -> &mut [f64] {
+        match self {
+            Layers::InPlace(mass) => &mut mass[k * n..(k + 1) * n],
+            #[cfg(test)]
+            Layers::Apart { dst, .. } => &mut dst[k * n..(k + 1) * n],
+        }
+    }
+}
+
 /// The two halves of a step's double buffer: the belief's mass and the workspace's `next`, one
 /// of them holding the current values.
 pub(super) struct DoubleBuffer<'a> {
-    halves: [&'a mut [f64]; 2],
-    /// 0: the values are in the belief's mass; 1: in `next`.
-    current: usize,
+    mass: &'a mut [f64],
+    /// Sized to the mass on the first pass into it.
+    next: &'a mut Vec<f64>,
+    /// Whether the current values are in `next`.
+    in_next: bool,
+    /// Whether [`DoubleBuffer::moves`] moves into the other half (the test of [`Layers`]).
+    #[cfg(test)]
+    apart: bool,
 }
 
 impl<'a> DoubleBuffer<'a> {
-    /// The buffer over `mass` (current) and `next`, of the same length.
-    pub(super) fn new(mass: &'a mut [f64], next: &'a mut [f64]) -> Self {
-        debug_assert_eq!(mass.len(), next.len());
+    /// The buffer over `mass` (current) and `work`'s `next`.
+    pub(super) fn new(mass: &'a mut [f64], next: &'a mut Vec<f64>) -> Self {
         Self {
-            halves: [mass, next],
-            current: 0,
+            mass,
+            next,
+            in_next: false,
+            #[cfg(test)]
+            apart: false,
         }
+    }
+
+    /// Makes its moves apart when `apart` (the test of [`Layers`]).
+    #[cfg(test)]
+    pub(super) fn set_apart(&mut self, apart: bool) {
+        self.apart = apart;
     }
 
     /// The current values.
     pub(super) fn current(&mut self) -> &mut [f64] {
-        &mut *self.halves[self.current]
+        if self.in_next {
+            self.next
+        } else {
+            self.mass
+        }
     }
 
     /// Runs `pass` from the current values into the other half, which becomes current.
     pub(super) fn pass(&mut self, pass: impl FnOnce(&[f64], &mut [f64])) {
-        let [mass, next] = &mut self.halves;
-        if self.current == 0 {
-            pass(mass, next);
+        if self.in_next {
+            pass(self.next, self.mass);
         } else {
-            pass(next, mass);
+            fit_next(self.next, self.mass.len());
+            pass(self.mass, self.next);
         }
-        self.current ^= 1;
+        self.in_next ^= true;
+    }
+
+    /// Runs `moves` on the current values, in place ([`Layers`]).
+    pub(super) fn moves(&mut self, moves: impl FnOnce(Layers<'_>)) {
+        #[cfg(test)]
+        if self.apart {
+            return self.pass(|src, dst| moves(Layers::Apart { src, dst }));
+        }
+        moves(Layers::InPlace(self.current()));
     }
 
     /// Whether the current values are in the workspace's `next`.
     pub(super) fn in_next(&self) -> bool {
-        self.current == 1
+        self.in_next
     }
 }
