@@ -20,7 +20,7 @@
 
 use crate::error::EstimateError;
 use crate::grid::{Cell, Grid, Level, Window};
-use crate::sum::{compensated_sum, LaneSum};
+use crate::sum::{compensated_sum, sum_in_order};
 
 /// Probability mass of one obstacle over its window, summing to 1, and the time it holds for.
 #[derive(Debug)]
@@ -414,30 +414,6 @@ impl Belief {
     }
 }
 
-/// [`compensated_sum`] of the values of `pieces` one after the other, as if they were one
-/// slice (to the bit: the lanes are fed whole chunks of [`SUM_CHUNK`] values, the remainder
-/// last, as the slice's own sum feeds them), allocating nothing.
-fn sum_in_order<'a>(pieces: impl Iterator<Item = &'a [f64]>) -> f64 {
-    let mut total = LaneSum::default();
-    let (mut chunk, mut filled) = ([0.0; SUM_CHUNK], 0);
-    for mut piece in pieces {
-        while !piece.is_empty() {
-            let n = (SUM_CHUNK - filled).min(piece.len());
-            chunk[filled..filled + n].copy_from_slice(&piece[..n]);
-            (filled, piece) = (filled + n, &piece[n..]);
-            if filled == SUM_CHUNK {
-                total.add(&chunk);
-                filled = 0;
-            }
-        }
-    }
-    total.add(&chunk[..filled]);
-    total.total()
-}
-
-/// Values [`sum_in_order`] hands on at a time: a multiple of the lanes of [`LaneSum`] (8).
-const SUM_CHUNK: usize = 64;
-
 /// The fine heading bins of coarse bin 0 as (offset from its centre bin, share of that fine
 /// bin in it), with `h` fine bins per coarse one: h odd, the h bins around the centre, whole;
 /// h even, the h - 1 around it whole and the two at the ends half each.
@@ -628,27 +604,6 @@ mod tests {
         let zeroed = c.clone();
         assert!(c.restrict_to(small).is_err());
         assert_eq!(c, zeroed);
-    }
-
-    #[test]
-    fn a_sum_in_pieces_is_the_sum_of_their_concatenation_to_the_bit() {
-        // restrict_to sums the kept rows where they lie; the cut's own sum is the reference.
-        let mut state = 7u64;
-        let values: Vec<f64> = (0..1000)
-            .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
-                (state >> 11) as f64 / (1u64 << 53) as f64 * 1e-3
-            })
-            .collect();
-        for width in [1, 3, 7, 8, 13, 64, 65] {
-            let pieces = values.chunks(width).step_by(2);
-            let kept: Vec<f64> = pieces.clone().flatten().copied().collect();
-            assert_eq!(
-                sum_in_order(pieces),
-                compensated_sum(&kept),
-                "rows of {width}"
-            );
-        }
     }
 
     #[test]

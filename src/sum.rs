@@ -9,6 +9,43 @@ pub fn compensated_sum(values: &[f64]) -> f64 {
     total.total()
 }
 
+/// [`compensated_sum`] of the values of `pieces` one after the other, as if they were one
+/// slice, to the bit, allocating nothing: on a CPU with AVX-512F read where they lie
+/// ([`LaneSum::add_pieces_avx512`]), else copied in chunks of [`SUM_CHUNK`] values, fed to the
+/// lanes whole, the remainder last, as the slice's own sum feeds them.
+pub(crate) fn sum_in_order<'a>(pieces: impl Iterator<Item = &'a [f64]>) -> f64 {
+    let mut total = LaneSum::default();
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F, checked just above.
+        unsafe { total.add_pieces_avx512(pieces) };
+        return total.total();
+    }
+    sum_in_chunks(&mut total, pieces);
+    total.total()
+}
+
+/// Adds the values of `pieces` one after the other to `total` as [`LaneSum::add`] adds their
+/// concatenation, copied in chunks of [`SUM_CHUNK`].
+fn sum_in_chunks<'a>(total: &mut LaneSum, pieces: impl Iterator<Item = &'a [f64]>) {
+    let (mut chunk, mut filled) = ([0.0; SUM_CHUNK], 0);
+    for mut piece in pieces {
+        while !piece.is_empty() {
+            let n = (SUM_CHUNK - filled).min(piece.len());
+            chunk[filled..filled + n].copy_from_slice(&piece[..n]);
+            (filled, piece) = (filled + n, &piece[n..]);
+            if filled == SUM_CHUNK {
+                total.add_body(&chunk);
+                filled = 0;
+            }
+        }
+    }
+    total.add_body(&chunk[..filled]);
+}
+
+/// Values [`sum_in_chunks`] hands on at a time: a multiple of the lanes of [`LaneSum`] (8).
+const SUM_CHUNK: usize = 64;
+
 /// Neumaier's compensated sum, one term after the other: for the few lane sums of [`LaneSum`].
 fn neumaier_sum(values: &[f64]) -> f64 {
     let (mut sum, mut compensation) = (0.0f64, 0.0f64);
@@ -48,10 +85,15 @@ fn two_sum(sum: &mut f64, compensation: &mut f64, x: f64) {
 }
 
 impl LaneSum {
-    /// Adds every value of `values`: on AVX2 vectors when the CPU has them (the same operations
-    /// on each lane in the same order, four lanes a vector instead of two: the same result to
-    /// the bit, in about half the time).
+    /// Adds every value of `values`: on AVX-512 or AVX2 vectors when the CPU has them (the same
+    /// operations on each lane in the same order, eight or four lanes a vector instead of two:
+    /// the same result to the bit, in about a quarter or half the time).
     pub(crate) fn add(&mut self, values: &[f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            return unsafe { self.add_pieces_avx512(std::iter::once(values)) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
@@ -92,6 +134,70 @@ impl LaneSum {
             _mm256_storeu_pd(c.add(4), comp[1]);
         }
         self.add_body(chunks.remainder());
+    }
+
+    /// The values of `pieces` one after the other added as [`LaneSum::add`] adds their
+    /// concatenation, on one AVX-512 vector of the eight lanes: the j-th value of the
+    /// concatenation into lane j mod 8, each lane's TwoSum as [`two_sum`] writes it, in the same
+    /// order (the same bits). No copy: a piece's whole vectors are loaded where they lie, its
+    /// remainder r < 8 by a masked load into the first r lanes of the register (the others
+    /// kept by a blend), after which the register is rotated by r so that its first lane is
+    /// the lane the next value goes to; the rotation is undone at the end.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn add_pieces_avx512<'a>(&mut self, pieces: impl Iterator<Item = &'a [f64]>) {
+        use std::arch::x86_64::{
+            __m512d, __m512i, _mm512_add_epi64, _mm512_add_pd, _mm512_and_si512, _mm512_loadu_pd,
+            _mm512_mask_mov_pd, _mm512_maskz_loadu_pd, _mm512_permutexvar_pd, _mm512_set1_epi64,
+            _mm512_set_epi64, _mm512_storeu_pd, _mm512_sub_pd,
+        };
+        #[inline(always)]
+        fn step(sum: __m512d, comp: __m512d, x: __m512d) -> (__m512d, __m512d) {
+            // SAFETY: `add_pieces_avx512` runs only on a CPU with AVX-512F.
+            unsafe {
+                let t = _mm512_add_pd(sum, x);
+                let z = _mm512_sub_pd(t, sum);
+                let e = _mm512_add_pd(_mm512_sub_pd(sum, _mm512_sub_pd(t, z)), _mm512_sub_pd(x, z));
+                (t, _mm512_add_pd(comp, e))
+            }
+        }
+        // The register rotated by r lanes: lane j takes lane (j + r) mod 8.
+        #[inline(always)]
+        fn rotate(v: __m512d, r: usize) -> __m512d {
+            // SAFETY: as above.
+            unsafe {
+                let iota: __m512i = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+                let by = _mm512_add_epi64(iota, _mm512_set1_epi64(r as i64));
+                _mm512_permutexvar_pd(_mm512_and_si512(by, _mm512_set1_epi64(7)), v)
+            }
+        }
+        // SAFETY: every load and store is of eight f64 inside an array or chunk of eight, or of
+        // the first r < 8 values of a remainder of r by a masked load.
+        unsafe {
+            let (s, c) = (self.sum.as_mut_ptr(), self.compensation.as_mut_ptr());
+            let (mut sum, mut comp) = (_mm512_loadu_pd(s), _mm512_loadu_pd(c));
+            // Register lane j holds lane (offset + j) mod 8.
+            let mut offset = 0;
+            for piece in pieces {
+                let mut chunks = piece.chunks_exact(LANES);
+                for chunk in &mut chunks {
+                    (sum, comp) = step(sum, comp, _mm512_loadu_pd(chunk.as_ptr()));
+                }
+                let rest = chunks.remainder();
+                let r = rest.len();
+                if r > 0 {
+                    let mask = (1u8 << r) - 1;
+                    let x = _mm512_maskz_loadu_pd(mask, rest.as_ptr());
+                    let (t, e) = step(sum, comp, x);
+                    sum = rotate(_mm512_mask_mov_pd(sum, mask, t), r);
+                    comp = rotate(_mm512_mask_mov_pd(comp, mask, e), r);
+                    offset = (offset + r) % LANES;
+                }
+            }
+            let back = (LANES - offset) % LANES;
+            _mm512_storeu_pd(s, rotate(sum, back));
+            _mm512_storeu_pd(c, rotate(comp, back));
+        }
     }
 
     /// What [`LaneSum::add`] computes, for any CPU.
@@ -186,11 +292,12 @@ mod tests {
         assert!((plain - want).abs() > ulp, "plain sum {plain} vs {want}");
     }
 
-    /// The AVX2 build against the portable one, bit for bit: values of a dozen magnitudes (the
-    /// TwoSum compensations all at work), added in pieces of every length 0..=20 (the lanes'
-    /// remainders) and at once. Passes trivially on a CPU without AVX2, where both are one.
+    /// The AVX2 build and the dispatched one (AVX-512 on a CPU that has it) against the portable
+    /// one, bit for bit: values of a dozen magnitudes (the TwoSum compensations all at work),
+    /// added in pieces of every length 0..=20 (the lanes' remainders) and at once. Passes
+    /// trivially on a CPU without AVX2, where all are one.
     #[test]
-    fn the_avx2_sum_is_the_portable_one_to_the_bit() {
+    fn the_vector_sums_are_the_portable_one_to_the_bit() {
         let mut state = 99u64;
         let values: Vec<f64> = (0..5000)
             .map(|i| {
@@ -199,18 +306,30 @@ mod tests {
             })
             .collect();
         let (mut portable, mut dispatched) = (LaneSum::default(), LaneSum::default());
+        let mut avx2 = LaneSum::default();
         let mut rest = &values[..];
         for len in (0..=20).cycle() {
             let (piece, tail) = rest.split_at(len.min(rest.len()));
             portable.add_body(piece);
             dispatched.add(piece);
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                unsafe { avx2.add_avx2(piece) };
+            } else {
+                avx2.add_body(piece);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            avx2.add_body(piece);
             rest = tail;
             if rest.is_empty() {
                 break;
             }
         }
-        assert_eq!(portable.sum, dispatched.sum);
-        assert_eq!(portable.compensation, dispatched.compensation);
+        for other in [dispatched, avx2] {
+            assert_eq!(portable.sum, other.sum);
+            assert_eq!(portable.compensation, other.compensation);
+        }
         let mut whole = LaneSum::default();
         whole.add_body(&values);
         assert_eq!(whole.total().to_bits(), compensated_sum(&values).to_bits());
@@ -218,6 +337,69 @@ mod tests {
             portable.compensation.iter().any(|&c| c != 0.0),
             "no rounding carried"
         );
+    }
+
+    #[test]
+    fn a_sum_in_pieces_is_the_sum_of_their_concatenation_to_the_bit() {
+        // restrict_to sums the kept rows where they lie; the cut's own sum is the reference.
+        let mut state = 7u64;
+        let values: Vec<f64> = (0..1000)
+            .map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                (state >> 11) as f64 / (1u64 << 53) as f64 * 1e-3
+            })
+            .collect();
+        for width in [1, 3, 7, 8, 13, 64, 65] {
+            let pieces = values.chunks(width).step_by(2);
+            let kept: Vec<f64> = pieces.clone().flatten().copied().collect();
+            assert_eq!(
+                sum_in_order(pieces),
+                compensated_sum(&kept),
+                "rows of {width}"
+            );
+        }
+    }
+
+    /// The AVX-512 sum of pieces read where they lie against the portable sum of the same
+    /// pieces copied in chunks, bit for bit (lanes and compensations): values of a dozen
+    /// magnitudes in pieces of every length 0..=20, so that every remainder and rotation of the
+    /// lanes occurs. Passes trivially on a CPU without AVX-512F, where both are one.
+    #[test]
+    fn the_avx512_sum_of_pieces_is_the_portable_one_to_the_bit() {
+        let mut state = 5u64;
+        let values: Vec<f64> = (0..3000)
+            .map(|i| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                (state >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi(-(i % 12))
+            })
+            .collect();
+        let mut pieces = Vec::new();
+        let mut rest = &values[..];
+        for len in (0..=20).cycle() {
+            let (piece, tail) = rest.split_at(len.min(rest.len()));
+            pieces.push(piece);
+            rest = tail;
+            if rest.is_empty() {
+                break;
+            }
+        }
+        let mut portable = LaneSum::default();
+        sum_in_chunks(&mut portable, pieces.iter().copied());
+        let mut dispatched = LaneSum::default();
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            unsafe { dispatched.add_pieces_avx512(pieces.iter().copied()) };
+        } else {
+            sum_in_chunks(&mut dispatched, pieces.iter().copied());
+        }
+        assert_eq!(portable.sum, dispatched.sum);
+        assert_eq!(portable.compensation, dispatched.compensation);
+        assert!(
+            portable.compensation.iter().any(|&c| c != 0.0),
+            "no rounding carried"
+        );
+        assert_eq!(sum_in_order(pieces.iter().copied()), portable.total());
     }
 
     #[test]
