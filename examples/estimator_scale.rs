@@ -97,22 +97,152 @@ fn built_with(name: &str) -> EstimatorTuning {
     }
 }
 
-/// Over 80 lines on purpose: a timing script read top to bottom (the arguments, one state per
-/// tuning, the calls alternated mode by mode, the table), each phase using the last's locals.
-fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let which = args.get(1).map_or("both", String::as_str);
-    let reps: Option<usize> = args.get(2).and_then(|r| r.parse().ok());
-    let modes: Vec<String> = args
-        .get(3)
-        .map_or("before,serial,parallel,default", String::as_str)
-        .split(',')
-        .map(str::to_string)
-        .collect();
-    let scales: &[Scale] = match Scale::from_name(which) {
-        Some(scale) => &[scale],
-        None => &Scale::ALL,
+/// The command line: `[paper|large|both] [reps] [modes]`.
+struct Args {
+    scales: Vec<Scale>,
+    /// Repetitions of each call in each mode; by default 30 at paper scale, 3 at large.
+    reps: Option<usize>,
+    modes: Vec<String>,
+}
+
+impl Args {
+    fn parse() -> Self {
+        let args: Vec<String> = std::env::args().collect();
+        let which = args.get(1).map_or("both", String::as_str);
+        Args {
+            scales: Scale::from_name(which).map_or(Scale::ALL.to_vec(), |s| vec![s]),
+            reps: args.get(2).and_then(|r| r.parse().ok()),
+            modes: args
+                .get(3)
+                .map_or("before,serial,parallel,default", String::as_str)
+                .split(',')
+                .map(str::to_string)
+                .collect(),
+        }
+    }
+}
+
+/// One state of `scale` per tuning the modes build with (modes that build alike share one).
+fn build_states(scale: Scale, modes: &[String]) -> Vec<(EstimatorTuning, Scene)> {
+    let mut states: Vec<(EstimatorTuning, Scene)> = Vec::new();
+    for m in modes {
+        let tuning = built_with(m);
+        if states.iter().all(|(t, _)| *t != tuning) {
+            let started = Instant::now();
+            let scene = Scene::build_with(scale, tuning);
+            println!(
+                "{} (support_epsilon {:e}, coarse_cell {}, built in {:.1} s)",
+                scene.describe(),
+                tuning.support_epsilon,
+                tuning.coarse_cell,
+                started.elapsed().as_secs_f64()
+            );
+            states.push((tuning, scene));
+        }
+    }
+    states
+}
+
+/// The timed calls on `scene`'s state, named.
+fn calls(scene: &Scene) -> Vec<(&'static str, Call<'static>)> {
+    let (now, dt) = (scene.now, scene.estimator.config().dt);
+    let (scan_1, scan_10) = (scene.scan(1), scene.scan(10));
+    let ahead_10 = Scan {
+        stamp: now + dt,
+        ..scan_10.clone()
     };
+    vec![
+        (
+            "predict",
+            Box::new(move |e: &mut Estimator| e.predict_to(now + dt)),
+        ),
+        (
+            "scan_1",
+            Box::new(move |e: &mut Estimator| {
+                e.apply_scan(&scan_1).expect("a valid scan");
+            }),
+        ),
+        (
+            "scan_10",
+            Box::new(move |e: &mut Estimator| {
+                e.apply_scan(&scan_10).expect("a valid scan");
+            }),
+        ),
+        (
+            "tick_10",
+            Box::new(move |e: &mut Estimator| {
+                e.apply_scan(&ahead_10).expect("a valid scan");
+            }),
+        ),
+        (
+            "forecast",
+            Box::new(|e: &mut Estimator| {
+                let mut forecast = Forecast::new(&[0.5, 1.0, 1.5, 2.0, 3.0]).expect("valid");
+                e.forecast(&mut forecast);
+            }),
+        ),
+    ]
+}
+
+/// Each mode's estimator: the state its tuning was built with, run with the mode's tuning.
+fn bases(modes: &[String], states: &[(EstimatorTuning, Scene)]) -> Vec<Estimator> {
+    modes
+        .iter()
+        .map(|m| {
+            let built = built_with(m);
+            let scene = &states.iter().find(|(t, _)| *t == built).expect("built").1;
+            let e = &scene.estimator;
+            let config = EstimatorConfig {
+                tuning: mode(m),
+                ..e.config().clone()
+            };
+            Estimator::with_tracks(config, e.time(), e.tracks().to_vec()).expect("valid tracks")
+        })
+        .collect()
+}
+
+/// (wall, CPU) ms of every repetition, by mode then call: the calls interleaved, so that a
+/// change in the machine's load hits every mode alike.
+fn sample(bases: &[Estimator], calls: &[(&str, Call)], reps: usize) -> Vec<Vec<Vec<(f64, f64)>>> {
+    let mut samples = vec![vec![Vec::new(); calls.len()]; bases.len()];
+    for _ in 0..reps {
+        for (c, (_, call)) in calls.iter().enumerate() {
+            for (m, base) in bases.iter().enumerate() {
+                samples[m][c].push(once(base, call.as_ref()));
+            }
+        }
+    }
+    samples
+}
+
+/// One line per call and mode: wall min and median, mean CPU time.
+fn print_table(
+    name: &str,
+    calls: &[(&str, Call)],
+    modes: &[String],
+    samples: &[Vec<Vec<(f64, f64)>>],
+) {
+    for (c, (what, _)) in calls.iter().enumerate() {
+        for (m, mode) in modes.iter().enumerate() {
+            let runs = &samples[m][c];
+            let mut wall: Vec<f64> = runs.iter().map(|s| s.0).collect();
+            // The kernel counts CPU time in scheduler ticks: the mean over the repetitions.
+            let cpu = runs.iter().map(|s| s.1).sum::<f64>() / runs.len() as f64;
+            wall.sort_by(f64::total_cmp);
+            println!(
+                "{name:6} {what:8} {mode:9} wall min {:10.3} median {:10.3} ms, cpu mean \
+                 {:10.3} ms ({} reps)",
+                wall[0],
+                wall[wall.len() / 2],
+                cpu,
+                runs.len()
+            );
+        }
+    }
+}
+
+fn main() {
+    let args = Args::parse();
     println!(
         "rayon threads: {}, load average: {}",
         rayon::current_num_threads(),
@@ -120,101 +250,14 @@ fn main() {
             .unwrap_or_default()
             .trim()
     );
-    for &scale in scales {
-        let name = scale.name();
-        // One state per tuning the modes build with.
-        let mut states: Vec<(EstimatorTuning, Scene)> = Vec::new();
-        for m in &modes {
-            let tuning = built_with(m);
-            if states.iter().all(|(t, _)| *t != tuning) {
-                let started = Instant::now();
-                let scene = Scene::build_with(scale, tuning);
-                println!(
-                    "{} (support_epsilon {:e}, coarse_cell {}, built in {:.1} s)",
-                    scene.describe(),
-                    tuning.support_epsilon,
-                    tuning.coarse_cell,
-                    started.elapsed().as_secs_f64()
-                );
-                states.push((tuning, scene));
-            }
-        }
-        let reps = reps.unwrap_or(if scale == Scale::Paper { 30 } else { 3 });
-        let scene = &states[0].1;
-        let (now, dt) = (scene.now, scene.estimator.config().dt);
-        let (scan_1, scan_10) = (scene.scan(1), scene.scan(10));
-        let ahead_10 = Scan {
-            stamp: now + dt,
-            ..scan_10.clone()
-        };
-        let calls: [(&str, Call); 5] = [
-            (
-                "predict",
-                Box::new(move |e: &mut Estimator| e.predict_to(now + dt)),
-            ),
-            (
-                "scan_1",
-                Box::new(|e: &mut Estimator| {
-                    e.apply_scan(&scan_1).expect("a valid scan");
-                }),
-            ),
-            (
-                "scan_10",
-                Box::new(|e: &mut Estimator| {
-                    e.apply_scan(&scan_10).expect("a valid scan");
-                }),
-            ),
-            (
-                "tick_10",
-                Box::new(|e: &mut Estimator| {
-                    e.apply_scan(&ahead_10).expect("a valid scan");
-                }),
-            ),
-            (
-                "forecast",
-                Box::new(|e: &mut Estimator| {
-                    let mut forecast = Forecast::new(&[0.5, 1.0, 1.5, 2.0, 3.0]).expect("valid");
-                    e.forecast(&mut forecast);
-                }),
-            ),
-        ];
-        let bases: Vec<Estimator> = modes
-            .iter()
-            .map(|m| {
-                let built = built_with(m);
-                let scene = &states.iter().find(|(t, _)| *t == built).expect("built").1;
-                // The scene's state in an estimator of the mode's tuning.
-                let e = &scene.estimator;
-                let config = EstimatorConfig {
-                    tuning: mode(m),
-                    ..e.config().clone()
-                };
-                Estimator::with_tracks(config, e.time(), e.tracks().to_vec()).expect("valid tracks")
-            })
-            .collect();
-        // Interleaved, so that a change in the machine's load hits every mode alike.
-        let mut samples = vec![vec![Vec::new(); calls.len()]; modes.len()];
-        for _ in 0..reps {
-            for (c, (_, call)) in calls.iter().enumerate() {
-                for (m, base) in bases.iter().enumerate() {
-                    samples[m][c].push(once(base, call.as_ref()));
-                }
-            }
-        }
-        for (c, (what, _)) in calls.iter().enumerate() {
-            for (m, mode) in modes.iter().enumerate() {
-                let mut wall: Vec<f64> = samples[m][c].iter().map(|s: &(f64, f64)| s.0).collect();
-                // The kernel counts CPU time in scheduler ticks: the mean over the repetitions.
-                let cpu = samples[m][c].iter().map(|s| s.1).sum::<f64>() / reps as f64;
-                wall.sort_by(f64::total_cmp);
-                println!(
-                    "{name:6} {what:8} {mode:9} wall min {:10.3} median {:10.3} ms, cpu mean \
-                     {:10.3} ms ({reps} reps)",
-                    wall[0],
-                    wall[wall.len() / 2],
-                    cpu
-                );
-            }
-        }
+    for &scale in &args.scales {
+        let states = build_states(scale, &args.modes);
+        let reps = args
+            .reps
+            .unwrap_or(if scale == Scale::Paper { 30 } else { 3 });
+        let calls = calls(&states[0].1);
+        let bases = bases(&args.modes, &states);
+        let samples = sample(&bases, &calls, reps);
+        print_table(scale.name(), &calls, &args.modes, &samples);
     }
 }
