@@ -10,7 +10,10 @@ truth computed apart from the harness's bag reader and scorecard:
 - `publish.belief_grids` takes effect (its replays have or lack `beliefs/obstacle_<i>`) and
   changes nothing scored: those rows are identical; `motion.shift` changes the maps;
 - a second sweep of the same grid on one worker writes the same CSV, byte for byte (the pool's
-  order and the machine do not enter a row).
+  order and the machine do not enter a row);
+- `--vehicles a,b` flies the mission with both named vehicles (each one's detections in the
+  inputs bag, under its own name) and feeds both to the node: every scan stamp has one map per
+  vehicle's scan plus the tick's, and the row counts both vehicles' scans.
 No DDS.
 """
 
@@ -36,9 +39,9 @@ NX, NY, X0, Y0 = 60, 40, -30.0, -20.0  # config/roboflag.yaml's field, 1 m cells
 METRICS = ("frames", "scans", "brier", "brier_near", "log", "log_near", "decisions", "error_rate", "gospa")
 
 
-def run_sweep(out: Path, jobs: int, keep: bool = True) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "harness.param_sweep", str(out), "--seeds", "1,2", "--duration", str(DURATION)]
-    cmd += ["--param", "motion.shift=parabolic,bilinear", "--param", "publish.belief_grids=true,false"]
+def run_sweep(out: Path, jobs: int, keep: bool = True, seeds: str = "1,2", extra: tuple = ()) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "harness.param_sweep", str(out), "--seeds", seeds, "--duration", str(DURATION)]
+    cmd += list(extra) or ["--param", "motion.shift=parabolic,bilinear", "--param", "publish.belief_grids=true,false"]
     cmd += ["--jobs", str(jobs), "--replay", str(REPLAY)] + (["--keep"] if keep else [])
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT / "tests")
 
@@ -127,3 +130,30 @@ def test_a_second_sweep_on_one_worker_writes_the_same_csv(swept, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "again" / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
     assert not any((tmp_path / "again" / "runs").iterdir()), "replays deleted without --keep"
+
+
+def test_named_vehicles_fly_the_mission_and_are_all_fed(tmp_path):
+    if not REPLAY.exists():
+        pytest.skip(f"no probmap_replay at {REPLAY} (cargo build --release)")
+    proc = run_sweep(tmp_path, jobs=1, seeds="1", extra=("--vehicles", "a,b"))
+    assert proc.returncode == 0, proc.stderr
+    inputs = tmp_path / "inputs" / "seed1_a+b"
+    scans: dict[int, int] = {}
+    for topic, msg in decoded(inputs):
+        if topic in ("/a/detections", "/b/detections"):
+            scans[stamp(msg)] = scans.get(stamp(msg), 0) + 1
+        assert topic != "/detections", "no unnamed vehicle"
+    assert scans == {10**9 + k * 500_000_000: 2 for k in range(int(DURATION / DT) + 1)}
+    maps: dict[int, int] = {}
+    for topic, msg in decoded(tmp_path / "runs" / "seed1_set0"):
+        if topic == "/probability_map":
+            maps[stamp(msg)] = maps.get(stamp(msg), 0) + 1
+    assert all(maps[t] == n + 1 for t, n in scans.items()), (maps, scans)
+    with open(tmp_path / "sweep.csv") as f:
+        (row,) = list(csv.DictReader(f))
+    assert int(row["scans"]) == sum(scans.values())
+
+
+def test_bad_vehicle_names_are_refused(tmp_path):
+    proc = run_sweep(tmp_path, jobs=1, seeds="1", extra=("--vehicles", "a,,a"))
+    assert proc.returncode == 2 and "--vehicles" in proc.stderr

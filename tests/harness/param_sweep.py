@@ -2,11 +2,13 @@
 `probmap_replay`, on every core; one CSV row of the scorecard per run, and a plot.
 
 `python -m harness.param_sweep OUT --seeds 1-10 --param motion.switch_rate=0.8,1.6,3.2
---param motion.shift=parabolic,bilinear [--duration 60] [--jobs N] [--keep]` (or
-`./run.sh sweep OUT ...`):
+--param motion.shift=parabolic,bilinear [--duration 60] [--vehicles v1,v2] [--jobs N] [--keep]`
+(or `./run.sh sweep OUT ...`):
 1. Each seed's mission is simulated once, offline (`harness.sim_bag`: the simulator's inputs of
    a `harness.demo --seed N --duration D` written straight into OUT/inputs/seed<N>, no DDS; an
-   existing one is reused).
+   existing one is reused). With `--vehicles`, the mission is flown by those named vehicles
+   (`harness.demo --vehicle-names`), every one fed to the node (its `vehicles` parameter), into
+   OUT/inputs/seed<N>_<v1>+<v2>...: a mission of other vehicles is never reused for it.
 2. The parameter sets are the product of the `--param NAME=V1,V2,...` lists (values typed as
    YAML, as `-p` types them); with no `--param`, the one set of the params file unchanged. Each
    (seed, set) is a run: `probmap_replay` replays the seed's bag with the demo's command line
@@ -175,12 +177,14 @@ def _duration(s: float) -> str:
     return f"{int(s // 60)}m{int(s % 60):02d}s" if s >= 60 else f"{s:.0f}s"
 
 
-def sweep(jobs: list[Job], workers: int, seeds: dict[int, tuple[Path, float]], progress=None) -> list[dict]:
-    """Writes the seeds' inputs, then runs every job, on `workers` processes; the rows in
-    (set, seed) order."""
+def sweep(
+    jobs: list[Job], workers: int, seeds: dict[int, tuple[Path, float]], progress=None, vehicles: tuple[str, ...] = ()
+) -> list[dict]:
+    """Writes the seeds' inputs (flown by `vehicles`), then runs every job, on `workers`
+    processes; the rows in (set, seed) order."""
     rows = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        for f in as_completed([pool.submit(write_seed, p, s, d) for s, (p, d) in seeds.items()]):
+        for f in as_completed([pool.submit(write_seed, p, s, d, vehicles) for s, (p, d) in seeds.items()]):
             f.result()
         futures = [pool.submit(run_job, job) for job in jobs]
         for done, f in enumerate(as_completed(futures), start=1):
@@ -270,6 +274,9 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--params-file", type=Path, default=ROOT / "config" / "roboflag.yaml", help="base parameters (%(default)s)"
     )
+    parser.add_argument(
+        "--vehicles", default="", metavar="V1,V2", help="the mission's named vehicles, all fed to the node (one unnamed)"
+    )
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (%(default)s)")
     parser.add_argument("--keep", action="store_true", help="keep each replay's bag (OUT/runs/)")
     parser.add_argument("--replay", type=Path, default=REPLAY, help="probmap_replay (%(default)s)")
@@ -283,21 +290,25 @@ def main(argv=None) -> int:
         parser.error(f"no probmap_replay at {args.replay} (cargo build --release, or --replay)")
     if args.duration <= 0 or args.jobs < 1:
         parser.error("--duration and --jobs must be positive")
+    vehicles = tuple(v.strip() for v in args.vehicles.split(",")) if args.vehicles else ()
+    if any(not v for v in vehicles) or len(set(vehicles)) != len(vehicles):
+        parser.error(f"--vehicles: names must be non-empty and distinct, got {args.vehicles!r}")
     sets = parameter_sets(params)
     (args.out / "inputs").mkdir(parents=True, exist_ok=True)
     (args.out / "runs").mkdir(exist_ok=True)
-    inputs = {s: (args.out / "inputs" / f"seed{s}", args.duration) for s in seeds}
+    flown = "_" + "+".join(vehicles) if vehicles else ""
+    inputs = {s: (args.out / "inputs" / f"seed{s}{flown}", args.duration) for s in seeds}
     jobs = [
         Job(s, k, values, inputs[s][0], args.out / "runs" / f"seed{s}_set{k}", args.params_file.resolve(),
-            args.replay, args.keep)
+            args.replay, args.keep, vehicles)
         for k, values in enumerate(sets)
         for s in seeds
     ]
     print(f"[sweep] {len(sets)} parameter sets x {len(seeds)} seeds = {len(jobs)} runs of {args.duration:g} s, "
-          f"{args.jobs} workers", file=sys.stderr)
+          f"{len(vehicles) or 1} vehicle(s), {args.jobs} workers", file=sys.stderr)
     progress = Progress(len(jobs))
     try:
-        rows = sweep(jobs, args.jobs, inputs, progress)
+        rows = sweep(jobs, args.jobs, inputs, progress, vehicles)
     except RuntimeError as err:
         print(f"\n[sweep] {err}", file=sys.stderr)
         return 1
