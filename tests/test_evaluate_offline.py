@@ -2,11 +2,12 @@
 
 Test idea: two seeds of 8 s with the bilinear variant. Each seed's simulator inputs are written
 once (OUT/seed<N>/inputs), probmap and the variant replayed over them (OUT/seed<N>/bag,
-OUT/seed<N>/bilinear/bag); every row's probmap and variant Brier score equals the one computed
+OUT/seed<N>/bilinear/bag) and scored on two processes; every row's probmap and variant Brier score equals the one computed
 from rosbags' decoding of that replay against the inputs' truth (test_param_sweep's
 `hand_brier`, apart from the harness's reader and scorecard), and the variant's differs from
-probmap's (its parameter took effect). A second evaluation on one worker into
-another directory writes the same missions.csv, byte for byte. No DDS.
+probmap's (its parameter took effect). A second evaluation on one worker (replays and
+scoring in one process) into another directory writes the same missions.csv, byte for byte, and
+the same evaluation.json. No DDS.
 
 With `--vehicles 2` (seed 2, whose 8 s have detections of both vehicles): the inputs are v1's
 and v2's own topics, as the live simulator names them, and nothing on the unnamed ones; the
@@ -17,6 +18,7 @@ row's Brier equals rosbags' decoding's.
 from __future__ import annotations
 
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -57,6 +59,8 @@ def test_offline_missions_are_replays_scored_against_their_inputs(tmp_path):
     again = evaluate(tmp_path / "again", jobs=1)
     assert (tmp_path / "again" / "missions.csv").read_bytes() == (out / "missions.csv").read_bytes()
     assert again == rows
+    evaluation = [json.loads((d / "evaluation.json").read_text()) for d in (out, tmp_path / "again")]
+    assert evaluation[0] == evaluation[1]
 
 
 def test_offline_missions_of_two_vehicles_feed_both_to_the_node(tmp_path):

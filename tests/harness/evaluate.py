@@ -27,6 +27,10 @@ against the same truth; the decay map is also swept (`harness.sweep.decay_sweep`
 tuned baseline is scored out of sample); with the association's P(error) ECE and error rate
 (issue 12's error, `harness.metrics`), identity switches, MOTA and GOSPA.
 
+The missions are loaded and scored on `--jobs` processes (default: every core), each apart
+(its decay sweep, its scorecard, its variants'), then combined in the seeds' order: the same
+result as one process.
+
 Over the missions, each column's mean and its 95 % Student-t interval (mean +- t s / sqrt(n),
 the missions taken as independent draws), and the same of the paired difference probmap minus
 each baseline, mission by mission (a difference's interval excluding 0 says which map wins).
@@ -54,7 +58,7 @@ from .decay_map import DEFAULT_HIT, DEFAULT_TAU_S
 from .demo import ROOT
 from .metrics import association_outcomes, p_error_calibration, write_calibration_png, write_reliability_png
 from .scorecard import Baselines, fmt, score
-from .sweep import HITS, TAUS, decay_sweep
+from .sweep import HITS, TAUS, combine_sweeps, sweep_run
 
 MAP_KEYS = ("brier", "brier_near", "log", "log_near")
 VARIANTS = {
@@ -258,17 +262,58 @@ def evaluate(
     `variants`: per mission (in `runs` order) name -> the run of that probmap variant on the
     same seed, scored on the mission's frames beside the baselines."""
     variants = variants or [{} for _ in runs]
-    names = list(variants[0]) if variants else []
+    scored = [score_mission(seed, run, others, hit, tau, taus, hits) for (seed, run), others in zip(runs, variants)]
+    return summarize(scored)
+
+
+def score_mission(seed: int, run: Run, variants: dict, hit: float, tau: float, taus=TAUS, hits=HITS) -> dict:
+    """Everything of one mission that does not depend on the others (run apart, in parallel, by
+    `evaluate_missions`): its decay sweep, its scorecard (the variants' maps scored on its
+    frames), each variant's own scorecard, and its decisions' (P(error), error) pairs."""
+    decisions = sorted(run.decisions, key=lambda d: (d.stamp, d.index))
+    return {
+        "seed": seed,
+        "sweep": sweep_run(run, taus, hits),
+        "card": score(run, Baselines(decay_tau=tau, decay_hit=hit, variants=variants)),
+        "variant_cards": {n: score(v, Baselines()) for n, v in variants.items()},
+        "pairs": association_outcomes(decisions).calibration,
+        "decay_fixed": {"hit": hit, "tau_s": tau},
+    }
+
+
+def load_and_score(out: Path, seed: int, variants: tuple, hit: float, tau: float, taus, hits) -> dict:
+    """`score_mission` of OUT's mission `seed` and its variants, loaded here (in a worker)."""
+    others = {v: load_mission(out, seed, v) for v in variants}
+    return score_mission(seed, load_mission(out, seed), others, hit, tau, taus, hits)
+
+
+def evaluate_missions(out: Path, seeds: list[int], variants: tuple, hit: float, tau: float, taus=TAUS, hits=HITS,
+                      jobs: int = 1) -> dict:
+    """`evaluate` of OUT's missions, each loaded and scored on one of `jobs` processes: the same
+    result as one process gives (the missions are combined in `seeds` order)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    n = len(seeds)
+    with ProcessPoolExecutor(max_workers=max(1, min(jobs, n))) as pool:
+        scored = []
+        args = ([out] * n, seeds, [tuple(variants)] * n, [hit] * n, [tau] * n, [taus] * n, [hits] * n)
+        for done, mission in enumerate(pool.map(load_and_score, *args), start=1):
+            scored.append(mission)
+            print(f"[evaluate] scored {done}/{n}", file=sys.stderr)
+    return summarize(scored)
+
+
+def summarize(scored: list[dict]) -> dict:
+    """The evaluation (module doc) from its missions' `score_mission`s, in their order: the
+    decay map tuned on the other missions, the rows, their means and intervals, the pooled
+    diagrams."""
+    names = list(scored[0]["variant_cards"]) if scored else []
     series_names = (*SERIES, *names)
-    sweep = decay_sweep([r for _, r in runs], taus, hits)
-    loo = leave_one_out(sweep, len(runs))
-    cards, rows, pairs = [], [], []
-    for (seed, run), tuned, others in zip(runs, loo, variants):
-        card = score(run, Baselines(decay_tau=tau, decay_hit=hit, variants=others))
-        cards.append(card)
-        rows.append(mission_row(seed, card, tuned, {n: score(v, Baselines()) for n, v in others.items()}))
-        decisions = sorted(run.decisions, key=lambda d: (d.stamp, d.index))
-        pairs.extend(association_outcomes(decisions).calibration)
+    sweep = combine_sweeps([m["sweep"] for m in scored])
+    loo = leave_one_out(sweep, len(scored))
+    rows = [mission_row(m["seed"], m["card"], tuned, m["variant_cards"]) for m, tuned in zip(scored, loo)]
+    pairs = [p for m in scored for p in m["pairs"]]
+    cards = [m["card"] for m in scored]
     summary = {}
     for name in series_names:
         for k in MAP_KEYS:
@@ -282,13 +327,12 @@ def evaluate(
     for prefix in ("", *(f"{n}_" for n in names)):
         for k in OTHER_KEYS:
             summary[prefix + k] = interval(r[prefix + k] for r in rows)
-    best = sweep["best"]
     return {
         "missions": len(rows),
-        "seeds": [s for s, _ in runs],
+        "seeds": [m["seed"] for m in scored],
         "variants": names,
-        "decay_fixed": {"hit": hit, "tau_s": tau},
-        "decay_in_sample_best": best,
+        "decay_fixed": scored[0]["decay_fixed"] if scored else None,
+        "decay_in_sample_best": sweep["best"],
         "decay_sweep": [{k: r[k] for k in ("hit", "tau_s", *MAP_KEYS)} for r in sweep["rows"]],
         "rows": rows,
         "summary": summary,
@@ -381,7 +425,7 @@ def main(argv=None) -> int:
     mode.add_argument(
         "--offline", action="store_true", help="make missing missions offline with probmap_replay (no DDS)"
     )
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="--offline's processes (%(default)s)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes: --offline's replays, and the scoring of the missions (%(default)s)")
     parser.add_argument("--duration", type=float, default=120.0, help="mission length, sim s (%(default)s)")
     parser.add_argument(
         "--vehicles", type=int, default=1, help="vehicles per mission, all fed to the node, with --run or --offline (%(default)s)"
@@ -425,9 +469,9 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return 2
-    runs = [(s, load_mission(args.out, s)) for s in seeds]
-    variants = [{v: load_mission(args.out, s, v) for v in args.variants} for s in seeds]
-    ev = evaluate(runs, args.decay_hit, args.decay_tau, args.tau, args.hit, variants)
+    ev = evaluate_missions(
+        args.out, seeds, tuple(args.variants), args.decay_hit, args.decay_tau, args.tau, args.hit, args.jobs
+    )
     print(format_evaluation(ev))
     for path in write_outputs(ev, args.out):
         print(f"written {path}")

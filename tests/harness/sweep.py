@@ -35,38 +35,48 @@ KEYS = ("brier", "brier_near", "log", "log_near")
 def decay_sweep(runs: list[Run], taus=TAUS, hits=HITS, free: float = 0.0) -> dict:
     """The decay map's scores at every (hit, tau) over `runs` (module doc), with the uniform
     prior's and probmap's on the same frames for reference."""
-    reference = {"probmap": {k: [] for k in KEYS}, "uniform": {k: [] for k in KEYS}}
-    per_run = []
-    for run in runs:
-        series = map_series(run, Baselines(decay_tau=None))
-        ref = score_maps(run, series)["series"]
-        for name in reference:
-            for k in KEYS:
-                reference[name][k].append(ref[name][k])
-        per_run.append((run, series["probmap"]))
-    rows = []
+    return combine_sweeps([sweep_run(run, taus, hits, free) for run in runs], free)
+
+
+def sweep_run(run: Run, taus=TAUS, hits=HITS, free: float = 0.0) -> dict:
+    """One run's part of `decay_sweep`: its path, the references' scores and the decay map's at
+    every (hit, tau) in the sweep's order; runs are swept apart (in parallel, by
+    `harness.evaluate`) and combined by `combine_sweeps`."""
+    series = map_series(run, Baselines(decay_tau=None))
+    ref = score_maps(run, series)["series"]
+    settings = []
     for hit in hits:
         for tau in taus:
-            got = {k: [] for k in KEYS}
-            for run, probmap in per_run:
-                one = {"probmap": probmap, "decay": dict(decay_series(run, tau, hit, free))}
-                res = score_maps(run, one, scored=("decay",))["series"]["decay"]
-                for k in KEYS:
-                    got[k].append(res[k])
-            rows.append(
-                {"hit": float(hit), "tau_s": float(tau), **{k: _mean(v) for k, v in got.items()}, "per_run": got}
-            )
+            one = {"probmap": series["probmap"], "decay": dict(decay_series(run, tau, hit, free))}
+            res = score_maps(run, one, scored=("decay",))["series"]["decay"]
+            settings.append((float(hit), float(tau), {k: res[k] for k in KEYS}))
+    return {
+        "path": str(run.path),
+        "reference": {name: {k: ref[name][k] for k in KEYS} for name in ("probmap", "uniform")},
+        "settings": settings,
+    }
+
+
+def combine_sweeps(parts: list[dict], free: float = 0.0) -> dict:
+    """`decay_sweep`'s result from its runs' `sweep_run` parts, in the runs' order."""
+    rows = []
+    for i, (hit, tau, _) in enumerate(parts[0]["settings"] if parts else []):
+        got = {k: [p["settings"][i][2][k] for p in parts] for k in KEYS}
+        rows.append({"hit": hit, "tau_s": tau, **{k: _mean(v) for k, v in got.items()}, "per_run": got})
 
     def best(key):
         scored = [r for r in rows if r[key] is not None]
         r = min(scored, key=lambda r: r[key]) if scored else None
         return None if r is None else {"hit": r["hit"], "tau_s": r["tau_s"], key: r[key]}
 
+    reference = {
+        name: {k: _mean([p["reference"][name][k] for p in parts]) for k in KEYS} for name in ("probmap", "uniform")
+    }
     return {
-        "runs": [str(r.path) for r in runs],
+        "runs": [p["path"] for p in parts],
         "free": free,
         "rows": rows,
-        "reference": {name: {k: _mean(v) for k, v in d.items()} for name, d in reference.items()},
+        "reference": reference,
         "best": best("brier"),
         "best_near": best("brier_near"),
     }
