@@ -194,36 +194,37 @@ impl Belief {
         if window == self.window {
             return;
         }
-        let old = self.window;
-        let len = window.cells() * self.heading_bins;
+        let (old, bins) = (self.window, self.heading_bins);
+        let (cells, len, old_len) = (window.cells(), window.cells() * bins, self.mass.len());
         let (left, above) = (old.x0 - window.x0, old.y0 - window.y0);
-        let row_start = |k: usize, r: usize| k * window.cells() + (above + r) * window.nx + left;
         // In place: the buffer is lengthened (reallocated, to exactly the new length, only
-        // when it has never held a window this large), then every row moved to its new place,
-        // the last first (each lands at or after where it was, so none is overwritten before it
-        // has moved), and the cells around the old window zeroed. A buffer that is too small
-        // is grown by realloc, not replaced by a fresh one: realloc extends a large buffer
-        // where it lies (its pages stay mapped), where a fresh buffer beside the old one is
-        // memory touched for the first time (docs/PERFORMANCE.md, the fresh benchmarks).
-        self.mass.reserve_exact(len - self.mass.len());
+        // when it has never held a window this large; the values beyond the old length zero),
+        // then written back to front, each row moved to its new place, the last first (each
+        // lands at or after where it was, so none is overwritten before it has moved), and
+        // the cells between the rows zeroed where they lie within the old length. A buffer
+        // that is too small is grown by realloc, not replaced by a fresh one: realloc extends
+        // a large buffer where it lies (its pages stay mapped), where a fresh buffer beside
+        // the old one is memory touched for the first time (docs/PERFORMANCE.md, the fresh
+        // benchmarks). The rows are a few dozen values: moved and zeroed inline, not by a call
+        // to memmove or memset each.
+        self.mass.reserve_exact(len - old_len);
         self.mass.resize(len, 0.0);
-        for k in (0..self.heading_bins).rev() {
+        let mass = &mut self.mass[..];
+        let zero = |mass: &mut [f64], start: usize, end: usize| {
+            fill_zero(&mut mass[start.min(old_len)..end.min(old_len)]);
+        };
+        // One past the last cell not yet written.
+        let mut end = len;
+        for k in (0..bins).rev() {
             for r in (0..old.ny).rev() {
                 let from = k * old.cells() + r * old.nx;
-                self.mass.copy_within(from..from + old.nx, row_start(k, r));
+                let to = k * cells + (above + r) * window.nx + left;
+                zero(mass, to + old.nx, end);
+                move_row(mass, from, to, old.nx);
+                end = to;
             }
-        }
-        for (k, layer) in self.mass.chunks_exact_mut(window.cells()).enumerate() {
-            layer[..row_start(0, 0)].fill(0.0);
-            for r in 0..old.ny {
-                let start = row_start(k, r) - k * window.cells();
-                let end = if r + 1 < old.ny {
-                    row_start(k, r + 1) - k * window.cells()
-                } else {
-                    window.cells()
-                };
-                layer[start + old.nx..end].fill(0.0);
-            }
+            zero(mass, k * cells, end);
+            end = k * cells;
         }
         self.window = window;
     }
@@ -412,6 +413,36 @@ impl Belief {
             time: self.time,
         })
     }
+}
+
+/// Moves the `n` values at `from` to `to` (at or after it) in `mass`: inline, eight values a
+/// copy, when the two do not overlap.
+#[inline(always)]
+fn move_row(mass: &mut [f64], from: usize, to: usize, n: usize) {
+    if to >= from + n {
+        let (before, after) = mass.split_at_mut(to);
+        let (dst, src) = (&mut after[..n], &before[from..from + n]);
+        let mut chunks = dst.chunks_exact_mut(8);
+        let mut sources = src.chunks_exact(8);
+        for (d, s) in (&mut chunks).zip(&mut sources) {
+            d.copy_from_slice(s);
+        }
+        for (d, s) in chunks.into_remainder().iter_mut().zip(sources.remainder()) {
+            *d = *s;
+        }
+    } else if to != from {
+        mass.copy_within(from..from + n, to);
+    }
+}
+
+/// Zeroes `values`, eight a store.
+#[inline(always)]
+fn fill_zero(values: &mut [f64]) {
+    let mut chunks = values.chunks_exact_mut(8);
+    for c in &mut chunks {
+        c.copy_from_slice(&[0.0; 8]);
+    }
+    chunks.into_remainder().iter_mut().for_each(|v| *v = 0.0);
 }
 
 /// The fine heading bins of coarse bin 0 as (offset from its centre bin, share of that fine
@@ -604,6 +635,46 @@ mod tests {
         let zeroed = c.clone();
         assert!(c.restrict_to(small).is_err());
         assert_eq!(c, zeroed);
+    }
+
+    /// Growing against the belief laid out afresh: seeded windows of a 12 x 9 field grown by
+    /// every margin (at the walls too, where rows overlap where they land), in buffers that held
+    /// larger windows before (stale values beyond the mass), cell by cell to the bit.
+    #[test]
+    fn growing_in_place_lays_every_cell_where_a_fresh_belief_has_it() {
+        let g = Grid::new(12.0, 9.0, 0.0, 0.0, 1.0, 4).unwrap();
+        let mut state = 11u64;
+        let mut random = move |n: usize| {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+            (state >> 33) as usize % n
+        };
+        for _ in 0..200 {
+            let (nx, ny) = (1 + random(6), 1 + random(5));
+            let (x0, y0) = (random(g.nx - nx + 1), random(g.ny - ny + 1));
+            let small = Window { x0, y0, nx, ny };
+            let mass: Vec<f64> = (0..small.cells() * 4).map(|i| 1.0 + i as f64).collect();
+            let fresh = Belief::from_mass(small, 4, mass, 0.0).unwrap();
+            // A buffer that held the whole field, then cut to `small`.
+            let mut b = Belief::uniform(&g, 0.0);
+            b.mass_mut().iter_mut().for_each(|m| *m = f64::NAN);
+            b.mass_mut()[..small.cells() * 4].copy_from_slice(fresh.mass());
+            b.window = small;
+            b.mass.truncate(small.cells() * 4);
+            let grown = small.grown(1 + random(4), &g);
+            b.grow_to(grown);
+            let mut want = vec![0.0; grown.cells() * 4];
+            for (k, layer) in want.chunks_exact_mut(grown.cells()).enumerate() {
+                for iy in grown.y0..grown.y1() {
+                    for ix in grown.x0..grown.x1() {
+                        let cell = Cell::new(ix, iy);
+                        layer[grown.offset(cell)] = fresh.get(k, cell);
+                    }
+                }
+            }
+            assert_eq!(b.window(), grown);
+            let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(b.mass()), bits(&want), "{small:?} -> {grown:?}");
+        }
     }
 
     #[test]
