@@ -21,13 +21,17 @@ pub(crate) fn sum_in_order<'a>(pieces: impl Iterator<Item = &'a [f64]>) -> f64 {
         unsafe { total.add_pieces_avx512(pieces) };
         return total.total();
     }
-    sum_in_chunks(&mut total, pieces);
+    sum_in_chunks(&mut total, pieces, LaneSum::add);
     total.total()
 }
 
-/// Adds the values of `pieces` one after the other to `total` as [`LaneSum::add`] adds their
-/// concatenation, copied in chunks of [`SUM_CHUNK`].
-fn sum_in_chunks<'a>(total: &mut LaneSum, pieces: impl Iterator<Item = &'a [f64]>) {
+/// Adds the values of `pieces` one after the other to `total` as `add` (`LaneSum::add` or its
+/// portable build) adds their concatenation, copied in chunks of [`SUM_CHUNK`].
+fn sum_in_chunks<'a>(
+    total: &mut LaneSum,
+    pieces: impl Iterator<Item = &'a [f64]>,
+    add: impl Fn(&mut LaneSum, &[f64]),
+) {
     let (mut chunk, mut filled) = ([0.0; SUM_CHUNK], 0);
     for mut piece in pieces {
         while !piece.is_empty() {
@@ -35,12 +39,12 @@ fn sum_in_chunks<'a>(total: &mut LaneSum, pieces: impl Iterator<Item = &'a [f64]
             chunk[filled..filled + n].copy_from_slice(&piece[..n]);
             (filled, piece) = (filled + n, &piece[n..]);
             if filled == SUM_CHUNK {
-                total.add_body(&chunk);
+                add(total, &chunk);
                 filled = 0;
             }
         }
     }
-    total.add_body(&chunk[..filled]);
+    add(total, &chunk[..filled]);
 }
 
 /// Values [`sum_in_chunks`] hands on at a time: a multiple of the lanes of [`LaneSum`] (8).
@@ -384,14 +388,14 @@ mod tests {
             }
         }
         let mut portable = LaneSum::default();
-        sum_in_chunks(&mut portable, pieces.iter().copied());
+        sum_in_chunks(&mut portable, pieces.iter().copied(), LaneSum::add_body);
         let mut dispatched = LaneSum::default();
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU has AVX-512F, checked just above.
             unsafe { dispatched.add_pieces_avx512(pieces.iter().copied()) };
         } else {
-            sum_in_chunks(&mut dispatched, pieces.iter().copied());
+            sum_in_chunks(&mut dispatched, pieces.iter().copied(), LaneSum::add);
         }
         assert_eq!(portable.sum, dispatched.sum);
         assert_eq!(portable.compensation, dispatched.compensation);
