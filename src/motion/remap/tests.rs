@@ -358,6 +358,60 @@ fn the_avx512_build_is_the_portable_one_to_rounding() {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_avx512_y_pass_over_short_and_piled_columns_is_the_portable_one_to_rounding() {
+    // The AVX-512 y pass runs a strip's rows in parts: those whose stencil reaches a source row
+    // three below, the last three, and the placement's rows below the window, inside it and
+    // above it, then the row after the last. Extents of one to five rows and of one to
+    // seventeen columns (a strip, a masked tail, both), shifted inside the window and far
+    // enough to pile at either wall, set and added onto stale values.
+    if !wide() {
+        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+        return;
+    }
+    let window = Window {
+        x0: 0,
+        y0: 0,
+        nx: 21,
+        ny: 9,
+    };
+    let walls = (true, true);
+    for (rows, (x0, x1)) in
+        (1..=5).flat_map(|r| [(0, 1), (2, 10), (3, 20), (0, 21)].map(|x| (r, x)))
+    {
+        let (y0, y1) = (2, 2 + rows);
+        let part = Extent { x0, x1, y0, y1 };
+        let src: Vec<f64> = (0..window.cells())
+            .map(|i| {
+                let (ix, iy) = (i % 21, i / 21);
+                let inside = (x0..x1).contains(&ix) && (y0..y1).contains(&iy);
+                if inside {
+                    0.05 + ((i * 37) % 23) as f64 * 0.04
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        for dy in [-9.5, -2.6, -0.3, 0.45, 1.7, 4.2, 8.9] {
+            let y = Shift::new(ShiftScheme::Parabolic, dy);
+            for write in [Write::Set, Write::Add] {
+                let (mut a, mut b) = (vec![0.3; 189], vec![0.3; 189]);
+                let mut remap = Remap::default();
+                // SAFETY: the CPU has AVX-512F, FMA and AVX2, checked above.
+                unsafe { remap.columns_avx512(&src, window, part, y, &mut a, walls, write) };
+                remap.columns_portable(&src, window, part, y, &mut b, walls, write);
+                let worst = largest_difference(&a, &b);
+                let case = format!("{rows} rows, columns {x0}..{x1}, by {dy}, {write:?}");
+                assert!(worst <= 1e-15, "{case}: {worst:e}");
+                assert!(a.iter().all(|&m| m >= 0.0), "{case}: negative");
+                let (sum_a, sum_b): (f64, f64) = (a.iter().sum(), b.iter().sum());
+                assert!((sum_a - sum_b).abs() < 1e-13, "{case}: mass");
+            }
+        }
+    }
+}
+
 #[test]
 fn a_pass_over_the_same_source_gives_what_a_fresh_one_does() {
     // The later legs read one pooled layer once per heading, each time with other weights:

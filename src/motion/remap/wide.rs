@@ -16,8 +16,9 @@
 use std::arch::x86_64::{
     __m512d, __mmask8, _mm512_add_pd, _mm512_cmp_pd_mask, _mm512_div_pd, _mm512_fmadd_pd,
     _mm512_loadu_pd, _mm512_mask_blend_pd, _mm512_mask_storeu_pd, _mm512_maskz_loadu_pd,
-    _mm512_max_pd, _mm512_min_pd, _mm512_mul_pd, _mm512_reduce_add_pd, _mm512_set1_pd,
-    _mm512_setzero_pd, _mm512_storeu_pd, _mm512_sub_pd, _CMP_GT_OQ, _CMP_LT_OQ, _CMP_NEQ_UQ,
+    _mm512_maskz_mov_pd, _mm512_max_pd, _mm512_min_pd, _mm512_mul_pd, _mm512_reduce_add_pd,
+    _mm512_set1_pd, _mm512_setzero_pd, _mm512_storeu_pd, _mm512_sub_pd, _CMP_GT_OQ, _CMP_LT_OQ,
+    _CMP_NEQ_UQ,
 };
 
 /// Values of a vector.
@@ -308,28 +309,15 @@ pub(super) struct ColumnPass<'a> {
     pub(super) set: bool,
 }
 
-/// Row `iy` of `pass`'s source at column `col`, `k` lanes of it (zero beyond them and outside
-/// rows y0..y1).
-///
-/// # Safety
-/// Rows y0..y1 of the source hold columns col..col + k.min(8); the CPU has AVX-512F.
-#[inline]
-#[target_feature(enable = "avx512f")]
-unsafe fn source_row(pass: &ColumnPass<'_>, iy: usize, col: usize, k: usize) -> __m512d {
-    if (pass.y0..pass.y1).contains(&iy) {
-        load(pass.src.as_ptr().add(iy * pass.nx + col), k)
-    } else {
-        _mm512_setzero_pd()
-    }
-}
-
 /// The y pass of a parabolic shift (`columns.rs`'s `shift_columns` with its pieces, fix-up and
 /// placement, and `Targets`' piles), done strip by strip of eight columns: down a strip the
 /// five rows of the stencil, the column sums and the fix-up's coefficients stay in registers,
 /// so each row costs one load and one store for its pieces (into `scratch`, eight values a
-/// row) and two loads and a store for its placement. Per column the same operations as the
-/// portable pass in the same order, fused as in [`tapped`] and [`placed`]; what lands beyond
-/// the first or the last row is added to it at the end, as the piles are.
+/// row) and two loads and a store for its placement. Down a strip the rows run in parts (the
+/// stencil inside the source or past its end; the placement below the window, inside it,
+/// above it), so no row tests where it is. Per column the same operations as the portable
+/// pass in the same order, fused as in [`tapped`] and [`placed`]; what lands beyond the first
+/// or the last row is added to it at the end, as the piles are.
 #[inline]
 #[target_feature(enable = "avx512f,fma")]
 pub(super) fn tapped_columns(pass: &ColumnPass<'_>, dst: &mut [f64], scratch: &mut [f64]) {
@@ -353,11 +341,12 @@ pub(super) fn tapped_columns(pass: &ColumnPass<'_>, dst: &mut [f64], scratch: &m
     for x in (0..width).step_by(LANES) {
         let strip = Strip {
             col: x0 + x,
-            lanes: width - x,
+            lanes: mask((width - x).min(LANES)),
         };
-        // SAFETY: rows y0..y1 of the source and 0..rows of `dst` hold columns col..col + k.min(8)
-        // (asserted above: x0 + width <= nx, layers of rows * nx), `scratch` holds y1 - y0 rows
-        // of eight; the CPU has AVX-512F and FMA (this function's contract).
+        // SAFETY: rows y0..y1 of the source and 0..rows of `dst` hold the strip's lanes,
+        // columns col..col + (width - x).min(8) (asserted above: x0 + width <= nx, layers of
+        // rows * nx), `scratch` holds y1 - y0 rows of eight; the CPU has AVX-512F and FMA (this
+        // function's contract).
         unsafe {
             let (mass, sums) = strip_pieces(pass, strip, scratch.as_mut_ptr());
             let coef = fix_up(pass.c, mass, sums);
@@ -366,19 +355,19 @@ pub(super) fn tapped_columns(pass: &ColumnPass<'_>, dst: &mut [f64], scratch: &m
     }
 }
 
-/// A strip of [`tapped_columns`]: its first column and how many of its eight lanes are in the
+/// A strip of [`tapped_columns`]: its first column and which of its eight lanes are in the
 /// extent.
 #[derive(Clone, Copy)]
 struct Strip {
     col: usize,
-    lanes: usize,
+    lanes: __mmask8,
 }
 
 /// The right pieces down a strip into `pieces` (eight values a row), and each column's mass and
 /// pieces' sum.
 ///
 /// # Safety
-/// As for [`tapped_columns`]'s loop: the strip's columns are in the source's rows y0..y1, and
+/// As for [`tapped_columns`]'s loop: the strip's lanes are in the source's rows y0..y1, and
 /// `pieces` holds y1 - y0 rows of eight; the CPU has AVX-512F and FMA.
 #[inline]
 #[target_feature(enable = "avx512f,fma")]
@@ -388,35 +377,69 @@ unsafe fn strip_pieces(
     pieces: *mut f64,
 ) -> (__m512d, __m512d) {
     let (w, zero) = (splat_taps(&pass.taps), _mm512_setzero_pd());
-    let Strip { col, lanes: k } = strip;
-    let y0 = pass.y0;
-    let (mut m2, mut m1) = (zero, zero);
-    let mut m = source_row(pass, y0, col, k);
-    let mut p1 = source_row(pass, y0 + 1, col, k);
-    let mut p2 = source_row(pass, y0 + 2, col, k);
-    let (mut mass, mut sums) = (zero, zero);
-    for i in 0..pass.y1 - y0 {
-        let p = tapped(&w, [m2, m1, m, p1, p2]);
-        _mm512_storeu_pd(pieces.add(i * LANES), p);
-        (mass, sums) = (_mm512_add_pd(mass, m), _mm512_add_pd(sums, p));
-        (m2, m1, m, p1) = (m1, m, p1, p2);
-        p2 = source_row(pass, y0 + i + 3, col, k);
+    let (nx, count, lanes) = (pass.nx, pass.y1 - pass.y0, strip.lanes);
+    let src = pass.src.as_ptr().add(pass.y0 * nx + strip.col);
+    let row = |i: usize| {
+        if i < count {
+            _mm512_maskz_loadu_pd(lanes, src.add(i * nx))
+        } else {
+            zero
+        }
+    };
+    // Rows i - 2 ..= i + 2 of the strip, rolled down one row at a time.
+    let mut around = [zero, zero, row(0), row(1), row(2)];
+    let mut sums = (zero, zero);
+    // The rows whose stencil reaches into the source, then the last (up to) three.
+    let inside = count.saturating_sub(3);
+    for i in 0..inside {
+        let next = _mm512_maskz_loadu_pd(lanes, src.add((i + 3) * nx));
+        piece_row(&w, &mut around, &mut sums, pieces.add(i * LANES), next);
     }
-    (mass, sums)
+    for i in inside..count {
+        piece_row(&w, &mut around, &mut sums, pieces.add(i * LANES), zero);
+    }
+    sums
+}
+
+/// One row of [`strip_pieces`]: the right pieces of the middle row of `around` stored at `out`
+/// and added, with that row's mass, to `sums` (mass, pieces); then `around` rolled down onto
+/// `next`.
+///
+/// # Safety
+/// `out` is valid for writing eight values; the CPU has AVX-512F and FMA.
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn piece_row(
+    w: &[__m512d; 5],
+    around: &mut [__m512d; 5],
+    sums: &mut (__m512d, __m512d),
+    out: *mut f64,
+    next: __m512d,
+) {
+    let p = tapped(w, *around);
+    _mm512_storeu_pd(out, p);
+    let [_, m1, m, p1, p2] = *around;
+    *sums = (_mm512_add_pd(sums.0, m), _mm512_add_pd(sums.1, p));
+    *around = [m1, m, p1, p2, next];
 }
 
 /// The first-moment fix-up of eight columns (`pieces::restore_first_moment` for the shift's
-/// fraction `c`, both quotients computed and the one the deficit's sign asks for kept) as the
-/// placement coefficients [a, b, c] (`pieces::placement` with scale 1).
+/// fraction `c`: the deficit over the headroom where it is positive, over the pieces where it
+/// is negative, one division of the denominator the sign asks for) as the placement
+/// coefficients [a, b, c] (`pieces::placement` with scale 1).
 #[inline]
 #[target_feature(enable = "avx512f")]
 pub(super) fn fix_up(c: f64, mass: __m512d, sums: __m512d) -> [__m512d; 3] {
     let (zero, one) = (_mm512_setzero_pd(), _mm512_set1_pd(1.0));
     let deficit = _mm512_sub_pd(_mm512_mul_pd(_mm512_set1_pd(c), mass), sums);
-    let fill = _mm512_div_pd(deficit, _mm512_sub_pd(mass, sums));
-    let take = _mm512_div_pd(deficit, sums);
-    let up = _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_GT_OQ>(deficit, zero), zero, fill);
-    let down = _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(deficit, zero), zero, take);
+    let (fills, takes) = (
+        _mm512_cmp_pd_mask::<_CMP_GT_OQ>(deficit, zero),
+        _mm512_cmp_pd_mask::<_CMP_LT_OQ>(deficit, zero),
+    );
+    let over = _mm512_mask_blend_pd(fills, sums, _mm512_sub_pd(mass, sums));
+    let ratio = _mm512_div_pd(deficit, over);
+    let up = _mm512_maskz_mov_pd(fills, ratio);
+    let down = _mm512_maskz_mov_pd(takes, ratio);
     let keep = _mm512_sub_pd(one, up);
     [keep, up, _mm512_add_pd(keep, down)]
 }
@@ -437,45 +460,98 @@ unsafe fn place_strip(
     dst: *mut f64,
 ) {
     let ColumnPass {
-        nx,
-        y0,
-        y1,
-        rows,
-        n,
-        set,
-        ..
+        nx, y0, y1, rows, ..
     } = *pass;
-    let (Strip { col, lanes: k }, zero) = (strip, _mm512_setzero_pd());
-    let (mut m_before, mut r_before) = (zero, zero);
+    let (count, lanes, zero) = (y1 - y0, strip.lanes, _mm512_setzero_pd());
+    let mut placing = Placing {
+        coef,
+        src: pass.src.as_ptr().add(y0 * nx + strip.col),
+        nx,
+        pieces,
+        lanes,
+        before: (zero, zero),
+    };
+    // Source row i lands on row first + i: below the window for i < inside.0, above it from
+    // inside.1 on; row `count` (right parts only) likewise.
+    let first = y0 as isize + pass.n;
+    let clamp = |t: isize| t.clamp(0, count as isize) as usize;
+    let inside = (
+        clamp(-first),
+        clamp(rows as isize - first).max(clamp(-first)),
+    );
     // (A pile starts at +0, to which the first non-negative part adds exactly.)
-    let (mut below, mut above) = ((zero, false), (zero, false));
-    for i in 0..=y1 - y0 {
-        let (mi, ri) = if i < y1 - y0 {
-            (
-                source_row(pass, y0 + i, col, k),
-                _mm512_loadu_pd(pieces.add(i * LANES)),
-            )
-        } else {
-            (zero, zero)
-        };
-        let v = placed(coef, mi, m_before, ri, r_before);
-        let t = (y0 + i) as isize + n;
-        if t < 0 {
-            below = (_mm512_add_pd(below.0, v), true);
-        } else if t >= rows as isize {
-            above = (_mm512_add_pd(above.0, v), true);
-        } else {
-            let o = dst.add(t as usize * nx + col);
-            let v = if set { v } else { _mm512_add_pd(load(o, k), v) };
-            store(o, v, k);
-        }
-        (m_before, r_before) = (mi, ri);
+    let (mut below, mut above) = (zero, zero);
+    for i in 0..inside.0 {
+        below = _mm512_add_pd(below, placing.row(i));
     }
-    for ((pile, piled), t) in [(below, 0), (above, rows - 1)] {
-        if piled {
-            let o = dst.add(t * nx + col);
-            store(o, _mm512_add_pd(load(o, k), pile), k);
+    let out = |i: usize| dst.offset((first + i as isize) * nx as isize + strip.col as isize);
+    if pass.set {
+        for i in inside.0..inside.1 {
+            _mm512_mask_storeu_pd(out(i), lanes, placing.row(i));
         }
+    } else {
+        for i in inside.0..inside.1 {
+            let (o, v) = (out(i), placing.row(i));
+            _mm512_mask_storeu_pd(o, lanes, _mm512_add_pd(_mm512_maskz_loadu_pd(lanes, o), v));
+        }
+    }
+    for i in inside.1..count {
+        above = _mm512_add_pd(above, placing.row(i));
+    }
+    // The row after the last, then the piles.
+    let (m_before, r_before) = placing.before;
+    let last = placed(coef, zero, m_before, zero, r_before);
+    let t = first + count as isize;
+    if t < 0 {
+        below = _mm512_add_pd(below, last);
+    } else if t >= rows as isize {
+        above = _mm512_add_pd(above, last);
+    } else {
+        let o = dst.add(t as usize * nx + strip.col);
+        let v = if pass.set {
+            last
+        } else {
+            _mm512_add_pd(_mm512_maskz_loadu_pd(lanes, o), last)
+        };
+        _mm512_mask_storeu_pd(o, lanes, v);
+    }
+    let piled = (
+        inside.0 > 0 || t < 0,
+        inside.1 < count || t >= rows as isize,
+    );
+    for (pile, piled, t) in [(below, piled.0, 0), (above, piled.1, rows - 1)] {
+        if piled {
+            let o = dst.add(t * nx + strip.col);
+            let v = _mm512_add_pd(_mm512_maskz_loadu_pd(lanes, o), pile);
+            _mm512_mask_storeu_pd(o, lanes, v);
+        }
+    }
+}
+
+/// The placement of a strip row by row ([`place_strip`]): the coefficients, where the strip's
+/// source rows and pieces are, and the row before's mass and pieces.
+struct Placing {
+    coef: [__m512d; 3],
+    src: *const f64,
+    nx: usize,
+    pieces: *const f64,
+    lanes: __mmask8,
+    before: (__m512d, __m512d),
+}
+
+impl Placing {
+    /// Row i of the placement: the left parts of source row i and the right parts of row i - 1.
+    ///
+    /// # Safety
+    /// Row i of the strip's source (`src` + i nx, its lanes) and of `pieces` (+ 8 i, eight
+    /// values) is in bounds; the CPU has AVX-512F and FMA.
+    #[inline]
+    #[target_feature(enable = "avx512f,fma")]
+    unsafe fn row(&mut self, i: usize) -> __m512d {
+        let m = _mm512_maskz_loadu_pd(self.lanes, self.src.add(i * self.nx));
+        let r = _mm512_loadu_pd(self.pieces.add(i * LANES));
+        let (m_before, r_before) = std::mem::replace(&mut self.before, (m, r));
+        placed(self.coef, m, m_before, r, r_before)
     }
 }
 
