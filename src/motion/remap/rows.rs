@@ -346,17 +346,21 @@ fn shift_block(
     let mut masses = [0.0; LANES];
     // SAFETY: as above; `masses` holds eight values.
     unsafe { std::arch::x86_64::_mm512_storeu_pd(masses.as_mut_ptr(), mass) };
-    // Each row's cells with mass after the weights, none when it is empty.
-    let spans: [Option<(usize, usize)>; LANES] = std::array::from_fn(|l| {
+    // Each row's cells with mass after the weights, none when it is empty. (A loop, not
+    // `array::from_fn`, whose closure LLVM left out of line: a call per row.)
+    let mut spans = [None; LANES];
+    for (l, span) in spans[..count].iter_mut().enumerate() {
         let iy = y + l;
-        if l >= count || masses[l] == 0.0 {
-            return None;
+        if masses[l] != 0.0 {
+            let h = weights.map(|(h, stride)| &h[l * stride..l * stride + nx]);
+            *span = weighted_span(&pass.src[iy * nx..(iy + 1) * nx], h, pass.spans[iy]);
         }
-        let h = weights.map(|(h, stride)| &h[l * stride..l * stride + nx]);
-        weighted_span(&pass.src[iy * nx..(iy + 1) * nx], h, pass.spans[iy])
-    });
+    }
+    // The rows the kernel takes for every move (bit l: row l).
+    let mut taken = u8::MAX;
     for (j, mv) in pass.moves.iter().enumerate() {
         let Some(target) = block_target(mv, &lines, nx) else {
+            taken = 0;
             continue;
         };
         let mut lanes = 0u8;
@@ -366,6 +370,7 @@ fn shift_block(
                 extents[j].include(y + l, target.0, target.1);
             }
         }
+        taken &= lanes;
         let Pieces::Taps(taps) = mv.x.pieces else {
             continue;
         };
@@ -385,18 +390,18 @@ fn shift_block(
             unsafe { wide_rows::shift_block(&shift, cells, mass, pieces, out, lanes) };
         }
     }
-    shift_rows_left_over(pass, y, &spans[..count], buffers, outs, extents);
+    shift_rows_left_over(pass, y, (&spans[..count], taken), buffers, outs, extents);
 }
 
 /// The rows of the block at row `y` (their `spans` after the weights) and the moves that the
-/// block kernel did not take, row by row; an empty row is zeroed in every output (the y pass
-/// reads it).
+/// block kernel did not take, row by row, but for the rows it took for every move (bit l of
+/// `taken`: row y + l); an empty row is zeroed in every output (the y pass reads it).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn shift_rows_left_over(
     pass: &Pass<'_>,
     y: usize,
-    spans: &[Option<(usize, usize)>],
+    (spans, taken): (&[Option<(usize, usize)>], u8),
     buffers: &mut RowBuffers<'_>,
     outs: &mut [Vec<f64>],
     extents: &mut [Extent],
@@ -404,11 +409,7 @@ fn shift_rows_left_over(
     let (lines, nx) = (pass.lines, pass.window.nx);
     for (l, span) in spans.iter().enumerate() {
         match *span {
-            Some(span)
-                if pass
-                    .moves
-                    .iter()
-                    .all(|mv| block_takes(mv, &lines, nx, span)) => {}
+            Some(_) if taken & (1 << l) != 0 => {}
             Some(span) => {
                 let takes = |mv: &Move| !block_takes(mv, &lines, nx, span);
                 shift_one_row::<true>(pass, y + l, buffers, outs, extents, takes);
