@@ -290,20 +290,23 @@ fn block_takes(mv: &Move, lines: &Lines, nx: usize, (a, b): (usize, usize)) -> b
     block_target(mv, lines, nx).is_some() && a as isize + n < nx as isize && b as isize + n > 0
 }
 
-/// The cells a..b of `row` (times the weights `h` over the same cells, when given) from the
-/// first to one past the last with mass, given its own span `own`, `None` when none has mass.
+/// The cells a..b of row `l` of a block as read into `cells` from column `col`
+/// ([`read_block`]: cell i of the row is value l of vector i - col, after the weights) from the
+/// first to one past the last with mass, given the row's own span `own` before the weights
+/// (the span when the pass has none, `weighted` false), `None` when none has mass.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn weighted_span(
-    row: &[f64],
-    h: Option<&[f64]>,
+    (cells, col): (&[f64], isize),
+    l: usize,
+    weighted: bool,
     own: Option<(usize, usize)>,
 ) -> Option<(usize, usize)> {
     let (a, b) = own?;
-    let Some(h) = h else {
+    if !weighted {
         return Some((a, b));
-    };
-    let with_mass = |i: &usize| row[*i] * h[*i] != 0.0;
+    }
+    let with_mass = |i: &usize| cells[(*i as isize - col) as usize * LANES + l] != 0.0;
     if with_mass(&a) && with_mass(&(b - 1)) {
         return Some((a, b));
     }
@@ -341,8 +344,9 @@ fn shift_block(
     let (x0, width) = (lines.x0, lines.width());
     // The line's cells with the stencil's two either side, and one more for its roll.
     let groups = (width + 5).div_ceil(LANES);
+    let col = x0 as isize - 2;
     // SAFETY: this build runs only on a CPU with AVX-512F and FMA (`Remap::rows`).
-    let mass = unsafe { read_block(&block, x0 as isize - 2, groups, cells) };
+    let mass = unsafe { read_block(&block, col, groups, cells) };
     let mut masses = [0.0; LANES];
     // SAFETY: as above; `masses` holds eight values.
     unsafe { std::arch::x86_64::_mm512_storeu_pd(masses.as_mut_ptr(), mass) };
@@ -352,8 +356,8 @@ fn shift_block(
     for (l, span) in spans[..count].iter_mut().enumerate() {
         let iy = y + l;
         if masses[l] != 0.0 {
-            let h = weights.map(|(h, stride)| &h[l * stride..l * stride + nx]);
-            *span = weighted_span(&pass.src[iy * nx..(iy + 1) * nx], h, pass.spans[iy]);
+            let read = (&cells[..], col);
+            *span = weighted_span(read, l, weights.is_some(), pass.spans[iy]);
         }
     }
     // The rows the kernel takes for every move (bit l: row l).
