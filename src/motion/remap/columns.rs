@@ -161,7 +161,7 @@ impl Remap {
                     set: write == Write::Set,
                 };
                 let scratch = &mut self.pieces;
-                let need = (extent.y1 - extent.y0) * 8;
+                let need = 2 * (extent.y1 - extent.y0) * 8;
                 if scratch.len() < need {
                     scratch.resize(need, 0.0);
                 }

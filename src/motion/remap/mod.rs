@@ -239,8 +239,10 @@ impl Remap {
     pub(super) fn reserve(&mut self, field: (usize, usize)) {
         let (nx, ny) = field;
         self.fit(nx);
-        if self.pieces.len() < nx * ny {
-            self.pieces.resize(nx * ny, 0.0);
+        // The portable y pass's pieces of a whole layer, or the AVX-512 one's two strips.
+        let pieces = nx.max(16) * ny;
+        if self.pieces.len() < pieces {
+            self.pieces.resize(pieces, 0.0);
         }
         if self.spans.capacity() < ny {
             self.spans.reserve(ny - self.spans.len());

@@ -72,6 +72,23 @@ pub(super) fn tapped(w: &[__m512d; 5], cells: [__m512d; 5]) -> __m512d {
     _mm512_min_pd(_mm512_max_pd(_mm512_add_pd(low, high), zero), top)
 }
 
+/// [`tapped`] with the five products summed in one chain of fused multiply-adds, w0 m-2 first:
+/// one operation fewer, a few units in the last place from the portable order (the y pass's
+/// pieces, [`strip_pieces`]).
+#[inline]
+#[target_feature(enable = "avx512f,fma")]
+pub(super) fn tapped_chain(w: &[__m512d; 5], cells: [__m512d; 5]) -> __m512d {
+    let [m2, m1, m, p1, p2] = cells;
+    let s = _mm512_fmadd_pd(w[1], m1, _mm512_mul_pd(w[0], m2));
+    let s = _mm512_fmadd_pd(
+        w[4],
+        p2,
+        _mm512_fmadd_pd(w[3], p1, _mm512_fmadd_pd(w[2], m, s)),
+    );
+    let zero = _mm512_setzero_pd();
+    _mm512_min_pd(_mm512_max_pd(s, zero), _mm512_max_pd(m, zero))
+}
+
 /// The five taps, each in every lane.
 #[inline]
 #[target_feature(enable = "avx512f")]
@@ -315,9 +332,12 @@ pub(super) struct ColumnPass<'a> {
 /// so each row costs one load and one store for its pieces (into `scratch`, eight values a
 /// row) and two loads and a store for its placement. Down a strip the rows run in parts (the
 /// stencil inside the source or past its end; the placement below the window, inside it,
-/// above it), so no row tests where it is. Per column the same operations as the portable
-/// pass in the same order, fused as in [`tapped`] and [`placed`]; what lands beyond the first
-/// or the last row is added to it at the end, as the piles are.
+/// above it), so no row tests where it is; strip s + 1's pieces are found before strip s is
+/// placed, while the division of strip s's fix-up completes. Per column the operations of the
+/// portable pass, fused: the pieces' five products in one chain ([`tapped_chain`]), and the
+/// placement of a row added to the destination's value (or a pile) with that value inside its
+/// chain ([`Placing::row`]); what lands beyond the first or the last row is added to it at the
+/// end, as the piles are.
 #[inline]
 #[target_feature(enable = "avx512f,fma")]
 pub(super) fn tapped_columns(pass: &ColumnPass<'_>, dst: &mut [f64], scratch: &mut [f64]) {
@@ -335,22 +355,32 @@ pub(super) fn tapped_columns(pass: &ColumnPass<'_>, dst: &mut [f64], scratch: &m
         "the extent lies inside the window"
     );
     assert!(
-        pass.src.len() >= rows * nx && dst.len() >= rows * nx && scratch.len() >= (y1 - y0) * LANES,
+        pass.src.len() >= rows * nx
+            && dst.len() >= rows * nx
+            && scratch.len() >= 2 * (y1 - y0) * LANES,
         "layers of the window's size"
     );
-    for x in (0..width).step_by(LANES) {
-        let strip = Strip {
-            col: x0 + x,
-            lanes: mask((width - x).min(LANES)),
-        };
-        // SAFETY: rows y0..y1 of the source and 0..rows of `dst` hold the strip's lanes,
-        // columns col..col + (width - x).min(8) (asserted above: x0 + width <= nx, layers of
-        // rows * nx), `scratch` holds y1 - y0 rows of eight; the CPU has AVX-512F and FMA (this
-        // function's contract).
-        unsafe {
-            let (mass, sums) = strip_pieces(pass, strip, scratch.as_mut_ptr());
-            let coef = fix_up(pass.c, mass, sums);
-            place_strip(pass, strip, scratch.as_ptr(), coef, dst.as_mut_ptr());
+    let count = y1 - y0;
+    let strip = |s: usize| Strip {
+        col: x0 + s * LANES,
+        lanes: mask((width - s * LANES).min(LANES)),
+    };
+    // Strip s + 1's pieces go into the other half of `scratch` from strip s's.
+    let (even, odd) = scratch[..2 * count * LANES].split_at_mut(count * LANES);
+    let halves = [even.as_mut_ptr(), odd.as_mut_ptr()];
+    let strips = width.div_ceil(LANES);
+    // SAFETY: rows y0..y1 of the source and 0..rows of `dst` hold every strip's lanes, columns
+    // col..col + (width - s * 8).min(8) (asserted above: x0 + width <= nx, layers of rows * nx),
+    // each half of `scratch` holds y1 - y0 rows of eight; the CPU has AVX-512F and FMA (this
+    // function's contract).
+    unsafe {
+        let mut sums = strip_pieces(pass, strip(0), halves[0]);
+        for s in 0..strips {
+            let coef = fix_up(pass.c, sums.0, sums.1);
+            if s + 1 < strips {
+                sums = strip_pieces(pass, strip(s + 1), halves[(s + 1) % 2]);
+            }
+            place_strip(pass, strip(s), halves[s % 2], coef, dst.as_mut_ptr());
         }
     }
 }
@@ -416,7 +446,7 @@ unsafe fn piece_row(
     out: *mut f64,
     next: __m512d,
 ) {
-    let p = tapped(w, *around);
+    let p = tapped_chain(w, *around);
     _mm512_storeu_pd(out, p);
     let [_, m1, m, p1, p2] = *around;
     *sums = (_mm512_add_pd(sums.0, m), _mm512_add_pd(sums.1, p));
@@ -482,21 +512,22 @@ unsafe fn place_strip(
     // (A pile starts at +0, to which the first non-negative part adds exactly.)
     let (mut below, mut above) = (zero, zero);
     for i in 0..inside.0 {
-        below = _mm512_add_pd(below, placing.row(i));
+        below = placing.row(i, below);
     }
     let out = |i: usize| dst.offset((first + i as isize) * nx as isize + strip.col as isize);
     if pass.set {
         for i in inside.0..inside.1 {
-            _mm512_mask_storeu_pd(out(i), lanes, placing.row(i));
+            _mm512_mask_storeu_pd(out(i), lanes, placing.row(i, zero));
         }
     } else {
         for i in inside.0..inside.1 {
-            let (o, v) = (out(i), placing.row(i));
-            _mm512_mask_storeu_pd(o, lanes, _mm512_add_pd(_mm512_maskz_loadu_pd(lanes, o), v));
+            let o = out(i);
+            let v = placing.row(i, _mm512_maskz_loadu_pd(lanes, o));
+            _mm512_mask_storeu_pd(o, lanes, v);
         }
     }
     for i in inside.1..count {
-        above = _mm512_add_pd(above, placing.row(i));
+        above = placing.row(i, above);
     }
     // The row after the last, then the piles.
     let (m_before, r_before) = placing.before;
@@ -540,18 +571,24 @@ struct Placing {
 }
 
 impl Placing {
-    /// Row i of the placement: the left parts of source row i and the right parts of row i - 1.
+    /// Row i of the placement, the left parts of source row i and the right parts of row i - 1,
+    /// added to `onto` inside the fused chain, [`placed`]'s a m + b m_before + c (r_before - r)
+    /// as c (r_before - r) + (a m + (b m_before + onto)) clipped at zero (with `onto` +0,
+    /// [`placed`]'s bits).
     ///
     /// # Safety
     /// Row i of the strip's source (`src` + i nx, its lanes) and of `pieces` (+ 8 i, eight
     /// values) is in bounds; the CPU has AVX-512F and FMA.
     #[inline]
     #[target_feature(enable = "avx512f,fma")]
-    unsafe fn row(&mut self, i: usize) -> __m512d {
+    unsafe fn row(&mut self, i: usize, onto: __m512d) -> __m512d {
         let m = _mm512_maskz_loadu_pd(self.lanes, self.src.add(i * self.nx));
         let r = _mm512_loadu_pd(self.pieces.add(i * LANES));
         let (m_before, r_before) = std::mem::replace(&mut self.before, (m, r));
-        placed(self.coef, m, m_before, r, r_before)
+        let [a, b, c] = self.coef;
+        let parts = _mm512_fmadd_pd(a, m, _mm512_fmadd_pd(b, m_before, onto));
+        let v = _mm512_fmadd_pd(c, _mm512_sub_pd(r_before, r), parts);
+        _mm512_max_pd(v, _mm512_setzero_pd())
     }
 }
 
