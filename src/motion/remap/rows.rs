@@ -290,20 +290,23 @@ fn block_takes(mv: &Move, lines: &Lines, nx: usize, (a, b): (usize, usize)) -> b
     block_target(mv, lines, nx).is_some() && a as isize + n < nx as isize && b as isize + n > 0
 }
 
-/// The cells a..b of `row` (times the weights `h` over the same cells, when given) from the
-/// first to one past the last with mass, given its own span `own`, `None` when none has mass.
+/// The cells a..b of row `l` of a block as read into `cells` from column `col`
+/// ([`read_block`]: cell i of the row is value l of vector i - col, after the weights) from the
+/// first to one past the last with mass, given the row's own span `own` before the weights
+/// (the span when the pass has none, `weighted` false), `None` when none has mass.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn weighted_span(
-    row: &[f64],
-    h: Option<&[f64]>,
+    (cells, col): (&[f64], isize),
+    l: usize,
+    weighted: bool,
     own: Option<(usize, usize)>,
 ) -> Option<(usize, usize)> {
     let (a, b) = own?;
-    let Some(h) = h else {
+    if !weighted {
         return Some((a, b));
-    };
-    let with_mass = |i: &usize| row[*i] * h[*i] != 0.0;
+    }
+    let with_mass = |i: &usize| cells[(*i as isize - col) as usize * LANES + l] != 0.0;
     if with_mass(&a) && with_mass(&(b - 1)) {
         return Some((a, b));
     }
@@ -341,22 +344,27 @@ fn shift_block(
     let (x0, width) = (lines.x0, lines.width());
     // The line's cells with the stencil's two either side, and one more for its roll.
     let groups = (width + 5).div_ceil(LANES);
+    let col = x0 as isize - 2;
     // SAFETY: this build runs only on a CPU with AVX-512F and FMA (`Remap::rows`).
-    let mass = unsafe { read_block(&block, x0 as isize - 2, groups, cells) };
+    let mass = unsafe { read_block(&block, col, groups, cells) };
     let mut masses = [0.0; LANES];
     // SAFETY: as above; `masses` holds eight values.
     unsafe { std::arch::x86_64::_mm512_storeu_pd(masses.as_mut_ptr(), mass) };
-    // Each row's cells with mass after the weights, none when it is empty.
-    let spans: [Option<(usize, usize)>; LANES] = std::array::from_fn(|l| {
+    // Each row's cells with mass after the weights, none when it is empty. (A loop, not
+    // `array::from_fn`, whose closure LLVM left out of line: a call per row.)
+    let mut spans = [None; LANES];
+    for (l, span) in spans[..count].iter_mut().enumerate() {
         let iy = y + l;
-        if l >= count || masses[l] == 0.0 {
-            return None;
+        if masses[l] != 0.0 {
+            let read = (&cells[..], col);
+            *span = weighted_span(read, l, weights.is_some(), pass.spans[iy]);
         }
-        let h = weights.map(|(h, stride)| &h[l * stride..l * stride + nx]);
-        weighted_span(&pass.src[iy * nx..(iy + 1) * nx], h, pass.spans[iy])
-    });
+    }
+    // The rows the kernel takes for every move (bit l: row l).
+    let mut taken = u8::MAX;
     for (j, mv) in pass.moves.iter().enumerate() {
         let Some(target) = block_target(mv, &lines, nx) else {
+            taken = 0;
             continue;
         };
         let mut lanes = 0u8;
@@ -366,6 +374,7 @@ fn shift_block(
                 extents[j].include(y + l, target.0, target.1);
             }
         }
+        taken &= lanes;
         let Pieces::Taps(taps) = mv.x.pieces else {
             continue;
         };
@@ -385,18 +394,18 @@ fn shift_block(
             unsafe { wide_rows::shift_block(&shift, cells, mass, pieces, out, lanes) };
         }
     }
-    shift_rows_left_over(pass, y, &spans[..count], buffers, outs, extents);
+    shift_rows_left_over(pass, y, (&spans[..count], taken), buffers, outs, extents);
 }
 
 /// The rows of the block at row `y` (their `spans` after the weights) and the moves that the
-/// block kernel did not take, row by row; an empty row is zeroed in every output (the y pass
-/// reads it).
+/// block kernel did not take, row by row, but for the rows it took for every move (bit l of
+/// `taken`: row y + l); an empty row is zeroed in every output (the y pass reads it).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn shift_rows_left_over(
     pass: &Pass<'_>,
     y: usize,
-    spans: &[Option<(usize, usize)>],
+    (spans, taken): (&[Option<(usize, usize)>], u8),
     buffers: &mut RowBuffers<'_>,
     outs: &mut [Vec<f64>],
     extents: &mut [Extent],
@@ -404,11 +413,7 @@ fn shift_rows_left_over(
     let (lines, nx) = (pass.lines, pass.window.nx);
     for (l, span) in spans.iter().enumerate() {
         match *span {
-            Some(span)
-                if pass
-                    .moves
-                    .iter()
-                    .all(|mv| block_takes(mv, &lines, nx, span)) => {}
+            Some(_) if taken & (1 << l) != 0 => {}
             Some(span) => {
                 let takes = |mv: &Move| !block_takes(mv, &lines, nx, span);
                 shift_one_row::<true>(pass, y + l, buffers, outs, extents, takes);
