@@ -273,6 +273,18 @@ mod tests {
         total as f64 / scale
     }
 
+    /// `n` seeded values uniform in [0, 1) (a 64-bit LCG's top 53 bits), value i times
+    /// `scale(i)`.
+    fn seeded_values(seed: u64, n: i32, scale: impl Fn(i32) -> f64) -> Vec<f64> {
+        let mut state = seed;
+        (0..n)
+            .map(|i| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                (state >> 11) as f64 / (1u64 << 53) as f64 * scale(i)
+            })
+            .collect()
+    }
+
     #[test]
     fn sums_are_exact_to_the_last_place_where_a_plain_sum_drifts() {
         // 86 400 cells of a uniform-like belief with a spread of magnitudes, on a 2^-60 grid so
@@ -302,13 +314,7 @@ mod tests {
     /// trivially on a CPU without AVX2, where all are one.
     #[test]
     fn the_vector_sums_are_the_portable_one_to_the_bit() {
-        let mut state = 99u64;
-        let values: Vec<f64> = (0..5000)
-            .map(|i| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
-                (state >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi(-(i % 12))
-            })
-            .collect();
+        let values = seeded_values(99, 5000, |i| 10f64.powi(-(i % 12)));
         let (mut portable, mut dispatched) = (LaneSum::default(), LaneSum::default());
         let mut avx2 = LaneSum::default();
         let mut rest = &values[..];
@@ -346,13 +352,7 @@ mod tests {
     #[test]
     fn a_sum_in_pieces_is_the_sum_of_their_concatenation_to_the_bit() {
         // restrict_to sums the kept rows where they lie; the cut's own sum is the reference.
-        let mut state = 7u64;
-        let values: Vec<f64> = (0..1000)
-            .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
-                (state >> 11) as f64 / (1u64 << 53) as f64 * 1e-3
-            })
-            .collect();
+        let values = seeded_values(7, 1000, |_| 1e-3);
         for width in [1, 3, 7, 8, 13, 64, 65] {
             let pieces = values.chunks(width).step_by(2);
             let kept: Vec<f64> = pieces.clone().flatten().copied().collect();
@@ -370,13 +370,7 @@ mod tests {
     /// lanes occurs. Passes trivially on a CPU without AVX-512F, where both are one.
     #[test]
     fn the_avx512_sum_of_pieces_is_the_portable_one_to_the_bit() {
-        let mut state = 5u64;
-        let values: Vec<f64> = (0..3000)
-            .map(|i| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
-                (state >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi(-(i % 12))
-            })
-            .collect();
+        let values = seeded_values(5, 3000, |i| 10f64.powi(-(i % 12)));
         let mut pieces = Vec::new();
         let mut rest = &values[..];
         for len in (0..=20).cycle() {

@@ -267,6 +267,17 @@ fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Whether this CPU runs the AVX-512 build (AVX-512F and FMA); says so when it does not, so
+/// that a test that returns early is seen to.
+#[cfg(target_arch = "x86_64")]
+fn avx512_runs_here() -> bool {
+    let runs = wide();
+    if !runs {
+        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+    }
+    runs
+}
+
 #[cfg(target_arch = "x86_64")]
 #[test]
 fn the_avx512_build_is_the_portable_one_to_rounding() {
@@ -274,8 +285,7 @@ fn the_avx512_build_is_the_portable_one_to_rounding() {
     // each value rounds once where the portable build rounds twice: the same passes, a few
     // units in the last place apart (values here up to 1.7, so 1e-15 is some eight of them),
     // and still non-negative and mass-conserving. Lines of 23 cells leave masked tails.
-    if !wide() {
-        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+    if !avx512_runs_here() {
         return;
     }
     let (window, mut layer, h, full) = build_comparison_layer();
@@ -366,8 +376,7 @@ fn the_avx512_y_pass_over_short_and_piled_columns_is_the_portable_one_to_roundin
     // above it, then the row after the last. Extents of one to five rows and of one to
     // seventeen columns (a strip, a masked tail, both), shifted inside the window and far
     // enough to pile at either wall, set and added onto stale values.
-    if !wide() {
-        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+    if !avx512_runs_here() {
         return;
     }
     let window = Window {
@@ -486,8 +495,7 @@ fn the_avx512_x_pass_eight_rows_at_a_time_is_the_portable_one_to_rounding() {
     // empty; the weights zero row 14 and the end cells of others. The moves: fractions either
     // way, a whole shift among them (done row by row), and long shifts that pile at either
     // wall, where some rows land wholly beyond it (done row by row) and others do not.
-    if !wide() {
-        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+    if !avx512_runs_here() {
         return;
     }
     let window = Window {
@@ -564,8 +572,7 @@ fn the_avx512_x_pass_eight_rows_at_a_time_is_the_portable_one_to_rounding() {
 fn the_avx512_x_pass_inside_a_window_with_margins_is_the_portable_one_to_rounding() {
     // No walls: a window whose margin keeps every piece inside, mass in a block of rows
     // 3..14 and columns 6..17 (the line's columns from there), 11 rows with mass.
-    if !wide() {
-        println!("no AVX-512F and FMA on this CPU: the AVX-512 build does not run");
+    if !avx512_runs_here() {
         return;
     }
     let window = Window {
