@@ -186,29 +186,18 @@ impl Belief {
 
     /// Re-lays the mass over `window`, which must contain the current window; new cells are zero.
     pub fn grow_to(&mut self, window: Window) {
-        assert!(
-            window.union(&self.window) == window,
-            "grow_to: {window:?} does not contain {:?}",
-            self.window
-        );
         if window == self.window {
             return;
         }
-        let (old, bins) = (self.window, self.heading_bins);
-        let (cells, len, old_len) = (window.cells(), window.cells() * bins, self.mass.len());
+        let old_len = self.mass.len();
+        let old = self.grow_unlaid(window);
+        let (cells, len, bins) = (window.cells(), self.mass.len(), self.heading_bins);
         let (left, above) = (old.x0 - window.x0, old.y0 - window.y0);
-        // In place: the buffer is lengthened (reallocated, to exactly the new length, only
-        // when it has never held a window this large; the values beyond the old length zero),
-        // then written back to front, each row moved to its new place, the last first (each
-        // lands at or after where it was, so none is overwritten before it has moved), and
-        // the cells between the rows zeroed where they lie within the old length. A buffer
-        // that is too small is grown by realloc, not replaced by a fresh one: realloc extends
-        // a large buffer where it lies (its pages stay mapped), where a fresh buffer beside
-        // the old one is memory touched for the first time (docs/PERFORMANCE.md, the fresh
-        // benchmarks). The rows are a few dozen values: moved and zeroed inline, not by a call
-        // to memmove or memset each.
-        self.mass.reserve_exact(len - old_len);
-        self.mass.resize(len, 0.0);
+        // In place, in the lengthened buffer ([`Belief::grow_unlaid`]): written back to front,
+        // each row moved to its new place, the last first (each lands at or after where it
+        // was, so none is overwritten before it has moved), and the cells between the rows
+        // zeroed where they lie within the old length. The rows are a few dozen values: moved
+        // and zeroed inline, not by a call to memmove or memset each.
         let mass = &mut self.mass[..];
         let zero = |mass: &mut [f64], start: usize, end: usize| {
             fill_zero(&mut mass[start.min(old_len)..end.min(old_len)]);
@@ -226,7 +215,29 @@ impl Belief {
             zero(mass, k * cells, end);
             end = k * cells;
         }
-        self.window = window;
+    }
+
+    /// Makes `window`, which must contain the current window, the belief's, its mass buffer
+    /// lengthened to it (the values beyond the old length zero) but the mass left where it
+    /// lies: layer k laid over the old window from k * old.cells() on; returns the old window.
+    /// The caller re-lays every layer over `window` before anything reads the belief (as
+    /// [`Belief::grow_to`] does; a prediction step's first x pass reads the old layout, see
+    /// `motion::remap::Source`, and writes the new one).
+    ///
+    /// The buffer is reallocated, to exactly the new length, only when it has never held a
+    /// window this large, and then by realloc, not replaced by a fresh one: realloc extends a
+    /// large buffer where it lies (its pages stay mapped), where a fresh buffer beside the old
+    /// one is memory touched for the first time (docs/PERFORMANCE.md, the fresh benchmarks).
+    pub(crate) fn grow_unlaid(&mut self, window: Window) -> Window {
+        assert!(
+            window.union(&self.window) == window,
+            "grow_to: {window:?} does not contain {:?}",
+            self.window
+        );
+        let len = window.cells() * self.heading_bins;
+        self.mass.reserve_exact(len - self.mass.len());
+        self.mass.resize(len, 0.0);
+        std::mem::replace(&mut self.window, window)
     }
 
     /// Drops the cells outside `window` (which must lie inside the current one) and renormalises.

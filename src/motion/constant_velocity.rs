@@ -6,7 +6,7 @@ use crate::grid::{Grid, Window};
 
 use super::blur::heading_blur;
 use super::kinematics::{Kinematics, Walls};
-use super::remap::{ShiftScheme, Write};
+use super::remap::{ShiftScheme, Source, Write};
 use super::workspace::{DoubleBuffer, Layers, Passes, Workspace};
 use super::{MotionModel, MotionParams};
 
@@ -84,7 +84,7 @@ impl ConstantVelocityModel {
             let mv = kin.movement(k, kin.speed * tau, 1.0);
             let one = std::slice::from_ref(&mv);
             remap.rows(
-                layers.source(k, n),
+                Source::whole(layers.source(k, n), window),
                 None,
                 window,
                 walls.x,

@@ -94,8 +94,8 @@ impl Kinematics {
         belief.time = start + tau;
     }
 
-    /// Grows the belief's window by the step's margin ([`Kinematics::margin`]), clipped to the
-    /// field; returns it.
+    /// Grows the belief's window by the step's margin ([`Kinematics::grown_window`]) and
+    /// re-lays its mass there; returns it.
     pub(super) fn grow_window(
         &self,
         grid: &Grid,
@@ -103,9 +103,21 @@ impl Kinematics {
         tau: f64,
         legs: usize,
     ) -> Window {
-        let window = belief.window().grown(self.margin(tau, legs), grid);
+        let window = self.grown_window(grid, belief, tau, legs);
         belief.grow_to(window);
         window
+    }
+
+    /// The belief's window grown by the margin of a step of `tau` whose paths have at most
+    /// `legs` legs ([`Kinematics::margin`]), clipped to the field.
+    pub(super) fn grown_window(
+        &self,
+        grid: &Grid,
+        belief: &Belief,
+        tau: f64,
+        legs: usize,
+    ) -> Window {
+        belief.window().grown(self.margin(tau, legs), grid)
     }
 
     /// Cells a window grows by per step of `tau` whose paths have at most `legs` legs: the

@@ -230,30 +230,41 @@ mod tests {
     /// beliefs of both models, with and without each blur, RoboFlag's three-leg paths included
     /// (refined timing), windows in the middle of the field and at its walls, over steps that
     /// grow them.
-    #[test]
-    fn a_step_in_place_is_the_step_into_another_buffer_to_the_bit() {
-        use crate::belief::Belief;
-        use crate::grid::Window;
-        let grid = Grid::paper();
+    /// Beliefs of seeded random mass on the paper's field over `windows` (x0, y0, nx, ny).
+    fn seeded_beliefs(grid: &Grid, windows: &[(usize, usize, usize, usize)]) -> Vec<Belief> {
         let mut state = 2026u64;
         let mut random = move || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
-        let windows = [
-            (25, 15, 7, 5),
-            (0, 0, 9, 6),
-            (50, 33, 10, 7),
-            (3, 30, 12, 10),
-        ];
         let mut beliefs = Vec::new();
-        for (x0, y0, nx, ny) in windows {
-            let window = Window { x0, y0, nx, ny };
+        for &(x0, y0, nx, ny) in windows {
+            let window = crate::grid::Window { x0, y0, nx, ny };
             let mass = (0..window.cells() * grid.heading_bins)
                 .map(|_| random())
                 .collect();
             beliefs.push(Belief::from_mass(window, grid.heading_bins, mass, 0.0).unwrap());
         }
+        beliefs
+    }
+
+    /// The bits of a belief's mass.
+    fn bits(belief: &Belief) -> Vec<u64> {
+        belief.mass().iter().map(|m| m.to_bits()).collect()
+    }
+
+    /// Windows of the paper's field in its middle and at its walls.
+    const WINDOWS: [(usize, usize, usize, usize); 4] = [
+        (25, 15, 7, 5),
+        (0, 0, 9, 6),
+        (50, 33, 10, 7),
+        (3, 30, 12, 10),
+    ];
+
+    #[test]
+    fn a_step_in_place_is_the_step_into_another_buffer_to_the_bit() {
+        let grid = Grid::paper();
+        let beliefs = seeded_beliefs(&grid, &WINDOWS);
         let mut models: Vec<(String, Box<dyn MotionModel>)> = Vec::new();
         for (position_noise, heading_noise) in [(0.0, 0.0), (0.3, 0.0), (0.0, 0.4), (0.3, 0.4)] {
             let params = |model| MotionParams {
@@ -283,8 +294,6 @@ mod tests {
                     model.predict(&grid, &mut a, 0.5, &mut in_place);
                     model.predict(&grid, &mut b, 0.5, &mut apart);
                     assert_eq!(a.window(), b.window(), "{name}, step {step}");
-                    let bits =
-                        |b: &Belief| b.mass().iter().map(|m| m.to_bits()).collect::<Vec<_>>();
                     assert_eq!(
                         bits(&a),
                         bits(&b),
@@ -292,6 +301,47 @@ mod tests {
                         start.window()
                     );
                     assert!((a.total() - 1.0).abs() < 1e-12, "{name}");
+                }
+            }
+        }
+    }
+
+    /// A RoboFlag step reads each heading layer where the belief's old window laid it
+    /// (`Belief::grow_unlaid`, `remap::Source::within`) and gives, to the bit, the same step
+    /// whose first x pass reads the layer re-laid over the grown window (`Belief::grow_to`
+    /// first): seeded beliefs in the middle of the field, at its walls and over all of it (a
+    /// window that grows on every side, on some, on none), with and without each blur, mean and
+    /// refined timing (three-leg paths), over steps that grow them.
+    #[test]
+    fn a_roboflag_step_from_the_old_layout_is_the_step_after_grow_to_to_the_bit() {
+        let grid = Grid::paper();
+        let mut windows = WINDOWS.to_vec();
+        windows.push((0, 0, grid.nx, grid.ny));
+        let beliefs = seeded_beliefs(&grid, &windows);
+        for (position_noise, heading_noise) in [(0.0, 0.0), (0.3, 0.4)] {
+            let params = MotionParams {
+                position_noise,
+                heading_noise,
+                ..MotionParams::default()
+            };
+            let mean = RoboFlagModel::new(&grid, &params, 0.5).unwrap();
+            let refined = mean.clone().with_timing(SwitchTiming::Refined { nodes: 3 });
+            for (timing, model) in [("mean", mean), ("refined", refined)] {
+                let (mut laid, mut relaid) = (Workspace::new(), Workspace::new());
+                relaid.relay_first = true;
+                for start in &beliefs {
+                    let (mut a, mut b) = (start.clone(), start.clone());
+                    for step in 0..3 {
+                        model.predict(&grid, &mut a, 0.5, &mut laid);
+                        model.predict(&grid, &mut b, 0.5, &mut relaid);
+                        let what = format!(
+                            "{timing}, noise {position_noise} {heading_noise}, {:?}, step {step}",
+                            start.window()
+                        );
+                        assert_eq!(a.window(), b.window(), "{what}");
+                        assert_eq!(bits(&a), bits(&b), "{what}");
+                        assert!((a.total() - 1.0).abs() < 1e-12, "{what}");
+                    }
                 }
             }
         }

@@ -15,7 +15,7 @@ use crate::grid::{Cell, Grid, Window};
 use super::blur::heading_blur;
 use super::heading::HeadingTable;
 use super::kinematics::{Kinematics, Walls};
-use super::remap::{ShiftScheme, Write};
+use super::remap::{ShiftScheme, Source, Write};
 use super::switching::{switch_paths, SwitchPath, SwitchTiming};
 use super::workspace::{DoubleBuffer, Layers, Passes, Workspace};
 use super::{MotionModel, MotionParams};
@@ -79,15 +79,19 @@ impl RoboFlagModel {
         self.heading.get(k, cell)
     }
 
-    /// One step of `tau` (at most dt): the window grown, the moves, the blurs.
+    /// One step of `tau` (at most dt): the window grown, the moves, the blurs. The mass is
+    /// not re-laid over the grown window first: the first x pass reads each layer where the
+    /// old window laid it ([`RoboFlagModel::kept_and_first_legs`]).
     fn step(&self, grid: &Grid, belief: &mut Belief, tau: f64, work: &mut Workspace) {
         let mut paths = std::mem::take(&mut work.paths);
         switch_paths(self.switch_rate, self.timing, tau, &mut paths);
         let legs = paths.iter().map(|p| p.count).max().unwrap_or(1);
-        let window = self.kin.grow_window(grid, belief, tau, legs);
+        let window = self.kin.grown_window(grid, belief, tau, legs);
+        let laid = work.grow(belief, window);
         work.fit(self.kin.field(), 1 + paths.len(), paths.len());
         let step = Step {
             window,
+            laid,
             walls: self.kin.walls(window),
             tau,
             paths: &paths,
@@ -112,16 +116,22 @@ impl RoboFlagModel {
         work.paths = paths;
     }
 
-    /// The first remap of every cell, from the mass `layers` reads: one x pass over each heading
-    /// layer serves every move that starts from it. The share exp(-lambda*tau) that keeps
-    /// heading k moves speed*tau along it into layer k of what `layers` writes (in place: the
-    /// x pass has read all of layer k by then); each path's share moves its
-    /// first leg along it, and where it arrives the headings are pooled into the path's layer
-    /// of `passes.switched` (the switch forgets the old one).
+    /// The first remap of every cell, from the mass `layers` reads, laid over the old window
+    /// (`step.laid`): one x pass over each heading layer serves every move that starts from it,
+    /// and lays what it moves over the step's window. The share exp(-lambda*tau) that keeps
+    /// heading k moves speed*tau along it into layer k of what `layers` writes; each path's
+    /// share moves its first leg along it, and where it arrives the headings are pooled into
+    /// the path's layer of `passes.switched` (the switch forgets the old one).
+    ///
+    /// In place, from the last heading to the first: layer k written (from k n, n the step
+    /// window's cells) overlaps only the old layers k and above (layer j < k of the old window
+    /// ends at (j + 1) m <= k m <= k n, m its cells), which the x passes of headings k and above
+    /// have read wholly by then.
     fn kept_and_first_legs(&self, layers: &mut Layers<'_>, step: &Step<'_>, passes: &mut Passes) {
         let kin = &self.kin;
         let Step {
             window,
+            laid,
             walls,
             tau,
             paths,
@@ -138,7 +148,7 @@ impl RoboFlagModel {
         } = passes;
         let switched = &mut switched[..paths.len()];
         switched.iter_mut().for_each(|s| s[..n].fill(0.0));
-        for k in 0..kin.bins {
+        for k in (0..kin.bins).rev() {
             moves.clear();
             moves.push(kin.movement(k, kin.speed * tau, p_keep));
             moves.extend(
@@ -146,7 +156,7 @@ impl RoboFlagModel {
                     .iter()
                     .map(|path| kin.movement(k, kin.speed * path.legs[0], path.weight)),
             );
-            let src = layers.source(k, n);
+            let src = Source::within(layers.source(k, laid.cells()), laid, window);
             remap.rows(src, None, window, walls.x, moves, moved, extents);
             let dst = layers.target(k, n);
             let (keep, y) = (&moved[0], moves[0].y);
@@ -194,7 +204,8 @@ impl RoboFlagModel {
                         // The pooled layer is read once per heading, unchanged in between.
                         remap.same_source();
                     }
-                    remap.rows(&pooled[..n], weights, window, walls.x, one, moved, extents);
+                    let src = Source::whole(&pooled[..n], window);
+                    remap.rows(src, weights, window, walls.x, one, moved, extents);
                     let dst = if last {
                         layers.target(k, n)
                     } else {
@@ -211,11 +222,13 @@ impl RoboFlagModel {
     }
 }
 
-/// What the phases of a step share: the window the step works on, its walls, the step's
-/// length (s) and the switching mass's paths through it.
+/// What the phases of a step share: the window the step works on, the belief's window before
+/// it (where its mass is laid until the first x pass), the walls, the step's length (s) and the
+/// switching mass's paths through it.
 #[derive(Clone, Copy)]
 struct Step<'a> {
     window: Window,
+    laid: Window,
     walls: Walls,
     tau: f64,
     paths: &'a [SwitchPath],

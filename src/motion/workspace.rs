@@ -5,6 +5,7 @@ use super::blur::BlurBuffers;
 use super::remap::{Extent, Move, Remap};
 use super::switching::SwitchPath;
 use crate::belief::Belief;
+use crate::grid::Window;
 
 /// The buffers of prediction steps: one workspace serves any number of beliefs, of any window
 /// and any model, one after the other; a thread predicting beliefs needs one of its own.
@@ -25,6 +26,12 @@ pub struct Workspace {
     /// did before they moved them in place: for the test that both give the same bits.
     #[cfg(test)]
     pub(super) moves_apart: bool,
+    /// Re-lays the belief over a step's grown window before the step ([`Belief::grow_to`]),
+    /// so that the first x pass reads the layers laid over that window, as the steps did before
+    /// it read them where the old window laid them ([`Workspace::grow`]): for the test that
+    /// both give the same bits.
+    #[cfg(test)]
+    pub(super) relay_first: bool,
     /// The remaps' layers and line buffers.
     pub(super) passes: Passes,
     /// The blurs' layer and kernels.
@@ -97,6 +104,18 @@ impl Workspace {
         self.blur.fit(n);
     }
 
+    /// Makes `window` (which contains the belief's) the belief's for a step whose first x pass
+    /// reads each layer where it lies and lays it over `window` ([`Belief::grow_unlaid`]);
+    /// returns the window the layers lie over.
+    pub(super) fn grow(&self, belief: &mut Belief, window: Window) -> Window {
+        #[cfg(test)]
+        if self.relay_first {
+            belief.grow_to(window);
+            return window;
+        }
+        belief.grow_unlaid(window)
+    }
+
     /// Makes the step's result the belief's mass when it is in `next` (`in_next`).
     ///
     /// Swapped in when the belief's buffer is at least as large as `next` (then the workspace
@@ -134,8 +153,12 @@ fn fit_next(next: &mut Vec<f64>, len: usize) {
 /// sound because every move of a step reads layer k of the mass only in the first x pass of
 /// heading k, wholly, into its own output layers, before the y pass of that move writes layer k
 /// (`Write::Set`, every cell of it), and nothing reads layer k after that but the later legs'
-/// additions into it. So no layer is read after it is written, and the result is the one a
-/// separate destination gets, to the bit (a test compares both).
+/// additions into it. A RoboFlag step reads the layers laid over the belief's old window
+/// (m cells each, layer k from k m) and writes them over the grown one (n >= m cells, from
+/// k n), the headings from the last to the first: the layer k written overlaps only the old
+/// layers k and above (old layer j < k ends at (j + 1) m <= k n), all read by then. So no
+/// layer is read after it is written, and the result is the one a separate destination gets,
+/// to the bit (a test compares both).
 pub(super) enum Layers<'a> {
     /// Every layer read and written in the same buffer.
     InPlace(&'a mut [f64]),

@@ -157,6 +157,52 @@ impl Extent {
     }
 }
 
+/// A layer as an x pass reads it ([`Remap::rows`]): `values` laid over the part `place` of the
+/// pass's window (window-local, rows of `place.nx` cells), exactly zero elsewhere in the window.
+/// The first x pass of a prediction step reads each heading layer where the belief's old window
+/// laid it inside the step's grown window ([`Source::within`]), so that the mass is not re-laid
+/// before the step; every other pass reads a layer laid over its whole window.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Source<'a> {
+    values: &'a [f64],
+    place: Window,
+}
+
+impl<'a> Source<'a> {
+    /// `values` laid over the whole of `window` (`[iy - y0][ix - x0]`).
+    pub(super) fn whole(values: &'a [f64], window: Window) -> Self {
+        Self::within(values, window, window)
+    }
+
+    /// `values` laid over `laid` (`[iy - laid.y0][ix - laid.x0]`), a window inside `window`,
+    /// the pass's; zero in the rest of `window`.
+    pub(super) fn within(values: &'a [f64], laid: Window, window: Window) -> Self {
+        assert!(
+            laid.union(&window) == window && values.len() >= laid.cells(),
+            "a source laid over {laid:?} inside {window:?}"
+        );
+        let place = Window {
+            x0: laid.x0 - window.x0,
+            y0: laid.y0 - window.y0,
+            ..laid
+        };
+        Self {
+            values: &values[..laid.cells()],
+            place,
+        }
+    }
+
+    /// The stored cells of window-local row `iy` (columns place.x0.. of it), if it has any.
+    #[inline(always)]
+    fn row(&self, iy: usize) -> Option<&'a [f64]> {
+        let r = iy
+            .checked_sub(self.place.y0)
+            .filter(|&r| r < self.place.ny)?;
+        let nx = self.place.nx;
+        Some(&self.values[r * nx..(r + 1) * nx])
+    }
+}
+
 /// How the y pass writes its destination layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum Write {
@@ -266,7 +312,7 @@ impl Remap {
     #[allow(clippy::too_many_arguments)]
     pub(super) fn rows(
         &mut self,
-        src: &[f64],
+        src: Source<'_>,
         weights: Option<(&[f64], usize)>,
         window: Window,
         walls: (bool, bool),
@@ -292,7 +338,7 @@ impl Remap {
     #[allow(clippy::too_many_arguments)]
     fn rows_portable(
         &mut self,
-        src: &[f64],
+        src: Source<'_>,
         weights: Option<(&[f64], usize)>,
         window: Window,
         walls: (bool, bool),
@@ -310,7 +356,7 @@ impl Remap {
     #[allow(clippy::too_many_arguments)]
     unsafe fn rows_avx2(
         &mut self,
-        src: &[f64],
+        src: Source<'_>,
         weights: Option<(&[f64], usize)>,
         window: Window,
         walls: (bool, bool),
@@ -331,7 +377,7 @@ impl Remap {
     #[allow(clippy::too_many_arguments)]
     unsafe fn rows_avx512(
         &mut self,
-        src: &[f64],
+        src: Source<'_>,
         weights: Option<(&[f64], usize)>,
         window: Window,
         walls: (bool, bool),

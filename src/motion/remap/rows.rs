@@ -13,7 +13,7 @@ use super::pieces::{line_pieces_in, placement, restore_first_moment};
 use super::place::{add_shifted, pile_at_walls, place_line_in, place_pieces};
 #[cfg(target_arch = "x86_64")]
 use super::wide_rows::{self, read_block, Block, BlockShift, LANES};
-use super::{Extent, Move, Remap, Shift};
+use super::{Extent, Move, Remap, Shift, Source};
 use crate::grid::Window;
 
 /// Cells a line of [`Lines`] is rounded up to a multiple of: the vector loops then have no
@@ -36,18 +36,21 @@ pub(super) struct Lines {
 
 impl Lines {
     /// The lines of `layer` over `window`, `None` when it is all zero; each row's own span
-    /// ([`span`]) into `spans`.
+    /// ([`span`], window-local) into `spans`.
     #[inline(always)]
     fn of<const WIDE: bool>(
-        layer: &[f64],
+        layer: Source<'_>,
         window: Window,
         spans: &mut Vec<Option<(usize, usize)>>,
     ) -> Option<Lines> {
-        let nx = window.nx;
         let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+        let left = layer.place.x0;
         spans.clear();
-        for (iy, row) in layer.chunks_exact(nx).enumerate() {
-            let row_span = span_in::<WIDE>(row);
+        for iy in 0..window.ny {
+            let row_span = layer
+                .row(iy)
+                .and_then(span_in::<WIDE>)
+                .map(|(a, b)| (left + a, left + b));
             if let Some((a, b)) = row_span {
                 (x0, x1, y0, y1) = (x0.min(a), x1.max(b), y0.min(iy), iy + 1);
             }
@@ -147,7 +150,7 @@ impl Remap {
     #[allow(clippy::too_many_arguments)]
     pub(super) fn rows_body<const WIDE: bool>(
         &mut self,
-        src: &[f64],
+        src: Source<'_>,
         weights: Option<(&[f64], usize)>,
         window: Window,
         walls: (bool, bool),
@@ -215,7 +218,7 @@ impl Remap {
 /// What an x pass reads: the layer, its weights, window and walls, the moves, the lines of
 /// the layer and its rows' own spans.
 struct Pass<'a> {
-    src: &'a [f64],
+    src: Source<'a>,
     weights: Option<(&'a [f64], usize)>,
     window: Window,
     walls: (bool, bool),
@@ -244,7 +247,8 @@ fn shift_one_row<const WIDE: bool>(
 ) {
     let nx = pass.window.nx;
     let (window, moves) = (pass.window, pass.moves);
-    let row = &pass.src[iy * nx..(iy + 1) * nx];
+    // (A row of the lines lies among the source's stored rows.)
+    let row = (pass.src.row(iy).unwrap_or(&[]), pass.src.place.x0);
     let padded = &mut *buffers.padded;
     let Some(row) = read_row::<WIDE>(row, pass.weights, window, iy, pass.spans[iy], padded) else {
         zero_row(pass, iy, outs);
@@ -335,8 +339,12 @@ fn shift_block(
         let start = (window.y0 + y) * stride + window.x0;
         (&h[start..], stride)
     });
+    // (The rows of the lines lie among the source's stored rows.)
+    let place = pass.src.place;
     let block = Block {
-        rows: &pass.src[y * nx..(y + count) * nx],
+        rows: &pass.src.values[(y - place.y0) * place.nx..(y + count - place.y0) * place.nx],
+        stride: place.nx,
+        x0: place.x0,
         weights,
         nx,
         count,
@@ -423,12 +431,13 @@ fn shift_rows_left_over(
     }
 }
 
-/// Reads row `iy` of the layer into `padded` (times the whole-field `weights`, rows of `.1`
-/// cells, when given) and finds its mass and span, `None` when it is empty. `own_span` is the
-/// span of the row as it was before the weights.
+/// Reads row `iy` of the layer, its stored cells `row.0` from column `row.1` and zeros around
+/// them, into `padded` (times the whole-field `weights`, rows of `.1` cells, when given) and
+/// finds its mass and span, `None` when it is empty. `own_span` is the span of the row as it
+/// was before the weights.
 #[inline(always)]
 fn read_row<'a, const WIDE: bool>(
-    row: &[f64],
+    (row, left): (&[f64], usize),
     weights: Option<(&[f64], usize)>,
     window: Window,
     iy: usize,
@@ -437,16 +446,21 @@ fn read_row<'a, const WIDE: bool>(
 ) -> Option<Row<'a>> {
     let nx = window.nx;
     let inner = &mut padded[2..nx + 2];
+    let (before, rest) = inner.split_at_mut(left);
+    let (stored, after) = rest.split_at_mut(row.len());
+    before.fill(0.0);
+    after.fill(0.0);
     match weights {
-        None => inner.copy_from_slice(row),
+        None => stored.copy_from_slice(row),
         Some((h, stride)) => {
-            let start = (window.y0 + iy) * stride + window.x0;
-            let h = &h[start..start + nx];
-            for ((o, m), p) in inner.iter_mut().zip(row).zip(h) {
+            let start = (window.y0 + iy) * stride + window.x0 + left;
+            let h = &h[start..start + row.len()];
+            for ((o, m), p) in stored.iter_mut().zip(row).zip(h) {
                 *o = m * p;
             }
         }
     }
+    let inner = &padded[2..nx + 2];
     // Only the cells from the first to the last with mass move anything; the two cells
     // either side of them (zero) complete the stencils.
     // (Mass is never negative, so a row whose sum is zero is empty.)

@@ -46,7 +46,7 @@ fn remap_row(row: &[f64], d: f64, scheme: ShiftScheme) -> Vec<f64> {
     let mut extents = [Extent::EMPTY];
     let mut remap = Remap::default();
     remap.rows(
-        row,
+        Source::whole(row, window),
         None,
         window,
         (true, true),
@@ -147,7 +147,15 @@ fn zero_rows_and_columns_are_skipped_without_changing_the_result() {
         let mut extents = [Extent::EMPTY];
         let mut remap = Remap::default();
         let walls = (false, false);
-        remap.rows(&layer, None, window, walls, &[mv], &mut outs, &mut extents);
+        remap.rows(
+            Source::whole(&layer, window),
+            None,
+            window,
+            walls,
+            &[mv],
+            &mut outs,
+            &mut extents,
+        );
         // The rows with mass, and the line of their columns 4..8 and one more, rounded up
         // to eight cells, moved by one and clipped to the row.
         assert_eq!(
@@ -237,9 +245,19 @@ fn the_avx2_build_gives_the_portable_builds_bits() {
         let (mut e1, mut e2) = ([Extent::EMPTY; 2], [Extent::EMPTY; 2]);
         let weights = Some((&h[..], 23));
         // SAFETY: the CPU has AVX2, checked above.
-        unsafe { remap.rows_avx2(&layer, weights, window, walls, &moves, &mut fast, &mut e1) };
+        unsafe {
+            remap.rows_avx2(
+                Source::whole(&layer, window),
+                weights,
+                window,
+                walls,
+                &moves,
+                &mut fast,
+                &mut e1,
+            )
+        };
         remap.rows_portable(
-            &layer,
+            Source::whole(&layer, window),
             weights,
             window,
             walls,
@@ -307,10 +325,26 @@ fn the_avx512_build_is_the_portable_one_to_rounding() {
             for weights in [None, Some((&h[..], 23))] {
                 // SAFETY: the CPU has AVX-512F, FMA and AVX2, checked above.
                 unsafe {
-                    remap.rows_avx512(&layer, weights, window, walls, &moves, &mut fast, &mut e1)
+                    remap.rows_avx512(
+                        Source::whole(&layer, window),
+                        weights,
+                        window,
+                        walls,
+                        &moves,
+                        &mut fast,
+                        &mut e1,
+                    )
                 };
                 let out = &mut portable;
-                remap.rows_portable(&layer, weights, window, walls, &moves, out, &mut e2);
+                remap.rows_portable(
+                    Source::whole(&layer, window),
+                    weights,
+                    window,
+                    walls,
+                    &moves,
+                    out,
+                    &mut e2,
+                );
                 assert_eq!(e1, e2, "{scheme:?} x pass extents");
                 for (f, p) in fast.iter().zip(&portable) {
                     let worst = largest_difference(f, p);
@@ -453,7 +487,15 @@ fn a_pass_over_the_same_source_gives_what_a_fresh_one_does() {
     let pass = |remap: &mut Remap, h: &[f64]| {
         let (mut out, mut extent) = (vec![vec![0.0; window.cells()]], [Extent::EMPTY]);
         let weights = Some((h, 19));
-        remap.rows(&layer, weights, window, walls, &mv, &mut out, &mut extent);
+        remap.rows(
+            Source::whole(&layer, window),
+            weights,
+            window,
+            walls,
+            &mv,
+            &mut out,
+            &mut extent,
+        );
         (out, extent)
     };
     let mut kept = Remap::default();
@@ -482,8 +524,26 @@ fn both_x_passes(
     };
     let ((mut fast, mut e1), (mut portable, mut e2)) = (stale(), stale());
     // SAFETY: the callers check that the CPU has AVX-512F, FMA and AVX2.
-    unsafe { remap.rows_avx512(layer, weights, window, walls, moves, &mut fast, &mut e1) };
-    remap.rows_portable(layer, weights, window, walls, moves, &mut portable, &mut e2);
+    unsafe {
+        remap.rows_avx512(
+            Source::whole(layer, window),
+            weights,
+            window,
+            walls,
+            moves,
+            &mut fast,
+            &mut e1,
+        )
+    };
+    remap.rows_portable(
+        Source::whole(layer, window),
+        weights,
+        window,
+        walls,
+        moves,
+        &mut portable,
+        &mut e2,
+    );
     [(fast, e1), (portable, e2)]
 }
 
@@ -605,6 +665,127 @@ fn the_avx512_x_pass_inside_a_window_with_margins_is_the_portable_one_to_roundin
         for (f, p) in fast.iter().zip(&portable) {
             let worst = largest_difference(f, p);
             assert!(worst <= 1e-15, "{worst:e}");
+        }
+    }
+}
+
+/// One x pass of `moves` over `src`, from outputs of stale values, in the portable build or
+/// (`wide`) the AVX-512 one: the outputs and extents.
+fn x_pass_of(
+    wide: bool,
+    src: Source<'_>,
+    weights: Option<(&[f64], usize)>,
+    window: Window,
+    walls: (bool, bool),
+    moves: &[Move],
+) -> (Vec<Vec<f64>>, Vec<Extent>) {
+    let mut remap = Remap::default();
+    let mut outs = vec![vec![7.0; window.cells()]; moves.len()];
+    let mut extents = vec![Extent::EMPTY; moves.len()];
+    let (o, e) = (&mut outs[..], &mut extents[..]);
+    #[cfg(target_arch = "x86_64")]
+    if wide {
+        // SAFETY: the caller checks that the CPU has AVX-512F, FMA and AVX2.
+        unsafe { remap.rows_avx512(src, weights, window, walls, moves, o, e) };
+        return (outs, extents);
+    }
+    assert!(!wide, "the AVX-512 build exists on x86_64 only");
+    remap.rows_portable(src, weights, window, walls, moves, o, e);
+    (outs, extents)
+}
+
+/// The first x pass of a prediction step reads each layer where the belief's old window laid
+/// it inside the grown window (`Source::within`): it must give, to the bit, what the pass over
+/// the layer re-laid over the grown window (as `Belief::grow_to` lays it) gives, in the
+/// portable build and the AVX-512 one (its blocks of eight rows and the rows it leaves). Seeded
+/// layers (some rows and cells empty) of old windows of a 37 x 29 field grown by 0 to 5 cells
+/// on each side, clipped at the field's edges (so growing on every side, on some, on none), the
+/// ends of a row that are field edges or have a margin under 4 cells walls; moves with and
+/// without a fraction, of each scheme, some long enough to pile at the walls; with and without
+/// whole-field weights.
+#[test]
+fn a_pass_over_a_layer_laid_in_the_old_window_is_the_pass_over_it_re_laid_to_the_bit() {
+    let (field_nx, field_ny) = (37, 29);
+    let mut state = 15u64;
+    let mut random = move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let h: Vec<f64> = (0..field_nx * field_ny)
+        .map(|i| 0.1 + (i % 11) as f64 * 0.08)
+        .collect();
+    let mut builds = vec![false];
+    #[cfg(target_arch = "x86_64")]
+    if avx512_runs_here() {
+        builds.push(true);
+    }
+    for case in 0..60 {
+        let pick = |r: f64, n: usize| (r * n as f64) as usize;
+        let (nx, ny) = (1 + pick(random(), 20), 1 + pick(random(), 18));
+        let old = Window {
+            x0: pick(random(), field_nx - nx + 1),
+            y0: pick(random(), field_ny - ny + 1),
+            nx,
+            ny,
+        };
+        // The margins left, right, below, above, clipped at the field's edges.
+        let [l, r, b, a] = [(); 4].map(|_| pick(random(), 6));
+        let (x0, y0) = (old.x0.saturating_sub(l), old.y0.saturating_sub(b));
+        let (x1, y1) = ((old.x1() + r).min(field_nx), (old.y1() + a).min(field_ny));
+        let window = Window {
+            x0,
+            y0,
+            nx: x1 - x0,
+            ny: y1 - y0,
+        };
+        let walls = (
+            x0 == 0 || old.x0 - x0 < 4,
+            x1 == field_nx || x1 - old.x1() < 4,
+        );
+        let mut values: Vec<f64> = (0..old.cells())
+            .map(|_| (random() - 0.2).max(0.0))
+            .collect();
+        if ny > 2 {
+            let empty = pick(random(), ny);
+            values[empty * nx..(empty + 1) * nx].fill(0.0);
+        }
+        let mut relaid = vec![0.0; window.cells()];
+        for (row, iy) in values.chunks_exact(nx).zip(old.y0..) {
+            let start = (iy - y0) * window.nx + old.x0 - x0;
+            relaid[start..start + nx].copy_from_slice(row);
+        }
+        for scheme in [ShiftScheme::Parabolic, ShiftScheme::Bilinear] {
+            let moves: Vec<Move> = [
+                (1.3, 0.7),
+                (-2.6, 0.3),
+                (2.0, 0.5),
+                (-7.4, 0.2),
+                (0.45, 1.0),
+            ]
+            .iter()
+            .map(|&(d, scale)| Move::new(scheme, (d, 0.0), scale))
+            .collect();
+            for weights in [None, Some((&h[..], field_nx))] {
+                for &wide in &builds {
+                    let pass = |src| x_pass_of(wide, src, weights, window, walls, &moves);
+                    let laid = pass(Source::within(&values, old, window));
+                    let whole = pass(Source::whole(&relaid, window));
+                    let bits = |(outs, extents): &(Vec<Vec<f64>>, Vec<Extent>)| {
+                        let outs: Vec<Vec<u64>> = outs
+                            .iter()
+                            .map(|o| o.iter().map(|v| v.to_bits()).collect())
+                            .collect();
+                        (outs, extents.clone())
+                    };
+                    let what = format!("case {case}: {old:?} in {window:?}, {scheme:?}");
+                    let what = format!("{what}, weights {}, wide {wide}", weights.is_some());
+                    assert_eq!(bits(&laid), bits(&whole), "{what}");
+                    assert!(
+                        laid.1.iter().any(|e| !e.is_empty()),
+                        "{what}: nothing moved"
+                    );
+                }
+            }
         }
     }
 }

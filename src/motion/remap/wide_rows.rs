@@ -79,12 +79,15 @@ fn inside(col: isize, nx: usize) -> __mmask8 {
     (((1u32 << hi) - 1) & !((1u32 << lo) - 1)) as __mmask8
 }
 
-/// A block of the x pass as read: up to eight rows of a layer, from its first row, `nx` cells
-/// each, and the heading weights over the same cells (rows of `.1` values from the block's
-/// first row's first cell) when the pass has them.
+/// A block of the x pass as read: up to eight rows of a layer of `nx` cells, from its first
+/// row, each stored as its cells x0..x0 + stride (rows of `stride` values in `rows`; the cells
+/// around them zero), and the heading weights over the rows' `nx` cells (rows of `.1` values
+/// from the block's first row's first cell) when the pass has them.
 #[derive(Clone, Copy)]
 pub(super) struct Block<'a> {
     pub(super) rows: &'a [f64],
+    pub(super) stride: usize,
+    pub(super) x0: usize,
     pub(super) weights: Option<(&'a [f64], usize)>,
     pub(super) nx: usize,
     /// Rows in the block (1..=8); the lanes after them read as zero.
@@ -105,17 +108,19 @@ pub(super) fn read_block(
 ) -> __m512d {
     let Block {
         rows,
+        stride,
+        x0,
         weights,
         nx,
         count,
     } = *block;
     assert!(
-        (1..=LANES).contains(&count) && rows.len() >= count * nx,
+        (1..=LANES).contains(&count) && rows.len() >= count * stride && x0 + stride <= nx,
         "a block of one to eight rows"
     );
-    if let Some((h, stride)) = weights {
+    if let Some((h, h_stride)) = weights {
         assert!(
-            h.len() >= (count - 1) * stride + nx,
+            h.len() >= (count - 1) * h_stride + nx,
             "weights over the block"
         );
     }
@@ -126,20 +131,24 @@ pub(super) fn read_block(
     let mut mass = _mm512_setzero_pd();
     for g in 0..groups {
         let from = col + (g * LANES) as isize;
-        let k = inside(from, nx);
+        // (Stored column i of a row is column x0 + i of it: the others read as zeros.)
+        let stored = from - x0 as isize;
+        let k = inside(stored, stride);
         let v: [__m512d; LANES] = std::array::from_fn(|l| {
             // (The rows after the block's read as zeros: nothing of them is loaded.)
             let k = if l < count { k } else { 0 };
-            // SAFETY: the lanes under `k` are columns 0..nx of rows l < count of `rows` and
-            // of the weights (asserted above); a masked load reads nothing of the others
-            // (their addresses, computed by wrapping, are not accessed), and the CPU has
-            // AVX-512F (this function's contract).
+            // SAFETY: the lanes under `k` are stored columns 0..stride of rows l < count of
+            // `rows`, and so columns x0..x0 + stride (inside 0..nx) of the weights (asserted
+            // above); a masked load reads nothing of the others (their addresses, computed by
+            // wrapping, are not accessed), and the CPU has AVX-512F (this function's contract).
             unsafe {
-                let m = rows.as_ptr().wrapping_offset((l * nx) as isize + from);
+                let m = rows
+                    .as_ptr()
+                    .wrapping_offset((l * stride) as isize + stored);
                 let v = _mm512_maskz_loadu_pd(k, m);
                 match weights {
-                    Some((h, stride)) => {
-                        let h = h.as_ptr().wrapping_offset((l * stride) as isize + from);
+                    Some((h, h_stride)) => {
+                        let h = h.as_ptr().wrapping_offset((l * h_stride) as isize + from);
                         _mm512_mul_pd(v, _mm512_maskz_loadu_pd(k, h))
                     }
                     None => v,
