@@ -146,16 +146,8 @@ fn zero_rows_and_columns_are_skipped_without_changing_the_result() {
         let mut outs = vec![vec![0.0; 120]];
         let mut extents = [Extent::EMPTY];
         let mut remap = Remap::default();
-        let walls = (false, false);
-        remap.rows(
-            Source::whole(&layer, window),
-            None,
-            window,
-            walls,
-            &[mv],
-            &mut outs,
-            &mut extents,
-        );
+        let (src, walls) = (Source::whole(&layer, window), (false, false));
+        remap.rows(src, None, window, walls, &[mv], &mut outs, &mut extents);
         // The rows with mass, and the line of their columns 4..8 and one more, rounded up
         // to eight cells, moved by one and clipped to the row.
         assert_eq!(
@@ -243,28 +235,10 @@ fn the_avx2_build_gives_the_portable_builds_bits() {
         let mut remap = Remap::default();
         let (mut fast, mut portable) = (vec![vec![0.0; 391]; 2], vec![vec![0.0; 391]; 2]);
         let (mut e1, mut e2) = ([Extent::EMPTY; 2], [Extent::EMPTY; 2]);
-        let weights = Some((&h[..], 23));
+        let (src, weights) = (Source::whole(&layer, window), Some((&h[..], 23)));
         // SAFETY: the CPU has AVX2, checked above.
-        unsafe {
-            remap.rows_avx2(
-                Source::whole(&layer, window),
-                weights,
-                window,
-                walls,
-                &moves,
-                &mut fast,
-                &mut e1,
-            )
-        };
-        remap.rows_portable(
-            Source::whole(&layer, window),
-            weights,
-            window,
-            walls,
-            &moves,
-            &mut portable,
-            &mut e2,
-        );
+        unsafe { remap.rows_avx2(src, weights, window, walls, &moves, &mut fast, &mut e1) };
+        remap.rows_portable(src, weights, window, walls, &moves, &mut portable, &mut e2);
         assert_eq!((&fast, e1), (&portable, e2), "{scheme:?} x pass");
         for write in [Write::Set, Write::Add] {
             let (mut a, mut b) = (layer.clone(), layer.clone());
@@ -322,29 +296,14 @@ fn the_avx512_build_is_the_portable_one_to_rounding() {
             let mut remap = Remap::default();
             let (mut fast, mut portable) = (vec![vec![0.0; 391]; 2], vec![vec![0.0; 391]; 2]);
             let (mut e1, mut e2) = ([Extent::EMPTY; 2], [Extent::EMPTY; 2]);
+            let src = Source::whole(&layer, window);
             for weights in [None, Some((&h[..], 23))] {
                 // SAFETY: the CPU has AVX-512F, FMA and AVX2, checked above.
                 unsafe {
-                    remap.rows_avx512(
-                        Source::whole(&layer, window),
-                        weights,
-                        window,
-                        walls,
-                        &moves,
-                        &mut fast,
-                        &mut e1,
-                    )
+                    remap.rows_avx512(src, weights, window, walls, &moves, &mut fast, &mut e1)
                 };
                 let out = &mut portable;
-                remap.rows_portable(
-                    Source::whole(&layer, window),
-                    weights,
-                    window,
-                    walls,
-                    &moves,
-                    out,
-                    &mut e2,
-                );
+                remap.rows_portable(src, weights, window, walls, &moves, out, &mut e2);
                 assert_eq!(e1, e2, "{scheme:?} x pass extents");
                 for (f, p) in fast.iter().zip(&portable) {
                     let worst = largest_difference(f, p);
@@ -486,16 +445,8 @@ fn a_pass_over_the_same_source_gives_what_a_fresh_one_does() {
     let walls = (true, true);
     let pass = |remap: &mut Remap, h: &[f64]| {
         let (mut out, mut extent) = (vec![vec![0.0; window.cells()]], [Extent::EMPTY]);
-        let weights = Some((h, 19));
-        remap.rows(
-            Source::whole(&layer, window),
-            weights,
-            window,
-            walls,
-            &mv,
-            &mut out,
-            &mut extent,
-        );
+        let (src, weights) = (Source::whole(&layer, window), Some((h, 19)));
+        remap.rows(src, weights, window, walls, &mv, &mut out, &mut extent);
         (out, extent)
     };
     let mut kept = Remap::default();
@@ -506,7 +457,7 @@ fn a_pass_over_the_same_source_gives_what_a_fresh_one_does() {
 }
 
 /// The x passes of the AVX-512 and the portable build over `layer` (and `h`), from outputs of
-/// stale values: their outputs and extents.
+/// stale values: their outputs and extents ([`x_pass_of`]).
 #[cfg(target_arch = "x86_64")]
 fn both_x_passes(
     layer: &[f64],
@@ -515,36 +466,8 @@ fn both_x_passes(
     walls: (bool, bool),
     moves: &[Move],
 ) -> [(Vec<Vec<f64>>, Vec<Extent>); 2] {
-    let mut remap = Remap::default();
-    let stale = || {
-        (
-            vec![vec![7.0; window.cells()]; moves.len()],
-            vec![Extent::EMPTY; moves.len()],
-        )
-    };
-    let ((mut fast, mut e1), (mut portable, mut e2)) = (stale(), stale());
-    // SAFETY: the callers check that the CPU has AVX-512F, FMA and AVX2.
-    unsafe {
-        remap.rows_avx512(
-            Source::whole(layer, window),
-            weights,
-            window,
-            walls,
-            moves,
-            &mut fast,
-            &mut e1,
-        )
-    };
-    remap.rows_portable(
-        Source::whole(layer, window),
-        weights,
-        window,
-        walls,
-        moves,
-        &mut portable,
-        &mut e2,
-    );
-    [(fast, e1), (portable, e2)]
+    let src = Source::whole(layer, window);
+    [true, false].map(|wide| x_pass_of(wide, src, weights, window, walls, moves))
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -670,7 +593,7 @@ fn the_avx512_x_pass_inside_a_window_with_margins_is_the_portable_one_to_roundin
 }
 
 /// One x pass of `moves` over `src`, from outputs of stale values, in the portable build or
-/// (`wide`) the AVX-512 one: the outputs and extents.
+/// (`wide`) the AVX-512 one (the caller checks that the CPU runs it): the outputs and extents.
 fn x_pass_of(
     wide: bool,
     src: Source<'_>,
