@@ -29,12 +29,26 @@ pub struct Belief {
     heading_bins: usize,
     level: Level,
     mass: Vec<f64>,
+    /// The (x, y) marginal of `mass` as [`Belief::xy_marginal_into`] computes it, to the bit,
+    /// or empty when not known (a window is never empty). Made by the cut of support trimming
+    /// ([`Belief::restrict_to`]), which has every kept value in hand as it scales it, so that
+    /// Map_T after a prediction step reads 1/bins of the mass instead of all of it again.
+    /// Emptied by every method that writes the mass or changes the window (each a method of
+    /// this file: the fields are private), so it cannot be read stale; its capacity is kept
+    /// for the next cut.
+    ///
+    /// Kept here rather than in the estimator's or the map's workspace: the map is made from
+    /// the beliefs alone (any caller, any time after any update), and only the belief sees
+    /// every write of its mass, so only here can validity follow the mass without a protocol
+    /// between the callers.
+    marginal: Vec<f64>,
     /// Time the belief holds for (s, on the estimator's clock).
     pub time: f64,
 }
 
 /// Equal when they hold the same mass over the same window at the same level and time (the
-/// spare capacity of the mass buffer is not part of the belief).
+/// spare capacity of the mass buffer is not part of the belief, nor whether the marginal is
+/// known: it is a function of the mass).
 impl PartialEq for Belief {
     fn eq(&self, other: &Self) -> bool {
         self.window == other.window
@@ -52,16 +66,19 @@ impl Clone for Belief {
             heading_bins: self.heading_bins,
             level: self.level,
             mass: self.mass.clone(),
+            marginal: self.marginal.clone(),
             time: self.time,
         }
     }
 
-    /// Copies `source` into this belief's own mass buffer: no allocation while it has room.
+    /// Copies `source` into this belief's own buffers (the marginal too, when known): no
+    /// allocation while they have room.
     fn clone_from(&mut self, source: &Self) {
         self.window = source.window;
         self.heading_bins = source.heading_bins;
         self.level = source.level;
         self.mass.clone_from(&source.mass);
+        self.marginal.clone_from(&source.marginal);
         self.time = source.time;
     }
 }
@@ -83,6 +100,7 @@ impl Belief {
             heading_bins: own.heading_bins,
             level,
             mass: vec![1.0 / n as f64; n],
+            marginal: Vec::new(),
             time,
         }
     }
@@ -104,6 +122,7 @@ impl Belief {
             heading_bins,
             level: Level::FINE,
             mass,
+            marginal: Vec::new(),
             time,
         };
         belief.normalize()?;
@@ -142,6 +161,7 @@ impl Belief {
 
     /// Mutable mass over the window. Callers keep it non-negative and normalise afterwards.
     pub fn mass_mut(&mut self) -> &mut [f64] {
+        self.marginal.clear();
         &mut self.mass
     }
 
@@ -155,6 +175,7 @@ impl Belief {
     /// buffer given back for the next update.
     pub(crate) fn swap_mass(&mut self, buffer: &mut Vec<f64>) {
         assert_eq!(buffer.len(), self.mass.len(), "swap_mass: lengths differ");
+        self.marginal.clear();
         std::mem::swap(&mut self.mass, buffer);
     }
 
@@ -180,6 +201,7 @@ impl Belief {
             return Err(EstimateError::NoMass { total });
         }
         let scale = 1.0 / total;
+        self.marginal.clear();
         self.mass.iter_mut().for_each(|m| *m *= scale);
         Ok(())
     }
@@ -235,6 +257,7 @@ impl Belief {
             self.window
         );
         let len = window.cells() * self.heading_bins;
+        self.marginal.clear();
         self.mass.reserve_exact(len - self.mass.len());
         self.mass.resize(len, 0.0);
         std::mem::replace(&mut self.window, window)
@@ -255,7 +278,10 @@ impl Belief {
         // The kept cells' total first, in their order in the cut (refused, untouched, when it
         // is not positive); then the cut in place, each kept row moved to its new place and
         // scaled, the first first (each lands at or before where it was), and the buffer
-        // shortened (its capacity kept for the next growth).
+        // shortened (its capacity kept for the next growth). Each scaled row is added into the
+        // (x, y) marginal as it is written, layer after layer from zero: the values and the
+        // order of [`Belief::xy_marginal_into`], so the same bits, without reading the mass
+        // again (the marginal is 1/bins of it and stays in cache).
         let (old, bins) = (self.window, self.heading_bins);
         let rows = || {
             (0..bins).flat_map(move |k| {
@@ -267,20 +293,13 @@ impl Belief {
         if !(total.is_finite() && total > 0.0) {
             return Err(EstimateError::NoMass { total });
         }
-        // Each row moved and scaled in one pass: from a row that lies wholly beyond its new
-        // place, else (the two overlap) moved first and scaled there.
-        let (nx, scale) = (window.nx, 1.0 / total);
-        for (i, from) in rows().enumerate() {
-            let to = i * nx;
-            if from >= to + nx {
-                let (kept, rest) = self.mass.split_at_mut(from);
-                let (dst, src) = (&mut kept[to..to + nx], &rest[..nx]);
-                dst.iter_mut().zip(src).for_each(|(d, m)| *d = m * scale);
-            } else {
-                self.mass.copy_within(from..from + nx, to);
-                self.mass[to..to + nx].iter_mut().for_each(|m| *m *= scale);
-            }
-        }
+        // The marginal is given room for the window cut from, doubling when it grows (it is
+        // 1/bins of the mass, so the slack is small): a spreading belief's marginal is not
+        // reallocated every step as its mass buffer is.
+        self.marginal.clear();
+        self.marginal.reserve(old.cells());
+        self.marginal.resize(window.cells(), 0.0);
+        cut_rows(&mut self.mass, &mut self.marginal, old, window, 1.0 / total);
         self.mass.truncate(window.cells() * self.heading_bins);
         self.window = window;
         Ok(())
@@ -294,8 +313,13 @@ impl Belief {
     }
 
     /// [`Belief::xy_marginal`] into `out` (resized), allocating nothing once it has grown.
+    /// Copied when the last cut made it ([`Belief::restrict_to`]; the same bits).
     pub fn xy_marginal_into(&self, out: &mut Vec<f64>) {
         out.clear();
+        if !self.marginal.is_empty() {
+            out.extend_from_slice(&self.marginal);
+            return;
+        }
         out.resize(self.window.cells(), 0.0);
         for layer in self.mass.chunks_exact(self.window.cells()) {
             out.iter_mut().zip(layer).for_each(|(o, m)| *o += m);
@@ -384,6 +408,7 @@ impl Belief {
             heading_bins: self.heading_bins / level.heading,
             level,
             mass,
+            marginal: Vec::new(),
             time: self.time,
         }
     }
@@ -421,8 +446,67 @@ impl Belief {
             heading_bins: fine_bins,
             level: Level::FINE,
             mass,
+            marginal: Vec::new(),
             time: self.time,
         })
+    }
+}
+
+/// The cut of [`Belief::restrict_to`] in place: each row of `window` in `mass` (laid over `old`,
+/// which holds it) moved to its place in `window`'s layout and scaled by `scale`, the first
+/// first (each lands at or before where it was), and added into `marginal` (`window`'s cells,
+/// zero), layer after layer. On AVX-512 vectors when the CPU has them: the same
+/// multiplications and additions in the same order, so the same bits (two passes' worth of
+/// arithmetic on one pass's memory: the portable build's two-wide vectors keep up with it less
+/// well).
+fn cut_rows(mass: &mut [f64], marginal: &mut [f64], old: Window, window: Window, scale: f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F, checked just above.
+        return unsafe { cut_rows_avx512(mass, marginal, old, window, scale) };
+    }
+    cut_rows_body(mass, marginal, old, window, scale);
+}
+
+/// [`cut_rows`] compiled for AVX-512.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn cut_rows_avx512(
+    mass: &mut [f64],
+    marginal: &mut [f64],
+    old: Window,
+    window: Window,
+    scale: f64,
+) {
+    cut_rows_body(mass, marginal, old, window, scale);
+}
+
+/// [`cut_rows`]' loops, compiled by each build. Each row in one pass: from a row that lies
+/// wholly beyond its new place, else (the two overlap) moved first and scaled there.
+#[inline(always)]
+fn cut_rows_body(mass: &mut [f64], marginal: &mut [f64], old: Window, window: Window, scale: f64) {
+    let nx = window.nx;
+    let bins = mass.len() / old.cells();
+    let mut to = 0;
+    for k in 0..bins {
+        for (iy, sum) in (window.y0..window.y1()).zip(marginal.chunks_exact_mut(nx)) {
+            let from = k * old.cells() + old.offset(Cell::new(window.x0, iy));
+            if from >= to + nx {
+                let (kept, rest) = mass.split_at_mut(from);
+                let (dst, src) = (&mut kept[to..to + nx], &rest[..nx]);
+                for ((d, s), m) in dst.iter_mut().zip(sum).zip(src) {
+                    *d = m * scale;
+                    *s += *d;
+                }
+            } else {
+                mass.copy_within(from..from + nx, to);
+                for (m, s) in mass[to..to + nx].iter_mut().zip(sum) {
+                    *m *= scale;
+                    *s += *m;
+                }
+            }
+            to += nx;
+        }
     }
 }
 

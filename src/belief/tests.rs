@@ -1,5 +1,5 @@
 //! The belief's own tests: growth and the cut in place against beliefs laid out afresh, the
-//! moments against their closed forms.
+//! marginal the cut makes and its forgetting, the moments against their closed forms.
 
 use super::*;
 
@@ -74,17 +74,21 @@ fn re_laying_in_a_buffer_that_held_other_windows_gives_what_a_fresh_belief_gets(
     assert_eq!(c, zeroed);
 }
 
+/// Seeded draws below n from an LCG.
+fn seeded(mut state: u64) -> impl FnMut(usize) -> usize {
+    move |n| {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+        (state >> 33) as usize % n
+    }
+}
+
 /// Growing against the belief laid out afresh: seeded windows of a 12 x 9 field grown by
 /// every margin (at the walls too, where rows overlap where they land), in buffers that held
 /// larger windows before (stale values beyond the mass), cell by cell to the bit.
 #[test]
 fn growing_in_place_lays_every_cell_where_a_fresh_belief_has_it() {
     let g = Grid::new(12.0, 9.0, 0.0, 0.0, 1.0, 4).unwrap();
-    let mut state = 11u64;
-    let mut random = move |n: usize| {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
-        (state >> 33) as usize % n
-    };
+    let mut random = seeded(11);
     for _ in 0..200 {
         let (nx, ny) = (1 + random(6), 1 + random(5));
         let (x0, y0) = (random(g.nx - nx + 1), random(g.ny - ny + 1));
@@ -112,6 +116,132 @@ fn growing_in_place_lays_every_cell_where_a_fresh_belief_has_it() {
         let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(b.mass()), bits(&want), "{small:?} -> {grown:?}");
     }
+}
+
+/// The (x, y) marginal by its definition: each cell's masses added from zero, heading
+/// layer after heading layer, as bits.
+fn summed_layers(b: &Belief) -> Vec<u64> {
+    let cells = b.window().cells();
+    let mut out = vec![0.0f64; cells];
+    for k in 0..b.heading_bins() {
+        for (c, o) in out.iter_mut().enumerate() {
+            *o += b.mass()[k * cells + c];
+        }
+    }
+    out.iter().map(|v| v.to_bits()).collect()
+}
+
+fn marginal_bits(b: &Belief) -> Vec<u64> {
+    b.xy_marginal().iter().map(|v| v.to_bits()).collect()
+}
+
+/// The cut makes the marginal as it scales the kept rows: seeded beliefs of a 12 x 9 field
+/// (uneven masses, so that the order of the additions shows in the bits) cut to seeded
+/// windows inside them (at their corners too, where a kept row overlaps where it lands),
+/// the marginal known after the cut and, to the bit, the layers of the cut mass summed.
+#[test]
+fn the_cut_makes_the_marginal_of_the_mass_it_keeps_to_the_bit() {
+    let g = Grid::new(12.0, 9.0, 0.0, 0.0, 1.0, 5).unwrap();
+    let mut random = seeded(29);
+    for _ in 0..200 {
+        let (nx, ny) = (1 + random(12), 1 + random(9));
+        let (x0, y0) = (random(g.nx - nx + 1), random(g.ny - ny + 1));
+        let w = Window { x0, y0, nx, ny };
+        let mass = (0..w.cells() * 5).map(|_| 1e-3 + random(1000) as f64 / 7.0);
+        let mut b = Belief::from_mass(w, 5, mass.collect(), 0.0).unwrap();
+        let (kx, ky) = (1 + random(nx), 1 + random(ny));
+        let kept = Window {
+            x0: x0 + random(nx - kx + 1),
+            y0: y0 + random(ny - ky + 1),
+            nx: kx,
+            ny: ky,
+        };
+        b.restrict_to(kept).unwrap();
+        assert_eq!(b.window(), kept);
+        if kept != w {
+            assert_eq!(
+                b.marginal.len(),
+                kept.cells(),
+                "{w:?} -> {kept:?}: not made"
+            );
+        }
+        assert_eq!(marginal_bits(&b), summed_layers(&b), "{w:?} -> {kept:?}");
+    }
+}
+
+/// A marginal made by a cut is forgotten by every method that writes the mass or changes
+/// the window (a stale marginal of NaNs planted before each shows otherwise), carried by a
+/// clone, kept by what leaves the mass as it was, and not part of equality.
+#[test]
+fn no_write_of_the_mass_leaves_the_cut_marginal_stale() {
+    let g = small_grid();
+    let cut = || {
+        let mut b = Belief::uniform(&g, 0.0);
+        b.mass_mut()
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, m)| *m = 1.0 + (i % 7) as f64);
+        b.restrict_to(numbered().window()).unwrap();
+        b
+    };
+    let stale = |mut b: Belief| {
+        b.marginal = vec![f64::NAN; b.window().cells()];
+        b
+    };
+    type Write = (&'static str, fn(&mut Belief));
+    let writes: [Write; 6] = [
+        ("mass_mut", |b| b.mass_mut()[0] *= 2.0),
+        ("normalize", |b| {
+            b.mass[0] *= 2.0;
+            b.normalize().unwrap()
+        }),
+        ("swap_mass", |b| {
+            let mut other = vec![0.5; b.mass().len()];
+            b.swap_mass(&mut other)
+        }),
+        ("grow_to", |b| b.grow_to(small_grid().full_window())),
+        ("grow_unlaid", |b| {
+            b.grow_unlaid(small_grid().full_window());
+        }),
+        ("restrict_to", |b| {
+            let w = b.window();
+            b.restrict_to(Window { nx: 1, ..w }).unwrap()
+        }),
+    ];
+    for (what, write) in writes {
+        let mut b = stale(cut());
+        write(&mut b);
+        if what != "grow_unlaid" {
+            assert_eq!(marginal_bits(&b), summed_layers(&b), "{what}");
+        } else {
+            assert!(b.marginal.is_empty(), "{what}");
+        }
+    }
+    // Refused, or cut to its own window: the mass as it was, and so the marginal.
+    let b = cut();
+    let mut kept = b.clone();
+    assert_eq!(kept.marginal, b.marginal);
+    kept.restrict_to(b.window()).unwrap();
+    let mut zero = b.clone();
+    zero.mass.fill(0.0);
+    zero.marginal.clone_from(&b.marginal);
+    assert!(zero
+        .restrict_to(Window {
+            nx: 1,
+            ..b.window()
+        })
+        .is_err());
+    assert_eq!((&kept.marginal, &zero.marginal), (&b.marginal, &b.marginal));
+    // A clone_from carries it; equality ignores it.
+    let mut into = Belief::uniform(&g, 0.0);
+    into.clone_from(&b);
+    assert_eq!(marginal_bits(&into), summed_layers(&b));
+    let mut forgotten = b.clone();
+    forgotten.marginal.clear();
+    assert_eq!(forgotten, b);
+    // A new belief from this one starts without.
+    let coarse = b.coarsened(Level { xy: 2, heading: 2 });
+    assert!(coarse.marginal.is_empty() && b.refined(b.window()).unwrap().marginal.is_empty());
 }
 
 #[test]
