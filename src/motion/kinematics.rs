@@ -53,8 +53,11 @@ impl Kinematics {
             blur: Blur::new(grid, params),
             directions: (0..grid.heading_bins)
                 .map(|k| {
-                    let (s, c) = grid.bin_heading(k).sin_cos();
-                    (c, s)
+                    // sin(pi - theta) = sin(theta): a heading and its mirror take the sin of
+                    // the lower of their two bins, the same f64, so that their moves have the
+                    // same y shift (their switching shares share one y pass, `roboflag.rs`).
+                    let lower = k.min(mirror_bin(grid.heading_bins, k));
+                    (grid.bin_heading(k).cos(), grid.bin_heading(lower).sin())
                 })
                 .collect(),
         })
@@ -129,6 +132,11 @@ impl Kinematics {
             + self.blur.radius(tau)
     }
 
+    /// The bin of heading pi - theta_k ([`mirror_bin`]): its moves have bin k's y shifts.
+    pub(super) fn mirror(&self, k: usize) -> usize {
+        mirror_bin(self.bins, k)
+    }
+
     /// The move of `distance` metres along bin k's heading, scaling mass by `scale`.
     pub(super) fn movement(&self, k: usize, distance: f64, scale: f64) -> Move {
         Move::new(self.scheme, self.displacement(k, distance), scale)
@@ -149,6 +157,17 @@ impl Kinematics {
             y: (window.y0 == 0, window.y1() == self.ny),
         }
     }
+}
+
+/// The bin of heading pi - theta_k among `bins` (theta_k = k 2 pi / bins): (bins/2 - k) mod
+/// bins when `bins` is even (k itself for pi/2 and 3 pi/2, bins k = bins/4 and 3 bins/4 when
+/// `bins` is a multiple of four); k itself when `bins` is odd (then pi - theta_k falls between
+/// two bins).
+pub(super) fn mirror_bin(bins: usize, k: usize) -> usize {
+    if bins % 2 == 1 {
+        return k;
+    }
+    (bins + bins / 2 - k) % bins
 }
 
 /// Which ends of a window's rows (`x`: left, right) and columns (`y`: bottom, top) are field

@@ -53,7 +53,21 @@ pub(super) struct Passes {
     pub(super) switched: Vec<Vec<f64>>,
     /// The same after the next leg (three-leg paths).
     pub(super) spare: Vec<f64>,
+    /// The switching shares after their first leg that wait for their mirror heading's, to be
+    /// pooled with them by one y pass (`roboflag.rs`), and the layers free for them.
+    pub(super) waiting: Vec<Waiting>,
+    pub(super) free: Vec<Vec<f64>>,
     pub(super) remap: Remap,
+}
+
+/// A switching share after its first leg (path `path`'s), waiting in [`Passes`] for the x pass
+/// of `heading`, its heading's mirror.
+#[derive(Debug, Clone)]
+pub(super) struct Waiting {
+    pub(super) heading: usize,
+    pub(super) path: usize,
+    pub(super) layer: Vec<f64>,
+    pub(super) extent: Extent,
 }
 
 impl std::fmt::Debug for Workspace {

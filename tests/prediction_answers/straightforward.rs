@@ -5,6 +5,8 @@
 //! fix-up applied to the pieces and each part added to its cell, no skipping of empty cells, no
 //! vector builds. Only the step's inputs are taken from the library: h(theta | x, y) (the
 //! model's table, `RoboFlagModel::heading_probability`), the switch times and the normal's mass.
+//! What it computes follows the model: since the switching shares of a heading and of its mirror
+//! pi - theta take one y shift together (docs/MODEL.md, "The shift"), so do they here.
 //!
 //! It implements the library's `MotionModel`, ignoring the workspace.
 
@@ -133,10 +135,34 @@ impl Straightforward {
         window
     }
 
+    /// The bin of heading pi - theta_k: (bins/2 - k) mod bins, k itself when the bin count is
+    /// odd (pi - theta_k between two bins).
+    fn mirror(&self, k: usize) -> usize {
+        if self.bins % 2 == 1 {
+            k
+        } else {
+            (self.bins + self.bins / 2 - k) % self.bins
+        }
+    }
+
+    /// The displacement of bin k's move, its y from the sin of the lower of k and its mirror
+    /// (the same for both).
     fn displacement(&self, k: usize, distance: f64, grid: &Grid) -> (f64, f64) {
-        let (s, c) = grid.bin_heading(k).sin_cos();
+        let c = grid.bin_heading(k).cos();
+        let s = grid.bin_heading(k.min(self.mirror(k))).sin();
         let scale = distance / self.resolution;
         (c * scale, s * scale)
+    }
+
+    /// scale * src shifted by `dx` cells along x, over `window`.
+    fn shift_rows(&self, src: &[f64], scale: f64, dx: f64, window: Window) -> Vec<f64> {
+        let nx = window.nx;
+        let mut layer = vec![0.0; window.cells()];
+        for iy in 0..window.ny {
+            let row = iy * nx..(iy + 1) * nx;
+            remap_row(&src[row.clone()], scale, dx, self.scheme, &mut layer[row]);
+        }
+        layer
     }
 
     /// dst += shift(scale * src) by `d` cells over `window`, x then y.
@@ -144,13 +170,8 @@ impl Straightforward {
         if src.iter().all(|&m| m == 0.0) {
             return;
         }
-        let (nx, ny) = (window.nx, window.ny);
-        let mut layer = vec![0.0; nx * ny];
-        for iy in 0..ny {
-            let row = iy * nx..(iy + 1) * nx;
-            remap_row(&src[row.clone()], scale, d.0, self.scheme, &mut layer[row]);
-        }
-        remap_columns(&layer, nx, ny, d.1, self.scheme, dst);
+        let layer = self.shift_rows(src, scale, d.0, window);
+        remap_columns(&layer, window.nx, window.ny, d.1, self.scheme, dst);
     }
 
     fn heading_kernel(&self, tau: f64) -> Option<Vec<f64>> {
@@ -215,11 +236,27 @@ impl Straightforward {
             self.shift_add(src, p_keep, d, dst, window);
         }
         for (weight, legs) in &paths {
-            // First leg on the old heading, pooled where it arrives.
+            // First leg on the old heading, pooled where it arrives: a heading and its mirror
+            // pi - theta (the same y shift) added after their x shifts, and shifted along y
+            // together.
             let mut switched = vec![0.0; n];
-            for k in 0..self.bins {
-                let d = self.displacement(k, self.speed * legs[0], grid);
-                self.shift_add(&cur[k * n..(k + 1) * n], *weight, d, &mut switched, window);
+            for k in (0..self.bins).filter(|&k| self.mirror(k) >= k) {
+                let (m, leg) = (self.mirror(k), self.speed * legs[0]);
+                let d = self.displacement(k, leg, grid);
+                let mut layer = self.shift_rows(&cur[k * n..(k + 1) * n], *weight, d.0, window);
+                if m != k {
+                    let dx = self.displacement(m, leg, grid).0;
+                    let other = self.shift_rows(&cur[m * n..(m + 1) * n], *weight, dx, window);
+                    layer.iter_mut().zip(&other).for_each(|(a, b)| *a += b);
+                }
+                remap_columns(
+                    &layer,
+                    window.nx,
+                    window.ny,
+                    d.1,
+                    self.scheme,
+                    &mut switched,
+                );
             }
             // Every later leg: a new heading from h where the mass is, and its move.
             for (i, &leg) in legs.iter().enumerate().skip(1) {

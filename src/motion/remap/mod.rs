@@ -26,6 +26,7 @@
 //! its placement clips at zero what rounding would leave a few units below it. A faster path
 //! still (f32 mass) belongs here too, as another build tested against the portable one.
 
+mod add;
 mod columns;
 mod pieces;
 mod place;
@@ -35,6 +36,7 @@ mod wide;
 #[cfg(target_arch = "x86_64")]
 mod wide_rows;
 
+pub(super) use add::add_moved;
 pub(super) use place::add_shifted;
 
 use crate::grid::Window;
@@ -144,6 +146,16 @@ impl Extent {
         y1: 0,
     };
 
+    /// The smallest extent holding both (either when the other is empty).
+    pub(super) fn union(self, other: Extent) -> Extent {
+        Extent {
+            x0: self.x0.min(other.x0),
+            x1: self.x1.max(other.x1),
+            y0: self.y0.min(other.y0),
+            y1: self.y1.max(other.y1),
+        }
+    }
+
     fn is_empty(&self) -> bool {
         self.y0 >= self.y1 || self.x0 >= self.x1
     }
@@ -245,6 +257,10 @@ pub(super) struct Remap {
     block_cells: Vec<f64>,
     /// That block's right pieces, column by column.
     block_pieces: Vec<f64>,
+    /// Runs the portable build whatever the CPU: for the tests of what calls the passes in
+    /// both builds.
+    #[cfg(test)]
+    pub(in crate::motion) portable: bool,
 }
 
 impl Remap {
@@ -320,6 +336,10 @@ impl Remap {
         outs: &mut [Vec<f64>],
         extents: &mut [Extent],
     ) {
+        #[cfg(test)]
+        if self.portable {
+            return self.rows_portable(src, weights, window, walls, moves, outs, extents);
+        }
         #[cfg(target_arch = "x86_64")]
         if wide() {
             // SAFETY: the CPU has AVX2, AVX-512F and FMA, checked just above.
@@ -403,6 +423,10 @@ impl Remap {
         walls: (bool, bool),
         write: Write,
     ) {
+        #[cfg(test)]
+        if self.portable {
+            return self.columns_portable(src, window, extent, shift, dst, walls, write);
+        }
         #[cfg(target_arch = "x86_64")]
         if wide() {
             // SAFETY: the CPU has AVX2, AVX-512F and FMA, checked just above.
