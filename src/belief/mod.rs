@@ -253,7 +253,7 @@ impl Belief {
     pub(crate) fn grow_unlaid(&mut self, window: Window) -> Window {
         assert!(
             window.union(&self.window) == window,
-            "grow_to: {window:?} does not contain {:?}",
+            "growing: {window:?} does not contain {:?}",
             self.window
         );
         let len = window.cells() * self.heading_bins;

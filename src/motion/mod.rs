@@ -224,12 +224,6 @@ mod tests {
         }
     }
 
-    /// A step moves the mass in place (`workspace::Layers`) and gives, to the bit, what moving
-    /// it from one buffer into another gives, that other buffer filled with NaN first (so a cell
-    /// a move did not write, or a layer read after it was written, would show). Seeded random
-    /// beliefs of both models, with and without each blur, RoboFlag's three-leg paths included
-    /// (refined timing), windows in the middle of the field and at its walls, over steps that
-    /// grow them.
     /// Beliefs of seeded random mass on the paper's field over `windows` (x0, y0, nx, ny).
     fn seeded_beliefs(grid: &Grid, windows: &[(usize, usize, usize, usize)]) -> Vec<Belief> {
         let mut state = 2026u64;
@@ -261,6 +255,12 @@ mod tests {
         (3, 30, 12, 10),
     ];
 
+    /// A step moves the mass in place (`workspace::Layers`) and gives, to the bit, what moving
+    /// it from one buffer into another gives, that other buffer filled with NaN first (so a cell
+    /// a move did not write, or a layer read after it was written, would show). Seeded random
+    /// beliefs of both models, with and without each blur, RoboFlag's three-leg paths included
+    /// (refined timing), windows in the middle of the field and at its walls, over steps that
+    /// grow them.
     #[test]
     fn a_step_in_place_is_the_step_into_another_buffer_to_the_bit() {
         let grid = Grid::paper();

@@ -617,24 +617,78 @@ fn x_pass_of(
     (outs, extents)
 }
 
+/// A seeded layer for [`a_pass_over_a_layer_laid_in_the_old_window_is_the_pass_over_it_re_laid_to_the_bit`]:
+/// an old window of a `field` (nx, ny) of up to 20 x 18 cells, grown by 0 to 5 cells on each
+/// side and clipped at the field's edges; the ends of a row that are field edges or have a
+/// margin under 4 cells walls; values laid over the old window (some cells and, with more than
+/// two rows, one row empty) and the same values re-laid over the grown one, zero around them.
+/// Returns (old, grown, walls, values, re-laid).
+fn seeded_laid_layer(
+    random: &mut impl FnMut() -> f64,
+    (field_nx, field_ny): (usize, usize),
+) -> (Window, Window, (bool, bool), Vec<f64>, Vec<f64>) {
+    let mut pick = |n: usize| (random() * n as f64) as usize;
+    let (nx, ny) = (1 + pick(20), 1 + pick(18));
+    let old = Window {
+        x0: pick(field_nx - nx + 1),
+        y0: pick(field_ny - ny + 1),
+        nx,
+        ny,
+    };
+    // The margins left, right, below, above, clipped at the field's edges.
+    let [l, r, b, a] = [(); 4].map(|_| pick(6));
+    let (x0, y0) = (old.x0.saturating_sub(l), old.y0.saturating_sub(b));
+    let (x1, y1) = ((old.x1() + r).min(field_nx), (old.y1() + a).min(field_ny));
+    let window = Window {
+        x0,
+        y0,
+        nx: x1 - x0,
+        ny: y1 - y0,
+    };
+    let walls = (
+        x0 == 0 || old.x0 - x0 < 4,
+        x1 == field_nx || x1 - old.x1() < 4,
+    );
+    let mut values: Vec<f64> = (0..old.cells())
+        .map(|_| (random() - 0.2).max(0.0))
+        .collect();
+    if ny > 2 {
+        let empty = (random() * ny as f64) as usize;
+        values[empty * nx..(empty + 1) * nx].fill(0.0);
+    }
+    let mut relaid = vec![0.0; window.cells()];
+    for (row, iy) in values.chunks_exact(nx).zip(old.y0..) {
+        let start = (iy - y0) * window.nx + old.x0 - x0;
+        relaid[start..start + nx].copy_from_slice(row);
+    }
+    (old, window, walls, values, relaid)
+}
+
+/// The outputs of an x pass as bits, with its extents.
+fn pass_bits((outs, extents): &(Vec<Vec<f64>>, Vec<Extent>)) -> (Vec<Vec<u64>>, Vec<Extent>) {
+    let outs = outs
+        .iter()
+        .map(|o| o.iter().map(|v| v.to_bits()).collect())
+        .collect();
+    (outs, extents.clone())
+}
+
 /// The first x pass of a prediction step reads each layer where the belief's old window laid
 /// it inside the grown window (`Source::within`): it must give, to the bit, what the pass over
 /// the layer re-laid over the grown window (as `Belief::grow_to` lays it) gives, in the
 /// portable build and the AVX-512 one (its blocks of eight rows and the rows it leaves). Seeded
-/// layers (some rows and cells empty) of old windows of a 37 x 29 field grown by 0 to 5 cells
-/// on each side, clipped at the field's edges (so growing on every side, on some, on none), the
-/// ends of a row that are field edges or have a margin under 4 cells walls; moves with and
-/// without a fraction, of each scheme, some long enough to pile at the walls; with and without
-/// whole-field weights.
+/// layers of old windows of a 37 x 29 field grown on every side, on some, on none
+/// ([`seeded_laid_layer`]); moves with and without a fraction, of each scheme, some long enough
+/// to pile at the walls; with and without whole-field weights.
 #[test]
 fn a_pass_over_a_layer_laid_in_the_old_window_is_the_pass_over_it_re_laid_to_the_bit() {
-    let (field_nx, field_ny) = (37, 29);
+    let field = (37, 29);
     let mut state = 15u64;
     let mut random = move || {
         state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
-    let h: Vec<f64> = (0..field_nx * field_ny)
+    let h: Vec<f64> = (0..field.0 * field.1)
         .map(|i| 0.1 + (i % 11) as f64 * 0.08)
         .collect();
     let mut builds = vec![false];
@@ -643,40 +697,7 @@ fn a_pass_over_a_layer_laid_in_the_old_window_is_the_pass_over_it_re_laid_to_the
         builds.push(true);
     }
     for case in 0..60 {
-        let pick = |r: f64, n: usize| (r * n as f64) as usize;
-        let (nx, ny) = (1 + pick(random(), 20), 1 + pick(random(), 18));
-        let old = Window {
-            x0: pick(random(), field_nx - nx + 1),
-            y0: pick(random(), field_ny - ny + 1),
-            nx,
-            ny,
-        };
-        // The margins left, right, below, above, clipped at the field's edges.
-        let [l, r, b, a] = [(); 4].map(|_| pick(random(), 6));
-        let (x0, y0) = (old.x0.saturating_sub(l), old.y0.saturating_sub(b));
-        let (x1, y1) = ((old.x1() + r).min(field_nx), (old.y1() + a).min(field_ny));
-        let window = Window {
-            x0,
-            y0,
-            nx: x1 - x0,
-            ny: y1 - y0,
-        };
-        let walls = (
-            x0 == 0 || old.x0 - x0 < 4,
-            x1 == field_nx || x1 - old.x1() < 4,
-        );
-        let mut values: Vec<f64> = (0..old.cells())
-            .map(|_| (random() - 0.2).max(0.0))
-            .collect();
-        if ny > 2 {
-            let empty = pick(random(), ny);
-            values[empty * nx..(empty + 1) * nx].fill(0.0);
-        }
-        let mut relaid = vec![0.0; window.cells()];
-        for (row, iy) in values.chunks_exact(nx).zip(old.y0..) {
-            let start = (iy - y0) * window.nx + old.x0 - x0;
-            relaid[start..start + nx].copy_from_slice(row);
-        }
+        let (old, window, walls, values, relaid) = seeded_laid_layer(&mut random, field);
         for scheme in [ShiftScheme::Parabolic, ShiftScheme::Bilinear] {
             let moves: Vec<Move> = [
                 (1.3, 0.7),
@@ -688,21 +709,14 @@ fn a_pass_over_a_layer_laid_in_the_old_window_is_the_pass_over_it_re_laid_to_the
             .iter()
             .map(|&(d, scale)| Move::new(scheme, (d, 0.0), scale))
             .collect();
-            for weights in [None, Some((&h[..], field_nx))] {
+            for weights in [None, Some((&h[..], field.0))] {
                 for &wide in &builds {
                     let pass = |src| x_pass_of(wide, src, weights, window, walls, &moves);
                     let laid = pass(Source::within(&values, old, window));
                     let whole = pass(Source::whole(&relaid, window));
-                    let bits = |(outs, extents): &(Vec<Vec<f64>>, Vec<Extent>)| {
-                        let outs: Vec<Vec<u64>> = outs
-                            .iter()
-                            .map(|o| o.iter().map(|v| v.to_bits()).collect())
-                            .collect();
-                        (outs, extents.clone())
-                    };
                     let what = format!("case {case}: {old:?} in {window:?}, {scheme:?}");
                     let what = format!("{what}, weights {}, wide {wide}", weights.is_some());
-                    assert_eq!(bits(&laid), bits(&whole), "{what}");
+                    assert_eq!(pass_bits(&laid), pass_bits(&whole), "{what}");
                     assert!(
                         laid.1.iter().any(|e| !e.is_empty()),
                         "{what}: nothing moved"
